@@ -1,0 +1,212 @@
+"""Command line: ``espijax evaluate`` and ``espijax optimize``.
+
+Bad input ends with one line ``espijax: error: ...`` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from ._model import Plant, Reference, Variant, Weight
+from ._params import FREE_NAMES, THESIS_NAMES, free_controller, from_thesis, thesis_vector
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported in one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise UsageError(message)
+
+
+def _positive(name: str, value: float) -> float:
+    if not math.isfinite(value) or value <= 0:
+        raise UsageError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _float(name: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"{name}: {text!r} is not a number") from None
+
+
+def _keyvals(option: str, text: str, allowed: tuple[str, ...]) -> dict[str, float]:
+    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis)."""
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        if "=" not in item:
+            raise UsageError(f"{option}: expected NAME=VALUE, got {item!r}")
+        k, v = (t.strip() for t in item.split("=", 1))
+        if k not in allowed:
+            raise UsageError(f"{option}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+        out[k] = _positive(f"{option} {k}", _float(f"{option} {k}", v))
+    return out
+
+
+def _physics(args) -> tuple[Plant, Reference, Weight, float]:
+    plant = Plant(**_keyvals("--plant", args.plant or "", ("M", "B", "K")))
+    ref = Reference(**_keyvals("--reference", args.reference or "", ("Kv", "zeta")))
+    weight = Weight(**_keyvals("--weight", args.weight or "", ("KN", "wc")))
+    band = _positive("--band", args.band)
+    return plant, ref, weight, band
+
+
+def _variant(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise UsageError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)") from None
+    if v not in range(5):
+        raise UsageError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)")
+    return v
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", help="M=..,B=..,K=.. (kg m², kg m², N m/rad)")
+    p.add_argument("--reference", help="Kv=..,zeta=.. of ESπV")
+    p.add_argument("--weight", help="KN=..,wc=.. of w_N = KN/(s+wc)³")
+    p.add_argument("--band", type=float, default=6.0, help="impedance band [dB] (default 6)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _controller_from_args(variant: int, params: list[str], param_set: str | None, plant, ref):
+    named = {}
+    for item in params:
+        if "=" not in item:
+            raise UsageError(f"--param: expected NAME=VALUE, got {item!r}")
+        k, v = (t.strip() for t in item.split("=", 1))
+        named[k] = _positive(f"--param {k}", _float(f"--param {k}", v))
+    free_only = {"Kq", "Dq", "Deta"}
+    if param_set is None:
+        param_set = "free" if free_only & set(named) else "thesis"
+    if param_set == "thesis":
+        allowed = THESIS_NAMES[variant]
+        unknown = sorted(set(named) - set(allowed))
+        if unknown:
+            raise UsageError(
+                f"unknown parameter {unknown[0]!r} for ESπ{variant} "
+                f"(thesis set: {', '.join(allowed) or 'none'}; free set: {', '.join(FREE_NAMES)})"
+            )
+        theta = thesis_vector(variant, named)
+        return from_thesis(variant, theta, plant, ref), {
+            k: (float(theta[1]) if k == "m" else float(theta[0])) for k in allowed
+        }
+    unknown = sorted(set(named) - set(FREE_NAMES))
+    if unknown:
+        raise UsageError(f"unknown parameter {unknown[0]!r} (free set: {', '.join(FREE_NAMES)})")
+    return free_controller(variant, named, plant, ref), {}
+
+
+def _fmt(x, unit="") -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    x = float(x)
+    if math.isnan(x):
+        return "—"
+    if math.isinf(x):
+        return "inf"
+    return f"{x:.6g}{unit}"
+
+
+def cmd_evaluate(args) -> int:
+    from ._evaluate import evaluate
+
+    variant = _variant(args.variant)
+    plant, ref, weight, band = _physics(args)
+    c, named = _controller_from_args(variant, args.param or [], args.params, plant, ref)
+    ev = evaluate(variant, c, plant, ref, weight, band, named=named)
+    if args.json:
+        print(json.dumps(ev.to_json()))
+        return 0
+    v = Variant(variant)
+    rows = [("variant", v.label)]
+    rows += [("m/M" if k == "m" else k, _fmt(val)) for k, val in named.items()]
+    units = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
+    rows += [(k, _fmt(val, units[k])) for k, val in ev.physical.items() if val is not None]
+    rows += [
+        ("‖[w_N N, D]‖∞", _fmt(ev.hinf)),
+        ("peak frequency", _fmt(ev.peak_frequency, " rad/s")),
+        ("impedance margin (grid)", _fmt(ev.impedance_margin_db, " dB")),
+        ("impedance margin (exact)", _fmt(ev.impedance_margin_continuous_db, " dB")),
+        (f"feasible (±{band:g} dB)", _fmt(ev.feasible)),
+        ("stable", _fmt(ev.stable)),
+        ("max pole real part", _fmt(ev.max_pole_real, " 1/s")),
+        ("min pole damping", _fmt(min(ev.damping) if len(ev.damping) else None)),
+        ("M_S", f"{_fmt(ev.ms_db, ' dB')} at {_fmt(ev.ms_frequency, ' rad/s')}"),
+        ("M_T", f"{_fmt(ev.mt_db, ' dB')} at {_fmt(ev.mt_frequency, ' rad/s')}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, val in rows:
+        print(f"{k:<{width}}  {val}")
+    return 0
+
+
+_COMMANDS = ("evaluate",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="espijax", description="Tune ESπ impedance controllers (H∞, JAX).")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    ev = sub.add_parser("evaluate", help="exact figures of one controller")
+    ev.add_argument("--variant", required=True, help="0..4")
+    ev.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="thesis names: X, m (=m/M) for ESπ1/2; Km, m for ESπ3/4; free set: Kq, Km, Dq, Deta, m (kg m²)",
+    )
+    ev.add_argument(
+        "--params",
+        choices=("thesis", "free"),
+        default=None,
+        help="parameter set (default: thesis, or free if Kq, Dq or Deta is given)",
+    )
+    _common(ev)
+    ev.set_defaults(func=cmd_evaluate)
+    return parser
+
+
+def _enable_compilation_cache() -> None:
+    """Persist XLA compilations between CLI runs (first run compiles, later runs load)."""
+    import os
+
+    import jax
+
+    path = os.environ.get("ESPIJAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "espijax"))
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    except OSError:
+        pass  # read-only home: run without the cache
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        _enable_compilation_cache()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            raise UsageError("choose a command: " + ", ".join(_COMMANDS))
+        return args.func(args)
+    except UsageError as e:
+        print(f"espijax: error: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"espijax: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("espijax: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry() -> None:
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""One-stop exact evaluation of a controller: the figures `espijax evaluate` prints."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._analysis import CONSTRAINT_INTERVAL, closed_loop_poles, impedance_margin_grid
+from ._model import Controller, Plant, Reference, Variant, Weight, objective_row, transfer_functions
+from ._params import physical_dict
+from ._peak import hinf_norm, peak_gain
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """Exact figures of one controller. ``hinf`` is inf for unstable or improper loops.
+
+    Margins in dB (<= 0 feasible); ``ms_db``/``mt_db`` are 20 log10 of ‖S‖∞, ‖T‖∞.
+    """
+
+    variant: int
+    named: dict
+    physical: dict
+    hinf: float
+    peak_frequency: float
+    impedance_margin_db: float
+    impedance_margin_continuous_db: float
+    impedance_margin_frequency: float
+    stable: bool
+    max_pole_real: float
+    poles: np.ndarray
+    damping: np.ndarray
+    ms_db: float
+    ms_frequency: float
+    mt_db: float
+    mt_frequency: float
+    band: float
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.impedance_margin_db <= 0.0)
+
+    @property
+    def certified(self) -> bool:
+        """Stable, grid constraint met and a finite exact H∞."""
+        return self.stable and self.feasible and math.isfinite(self.hinf)
+
+    def to_json(self) -> dict:
+        def num(x):
+            x = float(x)
+            if math.isnan(x):
+                return None
+            return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+
+        return {
+            "variant": self.variant,
+            # the thesis's m is the ratio m/M; "m" is the physical mass [kg m²]
+            "params": {("m/M" if k == "m" else k): v for k, v in self.named.items()} | self.physical,
+            "hinf": num(self.hinf),
+            "peak_frequency": num(self.peak_frequency),
+            "impedance_margin_db": num(self.impedance_margin_db),
+            "impedance_margin_continuous_db": num(self.impedance_margin_continuous_db),
+            "stable": self.stable,
+            "max_pole_real": num(self.max_pole_real),
+            "ms_db": num(self.ms_db),
+            "mt_db": num(self.mt_db),
+        }
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _functions(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
+    tfs = transfer_functions(variant, c, plant, ref)
+    row = objective_row(variant, c, plant, weight)
+    grid = impedance_margin_grid(variant, c, plant, ref, band)
+    return row, tfs["S"], tfs["T"], tfs["Z_over_ZV"], grid
+
+
+def _exact_figures(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
+    # the peak kernels are jitted once per shape and shared by all variants
+    row, S, T, zr, grid = _functions(variant, c, plant, ref, weight, band)
+    obj = hinf_norm(row.num, row.den)
+    lo, hi = CONSTRAINT_INTERVAL
+    up = peak_gain(zr.num, zr.den, lo, hi)
+    down = peak_gain(zr.den, zr.num, lo, hi)
+    worst = jnp.maximum(up.value, down.value)
+    cont = 20.0 * jnp.log10(worst) - band
+    cont_f = jnp.where(up.value >= down.value, up.frequency, down.frequency)
+    return obj, grid, cont, cont_f, hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
+
+
+def evaluate(
+    variant: int,
+    c: Controller,
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    named: dict | None = None,
+) -> Evaluation:
+    """All exact figures of ESπ``variant`` with physical parameters ``c``."""
+    variant = int(Variant(variant))
+    f64 = lambda t: type(t)(*(jnp.asarray(x, dtype=jnp.float64) for x in t))  # noqa: E731
+    c, plant, ref, weight = f64(c), f64(plant), f64(ref), f64(weight)
+    obj, grid, cont, cont_f, ms, mt = _exact_figures(variant, c, plant, ref, weight, jnp.float64(band))
+    poles = closed_loop_poles(variant, c, plant)
+    return Evaluation(
+        variant=variant,
+        named=dict(named or {}),
+        physical=physical_dict(variant, c),
+        hinf=float(obj.value),
+        peak_frequency=float(obj.frequency),
+        impedance_margin_db=float(grid),
+        impedance_margin_continuous_db=float(cont),
+        impedance_margin_frequency=float(cont_f),
+        stable=poles.stable,
+        max_pole_real=poles.max_real,
+        poles=poles.poles,
+        damping=poles.damping,
+        ms_db=float(20 * np.log10(float(ms.value))),
+        ms_frequency=float(ms.frequency),
+        mt_db=float(20 * np.log10(float(mt.value))),
+        mt_frequency=float(mt.frequency),
+        band=float(band),
+    )

@@ -1,0 +1,262 @@
+"""The single flexible joint, the ESπ controller family and its closed loop.
+
+Plant (thesis eqs. 2.12, 2.13, 3.1, 3.2)::
+
+    M q'' = K (θ - q) + τ_ext,      B θ'' + K (θ - q) = u
+    G   = q/u     = K / d_G,        d_G = B M s⁴ + (B K + K M) s²
+    G_d = q/τ_ext = (B s² + K) / d_G
+
+Controller (Sections 3.4-3.5, Table 3.3): ``ū1 = K1 q_d - K2 q`` with
+``K2 = n2/d2``, ``K1 = n1/d2`` and the ESπ transformation (2.19) give the
+3-DoF law (3.19) ``u = K_v q_d - K_y q + K_τ τ_ext`` with
+
+    K_y = n_Ky / (K d2),   n_Ky = D_η s (M s² + K) d2 + (B s² + D_η s + K) n2
+    K_v = n1 (B s² + D_η s + K) / (K d2),   K_τ = D_η s / K.
+
+Closed loop (eqs. 2.2-2.5, 3.24, 3.25) over one characteristic polynomial
+``P = K (d_G d2 + n_Ky)``, with every cancellation done by hand:
+
+    S = K d2 d_G / P               T = K n_Ky / P            (S + T = 1)
+    N = -n_Ky d_G / P              R = K n1 (B s² + D_η s + K) / P
+    D = (-K² D_η s d2 - (B s² + K)(B s² + D_η s + K) n2) / P
+    1/Z = s K d2 (B s² + D_η s + K) / P
+
+The numerator of D follows from ``D_η s d_G d2 - n_Ky n_Gd`` with the identity
+``d_G - (M s² + K)(B s² + K) = -K²``: the s⁷ terms of ESπ2/ESπ4 that MATLAB's
+minreal had to cancel numerically never appear, so properness is exact.
+
+All polynomials are ascending coefficient arrays padded to `LENGTH`.
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import _poly as poly
+
+Array = jax.Array
+
+#: padded length of every closed-loop polynomial (degree <= 9: w_N N and D (s+ω_c)³).
+LENGTH = 10
+#: padded length of the controller terms n1, n2, d2 (degree <= 2).
+TERM_LENGTH = 3
+
+
+class Variant(enum.IntEnum):
+    """The ESπ controller family of Table 3.3."""
+
+    ESPI0 = 0
+    ESPI1 = 1
+    ESPI2 = 2
+    ESPI3 = 3
+    ESPI4 = 4
+
+    @property
+    def label(self) -> str:
+        return f"ESπ{int(self)}"
+
+    @property
+    def has_virtual_mass(self) -> bool:
+        return self in (Variant.ESPI2, Variant.ESPI4)
+
+    @property
+    def has_km(self) -> bool:
+        return self != Variant.ESPI0
+
+
+class Plant(NamedTuple):
+    """Flexible joint: link inertia M [kg m²], motor inertia B [kg m²], spring K [N m/rad]."""
+
+    M: Array = 1.0
+    B: Array = 0.598
+    K: Array = 374.0
+
+
+class Reference(NamedTuple):
+    """ESπV reference (3.3): stiffness Kv [N m/rad], damping ratio zeta; D_V = 2 ζ √(K_V M)."""
+
+    Kv: Array = 200.0
+    zeta: Array = 0.7
+
+
+class Weight(NamedTuple):
+    """Noise weight (3.32) ``w_N = K_N / (s + ω_c*)³``."""
+
+    KN: Array = 150.0
+    wc: Array = 100.0
+
+
+class Controller(NamedTuple):
+    """Physical virtual parameters: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²].
+
+    Entries a variant does not use (Km and m for ESπ0, m for ESπ1/3) are ignored.
+    """
+
+    Kq: Array
+    Km: Array
+    Dq: Array
+    Deta: Array
+    m: Array
+
+
+class Rational(NamedTuple):
+    """``num(s)/den(s)``; num (..., L) or a row (..., r, L), den (..., L), ascending."""
+
+    num: Array
+    den: Array
+
+
+def _p(*coeffs) -> Array:
+    """Ascending coefficient array from scalars (exact zeros stay exact)."""
+    return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in coeffs])
+
+
+def controller_terms(variant, c: Controller) -> tuple[Array, Array, Array]:
+    """``(n1, n2, d2)`` with ``K1 = n1/d2`` and ``K2 = n2/d2`` (Table 3.3), length 3.
+
+    ``variant`` may be a Python int or a traced integer (then all five rows are
+    built and one is selected, so a vmap over variants is one kernel).
+    """
+    z = jnp.zeros_like(jnp.asarray(c.Kq, dtype=jnp.float64))
+    Kq, Km, Dq, m = c.Kq, c.Km, c.Dq, c.m
+    rows = [
+        # ESπ0: K1 = Kq, K2 = Dq s + Kq
+        (_p(Kq, z, z), _p(Kq, Dq, z), _p(1.0 + z, z, z)),
+        # ESπ1: series Km with (Kq || Dq)
+        (_p(Km * Kq, z, z), _p(Km * Kq, Km * Dq, z), _p(Km + Kq, Dq, z)),
+        # ESπ2: ESπ1 with a virtual mass m at q_m
+        (_p(Km * Kq, z, z), _p(Km * Kq, Km * Dq, Km * m), _p(Km + Kq, Dq, m)),
+        # ESπ3: Kq in parallel with (Km series Dq); K1 = Kq = Kq d2 / d2
+        (_p(Kq * Km, Kq * Dq, z), _p(Km * Kq, (Km + Kq) * Dq, z), _p(Km, Dq, z)),
+        # ESπ4: ESπ3 with a virtual mass m
+        (
+            _p(Kq * Km, Kq * Dq, Kq * m),
+            _p(Km * Kq, (Km + Kq) * Dq, (Km + Kq) * m),
+            _p(Km, Dq, m),
+        ),
+    ]
+    if isinstance(variant, int | Variant):
+        return rows[int(variant)]
+    stacked = [jnp.stack([r[i] for r in rows]) for i in range(3)]
+    return tuple(s[variant] for s in stacked)
+
+
+class ClosedLoop(NamedTuple):
+    """Closed-loop numerators over the characteristic polynomial ``P`` (all length LENGTH).
+
+    See the module docstring for the formulas. ``L = n_Ky / (d2 d_G)`` is kept as
+    ``loop_num``/``loop_den``.
+    """
+
+    P: Array
+    S_num: Array
+    T_num: Array
+    N_num: Array
+    D_num: Array
+    R_num: Array
+    Zinv_num: Array
+    loop_num: Array
+    loop_den: Array
+    d2: Array
+    motor: Array  # B s² + D_η s + K
+
+
+def plant_polys(plant: Plant) -> tuple[Array, Array]:
+    """``(d_G, n_Gd)``: ``d_G = B M s⁴ + (B+M) K s²`` and ``n_Gd = B s² + K``."""
+    M, B, K = plant
+    z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
+    return _p(z, z, (B + M) * K, z, B * M), _p(K, z, B)
+
+
+def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
+    """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring)."""
+    M, B, K = plant
+    n1, n2, d2 = controller_terms(variant, c)
+    z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
+    d_G, n_Gd = plant_polys(plant)
+    motor = _p(K, c.Deta, B)  # B s² + D_η s + K
+    link = _p(z, K, z, M)  # s (M s² + K)
+    n_Ky = poly.add(c.Deta * poly.mul(link, d2), poly.mul(motor, n2))
+    L = LENGTH
+    P = K * poly.add(poly.mul(d_G, d2), n_Ky, length=L)
+    S_num = K * poly.mul(d2, d_G, length=L)
+    T_num = K * poly.fit(n_Ky, L)
+    N_num = -poly.mul(n_Ky, d_G, length=L)
+    s_d2 = poly.mul(_p(z, 1.0 + z), d2)
+    D_num = poly.add(-(K**2) * c.Deta * s_d2, -poly.mul_all(n_Gd, motor, n2), length=L)
+    R_num = K * poly.mul(n1, motor, length=L)
+    Zinv_num = K * poly.mul_all(_p(z, 1.0 + z), d2, motor, length=L)
+    return ClosedLoop(
+        P=P,
+        S_num=S_num,
+        T_num=T_num,
+        N_num=N_num,
+        D_num=D_num,
+        R_num=R_num,
+        Zinv_num=Zinv_num,
+        loop_num=poly.fit(n_Ky, L),
+        loop_den=poly.mul(d2, d_G, length=L),
+        d2=d2,
+        motor=motor,
+    )
+
+
+def reference_polys(plant: Plant, ref: Reference) -> Array:
+    """``M s² + D_V s + K_V`` with ``D_V = 2 ζ √(K_V M)`` (Table 3.2)."""
+    Dv = 2.0 * ref.zeta * jnp.sqrt(ref.Kv * plant.M)
+    return _p(ref.Kv, Dv, plant.M)
+
+
+def weight_den(weight: Weight) -> Array:
+    """``(s + ω_c)³`` ascending."""
+    w = jnp.asarray(weight.wc, dtype=jnp.float64)
+    return _p(w**3, 3 * w**2, 3 * w, 1.0 + 0 * w)
+
+
+def transfer_functions(
+    variant, c: Controller, plant: Plant = Plant(), ref: Reference = Reference()
+) -> dict[str, Rational]:
+    """All closed-loop functions as `Rational`s of length LENGTH.
+
+    Keys: S, T, N, D, R, Z, L, G, Gd, Z_V, R_V, Z_over_ZV.
+    """
+    cl = closed_loop(variant, c, plant)
+    L = LENGTH
+    d_G, n_Gd = plant_polys(plant)
+    refp = reference_polys(plant, ref)
+    z = jnp.zeros_like(jnp.asarray(plant.K, dtype=jnp.float64))
+    s = _p(z, 1.0 + z)
+    P = cl.P
+    return {
+        "S": Rational(cl.S_num, P),
+        "T": Rational(cl.T_num, P),
+        "N": Rational(cl.N_num, P),
+        "D": Rational(cl.D_num, P),
+        "R": Rational(cl.R_num, P),
+        "Z": Rational(P, cl.Zinv_num),
+        "L": Rational(cl.loop_num, cl.loop_den),
+        "G": Rational(poly.pad(_p(plant.K), L), poly.pad(d_G, L)),
+        "Gd": Rational(poly.pad(n_Gd, L), poly.pad(d_G, L)),
+        "Z_V": Rational(poly.pad(refp, L), poly.pad(s, L)),
+        "R_V": Rational(poly.pad(_p(ref.Kv), L), poly.pad(refp, L)),
+        # Z/Z_V with the factor s cancelled by hand: P / (K d2 (B s²+D_η s+K)(M s²+D_V s+K_V))
+        "Z_over_ZV": Rational(P, plant.K * poly.mul_all(cl.d2, cl.motor, refp, length=L)),
+    }
+
+
+def objective_row(variant, c: Controller, plant: Plant = Plant(), weight: Weight = Weight()) -> Rational:
+    """The thesis objective row ``[w_N N, D]`` (3.33) over one common denominator.
+
+    ``num`` (2, LENGTH): ``K_N N_num`` and ``D_num (s+ω_c)³``; ``den = P (s+ω_c)³``,
+    so ``σ̄²(jω) = (|num_0|² + |num_1|²) / |den|²``.
+    """
+    cl = closed_loop(variant, c, plant)
+    cube = weight_den(weight)
+    L = LENGTH
+    num = jnp.stack([weight.KN * cl.N_num, poly.mul(cl.D_num, cube, length=L)], axis=0)
+    den = poly.mul(cl.P, cube, length=L)
+    return Rational(num, den)

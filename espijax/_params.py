@@ -1,0 +1,141 @@
+"""Parameter sets: the thesis's reduced parameters and the free physical set.
+
+Thesis rules (Section 3.6.2):
+
+    D_η = 0.3 · 2 √(K B)            (3.26)
+    D_q = 0.7 · 2 √(K_q M)          (3.27)
+    ESπ1/2:  K_m = K_V (X + 1),  K_q = K_V (X + 1) / X     (3.30, 3.31)
+    ESπ3/4:  K_q = K_V,  K_m free
+    ESπ2/4:  m = (m/M) · M
+    ESπ0:    K_q = K_V
+
+The thesis vector is ``theta = (p1, p2)`` with p1 = X (ESπ1/2) or K_m
+(ESπ3/4) and p2 = m/M (ESπ2/4); unused entries are ignored, so every variant
+shares one shape and a vmap over variants is one kernel.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._model import Controller, Plant, Reference, Variant
+
+Array = jax.Array
+
+ETA_DAMPING = 0.3  # ζ of D_η, (3.26)
+LINK_DAMPING = 0.7  # ζ of D_q, (3.27)
+
+#: thesis parameter names per variant (CLI spelling)
+THESIS_NAMES: dict[int, tuple[str, ...]] = {
+    0: (),
+    1: ("X",),
+    2: ("X", "m"),
+    3: ("Km",),
+    4: ("Km", "m"),
+}
+FREE_NAMES = ("Kq", "Km", "Dq", "Deta", "m")
+
+#: Table 3.4 start parameters (m as m/M)
+START: dict[int, dict[str, float]] = {
+    0: {},
+    1: {"X": 10.0},
+    2: {"X": 10.0, "m": 0.1},
+    3: {"Km": 2000.0},
+    4: {"Km": 2000.0, "m": 0.1},
+}
+
+#: Table 4.1 optimised parameters published by the thesis (m as m/M)
+TABLE_4_1: dict[int, dict[str, float]] = {
+    1: {"X": 5.3980},
+    2: {"X": 2.7273, "m": 0.3898},
+    3: {"Km": 1154.6},
+    4: {"Km": 1000.6, "m": 0.0754},
+}
+
+
+def default_deta(plant: Plant) -> Array:
+    """D_η = 0.3 · 2 √(K B)."""
+    return ETA_DAMPING * 2.0 * jnp.sqrt(plant.K * plant.B)
+
+
+def default_dq(Kq: Array, plant: Plant) -> Array:
+    """D_q = 0.7 · 2 √(K_q M)."""
+    return LINK_DAMPING * 2.0 * jnp.sqrt(Kq * plant.M)
+
+
+def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
+    """Physical `Controller` from the thesis vector ``theta = (p1, p2)``.
+
+    ``variant`` may be traced. For ESπ3/4 p1 = K_m; for ESπ1/2 p1 = X.
+    """
+    theta = jnp.asarray(theta, dtype=jnp.float64)
+    p1, p2 = theta[0], theta[1]
+    v = jnp.asarray(variant)
+    uses_x = (v == 1) | (v == 2)
+    x = jnp.where(uses_x, p1, 1.0)
+    Kq = jnp.where(uses_x, ref.Kv * (x + 1.0) / x, ref.Kv * jnp.ones_like(p1))
+    Km = jnp.where(uses_x, ref.Kv * (x + 1.0), jnp.where(v == 0, 0.0, p1))
+    has_mass = (v == 2) | (v == 4)
+    m = jnp.where(has_mass, p2 * plant.M, 0.0)
+    return Controller(Kq=Kq, Km=Km, Dq=default_dq(Kq, plant), Deta=default_deta(plant), m=m)
+
+
+def thesis_vector(variant: int, named: dict[str, float]) -> Array:
+    """``theta`` from named thesis parameters (missing/unused entries -> 1.0)."""
+    names = THESIS_NAMES[int(variant)]
+    unknown = set(named) - set(names)
+    if unknown:
+        raise ValueError(
+            f"unknown parameter(s) {', '.join(sorted(unknown))} for ESπ{int(variant)}"
+            f" (thesis set: {', '.join(names) or 'none'})"
+        )
+    full = dict(START[int(variant)])
+    full.update(named)
+    p1 = full.get("X", full.get("Km", 1.0))
+    p2 = full.get("m", 1.0)
+    return jnp.array([p1, p2], dtype=jnp.float64)
+
+
+def free_controller(
+    variant: int,
+    named: dict[str, float],
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+) -> Controller:
+    """`Controller` from the free set: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²].
+
+    Dq and Deta not given follow the rules (3.27) (with the given Kq) and (3.26);
+    Kq, Km and m not given keep their values at the variant's Table 3.4 start point.
+    """
+    unknown = set(named) - set(FREE_NAMES)
+    if unknown:
+        raise ValueError(
+            f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}"
+        )
+    base = from_thesis(variant, thesis_vector(variant, {}), plant, ref)
+    values = {k: named.get(k, getattr(base, k)) for k in ("Kq", "Km", "m")}
+    values["Dq"] = named.get("Dq", default_dq(jnp.asarray(values["Kq"]), plant))
+    values["Deta"] = named.get("Deta", default_deta(plant))
+    return Controller(**{k: jnp.asarray(v, dtype=jnp.float64) for k, v in values.items()})
+
+
+def physical_dict(variant: int, c: Controller) -> dict[str, float | None]:
+    """Physical parameters as floats; None where the variant has no such element."""
+    v = Variant(int(variant))
+    return {
+        "Kq": float(c.Kq),
+        "Km": float(c.Km) if v.has_km else None,
+        "Dq": float(c.Dq),
+        "Deta": float(c.Deta),
+        "m": float(c.m) if v.has_virtual_mass else None,
+    }
+
+
+def named_dict(variant: int, theta: Array) -> dict[str, float]:
+    """Named thesis parameters from ``theta``."""
+    names = THESIS_NAMES[int(variant)]
+    out = {}
+    for name in names:
+        out[name] = float(theta[1] if name == "m" else theta[0])
+    return out

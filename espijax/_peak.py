@@ -1,0 +1,217 @@
+"""Exact peak search: H∞ norms of SISO functions and 1×r rows.
+
+For ``H = [num_1, ..., num_r] / den`` the squared gain is a rational function
+of ``x = ω²``::
+
+    σ̄²(ω) = f(x) / g(x),   f = Σ_i |num_i(jω)|²,   g = |den(jω)|².
+
+Every interior maximum is a real positive root of ``h = f' g - f g'``. We take
+all roots of h (companion eigenvalues, after scaling ω by a reference
+frequency ω_ref so the coefficients are balanced), use the real part of every
+root in the right half plane as a candidate, polish each candidate by guarded
+Newton steps on ``log σ̄²`` in ``log ω`` evaluated directly (not through the
+x-polynomials), and compare with the end points (ω = 0 or ω_lo, and ω → ∞
+from the exact degrees, or ω_hi). No peak between grid points can be missed:
+there is no grid.
+
+Gradients follow the envelope theorem: the peak frequency is held fixed
+(``stop_gradient``) and the value is recomputed from the traced coefficients.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import _poly as poly
+
+Array = jax.Array
+
+
+class Peak(NamedTuple):
+    """``value = max |H(jω)|`` (σ̄ for a row) attained at ``frequency`` [rad/s].
+
+    ``frequency`` is ``inf`` for a peak at infinity, ``nan`` where the norm is
+    infinite because the denominator is not Hurwitz.
+    """
+
+    value: Array
+    frequency: Array
+
+
+def reference_frequency(den: Array) -> Array:
+    """Geometric mean of the root moduli of ``den``: ``|c_lo / c_hi|^(1/(hi-lo))``."""
+    L = den.shape[-1]
+    idx = jnp.arange(L)
+    nz = den != 0
+    hi = jnp.max(jnp.where(nz, idx, -1))
+    lo = jnp.min(jnp.where(nz, idx, L))
+    c_hi = jnp.abs(jnp.take(den, jnp.clip(hi, 0, L - 1)))
+    c_lo = jnp.abs(jnp.take(den, jnp.clip(lo, 0, L - 1)))
+    span = hi - lo
+    safe = (span > 0) & (c_hi > 0) & (c_lo > 0)
+    w = jnp.exp(
+        (jnp.log(jnp.where(safe, c_lo, 1.0)) - jnp.log(jnp.where(safe, c_hi, 1.0))) / jnp.where(safe, span, 1)
+    )
+    return jax.lax.stop_gradient(jnp.where(safe, w, 1.0))
+
+
+@jax.jit
+def is_hurwitz(c: Array) -> Array:
+    """Routh–Hurwitz test: all roots of ``c`` (dynamic degree) in Re s < 0.
+
+    The descending coefficients are built for the effective degree n; the Routh
+    array rows beyond n are ignored. A zero (or non-finite) first-column entry,
+    i.e. a root on or across the imaginary axis, gives False. The variable is
+    scaled by `reference_frequency` first so the array is well balanced.
+    """
+    c = poly.scale_variable(c, reference_frequency(c))
+    c = c / jnp.max(jnp.abs(c))
+    L = c.shape[-1]
+    n = poly.degree(c)
+    i = jnp.arange(L)
+    desc = jnp.where(i <= n, c[jnp.clip(n - i, 0, L - 1)], 0.0)
+    width = (L + 1) // 2 + 1
+    prev = poly.pad(desc[0::2], width)
+    cur = poly.pad(desc[1::2], width)
+    first = [prev[0], cur[0]]
+    for _ in range(L - 2):
+        pivot = cur[0]
+        nxt = (pivot * prev[1:] - prev[0] * cur[1:]) / pivot
+        nxt = poly.pad(nxt, width)
+        prev, cur = cur, nxt
+        first.append(cur[0])
+    first = jnp.stack(first)
+    sign = jnp.sign(first[0])
+    rows = jnp.arange(L)
+    ok = (first * sign > 0) & jnp.isfinite(first)
+    return (n >= 0) & jnp.all(jnp.where(rows <= n, ok, True))
+
+
+def _gain2(nums: Array, den: Array, omega_scaled: Array) -> Array:
+    """``Σ_i |num_i(j t)|² / |den(j t)|²`` at scaled frequencies t; nums (r, L)."""
+    s = 1j * omega_scaled
+    vals = jax.vmap(lambda n: poly.ratio(n, den, s))(nums)
+    return jnp.sum(jnp.abs(vals) ** 2, axis=0)
+
+
+def _limit2(nums: Array, den: Array) -> Array:
+    lim = jax.vmap(lambda n: poly.limit_at_infinity(n, den))(nums)
+    return jnp.sum(lim**2)
+
+
+def _stationary_candidates(nums: Array, den: Array) -> tuple[Array, Array]:
+    """Scaled frequencies ``t = sqrt(Re x)`` for every root x of ``f'g - fg'`` with Re x > 0."""
+    f = jnp.sum(jax.vmap(poly.abs2_in_x)(nums), axis=0)
+    g = poly.abs2_in_x(den)
+    fn = f / jnp.maximum(jnp.max(jnp.abs(f)), jnp.finfo(f.dtype).tiny)
+    gn = g / jnp.maximum(jnp.max(jnp.abs(g)), jnp.finfo(g.dtype).tiny)
+    h = poly.add(poly.mul(poly.derivative(fn), gn), -poly.mul(fn, poly.derivative(gn)))
+    h = h / jnp.maximum(jnp.max(jnp.abs(h)), jnp.finfo(h.dtype).tiny)
+    r, valid = poly.roots(h)
+    x = jnp.real(r)
+    ok = valid & (x > 0) & jnp.isfinite(x)
+    return jnp.sqrt(jnp.where(ok, x, 1.0)), ok
+
+
+def _log_gain2_derivatives(nums: Array, den: Array, t: Array) -> tuple[Array, Array]:
+    """First and second derivatives of ``φ(u) = log σ̄²(e^u)`` at scaled ``t = e^u``.
+
+    Analytic, from ``a_i = n_i/d``, ``b_i = n_i'/d``, ``c_i = n_i''/d``, ``δ_k = d^(k)/d``
+    evaluated overflow-free at ``s = j t`` (``d/dt p(jt) = j p'(jt)``)::
+
+        f'/f = Σ 2 Re(conj(a_i) j b_i) / Σ|a_i|²,  f''/f = Σ 2(|b_i|² - Re(conj(a_i) c_i)) / Σ|a_i|²
+        g'/g = -2 Im δ_1,  g''/g = 2(|δ_1|² - Re δ_2)
+        φ_t = f'/f - g'/g,  φ_tt = f''/f - (f'/f)² - g''/g + (g'/g)²
+        φ_u = t φ_t,  φ_uu = t φ_t + t² φ_tt
+    """
+    s = 1j * t
+    r = lambda p: poly.ratio(p, den, s)  # noqa: E731
+    d1, d2 = poly.derivative(nums), poly.derivative(poly.derivative(nums))
+    a = jax.vmap(r)(nums)
+    b = jax.vmap(r)(d1)
+    c = jax.vmap(r)(d2)
+    f0 = jnp.sum(jnp.abs(a) ** 2, axis=0)
+    f1 = jnp.sum(2.0 * jnp.real(jnp.conj(a) * 1j * b), axis=0) / f0
+    f2 = jnp.sum(2.0 * (jnp.abs(b) ** 2 - jnp.real(jnp.conj(a) * c)), axis=0) / f0
+    e1 = r(poly.derivative(den))
+    e2 = r(poly.derivative(poly.derivative(den)))
+    g1 = -2.0 * jnp.imag(e1)
+    g2 = 2.0 * (jnp.abs(e1) ** 2 - jnp.real(e2))
+    phi_t = f1 - g1
+    phi_tt = f2 - f1**2 - g2 + g1**2
+    return t * phi_t, t * phi_t + t**2 * phi_tt
+
+
+def _polish(nums: Array, den: Array, t: Array, lo: Array, hi: Array, steps: int) -> Array:
+    """Guarded Newton on ``φ(u) = log σ̄²(e^u)``: a step is kept only if σ̄² grows."""
+
+    def newton(_, t):
+        g1, g2 = _log_gain2_derivatives(nums, den, t)
+        step = jnp.where(g2 < 0, -g1 / jnp.where(g2 < 0, g2, -1.0), 0.0)
+        step = jnp.clip(jnp.nan_to_num(step), -0.5, 0.5)
+        trial = jnp.clip(t * jnp.exp(step), lo, hi)
+        better = _gain2(nums, den, trial) > _gain2(nums, den, t)
+        return jnp.where(better, trial, t)
+
+    return jax.lax.fori_loop(0, steps, newton, t)
+
+
+@functools.partial(jax.jit, static_argnames="newton_steps")
+def peak_gain(
+    num: Array,
+    den: Array,
+    lo: float | Array = 0.0,
+    hi: float | Array = jnp.inf,
+    newton_steps: int = 4,
+) -> Peak:
+    """``max_{lo <= ω <= hi} σ̄(H(jω))`` without any stability check.
+
+    num (L,) for SISO or (r, L) for a 1×r row, den (L,), ascending, one padded
+    length. ``hi = inf`` includes the limit ω → ∞ (exact, from the degrees);
+    ``lo = 0`` includes ω = 0. Returns `Peak` with the frequency in rad/s.
+    """
+    nums = num[None, :] if num.ndim == 1 else num
+    w_ref = reference_frequency(den)
+    ns = poly.scale_variable(nums, w_ref)
+    ds = poly.scale_variable(den, w_ref)
+    lo = jnp.asarray(lo, dtype=jnp.float64)
+    hi = jnp.asarray(hi, dtype=jnp.float64)
+    t_lo, t_hi = lo / w_ref, hi / w_ref
+
+    t, ok = _stationary_candidates(jax.lax.stop_gradient(ns), jax.lax.stop_gradient(ds))
+    t = jnp.where(ok, jnp.clip(t, t_lo, jnp.where(jnp.isfinite(t_hi), t_hi, jnp.inf)), t_lo)
+    t_fin_hi = jnp.where(jnp.isfinite(t_hi), t_hi, jnp.finfo(t.dtype).max)
+    t = _polish(jax.lax.stop_gradient(ns), jax.lax.stop_gradient(ds), t, t_lo, t_fin_hi, newton_steps)
+    t = jax.lax.stop_gradient(t)
+
+    # end points: lo (0 is exact through forward Horner) and hi or infinity
+    t_hi_fin = jnp.where(jnp.isfinite(t_hi), t_hi, 1.0)
+    cand = jnp.concatenate([t, t_lo[None], t_hi_fin[None]])
+    vals = _gain2(ns, ds, cand)
+    vals = vals.at[-1].set(jnp.where(jnp.isfinite(t_hi), vals[-1], _limit2(ns, ds)))
+    vals = jnp.where(jnp.isnan(vals), -jnp.inf, vals)
+    k = jnp.argmax(vals)
+    freq = jnp.where((k == cand.shape[0] - 1) & ~jnp.isfinite(t_hi), jnp.inf, cand[k] * w_ref)
+    return Peak(value=jnp.sqrt(vals[k]), frequency=freq)
+
+
+@functools.partial(jax.jit, static_argnames="newton_steps")
+def hinf_norm(num: Array, den: Array, newton_steps: int = 4) -> Peak:
+    """H∞ norm ``sup_ω σ̄(H(jω))`` of a stable SISO function or 1×r row.
+
+    ``inf`` (frequency nan) if ``den`` is not Hurwitz, i.e. the function is
+    unstable or marginally stable; ``inf`` (frequency inf) if some numerator
+    has a higher degree than ``den`` (improper). Otherwise the exact peak over
+    ``[0, ∞]`` (`peak_gain`).
+    """
+    nums = num[None, :] if num.ndim == 1 else num
+    stable = is_hurwitz(den)
+    proper = jnp.all(poly.degree(nums) <= poly.degree(den))
+    pk = peak_gain(nums, den, newton_steps=newton_steps)
+    value = jnp.where(stable, jnp.where(proper, pk.value, jnp.inf), jnp.inf)
+    freq = jnp.where(stable, jnp.where(proper, pk.frequency, jnp.inf), jnp.nan)
+    return Peak(value=value, frequency=freq)

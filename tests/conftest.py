@@ -1,0 +1,68 @@
+"""Shared case registry: variants × parameter sets, physical parameters only."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+PLANT = {"M": 1.0, "B": 0.598, "K": 374.0}
+KV = 200.0
+DETA = 0.3 * 2 * math.sqrt(374.0 * 0.598)  # (3.26)
+
+
+def dq(Kq):
+    return 0.7 * 2 * math.sqrt(Kq * 1.0)  # (3.27)
+
+
+def thesis_physical(variant, X=None, Km=None, m_ratio=None):
+    """Section 3.6.2 written out by hand (independent of espijax._params)."""
+    if variant in (1, 2):
+        Kq, Km = KV * (X + 1) / X, KV * (X + 1)  # (3.30), (3.31)
+    else:
+        Kq, Km = KV, (Km if Km is not None else 0.0)
+    m = (m_ratio or 0.0) * PLANT["M"]
+    return {"Kq": Kq, "Km": Km, "Dq": dq(Kq), "Deta": DETA, "m": m}
+
+
+def _cases():
+    cases = [
+        ("espi0-thesis", 0, thesis_physical(0)),
+        ("espi1-start", 1, thesis_physical(1, X=10)),
+        ("espi2-start", 2, thesis_physical(2, X=10, m_ratio=0.1)),
+        ("espi3-start", 3, thesis_physical(3, Km=2000)),
+        ("espi4-start", 4, thesis_physical(4, Km=2000, m_ratio=0.1)),
+        ("espi1-table41", 1, thesis_physical(1, X=5.3980)),
+        ("espi2-table41", 2, thesis_physical(2, X=2.7273, m_ratio=0.3898)),
+        ("espi3-table41", 3, thesis_physical(3, Km=1154.6)),
+        ("espi4-table41", 4, thesis_physical(4, Km=1000.6, m_ratio=0.0754)),
+        # Fig 4.1: detuned ESπ4 (Dq = 0.1·2√(Kq M), Km = 5 Kq, m = 2.5 M)
+        ("espi4-fig41", 4, {"Kq": KV, "Km": 5 * KV, "Dq": 0.1 * 2 * math.sqrt(KV), "Deta": DETA, "m": 2.5}),
+    ]
+    rng = np.random.default_rng(20201)
+    for v in range(5):
+        for k in range(2):
+            lo = np.log([20.0, 20.0, 1.0, 1.0, 0.01])
+            hi = np.log([3000.0, 1e4, 200.0, 60.0, 5.0])
+            vals = np.exp(rng.uniform(lo, hi))
+            p = dict(zip(("Kq", "Km", "Dq", "Deta", "m"), map(float, vals), strict=True))
+            cases.append((f"espi{v}-random{k}", v, p))
+    return cases
+
+
+CASES = _cases()
+STABLE_CASES = [c for c in CASES if not c[0].startswith("espi0")]
+
+
+def case_params(cases):
+    return pytest.mark.parametrize("name,variant,params", cases, ids=[c[0] for c in cases])
+
+
+def assert_rel(actual, expected, rtol, reason):
+    """|actual - expected| <= rtol |expected| elementwise; ``reason`` says why rtol."""
+    actual = np.asarray(actual, dtype=complex)
+    expected = np.asarray(expected, dtype=complex)
+    err = np.abs(actual - expected) / np.maximum(np.abs(expected), 1e-300)
+    worst = float(np.max(err))
+    assert worst <= rtol, f"relative error {worst:.3e} > {rtol:.1e} ({reason})"

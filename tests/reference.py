@@ -1,0 +1,141 @@
+"""Independent 50-digit references, written from the thesis's equations only.
+
+Nothing here imports espijax's model code: the controller terms are Table 3.3
+verbatim, the closed loop is eqs. (2.2)-(2.5), (3.19)-(3.25) composed as
+transfer functions (no polynomial algebra), and the mechanical substitution
+models (Section 3.3, appendix) are solved as linear systems at each s.
+"""
+
+from __future__ import annotations
+
+import mpmath as mp
+
+mp.mp.dps = 50
+
+PLANT = {"M": 1.0, "B": 0.598, "K": 374.0}
+
+
+def mpf(x):
+    return mp.mpf(float(x)) if not isinstance(x, mp.mpf) else x
+
+
+def k_terms(variant, p, s):
+    """Table 3.3: (K1, K2)."""
+    Kq, Km, Dq, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "m"))
+    if variant == 0:
+        return Kq, Dq * s + Kq
+    if variant == 1:
+        d = Dq * s + Km + Kq
+        return Km * Kq / d, (Dq * Km * s + Km * Kq) / d
+    if variant == 2:
+        d = m * s**2 + Dq * s + Km + Kq
+        return Km * Kq / d, (Km * m * s**2 + Dq * Km * s + Km * Kq) / d
+    if variant == 3:
+        return Kq, ((Dq * Km + Dq * Kq) * s + Km * Kq) / (Dq * s + Km)
+    if variant == 4:
+        return Kq, ((Km * m + Kq * m) * s**2 + (Dq * Km + Dq * Kq) * s + Km * Kq) / (m * s**2 + Dq * s + Km)
+    raise ValueError(variant)
+
+
+def three_dof(variant, p, s, plant=PLANT):
+    """Closed loop of the 3-DoF controller at complex s (eqs. 3.19-3.25, 2.2-2.5)."""
+    M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
+    Deta = mpf(p["Deta"])
+    K1, K2 = k_terms(variant, p, s)
+    Kv = B * K1 * s**2 / K + Deta * K1 * s / K + K1
+    Ky = Deta * M * s**3 / K + B * K2 * s**2 / K + (Deta * K + Deta * K2) * s / K + K2
+    Kt = Deta * s / K
+    dG = B * M * s**4 + (B * K + K * M) * s**2
+    G = K / dG
+    Gd = (B * s**2 + K) / dG
+    L = Ky * G
+    S = 1 / (1 + L)
+    T = L * S
+    Kr = Kv / Ky
+    Kd = Kt / Ky
+    return {
+        "S": S,
+        "T": T,
+        "N": -Ky * S,
+        "D": Ky * S * (Kd - Gd),
+        "R": Kr * T,
+        "Z": 1 / (Gd * S * s + Kd * T * s),
+        "L": L,
+        "G": G,
+        "Gd": Gd,
+    }
+
+
+def mechanical(variant, p, s, plant=PLANT):
+    """R_Mech = q/q_d and Z_Mech = τ_ext/(s q) of the mechanical substitution model.
+
+    Unknowns (q, η[, q_m]); equations (3.6)-(3.8) and their ESπ0/1/3/4 analogues.
+    """
+    M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
+    Kq, Km, Dq, Deta, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "Deta", "m"))
+    motor = [-K, B * s**2 + Deta * s + K]  # B s² η = -K(η - q) - D_η s η
+
+    def solve(qd, tau):
+        if variant == 0:
+            A = mp.matrix([[M * s**2 + K + Kq + Dq * s, -K], motor])
+            b = mp.matrix([Kq * qd + tau, 0])
+            return mp.lu_solve(A, b)[0]
+        mass = m * s**2 if variant in (2, 4) else 0
+        if variant in (1, 2):  # link: -Km(q - qm); virtual: mass qm = Km(q-qm) - Kq(qm-qd) - Dq s qm
+            link = [M * s**2 + K + Km, -K, -Km]
+            virt = [-Km, 0, mass + Km + Kq + Dq * s]
+            b = mp.matrix([tau, 0, Kq * qd])
+        else:  # ESπ3/4: link: -Kq(q-qd) - Km(q-qm); virtual: mass qm = Km(q-qm) - Dq s qm
+            link = [M * s**2 + K + Kq + Km, -K, -Km]
+            virt = [-Km, 0, mass + Km + Dq * s]
+            b = mp.matrix([tau + Kq * qd, 0, 0])
+        A = mp.matrix([link, motor + [0], virt])
+        return mp.lu_solve(A, b)[0]
+
+    return {"R": solve(1, 0), "Z": 1 / (s * solve(0, 1))}
+
+
+def objective_gain(variant, p, omega, KN=150.0, wc=100.0, plant=PLANT):
+    """σ̄([w_N N, D]) at s = jω."""
+    s = mp.mpc(0, mpf(omega))
+    cl = three_dof(variant, p, s, plant)
+    wN = mpf(KN) / (s + mpf(wc)) ** 3
+    return mp.sqrt(abs(wN * cl["N"]) ** 2 + abs(cl["D"]) ** 2)
+
+
+def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True):
+    """Max of a scalar gain function over [lo, hi] (and ω → ∞), to ~40 digits.
+
+    Dense log grid, then golden-section refinement around the best local maxima;
+    ω → ∞ is the value at 1e40 rad/s (the gain tends to a constant with
+    O(1/ω) corrections). Returns (value, frequency).
+    """
+    ws = [mp.mpf(lo) * (mp.mpf(hi) / lo) ** (mp.mpf(k) / (n - 1)) for k in range(n)]
+    vals = [func(w) for w in ws]
+    local = [k for k in range(1, n - 1) if vals[k] >= vals[k - 1] and vals[k] >= vals[k + 1]]
+    local = sorted(local, key=lambda k: -vals[k])[:top]
+    best = (max(vals), ws[vals.index(max(vals))])
+    invphi = (mp.sqrt(5) - 1) / 2
+    for k in local:
+        a, b = mp.log(ws[k - 1]), mp.log(ws[k + 1])
+        f = lambda u: func(mp.exp(u))  # noqa: E731
+        c, d = b - invphi * (b - a), a + invphi * (b - a)
+        fc, fd = f(c), f(d)
+        for _ in range(120):
+            if fc > fd:
+                b, d, fd = d, c, fc
+                c = b - invphi * (b - a)
+                fc = f(c)
+            else:
+                a, c, fc = c, d, fd
+                d = a + invphi * (b - a)
+                fd = f(d)
+        u = (a + b) / 2
+        v = f(u)
+        if v > best[0]:
+            best = (v, mp.exp(u))
+    if at_infinity:
+        v_inf = func(mp.mpf(10) ** 40)
+        if v_inf >= best[0]:
+            best = (v_inf, mp.inf)
+    return best
