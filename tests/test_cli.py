@@ -1,0 +1,98 @@
+"""The command line as a user runs it (subprocesses)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+KEYS = {
+    "variant",
+    "params",
+    "hinf",
+    "peak_frequency",
+    "impedance_margin_db",
+    "impedance_margin_continuous_db",
+    "stable",
+    "max_pole_real",
+    "ms_db",
+    "mt_db",
+}
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "espijax", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_evaluate_json_at_the_espi2_start_point():
+    out = run("evaluate", "--variant", "2", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == KEYS
+    assert data["variant"] == 2
+    assert data["params"]["X"] == 10.0 and data["params"]["m/M"] == 0.1
+    assert data["params"]["Kq"] == pytest.approx(220.0) and data["params"]["Km"] == pytest.approx(2200.0)
+    assert data["stable"] is True
+    assert data["peak_frequency"] == pytest.approx(178.3, rel=1e-3)  # python-control misses this peak
+    assert data["impedance_margin_db"] < 0
+
+
+def test_evaluate_espi0_reports_infinite_objective_and_free_set():
+    data = json.loads(run("evaluate", "--variant", "0", "--json").stdout)
+    assert data["hinf"] == "inf" and data["params"]["m"] is None
+    out = run(
+        "evaluate", "--variant", "4", "--params", "free", "--param", "Kq=250", "--param", "m=0.2", "--json"
+    )
+    assert out.returncode == 0, out.stderr
+    p = json.loads(out.stdout)["params"]
+    assert p["Kq"] == 250.0 and p["m"] == 0.2 and p["Km"] == 2000.0
+
+
+def test_evaluate_table():
+    out = run("evaluate", "--variant", "3", "--param", "Km=1154.6", "--plant", "M=1.0,K=374")
+    assert out.returncode == 0
+    assert "‖[w_N N, D]‖∞" in out.stdout and "M_S" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("evaluate", "--variant", "7"),
+        ("evaluate", "--variant", "two"),
+        ("evaluate", "--variant", "2", "--param", "Q=1"),
+        ("evaluate", "--variant", "1", "--param", "m=0.2"),
+        ("evaluate", "--variant", "2", "--param", "X=-1"),
+        ("evaluate", "--variant", "2", "--param", "X=nan"),
+        ("evaluate", "--variant", "2", "--param", "X"),
+        ("evaluate", "--variant", "2", "--plant", "M=0"),
+        ("evaluate", "--variant", "2", "--plant", "M=inf"),
+        ("evaluate", "--variant", "2", "--plant", "L=3"),
+        ("evaluate", "--variant", "2", "--reference", "zeta=abc"),
+        ("evaluate", "--variant", "2", "--weight", "KN"),
+        ("evaluate", "--variant", "2", "--band", "-6"),
+        ("evaluate", "--variant", "2", "--params", "free", "--param", "Deta=0"),
+        ("evaluate", "--variant", "2", "--bogus"),
+        ("evaluate",),
+        (),
+    ],
+)
+def test_bad_input_gets_one_line_and_exit_2(args, capsys):
+    from espijax._cli import main
+
+    code = main(list(args))
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("espijax: error:"), err
+
+
+def test_bad_input_from_the_shell_has_no_traceback():
+    out = run("evaluate", "--variant", "2", "--param", "X=-1")
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "espijax: error: --param X must be a positive finite number, got -1.0"
+    ]

@@ -1,0 +1,153 @@
+"""Exact peak search against 50-digit references and closed-form peaks."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mpmath as mp
+import numpy as np
+import pytest
+from conftest import STABLE_CASES, case_params
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import espijax as ej
+from espijax import _poly as poly
+from reference import objective_gain, peak, three_dof
+
+
+def controller(p):
+    return ej.Controller(**{k: jnp.float64(v) for k, v in p.items()})
+
+
+def padded(*coeffs):
+    return poly.pad(jnp.asarray(coeffs, dtype=jnp.float64), ej.LENGTH)
+
+
+@case_params(STABLE_CASES)
+def test_objective_hinf_matches_mpmath(name, variant, params):
+    pk = ej.objective(variant, controller(params))
+    ref_value, ref_freq = peak(lambda w: objective_gain(variant, params, w), n=600)
+    # 1e-9 is the issue's bound; the reference is refined to ~1e-30 by golden section
+    assert float(pk.value) == pytest.approx(float(ref_value), rel=1e-9)
+    if ref_freq == mp.inf:
+        assert math.isinf(float(pk.frequency))
+    else:
+        # the gain is flat at a maximum: its location is only known to ~sqrt(eps)
+        assert float(pk.frequency) == pytest.approx(float(ref_freq), rel=1e-5)
+
+
+@pytest.mark.parametrize("zeta", [1e-6, 1e-4, 1e-2, 0.3])
+@pytest.mark.parametrize("w0", [1e-2, 31.6, 1e5])
+def test_lightly_damped_resonance_closed_form(zeta, w0):
+    # H = w0² / (s² + 2ζ w0 s + w0²): peak 1/(2ζ√(1-ζ²)) at w0 √(1-2ζ²)
+    num = padded(w0**2)
+    den = padded(w0**2, 2 * zeta * w0, 1.0)
+    pk = ej.hinf_norm(num, den)
+    expected = 1.0 / (2 * zeta * math.sqrt(1 - zeta**2))
+    assert float(pk.value) == pytest.approx(expected, rel=1e-9)
+    assert float(pk.frequency) == pytest.approx(w0 * math.sqrt(1 - 2 * zeta**2), rel=1e-6)
+
+
+def test_narrow_peak_in_a_row_is_found():
+    # a 1e-6-damped resonance at 300 rad/s hidden beside a broad response
+    w1 = 300.0
+    z = 1e-6
+    den = jnp.asarray(
+        poly.mul(jnp.asarray([w1**2, 2 * z * w1, 1.0]), jnp.asarray([10.0, 1.0]), length=ej.LENGTH)
+    )
+    num = jnp.stack([padded(10.0 * w1**2 * 1e-4), padded(5.0, 1.0)])  # tiny gain, broad gain
+    pk = ej.hinf_norm(num, den)
+    gain = lambda w: mp.sqrt(  # noqa: E731
+        abs(mp.mpf(10 * w1**2 * 1e-4) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
+        + abs((5 + 1j * w) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
+    )
+    # the resonance dominates; golden-section around w1 in 50 digits
+    lo, hi = mp.mpf(w1) * (1 - 1e-4), mp.mpf(w1) * (1 + 1e-4)
+    ref = max(gain(lo + (hi - lo) * k / 20000) for k in range(20001))
+    assert float(pk.value) >= float(ref) * (1 - 1e-9)
+    assert float(pk.frequency) == pytest.approx(w1, rel=1e-5)
+
+
+def test_unstable_marginal_and_improper_are_infinite():
+    one = padded(1.0)
+    unstable = ej.hinf_norm(one, padded(-1.0, 1.0))  # pole at +1
+    marginal = ej.hinf_norm(one, padded(1.0, 0.0, 1.0))  # poles at ±j
+    integrator = ej.hinf_norm(one, padded(0.0, 1.0))  # pole at 0
+    improper = ej.hinf_norm(padded(1.0, 1.0, 1.0), padded(1.0, 1.0))
+    for pk in (unstable, marginal, integrator):
+        assert math.isinf(float(pk.value)) and math.isnan(float(pk.frequency))
+    assert math.isinf(float(improper.value)) and math.isinf(float(improper.frequency))
+
+
+@case_params(STABLE_CASES[:5])
+def test_sensitivity_peaks_match_mpmath(name, variant, params):
+    peaks = ej.sensitivity_peaks(variant, controller(params))
+    for key in ("S", "T"):
+        ref_value, _ = peak(lambda w, key=key: abs(three_dof(variant, params, mp.mpc(0, w))[key]), n=400)
+        assert float(peaks[key].value) == pytest.approx(float(ref_value), rel=1e-9)
+
+
+@case_params(STABLE_CASES[:5])
+def test_continuous_impedance_margin_matches_mpmath(name, variant, params):
+    c = controller(params)
+    margin, _ = ej.impedance_margin_continuous(variant, c)
+    Dv = 0.7 * 2 * math.sqrt(200.0)
+
+    def log_ratio(w):
+        s = mp.mpc(0, w)
+        zv = (s**2 + Dv * s + 200) / s
+        return abs(mp.log10(abs(three_dof(variant, params, s)["Z"] / zv)))
+
+    # on [0.1, 1000] with both end points: dense grid + golden section
+    ref, _ = peak(log_ratio, lo=0.1, hi=1000.0, n=800, at_infinity=False)
+    ref = max(ref, log_ratio(mp.mpf("0.1")), log_ratio(mp.mpf(1000)))
+    assert float(margin) == pytest.approx(20 * float(ref) - 6.0, abs=1e-9)
+    # the continuous margin can only be worse than the thesis-grid margin
+    assert float(margin) >= float(ej.impedance_margin_grid(variant, c)) - 1e-12
+
+
+def test_routh_hurwitz_agrees_with_numpy_roots():
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        deg = int(rng.integers(1, 9))
+        c = rng.uniform(0.05, 3.0, deg + 1) * rng.choice([1.0, 1.0, 1.0, -1.0], deg + 1)
+        roots = np.roots(c[::-1])
+        margin = np.max(roots.real)
+        if abs(margin) < 1e-6:
+            continue  # numerically marginal: both answers defensible
+        assert bool(ej.is_hurwitz(padded(*c))) == bool(margin < 0), c
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    variant=st.integers(1, 4),
+    logs=st.lists(st.floats(-1.5, 1.5), min_size=5, max_size=5),
+)
+def test_hinf_is_never_below_a_dense_grid(variant, logs):
+    base = {"Kq": 200.0, "Km": 2000.0, "Dq": 20.0, "Deta": 9.0, "m": 0.1}
+    p = {k: base[k] * 10.0**x for k, x in zip(base, logs, strict=True)}
+    c = controller(p)
+    pk = ej.objective(variant, c)
+    row = ej.objective_row(variant, c)
+    w = np.logspace(-3, 7, 20001)
+    grid = np.sqrt(np.sum(np.abs(np.asarray(ej.freqresp(row, w))) ** 2, axis=0))
+    if not np.isfinite(float(pk.value)):
+        assert not bool(ej.is_hurwitz(row.den))
+        return
+    # an exact peak can never be below any sampled value (rounding: 1e-12)
+    assert float(pk.value) >= grid.max() * (1 - 1e-12)
+
+
+def test_hinf_gradient_matches_finite_differences():
+    # envelope theorem at an interior peak (start point) and at a peak at infinity (Table 4.1)
+    for variant, named in ((2, ej.START[2]), (2, ej.TABLE_4_1[2]), (4, ej.START[4])):
+        x0 = jnp.log(ej.thesis_vector(variant, named))
+        f = jax.jit(lambda x, v=variant: ej.objective(v, ej.from_thesis(v, jnp.exp(x))).value)
+        g = np.asarray(jax.jit(jax.grad(f))(x0))
+        h = 1e-5
+        fd = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(2)])
+        # central differences of a max-function: O(h²) truncation away from ties
+        np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9)
