@@ -12,10 +12,10 @@ import pytest
 from conftest import STABLE_CASES, case_params
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference import objective_gain, peak, three_dof
 
 import espijax as ej
 from espijax import _poly as poly
-from reference import objective_gain, peak, three_dof
 
 
 def controller(p):
