@@ -59,14 +59,14 @@ def reference_frequency(den: Array) -> Array:
     return jax.lax.stop_gradient(jnp.where(safe, w, 1.0))
 
 
-@jax.jit
-def is_hurwitz(c: Array) -> Array:
-    """Routh–Hurwitz test: all roots of ``c`` (dynamic degree) in Re s < 0.
+def routh_first_column(c: Array) -> tuple[Array, Array]:
+    """First column of the Routh array of ``c`` (dynamic degree n), sign-normalised.
 
-    The descending coefficients are built for the effective degree n; the Routh
-    array rows beyond n are ignored. A zero (or non-finite) first-column entry,
-    i.e. a root on or across the imaginary axis, gives False. The variable is
-    scaled by `reference_frequency` first so the array is well balanced.
+    Returns ``(first, valid)`` of static length L: ``first[k]`` for rows
+    ``k <= n`` (``valid``), divided by the sign of the leading coefficient; the
+    polynomial is Hurwitz iff all valid entries are > 0. The variable is scaled
+    by `reference_frequency` and the coefficients by their max first, so the
+    entries are O(1) for well-balanced polynomials.
     """
     c = poly.scale_variable(c, reference_frequency(c))
     c = c / jnp.max(jnp.abs(c))
@@ -79,16 +79,24 @@ def is_hurwitz(c: Array) -> Array:
     cur = poly.pad(desc[1::2], width)
     first = [prev[0], cur[0]]
     for _ in range(L - 2):
-        pivot = cur[0]
-        nxt = (pivot * prev[1:] - prev[0] * cur[1:]) / pivot
-        nxt = poly.pad(nxt, width)
+        pivot = jnp.where(cur[0] == 0, 1.0, cur[0])  # a zero pivot already fails the test
+        nxt = poly.pad((cur[0] * prev[1:] - prev[0] * cur[1:]) / pivot, width)
         prev, cur = cur, nxt
         first.append(cur[0])
     first = jnp.stack(first)
-    sign = jnp.sign(first[0])
-    rows = jnp.arange(L)
-    ok = (first * sign > 0) & jnp.isfinite(first)
-    return (n >= 0) & jnp.all(jnp.where(rows <= n, ok, True))
+    return first * jnp.sign(first[0]), i <= n
+
+
+@jax.jit
+def is_hurwitz(c: Array) -> Array:
+    """Routh–Hurwitz test: all roots of ``c`` (dynamic degree) in Re s < 0.
+
+    A zero or non-finite first-column entry, i.e. a root on or across the
+    imaginary axis, gives False.
+    """
+    first, valid = routh_first_column(c)
+    ok = (first > 0) & jnp.isfinite(first)
+    return (poly.degree(c) >= 0) & jnp.all(jnp.where(valid, ok, True))
 
 
 def _gain2(nums: Array, den: Array, omega_scaled: Array) -> Array:

@@ -1,0 +1,513 @@
+"""Multi-start optimisation: surrogate descent (optax), exact polish, certification.
+
+Pipeline for each variant (all variants and starts in one compiled call per stage):
+
+1. starts ``z0 ~ U(box)`` in log space (`jax.random`);
+2. surrogate stage: ``steps`` optax steps on `surrogate` with the temperatures
+   annealed geometrically (``τ: 0.05 → 0.002``, ``τ_c: 0.3 → 0.01 dB``) — a
+   pure step ``(z, state) -> (z, state)``;
+3. every end point is certified exactly (`certify`: exact H∞, Routh–Hurwitz,
+   grid margin) and the feasible ones are grouped into clusters;
+4. exact polish of one representative per cluster: projected gradient steps on
+   ``log ‖[w_N N, D]‖∞`` (envelope-theorem gradient) with the active grid
+   constraint's gradient projected out, a Newton restoration onto
+   ``margin = -ε``, and a backtracking acceptance test on the exact functions;
+5. polished points are certified again, merged into distinct optima, and the
+   best is probed for feasible descent (`local_check`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._model import Plant, Reference, Variant, Weight, closed_loop
+from ._params import THESIS_NAMES
+from ._peak import is_hurwitz
+from ._surrogate import (
+    FREE_DIM,
+    THESIS_DIM,
+    Problem,
+    SurrogateConfig,
+    active_mask,
+    controller_from_z,
+    exact_objective,
+    fast_grid_margin,
+    grid_margin,
+    surrogate,
+)
+
+Array = jax.Array
+
+#: start boxes in the thesis set: p1 = X (ESπ1/2) or K_m [N m/rad] (ESπ3/4); p2 = m/M
+THESIS_BOX = {"X": (0.5, 50.0), "Km": (300.0, 2e4), "m": (0.01, 2.0)}
+#: start boxes in the free set: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²]
+FREE_BOX = {
+    "Kq": (50.0, 2000.0),
+    "Km": (100.0, 2e4),
+    "Dq": (2.0, 100.0),
+    "Deta": (1.0, 50.0),
+    "m": (0.01, 2.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizeConfig:
+    """Static settings of a sweep (hashable: it is a jit static argument)."""
+
+    optimizer: str = "adam"
+    steps: int = 300
+    learning_rate: float = 0.05
+    tau: tuple[float, float] = (0.05, 0.002)
+    tau_c: tuple[float, float] = (0.3, 0.01)
+    rho: float = 30.0
+    delta: float = 0.02
+    polish_steps: int = 400
+    free: bool = False
+    max_clusters: int = 6
+
+    @property
+    def dim(self) -> int:
+        return FREE_DIM if self.free else THESIS_DIM
+
+
+def make_optimizer(cfg: OptimizeConfig) -> optax.GradientTransformationExtraArgs:
+    if cfg.optimizer == "adam":
+        return optax.adam(cfg.learning_rate)
+    if cfg.optimizer == "lbfgs":
+        return optax.lbfgs()
+    raise ValueError(f"unknown optimizer {cfg.optimizer!r} (choose adam or lbfgs)")
+
+
+def start_box(variant: int, free: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of the log-uniform start box; frozen entries get a degenerate box at 1."""
+    if free:
+        names = ("Kq", "Km", "Dq", "Deta", "m")
+        lo = np.array([FREE_BOX[k][0] for k in names])
+        hi = np.array([FREE_BOX[k][1] for k in names])
+    else:
+        first = "X" if variant in (1, 2) else "Km"
+        lo = np.array([THESIS_BOX[first][0], THESIS_BOX["m"][0]])
+        hi = np.array([THESIS_BOX[first][1], THESIS_BOX["m"][1]])
+    mask = np.asarray(active_mask(variant, free))
+    lo = np.where(mask > 0, lo, 1.0)
+    hi = np.where(mask > 0, hi, 1.0)
+    return np.log(lo), np.log(hi)
+
+
+def sample_starts(key: Array, variants: list[int], n: int, free: bool) -> Array:
+    """Log-uniform starts, shape (len(variants), n, dim); one subkey per variant."""
+    keys = jax.random.split(key, len(variants))
+    out = []
+    for k, v in zip(keys, variants, strict=True):
+        lo, hi = start_box(v, free)
+        u = jax.random.uniform(k, (n, lo.size), dtype=jnp.float64)
+        out.append(lo + (hi - lo) * u)
+    return jnp.stack(out)
+
+
+class SolverState(NamedTuple):
+    """Optimiser state pytree: optax state and the step counter (for annealing)."""
+
+    opt_state: optax.OptState
+    step: Array
+
+
+def _anneal(pair: tuple[float, float], frac: Array) -> Array:
+    a, b = pair
+    return a * (b / a) ** frac
+
+
+def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
+    """``init(problem, z) -> state`` and ``update(problem, z, state) -> (z, state)``."""
+    opt = make_optimizer(cfg)
+
+    def init(problem: Problem, z: Array) -> SolverState:
+        return SolverState(opt_state=opt.init(z), step=jnp.asarray(0))
+
+    def update(problem: Problem, z: Array, state: SolverState) -> tuple[Array, SolverState]:
+        frac = jnp.minimum(state.step / max(cfg.steps - 1, 1), 1.0)
+        scfg = SurrogateConfig(
+            tau=_anneal(cfg.tau, frac), tau_c=_anneal(cfg.tau_c, frac), rho=cfg.rho, delta=cfg.delta
+        )
+        mask = active_mask(problem.variant, cfg.free)
+        fun = lambda zz: surrogate(problem, zz * mask + jax.lax.stop_gradient(z) * (1 - mask), cfg.free, scfg)  # noqa: E731
+        value, grad = jax.value_and_grad(fun)(z)
+        grad = jnp.nan_to_num(grad * mask)
+        updates, opt_state = opt.update(grad, state.opt_state, z, value=value, grad=grad, value_fn=fun)
+        updates = jnp.clip(jnp.nan_to_num(updates * mask), -0.5, 0.5)
+        return optax.apply_updates(z, updates), SolverState(opt_state, state.step + 1)
+
+    return init, update
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
+    init, update = make_solver(cfg)
+
+    def one(problem, z):
+        def body(carry, _):
+            z, state = carry
+            return update(problem, z, state), None
+
+        (z, _), _ = jax.lax.scan(body, (z, init(problem, z)), None, length=cfg.steps)
+        return z
+
+    per_variant = jax.vmap(one, in_axes=(None, 0))
+    return jax.vmap(per_variant, in_axes=(0, 0))(problems, z0)
+
+
+class Certificate(NamedTuple):
+    """Exact figures of a point: ``certified = stable & margin <= 0 & finite hinf``."""
+
+    hinf: Array
+    peak_frequency: Array
+    margin_db: Array
+    stable: Array
+    certified: Array
+
+
+def certify(problem: Problem, z: Array, free: bool) -> Certificate:
+    """Certificate of log-parameters z (exact machinery only)."""
+    from ._model import objective_row  # noqa: PLC0415
+    from ._peak import hinf_norm  # noqa: PLC0415
+
+    c = controller_from_z(problem, z, free)
+    row = objective_row(problem.variant, c, problem.plant, problem.weight)
+    pk = hinf_norm(row.num, row.den)
+    margin = grid_margin(problem, z, free)
+    stable = is_hurwitz(closed_loop(problem.variant, c, problem.plant).P)
+    ok = stable & (margin <= 0) & jnp.isfinite(pk.value) & jnp.all(jnp.isfinite(z))
+    return Certificate(pk.value, pk.frequency, margin, stable, ok)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _certify_batch(free: bool, problems: Problem, z: Array) -> Certificate:
+    one = lambda p, zz: certify(p, zz, free)  # noqa: E731
+    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
+
+
+def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float = 1e-8) -> Array:
+    """Newton steps onto ``margin(z) = -eps`` along the margin's gradient, where violated or near."""
+    mask = active_mask(problem.variant, free)
+
+    def body(_, z):
+        g, gg = jax.value_and_grad(lambda zz: fast_grid_margin(problem, zz, free))(z)
+        gg = jnp.nan_to_num(gg * mask)
+        step = -(g + eps) / (jnp.dot(gg, gg) + 1e-300) * gg
+        return jnp.where(g > -eps, z + jnp.clip(step, -0.1, 0.1), z)
+
+    return jax.lax.fori_loop(0, iters, body, z)
+
+
+def polish_step(problem: Problem, free: bool):
+    """One exact gradient-projection step ``(z, t) -> (z, t)`` (module docstring, stage 4).
+
+    Tangent step along ``-∇ log J`` with the active margin gradient projected out,
+    then Newton restoration at the trial point (second-order correction), then an
+    acceptance test on the exact functions: feasible and ``J`` not larger.
+    """
+    base = 0.05
+
+    def log_obj(z):
+        return jnp.log(exact_objective(problem, z, free))
+
+    def step(carry):
+        z, t = carry
+        mask = active_mask(problem.variant, free)
+        J, gJ = jax.value_and_grad(log_obj)(z)
+        g, gg = jax.value_and_grad(lambda zz: fast_grid_margin(problem, zz, free))(z)
+        gJ, gg = jnp.nan_to_num(gJ * mask), jnp.nan_to_num(gg * mask)
+        direction = -gJ
+        nrm2 = jnp.dot(gg, gg) + 1e-300
+        near = g > -1e-3
+        outward = jnp.dot(direction, gg) > 0
+        direction = direction - jnp.where(near & outward, jnp.dot(direction, gg) / nrm2, 0.0) * gg
+        trial = restore(problem, z + t * base * direction, free)
+        J_t = log_obj(trial)
+        g_t = fast_grid_margin(problem, trial, free)
+        ok = (g_t <= 0) & jnp.isfinite(J_t) & (J_t < J)
+        z = jnp.where(ok, trial, z)
+        t = jnp.where(ok, jnp.minimum(t * 1.5, 4.0), t * 0.5)
+        return z, t
+
+    return step
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
+    def one(problem, z):
+        step = polish_step(problem, free)
+
+        def body(c):
+            z, t, k = c
+            z, t = step((z, t))
+            return z, t, k + 1
+
+        # stop once the accepted step length has collapsed (converged) or after `steps`
+        z, _, _ = jax.lax.while_loop(
+            lambda c: (c[2] < steps) & (c[1] > 1e-7), body, (z, jnp.asarray(1.0), jnp.asarray(0))
+        )
+        return z
+
+    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
+    def f(zz):
+        zz = restore(problem, zz, free, iters=3)  # probe along the active constraint too
+        return exact_objective(problem, zz, free), grid_margin(problem, zz, free)
+
+    return jax.vmap(f)(z)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalCheck:
+    """Feasible-descent probe around an optimum (``verified``: no feasible probe is better)."""
+
+    probes: int
+    feasible_probes: int
+    best_relative_improvement: float  # (J* - min feasible J_probe)/J*, <= tol when verified
+    radii: tuple[float, ...]
+    verified: bool
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def local_check(
+    problem: Problem,
+    z: np.ndarray,
+    free: bool,
+    key: Array,
+    n_random: int = 16,
+    radii=(1e-3, 1e-5),
+    tol: float = 1e-9,
+) -> LocalCheck:
+    """Probe ``z + r d`` for ±unit and random unit directions d in the active subspace.
+
+    Each probe is first restored onto the active constraint (`restore`), so a
+    descent along a curved constraint boundary is seen, not only descent into
+    the interior.
+    """
+    mask = np.asarray(active_mask(problem.variant, free))
+    dims = np.flatnonzero(mask)
+    eye = np.eye(mask.size)[dims]
+    rnd = np.asarray(jax.random.normal(key, (n_random, mask.size))) * mask
+    rnd /= np.linalg.norm(rnd, axis=1, keepdims=True) + 1e-300
+    dirs = np.concatenate([eye, -eye, rnd])
+    pts = np.concatenate([z + r * dirs for r in radii])
+    J, g = _probe_batch(free, problem, jnp.asarray(pts))
+    J0 = float(exact_objective(problem, jnp.asarray(z), free))
+    J, g = np.asarray(J), np.asarray(g)
+    feasible = (g <= 0) & np.isfinite(J)
+    best = float(np.min(J[feasible])) if feasible.any() else math.inf
+    improvement = (J0 - best) / J0 if feasible.any() else -math.inf
+    return LocalCheck(
+        int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), bool(improvement <= tol)
+    )
+
+
+def _cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
+    """Greedy clustering by ∞-norm distance in log space; returns representative indices (best first)."""
+    order = np.argsort(values)
+    reps: list[int] = []
+    for i in order:
+        if not np.isfinite(values[i]):
+            continue
+        if all(np.max(np.abs(z[i] - z[j])) > tol for j in reps):
+            reps.append(int(i))
+    return reps
+
+
+@dataclasses.dataclass
+class Optimum:
+    z: np.ndarray
+    named: dict
+    physical: dict
+    hinf: float
+    peak_frequency: float
+    margin_db: float
+    stable: bool
+
+
+@dataclasses.dataclass
+class VariantResult:
+    """Result of one variant's multi-start sweep; ``best`` is None if nothing was certified."""
+
+    variant: int
+    starts: int
+    feasible_starts: int
+    best: Optimum | None
+    distinct_optima: list[Optimum]
+    local_check: LocalCheck | None
+    least_infeasible: Optimum | None
+    seconds: float
+    evaluation: object | None = None
+
+    def to_json(self) -> dict:
+        def num(x):
+            x = float(x)
+            return x if math.isfinite(x) else ("inf" if x > 0 else None)
+
+        out = {"variant": self.variant, "starts": self.starts, "feasible_starts": self.feasible_starts}
+        if self.best is None:
+            li = self.least_infeasible
+            out.update(
+                certified=False,
+                least_infeasible={
+                    "params": {**li.named, **li.physical},
+                    "impedance_margin_db": num(li.margin_db),
+                }
+                if li
+                else None,
+                seconds=self.seconds,
+            )
+            return out
+        b = self.best
+        out.update(
+            params={("m/M" if k == "m" else k): v for k, v in b.named.items()} | b.physical,
+            hinf=num(b.hinf),
+            peak_frequency=num(b.peak_frequency),
+            impedance_margin_db=num(b.margin_db),
+            stable=b.stable,
+            certified=True,
+            distinct_optima=[
+                {
+                    "params": {("m/M" if k == "m" else k): v for k, v in o.named.items()} | o.physical,
+                    "hinf": num(o.hinf),
+                }
+                for o in self.distinct_optima
+            ],
+            local_check=self.local_check.to_json() if self.local_check else None,
+            seconds=self.seconds,
+        )
+        if self.evaluation is not None:
+            ev = self.evaluation
+            out.update(
+                impedance_margin_continuous_db=num(ev.impedance_margin_continuous_db),
+                ms_db=num(ev.ms_db),
+                mt_db=num(ev.mt_db),
+                max_pole_real=num(ev.max_pole_real),
+            )
+        return out
+
+
+def _named(variant: int, z: np.ndarray, free: bool) -> dict:
+    theta = np.exp(z)
+    if free:
+        return {}
+    return {n: float(theta[1] if n == "m" else theta[0]) for n in THESIS_NAMES[variant]}
+
+
+def _optimum(problem: Problem, variant: int, z: np.ndarray, cert, free: bool) -> Optimum:
+    from ._params import physical_dict  # noqa: PLC0415
+
+    c = controller_from_z(problem, jnp.asarray(z), free)
+    return Optimum(
+        z=np.asarray(z),
+        named=_named(variant, z, free),
+        physical=physical_dict(variant, c),
+        hinf=float(cert.hinf),
+        peak_frequency=float(cert.peak_frequency),
+        margin_db=float(cert.margin_db),
+        stable=bool(cert.stable),
+    )
+
+
+def _select(tree, i, j=None):
+    return jax.tree.map(lambda x: x[i] if j is None else x[i, j], tree)
+
+
+def optimize(
+    variants: list[int] | tuple[int, ...] = (1, 2, 3, 4),
+    starts: int = 64,
+    seed: int = 0,
+    config: OptimizeConfig = OptimizeConfig(),
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    progress: Callable[[str], None] | None = None,
+    check_local: bool = True,
+) -> list[VariantResult]:
+    """Multi-start certified optimisation of the given ESπ variants (module docstring)."""
+    say = progress or (lambda _msg: None)
+    variants = [int(Variant(v)) for v in variants]
+    if 0 in variants and not config.free:
+        raise ValueError("ESπ0 has no thesis parameters to optimise (use the free set)")
+    t0 = time.perf_counter()
+    V = len(variants)
+    f64 = lambda x: jnp.full((V,), float(x))  # noqa: E731
+    problems = Problem(
+        variant=jnp.asarray(variants),
+        plant=Plant(*(f64(x) for x in plant)),
+        ref=Reference(*(f64(x) for x in ref)),
+        weight=Weight(*(f64(x) for x in weight)),
+        band=f64(band),
+    )
+    key = jax.random.PRNGKey(seed)
+    k_start, k_probe = jax.random.split(key)
+    z0 = sample_starts(k_start, variants, starts, config.free)
+    say(f"surrogate stage: {V} variant(s) × {starts} starts × {config.steps} {config.optimizer} steps")
+    z_sur = _surrogate_stage(config, problems, z0)
+    cert = _certify_batch(config.free, problems, z_sur)
+    z_sur_np = np.asarray(z_sur)
+    ok = np.asarray(cert.certified)
+    hinf = np.where(ok, np.asarray(cert.hinf), np.inf)
+    say(f"certified surrogate end points: {int(ok.sum())} of {V * starts}")
+
+    # one representative per cluster of certified end points, padded to a fixed count
+    K = config.max_clusters
+    reps = np.zeros((V, K, config.dim))
+    rep_valid = np.zeros((V, K), dtype=bool)
+    for i in range(V):
+        idx = _cluster(z_sur_np[i], hinf[i], tol=0.02)[:K]
+        for k in range(K):
+            j = idx[k] if k < len(idx) else (idx[0] if idx else int(np.argmin(np.asarray(cert.margin_db[i]))))
+            reps[i, k] = z_sur_np[i, j]
+            rep_valid[i, k] = k < len(idx)
+    say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
+    z_pol = _polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps))
+    cert_pol = _certify_batch(config.free, problems, z_pol)
+    z_pol_np = np.asarray(z_pol)
+    seconds = time.perf_counter() - t0
+
+    results = []
+    for i, v in enumerate(variants):
+        prob_i = _select(problems, i)
+        ok_i = np.asarray(cert_pol.certified[i]) & rep_valid[i]
+        vals = np.where(ok_i, np.asarray(cert_pol.hinf[i]), np.inf)
+        distinct = _cluster(z_pol_np[i], vals, tol=1e-3)
+        optima = [_optimum(prob_i, v, z_pol_np[i, k], _select(cert_pol, i, k), config.free) for k in distinct]
+        least = None
+        check = None
+        if not optima:
+            m = np.asarray(cert.margin_db[i])
+            j = int(np.nanargmin(np.where(np.isfinite(m), m, np.inf)))
+            least = _optimum(prob_i, v, z_sur_np[i, j], _select(cert, i, j), config.free)
+        elif check_local:
+            check = local_check(prob_i, optima[0].z, config.free, jax.random.fold_in(k_probe, i))
+        results.append(
+            VariantResult(
+                variant=v,
+                starts=starts,
+                feasible_starts=int(ok[i].sum()),
+                best=optima[0] if optima else None,
+                distinct_optima=optima,
+                local_check=check,
+                least_infeasible=least,
+                seconds=seconds,
+            )
+        )
+    return results
