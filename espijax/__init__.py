@@ -46,7 +46,28 @@ from ._params import (  # noqa: E402
     from_thesis,
     thesis_vector,
 )
+from ._optimize import (  # noqa: E402
+    Certificate,
+    LocalCheck,
+    OptimizeConfig,
+    Optimum,
+    SolverState,
+    VariantResult,
+    certify,
+    local_check,
+    make_solver,
+    optimize,
+    sample_starts,
+)
 from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain  # noqa: E402
+from ._surrogate import (  # noqa: E402
+    Problem,
+    SurrogateConfig,
+    controller_from_z,
+    exact_objective,
+    grid_margin,
+    surrogate,
+)
 
 __version__ = "0.1.0"
 
@@ -89,4 +110,21 @@ __all__ = [
     "sensitivity_peaks",
     "thesis_vector",
     "transfer_functions",
+    "Certificate",
+    "LocalCheck",
+    "OptimizeConfig",
+    "Optimum",
+    "SolverState",
+    "VariantResult",
+    "certify",
+    "local_check",
+    "make_solver",
+    "optimize",
+    "sample_starts",
+    "Problem",
+    "SurrogateConfig",
+    "controller_from_z",
+    "exact_objective",
+    "grid_margin",
+    "surrogate",
 ]

@@ -11,7 +11,7 @@ import math
 import sys
 
 from ._model import Plant, Reference, Variant, Weight
-from ._params import FREE_NAMES, THESIS_NAMES, free_controller, from_thesis, thesis_vector
+from ._params import FREE_NAMES, THESIS_NAMES, free_controller, from_thesis, merged_params, thesis_vector
 
 
 class UsageError(Exception):
@@ -149,7 +149,131 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-_COMMANDS = ("evaluate",)
+def _progress(enabled: bool):
+    """Progress lines on stderr, only on a terminal."""
+    if not enabled:
+        return None
+    import time
+
+    t0 = time.perf_counter()
+    return lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def _optimize_variants(text: str, free: bool) -> list[int]:
+    if text == "all":
+        return [0, 1, 2, 3, 4] if free else [1, 2, 3, 4]
+    v = _variant(text)
+    if v == 0 and not free:
+        raise UsageError("ESπ0 has no thesis parameters to optimise; use --params free")
+    return [v]
+
+
+def _result_lines(r, band: float, default_problem: bool) -> list[str]:
+    from ._params import TABLE_4_1
+
+    v = Variant(r.variant)
+    if r.best is None:
+        li = r.least_infeasible
+        where = ", ".join(
+            f"{k}={val:.6g}" for k, val in merged_params(li.named, li.physical).items() if val is not None
+        )
+        return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB at {where}"]
+    b = r.best
+    named = "  ".join(f"{'m/M' if k == 'm' else k} = {val:.6g}" for k, val in b.named.items()) or "  ".join(
+        f"{k} = {val:.6g}" for k, val in b.physical.items() if val is not None
+    )
+    peak = "∞" if math.isinf(b.peak_frequency) else f"{b.peak_frequency:.4g} rad/s"
+    lines = [
+        f"{v.label}: certified optimum  {named}",
+        f"    ‖[w_N N, D]‖∞ = {b.hinf:.7g} (peak at {peak}), grid margin {b.margin_db:+.2e} dB, stable",
+        f"    starts {r.starts}, certified end points {r.feasible_starts}, distinct optima {len(r.distinct_optima)}"
+        + (
+            f" (others: {', '.join(f'{o.hinf:.6g}' for o in r.distinct_optima[1:4])})"
+            if len(r.distinct_optima) > 1
+            else ""
+        ),
+    ]
+    if r.local_check is not None:
+        lc = r.local_check
+        verdict = "verified local optimum" if lc.verified else "NOT verified: a feasible probe is better"
+        lines.append(
+            f"    local check: {lc.probes} probes at radii {', '.join(f'{x:g}' for x in lc.radii)} (log space), "
+            f"{lc.feasible_probes} feasible, best relative improvement {lc.best_relative_improvement:+.1e}: {verdict}"
+        )
+    if r.evaluation is not None:
+        ev = r.evaluation
+        lines.append(
+            f"    exact continuous margin {ev.impedance_margin_continuous_db:+.3g} dB, "
+            f"M_S {ev.ms_db:.3g} dB, M_T {ev.mt_db:.3g} dB"
+        )
+    if default_problem and r.variant in TABLE_4_1 and b.named:
+        t = r.thesis
+        rel = ", ".join(
+            f"{'m/M' if k == 'm' else k} {100 * (b.named[k] / val - 1):+.3f} %"
+            for k, val in TABLE_4_1[r.variant].items()
+        )
+        lines.append(
+            f"    Table 4.1: ‖·‖∞ = {t.hinf:.7g}, margin {t.impedance_margin_db:+.3g} dB; "
+            f"ours {100 * (b.hinf / t.hinf - 1):+.3f} % in ‖·‖∞, parameters {rel}"
+        )
+    return lines
+
+
+def cmd_optimize(args) -> int:
+    from ._evaluate import evaluate
+    from ._optimize import OptimizeConfig, optimize
+    from ._params import TABLE_4_1, from_thesis, thesis_vector
+
+    free = args.params == "free"
+    variants = _optimize_variants(args.variant, free)
+    plant, ref, weight, band = _physics(args)
+    if args.starts < 1:
+        raise UsageError("--starts must be at least 1")
+    cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
+    results = optimize(
+        variants,
+        starts=args.starts,
+        seed=args.seed,
+        config=cfg,
+        plant=plant,
+        ref=ref,
+        weight=weight,
+        band=band,
+        progress=_progress(sys.stderr.isatty() and not args.json),
+    )
+    default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
+    for r in results:
+        if r.best is not None:
+            r.evaluation = evaluate(r.variant, r.best.controller, plant, ref, weight, band, named=r.best.named)
+        if default_problem and r.variant in TABLE_4_1:
+            named = TABLE_4_1[r.variant]
+            r.thesis = evaluate(r.variant, from_thesis(r.variant, thesis_vector(r.variant, named)), named=named)
+    payload = [r.to_json() for r in results]
+    for r, d in zip(results, payload, strict=True):
+        if r.thesis is not None:
+            d["table_4_1"] = r.thesis.to_json()
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(payload, fh, indent=2)
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        for r in results:
+            print("\n".join(_result_lines(r, band, default_problem)))
+    failed = [r for r in results if r.best is None]
+    if failed:
+        labels = ", ".join(Variant(r.variant).label for r in failed)
+        li = min((r.least_infeasible for r in failed), key=lambda o: o.margin_db)
+        print(
+            f"espijax: infeasible: no start of {labels} reached the ±{band:g} dB band "
+            f"(least infeasible: grid margin {li.margin_db:+.4g} dB)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+_COMMANDS = ("evaluate", "optimize")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,6 +295,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _common(ev)
     ev.set_defaults(func=cmd_evaluate)
+    op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
+    op.add_argument("--variant", required=True, help="1..4 or all (0 too with --params free)")
+    op.add_argument("--starts", type=int, default=64, help="random starts per variant (default 64)")
+    op.add_argument("--seed", type=int, default=0)
+    op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")
+    op.add_argument("--params", choices=("thesis", "free"), default="thesis")
+    op.add_argument("--out", help="also write the JSON to this file")
+    _common(op)
+    op.set_defaults(func=cmd_optimize)
     return parser
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from ._analysis import CONSTRAINT_INTERVAL, closed_loop_poles, impedance_margin_grid
 from ._model import Controller, Plant, Reference, Variant, Weight, objective_row, transfer_functions
-from ._params import physical_dict
+from ._params import merged_params, physical_dict
 from ._peak import hinf_norm, peak_gain
 
 
@@ -60,7 +60,7 @@ class Evaluation:
         return {
             "variant": self.variant,
             # the thesis's m is the ratio m/M; "m" is the physical mass [kg m²]
-            "params": {("m/M" if k == "m" else k): v for k, v in self.named.items()} | self.physical,
+            "params": merged_params(self.named, self.physical),
             "hinf": num(self.hinf),
             "peak_frequency": num(self.peak_frequency),
             "impedance_margin_db": num(self.impedance_margin_db),

@@ -31,7 +31,7 @@ import numpy as np
 import optax
 
 from ._model import Plant, Reference, Variant, Weight, closed_loop
-from ._params import THESIS_NAMES
+from ._params import THESIS_NAMES, merged_params
 from ._peak import is_hurwitz
 from ._surrogate import (
     FREE_DIM,
@@ -136,9 +136,7 @@ def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
 
     def update(problem: Problem, z: Array, state: SolverState) -> tuple[Array, SolverState]:
         frac = jnp.minimum(state.step / max(cfg.steps - 1, 1), 1.0)
-        scfg = SurrogateConfig(
-            tau=_anneal(cfg.tau, frac), tau_c=_anneal(cfg.tau_c, frac), rho=cfg.rho, delta=cfg.delta
-        )
+        scfg = SurrogateConfig(tau=_anneal(cfg.tau, frac), tau_c=_anneal(cfg.tau_c, frac), rho=cfg.rho, delta=cfg.delta)
         mask = active_mask(problem.variant, cfg.free)
         fun = lambda zz: surrogate(problem, zz * mask + jax.lax.stop_gradient(z) * (1 - mask), cfg.free, scfg)  # noqa: E731
         value, grad = jax.value_and_grad(fun)(z)
@@ -313,9 +311,7 @@ def local_check(
     feasible = (g <= 0) & np.isfinite(J)
     best = float(np.min(J[feasible])) if feasible.any() else math.inf
     improvement = (J0 - best) / J0 if feasible.any() else -math.inf
-    return LocalCheck(
-        int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), bool(improvement <= tol)
-    )
+    return LocalCheck(int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), bool(improvement <= tol))
 
 
 def _cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
@@ -332,7 +328,10 @@ def _cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
 
 @dataclasses.dataclass
 class Optimum:
+    """A certified (or, as ``least_infeasible``, a rejected) point with its exact figures."""
+
     z: np.ndarray
+    controller: object
     named: dict
     physical: dict
     hinf: float
@@ -353,7 +352,8 @@ class VariantResult:
     local_check: LocalCheck | None
     least_infeasible: Optimum | None
     seconds: float
-    evaluation: object | None = None
+    evaluation: object | None = None  # full `Evaluation` of the best point (set by callers)
+    thesis: object | None = None  # `Evaluation` of the Table 4.1 point, where it applies
 
     def to_json(self) -> dict:
         def num(x):
@@ -366,7 +366,7 @@ class VariantResult:
             out.update(
                 certified=False,
                 least_infeasible={
-                    "params": {**li.named, **li.physical},
+                    "params": merged_params(li.named, li.physical),
                     "impedance_margin_db": num(li.margin_db),
                 }
                 if li
@@ -376,7 +376,7 @@ class VariantResult:
             return out
         b = self.best
         out.update(
-            params={("m/M" if k == "m" else k): v for k, v in b.named.items()} | b.physical,
+            params=merged_params(b.named, b.physical),
             hinf=num(b.hinf),
             peak_frequency=num(b.peak_frequency),
             impedance_margin_db=num(b.margin_db),
@@ -384,7 +384,7 @@ class VariantResult:
             certified=True,
             distinct_optima=[
                 {
-                    "params": {("m/M" if k == "m" else k): v for k, v in o.named.items()} | o.physical,
+                    "params": merged_params(o.named, o.physical),
                     "hinf": num(o.hinf),
                 }
                 for o in self.distinct_optima
@@ -416,6 +416,7 @@ def _optimum(problem: Problem, variant: int, z: np.ndarray, cert, free: bool) ->
     c = controller_from_z(problem, jnp.asarray(z), free)
     return Optimum(
         z=np.asarray(z),
+        controller=jax.tree.map(float, c),
         named=_named(variant, z, free),
         physical=physical_dict(variant, c),
         hinf=float(cert.hinf),

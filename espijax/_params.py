@@ -110,9 +110,7 @@ def free_controller(
     """
     unknown = set(named) - set(FREE_NAMES)
     if unknown:
-        raise ValueError(
-            f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}"
-        )
+        raise ValueError(f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}")
     base = from_thesis(variant, thesis_vector(variant, {}), plant, ref)
     values = {k: named.get(k, getattr(base, k)) for k in ("Kq", "Km", "m")}
     values["Dq"] = named.get("Dq", default_dq(jnp.asarray(values["Kq"]), plant))
@@ -139,3 +137,8 @@ def named_dict(variant: int, theta: Array) -> dict[str, float]:
     for name in names:
         out[name] = float(theta[1] if name == "m" else theta[0])
     return out
+
+
+def merged_params(named: dict, physical: dict) -> dict:
+    """Named thesis parameters (m as ``m/M``) followed by the physical ones (m in kg m²)."""
+    return {("m/M" if k == "m" else k): v for k, v in named.items()} | physical

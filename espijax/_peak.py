@@ -53,9 +53,7 @@ def reference_frequency(den: Array) -> Array:
     c_lo = jnp.abs(jnp.take(den, jnp.clip(lo, 0, L - 1)))
     span = hi - lo
     safe = (span > 0) & (c_hi > 0) & (c_lo > 0)
-    w = jnp.exp(
-        (jnp.log(jnp.where(safe, c_lo, 1.0)) - jnp.log(jnp.where(safe, c_hi, 1.0))) / jnp.where(safe, span, 1)
-    )
+    w = jnp.exp((jnp.log(jnp.where(safe, c_lo, 1.0)) - jnp.log(jnp.where(safe, c_hi, 1.0))) / jnp.where(safe, span, 1))
     return jax.lax.stop_gradient(jnp.where(safe, w, 1.0))
 
 

@@ -23,9 +23,7 @@ KEYS = {
 
 
 def run(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "espijax", *args], capture_output=True, text=True, timeout=300
-    )
+    return subprocess.run([sys.executable, "-m", "espijax", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_evaluate_json_at_the_espi2_start_point():
@@ -44,9 +42,7 @@ def test_evaluate_json_at_the_espi2_start_point():
 def test_evaluate_espi0_reports_infinite_objective_and_free_set():
     data = json.loads(run("evaluate", "--variant", "0", "--json").stdout)
     assert data["hinf"] == "inf" and data["params"]["m"] is None
-    out = run(
-        "evaluate", "--variant", "4", "--params", "free", "--param", "Kq=250", "--param", "m=0.2", "--json"
-    )
+    out = run("evaluate", "--variant", "4", "--params", "free", "--param", "Kq=250", "--param", "m=0.2", "--json")
     assert out.returncode == 0, out.stderr
     p = json.loads(out.stdout)["params"]
     assert p["Kq"] == 250.0 and p["m"] == 0.2 and p["Km"] == 2000.0
@@ -93,6 +89,4 @@ def test_bad_input_gets_one_line_and_exit_2(args, capsys):
 def test_bad_input_from_the_shell_has_no_traceback():
     out = run("evaluate", "--variant", "2", "--param", "X=-1")
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == [
-        "espijax: error: --param X must be a positive finite number, got -1.0"
-    ]
+    assert out.stderr.strip().splitlines() == ["espijax: error: --param X must be a positive finite number, got -1.0"]

@@ -55,9 +55,7 @@ def test_narrow_peak_in_a_row_is_found():
     # a 1e-6-damped resonance at 300 rad/s hidden beside a broad response
     w1 = 300.0
     z = 1e-6
-    den = jnp.asarray(
-        poly.mul(jnp.asarray([w1**2, 2 * z * w1, 1.0]), jnp.asarray([10.0, 1.0]), length=ej.LENGTH)
-    )
+    den = jnp.asarray(poly.mul(jnp.asarray([w1**2, 2 * z * w1, 1.0]), jnp.asarray([10.0, 1.0]), length=ej.LENGTH))
     num = jnp.stack([padded(10.0 * w1**2 * 1e-4), padded(5.0, 1.0)])  # tiny gain, broad gain
     pk = ej.hinf_norm(num, den)
     gain = lambda w: mp.sqrt(  # noqa: E731
