@@ -35,17 +35,6 @@ from ._model import (  # noqa: E402
     objective_row,
     transfer_functions,
 )
-from ._params import (  # noqa: E402
-    FREE_NAMES,
-    START,
-    TABLE_4_1,
-    THESIS_NAMES,
-    default_deta,
-    default_dq,
-    free_controller,
-    from_thesis,
-    thesis_vector,
-)
 from ._optimize import (  # noqa: E402
     Certificate,
     LocalCheck,
@@ -58,6 +47,17 @@ from ._optimize import (  # noqa: E402
     make_solver,
     optimize,
     sample_starts,
+)
+from ._params import (  # noqa: E402
+    FREE_NAMES,
+    START,
+    TABLE_4_1,
+    THESIS_NAMES,
+    default_deta,
+    default_dq,
+    free_controller,
+    from_thesis,
+    thesis_vector,
 )
 from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain  # noqa: E402
 from ._surrogate import (  # noqa: E402
