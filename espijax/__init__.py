@@ -66,6 +66,8 @@ from ._surrogate import (  # noqa: E402
     controller_from_z,
     exact_objective,
     grid_margin,
+    soft_margin,
+    soft_objective,
     surrogate,
 )
 
@@ -127,4 +129,6 @@ __all__ = [
     "exact_objective",
     "grid_margin",
     "surrogate",
+    "soft_margin",
+    "soft_objective",
 ]

@@ -57,16 +57,17 @@ def reference_frequency(den: Array) -> Array:
     return jax.lax.stop_gradient(jnp.where(safe, w, 1.0))
 
 
-def routh_first_column(c: Array) -> tuple[Array, Array]:
+def routh_first_column(c: Array, omega_ref: Array | None = None) -> tuple[Array, Array]:
     """First column of the Routh array of ``c`` (dynamic degree n), sign-normalised.
 
     Returns ``(first, valid)`` of static length L: ``first[k]`` for rows
     ``k <= n`` (``valid``), divided by the sign of the leading coefficient; the
     polynomial is Hurwitz iff all valid entries are > 0. The variable is scaled
     by `reference_frequency` and the coefficients by their max first, so the
-    entries are O(1) for well-balanced polynomials.
+    entries are O(1) for well-balanced polynomials. Pass a fixed ``omega_ref`` to
+    differentiate the entries (the automatic scale is held constant under grad).
     """
-    c = poly.scale_variable(c, reference_frequency(c))
+    c = poly.scale_variable(c, reference_frequency(c) if omega_ref is None else omega_ref)
     c = c / jnp.max(jnp.abs(c))
     L = c.shape[-1]
     n = poly.degree(c)

@@ -139,7 +139,7 @@ def routh_barrier(P: Array, weight: float = 1e-4) -> Array:
     Finite and smooth inside the Hurwitz region, growing without bound at its
     edge; outside it a constant 1e3 (with zero gradient) marks the point as bad.
     """
-    first, valid = routh_first_column(P)
+    first, valid = routh_first_column(P, SURROGATE_SCALE)  # fixed scale: exact gradients
     inside = jnp.all(jnp.where(valid, first > 0, True))
     logs = jnp.where(valid, jnp.log(jnp.where(valid & (first > 0), first, 1.0)), 0.0)
     return jnp.where(inside, -weight * jnp.sum(logs), 1e3)
@@ -154,20 +154,28 @@ class SurrogateConfig(NamedTuple):
     delta: Array = 0.02  # safety offset [dB]
 
 
-def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> Array:
-    """Penalised smooth surrogate (module docstring); scalar."""
-    c = controller_from_z(problem, z, free)
+def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
+    """``J_τ``: soft-max of ``log σ̄`` over `OBJECTIVE_GRID` and ω → ∞ (module docstring)."""
     row = objective_row(problem.variant, c, problem.plant, problem.weight)
     gain2 = jnp.sum(abs2_on_grid(row.num, _V_OBJ), axis=0) / abs2_on_grid(row.den, _V_OBJ)
     lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
     terms = 0.5 * jnp.log(jnp.concatenate([gain2, jnp.sum(lim**2)[None]]))
-    obj = cfg.tau * jax.nn.logsumexp(terms / cfg.tau)
+    return tau * jax.nn.logsumexp(terms / tau)
+
+
+def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
+    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID`, minus the band [dB]."""
     zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
     r = 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_CON) / abs2_on_grid(zr.den, _V_CON))
-    soft_max_abs = cfg.tau_c * jax.nn.logsumexp(jnp.concatenate([r, -r]) / cfg.tau_c)
-    violation = jnp.maximum(soft_max_abs - problem.band + cfg.delta, 0.0)
+    return tau_c * jax.nn.logsumexp(jnp.concatenate([r, -r]) / tau_c) - problem.band
+
+
+def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> Array:
+    """Penalised smooth surrogate ``J_τ + ρ max(0, C_τc + δ)² + barrier``; scalar."""
+    c = controller_from_z(problem, z, free)
+    violation = jnp.maximum(soft_margin(problem, c, cfg.tau_c) + cfg.delta, 0.0)
     P = closed_loop(problem.variant, c, problem.plant).P
-    return obj + cfg.rho * violation**2 + routh_barrier(P)
+    return soft_objective(problem, c, cfg.tau) + cfg.rho * violation**2 + routh_barrier(P)
 
 
 def exact_objective(problem: Problem, z: Array, free: bool) -> Array:

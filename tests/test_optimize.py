@@ -1,0 +1,239 @@
+"""Optimiser: surrogate limits, gradients, determinism, certificates, Table 4.1."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import espijax as ej
+from espijax._surrogate import CONSTRAINT_GRID, OBJECTIVE_GRID, impedance_db
+
+STARTS = 8  # shared shapes: every optimize() call below reuses one compilation
+
+
+def problem(variant, band=6.0, plant=ej.Plant()):
+    return ej.Problem(
+        variant=jnp.asarray(variant),
+        plant=ej.Plant(*map(jnp.float64, plant)),
+        ref=ej.Reference(*map(jnp.float64, ej.Reference())),
+        weight=ej.Weight(*map(jnp.float64, ej.Weight())),
+        band=jnp.float64(band),
+    )
+
+
+def z_thesis(variant, named):
+    return jnp.log(ej.thesis_vector(variant, named))
+
+
+@pytest.fixture(scope="module")
+def results():
+    return ej.optimize((1, 2, 3, 4), starts=STARTS, seed=0)
+
+
+@pytest.mark.parametrize("named,peak_at_infinity", [(ej.TABLE_4_1[2], True), (ej.START[2], False)])
+def test_surrogate_objective_tends_to_the_exact_objective(named, peak_at_infinity):
+    prob = problem(2)
+    c = ej.controller_from_z(prob, z_thesis(2, named), False)
+    exact = float(ej.exact_objective(prob, z_thesis(2, named), False))
+    values, errors = [], []
+    soft = jax.jit(ej.soft_objective)
+    for tau in (0.1, 0.01, 1e-3, 1e-4):
+        J = float(soft(prob, c, tau))
+        values.append(J)
+        errors.append(abs(math.exp(J) - exact) / exact)
+        if peak_at_infinity:
+            # the exact peak is one of the soft-max terms: 0 <= J_τ - log J <= τ log(n + 1)
+            assert -1e-12 <= J - math.log(exact) <= tau * math.log(OBJECTIVE_GRID.size + 1) + 1e-12
+    # τ log Σ exp(a/τ) decreases monotonically to max(a) as τ -> 0
+    assert values == sorted(values, reverse=True)
+    # at τ = 1e-4 the soft-max bias is at most τ log(161) = 5.1e-4; an interior peak
+    # is further limited by the 160-point surrogate grid, which the exact polish removes
+    assert errors[-1] < (5.1e-4 if peak_at_infinity else 2e-3)
+    assert errors[-1] < errors[0] / 100
+
+
+def test_soft_margin_tends_to_the_grid_margin():
+    prob = problem(4)
+    c = ej.controller_from_z(prob, z_thesis(4, ej.START[4]), False)
+    hard = float(jnp.max(jnp.abs(impedance_db(prob, c, jnp.asarray(CONSTRAINT_GRID))))) - 6.0
+    for tau_c in (0.3, 0.03, 0.003):
+        soft = float(ej.soft_margin(prob, c, tau_c))
+        assert hard - 1e-9 <= soft <= hard + tau_c * math.log(2 * CONSTRAINT_GRID.size) + 1e-9
+
+
+@pytest.mark.parametrize("variant,free", [(2, False), (4, False), (2, True)])
+def test_surrogate_gradient_matches_finite_differences(variant, free):
+    prob = problem(variant)
+    cfg = ej.SurrogateConfig(tau=0.01, tau_c=0.05, rho=30.0, delta=0.02)
+    z0 = z_thesis(variant, ej.START[variant])
+    if free:
+        c = ej.from_thesis(variant, ej.thesis_vector(variant, ej.START[variant]))
+        z0 = jnp.log(jnp.stack([c.Kq, c.Km, c.Dq, c.Deta, c.m]))
+    z0 = z0 + 0.05  # off the start point, so the penalty is active for some cases
+    f = jax.jit(lambda z: ej.surrogate(prob, z, free, cfg))
+    g = np.asarray(jax.jit(jax.grad(f))(z0))
+    h = 1e-6
+    fd = np.array([(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in range(z0.size)])
+    # central differences, h = 1e-6 in log space: truncation ~h² and rounding ~eps/h
+    np.testing.assert_allclose(g, fd, rtol=2e-6, atol=1e-8)
+
+
+def test_exact_objective_gradient_wrt_plant_reference_and_weight():
+    z = z_thesis(2, ej.TABLE_4_1[2])  # peak at infinity: the envelope value is smooth
+
+    def f(x):
+        M, B, K, Kv, KN, wc = jnp.exp(x)
+        prob = ej.Problem(jnp.asarray(2), ej.Plant(M, B, K), ej.Reference(Kv, 0.7), ej.Weight(KN, wc), jnp.float64(6))
+        return ej.exact_objective(prob, z, False)
+
+    x0 = jnp.log(jnp.asarray([1.0, 0.598, 374.0, 200.0, 150.0, 100.0]))
+    f = jax.jit(f)
+    g = np.asarray(jax.jit(jax.grad(f))(x0))
+    h = 1e-6
+    fd = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(6)])
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)
+
+
+def test_vmapped_solver_steps_equal_looped():
+    init, update = ej.make_solver(ej.OptimizeConfig(steps=3))
+    prob = problem(2)
+    z0 = ej.sample_starts(jax.random.PRNGKey(3), [2], 4, False)[0]
+
+    def run(z):
+        def body(carry, _):
+            return update(prob, *carry), None
+
+        (z, _), _ = jax.lax.scan(body, (z, init(prob, z)), None, length=3)
+        return z
+
+    batched = np.asarray(jax.jit(jax.vmap(run))(z0))
+    looped = np.stack([np.asarray(jax.jit(run)(z)) for z in z0])
+    # same arithmetic; batched mat-vecs may sum in another order: ulps of the O(1) entries
+    np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
+
+
+def test_fixed_seed_is_reproducible(results):
+    again = ej.optimize((1, 2, 3, 4), starts=STARTS, seed=0)
+    assert json.dumps([r.to_json() | {"seconds": 0} for r in results]) == json.dumps(
+        [r.to_json() | {"seconds": 0} for r in again]
+    )
+
+
+def test_certificate_rejects_unstable_and_infeasible_points():
+    z = z_thesis(2, ej.START[2])
+    ok = ej.certify(problem(2), z, False)
+    assert bool(ok.certified)
+    # a negative spring (non-physical plant) destabilises the loop
+    unstable = ej.certify(problem(2, plant=ej.Plant(K=-374.0)), z, False)
+    assert not bool(unstable.stable) and not bool(unstable.certified) and math.isinf(float(unstable.hinf))
+    # a 0.5 dB band is violated at the start point (its grid margin is -0.25 dB for 6 dB)
+    infeasible = ej.certify(problem(2, band=0.5), z, False)
+    assert float(infeasible.margin_db) > 0 and not bool(infeasible.certified)
+    nan = ej.certify(problem(2), jnp.asarray([jnp.nan, 0.0]), False)
+    assert not bool(nan.certified)
+
+
+@pytest.mark.parametrize("variant,key", [(1, "X"), (3, "Km")])
+def test_table_4_1_reproduced_for_one_parameter_variants(results, variant, key):
+    r = results[variant - 1]
+    assert r.best is not None and r.local_check.verified
+    # published to 5 significant digits; the issue asks for 0.1 %
+    assert r.best.named[key] == pytest.approx(ej.TABLE_4_1[variant][key], rel=1e-3)
+    assert r.best.margin_db <= 0 and r.best.stable
+
+
+def test_espi2_optimum_is_at_least_as_good_as_table_4_1(results):
+    r = results[1]
+    thesis = ej.evaluate(2, ej.from_thesis(2, ej.thesis_vector(2, ej.TABLE_4_1[2])))
+    assert thesis.impedance_margin_db < -0.01  # the published point is not on the constraint
+    assert r.best.hinf <= thesis.hinf
+    assert r.best.named["X"] == pytest.approx(2.7273, rel=5e-3)
+    assert r.best.named["m"] == pytest.approx(0.3898, rel=5e-3)
+
+
+def test_espi2_optimum_beats_an_independent_boundary_scan(results):
+    # scan m; for each, bisect X onto the grid constraint; the best scanned point
+    # may not beat the certified optimum (up to the scan's resolution)
+    prob = problem(2)
+    J = jax.jit(lambda z: ej.exact_objective(prob, z, False))
+    G = jax.jit(lambda z: ej.grid_margin(prob, z, False))
+    m_opt = r_m = results[1].best.named["m"]
+    best = math.inf
+    for m in np.linspace(0.95 * r_m, 1.05 * r_m, 11):
+        lo, hi = math.log(2.0), math.log(3.5)  # margin > 0 at lo, < 0 at hi (checked)
+        assert float(G(jnp.array([lo, math.log(m)]))) > 0 > float(G(jnp.array([hi, math.log(m)])))
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if float(G(jnp.array([mid, math.log(m)]))) > 0 else (lo, mid)
+        best = min(best, float(J(jnp.array([hi, math.log(m)]))))
+    assert results[1].best.hinf <= best * (1 + 1e-9), (m_opt, best)
+
+
+def test_espi4_improves_on_table_4_1(results):
+    r = results[3]
+    thesis = ej.evaluate(4, ej.from_thesis(4, ej.thesis_vector(4, ej.TABLE_4_1[4])))
+    assert r.best.hinf < thesis.hinf * (1 - 0.02)
+    assert r.best.margin_db <= 0 and r.local_check.verified
+
+
+def test_every_reported_optimum_is_certified(results):
+    for r in results:
+        assert r.feasible_starts >= 1
+        for o in r.distinct_optima:
+            assert o.stable and o.margin_db <= 0 and math.isfinite(o.hinf)
+        values = [o.hinf for o in r.distinct_optima]
+        assert values == sorted(values)
+
+
+def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):
+    from espijax._cli import main
+
+    code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--band", "0.5"])
+    out = capsys.readouterr()
+    assert code == 1
+    assert "espijax: infeasible" in out.err and "least infeasible: grid margin +" in out.err
+    assert out.out.count("no certified point") == 4
+
+
+def test_cli_optimize_json_keys(capsys):
+    from espijax._cli import main
+
+    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [d["variant"] for d in data] == [1, 2, 3, 4]
+    for d in data:
+        assert {
+            "variant",
+            "params",
+            "hinf",
+            "peak_frequency",
+            "impedance_margin_db",
+            "stable",
+            "starts",
+            "feasible_starts",
+            "distinct_optima",
+            "seconds",
+        } <= set(d)
+        assert d["certified"] and d["stable"] and d["impedance_margin_db"] <= 0
+
+
+def test_steps_are_pure_and_jittable():
+    # a step is a pure function (params, state) -> (params, state)
+    init, update = ej.make_solver(ej.OptimizeConfig(optimizer="lbfgs", steps=3))
+    prob = problem(3)
+    z = z_thesis(3, ej.START[3])
+    state = init(prob, z)
+    step = jax.jit(update)
+    z1, s1 = step(prob, z, state)
+    z1b, _ = step(prob, z, state)
+    np.testing.assert_array_equal(np.asarray(z1), np.asarray(z1b))
+    assert int(s1.step) == 1 and np.all(np.isfinite(np.asarray(z1)))
+    assert (
+        float(ej.surrogate(prob, z1, False, ej.SurrogateConfig()))
+        <= float(ej.surrogate(prob, z, False, ej.SurrogateConfig())) + 1e-12
+    )
