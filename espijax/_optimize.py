@@ -65,7 +65,7 @@ class OptimizeConfig:
     """Static settings of a sweep (hashable: it is a jit static argument)."""
 
     optimizer: str = "adam"
-    steps: int = 300
+    steps: int = 120
     learning_rate: float = 0.05
     tau: tuple[float, float] = (0.05, 0.002)
     tau_c: tuple[float, float] = (0.3, 0.01)

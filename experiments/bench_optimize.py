@@ -1,0 +1,130 @@
+"""Benchmark: the espijax multi-start sweep vs a scipy.optimize loop, in one run.
+
+    python experiments/bench_optimize.py [--starts 1024] [--scipy-starts 16] [--method SLSQP]
+
+espijax: 4 variants × N starts through `espijax.optimize` (surrogate stage,
+certification of every end point, exact polish, local check); the first call
+compiles, the second is timed. scipy: a plain loop of scipy.optimize.minimize
+(SLSQP or COBYLA) over a numpy dense-grid objective (2000 points, 1..1e4 rad/s,
+plus the ω → ∞ limit) with the thesis-grid constraint, finite-difference
+gradients. Both best points are re-evaluated with the exact machinery.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import espijax as ej
+from espijax._surrogate import SurrogateConfig
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _numpy_model import margin_grid, objective_dense  # noqa: E402
+
+VARIANTS = (1, 2, 3, 4)
+
+
+def scipy_sweep(n: int, method: str, seed: int):
+    from scipy.optimize import minimize
+
+    omega = np.logspace(0, 4, 2000)
+    key = jax.random.PRNGKey(seed)
+    z0 = np.asarray(ej.sample_starts(key, list(VARIANTS), n, False))
+    best = {}
+    t0 = time.perf_counter()
+    for i, v in enumerate(VARIANTS):
+        dims = 1 if v in (1, 3) else 2
+
+        def full(x, dims=dims):
+            th = np.ones(2)
+            th[:dims] = np.exp(x)
+            return th
+
+        for z in z0[i]:
+            with np.errstate(all="ignore"):  # SLSQP may probe non-finite points
+                res = minimize(
+                    lambda x, v=v: np.log(objective_dense(v, full(x), omega)),
+                    z[:dims],
+                    method=method,
+                    constraints=[{"type": "ineq", "fun": lambda x, v=v: -margin_grid(v, full(x))}],
+                    options={"maxiter": 200},
+                )
+            th = full(res.x)
+            if margin_grid(v, th) <= 0:
+                val = objective_dense(v, th, omega)
+                if val < best.get(v, (np.inf,))[0]:
+                    best[v] = (val, th)
+    return time.perf_counter() - t0, best
+
+
+def exact_value(v: int, theta) -> tuple[float, float]:
+    """Exact ‖·‖∞ and exact grid margin of a scipy end point (numpy's feasibility is not a certificate)."""
+    ev = ej.evaluate(v, ej.from_thesis(v, jnp.asarray(theta)))
+    return ev.hinf, ev.impedance_margin_db
+
+
+def cost_per_step(n: int) -> float:
+    """µs of surrogate value+gradient per start, batched over 4 variants × n starts."""
+    prob = ej.Problem(
+        jnp.asarray(VARIANTS),
+        *(jax.tree.map(lambda x: jnp.full(4, x), t) for t in (ej.Plant(), ej.Reference(), ej.Weight())),
+        jnp.full(4, 6.0),
+    )
+    z = ej.sample_starts(jax.random.PRNGKey(1), list(VARIANTS), n, False)
+    f = jax.value_and_grad(lambda p, zz: ej.surrogate(p, zz, False, SurrogateConfig()), argnums=1)
+    g = jax.jit(jax.vmap(jax.vmap(f, in_axes=(None, 0)), in_axes=(0, 0)))
+    jax.block_until_ready(g(prob, z))
+    t0 = time.perf_counter()
+    for _ in range(5):
+        jax.block_until_ready(g(prob, z))
+    return (time.perf_counter() - t0) / 5 / (4 * n) * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--starts", type=int, default=1024, help="espijax starts per variant")
+    ap.add_argument("--scipy-starts", type=int, default=16, help="scipy starts per variant")
+    ap.add_argument("--method", default="SLSQP", choices=("SLSQP", "COBYLA"))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    t0 = time.perf_counter()
+    ej.optimize(VARIANTS, starts=args.starts, seed=args.seed + 1)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = ej.optimize(VARIANTS, starts=args.starts, seed=args.seed)
+    wall = time.perf_counter() - t0
+    step_us = cost_per_step(args.starts)
+
+    sp_wall, sp_best = scipy_sweep(args.scipy_starts, args.method, args.seed)
+
+    n_ej, n_sp = 4 * args.starts, 4 * args.scipy_starts
+    print(
+        f"CPU: {jax.devices()[0]}; espijax {4}×{args.starts} starts, scipy {args.method} {4}×{args.scipy_starts} starts"
+    )
+    print(f"{'':<28}{'espijax':>14}{'scipy ' + args.method:>16}{'ratio':>10}")
+    print(f"{'wall time [s]':<28}{wall:>14.2f}{sp_wall:>16.2f}")
+    print(
+        f"{'starts per second':<28}{n_ej / wall:>14.1f}{n_sp / sp_wall:>16.2f}{(n_ej / wall) / (n_sp / sp_wall):>9.0f}x"
+    )
+    for r in res:
+        v = r.variant
+        e_best = r.best.hinf if r.best else float("inf")
+        s_best, s_margin = exact_value(v, sp_best[v][1]) if v in sp_best else (float("inf"), float("nan"))
+        label = f"best exact ‖·‖∞ ESπ{v}"
+        print(
+            f"{label:<28}{e_best:>14.6f}{s_best:>16.6f}{e_best / s_best:>10.5f}"
+            f"   (scipy point's exact grid margin {s_margin:+.1e} dB)"
+        )
+    print(f"compile (first call minus second): {first - wall:.1f} s")
+    print(f"surrogate objective+gradient per start per step: {step_us:.1f} µs (batched over {n_ej} starts)")
+
+
+if __name__ == "__main__":
+    main()
