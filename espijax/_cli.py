@@ -159,12 +159,12 @@ def _progress(enabled: bool):
     return lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def _optimize_variants(text: str, free: bool) -> list[int]:
+def _optimize_variants(text: str) -> list[int]:
     if text == "all":
-        return [0, 1, 2, 3, 4] if free else [1, 2, 3, 4]
+        return [1, 2, 3, 4]
     v = _variant(text)
-    if v == 0 and not free:
-        raise UsageError("ESπ0 has no thesis parameters to optimise; use --params free")
+    if v == 0:
+        raise UsageError("ESπ0 cannot be optimised: its D is improper, so its objective is infinite")
     return [v]
 
 
@@ -177,7 +177,8 @@ def _result_lines(r, band: float, default_problem: bool) -> list[str]:
         where = ", ".join(
             f"{k}={val:.6g}" for k, val in merged_params(li.named, li.physical).items() if val is not None
         )
-        return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB at {where}"]
+        why = "" if li.margin_db > 0 else (" (but unstable)" if not li.stable else " (but ‖·‖∞ is infinite)")
+        return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB{why} at {where}"]
     b = r.best
     named = "  ".join(f"{'m/M' if k == 'm' else k} = {val:.6g}" for k, val in b.named.items()) or "  ".join(
         f"{k} = {val:.6g}" for k, val in b.physical.items() if val is not None
@@ -225,7 +226,7 @@ def cmd_optimize(args) -> int:
     from ._params import TABLE_4_1, from_thesis, thesis_vector
 
     free = args.params == "free"
-    variants = _optimize_variants(args.variant, free)
+    variants = _optimize_variants(args.variant)
     plant, ref, weight, band = _physics(args)
     if args.starts < 1:
         raise UsageError("--starts must be at least 1")
@@ -296,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(ev)
     ev.set_defaults(func=cmd_evaluate)
     op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
-    op.add_argument("--variant", required=True, help="1..4 or all (0 too with --params free)")
+    op.add_argument("--variant", required=True, help="1, 2, 3, 4 or all")
     op.add_argument("--starts", type=int, default=64, help="random starts per variant (default 64)")
     op.add_argument("--seed", type=int, default=0)
     op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")

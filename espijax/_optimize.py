@@ -445,8 +445,11 @@ def optimize(
     """Multi-start certified optimisation of the given ESπ variants (module docstring)."""
     say = progress or (lambda _msg: None)
     variants = [int(Variant(v)) for v in variants]
-    if 0 in variants and not config.free:
-        raise ValueError("ESπ0 has no thesis parameters to optimise (use the free set)")
+    if 0 in variants:
+        raise ValueError(
+            "ESπ0 cannot be optimised: its disturbance response D is improper, so ‖[w_N N, D]‖∞ = ∞ "
+            "for every parameter set"
+        )
     t0 = time.perf_counter()
     V = len(variants)
     f64 = lambda x: jnp.full((V,), float(x))  # noqa: E731
