@@ -56,7 +56,9 @@ def scipy_sweep(n: int, method: str, seed: int):
                     options={"maxiter": 200},
                 )
             th = full(res.x)
-            if margin_grid(v, th) <= 0:
+            # SLSQP meets constraints to its tolerance, not exactly: accept 1e-6 dB and
+            # print the exact margin of the chosen point below
+            if margin_grid(v, th) <= 1e-6:
                 val = objective_dense(v, th, omega)
                 if val < best.get(v, (np.inf,))[0]:
                     best[v] = (val, th)
