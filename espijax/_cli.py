@@ -274,7 +274,17 @@ def cmd_optimize(args) -> int:
     return 0
 
 
-_COMMANDS = ("evaluate", "optimize")
+def cmd_reproduce(args) -> int:
+    from pathlib import Path
+
+    from ._figures import reproduce
+
+    report = reproduce(Path(args.out), args.quick, progress=_progress(sys.stderr.isatty()))
+    print(report)
+    return 0
+
+
+_COMMANDS = ("evaluate", "optimize", "reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -305,6 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--out", help="also write the JSON to this file")
     _common(op)
     op.set_defaults(func=cmd_optimize)
+    rp = sub.add_parser("reproduce", help="the thesis's figures and tables, and new studies -> report.md")
+    rp.add_argument("--out", default="out", help="output folder (default ./out)")
+    rp.add_argument("--quick", action="store_true", help="few starts, coarse grids")
+    rp.set_defaults(func=cmd_reproduce)
     return parser
 
 

@@ -42,6 +42,7 @@ from ._surrogate import (
     controller_from_z,
     exact_objective,
     fast_grid_margin,
+    fast_impedance_db,
     grid_margin,
     surrogate,
 )
@@ -194,15 +195,36 @@ def _certify_batch(free: bool, problems: Problem, z: Array) -> Certificate:
     return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
 
 
+def active_constraints(problem: Problem, z: Array, free: bool, tol: float = 1e-4):
+    """The grid constraints within ``tol`` dB of the worst one (at most ``dim`` of them).
+
+    Returns ``(g, A, active)``: values ``g_i = |r_{k_i}| - band`` (largest first),
+    their Jacobian ``A`` (dim, dim) w.r.t. z with frozen entries and inactive rows
+    zeroed, and the mask of active rows. On the thesis grid an optimum is often a
+    vertex of two neighbouring grid constraints (ESπ2: 40 and 41 rad/s).
+    """
+    mask_z = active_mask(problem.variant, free)
+    r = fast_impedance_db(problem, z, free)
+    vals, idx = jax.lax.top_k(jnp.abs(r), z.shape[-1])
+    idx = jax.lax.stop_gradient(idx)
+    sign = jnp.sign(r[idx])
+
+    def con(zz):
+        return sign * fast_impedance_db(problem, zz, free)[idx] - problem.band
+
+    active = vals >= vals[0] - tol
+    A = jnp.nan_to_num(jax.jacfwd(con)(z)) * mask_z[None, :] * active[:, None]
+    return vals - problem.band, A, active, con
+
+
 def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float = 1e-8) -> Array:
-    """Newton steps onto ``margin(z) = -eps`` along the margin's gradient, where violated or near."""
-    mask = active_mask(problem.variant, free)
+    """Least-norm Newton steps onto ``g_i(z) = -eps`` for all active grid constraints, where violated or near."""
 
     def body(_, z):
-        g, gg = jax.value_and_grad(lambda zz: fast_grid_margin(problem, zz, free))(z)
-        gg = jnp.nan_to_num(gg * mask)
-        step = -(g + eps) / (jnp.dot(gg, gg) + 1e-300) * gg
-        return jnp.where(g > -eps, z + jnp.clip(step, -0.1, 0.1), z)
+        g, A, active, _ = active_constraints(problem, z, free)
+        rhs = jnp.where(active, g + eps, 0.0)
+        step = -jnp.linalg.pinv(A, rtol=1e-10) @ rhs
+        return jnp.where(g[0] > -eps, z + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1), z)
 
     return jax.lax.fori_loop(0, iters, body, z)
 
@@ -210,9 +232,10 @@ def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float =
 def polish_step(problem: Problem, free: bool):
     """One exact gradient-projection step ``(z, t) -> (z, t)`` (module docstring, stage 4).
 
-    Tangent step along ``-∇ log J`` with the active margin gradient projected out,
-    then Newton restoration at the trial point (second-order correction), then an
-    acceptance test on the exact functions: feasible and ``J`` not larger.
+    Tangent step along ``-∇ log J`` projected onto the null space of the active
+    grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
+    restoration at the trial point (second-order correction), then an acceptance
+    test on the exact functions: feasible and ``J`` smaller.
     """
     base = 0.05
 
@@ -223,17 +246,28 @@ def polish_step(problem: Problem, free: bool):
         z, t = carry
         mask = active_mask(problem.variant, free)
         J, gJ = jax.value_and_grad(log_obj)(z)
-        g, gg = jax.value_and_grad(lambda zz: fast_grid_margin(problem, zz, free))(z)
-        gJ, gg = jnp.nan_to_num(gJ * mask), jnp.nan_to_num(gg * mask)
-        direction = -gJ
-        nrm2 = jnp.dot(gg, gg) + 1e-300
-        near = g > -1e-3
-        outward = jnp.dot(direction, gg) > 0
-        direction = direction - jnp.where(near & outward, jnp.dot(direction, gg) / nrm2, 0.0) * gg
-        trial = restore(problem, z + t * base * direction, free)
+        gJ = jnp.nan_to_num(gJ * mask)
+        g, A, active, con = active_constraints(problem, z, free)
+        near = g[0] > -1e-3
+        lam = -jnp.linalg.pinv(A.T, rtol=1e-10) @ gJ
+        keep = active & (lam > 0) & near
+        Ak = A * keep[:, None]
+        projector = jnp.eye(z.shape[-1]) - jnp.linalg.pinv(Ak, rtol=1e-10) @ Ak
+        direction = -(projector @ gJ) * mask
+        trial = z + t * base * direction
+
+        # Newton onto the kept constraints from either side: they bind (λ > 0), so moving
+        # onto them lowers J; this is what follows a vertex when the problem changes
+        def onto(_, y):
+            Ay = jnp.nan_to_num(jax.jacfwd(con)(y)) * mask[None, :] * keep[:, None]
+            step = -jnp.linalg.pinv(Ay, rtol=1e-10) @ jnp.where(keep, con(y) + 1e-8, 0.0)
+            return y + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1)
+
+        trial = restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free)
         J_t = log_obj(trial)
         g_t = fast_grid_margin(problem, trial, free)
-        ok = (g_t <= 0) & jnp.isfinite(J_t) & (J_t < J)
+        # from an infeasible point any feasible trial is progress
+        ok = (g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | (g[0] > 0))
         z = jnp.where(ok, trial, z)
         t = jnp.where(ok, jnp.minimum(t * 1.5, 4.0), t * 0.5)
         return z, t
@@ -352,6 +386,7 @@ class VariantResult:
     local_check: LocalCheck | None
     least_infeasible: Optimum | None
     seconds: float
+    unverified_points: int = 0  # certified polished points that failed the local check (not reported as optima)
     evaluation: object | None = None  # full `Evaluation` of the best point (set by callers)
     thesis: object | None = None  # `Evaluation` of the Table 4.1 point, where it applies
 
@@ -390,6 +425,7 @@ class VariantResult:
                 for o in self.distinct_optima
             ],
             local_check=self.local_check.to_json() if self.local_check else None,
+            unverified_points=self.unverified_points,
             seconds=self.seconds,
         )
         if self.evaluation is not None:
@@ -496,12 +532,18 @@ def optimize(
         optima = [_optimum(prob_i, v, z_pol_np[i, k], _select(cert_pol, i, k), config.free) for k in distinct]
         least = None
         check = None
+        unverified = 0
         if not optima:
             m = np.asarray(cert.margin_db[i])
             j = int(np.nanargmin(np.where(np.isfinite(m), m, np.inf)))
             least = _optimum(prob_i, v, z_sur_np[i, j], _select(cert, i, j), config.free)
         elif check_local:
-            check = local_check(prob_i, optima[0].z, config.free, jax.random.fold_in(k_probe, i))
+            # the best certified point is always reported (with its check); another point only
+            # counts as a distinct local optimum if the probe finds no feasible descent from it
+            checks = [local_check(prob_i, o.z, config.free, jax.random.fold_in(k_probe, i)) for o in optima]
+            check = checks[0]
+            unverified = sum(not c.verified for c in checks[1:])
+            optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
         results.append(
             VariantResult(
                 variant=v,
@@ -512,6 +554,7 @@ def optimize(
                 local_check=check,
                 least_infeasible=least,
                 seconds=seconds,
+                unverified_points=unverified,
             )
         )
     return results

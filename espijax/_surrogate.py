@@ -185,15 +185,19 @@ def exact_objective(problem: Problem, z: Array, free: bool) -> Array:
     return hinf_norm(row.num, row.den).value
 
 
+def fast_impedance_db(problem: Problem, z: Array, free: bool) -> Array:
+    """``20 log10|Z/Z_V|`` on the full thesis grid through the Vandermonde evaluation."""
+    c = controller_from_z(problem, z, free)
+    zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
+    return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_THESIS) / abs2_on_grid(zr.den, _V_THESIS))
+
+
 def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
     """`grid_margin` through the Vandermonde evaluation (~1e-11 dB from the exact one).
 
     Used inside the polish loop; every reported margin comes from `grid_margin`.
     """
-    c = controller_from_z(problem, z, free)
-    zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
-    r = 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_THESIS) / abs2_on_grid(zr.den, _V_THESIS))
-    return jnp.max(jnp.abs(r)) - problem.band
+    return jnp.max(jnp.abs(fast_impedance_db(problem, z, free))) - problem.band
 
 
 def grid_margin(problem: Problem, z: Array, free: bool) -> Array:

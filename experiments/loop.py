@@ -1,0 +1,8 @@
+"""Study 'loop' of `espijax reproduce`: `python experiments/loop.py [--out DIR] [--quick]`."""
+
+import sys
+
+from espijax._figures import run_script
+
+if __name__ == "__main__":
+    sys.exit(run_script("loop"))
