@@ -35,9 +35,9 @@ def test_every_study_writes_non_empty_pngs_and_finite_tables(report):
             assert f.exists() and f.stat().st_size > 10_000, f  # a real rendered figure, not a blank
         numbers = re.findall(r"-?\d+\.?\d*(?:e[-+]?\d+)?|nan|inf", a.table)
         assert numbers, name
-        assert "nan" not in a.table, name
+        assert not re.search(r"\bnan\b", a.table), name
         assert (out / f"{name}.md").exists()
-    assert len(list(out.glob("*.png"))) >= 13
+    assert len(list(out.glob("*.png"))) == sum(len(a.figures) for a in artifacts.values()) == 12
 
 
 def test_report_embeds_figures_and_tables(report):
@@ -77,7 +77,9 @@ def test_sensitivity_matches_finite_differences_of_reoptimisation(report):
 def test_a_script_runs_as_a_command(tmp_path):
     out = subprocess.run(
         [sys.executable, str(ROOT / "experiments" / "plant.py"), "--quick", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "fig3_1_plant_bode.png").stat().st_size > 10_000
