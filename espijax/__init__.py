@@ -19,6 +19,7 @@ from ._analysis import (  # noqa: E402
     impedance_ratio_db,
     objective,
     sensitivity_peaks,
+    substitution_states,
 )
 from ._evaluate import Evaluation, evaluate  # noqa: E402
 from ._model import (  # noqa: E402
@@ -59,7 +60,7 @@ from ._params import (  # noqa: E402
     from_thesis,
     thesis_vector,
 )
-from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain  # noqa: E402
+from ._peak import Peak, Stationary, hinf_norm, is_hurwitz, peak_gain, stationary_points  # noqa: E402
 from ._surrogate import (  # noqa: E402
     Problem,
     SurrogateConfig,
@@ -87,6 +88,7 @@ __all__ = [
     "Peak",
     "Plant",
     "Poles",
+    "Stationary",
     "Rational",
     "Reference",
     "Variant",
@@ -110,6 +112,8 @@ __all__ = [
     "objective_row",
     "peak_gain",
     "sensitivity_peaks",
+    "stationary_points",
+    "substitution_states",
     "thesis_vector",
     "transfer_functions",
     "Certificate",

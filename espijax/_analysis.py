@@ -11,7 +11,6 @@ continuous interval [0.1, 1000] through the peak search on ``Z/Z_V`` and
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -39,6 +38,7 @@ THESIS_GRID = np.concatenate([np.arange(1, 101) * 0.1, np.arange(11.0, 1001.0)])
 CONSTRAINT_INTERVAL = (0.1, 1000.0)
 
 
+@jax.jit  # also when called eagerly: one compilation per shape, not one per primitive
 def freqresp(tf: Rational, omega: Array) -> Array:
     """``H(jω)`` for ω (...,) [rad/s]; num (L,) -> (...,) complex, or (r, L) -> (r, ...).
 
@@ -90,7 +90,7 @@ def impedance_margin_continuous(
     return 20.0 * jnp.log10(worst) - band, freq
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jax.jit  # the variant is traced: one compilation serves ESπ0-4
 def _poles_kernel(variant, c: Controller, plant: Plant):
     P = closed_loop(variant, c, plant).P
     w_ref = reference_frequency(P)
@@ -134,9 +134,37 @@ def db(x):
     return 20.0 * np.log10(x)
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jax.jit  # the variant is traced: one compilation serves ESπ0-4
 def frequency_responses(
     variant, c: Controller, omega: Array, plant: Plant = Plant(), ref: Reference = Reference()
 ) -> dict[str, Array]:
-    """Every function of `transfer_functions` at ω (...,) rad/s, jitted per variant."""
+    """Every function of `transfer_functions` at ω (...,) rad/s (jitted; the variant may be traced)."""
     return {k: freqresp(tf, omega) for k, tf in transfer_functions(variant, c, plant, ref).items()}
+
+
+def substitution_states(variant, c: Controller, omega, plant: Plant = Plant()) -> dict[str, np.ndarray]:
+    """Responses of the mechanical substitution model to τ_ext (q_d = 0) at s = jω.
+
+    From (3.6)-(3.8) and their ESπ1/3/4 analogues (Section 3.3):
+
+        q/τ_ext   = 1 / (s Z(s))                        (Z from the 3-DoF loop)
+        η/q       = K / (B s² + D_η s + K)               (motor, 3.7)
+        q_m/q     = K_m / (m s² + D_q s + K_m + K_q)     (ESπ1/2: K_q ties q_m to q_d = 0)
+        q_m/q     = K_m / (m s² + D_q s + K_m)           (ESπ3/4: D_q damps q_m to ground)
+
+    omega (n,) rad/s; returns complex arrays (n,) for "q", "eta", "qm" [rad per N m]
+    (``qm`` is absent for ESπ0, which has no virtual mass coordinate).
+    """
+    v = int(variant)
+    w = np.asarray(omega, dtype=float)
+    s = 1j * w
+    z = np.asarray(freqresp(transfer_functions(v, c, plant)["Z"], jnp.asarray(w)))
+    q = 1.0 / (s * z)
+    B, K = float(plant.B), float(plant.K)
+    out = {"q": q, "eta": q * K / (B * s**2 + float(c.Deta) * s + K)}
+    if v != 0:
+        m = float(c.m) if v in (2, 4) else 0.0
+        Km, Kq, Dq = float(c.Km), float(c.Kq), float(c.Dq)
+        tie = Kq if v in (1, 2) else 0.0
+        out["qm"] = q * Km / (m * s**2 + Dq * s + Km + tie)
+    return out

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import jax
@@ -72,7 +71,7 @@ class Evaluation:
         }
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jax.jit  # the variant is traced: one compilation serves ESπ0-4
 def _functions(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
     tfs = transfer_functions(variant, c, plant, ref)
     row = objective_row(variant, c, plant, weight)

@@ -25,7 +25,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import _poly as poly  # noqa: E402
-from ._analysis import THESIS_GRID, freqresp, frequency_responses  # noqa: E402
+from ._analysis import (  # noqa: E402
+    THESIS_GRID,
+    closed_loop_poles,
+    freqresp,
+    frequency_responses,
+    substitution_states,
+)
 from ._evaluate import evaluate  # noqa: E402
 from ._model import Controller, Plant, Rational, Reference, Variant, transfer_functions  # noqa: E402
 from ._params import START, TABLE_4_1, from_thesis, thesis_vector  # noqa: E402
@@ -172,7 +178,8 @@ def step_response(tf: Rational, t: np.ndarray) -> np.ndarray:
     B = np.zeros(n)
     B[-1] = 1.0
     h = (t[1] - t[0]) * w
-    aug = np.zeros((n + 1, n + 1))
+    # padded to one size (zero rows and columns add identity blocks), so expm compiles once
+    aug = np.zeros((tf.den.shape[-1] + 1, tf.den.shape[-1] + 1))
     aug[:n, :n], aug[:n, n] = A, B
     E = np.asarray(jax.scipy.linalg.expm(jnp.asarray(aug * h)))
     Ad, Bd = E[:n, :n], E[:n, n]
@@ -368,6 +375,182 @@ def fig_comparison(out: Path, quick: bool) -> Artifact:
     )
 
 
+# --------------------------------------------------------------------------- 7
+
+
+#: Fig 4.1's detuned ESπ4: K_q = K_V, D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M, D_η by (3.26)
+def detuned_espi4(plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
+    Kq = float(ref.Kv)
+    return Controller(
+        Kq=jnp.asarray(Kq),
+        Km=jnp.asarray(5.0 * Kq),
+        Dq=jnp.asarray(0.1 * 2.0 * math.sqrt(Kq * float(plant.M))),
+        Deta=jnp.asarray(0.3 * 2.0 * math.sqrt(float(plant.K) * float(plant.B))),
+        m=jnp.asarray(2.5 * float(plant.M)),
+    )
+
+
+#: Fig 4.2's motor-inertia case: B = 5 kg m², D_η = 0.1·2√(K B)
+HEAVY_MOTOR = Plant(B=5.0)
+
+
+def resonance_modes(variant: int, c: Controller, plant: Plant = Plant()) -> list[dict]:
+    """Oscillatory closed-loop modes (roots λ of P with Im λ > 0), lowest first.
+
+    Each: natural frequency |λ|, damping ratio -Re λ/|λ|, the forced frequency
+    ω_d = Im λ, and the substitution-model responses q, η, q_m to τ_ext there.
+    """
+    poles = closed_loop_poles(variant, c, plant).poles
+    modes = []
+    for lam in sorted((p for p in poles if p.imag > 1e-9), key=lambda p: p.imag):
+        st = substitution_states(variant, c, [lam.imag], plant)
+        modes.append(
+            {
+                "omega_n": float(abs(lam)),
+                "zeta": float(-lam.real / abs(lam)),
+                "omega_d": float(lam.imag),
+                **{k: complex(v[0]) for k, v in st.items()},
+            }
+        )
+    return modes
+
+
+def impedance_extrema(variant: int, c: Controller, plant: Plant = Plant(), lo=0.1, hi=1000.0) -> list[dict]:
+    """Stationary points of |Z(jω)| in [lo, hi]: dips (resonances) and peaks (anti-resonances)."""
+    from ._peak import stationary_points
+
+    tf = transfer_functions(variant, c, plant)["Z"]
+    st = stationary_points(tf.num, tf.den)
+    out = []
+    for w, val, curv, ok in zip(*(np.asarray(a) for a in st), strict=True):
+        if ok and lo <= w <= hi:
+            out.append({"omega": float(w), "Z_db": float(_db(val)), "kind": "peak" if curv < 0 else "dip"})
+    return sorted(out, key=lambda e: e["omega"])
+
+
+def _phase_deg(a: complex, b: complex) -> float:
+    """Phase of a relative to b in degrees, in (-180, 180]."""
+    d = math.degrees(np.angle(a / b))
+    return 180.0 if d <= -180.0 + 1e-9 else d
+
+
+def fig_resonances(out: Path, quick: bool) -> Artifact:
+    """Fig 4.1–4.3: resonances of a detuned ESπ4 with the oscillations of q and q_m; the motor anti-resonance."""
+    plant = Plant()
+    c = detuned_espi4(plant)
+    modes = resonance_modes(4, c, plant)
+    ext = impedance_extrema(4, c, plant)
+    w = np.logspace(-1, 3, 800 if quick else 4000)
+    fr = frequency_responses(4, c, jnp.asarray(w), plant)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    ax = axes[0, 0]
+    _band_plot(ax, w, np.asarray(fr["Z_V"]))
+    ax.semilogx(w, _db(fr["Z"]), label="ESπ4 (D_q=0.1·2√(K_q M), K_m=5K_q, m=2.5M)")
+    for k, md in enumerate(modes):
+        ax.axvline(md["omega_d"], color=f"C{k + 1}", ls=":", lw=1.2)
+        ax.annotate(f"{md['omega_d']:.1f}", (md["omega_d"], ax.get_ylim()[0]), color=f"C{k + 1}", fontsize=8)
+    ax.set_title("(a) impedance, closed-loop modes dotted")
+    ax.legend(fontsize=7)
+    t_unit = np.linspace(0, 2, 400)  # two periods
+    rows = []
+    for k, md in enumerate(modes[:3]):
+        ax = axes.flat[k + 1]
+        wd = md["omega_d"]
+        t = t_unit * 2 * np.pi / wd
+        scale = max(abs(md["q"]), abs(md["qm"]))
+        for key, lab, style in (("q", "q (link M)", "-"), ("qm", "q_m (virtual mass m)", "--")):
+            ax.plot(t, np.real(md[key] * np.exp(1j * wd * t)) / scale, style, label=lab)
+        ph = _phase_deg(md["qm"], md["q"])
+        ax.set_title(f"({'bcd'[k]}) mode at {wd:.2f} rad/s, ζ={md['zeta']:.3f}: q_m − q phase {ph:.0f}°", fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("normalised position [-]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        rows.append(
+            [
+                f"mode {k + 1}",
+                md["omega_n"],
+                md["zeta"],
+                wd,
+                abs(md["qm"] / md["q"]),
+                ph,
+                "in phase" if abs(ph) < 90 else "out of phase",
+            ]
+        )
+    fig.suptitle("Fig 4.1: resonances of ESπ4 and oscillations of q and q_m under τ_ext = sin(ω_d t)")
+    fig.tight_layout()
+    f1 = _save(fig, out, "fig4_1_resonances_espi4")
+
+    # Fig 4.2/4.3: heavy motor with little motor damping, ESπ4 at its Table 3.4 start point
+    heavy = HEAVY_MOTOR
+    cs = from_thesis(4, thesis_vector(4, {}), heavy)._replace(
+        Deta=jnp.asarray(0.1 * 2.0 * math.sqrt(float(heavy.K) * float(heavy.B)))
+    )
+    cn = from_thesis(4, thesis_vector(4, {}), plant)
+    peaks = [e for e in impedance_extrema(4, cs, heavy) if e["kind"] == "peak"]
+    w_motor = math.sqrt(float(heavy.K) / float(heavy.B))
+    anti = min(peaks, key=lambda e: abs(math.log(e["omega"] / w_motor)))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    frh = frequency_responses(4, cs, jnp.asarray(w), heavy)
+    frn = frequency_responses(4, cn, jnp.asarray(w), plant)
+    _band_plot(ax, w, np.asarray(frh["Z_V"]))
+    ax.semilogx(w, _db(frn["Z"]), label=f"ESπ4 start, B={plant.B}, D_η=0.3·2√(KB)")
+    ax.semilogx(w, _db(frh["Z"]), label=f"ESπ4 start, B={heavy.B}, D_η=0.1·2√(KB)")
+    ax.axvline(anti["omega"], color="C1", ls=":")
+    ax.annotate(f"motor anti-resonance {anti['omega']:.2f} rad/s", (anti["omega"], anti["Z_db"]), fontsize=8)
+    ax.legend(fontsize=7)
+    ax.set_title("Fig 4.2: increased impedance at the resonance of the motor inertia B")
+    f2 = _save(fig, out, "fig4_2_motor_antiresonance")
+
+    wa = anti["omega"]
+    st = substitution_states(4, cs, [wa], heavy)
+    eta, q = complex(st["eta"][0]), complex(st["q"][0])
+    t = t_unit * 2 * np.pi / wa
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    tau = np.sin(wa * t)
+    ax.plot(t, tau, label="τ_ext / 1 N m")
+    ax.plot(t, np.imag(eta * np.exp(1j * wa * t)) / abs(eta), "--", label=f"η / {abs(eta):.3g} rad (motor B)")
+    ax.plot(t, np.imag(q * np.exp(1j * wa * t)) / abs(eta), ":", label="q / same scale (link)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normalised [-]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ph_eta = _phase_deg(eta, 1.0)
+    ax.set_title(f"Fig 4.3: τ_ext and motor position at {wa:.2f} rad/s: phase {ph_eta:.1f}°")
+    f3 = _save(fig, out, "fig4_3_motor_absorber")
+
+    zv_db = float(_db(np.asarray(freqresp(transfer_functions(4, cs, heavy)["Z_V"], jnp.asarray([wa])))[0]))
+    table = _markdown(
+        ["ESπ4 detuned", "ω_n [rad/s]", "ζ", "ω_d [rad/s]", "amplitude q_m/q", "phase q_m − q [°]", "M and m"], rows
+    )
+    table += "\n\n" + _markdown(
+        ["stationary point of the impedance [rad/s]", "impedance [dB]", "kind"],
+        [[e["omega"], e["Z_db"], e["kind"]] for e in ext],
+    )
+    table += "\n\n" + _markdown(
+        ["motor case (B=5, D_η=0.1·2√(KB))", "value"],
+        [
+            ["√(K/B) [rad/s]", w_motor],
+            ["impedance peak [rad/s]", wa],
+            ["Z over Z_V there [dB]", anti["Z_db"] - zv_db],
+            ["phase η − τ_ext [°]", ph_eta],
+            ["amplitude η/q", abs(eta / q)],
+        ],
+    )
+    summary = (
+        "Resonances are the oscillatory roots of the characteristic polynomial P (poles of the admittance 1/Z); "
+        "the oscillations are steady-state responses of the substitution model (3.6)-(3.8) to τ_ext = sin(ω_d t)."
+    )
+    return Artifact(
+        "resonances",
+        "Resonances of ESπ4 and the motor anti-resonance (Fig 4.1–4.3)",
+        [f1, f2, f3],
+        table,
+        summary,
+        data={"modes": modes, "extrema": ext, "motor_peak": wa, "motor_phase": ph_eta, "w_motor": w_motor},
+    )
+
+
 # --------------------------------------------------------------------------- 8, 9
 
 
@@ -436,8 +619,8 @@ def fig_table41(out: Path, quick: bool) -> Artifact:
 # --------------------------------------------------------------------------- 10
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _landscape_values(variant: int, theta: jax.Array):
+@jax.jit  # traced variant: ESπ2 and ESπ4 share one compilation
+def _landscape_values(variant, theta: jax.Array):
     from ._analysis import impedance_margin_grid, objective
 
     def one(th):
@@ -562,18 +745,22 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
 
     @jax.jit
     def kkt_solve(y0, lp0):
-        gJ = jax.grad(log_j)(y0, lp0)
-        A = jax.jacobian(con)(y0, lp0)  # (m, d)
+        # derivatives in x = (y, log p) at once: one gradient, one Jacobian, one Hessian
+        d = y0.shape[0]
+        x0 = jnp.concatenate([y0, lp0])
+        lj = lambda x: log_j(x[:d], x[d:])  # noqa: E731
+        cn = lambda x: con(x[:d], x[d:])  # noqa: E731
+        g_full = jax.grad(lj)(x0)
+        C_full = jax.jacfwd(cn)(x0)  # (m, d + n_p)
+        gJ, A, cp = g_full[:d], C_full[:, :d], C_full[:, d:]
         lam = -jnp.linalg.lstsq(A.T, gJ)[0]  # ∇J + Aᵀλ = 0
-        lag = lambda y, lp: log_j(y, lp) + jnp.dot(lam, con(y, lp))  # noqa: E731
-        H = jax.hessian(lag)(y0, lp0)
-        Lzp = jax.jacfwd(jax.grad(lag), argnums=1)(y0, lp0)
-        cp = jax.jacobian(con, argnums=1)(y0, lp0)  # (m, n_p)
-        d, m = y0.shape[0], A.shape[0]
+        H_full = jax.hessian(lambda x: lj(x) + jnp.dot(lam, cn(x)))(x0)
+        H, Lzp = H_full[:d, :d], H_full[:d, d:]
+        m = A.shape[0]
         kkt = jnp.block([[H, A.T], [A, jnp.zeros((m, m))]])
         sol = jnp.linalg.solve(kkt, -jnp.concatenate([Lzp, cp], axis=0))
         dz = sol[:d]
-        return jax.grad(log_j, argnums=1)(y0, lp0) + gJ @ dz, dz, lam
+        return g_full[d:] + gJ @ dz, dz, lam
 
     dlogJ, dz, lam = kkt_solve(z0[jnp.asarray(dims)], lp0)
     return {
@@ -596,7 +783,8 @@ def reoptimised(variant: int, z_opt: np.ndarray, changes: list[dict]) -> np.ndar
     out = []
     cfg = OptimizeConfig()
     for i in range(0, len(probs), 4):
-        batch = jax.tree.map(lambda *x: jnp.stack([jnp.asarray(a) for a in x]), *probs[i : i + 4])
+        # numpy leaves: strongly typed, so the avals equal optimize()'s and its compilation is reused
+        batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *probs[i : i + 4])
         z = jnp.broadcast_to(jnp.asarray(z_opt), (4, cfg.max_clusters, 2))
         zp = _polish_batch(False, cfg.polish_steps, batch, z)
         cert = _certify_batch(False, batch, zp)
@@ -615,9 +803,11 @@ def fig_sensitivity(out: Path, quick: bool) -> Artifact:
     h = 1e-3
     checked = ["M", "Kv"] if quick else names
     fd = {}
-    for k in checked:
-        base = {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
-        (zp, Jp), (zm, Jm) = reoptimised(2, opt.z, [{k: base[k] * math.exp(h)}, {k: base[k] * math.exp(-h)}])
+    base = {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
+    changes = [{k: base[k] * math.exp(sign * h)} for k in checked for sign in (1, -1)]
+    results = reoptimised(2, opt.z, changes)  # one batch of 4 problems per two parameters
+    for i, k in enumerate(checked):
+        (zp, Jp), (zm, Jm) = results[2 * i], results[2 * i + 1]
         fd[k] = ((math.log(Jp) - math.log(Jm)) / (2 * h), (zp - zm) / (2 * h))
     fig, ax = plt.subplots(1, 3, figsize=(12, 4), sharey=True)
     labels = ["‖·‖∞*", "X*", "m*/M"]
@@ -661,6 +851,7 @@ STUDIES: dict[str, Callable[[Path, bool], Artifact]] = {
     "band": fig_band,
     "noise_disturbance": fig_noise_disturbance,
     "comparison": fig_comparison,
+    "resonances": fig_resonances,
     "pole_zero": fig_pole_zero,
     "table41": fig_table41,
     "landscape": fig_landscape,

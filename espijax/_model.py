@@ -172,6 +172,7 @@ def plant_polys(plant: Plant) -> tuple[Array, Array]:
     return _p(z, z, (B + M) * K, z, B * M), _p(K, z, B)
 
 
+@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
     """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring)."""
     M, B, K = plant
@@ -217,6 +218,7 @@ def weight_den(weight: Weight) -> Array:
     return _p(w**3, 3 * w**2, 3 * w, 1.0 + 0 * w)
 
 
+@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def transfer_functions(
     variant, c: Controller, plant: Plant = Plant(), ref: Reference = Reference()
 ) -> dict[str, Rational]:
@@ -248,6 +250,7 @@ def transfer_functions(
     }
 
 
+@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def objective_row(variant, c: Controller, plant: Plant = Plant(), weight: Weight = Weight()) -> Rational:
     """The thesis objective row ``[w_N N, D]`` (3.33) over one common denominator.
 

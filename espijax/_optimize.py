@@ -190,9 +190,22 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _certify_batch(free: bool, problems: Problem, z: Array) -> Certificate:
+def _certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
     one = lambda p, zz: certify(p, zz, free)  # noqa: E731
     return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
+
+
+#: points per problem in one compiled certification call (one shape for starts and clusters)
+CERTIFY_CHUNK = 64
+
+
+def _certify_batch(free: bool, problems: Problem, z: Array) -> Certificate:
+    """`certify` over z (V, n, dim), in chunks of `CERTIFY_CHUNK` points (padded by repetition)."""
+    n = z.shape[1]
+    pad = -n % CERTIFY_CHUNK
+    zp = jnp.concatenate([z, jnp.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1)
+    parts = [_certify_chunk(free, problems, zp[:, i : i + CERTIFY_CHUNK]) for i in range(0, n + pad, CERTIFY_CHUNK)]
+    return jax.tree.map(lambda *a: jnp.concatenate(a, axis=1)[:, :n], *parts)
 
 
 def active_constraints(problem: Problem, z: Array, free: bool, tol: float = 1e-4):
@@ -295,6 +308,11 @@ def _polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
 
 
 @functools.partial(jax.jit, static_argnums=0)
+def _exact_objective_jit(free: bool, problem: Problem, z: Array) -> Array:
+    return exact_objective(problem, z, free)
+
+
+@functools.partial(jax.jit, static_argnums=0)
 def _probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
     def f(zz):
         zz = restore(problem, zz, free, iters=3)  # probe along the active constraint too
@@ -335,12 +353,13 @@ def local_check(
     mask = np.asarray(active_mask(problem.variant, free))
     dims = np.flatnonzero(mask)
     eye = np.eye(mask.size)[dims]
-    rnd = np.asarray(jax.random.normal(key, (n_random, mask.size))) * mask
+    # as many random directions as frozen unit ones: one probe count (one compilation) for all variants
+    rnd = np.asarray(jax.random.normal(key, (n_random + 2 * (mask.size - dims.size), mask.size))) * mask
     rnd /= np.linalg.norm(rnd, axis=1, keepdims=True) + 1e-300
     dirs = np.concatenate([eye, -eye, rnd])
     pts = np.concatenate([z + r * dirs for r in radii])
     J, g = _probe_batch(free, problem, jnp.asarray(pts))
-    J0 = float(exact_objective(problem, jnp.asarray(z), free))
+    J0 = float(_exact_objective_jit(free, problem, jnp.asarray(z)))
     J, g = np.asarray(J), np.asarray(g)
     feasible = (g <= 0) & np.isfinite(J)
     best = float(np.min(J[feasible])) if feasible.any() else math.inf
@@ -488,7 +507,7 @@ def optimize(
         )
     t0 = time.perf_counter()
     V = len(variants)
-    f64 = lambda x: jnp.full((V,), float(x))  # noqa: E731
+    f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
     problems = Problem(
         variant=jnp.asarray(variants),
         plant=Plant(*(f64(x) for x in plant)),

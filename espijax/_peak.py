@@ -222,3 +222,47 @@ def hinf_norm(num: Array, den: Array, newton_steps: int = 4) -> Peak:
     value = jnp.where(stable, jnp.where(proper, pk.value, jnp.inf), jnp.inf)
     freq = jnp.where(stable, jnp.where(proper, pk.frequency, jnp.inf), jnp.nan)
     return Peak(value=value, frequency=freq)
+
+
+class Stationary(NamedTuple):
+    """Interior stationary points of ``σ̄(H(jω))`` (padded; use ``valid``).
+
+    frequency (n,) [rad/s], value (n,) = σ̄ there, curvature (n,) =
+    ``d² log σ̄² / d(log ω)²`` (< 0: local maximum, > 0: local minimum), valid (n,).
+    """
+
+    frequency: Array
+    value: Array
+    curvature: Array
+    valid: Array
+
+
+@functools.partial(jax.jit, static_argnames="newton_steps")
+def stationary_points(num: Array, den: Array, newton_steps: int = 8) -> Stationary:
+    """Every ω > 0 with ``d σ̄(H(jω))/dω = 0``: resonances and anti-resonances.
+
+    The candidates are the real positive roots of ``h = f'g - fg'`` (module
+    docstring), refined by Newton steps on ``φ_u = d log σ̄² / d log ω = 0``
+    (unguarded, so minima converge too; each step clipped to a factor e^±0.5).
+    A candidate is valid if ``|φ_u|`` ends below 1e-6 and its root of h was
+    (numerically) real; duplicates are marked invalid.
+    """
+    nums = num[None, :] if num.ndim == 1 else num
+    w_ref = reference_frequency(den)
+    ns = poly.scale_variable(nums, w_ref)
+    ds = poly.scale_variable(den, w_ref)
+    t, ok = _stationary_candidates(ns, ds)
+
+    def newton(_, t):
+        g1, g2 = _log_gain2_derivatives(ns, ds, t)
+        step = jnp.clip(jnp.nan_to_num(-g1 / jnp.where(g2 == 0, 1.0, g2)), -0.5, 0.5)
+        return t * jnp.exp(step)
+
+    t = jax.lax.fori_loop(0, newton_steps, newton, jnp.where(ok, t, 1.0))
+    g1, g2 = _log_gain2_derivatives(ns, ds, t)
+    ok = ok & (jnp.abs(g1) < 1e-6) & jnp.isfinite(t)
+    # one representative per cluster of equal frequencies
+    same = jnp.abs(jnp.log(t[:, None] / t[None, :])) < 1e-7
+    earlier = jnp.tril(same & ok[None, :] & ok[:, None], k=-1)
+    ok = ok & ~jnp.any(earlier, axis=1)
+    return Stationary(frequency=t * w_ref, value=jnp.sqrt(_gain2(ns, ds, t)), curvature=g2, valid=ok)

@@ -3,9 +3,26 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import tempfile
 
+import jax
 import numpy as np
 import pytest
+
+# One fresh persistent compilation cache per test session, shared with the CLI
+# subprocesses (ESPIJAX_CACHE): every session starts cold, but a kernel is
+# compiled once per session rather than once per process.
+_SESSION_CACHE = tempfile.mkdtemp(prefix="espijax-test-cache-")
+os.environ["ESPIJAX_CACHE"] = _SESSION_CACHE
+jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
+
 
 PLANT = {"M": 1.0, "B": 0.598, "K": 374.0}
 KV = 200.0

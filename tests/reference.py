@@ -66,11 +66,8 @@ def three_dof(variant, p, s, plant=PLANT):
     }
 
 
-def mechanical(variant, p, s, plant=PLANT):
-    """R_Mech = q/q_d and Z_Mech = τ_ext/(s q) of the mechanical substitution model.
-
-    Unknowns (q, η[, q_m]); equations (3.6)-(3.8) and their ESπ0/1/3/4 analogues.
-    """
+def _mechanical_solve(variant, p, s, plant):
+    """Solver (q_d, τ_ext) -> (q, η[, q_m]) of equations (3.6)-(3.8) and their ESπ0/1/3/4 analogues."""
     M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
     Kq, Km, Dq, Deta, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "Deta", "m"))
     motor = [-K, B * s**2 + Deta * s + K]  # B s² η = -K(η - q) - D_η s η
@@ -79,7 +76,7 @@ def mechanical(variant, p, s, plant=PLANT):
         if variant == 0:
             A = mp.matrix([[M * s**2 + K + Kq + Dq * s, -K], motor])
             b = mp.matrix([Kq * qd + tau, 0])
-            return mp.lu_solve(A, b)[0]
+            return mp.lu_solve(A, b)
         mass = m * s**2 if variant in (2, 4) else 0
         if variant in (1, 2):  # link: -Km(q - qm); virtual: mass qm = Km(q-qm) - Kq(qm-qd) - Dq s qm
             link = [M * s**2 + K + Km, -K, -Km]
@@ -90,9 +87,20 @@ def mechanical(variant, p, s, plant=PLANT):
             virt = [-Km, 0, mass + Km + Dq * s]
             b = mp.matrix([tau + Kq * qd, 0, 0])
         A = mp.matrix([link, motor + [0], virt])
-        return mp.lu_solve(A, b)[0]
+        return mp.lu_solve(A, b)
 
-    return {"R": solve(1, 0), "Z": 1 / (s * solve(0, 1))}
+    return solve
+
+
+def mechanical(variant, p, s, plant=PLANT):
+    """R_Mech = q/q_d and Z_Mech = τ_ext/(s q) of the mechanical substitution model."""
+    solve = _mechanical_solve(variant, p, s, plant)
+    return {"R": solve(1, 0)[0], "Z": 1 / (s * solve(0, 1)[0])}
+
+
+def mechanical_states(variant, p, s, plant=PLANT):
+    """(q, η[, q_m]) of the mechanical substitution model for τ_ext = 1, q_d = 0."""
+    return list(_mechanical_solve(variant, p, s, plant)(0, 1))
 
 
 def objective_gain(variant, p, omega, KN=150.0, wc=100.0, plant=PLANT):

@@ -1,4 +1,5 @@
-"""The command line as a user runs it (subprocesses)."""
+"""The command line: in-process through `main` (sharing the session's compilations), and
+from the shell as a subprocess where exit codes and stderr are the point."""
 
 from __future__ import annotations
 
@@ -26,10 +27,19 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "espijax", *args], capture_output=True, text=True, timeout=300)
 
 
-def test_evaluate_json_at_the_espi2_start_point():
-    out = run("evaluate", "--variant", "2", "--json")
-    assert out.returncode == 0, out.stderr
-    data = json.loads(out.stdout)
+def cli(capsys, *args):
+    """``espijax ARGS`` in this process: (exit code, stdout, stderr)."""
+    from espijax._cli import main
+
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_evaluate_json_at_the_espi2_start_point(capsys):
+    code, stdout, stderr = cli(capsys, "evaluate", "--variant", "2", "--json")
+    assert code == 0, stderr
+    data = json.loads(stdout)
     assert set(data) == KEYS
     assert data["variant"] == 2
     assert data["params"]["X"] == 10.0 and data["params"]["m/M"] == 0.1
@@ -39,19 +49,21 @@ def test_evaluate_json_at_the_espi2_start_point():
     assert data["impedance_margin_db"] < 0
 
 
-def test_evaluate_espi0_reports_infinite_objective_and_free_set():
-    data = json.loads(run("evaluate", "--variant", "0", "--json").stdout)
+def test_evaluate_espi0_reports_infinite_objective_and_free_set(capsys):
+    data = json.loads(cli(capsys, "evaluate", "--variant", "0", "--json")[1])
     assert data["hinf"] == "inf" and data["params"]["m"] is None
-    out = run("evaluate", "--variant", "4", "--params", "free", "--param", "Kq=250", "--param", "m=0.2", "--json")
-    assert out.returncode == 0, out.stderr
-    p = json.loads(out.stdout)["params"]
+    code, stdout, stderr = cli(
+        capsys, "evaluate", "--variant", "4", "--params", "free", "--param", "Kq=250", "--param", "m=0.2", "--json"
+    )
+    assert code == 0, stderr
+    p = json.loads(stdout)["params"]
     assert p["Kq"] == 250.0 and p["m"] == 0.2 and p["Km"] == 2000.0
 
 
-def test_evaluate_table():
-    out = run("evaluate", "--variant", "3", "--param", "Km=1154.6", "--plant", "M=1.0,K=374")
-    assert out.returncode == 0
-    assert "‖[w_N N, D]‖∞" in out.stdout and "M_S" in out.stdout
+def test_evaluate_table(capsys):
+    code, stdout, _ = cli(capsys, "evaluate", "--variant", "3", "--param", "Km=1154.6", "--plant", "M=1.0,K=374")
+    assert code == 0
+    assert "‖[w_N N, D]‖∞" in stdout and "M_S" in stdout
 
 
 @pytest.mark.parametrize(

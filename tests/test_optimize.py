@@ -32,7 +32,12 @@ def z_thesis(variant, named):
 
 @pytest.fixture(scope="module")
 def results():
-    return ej.optimize((1, 2, 3, 4), starts=STARTS, seed=0)
+    # the same call as `espijax reproduce --quick` makes (cached there, reused by test_reproduce)
+    from espijax._figures import QUICK_STARTS, optimised
+
+    assert QUICK_STARTS == STARTS
+    opt = optimised(True)
+    return [opt[v]["result"] for v in (1, 2, 3, 4)]
 
 
 @pytest.mark.parametrize("named,peak_at_infinity", [(ej.TABLE_4_1[2], True), (ej.START[2], False)])
@@ -117,13 +122,6 @@ def test_vmapped_solver_steps_equal_looped():
     np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
 
 
-def test_fixed_seed_is_reproducible(results):
-    again = ej.optimize((1, 2, 3, 4), starts=STARTS, seed=0)
-    assert json.dumps([r.to_json() | {"seconds": 0} for r in results]) == json.dumps(
-        [r.to_json() | {"seconds": 0} for r in again]
-    )
-
-
 def test_certificate_rejects_unstable_and_infeasible_points():
     z = z_thesis(2, ej.START[2])
     ok = ej.certify(problem(2), z, False)
@@ -200,12 +198,17 @@ def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):
     assert out.out.count("no certified point") == 4
 
 
-def test_cli_optimize_json_keys(capsys):
+def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, capsys):
     from espijax._cli import main
 
-    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--json"]) == 0
+    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert [d["variant"] for d in data] == [1, 2, 3, 4]
+    # a second, independent run with the same seed gives the same result, bit for bit
+    for d, r in zip(data, results, strict=True):
+        ref = r.to_json()
+        for key in ("params", "hinf", "peak_frequency", "impedance_margin_db", "distinct_optima", "local_check"):
+            assert json.dumps(d[key]) == json.dumps(ref[key]), key
     for d in data:
         assert {
             "variant",

@@ -119,6 +119,14 @@ def test_routh_hurwitz_agrees_with_numpy_roots():
         assert bool(ej.is_hurwitz(padded(*c))) == bool(margin < 0), c
 
 
+@jax.jit  # traced variant: one compilation for every example
+def _exact_and_grid_peak(variant, c):
+    row = ej.objective_row(variant, c)
+    pk = ej.hinf_norm(row.num, row.den)
+    grid = jnp.sqrt(jnp.sum(jnp.abs(ej.freqresp(row, jnp.logspace(-3, 7, 20001))) ** 2, axis=0))
+    return pk.value, jnp.max(grid), ej.is_hurwitz(row.den)
+
+
 @settings(max_examples=30, deadline=None)
 @given(
     variant=st.integers(1, 4),
@@ -127,25 +135,26 @@ def test_routh_hurwitz_agrees_with_numpy_roots():
 def test_hinf_is_never_below_a_dense_grid(variant, logs):
     base = {"Kq": 200.0, "Km": 2000.0, "Dq": 20.0, "Deta": 9.0, "m": 0.1}
     p = {k: base[k] * 10.0**x for k, x in zip(base, logs, strict=True)}
-    c = controller(p)
-    pk = ej.objective(variant, c)
-    row = ej.objective_row(variant, c)
-    w = np.logspace(-3, 7, 20001)
-    grid = np.sqrt(np.sum(np.abs(np.asarray(ej.freqresp(row, w))) ** 2, axis=0))
-    if not np.isfinite(float(pk.value)):
-        assert not bool(ej.is_hurwitz(row.den))
+    exact, grid, hurwitz = map(np.asarray, _exact_and_grid_peak(variant, controller(p)))
+    if not np.isfinite(exact):
+        assert not bool(hurwitz)
         return
     # an exact peak can never be below any sampled value (rounding: 1e-12)
-    assert float(pk.value) >= grid.max() * (1 - 1e-12)
+    assert float(exact) >= float(grid) * (1 - 1e-12)
 
 
 def test_hinf_gradient_matches_finite_differences():
     # envelope theorem at an interior peak (start point) and at a peak at infinity (Table 4.1)
+    def objective(x, v):
+        row = ej.objective_row(v, ej.from_thesis(v, jnp.exp(x)))
+        return ej.hinf_norm(row.num, row.den).value
+
+    f, grad = jax.jit(objective), jax.jit(jax.grad(objective))  # traced variant: compiled once
     for variant, named in ((2, ej.START[2]), (2, ej.TABLE_4_1[2]), (4, ej.START[4])):
         x0 = jnp.log(ej.thesis_vector(variant, named))
-        f = jax.jit(lambda x, v=variant: ej.objective(v, ej.from_thesis(v, jnp.exp(x))).value)
-        g = np.asarray(jax.jit(jax.grad(f))(x0))
+        v = jnp.asarray(variant)
+        g = np.asarray(grad(x0, v))
         h = 1e-5
-        fd = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(2)])
+        fd = np.array([(f(x0.at[i].add(h), v) - f(x0.at[i].add(-h), v)) / (2 * h) for i in range(2)])
         # central differences of a max-function: O(h²) truncation away from ties
         np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -37,7 +37,7 @@ def test_every_study_writes_non_empty_pngs_and_finite_tables(report):
         assert numbers, name
         assert not re.search(r"\bnan\b", a.table), name
         assert (out / f"{name}.md").exists()
-    assert len(list(out.glob("*.png"))) == sum(len(a.figures) for a in artifacts.values()) == 12
+    assert len(list(out.glob("*.png"))) == sum(len(a.figures) for a in artifacts.values()) == 15
 
 
 def test_report_embeds_figures_and_tables(report):
@@ -74,13 +74,13 @@ def test_sensitivity_matches_finite_differences_of_reoptimisation(report):
         np.testing.assert_allclose(data["implicit"][k], fd, rtol=2e-3, atol=2e-4, err_msg=k)
 
 
-def test_a_script_runs_as_a_command(tmp_path):
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "experiments" / "plant.py"), "--quick", "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr
-    assert (tmp_path / "fig3_1_plant_bode.png").stat().st_size > 10_000
-    assert (tmp_path / "plant.md").read_text().startswith("## Plant")
+def test_a_script_runs_as_a_command(tmp_path, monkeypatch):
+    # `python experiments/pole_zero.py --quick --out DIR`, run as __main__ in this process
+    # (sharing its compilations; the installed console script is run from the shell in test_cli)
+    script = ROOT / "experiments" / "pole_zero.py"
+    monkeypatch.setattr(sys, "argv", [str(script), "--quick", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(script), run_name="__main__")
+    assert done.value.code == 0
+    assert (tmp_path / "fig4_4_pole_zero.png").stat().st_size > 10_000
+    assert (tmp_path / "pole_zero.md").read_text().startswith("## Pole-zero")
