@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import jax  # noqa: E402
@@ -353,6 +354,7 @@ def fig_comparison(out: Path, quick: bool) -> Artifact:
     ax[0, 1].legend(fontsize=6)
     ax[0, 0].legend(fontsize=6)
     fig.suptitle("Fig 4.7: optimised ESπ1–4 against ESπ0 (K_q = K_V)")
+    fig.tight_layout()
     f = _save(fig, out, "fig4_7_comparison")
     table = _markdown(
         [
@@ -360,7 +362,7 @@ def fig_comparison(out: Path, quick: bool) -> Artifact:
             "M_S [dB]",
             "M_T [dB]",
             "weighted-noise peak vs ESπ0 [dB]",
-            "max |Z/Z_V| deviation [dB]",
+            "max deviation from Z_V [dB]",
             "overshoot [%]",
             "‖[w_N N, D]‖∞",
         ],
@@ -656,6 +658,7 @@ def fig_landscape(out: Path, quick: bool) -> Artifact:
         ax.plot(list(t41.values())[0], t41["m"], "c^", label="Table 4.1")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # minor labels overlap
         ax.set_xlabel(name)
         ax.set_ylabel("m/M [-]")
         ax.legend(fontsize=7, loc="lower left")

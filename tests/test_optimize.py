@@ -71,17 +71,24 @@ def test_soft_margin_tends_to_the_grid_margin():
         assert hard - 1e-9 <= soft <= hard + tau_c * math.log(2 * CONSTRAINT_GRID.size) + 1e-9
 
 
+_FD_CONFIG = ej.SurrogateConfig(tau=0.01, tau_c=0.05, rho=30.0, delta=0.02)
+# the problem (variant included) is traced: one compilation per parameter set, shared by variants
+_surrogate_jit = jax.jit(lambda prob, z, free: ej.surrogate(prob, z, free, _FD_CONFIG), static_argnums=2)
+_surrogate_grad = jax.jit(
+    jax.grad(lambda prob, z, free: ej.surrogate(prob, z, free, _FD_CONFIG), argnums=1), static_argnums=2
+)
+
+
 @pytest.mark.parametrize("variant,free", [(2, False), (4, False), (2, True)])
 def test_surrogate_gradient_matches_finite_differences(variant, free):
     prob = problem(variant)
-    cfg = ej.SurrogateConfig(tau=0.01, tau_c=0.05, rho=30.0, delta=0.02)
     z0 = z_thesis(variant, ej.START[variant])
     if free:
         c = ej.from_thesis(variant, ej.thesis_vector(variant, ej.START[variant]))
         z0 = jnp.log(jnp.stack([c.Kq, c.Km, c.Dq, c.Deta, c.m]))
     z0 = z0 + 0.05  # off the start point, so the penalty is active for some cases
-    f = jax.jit(lambda z: ej.surrogate(prob, z, free, cfg))
-    g = np.asarray(jax.jit(jax.grad(f))(z0))
+    f = lambda z: _surrogate_jit(prob, z, free)  # noqa: E731
+    g = np.asarray(_surrogate_grad(prob, z0, free))
     h = 1e-6
     fd = np.array([(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in range(z0.size)])
     # central differences, h = 1e-6 in log space: truncation ~h² and rounding ~eps/h
