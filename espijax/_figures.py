@@ -35,7 +35,8 @@ from ._analysis import (  # noqa: E402
 )
 from ._evaluate import evaluate  # noqa: E402
 from ._model import Controller, Plant, Rational, Reference, Variant, transfer_functions  # noqa: E402
-from ._params import START, TABLE_4_1, from_thesis, thesis_vector  # noqa: E402
+from ._params import START, TABLE_4_1, default_deta, from_thesis, thesis_vector  # noqa: E402
+from ._peak import stationary_points  # noqa: E402
 
 QUICK_STARTS = 8  # the test suite's optimize() shape: quick runs reuse its compilation
 FULL_STARTS = 256
@@ -380,14 +381,14 @@ def fig_comparison(out: Path, quick: bool) -> Artifact:
 # --------------------------------------------------------------------------- 7
 
 
-#: Fig 4.1's detuned ESπ4: K_q = K_V, D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M, D_η by (3.26)
 def detuned_espi4(plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
+    """Fig 4.1's detuned ESπ4: K_q = K_V, D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M, D_η by (3.26)."""
     Kq = float(ref.Kv)
     return Controller(
         Kq=jnp.asarray(Kq),
         Km=jnp.asarray(5.0 * Kq),
         Dq=jnp.asarray(0.1 * 2.0 * math.sqrt(Kq * float(plant.M))),
-        Deta=jnp.asarray(0.3 * 2.0 * math.sqrt(float(plant.K) * float(plant.B))),
+        Deta=jnp.asarray(default_deta(plant)),
         m=jnp.asarray(2.5 * float(plant.M)),
     )
 
@@ -419,8 +420,6 @@ def resonance_modes(variant: int, c: Controller, plant: Plant = Plant()) -> list
 
 def impedance_extrema(variant: int, c: Controller, plant: Plant = Plant(), lo=0.1, hi=1000.0) -> list[dict]:
     """Stationary points of |Z(jω)| in [lo, hi]: dips (resonances) and peaks (anti-resonances)."""
-    from ._peak import stationary_points
-
     tf = transfer_functions(variant, c, plant)["Z"]
     st = stationary_points(tf.num, tf.den)
     out = []
@@ -681,6 +680,8 @@ def fig_landscape(out: Path, quick: bool) -> Artifact:
 # --------------------------------------------------------------------------- 11
 
 SENSITIVITY_PARAMS = ("M", "B", "K", "Kv", "band", "KN", "wc")
+#: the default problem in those parameters (Plant, Reference, Weight and band defaults)
+SENSITIVITY_BASE = {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
 
 
 def _problem_from(p: dict):
@@ -714,7 +715,7 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
     from ._model import objective_row
     from ._surrogate import controller_from_z, impedance_db
 
-    base = base or {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
+    base = base or SENSITIVITY_BASE
     dims = [0, 1] if variant in (2, 4) else [0]
     z0 = jnp.asarray(z_opt)
     lp0 = jnp.log(jnp.asarray([base[k] for k in SENSITIVITY_PARAMS]))
@@ -778,8 +779,7 @@ def reoptimised(variant: int, z_opt: np.ndarray, changes: list[dict]) -> np.ndar
     """Exact re-optimisation (`polish` from z_opt) for perturbed problems; returns (len, 2) z and J."""
     from ._optimize import OptimizeConfig, _certify_batch, _polish_batch
 
-    base = {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
-    probs = [_problem_from(base | ch)._replace(variant=jnp.asarray(variant)) for ch in changes]
+    probs = [_problem_from(SENSITIVITY_BASE | ch)._replace(variant=jnp.asarray(variant)) for ch in changes]
     # the test suite's optimize() compiled _polish_batch for (4 problems, 6 points): reuse that shape
     while len(probs) % 4:
         probs.append(probs[0])
@@ -806,8 +806,7 @@ def fig_sensitivity(out: Path, quick: bool) -> Artifact:
     h = 1e-3
     checked = ["M", "Kv"] if quick else names
     fd = {}
-    base = {"M": 1.0, "B": 0.598, "K": 374.0, "Kv": 200.0, "band": 6.0, "KN": 150.0, "wc": 100.0}
-    changes = [{k: base[k] * math.exp(sign * h)} for k in checked for sign in (1, -1)]
+    changes = [{k: SENSITIVITY_BASE[k] * math.exp(sign * h)} for k in checked for sign in (1, -1)]
     results = reoptimised(2, opt.z, changes)  # one batch of 4 problems per two parameters
     for i, k in enumerate(checked):
         (zp, Jp), (zm, Jm) = results[2 * i], results[2 * i + 1]

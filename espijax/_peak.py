@@ -110,6 +110,13 @@ def _limit2(nums: Array, den: Array) -> Array:
     return jnp.sum(lim**2)
 
 
+def _scaled(num: Array, den: Array) -> tuple[Array, Array, Array]:
+    """``(ω_ref, nums(ω_ref t), den(ω_ref t))`` with nums as rows (r, L)."""
+    nums = num[None, :] if num.ndim == 1 else num
+    w_ref = reference_frequency(den)
+    return w_ref, poly.scale_variable(nums, w_ref), poly.scale_variable(den, w_ref)
+
+
 def _stationary_candidates(nums: Array, den: Array) -> tuple[Array, Array]:
     """Scaled frequencies ``t = sqrt(Re x)`` for every root x of ``f'g - fg'`` with Re x > 0."""
     f = jnp.sum(jax.vmap(poly.abs2_in_x)(nums), axis=0)
@@ -181,10 +188,7 @@ def peak_gain(
     length. ``hi = inf`` includes the limit ω → ∞ (exact, from the degrees);
     ``lo = 0`` includes ω = 0. Returns `Peak` with the frequency in rad/s.
     """
-    nums = num[None, :] if num.ndim == 1 else num
-    w_ref = reference_frequency(den)
-    ns = poly.scale_variable(nums, w_ref)
-    ds = poly.scale_variable(den, w_ref)
+    w_ref, ns, ds = _scaled(num, den)
     lo = jnp.asarray(lo, dtype=jnp.float64)
     hi = jnp.asarray(hi, dtype=jnp.float64)
     t_lo, t_hi = lo / w_ref, hi / w_ref
@@ -247,10 +251,7 @@ def stationary_points(num: Array, den: Array, newton_steps: int = 8) -> Stationa
     A candidate is valid if ``|φ_u|`` ends below 1e-6 and its root of h was
     (numerically) real; duplicates are marked invalid.
     """
-    nums = num[None, :] if num.ndim == 1 else num
-    w_ref = reference_frequency(den)
-    ns = poly.scale_variable(nums, w_ref)
-    ds = poly.scale_variable(den, w_ref)
+    w_ref, ns, ds = _scaled(num, den)
     t, ok = _stationary_candidates(ns, ds)
 
     def newton(_, t):

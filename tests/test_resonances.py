@@ -15,13 +15,8 @@ import espijax as ej
 from espijax import _figures as figs
 
 FORCED = [c for c in CASES if c[1] != 0 and ("start" in c[0] or "fig41" in c[0] or "random0" in c[0])]
-FIG41 = {
-    "Kq": 200.0,
-    "Km": 1000.0,
-    "Dq": 0.1 * 2 * math.sqrt(200.0),
-    "Deta": 0.3 * 2 * math.sqrt(374 * 0.598),
-    "m": 2.5,
-}
+BY_NAME = {name: params for name, _, params in CASES}
+FIG41 = BY_NAME["espi4-fig41"]
 
 
 def _controller(p):
@@ -61,7 +56,9 @@ def _abs_z(variant, p, w, plant=ref.PLANT):
 
 
 @pytest.mark.parametrize(
-    "variant,params", [(4, FIG41), (2, CASES[2][2]), (3, CASES[3][2])], ids=["fig41", "espi2", "espi3"]
+    "variant,params",
+    [(4, FIG41), (2, BY_NAME["espi2-start"]), (3, BY_NAME["espi3-start"])],
+    ids=["fig41", "espi2", "espi3"],
 )
 def test_impedance_extrema_are_stationary_points_of_the_mechanical_impedance(variant, params):
     ext = figs.impedance_extrema(variant, _controller(params))
