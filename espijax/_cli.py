@@ -231,6 +231,9 @@ def cmd_optimize(args) -> int:
     if args.starts < 1:
         raise UsageError("--starts must be at least 1")
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
+    plants = _plant_set(args, plant)
+    if plants is not None:
+        return _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants)
     results = optimize(
         variants,
         starts=args.starts,
@@ -274,6 +277,120 @@ def cmd_optimize(args) -> int:
     return 0
 
 
+def _plant_set(args, nominal: Plant):
+    """The plant set of ``--plant-set FILE`` or ``--plant-range ...`` (None: nominal tuning)."""
+    from ._robust import ConfigError, load_plant_set, parse_plant_range, plant_grid
+
+    try:
+        if args.plant_set and args.plant_range:
+            raise UsageError("give --plant-set or --plant-range, not both")
+        if args.plant_set:
+            return load_plant_set(args.plant_set, nominal)
+        if args.plant_range:
+            ranges = dict(parse_plant_range(t) for t in args.plant_range)
+            return plant_grid(nominal, ranges)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    return None
+
+
+def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants) -> int:
+    """Robust and nominal optimum per variant, and both on every plant (the price of robustness)."""
+    from ._optimize import optimize
+    from ._robust import plant_rows, price_of_robustness
+
+    progress = _progress(sys.stderr.isatty() and not args.json)
+    common = dict(starts=args.starts, seed=args.seed, config=cfg, ref=ref, weight=weight, band=band)
+    robust = optimize(variants, plant=plant, plants=plants, progress=progress, **common)
+    nominal = optimize(variants, plant=plant, progress=progress, **common)
+    payload = {"plants": plant_rows(plants), "variants": []}
+    lines = [
+        f"robust tuning over {len(payload['plants'])} plants (design plant M={plant.M:g}, B={plant.B:g}, K={plant.K:g})"
+    ]
+    for r, n in zip(robust, nominal, strict=True):
+        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band)
+        payload["variants"].append(
+            {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
+        )
+        lines += _result_lines(r, band, False)
+        label = Variant(r.variant).label
+        if r.best is None:
+            lines.append(f"    {label}: no controller meets the band on every plant")
+        worst_nom = max((row["nominal"]["hinf"] for row in table if row["nominal"]), default=math.inf)
+        ok_nom = sum(bool(row["nominal"] and row["nominal"]["ok"]) for row in table)
+        if n.best is not None:
+            lines.append(
+                f"    nominal optimum ‖·‖∞ = {n.best.hinf:.7g} on the design plant; on the set: worst {worst_nom:.7g}, "
+                f"inside the band on {ok_nom} of {len(table)} plants"
+            )
+        if r.best is not None and n.best is not None:
+            lines.append(
+                f"    price of robustness: {100 * (r.best.hinf / n.best.hinf - 1):+.3f} % in ‖·‖∞ over the nominal"
+            )
+        lines.append("    plant (M, B, K)          robust ‖·‖∞ / margin dB     nominal ‖·‖∞ / margin dB")
+        for row in table:
+            pl = row["plant"]
+            cells = [
+                "—"
+                if row[k] is None
+                else f"{row[k]['hinf']:9.6g} / {row[k]['margin_db']:+8.3g}{'' if row[k]['ok'] else ' ✗'}"
+                for k in ("robust", "nominal")
+            ]
+            lines.append(f"    {pl['M']:.4g}, {pl['B']:.4g}, {pl['K']:.4g}".ljust(29) + f"{cells[0]:<28}{cells[1]}")
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(payload, fh, indent=2)
+    print(json.dumps(payload) if args.json else "\n".join(lines))
+    failed = [r for r in robust if r.best is None]
+    if failed:
+        labels = ", ".join(Variant(r.variant).label for r in failed)
+        print(
+            f"espijax: infeasible: no robust controller of {labels} meets the ±{band:g} dB band on every plant",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from pathlib import Path
+
+    from ._robust import ConfigError
+    from ._sweep import init_distributed, load_config, run_sweep
+
+    try:
+        init_distributed(args.coordinator, args.num_processes, args.process_id)
+        cfg = load_config(args.config)
+        import jax
+
+        devices = jax.devices()
+        if args.devices is not None:
+            if not 1 <= args.devices <= len(devices):
+                raise UsageError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
+            devices = devices[: args.devices]
+        outcome = run_sweep(cfg, Path(args.out), devices, progress=_progress(sys.stderr.isatty()))
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    payload = {
+        "batches": cfg.batches,
+        "batches_run": outcome.batches_run,
+        "batches_resumed": outcome.batches_resumed,
+        "devices": len(devices),
+        "results": [r.to_json() for r in outcome.results],
+    }
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        print(
+            f"sweep: {cfg.batches} batches of {cfg.batch_starts} starts × {len(cfg.variants)} variant(s) "
+            f"({outcome.batches_resumed} found on disk, {outcome.batches_run} run now, {len(devices)} device(s), "
+            f"{outcome.seconds:.1f} s); results in {Path(args.out) / 'results.json'}"
+        )
+        for r in outcome.results:
+            print("\n".join(_result_lines(r, cfg.band, False)))
+    return 0 if all(r.best is not None for r in outcome.results) else 1
+
+
 def cmd_reproduce(args) -> int:
     from pathlib import Path
 
@@ -284,7 +401,7 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-_COMMANDS = ("evaluate", "optimize", "reproduce")
+_COMMANDS = ("evaluate", "optimize", "sweep", "reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -313,8 +430,24 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam")
     op.add_argument("--params", choices=("thesis", "free"), default="thesis")
     op.add_argument("--out", help="also write the JSON to this file")
+    op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
+    op.add_argument(
+        "--plant-range",
+        action="append",
+        metavar="NAME=LO:HI[:COUNT]",
+        help="robust tuning over a grid of M, B or K (repeatable; COUNT default 3)",
+    )
     _common(op)
     op.set_defaults(func=cmd_optimize)
+    sw = sub.add_parser("sweep", help="resumable, device-sharded sweep from a TOML config")
+    sw.add_argument("config", help="sweep config (TOML)")
+    sw.add_argument("--out", required=True, help="output folder: manifest.json, records.jsonl, results.json")
+    sw.add_argument("--devices", type=int, help="use the first N JAX devices (default: all)")
+    sw.add_argument("--json", action="store_true", help="print JSON")
+    sw.add_argument("--coordinator", help="multi-host: jax.distributed coordinator HOST:PORT")
+    sw.add_argument("--num-processes", type=int, help="multi-host: number of processes")
+    sw.add_argument("--process-id", type=int, help="multi-host: this process's index")
+    sw.set_defaults(func=cmd_sweep)
     rp = sub.add_parser("reproduce", help="the thesis's figures and tables, and new studies -> report.md")
     rp.add_argument("--out", default="out", help="output folder (default ./out)")
     rp.add_argument("--quick", action="store_true", help="few starts, coarse grids")

@@ -35,6 +35,7 @@ from ._params import THESIS_NAMES, merged_params
 from ._peak import is_hurwitz
 from ._surrogate import (
     FREE_DIM,
+    ROBUST_TAU,
     THESIS_DIM,
     Problem,
     SurrogateConfig,
@@ -44,6 +45,10 @@ from ._surrogate import (
     fast_grid_margin,
     fast_impedance_db,
     grid_margin,
+    over_plants,
+    plant_count,
+    plant_margins,
+    polish_log_objective,
     surrogate,
 )
 
@@ -89,28 +94,31 @@ def make_optimizer(cfg: OptimizeConfig) -> optax.GradientTransformationExtraArgs
     raise ValueError(f"unknown optimizer {cfg.optimizer!r} (choose adam or lbfgs)")
 
 
-def start_box(variant: int, free: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) of the log-uniform start box; frozen entries get a degenerate box at 1."""
+def start_box(variant: int, free: bool, box: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of the log-uniform start box; frozen entries get a degenerate box at 1.
+
+    ``box`` overrides entries of `THESIS_BOX` / `FREE_BOX` (name -> (lo, hi)).
+    """
     if free:
         names = ("Kq", "Km", "Dq", "Deta", "m")
-        lo = np.array([FREE_BOX[k][0] for k in names])
-        hi = np.array([FREE_BOX[k][1] for k in names])
+        full = FREE_BOX | (box or {})
     else:
-        first = "X" if variant in (1, 2) else "Km"
-        lo = np.array([THESIS_BOX[first][0], THESIS_BOX["m"][0]])
-        hi = np.array([THESIS_BOX[first][1], THESIS_BOX["m"][1]])
+        names = ("X" if variant in (1, 2) else "Km", "m")
+        full = THESIS_BOX | (box or {})
+    lo = np.array([full[k][0] for k in names], dtype=np.float64)
+    hi = np.array([full[k][1] for k in names], dtype=np.float64)
     mask = np.asarray(active_mask(variant, free))
     lo = np.where(mask > 0, lo, 1.0)
     hi = np.where(mask > 0, hi, 1.0)
     return np.log(lo), np.log(hi)
 
 
-def sample_starts(key: Array, variants: list[int], n: int, free: bool) -> Array:
+def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict | None = None) -> Array:
     """Log-uniform starts, shape (len(variants), n, dim); one subkey per variant."""
     keys = jax.random.split(key, len(variants))
     out = []
     for k, v in zip(keys, variants, strict=True):
-        lo, hi = start_box(v, free)
+        lo, hi = start_box(v, free, box)
         u = jax.random.uniform(k, (n, lo.size), dtype=jnp.float64)
         out.append(lo + (hi - lo) * u)
     return jnp.stack(out)
@@ -175,18 +183,44 @@ class Certificate(NamedTuple):
     certified: Array
 
 
-def certify(problem: Problem, z: Array, free: bool) -> Certificate:
-    """Certificate of log-parameters z (exact machinery only)."""
+def plant_certificates(problem: Problem, z: Array, free: bool) -> Certificate:
+    """`Certificate` of one controller on each plant: leaves () nominal, (P,) with a plant set."""
     from ._model import objective_row  # noqa: PLC0415
     from ._peak import hinf_norm  # noqa: PLC0415
 
     c = controller_from_z(problem, z, free)
-    row = objective_row(problem.variant, c, problem.plant, problem.weight)
-    pk = hinf_norm(row.num, row.den)
-    margin = grid_margin(problem, z, free)
-    stable = is_hurwitz(closed_loop(problem.variant, c, problem.plant).P)
-    ok = stable & (margin <= 0) & jnp.isfinite(pk.value) & jnp.all(jnp.isfinite(z))
-    return Certificate(pk.value, pk.frequency, margin, stable, ok)
+    finite_z = jnp.all(jnp.isfinite(z))
+
+    def one(plant):
+        row = objective_row(problem.variant, c, plant, problem.weight)
+        pk = hinf_norm(row.num, row.den)
+        stable = is_hurwitz(closed_loop(problem.variant, c, plant).P)
+        return pk.value, pk.frequency, stable
+
+    hinf, freq, stable = over_plants(problem, one)
+    margin = plant_margins(problem, z, free)
+    # NaN compares False, so a NaN margin or H∞ is never certified
+    ok = stable & (margin <= 0) & jnp.isfinite(hinf) & finite_z
+    return Certificate(hinf, freq, margin, stable, ok)
+
+
+def certify(problem: Problem, z: Array, free: bool) -> Certificate:
+    """Certificate of log-parameters z (exact machinery only); worst case over a plant set.
+
+    ``certified = stable & margin <= 0 & finite H∞`` on every plant; ``hinf`` and
+    ``peak_frequency`` are those of the worst plant.
+    """
+    per = plant_certificates(problem, z, free)
+    if problem.plants is None:
+        return per
+    worst = jnp.argmax(jnp.where(jnp.isnan(per.hinf), jnp.inf, per.hinf))
+    return Certificate(
+        hinf=jnp.where(jnp.any(jnp.isnan(per.hinf)), jnp.nan, per.hinf[worst]),
+        peak_frequency=per.peak_frequency[worst],
+        margin_db=jnp.max(per.margin_db),
+        stable=jnp.all(per.stable),
+        certified=jnp.all(per.certified),
+    )
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -243,23 +277,21 @@ def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float =
 
 
 def polish_step(problem: Problem, free: bool):
-    """One exact gradient-projection step ``(z, t) -> (z, t)`` (module docstring, stage 4).
+    """One exact gradient-projection step on the carry ``(z, t, log J, ∇ log J)`` (module docstring, stage 4).
 
     Tangent step along ``-∇ log J`` projected onto the null space of the active
     grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
     restoration at the trial point (second-order correction), then an acceptance
-    test on the exact functions: feasible and ``J`` smaller.
+    test on the exact functions: feasible and ``J`` smaller. ``(log J, ∇ log J)``
+    of the accepted point travel in the carry, so each step evaluates the exact
+    objective once (at the trial). `polish_start` makes the first carry.
     """
     base = 0.05
-
-    def log_obj(z):
-        return jnp.log(exact_objective(problem, z, free))
+    mask = active_mask(problem.variant, free)
+    value_and_grad = jax.value_and_grad(lambda z: polish_log_objective(problem, z, free))
 
     def step(carry):
-        z, t = carry
-        mask = active_mask(problem.variant, free)
-        J, gJ = jax.value_and_grad(log_obj)(z)
-        gJ = jnp.nan_to_num(gJ * mask)
+        z, t, J, gJ = carry
         g, A, active, con = active_constraints(problem, z, free)
         near = g[0] > -1e-3
         lam = -jnp.linalg.pinv(A.T, rtol=1e-10) @ gJ
@@ -277,39 +309,34 @@ def polish_step(problem: Problem, free: bool):
             return y + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1)
 
         trial = restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free)
-        J_t = log_obj(trial)
+        J_t, gJ_t = value_and_grad(trial)
         g_t = fast_grid_margin(problem, trial, free)
         # from an infeasible point any feasible trial is progress
         ok = (g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | (g[0] > 0))
-        z = jnp.where(ok, trial, z)
+        pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
         t = jnp.where(ok, jnp.minimum(t * 1.5, 4.0), t * 0.5)
-        return z, t
+        return pick(trial, z), t, pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ)
 
-    return step
+    def start(z):
+        J, gJ = value_and_grad(z)
+        return z, jnp.asarray(1.0), J, jnp.nan_to_num(gJ * mask)
+
+    return start, step
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
     def one(problem, z):
-        step = polish_step(problem, free)
+        start, step = polish_step(problem, free)
 
         def body(c):
-            z, t, k = c
-            z, t = step((z, t))
-            return z, t, k + 1
+            return *step(c[:4]), c[4] + 1
 
         # stop once the accepted step length has collapsed (converged) or after `steps`
-        z, _, _ = jax.lax.while_loop(
-            lambda c: (c[2] < steps) & (c[1] > 1e-7), body, (z, jnp.asarray(1.0), jnp.asarray(0))
-        )
-        return z
+        out = jax.lax.while_loop(lambda c: (c[4] < steps) & (c[1] > 1e-7), body, (*start(z), jnp.asarray(0)))
+        return out[0]
 
     return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def _exact_objective_jit(free: bool, problem: Problem, z: Array) -> Array:
-    return exact_objective(problem, z, free)
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -342,14 +369,20 @@ def local_check(
     key: Array,
     n_random: int = 16,
     radii=(1e-3, 1e-5),
-    tol: float = 1e-9,
+    tol: float | None = None,
+    objective: float | None = None,
 ) -> LocalCheck:
     """Probe ``z + r d`` for ±unit and random unit directions d in the active subspace.
 
     Each probe is first restored onto the active constraint (`restore`), so a
     descent along a curved constraint boundary is seen, not only descent into
-    the interior.
+    the interior. ``objective`` is the exact J(z) where the caller has it (its
+    certificate). ``tol`` defaults to 1e-9 relative, and to ``ROBUST_TAU · log P``
+    for a plant set (the bias of the smoothed worst case the polish minimises).
     """
+    if tol is None:
+        P = plant_count(problem)
+        tol = 1e-9 if problem.plants is None else 1e-9 + ROBUST_TAU * math.log(P)
     mask = np.asarray(active_mask(problem.variant, free))
     dims = np.flatnonzero(mask)
     eye = np.eye(mask.size)[dims]
@@ -359,7 +392,7 @@ def local_check(
     dirs = np.concatenate([eye, -eye, rnd])
     pts = np.concatenate([z + r * dirs for r in radii])
     J, g = _probe_batch(free, problem, jnp.asarray(pts))
-    J0 = float(_exact_objective_jit(free, problem, jnp.asarray(z)))
+    J0 = float(objective if objective is not None else jax.jit(exact_objective, static_argnums=2)(problem, z, free))
     J, g = np.asarray(J), np.asarray(g)
     feasible = (g <= 0) & np.isfinite(J)
     best = float(np.min(J[feasible])) if feasible.any() else math.inf
@@ -485,6 +518,192 @@ def _select(tree, i, j=None):
     return jax.tree.map(lambda x: x[i] if j is None else x[i, j], tree)
 
 
+def make_problems(
+    variants: list[int],
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    plants: Plant | None = None,
+) -> Problem:
+    """One `Problem` per variant (leading axis V), strongly typed float64 leaves.
+
+    ``plants`` (leaves (P,)) makes every problem robust over that plant set.
+    """
+    V = len(variants)
+    f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
+    if plants is not None:
+        plants = Plant(*(jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (V, jnp.size(x))) for x in plants))
+    return Problem(
+        variant=jnp.asarray(variants),
+        plant=Plant(*(f64(x) for x in plant)),
+        ref=Reference(*(f64(x) for x in ref)),
+        weight=Weight(*(f64(x) for x in weight)),
+        band=f64(band),
+        plants=plants,
+    )
+
+
+def _numpy_tree(tree):
+    return jax.tree.map(np.asarray, _gather(tree))
+
+
+def _gather(tree):
+    """Fetch (possibly sharded, possibly multi-host) arrays whole on every process."""
+    if jax.process_count() == 1:
+        return tree
+    from jax.experimental import multihost_utils  # noqa: PLC0415
+
+    return multihost_utils.process_allgather(tree, tiled=True)
+
+
+def _shard_starts(z0: np.ndarray, devices) -> Array:
+    """z0 (V, n, dim) split along the start axis over ``devices`` (a 1-D mesh ``starts``)."""
+    from jax.sharding import Mesh, NamedSharding  # noqa: PLC0415
+    from jax.sharding import PartitionSpec as P  # noqa: PLC0415
+
+    mesh = Mesh(np.asarray(devices), ("starts",))
+    sharding = NamedSharding(mesh, P(None, "starts", None))
+    return jax.make_array_from_callback(z0.shape, sharding, lambda idx: z0[idx])
+
+
+class Candidates(NamedTuple):
+    """What a batch of starts leaves for the final summary, per variant (numpy, leading axis V).
+
+    ``z``/``cert``: the polished cluster representatives (V, K, ·) with ``valid`` (V, K);
+    ``feasible_starts`` (V,): certified surrogate end points; ``least_z``/``least_cert``:
+    the end point with the smallest grid margin (reported when nothing is certified).
+    """
+
+    z: np.ndarray
+    cert: Certificate
+    valid: np.ndarray
+    feasible_starts: np.ndarray
+    least_z: np.ndarray
+    least_cert: Certificate
+
+
+def run_batch(
+    problems: Problem,
+    z0: np.ndarray,
+    config: OptimizeConfig,
+    devices=None,
+    progress: Callable[[str], None] | None = None,
+) -> Candidates:
+    """Stages 2-4 on starts z0 (V, n, dim): surrogate descent, certification, clustering, polish.
+
+    With several ``devices`` the surrogate stage and the end-point certificates
+    are split over them along the start axis (`jax.sharding`); the per-start
+    computations are the same, so the result equals a single-device run.
+    """
+    say = progress or (lambda _msg: None)
+    V, n, _ = z0.shape
+    devices = list(devices) if devices is not None else [jax.devices()[0]]
+    if len(devices) > 1:
+        pad = -n % len(devices)
+        z0p = np.concatenate([z0, np.repeat(z0[:, :1], pad, axis=1)], axis=1)
+        z_sharded = _surrogate_stage(config, problems, _shard_starts(z0p, devices))
+        cert = _numpy_tree(_certify_chunk(config.free, problems, z_sharded))
+        z_sur = np.asarray(_gather(z_sharded))
+        z_sur, cert = z_sur[:, :n], jax.tree.map(lambda a: a[:, :n], cert)
+    else:
+        z_sur = _surrogate_stage(config, problems, jnp.asarray(z0))
+        cert = _numpy_tree(_certify_batch(config.free, problems, z_sur))
+        z_sur = np.asarray(z_sur)
+    ok = cert.certified
+    hinf = np.where(ok, cert.hinf, np.inf)
+    say(f"certified surrogate end points: {int(ok.sum())} of {V * n}")
+
+    # one representative per cluster of certified end points, padded to a fixed count
+    K = config.max_clusters
+    reps = np.zeros((V, K, config.dim))
+    rep_valid = np.zeros((V, K), dtype=bool)
+    least = np.zeros(V, dtype=int)
+    for i in range(V):
+        m = cert.margin_db[i]
+        least[i] = int(np.argmin(np.where(np.isfinite(m), m, np.inf)))
+        idx = _cluster(z_sur[i], hinf[i], tol=0.02)[:K]
+        for k in range(K):
+            reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
+            rep_valid[i, k] = k < len(idx)
+    say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
+    z_pol = _polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps))
+    cert_pol = _numpy_tree(_certify_batch(config.free, problems, z_pol))
+    rows = np.arange(V)
+    return Candidates(
+        z=np.asarray(z_pol),
+        cert=cert_pol,
+        valid=rep_valid,
+        feasible_starts=ok.sum(axis=1),
+        least_z=z_sur[rows, least],
+        least_cert=jax.tree.map(lambda a: a[rows, least], cert),
+    )
+
+
+def summarise(
+    problems: Problem,
+    variants: list[int],
+    batches: list[Candidates],
+    starts: int,
+    config: OptimizeConfig,
+    probe_key: Array,
+    seconds: float,
+    check_local: bool = True,
+) -> list[VariantResult]:
+    """Distinct certified optima per variant from the candidates of one or more batches (stage 5)."""
+    z = np.concatenate([b.z for b in batches], axis=1)
+    cert = jax.tree.map(lambda *a: np.concatenate(a, axis=1), *[b.cert for b in batches])
+    valid = np.concatenate([b.valid for b in batches], axis=1)
+    results = []
+    for i, v in enumerate(variants):
+        prob_i = _select(problems, i)
+        ok_i = np.asarray(cert.certified[i]) & valid[i]
+        vals = np.where(ok_i, np.asarray(cert.hinf[i]), np.inf)
+        distinct = _cluster(z[i], vals, tol=1e-3)
+        optima = [_optimum(prob_i, v, z[i, k], _select(cert, i, k), config.free) for k in distinct]
+        least = None
+        check = None
+        unverified = 0
+        if not optima:
+            margins = np.array([b.least_cert.margin_db[i] for b in batches])
+            j = int(np.argmin(np.where(np.isfinite(margins), margins, np.inf)))
+            least = _optimum(prob_i, v, batches[j].least_z[i], _select(batches[j].least_cert, i), config.free)
+        elif check_local:
+            # the best certified point is always reported (with its check); another point only
+            # counts as a distinct local optimum if the probe finds no feasible descent from it
+            checks = [
+                local_check(prob_i, o.z, config.free, jax.random.fold_in(probe_key, i), objective=o.hinf)
+                for o in optima
+            ]
+            check = checks[0]
+            unverified = sum(not c.verified for c in checks[1:])
+            optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
+        results.append(
+            VariantResult(
+                variant=v,
+                starts=starts,
+                feasible_starts=int(sum(int(b.feasible_starts[i]) for b in batches)),
+                best=optima[0] if optima else None,
+                distinct_optima=optima,
+                local_check=check,
+                least_infeasible=least,
+                seconds=seconds,
+                unverified_points=unverified,
+            )
+        )
+    return results
+
+
+def check_variants(variants) -> list[int]:
+    variants = [int(Variant(v)) for v in variants]
+    if 0 in variants:
+        raise ValueError(
+            "ESπ0 cannot be optimised: its disturbance response D is improper, so ‖[w_N N, D]‖∞ = ∞ "
+            "for every parameter set"
+        )
+    return variants
+
+
 def optimize(
     variants: list[int] | tuple[int, ...] = (1, 2, 3, 4),
     starts: int = 64,
@@ -496,84 +715,25 @@ def optimize(
     band: float = 6.0,
     progress: Callable[[str], None] | None = None,
     check_local: bool = True,
+    plants: Plant | None = None,
+    devices=None,
 ) -> list[VariantResult]:
-    """Multi-start certified optimisation of the given ESπ variants (module docstring)."""
+    """Multi-start certified optimisation of the given ESπ variants (module docstring).
+
+    ``plants`` (a `Plant` with leaves of shape (P,)) tunes one controller for the
+    worst case over that plant set; ``plant`` stays the design plant of the
+    thesis rules. ``devices`` (default: the first device) splits the starts over
+    several devices.
+    """
     say = progress or (lambda _msg: None)
-    variants = [int(Variant(v)) for v in variants]
-    if 0 in variants:
-        raise ValueError(
-            "ESπ0 cannot be optimised: its disturbance response D is improper, so ‖[w_N N, D]‖∞ = ∞ "
-            "for every parameter set"
-        )
+    variants = check_variants(variants)
     t0 = time.perf_counter()
-    V = len(variants)
-    f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
-    problems = Problem(
-        variant=jnp.asarray(variants),
-        plant=Plant(*(f64(x) for x in plant)),
-        ref=Reference(*(f64(x) for x in ref)),
-        weight=Weight(*(f64(x) for x in weight)),
-        band=f64(band),
-    )
+    problems = make_problems(variants, plant, ref, weight, band, plants)
     key = jax.random.PRNGKey(seed)
     k_start, k_probe = jax.random.split(key)
-    z0 = sample_starts(k_start, variants, starts, config.free)
-    say(f"surrogate stage: {V} variant(s) × {starts} starts × {config.steps} {config.optimizer} steps")
-    z_sur = _surrogate_stage(config, problems, z0)
-    cert = _certify_batch(config.free, problems, z_sur)
-    z_sur_np = np.asarray(z_sur)
-    ok = np.asarray(cert.certified)
-    hinf = np.where(ok, np.asarray(cert.hinf), np.inf)
-    say(f"certified surrogate end points: {int(ok.sum())} of {V * starts}")
-
-    # one representative per cluster of certified end points, padded to a fixed count
-    K = config.max_clusters
-    reps = np.zeros((V, K, config.dim))
-    rep_valid = np.zeros((V, K), dtype=bool)
-    for i in range(V):
-        idx = _cluster(z_sur_np[i], hinf[i], tol=0.02)[:K]
-        for k in range(K):
-            j = idx[k] if k < len(idx) else (idx[0] if idx else int(np.argmin(np.asarray(cert.margin_db[i]))))
-            reps[i, k] = z_sur_np[i, j]
-            rep_valid[i, k] = k < len(idx)
-    say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
-    z_pol = _polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps))
-    cert_pol = _certify_batch(config.free, problems, z_pol)
-    z_pol_np = np.asarray(z_pol)
-    seconds = time.perf_counter() - t0
-
-    results = []
-    for i, v in enumerate(variants):
-        prob_i = _select(problems, i)
-        ok_i = np.asarray(cert_pol.certified[i]) & rep_valid[i]
-        vals = np.where(ok_i, np.asarray(cert_pol.hinf[i]), np.inf)
-        distinct = _cluster(z_pol_np[i], vals, tol=1e-3)
-        optima = [_optimum(prob_i, v, z_pol_np[i, k], _select(cert_pol, i, k), config.free) for k in distinct]
-        least = None
-        check = None
-        unverified = 0
-        if not optima:
-            m = np.asarray(cert.margin_db[i])
-            j = int(np.nanargmin(np.where(np.isfinite(m), m, np.inf)))
-            least = _optimum(prob_i, v, z_sur_np[i, j], _select(cert, i, j), config.free)
-        elif check_local:
-            # the best certified point is always reported (with its check); another point only
-            # counts as a distinct local optimum if the probe finds no feasible descent from it
-            checks = [local_check(prob_i, o.z, config.free, jax.random.fold_in(k_probe, i)) for o in optima]
-            check = checks[0]
-            unverified = sum(not c.verified for c in checks[1:])
-            optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
-        results.append(
-            VariantResult(
-                variant=v,
-                starts=starts,
-                feasible_starts=int(ok[i].sum()),
-                best=optima[0] if optima else None,
-                distinct_optima=optima,
-                local_check=check,
-                least_infeasible=least,
-                seconds=seconds,
-                unverified_points=unverified,
-            )
-        )
-    return results
+    z0 = np.asarray(sample_starts(k_start, variants, starts, config.free))
+    say(f"surrogate stage: {len(variants)} variant(s) × {starts} starts × {config.steps} {config.optimizer} steps")
+    batch = run_batch(problems, z0, config, devices, say)
+    return summarise(
+        problems, variants, [batch], starts, config, k_probe, time.perf_counter() - t0, check_local=check_local
+    )

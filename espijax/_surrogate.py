@@ -80,6 +80,12 @@ class Problem(NamedTuple):
 
     ``variant`` is an integer array (0..4); ``free`` selects the free set
     (static: it changes the dimension, so it is a Python bool).
+
+    ``plant`` is the design plant: the thesis rules (3.26), (3.27) and m = (m/M) M
+    read it. ``plants`` (leaves of shape (P,)) is an optional plant set for robust
+    tuning: then every objective is the worst case over the set,
+    ``max_p ‖[w_N N, D]‖∞(plant_p)``, and the impedance constraint must hold on
+    every plant. ``plants=None`` (nominal) evaluates on ``plant`` alone.
     """
 
     variant: Array
@@ -87,6 +93,19 @@ class Problem(NamedTuple):
     ref: Reference
     weight: Weight
     band: Array
+    plants: Plant | None = None
+
+
+def over_plants(problem: Problem, fn):
+    """``fn(plant)`` on the nominal plant, or stacked over ``problem.plants`` (leading axis P)."""
+    if problem.plants is None:
+        return fn(problem.plant)
+    return jax.vmap(fn)(problem.plants)
+
+
+def plant_count(problem: Problem) -> int:
+    """P, the size of the evaluation plant set (1 for a nominal problem)."""
+    return 1 if problem.plants is None else int(jnp.shape(problem.plants.K)[-1])
 
 
 def active_mask(variant: Array, free: bool) -> Array:
@@ -128,7 +147,7 @@ def log_gain_grid(problem: Problem, c: Controller, omega: Array) -> tuple[Array,
 
 
 def impedance_db(problem: Problem, c: Controller, omega: Array) -> Array:
-    """``20 log10 |Z/Z_V|`` on omega."""
+    """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega."""
     zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
     return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
 
@@ -155,41 +174,79 @@ class SurrogateConfig(NamedTuple):
 
 
 def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
-    """``J_τ``: soft-max of ``log σ̄`` over `OBJECTIVE_GRID` and ω → ∞ (module docstring)."""
-    row = objective_row(problem.variant, c, problem.plant, problem.weight)
-    gain2 = jnp.sum(abs2_on_grid(row.num, _V_OBJ), axis=0) / abs2_on_grid(row.den, _V_OBJ)
-    lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
-    terms = 0.5 * jnp.log(jnp.concatenate([gain2, jnp.sum(lim**2)[None]]))
-    return tau * jax.nn.logsumexp(terms / tau)
+    """``J_τ``: soft-max of ``log σ̄`` over `OBJECTIVE_GRID` and ω → ∞ (module docstring).
+
+    With a plant set the soft-max runs over every (plant, ω) pair, so it tends to
+    ``log max_p max_ω σ̄_p`` as τ → 0.
+    """
+
+    def terms(plant):
+        row = objective_row(problem.variant, c, plant, problem.weight)
+        gain2 = jnp.sum(abs2_on_grid(row.num, _V_OBJ), axis=0) / abs2_on_grid(row.den, _V_OBJ)
+        lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
+        return 0.5 * jnp.log(jnp.concatenate([gain2, jnp.sum(lim**2)[None]]))
+
+    return tau * jax.nn.logsumexp(over_plants(problem, terms).reshape(-1) / tau)
 
 
 def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
-    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID`, minus the band [dB]."""
-    zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
-    r = 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_CON) / abs2_on_grid(zr.den, _V_CON))
+    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB]."""
+
+    def ratio_db(plant):
+        zr = transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
+        return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_CON) / abs2_on_grid(zr.den, _V_CON))
+
+    r = over_plants(problem, ratio_db).reshape(-1)
     return tau_c * jax.nn.logsumexp(jnp.concatenate([r, -r]) / tau_c) - problem.band
 
 
 def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> Array:
-    """Penalised smooth surrogate ``J_τ + ρ max(0, C_τc + δ)² + barrier``; scalar."""
+    """Penalised smooth surrogate ``J_τ + ρ max(0, C_τc + δ)² + barrier``; scalar (barrier summed over plants)."""
     c = controller_from_z(problem, z, free)
     violation = jnp.maximum(soft_margin(problem, c, cfg.tau_c) + cfg.delta, 0.0)
-    P = closed_loop(problem.variant, c, problem.plant).P
-    return soft_objective(problem, c, cfg.tau) + cfg.rho * violation**2 + routh_barrier(P)
+    barrier = over_plants(problem, lambda plant: routh_barrier(closed_loop(problem.variant, c, plant).P))
+    return soft_objective(problem, c, cfg.tau) + cfg.rho * violation**2 + jnp.sum(barrier)
+
+
+def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact ``‖[w_N N, D]‖∞`` of one controller on each plant: () nominal, (P,) with a plant set."""
+    c = controller_from_z(problem, z, free)
+
+    def one(plant):
+        row = objective_row(problem.variant, c, plant, problem.weight)
+        return hinf_norm(row.num, row.den).value
+
+    return over_plants(problem, one)
 
 
 def exact_objective(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact ``‖[w_N N, D]‖∞`` (inf if unstable/improper); envelope-theorem gradient."""
-    c = controller_from_z(problem, z, free)
-    row = objective_row(problem.variant, c, problem.plant, problem.weight)
-    return hinf_norm(row.num, row.den).value
+    """Exact (worst-case) ``max_p ‖[w_N N, D]‖∞`` (inf if unstable/improper); envelope-theorem gradient."""
+    return jnp.max(plant_objectives(problem, z, free))
+
+
+#: plant soft-max temperature of the robust polish [log units]: its bias is at most
+#: ROBUST_TAU · log P relative, which is also the local check's tolerance there
+ROBUST_TAU = 1e-5
+
+
+def polish_log_objective(problem: Problem, z: Array, free: bool) -> Array:
+    """``log J`` for the exact polish: ``log ‖·‖∞`` nominal; with a plant set the smooth
+    ``τ log Σ_p exp(log J_p / τ)`` (τ = `ROBUST_TAU`), whose kinks at plant ties are rounded."""
+    logs = jnp.log(plant_objectives(problem, z, free))
+    if problem.plants is None:
+        return logs
+    return ROBUST_TAU * jax.nn.logsumexp(logs / ROBUST_TAU)
 
 
 def fast_impedance_db(problem: Problem, z: Array, free: bool) -> Array:
-    """``20 log10|Z/Z_V|`` on the full thesis grid through the Vandermonde evaluation."""
+    """``20 log10|Z/Z_V|`` on the full thesis grid (all plants, flattened) through the Vandermonde evaluation."""
     c = controller_from_z(problem, z, free)
-    zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
-    return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_THESIS) / abs2_on_grid(zr.den, _V_THESIS))
+
+    def ratio_db(plant):
+        zr = transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
+        return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_THESIS) / abs2_on_grid(zr.den, _V_THESIS))
+
+    return over_plants(problem, ratio_db).reshape(-1)
 
 
 def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
@@ -200,7 +257,17 @@ def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
     return jnp.max(jnp.abs(fast_impedance_db(problem, z, free))) - problem.band
 
 
-def grid_margin(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact thesis-grid impedance margin ``max_k |r_k| - band`` [dB] (subgradient at the argmax)."""
+def plant_margins(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact thesis-grid impedance margin ``max_k |r_k| - band`` [dB] on each plant: () or (P,)."""
     c = controller_from_z(problem, z, free)
-    return jnp.max(jnp.abs(impedance_db(problem, c, jnp.asarray(THESIS_GRID)))) - problem.band
+
+    def one(plant):
+        r = impedance_db(problem._replace(plant=plant), c, jnp.asarray(THESIS_GRID))
+        return jnp.max(jnp.abs(r)) - problem.band
+
+    return over_plants(problem, one)
+
+
+def grid_margin(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact thesis-grid impedance margin, worst over the plant set [dB] (subgradient at the argmax)."""
+    return jnp.max(plant_margins(problem, z, free))

@@ -1,0 +1,184 @@
+"""Plant sets for robust tuning, and the price of robustness.
+
+A plant set is a `Plant` whose leaves have shape (P,). It is given as
+
+- a grid: the Cartesian product of per-parameter value lists (``M``, ``B``,
+  ``K``; a parameter not listed keeps its nominal value), each list either
+  explicit values or ``min``/``max``/``count`` (linearly spaced, ends included);
+- or explicit samples ``[{M = .., B = .., K = ..}, ...]``.
+
+TOML form (``--plant-set FILE.toml``, or the ``[plants]`` table of a sweep config)::
+
+    [grid]
+    K = {min = 350.0, max = 400.0, count = 3}
+    M = [0.76, 1.0]
+
+    # or instead of [grid]:
+    samples = [{M = 1.0, B = 0.598, K = 374.0}, {M = 0.76, B = 0.598, K = 400.0}]
+
+The robust problem (`Problem.plants`) is ``min_z max_p ‖[w_N N, D]‖∞(z, plant_p)``
+subject to ``|20 log10 |Z_p/Z_V,p|(ω_k)| <= band`` for every plant p and grid
+point ω_k, where ``Z_V,p`` is the ESπV reference on plant p (its inertia M_p).
+The controller is one controller: the thesis rules (3.26), (3.27) and
+m = (m/M)·M read the nominal (design) plant.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._model import Plant
+
+PLANT_KEYS = ("M", "B", "K")
+#: the largest plant set a command accepts (every stage is vmapped over it)
+MAX_PLANTS = 4096
+
+
+class ConfigError(ValueError):
+    """A malformed plant set or sweep config; the message names the key."""
+
+
+def _positive(where: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{where}: must be a positive finite number, got {value!r}")
+    return value
+
+
+def _values(where: str, spec) -> list[float]:
+    """An explicit list, a single number, or ``{min, max, count}``."""
+    if isinstance(spec, list):
+        if not spec:
+            raise ConfigError(f"{where}: empty list")
+        return [_positive(f"{where}[{i}]", v) for i, v in enumerate(spec)]
+    if isinstance(spec, dict):
+        unknown = set(spec) - {"min", "max", "count"}
+        if unknown:
+            raise ConfigError(f"{where}.{sorted(unknown)[0]}: unknown key (use min, max, count)")
+        for k in ("min", "max", "count"):
+            if k not in spec:
+                raise ConfigError(f"{where}.{k}: missing")
+        lo, hi = _positive(f"{where}.min", spec["min"]), _positive(f"{where}.max", spec["max"])
+        count = spec["count"]
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ConfigError(f"{where}.count: expected a positive integer, got {count!r}")
+        if hi < lo:
+            raise ConfigError(f"{where}: max {hi:g} is below min {lo:g}")
+        if count == 1 and hi != lo:
+            raise ConfigError(f"{where}.count: 1 point cannot span {lo:g}..{hi:g}")
+        return [float(v) for v in np.linspace(lo, hi, count)]
+    return [_positive(where, spec)]
+
+
+def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
+    """Cartesian product of ``values`` (name -> list); unlisted names keep ``nominal``'s value."""
+    axes = [values.get(k, [float(getattr(nominal, k))]) for k in PLANT_KEYS]
+    rows = np.array(list(itertools.product(*axes)), dtype=np.float64)
+    if rows.shape[0] > MAX_PLANTS:
+        raise ConfigError(f"plant set: {rows.shape[0]} plants, more than {MAX_PLANTS}")
+    return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
+
+
+def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> Plant:
+    """A plant set from a parsed TOML table (module docstring); `ConfigError` names the bad key."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table")
+    unknown = set(table) - {"grid", "samples"}
+    if unknown:
+        raise ConfigError(f"{where}.{sorted(unknown)[0]}: unknown key (use grid or samples)")
+    if ("grid" in table) == ("samples" in table):
+        raise ConfigError(f"{where}: give exactly one of grid or samples")
+    if "grid" in table:
+        grid = table["grid"]
+        if not isinstance(grid, dict) or not grid:
+            raise ConfigError(f"{where}.grid: expected a non-empty table of M, B, K")
+        bad = set(grid) - set(PLANT_KEYS)
+        if bad:
+            raise ConfigError(f"{where}.grid.{sorted(bad)[0]}: unknown plant parameter (use M, B, K)")
+        return plant_grid(nominal, {k: _values(f"{where}.grid.{k}", v) for k, v in grid.items()})
+    samples = table["samples"]
+    if not isinstance(samples, list) or not samples:
+        raise ConfigError(f"{where}.samples: expected a non-empty list of {{M, B, K}} tables")
+    if len(samples) > MAX_PLANTS:
+        raise ConfigError(f"{where}.samples: {len(samples)} plants, more than {MAX_PLANTS}")
+    rows = []
+    for i, s in enumerate(samples):
+        if not isinstance(s, dict):
+            raise ConfigError(f"{where}.samples[{i}]: expected a table {{M, B, K}}")
+        bad = set(s) - set(PLANT_KEYS)
+        if bad:
+            raise ConfigError(f"{where}.samples[{i}].{sorted(bad)[0]}: unknown plant parameter (use M, B, K)")
+        rows.append([_positive(f"{where}.samples[{i}].{k}", s.get(k, getattr(nominal, k))) for k in PLANT_KEYS])
+    rows = np.asarray(rows, dtype=np.float64)
+    return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
+
+
+def load_plant_set(path: str, nominal: Plant) -> Plant:
+    """`plant_set_from_table` of a TOML file."""
+    import tomllib  # noqa: PLC0415
+
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as e:
+        raise ConfigError(f"{path}: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    return plant_set_from_table(data, nominal, where=path)
+
+
+def parse_plant_range(text: str) -> tuple[str, list[float]]:
+    """``NAME=LO:HI[:COUNT]`` (COUNT default 3) or ``NAME=V1,V2,...``."""
+    if "=" not in text:
+        raise ConfigError(f"--plant-range: expected NAME=LO:HI[:COUNT], got {text!r}")
+    name, spec = (t.strip() for t in text.split("=", 1))
+    if name not in PLANT_KEYS:
+        raise ConfigError(f"--plant-range: unknown plant parameter {name!r} (use M, B, K)")
+    where = f"--plant-range {name}"
+    try:
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) not in (2, 3):
+                raise ValueError
+            count = int(parts[2]) if len(parts) == 3 else 3
+            return name, _values(where, {"min": float(parts[0]), "max": float(parts[1]), "count": count})
+        return name, _values(where, [float(v) for v in spec.split(",")])
+    except ValueError as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(f"{where}: expected LO:HI[:COUNT] or V1,V2,..., got {spec!r}") from None
+
+
+def plant_rows(plants: Plant) -> list[dict[str, float]]:
+    """The plant set as a list of ``{M, B, K}`` dicts."""
+    return [dict(zip(PLANT_KEYS, map(float, row), strict=True)) for row in np.stack(list(plants), axis=1)]
+
+
+def price_of_robustness(variant: int, robust, nominal, plants: Plant, ref, weight, band: float) -> list[dict]:
+    """Exact figures of the robust and the nominal optimum on every plant of the set.
+
+    ``robust``/``nominal`` are `Optimum`s (or None). Each row: the plant, then for
+    each controller ``hinf``, ``margin_db`` (thesis grid) and ``ok`` (stable,
+    inside the band, finite H∞), from `evaluate` on that plant alone — the
+    per-plant path, independent of the worst-case reduction the optimiser used.
+    """
+    from ._evaluate import evaluate  # noqa: PLC0415
+
+    rows = []
+    for p in plant_rows(plants):
+        plant = Plant(**p)
+        row = {"plant": p}
+        for label, opt in (("robust", robust), ("nominal", nominal)):
+            if opt is None:
+                row[label] = None
+                continue
+            ev = evaluate(variant, opt.controller, plant, ref, weight, band)
+            row[label] = {"hinf": ev.hinf, "margin_db": ev.impedance_margin_db, "ok": bool(ev.certified)}
+        rows.append(row)
+    return rows

@@ -1,0 +1,365 @@
+"""Resumable, device-sharded sweeps: ``espijax sweep CONFIG.toml --out DIR``.
+
+A sweep runs `run_batch` on ``starts / batch_starts`` batches of starts (all
+variants at once) and appends one JSON line per finished batch to
+``DIR/records.jsonl`` (written, flushed and fsynced before the next batch
+starts). ``DIR/manifest.json`` holds the config and its SHA-256 hash. Run
+again with the same command, a sweep reads the complete records, drops a
+partial last line (a kill mid-write), and goes on with the first missing batch:
+a SIGKILL loses at most the batch in flight. Batch b draws its starts from
+``fold_in(PRNGKey(seed), b)``, so a batch's record does not depend on when it
+ran, and the final summary (`summarise` over the records read back from disk)
+is identical for an interrupted and an uninterrupted sweep.
+
+Config (TOML; every key optional except ``variants`` and ``starts``)::
+
+    seed = 0
+    variants = [1, 2, 3, 4]
+    starts = 4096            # per variant
+    batch_starts = 256       # per record; starts must be a multiple of it
+    param_set = "thesis"     # or "free"
+    band = 6.0               # dB
+    plant = {M = 1.0, B = 0.598, K = 374.0}      # design plant
+    reference = {Kv = 200.0, zeta = 0.7}
+    weight = {KN = 150.0, wc = 100.0}
+    box = {X = [0.5, 50.0], Km = [300.0, 2e4], m = [0.01, 2.0]}
+    optimizer = {name = "adam", steps = 120, learning_rate = 0.05, polish_steps = 400, max_clusters = 6}
+    [plants]                 # optional: robust over a plant set (see `_robust`)
+    grid = {K = {min = 350.0, max = 400.0, count = 3}}
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from ._model import Plant, Reference, Weight
+from ._optimize import (
+    FREE_BOX,
+    THESIS_BOX,
+    Candidates,
+    Certificate,
+    OptimizeConfig,
+    VariantResult,
+    make_problems,
+    run_batch,
+    sample_starts,
+    summarise,
+)
+from ._robust import ConfigError, plant_rows, plant_set_from_table
+
+FORMAT = 1
+_TOP_KEYS = {
+    "seed",
+    "variants",
+    "starts",
+    "batch_starts",
+    "param_set",
+    "band",
+    "plant",
+    "reference",
+    "weight",
+    "box",
+    "optimizer",
+    "plants",
+}
+_OPTIMIZER_KEYS = {"name": str, "steps": int, "learning_rate": float, "polish_steps": int, "max_clusters": int}
+
+
+def _number(where: str, value, kind=float, positive=True):
+    if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)):
+        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {value!r}")
+    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
+        raise ConfigError(f"{where}: must be {'positive' if positive else 'non-negative'} and finite, got {value!r}")
+    return kind(value)
+
+
+def _table(where: str, value, keys) -> dict:
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}: expected a table")
+    unknown = set(value) - set(keys)
+    if unknown:
+        raise ConfigError(f"{where}.{sorted(unknown)[0]}: unknown key (allowed: {', '.join(keys)})")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A parsed, validated sweep config (module docstring); ``plants`` is a `Plant` set or None."""
+
+    variants: tuple[int, ...]
+    starts: int
+    batch_starts: int
+    seed: int
+    free: bool
+    band: float
+    plant: Plant
+    ref: Reference
+    weight: Weight
+    box: dict
+    optimizer: OptimizeConfig
+    plants: Plant | None
+
+    @property
+    def batches(self) -> int:
+        return self.starts // self.batch_starts
+
+    def canonical(self) -> dict:
+        """Plain-JSON form (the manifest's content; its hash identifies the sweep)."""
+        return {
+            "format": FORMAT,
+            "variants": list(self.variants),
+            "starts": self.starts,
+            "batch_starts": self.batch_starts,
+            "seed": self.seed,
+            "param_set": "free" if self.free else "thesis",
+            "band": self.band,
+            "plant": dict(zip(("M", "B", "K"), map(float, self.plant), strict=True)),
+            "reference": {"Kv": float(self.ref.Kv), "zeta": float(self.ref.zeta)},
+            "weight": {"KN": float(self.weight.KN), "wc": float(self.weight.wc)},
+            "box": {k: list(v) for k, v in sorted(self.box.items())},
+            "optimizer": dataclasses.asdict(self.optimizer),
+            "plants": None if self.plants is None else plant_rows(self.plants),
+        }
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.canonical(), sort_keys=True).encode()).hexdigest()
+
+
+def parse_config(data: dict, where: str = "config") -> SweepConfig:
+    """`SweepConfig` from a parsed TOML document; `ConfigError` names the bad key."""
+    _table(where, data, sorted(_TOP_KEYS))
+    for key in ("variants", "starts"):
+        if key not in data:
+            raise ConfigError(f"{key}: missing")
+    variants = data["variants"]
+    if not isinstance(variants, list) or not variants:
+        raise ConfigError(f"variants: expected a non-empty list of 1..4, got {variants!r}")
+    for i, v in enumerate(variants):
+        if isinstance(v, bool) or not isinstance(v, int) or v not in (1, 2, 3, 4):
+            raise ConfigError(f"variants[{i}]: expected 1, 2, 3 or 4 (ESπ0's objective is infinite), got {v!r}")
+    if len(set(variants)) != len(variants):
+        raise ConfigError("variants: repeated variant")
+    starts = _number("starts", data["starts"], int)
+    batch = _number("batch_starts", data.get("batch_starts", min(starts, 256)), int)
+    if starts % batch:
+        raise ConfigError(f"batch_starts: starts ({starts}) must be a multiple of batch_starts ({batch})")
+    seed = _number("seed", data.get("seed", 0), int, positive=False)
+    param_set = data.get("param_set", "thesis")
+    if param_set not in ("thesis", "free"):
+        raise ConfigError(f"param_set: expected 'thesis' or 'free', got {param_set!r}")
+    free = param_set == "free"
+    band = _number("band", data.get("band", 6.0))
+
+    def physics(key, cls, names):
+        table = _table(key, data.get(key, {}), names)
+        return cls(**{k: _number(f"{key}.{k}", v) for k, v in table.items()})
+
+    plant = physics("plant", Plant, ("M", "B", "K"))
+    ref = physics("reference", Reference, ("Kv", "zeta"))
+    weight = physics("weight", Weight, ("KN", "wc"))
+
+    allowed_box = FREE_BOX if free else THESIS_BOX
+    box = {}
+    for k, v in _table("box", data.get("box", {}), sorted(allowed_box)).items():
+        if not isinstance(v, list) or len(v) != 2:
+            raise ConfigError(f"box.{k}: expected [lo, hi], got {v!r}")
+        lo, hi = _number(f"box.{k}[0]", v[0]), _number(f"box.{k}[1]", v[1])
+        if hi < lo:
+            raise ConfigError(f"box.{k}: hi {hi:g} is below lo {lo:g}")
+        box[k] = (lo, hi)
+
+    opt = _table("optimizer", data.get("optimizer", {}), sorted(_OPTIMIZER_KEYS))
+    settings = {}
+    for k, v in opt.items():
+        if k == "name":
+            if v not in ("adam", "lbfgs"):
+                raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
+            settings["optimizer"] = v
+        else:
+            settings[k] = _number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
+    optimizer = OptimizeConfig(free=free, **settings)
+
+    plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
+    return SweepConfig(
+        variants=tuple(variants),
+        starts=starts,
+        batch_starts=batch,
+        seed=seed,
+        free=free,
+        band=band,
+        plant=plant,
+        ref=ref,
+        weight=weight,
+        box=box,
+        optimizer=optimizer,
+        plants=plants,
+    )
+
+
+def load_config(path: str) -> SweepConfig:
+    import tomllib  # noqa: PLC0415
+
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as e:
+        raise ConfigError(f"{path}: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    return parse_config(data)
+
+
+def _encode(c: Candidates) -> dict:
+    def arr(a):
+        return np.asarray(a).tolist()
+
+    return {
+        "z": arr(c.z),
+        "cert": {k: arr(v) for k, v in c.cert._asdict().items()},
+        "valid": arr(c.valid),
+        "feasible_starts": arr(c.feasible_starts),
+        "least_z": arr(c.least_z),
+        "least_cert": {k: arr(v) for k, v in c.least_cert._asdict().items()},
+    }
+
+
+def _decode(d: dict) -> Candidates:
+    def cert(x):
+        return Certificate(
+            hinf=np.asarray(x["hinf"], dtype=np.float64),
+            peak_frequency=np.asarray(x["peak_frequency"], dtype=np.float64),
+            margin_db=np.asarray(x["margin_db"], dtype=np.float64),
+            stable=np.asarray(x["stable"], dtype=bool),
+            certified=np.asarray(x["certified"], dtype=bool),
+        )
+
+    return Candidates(
+        z=np.asarray(d["z"], dtype=np.float64),
+        cert=cert(d["cert"]),
+        valid=np.asarray(d["valid"], dtype=bool),
+        feasible_starts=np.asarray(d["feasible_starts"], dtype=np.int64),
+        least_z=np.asarray(d["least_z"], dtype=np.float64),
+        least_cert=cert(d["least_cert"]),
+    )
+
+
+def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
+    """Complete records by batch index, and the byte length of the complete lines.
+
+    A last line without its newline (a kill mid-write) or one that does not
+    parse is not complete; everything after the first such line is dropped.
+    """
+    records: dict[int, Candidates] = {}
+    good = 0
+    if not path.exists():
+        return records, 0
+    data = path.read_bytes()
+    for line in data.splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break
+        try:
+            rec = json.loads(line)
+            records[int(rec["batch"])] = _decode(rec["candidates"])
+        except (ValueError, KeyError, TypeError):
+            break
+        good += len(line)
+    return records, good
+
+
+@dataclasses.dataclass
+class SweepOutcome:
+    results: list[VariantResult]
+    batches_run: int  # by this invocation
+    batches_resumed: int  # found complete on disk
+    seconds: float
+
+
+def run_sweep(
+    cfg: SweepConfig,
+    out: Path,
+    devices=None,
+    progress: Callable[[str], None] | None = None,
+) -> SweepOutcome:
+    """Run (or resume) the sweep of ``cfg`` into folder ``out`` (module docstring).
+
+    ``devices`` (default: every JAX device, all hosts under `jax.distributed`)
+    share each batch along its start axis. Only process 0 writes files.
+    """
+    say = progress or (lambda _msg: None)
+    t0 = time.perf_counter()
+    devices = list(devices) if devices is not None else jax.devices()
+    writer = jax.process_index() == 0
+    out = Path(out)
+    manifest_path, records_path = out / "manifest.json", out / "records.jsonl"
+    digest = cfg.digest()
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())["config_hash"]
+        except (ValueError, KeyError):
+            raise ConfigError(f"{manifest_path}: unreadable manifest; use another --out") from None
+        if old != digest:
+            raise ConfigError(
+                f"{out} holds a sweep of another config (hash {old[:12]}, this config {digest[:12]}); "
+                "use another --out or delete that folder"
+            )
+    elif writer:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "manifest.json.tmp"
+        tmp.write_text(json.dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
+        os.replace(tmp, manifest_path)
+    records, good = read_records(records_path)
+    if writer and records_path.exists() and records_path.stat().st_size != good:
+        with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
+            fh.truncate(good)
+    resumed = len(records)
+    variants = list(cfg.variants)
+    problems = make_problems(variants, cfg.plant, cfg.ref, cfg.weight, cfg.band, cfg.plants)
+    key = jax.random.PRNGKey(cfg.seed)
+    k_start, k_probe = jax.random.split(key)
+    todo = [b for b in range(cfg.batches) if b not in records]
+    if resumed:
+        say(f"resuming: {resumed} of {cfg.batches} batches on disk")
+    ran = 0
+    for b in todo:
+        tb = time.perf_counter()
+        z0 = np.asarray(sample_starts(jax.random.fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
+        cand = run_batch(problems, z0, cfg.optimizer, devices)
+        line = json.dumps({"batch": b, "candidates": _encode(cand)}) + "\n"
+        if writer:
+            with open(records_path, "a") as fh:
+                fh.write(line)
+                fh.flush()
+                os.fsync(fh.fileno())
+        records[b] = _decode(json.loads(line)["candidates"])  # exactly what a resumed run reads back
+        ran += 1
+        done = len(records)
+        rate = cfg.batch_starts * len(variants) / (time.perf_counter() - tb)
+        say(f"batch {b + 1}/{cfg.batches} done ({done}/{cfg.batches}, {rate:.0f} starts/s on {len(devices)} device(s))")
+    batches = [records[b] for b in range(cfg.batches)]
+    results = summarise(problems, variants, batches, cfg.starts, cfg.optimizer, k_probe, time.perf_counter() - t0)
+    if writer:
+        payload = {"config_hash": digest, "results": [r.to_json() for r in results]}
+        tmp = out / "results.json.tmp"
+        tmp.write_text(json.dumps(payload, indent=2))
+        os.replace(tmp, out / "results.json")
+    return SweepOutcome(results, ran, resumed, time.perf_counter() - t0)
+
+
+def init_distributed(coordinator: str | None, num_processes: int | None, process_id: int | None) -> None:
+    """`jax.distributed.initialize` for a multi-host sweep (all three given), else nothing."""
+    given = [x is not None for x in (coordinator, num_processes, process_id)]
+    if not any(given):
+        return
+    if not all(given):
+        raise ConfigError("--coordinator, --num-processes and --process-id go together")
+    jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
