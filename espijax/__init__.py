@@ -37,6 +37,8 @@ from ._model import (  # noqa: E402
     transfer_functions,
 )
 from ._optimize import (  # noqa: E402
+    FREE_BOX,
+    THESIS_BOX,
     Certificate,
     LocalCheck,
     OptimizeConfig,
@@ -116,6 +118,8 @@ __all__ = [
     "substitution_states",
     "thesis_vector",
     "transfer_functions",
+    "FREE_BOX",
+    "THESIS_BOX",
     "Certificate",
     "LocalCheck",
     "OptimizeConfig",

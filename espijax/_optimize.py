@@ -557,14 +557,39 @@ def _gather(tree):
     return multihost_utils.process_allgather(tree, tiled=True)
 
 
-def _shard_starts(z0: np.ndarray, devices) -> Array:
-    """z0 (V, n, dim) split along the start axis over ``devices`` (a 1-D mesh ``starts``)."""
-    from jax.sharding import Mesh, NamedSharding  # noqa: PLC0415
+def _mesh(devices):
+    from jax.sharding import Mesh  # noqa: PLC0415
+
+    return Mesh(np.asarray(devices), ("starts",))
+
+
+def _shard_starts(z0: np.ndarray, mesh) -> Array:
+    """z0 (V, n, dim) split along the start axis over the 1-D mesh ``starts``."""
+    from jax.sharding import NamedSharding  # noqa: PLC0415
     from jax.sharding import PartitionSpec as P  # noqa: PLC0415
 
-    mesh = Mesh(np.asarray(devices), ("starts",))
     sharding = NamedSharding(mesh, P(None, "starts", None))
     return jax.make_array_from_callback(z0.shape, sharding, lambda idx: z0[idx])
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _sharded_surrogate_stage(config: OptimizeConfig, mesh, problems: Problem, z0: Array) -> Array:
+    """The surrogate stage with each device on its own slice of starts.
+
+    `jax.shard_map` runs the per-device program on the local block with no
+    collectives: the starts are independent, so the arithmetic per start is the
+    single-device one.
+    """
+    from jax.sharding import PartitionSpec as P  # noqa: PLC0415
+
+    spec = P(None, "starts", None)
+    return jax.shard_map(
+        functools.partial(_surrogate_stage, config),
+        mesh=mesh,
+        in_specs=(P(), spec),
+        out_specs=spec,
+        check_vma=False,  # replicated problems meet per-device starts inside the scan; nothing is reduced
+    )(problems, z0)
 
 
 class Candidates(NamedTuple):
@@ -592,9 +617,12 @@ def run_batch(
 ) -> Candidates:
     """Stages 2-4 on starts z0 (V, n, dim): surrogate descent, certification, clustering, polish.
 
-    With several ``devices`` the surrogate stage and the end-point certificates
-    are split over them along the start axis (`jax.sharding`); the per-start
-    computations are the same, so the result equals a single-device run.
+    With several ``devices`` the surrogate stage (most of the work) is split over
+    them along the start axis (`jax.sharding`, `jax.shard_map`); the per-start
+    computations are the same, so the result equals a single-device run. The
+    certificates and the polish run on the first local device: on XLA:CPU the
+    peak search deadlocked when several host devices ran it at once (jax 0.10.2,
+    2 cores), so it is not sharded.
     """
     say = progress or (lambda _msg: None)
     V, n, _ = z0.shape
@@ -602,14 +630,12 @@ def run_batch(
     if len(devices) > 1:
         pad = -n % len(devices)
         z0p = np.concatenate([z0, np.repeat(z0[:, :1], pad, axis=1)], axis=1)
-        z_sharded = _surrogate_stage(config, problems, _shard_starts(z0p, devices))
-        cert = _numpy_tree(_certify_chunk(config.free, problems, z_sharded))
-        z_sur = np.asarray(_gather(z_sharded))
-        z_sur, cert = z_sur[:, :n], jax.tree.map(lambda a: a[:, :n], cert)
+        mesh = _mesh(devices)
+        z_sharded = _sharded_surrogate_stage(config, mesh, problems, _shard_starts(z0p, mesh))
+        z_sur = np.asarray(_gather(z_sharded))[:, :n]
     else:
-        z_sur = _surrogate_stage(config, problems, jnp.asarray(z0))
-        cert = _numpy_tree(_certify_batch(config.free, problems, z_sur))
-        z_sur = np.asarray(z_sur)
+        z_sur = np.asarray(_surrogate_stage(config, problems, jnp.asarray(z0)))
+    cert = _numpy_tree(_certify_batch(config.free, problems, jnp.asarray(z_sur)))
     ok = cert.certified
     hinf = np.where(ok, cert.hinf, np.inf)
     say(f"certified surrogate end points: {int(ok.sum())} of {V * n}")

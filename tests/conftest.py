@@ -7,9 +7,13 @@ import os
 import shutil
 import tempfile
 
-import jax
-import numpy as np
-import pytest
+# Four CPU devices for the whole session (and its CLI subprocesses), so the sharded
+# sweep is tested in-process; single-device work runs on device 0 as before.
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 # One fresh persistent compilation cache per test session, shared with the CLI
 # subprocesses (ESPIJAX_CACHE): every session starts cold, but a kernel is

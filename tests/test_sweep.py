@@ -1,0 +1,156 @@
+"""Sweeps: config validation, sharding over devices, SIGKILL and resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import espijax as ej
+from espijax._optimize import make_problems, run_batch
+from espijax._robust import ConfigError
+from espijax._sweep import parse_config, read_records, run_sweep
+
+# the shapes of the test suite's optimize() (4 variants × 8 starts): no new compilation
+CONFIG = """\
+seed = 3
+variants = [1, 2, 3, 4]
+starts = 16
+batch_starts = 8
+"""
+
+
+def _config(text=CONFIG):
+    import tomllib
+
+    return parse_config(tomllib.loads(text))
+
+
+@pytest.mark.parametrize(
+    "text,key",
+    [
+        ("starts = 16", "variants"),
+        ("variants = [1]", "starts"),
+        ("variants = [0]\nstarts = 8", "variants[0]"),
+        ("variants = [1, 1]\nstarts = 8", "variants"),
+        ("variants = [1]\nstarts = 10\nbatch_starts = 4", "batch_starts"),
+        ("variants = [1]\nstarts = -8", "starts"),
+        ("variants = [1]\nstarts = 8\nband = nan", "band"),
+        ("variants = [1]\nstarts = 8\nparam_set = 'fre'", "param_set"),
+        ("variants = [1]\nstarts = 8\nplant = {K = 0.0}", "plant.K"),
+        ("variants = [1]\nstarts = 8\nplant = {k = 1.0}", "plant.k"),
+        ("variants = [1]\nstarts = 8\nbox = {X = [5.0, 1.0]}", "box.X"),
+        ("variants = [1]\nstarts = 8\nbox = {Kq = [5.0, 10.0]}", "box.Kq"),
+        ("variants = [1]\nstarts = 8\noptimizer = {steps = 1.5}", "optimizer.steps"),
+        ("variants = [1]\nstarts = 8\noptimizer = {name = 'sgd'}", "optimizer.name"),
+        ("variants = [1]\nstarts = 8\nplants = {grid = {K = {min = 1.0, max = 2.0}}}", "plants.grid.K.count"),
+        ("variants = [1]\nstarts = 8\nseeds = 1", "config.seeds"),
+    ],
+)
+def test_malformed_config_is_refused_naming_the_key(text, key):
+    with pytest.raises(ConfigError) as e:
+        _config(text)
+    assert str(e.value).split(":")[0] == key, str(e.value)
+
+
+_values = st.one_of(
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=4),
+    st.booleans(),
+    st.lists(st.integers(-2, 6), max_size=4),
+    st.dictionaries(st.sampled_from(["M", "B", "K", "min", "max", "count", "x"]), st.floats(-10, 1e3), max_size=3),
+)
+_keys = st.sampled_from(
+    ["seed", "variants", "starts", "batch_starts", "param_set", "band", "plant", "box", "optimizer", "plants", "zz"]
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(_keys, _values, max_size=6))
+def test_random_configs_parse_or_fail_with_a_config_error(data):
+    try:
+        cfg = parse_config(data)
+    except ConfigError as e:
+        assert str(e) and "\n" not in str(e)
+        return
+    assert cfg.starts % cfg.batch_starts == 0 and set(cfg.variants) <= {1, 2, 3, 4}
+
+
+def test_sharded_batch_equals_the_single_device_batch():
+    assert len(jax.devices()) == 4  # conftest forces four CPU devices
+    cfg = _config()
+    problems = make_problems(list(cfg.variants))
+    z0 = np.asarray(ej.sample_starts(jax.random.PRNGKey(11), list(cfg.variants), 8, False))
+    single = run_batch(problems, z0, cfg.optimizer, devices=jax.devices()[:1])
+    sharded = run_batch(problems, z0, cfg.optimizer, devices=jax.devices())
+    # a device vectorises 2 starts, not 8, so sums may round differently; 120 adam steps amplify
+    # those ulps to ~3e-10 relative in the end points (measured); every discrete outcome is the same
+    np.testing.assert_allclose(sharded.least_z, single.least_z, rtol=1e-8, atol=1e-10)
+    for field in ("valid", "feasible_starts"):
+        np.testing.assert_array_equal(getattr(sharded, field), getattr(single, field))
+    np.testing.assert_array_equal(sharded.cert.certified, single.cert.certified)
+    ok = single.cert.certified & single.valid
+    # the polish stops on a step-length tolerance, so those differences reach ~5e-8 in J at a
+    # secondary cluster point (measured); the best point of each variant agrees to 1e-9
+    np.testing.assert_allclose(sharded.cert.hinf[ok], single.cert.hinf[ok], rtol=1e-6)
+    best = lambda c: np.where(ok, c.cert.hinf, np.inf).min(axis=1)  # noqa: E731
+    np.testing.assert_allclose(best(sharded), best(single), rtol=1e-9)
+
+
+def _results(path):
+    payload = json.loads((path / "results.json").read_text())
+    for r in payload["results"]:
+        r.pop("seconds")
+    return payload
+
+
+def test_a_killed_sweep_resumes_and_ends_identical(tmp_path):
+    cfg = _config()
+    config_file = tmp_path / "sweep.toml"
+    config_file.write_text(CONFIG)
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    outcome = run_sweep(cfg, whole)
+    assert outcome.batches_run == cfg.batches == 2 and outcome.batches_resumed == 0
+    assert all(r.best is not None and r.local_check.verified for r in outcome.results)
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "espijax", "sweep", str(config_file), "--out", str(killed)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    records = killed / "records.jsonl"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if records.exists() and records.read_bytes().count(b"\n") >= 1:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.stderr.read().decode()  # still busy with the second batch
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "results.json").exists()
+    on_disk, _ = read_records(records)
+    assert len(on_disk) == 1
+    with open(records, "ab") as fh:  # as if killed while writing the next record
+        fh.write(b'{"batch": 1, "candidates": {"z": [[0.1')
+    resumed = run_sweep(cfg, killed)
+    assert resumed.batches_resumed == 1 and resumed.batches_run == 1  # lost: only the batch in flight
+    assert _results(killed) == _results(whole)
+    assert records.read_bytes() == (whole / "records.jsonl").read_bytes()
+
+
+def test_a_folder_of_another_config_is_refused(tmp_path):
+    run_sweep_dir = tmp_path / "s"
+    run_sweep_dir.mkdir()
+    (run_sweep_dir / "manifest.json").write_text(json.dumps({"config_hash": "0" * 64}))
+    with pytest.raises(ConfigError, match="holds a sweep of another config"):
+        run_sweep(_config(), run_sweep_dir)
