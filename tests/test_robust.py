@@ -84,6 +84,7 @@ def robust_json():
     return code, json.loads(out.getvalue())
 
 
+@pytest.mark.slow
 def test_robust_optimum_is_certified_on_every_plant_by_the_per_plant_path(robust_json):
     code, payload = robust_json
     assert code == 0
@@ -99,6 +100,7 @@ def test_robust_optimum_is_certified_on_every_plant_by_the_per_plant_path(robust
         assert max(row["robust"]["margin_db"] for row in table) > -1e-6
 
 
+@pytest.mark.slow
 def test_price_of_robustness_is_consistent(robust_json):
     _, payload = robust_json
     for entry in payload["variants"]:
@@ -113,6 +115,7 @@ def test_price_of_robustness_is_consistent(robust_json):
     assert all(not entry["per_plant"][1]["nominal"]["ok"] for entry in payload["variants"])
 
 
+@pytest.mark.slow
 def test_robust_espi1_matches_a_bisection_on_the_worst_plant(robust_json):
     # ESπ1 has one parameter X; bisect X onto the boundary of the worst-plant margin with
     # the nominal per-plant functions, and compare the worst-case objective there
@@ -153,8 +156,12 @@ def test_duplicated_nominal_plant_certifies_like_the_nominal_problem(results_nom
     z = np.concatenate([optima, np.asarray(ej.sample_starts(jax.random.PRNGKey(5), variants, 7, False))], axis=1)
     nominal = _certify_batch(False, make_problems(variants), jnp.asarray(z))
     robust = _certify_batch(False, make_problems(variants, plants=twice), jnp.asarray(z))
-    for field in ("hinf", "margin_db", "stable", "certified"):
+    for field in ("stable", "certified"):
         np.testing.assert_array_equal(np.asarray(getattr(robust, field)), np.asarray(getattr(nominal, field)))
+    # the vmap over plants vectorises differently: a few ulps (measured 3.8e-16 relative in H∞,
+    # 1e-14 dB absolute in margins that sit at -1e-8 dB on the band)
+    np.testing.assert_allclose(np.asarray(robust.hinf), np.asarray(nominal.hinf), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(robust.margin_db), np.asarray(nominal.margin_db), rtol=1e-14, atol=1e-12)
     assert np.asarray(nominal.certified)[:, 0].all()
 
 

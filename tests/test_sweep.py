@@ -86,6 +86,7 @@ def test_random_configs_parse_or_fail_with_a_config_error(data):
     assert cfg.starts % cfg.batch_starts == 0 and set(cfg.variants) <= {1, 2, 3, 4}
 
 
+@pytest.mark.slow
 def test_sharded_batch_equals_the_single_device_batch():
     assert len(jax.devices()) == 4  # conftest forces four CPU devices
     cfg = _config()
@@ -114,17 +115,41 @@ def _results(path):
     return payload
 
 
-def test_a_killed_sweep_resumes_and_ends_identical(tmp_path):
+ONE_DEVICE = jax.devices()[:1]  # the in-process sweeps share the suite's single-device compilations
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    """An uninterrupted sweep of CONFIG."""
+    out = tmp_path_factory.mktemp("whole")
+    return out, run_sweep(_config(), out, ONE_DEVICE)
+
+
+def test_a_sweep_resumes_after_a_partial_record(whole, tmp_path):
+    out, outcome = whole
+    assert outcome.batches_run == 2 and outcome.batches_resumed == 0
+    assert all(r.best is not None and r.local_check.verified for r in outcome.results)
+    # a folder as a kill during the second record's write leaves it
+    first = (out / "records.jsonl").read_bytes().split(b"\n")[0] + b"\n"
+    (tmp_path / "records.jsonl").write_bytes(first + b'{"batch": 1, "candidates": {"z": [[0.1')
+    (tmp_path / "manifest.json").write_bytes((out / "manifest.json").read_bytes())
+    again = run_sweep(_config(), tmp_path, ONE_DEVICE)
+    assert again.batches_resumed == 1 and again.batches_run == 1
+    assert _results(tmp_path) == _results(out)
+    assert (tmp_path / "records.jsonl").read_bytes() == (out / "records.jsonl").read_bytes()
+    # and a complete folder is not recomputed
+    assert run_sweep(_config(), tmp_path, ONE_DEVICE).batches_run == 0
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_resumes_and_ends_identical(whole, tmp_path):
     cfg = _config()
     config_file = tmp_path / "sweep.toml"
     config_file.write_text(CONFIG)
-    whole, killed = tmp_path / "whole", tmp_path / "killed"
-    outcome = run_sweep(cfg, whole)
-    assert outcome.batches_run == cfg.batches == 2 and outcome.batches_resumed == 0
-    assert all(r.best is not None and r.local_check.verified for r in outcome.results)
-
+    whole, _ = whole
+    killed = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "espijax", "sweep", str(config_file), "--out", str(killed)],
+        [sys.executable, "-m", "espijax", "sweep", str(config_file), "--out", str(killed), "--devices", "1"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
@@ -142,7 +167,7 @@ def test_a_killed_sweep_resumes_and_ends_identical(tmp_path):
     assert len(on_disk) == 1
     with open(records, "ab") as fh:  # as if killed while writing the next record
         fh.write(b'{"batch": 1, "candidates": {"z": [[0.1')
-    resumed = run_sweep(cfg, killed)
+    resumed = run_sweep(cfg, killed, ONE_DEVICE)
     assert resumed.batches_resumed == 1 and resumed.batches_run == 1  # lost: only the batch in flight
     assert _results(killed) == _results(whole)
     assert records.read_bytes() == (whole / "records.jsonl").read_bytes()
