@@ -22,6 +22,7 @@ from ._analysis import (  # noqa: E402
     substitution_states,
 )
 from ._evaluate import Evaluation, evaluate  # noqa: E402
+from ._frf import FRFEstimate, exponential, h1_estimate, hann  # noqa: E402
 from ._model import (  # noqa: E402
     LENGTH,
     ClosedLoop,
@@ -87,6 +88,10 @@ __all__ = [
     "ClosedLoop",
     "Controller",
     "Evaluation",
+    "FRFEstimate",
+    "exponential",
+    "h1_estimate",
+    "hann",
     "Peak",
     "Plant",
     "Poles",

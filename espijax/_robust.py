@@ -119,18 +119,22 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
     return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
 
 
-def load_plant_set(path: str, nominal: Plant) -> Plant:
-    """`plant_set_from_table` of a TOML file."""
+def read_toml(path: str) -> dict:
+    """A TOML file as a dict; an unreadable or malformed file is a one-line `ConfigError`."""
     import tomllib  # noqa: PLC0415
 
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except OSError as e:
         raise ConfigError(f"{path}: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML ({e})") from None
-    return plant_set_from_table(data, nominal, where=path)
+
+
+def load_plant_set(path: str, nominal: Plant) -> Plant:
+    """`plant_set_from_table` of a TOML file."""
+    return plant_set_from_table(read_toml(path), nominal, where=path)
 
 
 def parse_plant_range(text: str) -> tuple[str, list[float]]:

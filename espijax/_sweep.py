@@ -55,7 +55,7 @@ from ._optimize import (
     sample_starts,
     summarise,
 )
-from ._robust import ConfigError, plant_rows, plant_set_from_table
+from ._robust import ConfigError, plant_rows, plant_set_from_table, read_toml
 
 FORMAT = 1
 _TOP_KEYS = {
@@ -207,16 +207,8 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
 
 
 def load_config(path: str) -> SweepConfig:
-    import tomllib  # noqa: PLC0415
-
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as e:
-        raise ConfigError(f"{path}: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
-    return parse_config(data)
+    """`parse_config` of a TOML file."""
+    return parse_config(read_toml(path))
 
 
 def _encode(c: Candidates) -> dict:

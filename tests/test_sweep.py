@@ -179,3 +179,24 @@ def test_a_folder_of_another_config_is_refused(tmp_path):
     (run_sweep_dir / "manifest.json").write_text(json.dumps({"config_hash": "0" * 64}))
     with pytest.raises(ConfigError, match="holds a sweep of another config"):
         run_sweep(_config(), run_sweep_dir)
+
+
+@pytest.mark.parametrize(
+    "args,key",
+    [
+        (["sweep", "{dir}/missing.toml", "--out", "{dir}/o"], "missing.toml"),
+        (["sweep", "{dir}/bad.toml", "--out", "{dir}/o"], "not valid TOML"),
+        (["sweep", "{dir}/keys.toml", "--out", "{dir}/o"], "optimizer.steps"),
+        (["optimize", "--variant", "2", "--plant-range", "K=350:abc"], "--plant-range K"),
+        (["optimize", "--variant", "2", "--plant-range", "Q=1:2"], "--plant-range"),
+        (["optimize", "--variant", "2", "--plant-set", "{dir}/keys.toml"], "keys.toml.batch_starts"),
+    ],
+)
+def test_bad_sweep_and_plant_set_input_gets_one_line_and_exit_2(tmp_path, capsys, args, key):
+    from espijax._cli import main
+
+    (tmp_path / "bad.toml").write_text("variants = [1,\n")
+    (tmp_path / "keys.toml").write_text(CONFIG + "optimizer = {steps = -3}\n")
+    code = main([a.format(dir=tmp_path) for a in args])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("espijax: error: ") and err.count("\n") == 1 and key in err, err
