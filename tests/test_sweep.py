@@ -137,8 +137,6 @@ def test_a_sweep_resumes_after_a_partial_record(whole, tmp_path):
     assert again.batches_resumed == 1 and again.batches_run == 1
     assert _results(tmp_path) == _results(out)
     assert (tmp_path / "records.jsonl").read_bytes() == (out / "records.jsonl").read_bytes()
-    # and a complete folder is not recomputed
-    assert run_sweep(_config(), tmp_path, ONE_DEVICE).batches_run == 0
 
 
 @pytest.mark.slow
@@ -171,6 +169,8 @@ def test_a_killed_sweep_resumes_and_ends_identical(whole, tmp_path):
     assert resumed.batches_resumed == 1 and resumed.batches_run == 1  # lost: only the batch in flight
     assert _results(killed) == _results(whole)
     assert records.read_bytes() == (whole / "records.jsonl").read_bytes()
+    # and a complete folder is not recomputed
+    assert run_sweep(cfg, killed, ONE_DEVICE).batches_run == 0
 
 
 def test_a_folder_of_another_config_is_refused(tmp_path):
