@@ -23,6 +23,7 @@ from ._analysis import (  # noqa: E402
 )
 from ._evaluate import Evaluation, evaluate  # noqa: E402
 from ._frf import FRFEstimate, exponential, h1_estimate, hann  # noqa: E402
+from ._miso import Sensors, miso_responses  # noqa: E402
 from ._model import (  # noqa: E402
     LENGTH,
     ClosedLoop,
@@ -89,6 +90,8 @@ __all__ = [
     "Controller",
     "Evaluation",
     "FRFEstimate",
+    "Sensors",
+    "miso_responses",
     "exponential",
     "h1_estimate",
     "hann",
