@@ -146,6 +146,7 @@ def test_robust_espi1_matches_a_bisection_on_the_worst_plant(robust_json):
     assert J_star <= worst(J, x_edge) * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_duplicated_nominal_plant_certifies_like_the_nominal_problem(results_nominal):
     # identical plants: max_p J_p = J and max_p margin_p = margin, at optima and at random points
     from espijax._optimize import _certify_batch, make_problems

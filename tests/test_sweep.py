@@ -125,6 +125,7 @@ def whole(tmp_path_factory):
     return out, run_sweep(_config(), out, ONE_DEVICE)
 
 
+@pytest.mark.slow
 def test_a_sweep_resumes_after_a_partial_record(whole, tmp_path):
     out, outcome = whole
     assert outcome.batches_run == 2 and outcome.batches_resumed == 0
