@@ -322,6 +322,8 @@ def run_sweep(
     if resumed:
         say(f"resuming: {resumed} of {cfg.batches} batches on disk")
     ran = 0
+    if todo:
+        say(f"{len(todo)} batch(es) to run; the first one includes compilation")
     for b in todo:
         tb = time.perf_counter()
         z0 = np.asarray(sample_starts(jax.random.fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
@@ -336,7 +338,9 @@ def run_sweep(
         ran += 1
         done = len(records)
         rate = cfg.batch_starts * len(variants) / (time.perf_counter() - tb)
-        say(f"batch {b + 1}/{cfg.batches} done ({done}/{cfg.batches}, {rate:.0f} starts/s on {len(devices)} device(s))")
+        say(
+            f"batch {b + 1}/{cfg.batches} done ({done}/{cfg.batches}, {rate:.3g} starts/s on {len(devices)} device(s), first batch includes compilation)"
+        )
     batches = [records[b] for b in range(cfg.batches)]
     results = summarise(problems, variants, batches, cfg.starts, cfg.optimizer, k_probe, time.perf_counter() - t0)
     if writer:
