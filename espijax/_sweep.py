@@ -338,9 +338,7 @@ def run_sweep(
         ran += 1
         done = len(records)
         rate = cfg.batch_starts * len(variants) / (time.perf_counter() - tb)
-        say(
-            f"batch {b + 1}/{cfg.batches} done ({done}/{cfg.batches}, {rate:.3g} starts/s on {len(devices)} device(s), first batch includes compilation)"
-        )
+        say(f"batch {b + 1}/{cfg.batches} done ({done}/{cfg.batches}, {rate:.3g} starts/s on {len(devices)} device(s))")
     batches = [records[b] for b in range(cfg.batches)]
     results = summarise(problems, variants, batches, cfg.starts, cfg.optimizer, k_probe, time.perf_counter() - t0)
     if writer:
