@@ -284,7 +284,7 @@ def polish_step(problem: Problem, free: bool):
     restoration at the trial point (second-order correction), then an acceptance
     test on the exact functions: feasible and ``J`` smaller. ``(log J, ∇ log J)``
     of the accepted point travel in the carry, so each step evaluates the exact
-    objective once (at the trial). `polish_start` makes the first carry.
+    objective once (at the trial). Returns ``(start, step)``: ``start(z)`` makes the first carry.
     """
     base = 0.05
     mask = active_mask(problem.variant, free)
@@ -381,8 +381,7 @@ def local_check(
     for a plant set (the bias of the smoothed worst case the polish minimises).
     """
     if tol is None:
-        P = plant_count(problem)
-        tol = 1e-9 if problem.plants is None else 1e-9 + ROBUST_TAU * math.log(P)
+        tol = 1e-9 + ROBUST_TAU * math.log(plant_count(problem))  # log 1 = 0 for a nominal problem
     mask = np.asarray(active_mask(problem.variant, free))
     dims = np.flatnonzero(mask)
     eye = np.eye(mask.size)[dims]
@@ -592,6 +591,11 @@ def _sharded_surrogate_stage(config: OptimizeConfig, mesh, problems: Problem, z0
     )(problems, z0)
 
 
+def _argmin_finite(values: np.ndarray) -> int:
+    """Index of the smallest finite value (0 if none is finite)."""
+    return int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
+
+
 class Candidates(NamedTuple):
     """What a batch of starts leaves for the final summary, per variant (numpy, leading axis V).
 
@@ -646,8 +650,7 @@ def run_batch(
     rep_valid = np.zeros((V, K), dtype=bool)
     least = np.zeros(V, dtype=int)
     for i in range(V):
-        m = cert.margin_db[i]
-        least[i] = int(np.argmin(np.where(np.isfinite(m), m, np.inf)))
+        least[i] = _argmin_finite(cert.margin_db[i])
         idx = _cluster(z_sur[i], hinf[i], tol=0.02)[:K]
         for k in range(K):
             reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
@@ -691,8 +694,7 @@ def summarise(
         check = None
         unverified = 0
         if not optima:
-            margins = np.array([b.least_cert.margin_db[i] for b in batches])
-            j = int(np.argmin(np.where(np.isfinite(margins), margins, np.inf)))
+            j = _argmin_finite(np.array([b.least_cert.margin_db[i] for b in batches]))
             least = _optimum(prob_i, v, batches[j].least_z[i], _select(batches[j].least_cert, i), config.free)
         elif check_local:
             # the best certified point is always reported (with its check); another point only

@@ -42,13 +42,14 @@ class ConfigError(ValueError):
     """A malformed plant set or sweep config; the message names the key."""
 
 
-def _positive(where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{where}: must be a positive finite number, got {value!r}")
-    return value
+def config_number(where: str, value, kind=float, positive=True):
+    """A TOML number checked for type (bool is not a number; ``kind=int`` wants an integer) and
+    for being finite and positive (non-negative with ``positive=False``); `ConfigError` names ``where``."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)):
+        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {value!r}")
+    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
+        raise ConfigError(f"{where}: must be {'positive' if positive else 'non-negative'} and finite, got {value!r}")
+    return kind(value)
 
 
 def _values(where: str, spec) -> list[float]:
@@ -56,7 +57,7 @@ def _values(where: str, spec) -> list[float]:
     if isinstance(spec, list):
         if not spec:
             raise ConfigError(f"{where}: empty list")
-        return [_positive(f"{where}[{i}]", v) for i, v in enumerate(spec)]
+        return [config_number(f"{where}[{i}]", v) for i, v in enumerate(spec)]
     if isinstance(spec, dict):
         unknown = set(spec) - {"min", "max", "count"}
         if unknown:
@@ -64,16 +65,14 @@ def _values(where: str, spec) -> list[float]:
         for k in ("min", "max", "count"):
             if k not in spec:
                 raise ConfigError(f"{where}.{k}: missing")
-        lo, hi = _positive(f"{where}.min", spec["min"]), _positive(f"{where}.max", spec["max"])
-        count = spec["count"]
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise ConfigError(f"{where}.count: expected a positive integer, got {count!r}")
+        lo, hi = config_number(f"{where}.min", spec["min"]), config_number(f"{where}.max", spec["max"])
+        count = config_number(f"{where}.count", spec["count"], int)
         if hi < lo:
             raise ConfigError(f"{where}: max {hi:g} is below min {lo:g}")
         if count == 1 and hi != lo:
             raise ConfigError(f"{where}.count: 1 point cannot span {lo:g}..{hi:g}")
         return [float(v) for v in np.linspace(lo, hi, count)]
-    return [_positive(where, spec)]
+    return [config_number(where, spec)]
 
 
 def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
@@ -114,7 +113,7 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
         bad = set(s) - set(PLANT_KEYS)
         if bad:
             raise ConfigError(f"{where}.samples[{i}].{sorted(bad)[0]}: unknown plant parameter (use M, B, K)")
-        rows.append([_positive(f"{where}.samples[{i}].{k}", s.get(k, getattr(nominal, k))) for k in PLANT_KEYS])
+        rows.append([config_number(f"{where}.samples[{i}].{k}", s.get(k, getattr(nominal, k))) for k in PLANT_KEYS])
     rows = np.asarray(rows, dtype=np.float64)
     return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
 

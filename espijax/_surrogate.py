@@ -189,14 +189,20 @@ def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
     return tau * jax.nn.logsumexp(over_plants(problem, terms).reshape(-1) / tau)
 
 
-def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
-    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB]."""
+def _impedance_db_on_grid(problem: Problem, c: Controller, vander: Array) -> Array:
+    """``20 log10|Z/Z_V|`` on a fixed Vandermonde grid, every plant of the set, flattened: (P·n,)."""
 
     def ratio_db(plant):
         zr = transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
-        return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_CON) / abs2_on_grid(zr.den, _V_CON))
+        return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, vander) / abs2_on_grid(zr.den, vander))
 
-    r = over_plants(problem, ratio_db).reshape(-1)
+    return over_plants(problem, ratio_db).reshape(-1)
+
+
+def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
+    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB]."""
+
+    r = _impedance_db_on_grid(problem, c, _V_CON)
     return tau_c * jax.nn.logsumexp(jnp.concatenate([r, -r]) / tau_c) - problem.band
 
 
@@ -240,13 +246,7 @@ def polish_log_objective(problem: Problem, z: Array, free: bool) -> Array:
 
 def fast_impedance_db(problem: Problem, z: Array, free: bool) -> Array:
     """``20 log10|Z/Z_V|`` on the full thesis grid (all plants, flattened) through the Vandermonde evaluation."""
-    c = controller_from_z(problem, z, free)
-
-    def ratio_db(plant):
-        zr = transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
-        return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, _V_THESIS) / abs2_on_grid(zr.den, _V_THESIS))
-
-    return over_plants(problem, ratio_db).reshape(-1)
+    return _impedance_db_on_grid(problem, controller_from_z(problem, z, free), _V_THESIS)
 
 
 def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:

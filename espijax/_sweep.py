@@ -33,7 +33,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import os
 import time
 from collections.abc import Callable
@@ -55,7 +54,7 @@ from ._optimize import (
     sample_starts,
     summarise,
 )
-from ._robust import ConfigError, plant_rows, plant_set_from_table, read_toml
+from ._robust import ConfigError, config_number, plant_rows, plant_set_from_table, read_toml
 
 FORMAT = 1
 _TOP_KEYS = {
@@ -73,14 +72,6 @@ _TOP_KEYS = {
     "plants",
 }
 _OPTIMIZER_KEYS = {"name": str, "steps": int, "learning_rate": float, "polish_steps": int, "max_clusters": int}
-
-
-def _number(where: str, value, kind=float, positive=True):
-    if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)):
-        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {value!r}")
-    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
-        raise ConfigError(f"{where}: must be {'positive' if positive else 'non-negative'} and finite, got {value!r}")
-    return kind(value)
 
 
 def _table(where: str, value, keys) -> dict:
@@ -149,20 +140,20 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
             raise ConfigError(f"variants[{i}]: expected 1, 2, 3 or 4 (ESπ0's objective is infinite), got {v!r}")
     if len(set(variants)) != len(variants):
         raise ConfigError("variants: repeated variant")
-    starts = _number("starts", data["starts"], int)
-    batch = _number("batch_starts", data.get("batch_starts", min(starts, 256)), int)
+    starts = config_number("starts", data["starts"], int)
+    batch = config_number("batch_starts", data.get("batch_starts", min(starts, 256)), int)
     if starts % batch:
         raise ConfigError(f"batch_starts: starts ({starts}) must be a multiple of batch_starts ({batch})")
-    seed = _number("seed", data.get("seed", 0), int, positive=False)
+    seed = config_number("seed", data.get("seed", 0), int, positive=False)
     param_set = data.get("param_set", "thesis")
     if param_set not in ("thesis", "free"):
         raise ConfigError(f"param_set: expected 'thesis' or 'free', got {param_set!r}")
     free = param_set == "free"
-    band = _number("band", data.get("band", 6.0))
+    band = config_number("band", data.get("band", 6.0))
 
     def physics(key, cls, names):
         table = _table(key, data.get(key, {}), names)
-        return cls(**{k: _number(f"{key}.{k}", v) for k, v in table.items()})
+        return cls(**{k: config_number(f"{key}.{k}", v) for k, v in table.items()})
 
     plant = physics("plant", Plant, ("M", "B", "K"))
     ref = physics("reference", Reference, ("Kv", "zeta"))
@@ -173,7 +164,7 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     for k, v in _table("box", data.get("box", {}), sorted(allowed_box)).items():
         if not isinstance(v, list) or len(v) != 2:
             raise ConfigError(f"box.{k}: expected [lo, hi], got {v!r}")
-        lo, hi = _number(f"box.{k}[0]", v[0]), _number(f"box.{k}[1]", v[1])
+        lo, hi = config_number(f"box.{k}[0]", v[0]), config_number(f"box.{k}[1]", v[1])
         if hi < lo:
             raise ConfigError(f"box.{k}: hi {hi:g} is below lo {lo:g}")
         box[k] = (lo, hi)
@@ -186,7 +177,7 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
                 raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
             settings["optimizer"] = v
         else:
-            settings[k] = _number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
+            settings[k] = config_number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
     optimizer = OptimizeConfig(free=free, **settings)
 
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
