@@ -23,7 +23,17 @@ from ._analysis import (  # noqa: E402
 )
 from ._evaluate import Evaluation, evaluate  # noqa: E402
 from ._frf import FRFEstimate, exponential, h1_estimate, hann  # noqa: E402
-from ._miso import Sensors, miso_responses  # noqa: E402
+from ._miso import (  # noqa: E402
+    MISO_LENGTH,
+    MisoLoop,
+    SensorArrays,
+    Sensors,
+    miso_loop,
+    miso_objective_row,
+    miso_responses,
+    miso_transfer_functions,
+    sensor_arrays,
+)
 from ._model import (  # noqa: E402
     LENGTH,
     ClosedLoop,
@@ -48,6 +58,7 @@ from ._optimize import (  # noqa: E402
     SolverState,
     VariantResult,
     certify,
+    certify_controller,
     local_check,
     make_solver,
     optimize,
@@ -75,6 +86,15 @@ from ._surrogate import (  # noqa: E402
     soft_objective,
     surrogate,
 )
+from ._testbed import (  # noqa: E402
+    Experiment,
+    Testbed,
+    make_testbed,
+    run_experiment,
+    sampled_response,
+    simulate,
+    summarise_experiment,
+)
 
 __version__ = "0.1.0"
 
@@ -90,8 +110,23 @@ __all__ = [
     "Controller",
     "Evaluation",
     "FRFEstimate",
+    "MISO_LENGTH",
+    "MisoLoop",
+    "SensorArrays",
     "Sensors",
+    "miso_loop",
+    "miso_objective_row",
     "miso_responses",
+    "miso_transfer_functions",
+    "sensor_arrays",
+    "Experiment",
+    "Testbed",
+    "make_testbed",
+    "run_experiment",
+    "sampled_response",
+    "simulate",
+    "summarise_experiment",
+    "certify_controller",
     "exponential",
     "h1_estimate",
     "hann",

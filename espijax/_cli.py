@@ -57,6 +57,27 @@ def _physics(args) -> tuple[Plant, Reference, Weight, float]:
     return plant, ref, weight, band
 
 
+def _sensors(args):
+    """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model)."""
+    from ._miso import Sensors
+
+    opts = {
+        "observer_gain": ("--observer-gain", args.observer_gain),
+        "derivative_corner": ("--derivative-corner", args.derivative_corner),
+        "velocity_corner": ("--velocity-corner", args.velocity_corner),
+    }
+    if args.noise_model == "siso":
+        given = [flag for flag, value in opts.values() if value is not None]
+        if given:
+            raise UsageError(f"{given[0]} needs --noise-model miso (the SISO model has no sensors)")
+        return None
+    return Sensors(**{k: None if v is None else _positive(flag, v) for k, (flag, v) in opts.items()})
+
+
+def _objective_label(sensors) -> str:
+    return "‖[w_N N, D]‖∞" if sensors is None else "‖[w_N u/n_q, w_N u/n_θ, D]‖∞"
+
+
 def _variant(text: str) -> int:
     try:
         v = int(text)
@@ -73,6 +94,18 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weight", help="KN=..,wc=.. of w_N = KN/(s+wc)³")
     p.add_argument("--band", type=float, default=6.0, help="impedance band [dB] (default 6)")
     p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _noise_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--noise-model",
+        choices=("siso", "miso"),
+        default="siso",
+        help="siso: the thesis model (3.19); miso: q and θ measured separately (Section 3.4)",
+    )
+    p.add_argument("--observer-gain", type=float, help="miso: momentum observer gain K_O [1/s] (default: sensor)")
+    p.add_argument("--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal)")
+    p.add_argument("--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal)")
 
 
 def _controller_from_args(variant: int, params: list[str], param_set: str | None, plant, ref):
@@ -122,9 +155,23 @@ def cmd_evaluate(args) -> int:
     variant = _variant(args.variant)
     plant, ref, weight, band = _physics(args)
     c, named = _controller_from_args(variant, args.param or [], args.params, plant, ref)
+    sensors = _sensors(args)
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)
+    miso = None
+    if sensors is not None:
+        from ._optimize import certify_controller
+
+        ct = certify_controller(variant, c, plant, ref, weight, band, sensors)
+        miso = {
+            "hinf": ct.hinf if math.isfinite(ct.hinf) else "inf",
+            "peak_frequency": ct.peak_frequency if math.isfinite(ct.peak_frequency) else "inf",
+            "impedance_margin_db": ct.margin_db,
+            "stable": ct.stable,
+            "certified": ct.certified,
+            "sensors": sensors._asdict(),
+        }
     if args.json:
-        print(json.dumps(ev.to_json()))
+        print(json.dumps(ev.to_json() | ({} if miso is None else {"miso": miso})))
         return 0
     v = Variant(variant)
     rows = [("variant", v.label)]
@@ -143,6 +190,13 @@ def cmd_evaluate(args) -> int:
         ("M_S", f"{_fmt(ev.ms_db, ' dB')} at {_fmt(ev.ms_frequency, ' rad/s')}"),
         ("M_T", f"{_fmt(ev.mt_db, ' dB')} at {_fmt(ev.mt_frequency, ' rad/s')}"),
     ]
+    if miso is not None:
+        rows += [
+            ("MISO " + _objective_label(sensors), _fmt(miso["hinf"])),
+            ("MISO peak frequency", _fmt(miso["peak_frequency"], " rad/s")),
+            ("MISO impedance margin (grid)", _fmt(miso["impedance_margin_db"], " dB")),
+            ("MISO stable (χ Hurwitz)", _fmt(miso["stable"])),
+        ]
     width = max(len(k) for k, _ in rows)
     for k, val in rows:
         print(f"{k:<{width}}  {val}")
@@ -168,7 +222,7 @@ def _optimize_variants(text: str) -> list[int]:
     return [v]
 
 
-def _result_lines(r, band: float, default_problem: bool) -> list[str]:
+def _result_lines(r, band: float, default_problem: bool, label: str = "‖[w_N N, D]‖∞") -> list[str]:
     from ._params import TABLE_4_1
 
     v = Variant(r.variant)
@@ -186,7 +240,7 @@ def _result_lines(r, band: float, default_problem: bool) -> list[str]:
     peak = "∞" if math.isinf(b.peak_frequency) else f"{b.peak_frequency:.4g} rad/s"
     lines = [
         f"{v.label}: certified optimum  {named}",
-        f"    ‖[w_N N, D]‖∞ = {b.hinf:.7g} (peak at {peak}), grid margin {b.margin_db:+.2e} dB, stable",
+        f"    {label} = {b.hinf:.7g} (peak at {peak}), grid margin {b.margin_db:+.2e} dB, stable",
         f"    starts {r.starts}, certified end points {r.feasible_starts}, distinct optima {len(r.distinct_optima)}"
         + (
             f" (others: {', '.join(f'{o.hinf:.6g}' for o in r.distinct_optima[1:4])})"
@@ -231,9 +285,10 @@ def cmd_optimize(args) -> int:
     if args.starts < 1:
         raise UsageError("--starts must be at least 1")
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
+    sensors = _sensors(args)
     plants = _plant_set(args, plant)
     if plants is not None:
-        return _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants)
+        return _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants, sensors)
     results = optimize(
         variants,
         starts=args.starts,
@@ -244,16 +299,22 @@ def cmd_optimize(args) -> int:
         weight=weight,
         band=band,
         progress=_progress(sys.stderr.isatty() and not args.json),
+        sensors=sensors,
     )
+    # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
     default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
+    default_problem = default_problem and sensors is None
     for r in results:
-        if r.best is not None:
+        if r.best is not None and sensors is None:
             r.evaluation = evaluate(r.variant, r.best.controller, plant, ref, weight, band, named=r.best.named)
         if default_problem and r.variant in TABLE_4_1:
             named = TABLE_4_1[r.variant]
             r.thesis = evaluate(r.variant, from_thesis(r.variant, thesis_vector(r.variant, named)), named=named)
     payload = [r.to_json() for r in results]
     for r, d in zip(results, payload, strict=True):
+        d["noise_model"] = args.noise_model
+        if sensors is not None:
+            d["sensors"] = sensors._asdict()
         if r.thesis is not None:
             d["table_4_1"] = r.thesis.to_json()
     if args.out:
@@ -263,7 +324,7 @@ def cmd_optimize(args) -> int:
         print(json.dumps(payload))
     else:
         for r in results:
-            print("\n".join(_result_lines(r, band, default_problem)))
+            print("\n".join(_result_lines(r, band, default_problem, _objective_label(sensors))))
     failed = [r for r in results if r.best is None]
     if failed:
         labels = ", ".join(Variant(r.variant).label for r in failed)
@@ -294,13 +355,13 @@ def _plant_set(args, nominal: Plant):
     return None
 
 
-def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants) -> int:
+def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants, sensors) -> int:
     """Robust and nominal optimum per variant, and both on every plant (the price of robustness)."""
     from ._optimize import optimize
     from ._robust import plant_rows, price_of_robustness
 
     progress = _progress(sys.stderr.isatty() and not args.json)
-    common = dict(starts=args.starts, seed=args.seed, config=cfg, ref=ref, weight=weight, band=band)
+    common = dict(starts=args.starts, seed=args.seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
     robust = optimize(variants, plant=plant, plants=plants, progress=progress, **common)
     nominal = optimize(variants, plant=plant, progress=progress, **common)
     payload = {"plants": plant_rows(plants), "variants": []}
@@ -308,11 +369,11 @@ def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants) -> i
         f"robust tuning over {len(payload['plants'])} plants (design plant M={plant.M:g}, B={plant.B:g}, K={plant.K:g})"
     ]
     for r, n in zip(robust, nominal, strict=True):
-        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band)
+        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors)
         payload["variants"].append(
             {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
         )
-        lines += _result_lines(r, band, False)
+        lines += _result_lines(r, band, False, _objective_label(sensors))
         label = Variant(r.variant).label
         if r.best is None:
             lines.append(f"    {label}: no controller meets the band on every plant")
@@ -391,6 +452,58 @@ def cmd_sweep(args) -> int:
     return 0 if all(r.best is not None for r in outcome.results) else 1
 
 
+def cmd_testbed(args) -> int:
+    from pathlib import Path
+
+    from ._miso import Sensors
+    from ._testbed import RATE, TESTBED_SENSORS, run_experiment, summarise_experiment, write_experiment
+
+    variant = _variant(args.variant)
+    plant, ref, _weight, _band = _physics(args)
+    c, named = _controller_from_args(variant, args.param or [], args.params, plant, ref)
+    defaults = TESTBED_SENSORS
+    sensors = Sensors(
+        observer_gain=None if args.observer_gain is None else _positive("--observer-gain", args.observer_gain),
+        derivative_corner=_positive(
+            "--derivative-corner",
+            defaults.derivative_corner if args.derivative_corner is None else args.derivative_corner,
+        ),
+        velocity_corner=_positive(
+            "--velocity-corner", defaults.velocity_corner if args.velocity_corner is None else args.velocity_corner
+        ),
+    )
+    rate = _positive("--rate", args.rate if args.rate is not None else RATE)
+    seconds = _positive("--seconds", args.seconds if args.seconds is not None else 32.0)
+    extra = {} if args.psd is None else {"psd": _positive("--psd", args.psd)}
+    if args.signal == "impact":
+        extra |= {"impact_peak": _positive("--impact-peak", args.impact_peak)}
+    exp = run_experiment(variant, c, plant, sensors, args.signal, seconds, rate, seed=args.seed, **extra)
+    summary = summarise_experiment(exp)
+    summary |= {"variant": variant, "params": merged_params(named, {}), "rate_hz": rate, "seconds": seconds}
+    summary["sensors"] = sensors._asdict()
+    out = Path(args.out)
+    files = write_experiment(exp, summary, out)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    dev = summary["max_deviation_from_miso_db"]
+    print(
+        f"{Variant(variant).label} {args.signal} test at {rate:g} Hz for {seconds:g} s: "
+        f"{summary['segments']} segments, γ² >= 0.9 on {summary['coherent_bins']} of {summary['bins']} bins"
+    )
+    print(
+        f"    peak |H1| {_fmt(summary['peak_gain'])} at {_fmt(summary['peak_gain_frequency_rad_s'], ' rad/s')}, "
+        f"peak |u| {summary['peak_control_effort_nm']:.4g} N m, saturated samples {summary['saturated_samples']}"
+    )
+    print(
+        f"    deviation where γ² >= 0.9: max {_fmt(dev, ' dB')} from the continuous MISO response, "
+        f"{_fmt(summary['max_deviation_from_sampled_db'], ' dB')} from the exact sampled loop; "
+        f"95 % of bins within {_fmt(summary['p95_deviation_from_miso_db'], ' dB')}"
+    )
+    print("    " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from pathlib import Path
 
@@ -401,7 +514,7 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-_COMMANDS = ("evaluate", "optimize", "sweep", "reproduce")
+_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -422,6 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="parameter set (default: thesis, or free if Kq, Dq or Deta is given)",
     )
     _common(ev)
+    _noise_options(ev)
     ev.set_defaults(func=cmd_evaluate)
     op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
     op.add_argument("--variant", required=True, help="1, 2, 3, 4 or all")
@@ -438,6 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="robust tuning over a grid of M, B or K (repeatable; COUNT default 3)",
     )
     _common(op)
+    _noise_options(op)
     op.set_defaults(func=cmd_optimize)
     sw = sub.add_parser("sweep", help="resumable, device-sharded sweep from a TOML config")
     sw.add_argument("config", help="sweep config (TOML)")
@@ -448,6 +563,22 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--num-processes", type=int, help="multi-host: number of processes")
     sw.add_argument("--process-id", type=int, help="multi-host: this process's index")
     sw.set_defaults(func=cmd_sweep)
+    tb = sub.add_parser("testbed", help="virtual testbed: sampled loop, noise or impact test, H1 estimate")
+    tb.add_argument("--variant", required=True, help="0..4")
+    tb.add_argument("--param", action="append", metavar="NAME=VALUE", help="as for evaluate")
+    tb.add_argument("--params", choices=("thesis", "free"), default=None, help="parameter set (as for evaluate)")
+    tb.add_argument("--signal", required=True, choices=("noise", "impact"), help="excitation")
+    tb.add_argument("--seconds", type=float, help="simulated time [s] (default 32)")
+    tb.add_argument("--rate", type=float, help="controller rate [Hz] (default 3000)")
+    tb.add_argument("--psd", type=float, help="noise on q [W/Hz] (default 1e-9 noise test, 1e-14 impact test)")
+    tb.add_argument("--impact-peak", type=float, default=10.0, help="impact torque peak [N m] (default 10)")
+    tb.add_argument("--seed", type=int, default=0)
+    tb.add_argument("--out", default="out/testbed", help="output folder (default out/testbed)")
+    tb.add_argument("--observer-gain", type=float, help="momentum observer gain K_O [1/s] (default: torque sensor)")
+    tb.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
+    tb.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
+    _common(tb)
+    tb.set_defaults(func=cmd_testbed)
     rp = sub.add_parser("reproduce", help="the thesis's figures and tables, and new studies -> report.md")
     rp.add_argument("--out", default="out", help="output folder (default ./out)")
     rp.add_argument("--quick", action="store_true", help="few starts, coarse grids")

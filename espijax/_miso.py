@@ -1,49 +1,251 @@
 """The implementation-faithful MISO loop: q and θ measured separately (Sections 3.4, 5).
 
 The SISO model (3.19) feeds every derivative of q from the one signal q; the
-implementation of Section 3.4 measures q and θ, differentiates them once
-numerically, and takes q̈ and the jerk from the link equation fed by an
+implementation of Section 3.4 measures q and θ (q_n = q + n_q, θ_n = θ + n_θ),
+differentiates them once numerically, ``V(s) = s`` or the filtered derivative
+``ω_v s/(s + ω_v)``, and takes q̈ and the jerk from the link equation fed by an
 external-torque estimate τ̂:
 
-    q̈ ≈ (K(θ_n - q_n) + τ̂) / M                       (3.14)
-    q⃛ ≈ (K(sθ_n - sq_n) + F(s) τ̂) / M                (3.15), F = ω_f s/(s + ω_f) or s
+    q̈ ≈ (K(θ_n - q_n) + τ̂) / M                            (3.14)
+    q⃛ ≈ (K V(θ_n - q_n) + F τ̂) / M,  F = s or ω_f s/(s + ω_f)   (3.15, Fig 4.18)
 
-with q_n = q + n_q, θ_n = θ + n_θ. τ̂ comes from a torque sensor (τ̂ = τ_ext) or a
-first-order momentum observer of gain K_O (De Luca et al.),
+τ̂ comes from a torque sensor (τ̂ = τ_ext) or a first-order momentum observer of
+gain K_O (De Luca et al.), ``(s + K_O) τ̂ = K_O (M s V q_n - K(θ_n - q_n))``, which is
+``K_O/(s + K_O) τ_ext`` for exact signals. The controller is (2.16)-(2.19) for all
+variants at once:
 
-    (s + K_O) τ̂ = K_O (M s² q_n - K(θ_n - q_n)),
+    ū1 = -K_q' q_n - D_q' V q_n - K_m (q_n - q_m)
+    u  = ū1 - D_η (V θ_n - ū̇1/K) + (B/K) ü1
 
-which is K_O/(s + K_O) τ_ext for exact signals. The controller is (2.16)-(2.19):
+with (K_q', D_q') = (K_q, D_q) for ESπ0 (K_m = 0, no q_m), (0, 0) for ESπ1/2 and
+(K_q, 0) for ESπ3/4; q_m follows ``g(s) q_m = K_m q_n``, g = m s² + D_q s + K_m + K_q
+(ESπ1/2) or m s² + D_q s + K_m (ESπ3/4), m = 0 for ESπ1/3; ū̇1, ü1 use V on q_n,
+the model (3.14), (3.15) for q̈, q⃛ and the controller state for q̇_m, q̈_m (without a
+virtual mass q̈_m = (K_m V q_n - g(0) q̇_m)/D_q, the derivative of the q_m equation).
 
-    u = ū1 + ū2 + (B/K) ü1,   ū2 = -D_η (sθ_n - ū̇1/K),
+Polynomial form. Multiplying the law by ``L = v_d f_d`` (the filter denominators),
+the q_m row by g and the observer row by ``o = (s + K_O) v_d`` clears every
+fraction; eliminating q_m and τ̂ leaves ``u = (r_q q_n + r_θ θ_n + c τ_ext)/d``
+(d = L g or L g o) and with the plant (2.12), (2.13), d_G = B M s⁴ + (B+M)K s²:
 
-with ū1 = -K_q q_n - D_q sq_n (ESπ0), -K_m(q_n - q_m) (ESπ1/2) or
--K_q q_n - K_m(q_n - q_m) (ESπ3/4), the virtual coordinate q_m driven by q_n
-through (3.8) or its ESπ1/3/4 analogue, and every q̈ (q⃛ for ESπ0) in ū̇1, ü1
-replaced by the model above. The closed loop (plant 2.12, 2.13 + controller +
-observer) is solved as a 5×5 complex linear system per frequency in the unknowns
-(q, θ, q_m, τ̂, u) for the inputs (n_q, n_θ, τ_ext). With exact signals
-(n = 0), τ̂ = τ_ext and F = s, (3.14) and (3.15) are exact and the loop is the
-SISO loop: u/τ_ext = D and τ_ext/(s q) = Z (tested).
+    χ     = d_G d - K r_q - (M s² + K) r_θ           (the characteristic polynomial)
+    u/n_q = d_G r_q / χ,   u/n_θ = d_G r_θ / χ
+    u/τ   = (r_q (B s² + K) + K r_θ + d_G c) / χ      (the MISO D)
+    q/τ   = ((B s² + K) d - r_θ + K c) / χ            (Z = χ / (s · numerator))
 
-Plain numpy: frequency responses on a grid, not yet polynomials, so no exact H∞ here.
+χ is the determinant of the cleared 5×5 system in (q, θ, q_m, τ̂, u), so its roots
+are every closed-loop mode, observer and filters included. With exact signals
+(V = F = s, τ̂ = τ_ext) (3.14), (3.15) are exact and the loop is the SISO loop
+(tested against the SISO polynomials and an independent 5×5 linear solve).
+
+All polynomials are ascending, padded to `MISO_LENGTH`; the variant may be traced.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._model import Controller, Plant
+from . import _poly as poly
+from ._model import Controller, Plant, Rational, Reference, Weight, plant_polys, reference_polys, weight_den
+
+Array = jax.Array
+
+#: padded length of the MISO polynomials (degree <= 13: d_G r (s+ω_c)³ with every filter on)
+MISO_LENGTH = 14
+_FORM = 5  # padded length of one coefficient of the cleared law (degree <= 4)
 
 
 class Sensors(NamedTuple):
-    """τ̂ source and filters: ``observer_gain`` K_O [1/s] (None: a torque sensor, τ̂ = τ_ext);
-    ``derivative_corner`` ω_f [rad/s] of the τ̇̂ filter (None: an ideal derivative)."""
+    """How the implementation obtains its signals; a None field is static structure.
 
-    observer_gain: float | None = None
-    derivative_corner: float | None = None
+    ``observer_gain`` K_O [1/s] (None: a torque sensor, τ̂ = τ_ext);
+    ``derivative_corner`` ω_f [rad/s] of the τ̇̂ filter (None: ideal; only ESπ0 uses τ̇̂);
+    ``velocity_corner`` ω_v [rad/s] of the filtered derivative of q and θ (None: ideal).
+    """
+
+    observer_gain: Array | None = None
+    derivative_corner: Array | None = None
+    velocity_corner: Array | None = None
+
+
+class SensorArrays(NamedTuple):
+    """`Sensors` as arrays only (flags 0/1 and values), so one compiled kernel serves every
+    sensor configuration: an absent filter or observer is flag 0, and its polynomials are
+    then selected as the exact ideal ones (s, 1), so the arithmetic is unchanged."""
+
+    observer: Array
+    observer_gain: Array
+    jerk_filter: Array
+    derivative_corner: Array
+    velocity_filter: Array
+    velocity_corner: Array
+
+
+def sensor_arrays(sensors: Sensors | SensorArrays) -> SensorArrays:
+    """Normalise a `Sensors` (None fields allowed) to `SensorArrays`; idempotent."""
+    if isinstance(sensors, SensorArrays):
+        return sensors
+
+    def pair(x):
+        if x is None:
+            return jnp.float64(0.0), jnp.float64(1.0)
+        x = jnp.asarray(x, dtype=jnp.float64)
+        return jnp.ones_like(x), x
+
+    return SensorArrays(*pair(sensors.observer_gain), *pair(sensors.derivative_corner), *pair(sensors.velocity_corner))
+
+
+class MisoLoop(NamedTuple):
+    """Closed-loop polynomials of the MISO loop (module docstring), each (MISO_LENGTH,)."""
+
+    chi: Array  # characteristic polynomial χ
+    u_nq: Array  # numerator of u/n_q
+    u_ntheta: Array  # numerator of u/n_θ
+    u_tau: Array  # numerator of u/τ_ext
+    q_tau: Array  # numerator of q/τ_ext
+
+
+def _c(*coeffs) -> Array:
+    return jnp.stack([jnp.asarray(x, dtype=jnp.float64) for x in coeffs])
+
+
+def _filter(on: Array, corner: Array) -> tuple[Array, Array]:
+    """``(n, d)`` of ω s/(s + ω) (on = 1) or exactly s = s/1 (on = 0), length 2."""
+    return jnp.where(on > 0, _c(0.0, corner), _c(0.0, 1.0)), jnp.where(on > 0, _c(corner, 1.0), _c(1.0, 0.0))
+
+
+def _switches(variant, c: Controller):
+    """(K_q', D_q', K_m, m, g, has_qm) of the unified law (module docstring)."""
+    v = jnp.asarray(variant)
+    is0 = v == 0
+    series = (v == 1) | (v == 2)
+    mass = jnp.where((v == 2) | (v == 4), c.m, 0.0)
+    Km = jnp.where(is0, 0.0, c.Km)
+    Kq_direct = jnp.where(series, 0.0, c.Kq)
+    Dq_direct = jnp.where(is0, c.Dq, 0.0)
+    g = jnp.where(is0, _c(1.0, 0.0, 0.0), _c(Km + jnp.where(series, c.Kq, 0.0), c.Dq, mass))
+    return Kq_direct, Dq_direct, Km, g, (v == 2) | (v == 4)
+
+
+def miso_loop(variant, c: Controller, plant: Plant = Plant(), sensors: Sensors | SensorArrays = Sensors()) -> MisoLoop:
+    """The MISO closed loop of ESπ``variant`` as polynomials (module docstring)."""
+    return _miso_loop(variant, c, plant, sensor_arrays(sensors))
+
+
+@jax.jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
+def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> MisoLoop:
+    M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
+    c = Controller(*(jnp.asarray(x, dtype=jnp.float64) for x in c))
+    Kq_d, Dq_d, Km, g, massive = _switches(variant, c)
+    v_n, v_d = _filter(sensors.velocity_filter, sensors.velocity_corner)
+    f_n, f_d = _filter(sensors.jerk_filter, sensors.derivative_corner)
+    s1 = _c(0.0, 1.0)
+    L = poly.mul(v_d, f_d)
+    ops = {  # each operator times L, as a polynomial
+        "1": L,
+        "V": poly.mul(v_n, f_d),
+        "F": poly.mul(f_n, v_d),
+        "s": poly.mul(s1, L),
+        "s2": poly.mul_all(s1, s1, L),
+    }
+
+    # a linear form in (q_n, θ_n, q_m, τ̂) is a (4, _FORM) array of polynomial coefficients
+    def term(var: int, op: str, k) -> Array:
+        return jnp.zeros((4, _FORM)).at[var].set(poly.pad(jnp.asarray(k) * ops[op], _FORM))
+
+    QN, TH, QM, TAU = range(4)
+    qdd = term(TH, "1", K / M) + term(QN, "1", -K / M) + term(TAU, "1", 1.0 / M)  # (3.14)
+    qddd = term(TH, "V", K / M) + term(QN, "V", -K / M) + term(TAU, "F", 1.0 / M)  # (3.15)
+    u1 = term(QN, "1", -Kq_d - Km) + term(QN, "V", -Dq_d) + term(QM, "1", Km)
+    du1 = term(QN, "V", -Kq_d - Km) - Dq_d * qdd + term(QM, "s", Km)
+    # q̈_m: from the state with a virtual mass; without one (ESπ1/3) the implementation
+    # differentiates D_q q̇_m = K_m q_n - g(0) q_m, so q̈_m = (K_m V q_n - g(0) q̇_m)/D_q
+    qm_dd = jnp.where(massive, term(QM, "s2", 1.0), term(QN, "V", Km / c.Dq) + term(QM, "s", -g[0] / c.Dq))
+    ddu1 = (-Kq_d - Km) * qdd - Dq_d * qddd + Km * qm_dd
+    a = u1 - c.Deta * term(TH, "V", 1.0) + (c.Deta / K) * du1 + (B / K) * ddu1  # = L u
+    a_q, a_th, a_m, a_tau = a
+
+    # eliminate q_m (g q_m = K_m q_n), then τ̂ (sensor or observer)
+    p_q = poly.add(poly.mul(a_q, g), Km * a_m)
+    p_th = poly.mul(a_th, g)
+    p_tau = poly.mul(a_tau, g)
+    # observer: o τ̂ = o_q q_n + o_θ θ_n; a torque sensor is o = 1, o_q = o_θ = 0 and τ̂ = τ_ext
+    obs = sensors.observer > 0
+    KO = sensors.observer_gain
+    o = jnp.where(obs, poly.mul(_c(KO, 1.0), v_d), _c(1.0, 0.0, 0.0))
+    o_q = jnp.where(obs, KO * poly.add(M * poly.mul(s1, v_n), K * v_d), 0.0)
+    o_th = jnp.where(obs, -KO * K * v_d, 0.0)
+    r_q = poly.add(poly.mul(o, p_q), poly.mul(p_tau, o_q))
+    r_th = poly.add(poly.mul(o, p_th), poly.mul(p_tau, o_th))
+    c_tau = jnp.where(obs, 0.0, p_tau)
+    d = poly.mul_all(L, g, o)
+
+    d_G, n_Gd = plant_polys(Plant(M, B, K))
+    link = _c(K, 0.0, M)  # M s² + K
+    Ln = MISO_LENGTH
+    chi = poly.add(poly.mul(d_G, d), -K * r_q, -poly.mul(link, r_th), length=Ln)
+    return MisoLoop(
+        chi=chi,
+        u_nq=poly.mul(d_G, r_q, length=Ln),
+        u_ntheta=poly.mul(d_G, r_th, length=Ln),
+        u_tau=poly.add(poly.mul(r_q, n_Gd), K * r_th, poly.mul(d_G, c_tau), length=Ln),
+        q_tau=poly.add(poly.mul(n_Gd, d), -r_th, K * c_tau, length=Ln),
+    )
+
+
+def miso_transfer_functions(
+    variant, c: Controller, plant: Plant = Plant(), ref: Reference = Reference(), sensors: Sensors = Sensors()
+) -> dict[str, Rational]:
+    """MISO closed-loop functions as `Rational`s of length MISO_LENGTH.
+
+    Keys: ``u_nq``, ``u_ntheta``, ``D`` (u/τ_ext), ``Z`` (τ_ext/(s q)) and
+    ``Z_over_ZV`` = χ / (q_tau (M s² + D_V s + K_V)), the factor s cancelled by hand.
+    """
+    return _miso_transfer_functions(variant, c, plant, ref, sensor_arrays(sensors))
+
+
+@jax.jit
+def _miso_transfer_functions(variant, c, plant, ref, sensors: SensorArrays) -> dict[str, Rational]:
+    lp = _miso_loop(variant, c, plant, sensors)
+    s1 = poly.pad(_c(0.0, 1.0), MISO_LENGTH)
+    refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
+    return {
+        "u_nq": Rational(lp.u_nq, lp.chi),
+        "u_ntheta": Rational(lp.u_ntheta, lp.chi),
+        "D": Rational(lp.u_tau, lp.chi),
+        "Z": Rational(lp.chi, poly.mul(s1, lp.q_tau, length=MISO_LENGTH)),
+        "Z_over_ZV": Rational(lp.chi, poly.mul(lp.q_tau, refp, length=MISO_LENGTH)),
+    }
+
+
+def miso_objective_row(
+    variant, c: Controller, plant: Plant = Plant(), weight: Weight = Weight(), sensors: Sensors = Sensors()
+) -> Rational:
+    """The MISO objective row ``[w_N u/n_q, w_N u/n_θ, u/τ_ext]`` over one denominator χ (s+ω_c)³.
+
+    ``num`` (3, MISO_LENGTH), ``den`` (MISO_LENGTH,): ``σ̄² = Σ_i |num_i|² / |den|²``.
+    Both sensor channels carry the thesis weight w_N (3.32).
+    """
+    return _miso_objective_row(variant, c, plant, weight, sensor_arrays(sensors))
+
+
+@jax.jit
+def _miso_objective_row(variant, c, plant, weight, sensors: SensorArrays) -> Rational:
+    lp = _miso_loop(variant, c, plant, sensors)
+    cube = weight_den(weight)
+    Ln = MISO_LENGTH
+    num = jnp.stack(
+        [
+            weight.KN * poly.fit(lp.u_nq, Ln),
+            weight.KN * poly.fit(lp.u_ntheta, Ln),
+            poly.mul(lp.u_tau, cube, length=Ln),
+        ]
+    )
+    return Rational(num, poly.mul(lp.chi, cube, length=Ln))
 
 
 def miso_responses(
@@ -54,70 +256,9 @@ def miso_responses(
     Keys: ``u_nq`` (u/n_q), ``u_ntheta`` (u/n_θ), ``u_tau`` (u/τ_ext, the MISO D),
     ``Z`` (τ_ext/(s q), the link impedance).
     """
-    M, B, K = (float(x) for x in plant)
-    Kq, Km, Dq, Deta, m = (float(x) for x in c)
-    v = int(variant)
-    s = 1j * np.asarray(omega, dtype=float)
-    n = s.size
-    one = np.ones(n, complex)
-    # every signal is a linear form in x = (q, θ, q_m, τ̂, u) and w = (n_q, n_θ, τ_ext): (coeff_x, coeff_w)
+    from ._analysis import freqresp  # noqa: PLC0415
 
-    def form(x=(0, 0, 0, 0, 0), w=(0, 0, 0)):
-        return np.stack([np.broadcast_to(np.asarray(a, complex), (n,)) for a in x], -1), np.stack(
-            [np.broadcast_to(np.asarray(a, complex), (n,)) for a in w], -1
-        )
-
-    def lin(*terms):  # Σ coefficient · form
-        X = sum(np.asarray(k)[..., None] * f[0] for k, f in terms)
-        W = sum(np.asarray(k)[..., None] * f[1] for k, f in terms)
-        return X, W
-
-    q_n = form(x=(one, 0, 0, 0, 0), w=(one, 0, 0))
-    th_n = form(x=(0, one, 0, 0, 0), w=(0, one, 0))
-    q_m = form(x=(0, 0, one, 0, 0))
-    tau_hat = form(x=(0, 0, 0, one, 0))
-    u = form(x=(0, 0, 0, 0, one))
-    F = s if sensors.derivative_corner is None else sensors.derivative_corner * s / (s + sensors.derivative_corner)
-    qdd = lin((K / M, th_n), (-K / M, q_n), (1.0 / M, tau_hat))  # (3.14)
-    qddd = lin((K * s / M, th_n), (-K * s / M, q_n), (F / M, tau_hat))  # (3.15)
-
-    if v == 0:
-        u1 = lin((-Kq - Dq * s, q_n))
-        du1 = lin((-Kq * s, q_n), (-Dq, qdd))
-        ddu1 = lin((-Kq, qdd), (-Dq, qddd))
-        qm_row = lin((1.0, q_m))  # no virtual coordinate: q_m = 0
-    elif v in (1, 2):
-        mass = m if v == 2 else 0.0
-        u1 = lin((-Km, q_n), (Km, q_m))
-        du1 = lin((-Km * s, q_n), (Km * s, q_m))
-        ddu1 = lin((-Km, qdd), (Km * s**2, q_m))
-        qm_row = lin((mass * s**2 + Dq * s + Km + Kq, q_m), (-Km, q_n))  # (3.8)
-    else:
-        mass = m if v == 4 else 0.0
-        u1 = lin((-Kq - Km, q_n), (Km, q_m))
-        du1 = lin((-(Kq + Km) * s, q_n), (Km * s, q_m))
-        ddu1 = lin((-(Kq + Km), qdd), (Km * s**2, q_m))
-        qm_row = lin((mass * s**2 + Dq * s + Km, q_m), (-Km, q_n))
-    u2 = lin((-Deta * s, th_n), (Deta / K, du1))
-    law = lin((1.0, u), (-1.0, u1), (-1.0, u2), (-B / K, ddu1))  # u - ū1 - ū2 - (B/K) ü1 = 0
-
-    q = form(x=(one, 0, 0, 0, 0))
-    th = form(x=(0, one, 0, 0, 0))
-    tau = form(w=(0, 0, one))
-    link = lin((M * s**2 + K, q), (-K, th), (-1.0, tau))  # (2.12)
-    motor = lin((B * s**2 + K, th), (-K, q), (-1.0, u))  # (2.13)
-    if sensors.observer_gain is None:
-        observer = lin((1.0, tau_hat), (-1.0, tau))
-    else:
-        KO = sensors.observer_gain
-        observer = lin((s + KO, tau_hat), (-KO * M * s**2 - KO * K, q_n), (KO * K, th_n))
-    rows = [link, motor, qm_row, observer, law]
-    A = np.stack([r[0] for r in rows], axis=1)  # (n, 5, 5)
-    Bw = -np.stack([r[1] for r in rows], axis=1)  # (n, 5, 3): A x = -W w
-    X = np.linalg.solve(A, Bw)  # (n, 5, 3): response of each unknown to each input
-    return {
-        "u_nq": X[:, 4, 0],
-        "u_ntheta": X[:, 4, 1],
-        "u_tau": X[:, 4, 2],
-        "Z": 1.0 / (s * X[:, 0, 2]),
-    }
+    tfs = miso_transfer_functions(int(variant), c, plant, Reference(), sensors)
+    w = jnp.asarray(omega, dtype=jnp.float64)
+    keys = {"u_nq": "u_nq", "u_ntheta": "u_ntheta", "u_tau": "D", "Z": "Z"}
+    return {k: np.asarray(freqresp(tfs[name], w)) for k, name in keys.items()}

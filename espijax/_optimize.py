@@ -30,7 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._model import Plant, Reference, Variant, Weight, closed_loop
+from ._miso import SensorArrays, Sensors, sensor_arrays
+from ._model import Controller, Plant, Reference, Variant, Weight
 from ._params import THESIS_NAMES, merged_params
 from ._peak import is_hurwitz
 from ._surrogate import (
@@ -185,16 +186,16 @@ class Certificate(NamedTuple):
 
 def plant_certificates(problem: Problem, z: Array, free: bool) -> Certificate:
     """`Certificate` of one controller on each plant: leaves () nominal, (P,) with a plant set."""
-    from ._model import objective_row  # noqa: PLC0415
     from ._peak import hinf_norm  # noqa: PLC0415
+    from ._surrogate import problem_characteristic, problem_row  # noqa: PLC0415
 
     c = controller_from_z(problem, z, free)
     finite_z = jnp.all(jnp.isfinite(z))
 
     def one(plant):
-        row = objective_row(problem.variant, c, plant, problem.weight)
+        row = problem_row(problem, c, plant)
         pk = hinf_norm(row.num, row.den)
-        stable = is_hurwitz(closed_loop(problem.variant, c, plant).P)
+        stable = is_hurwitz(problem_characteristic(problem, c, plant))
         return pk.value, pk.frequency, stable
 
     hinf, freq, stable = over_plants(problem, one)
@@ -221,6 +222,35 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
         stable=jnp.all(per.stable),
         certified=jnp.all(per.certified),
     )
+
+
+def certify_controller(
+    variant: int,
+    c: Controller,
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    sensors: Sensors | None = None,
+    plants: Plant | None = None,
+) -> Certificate:
+    """`certify` a physical controller (floats): the SISO or, with ``sensors``, the MISO loop.
+
+    Entries the variant does not use (K_m of ESπ0, m of ESπ1/3) are ignored, so
+    they may be 0.
+    """
+    variant = int(Variant(variant))
+    problem = _select(make_problems([variant], plant, ref, weight, band, plants, sensors), 0)
+    used = np.asarray(active_mask(variant, True)) > 0
+    # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified
+    z = [(math.log(x) if x > 0 else math.nan) if u else 0.0 for x, u in zip(map(float, c), used, strict=True)]
+    cert = _certify_one(problem, jnp.asarray(z))
+    return Certificate(float(cert.hinf), float(cert.peak_frequency), float(cert.margin_db), *map(bool, cert[3:]))
+
+
+@jax.jit
+def _certify_one(problem: Problem, z: Array) -> Certificate:
+    return certify(problem, z, True)
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -524,10 +554,12 @@ def make_problems(
     weight: Weight = Weight(),
     band: float = 6.0,
     plants: Plant | None = None,
+    sensors: Sensors | None = None,
 ) -> Problem:
     """One `Problem` per variant (leading axis V), strongly typed float64 leaves.
 
-    ``plants`` (leaves (P,)) makes every problem robust over that plant set.
+    ``plants`` (leaves (P,)) makes every problem robust over that plant set;
+    ``sensors`` switches to the MISO noise model (`Problem`).
     """
     V = len(variants)
     f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
@@ -540,6 +572,7 @@ def make_problems(
         weight=Weight(*(f64(x) for x in weight)),
         band=f64(band),
         plants=plants,
+        sensors=None if sensors is None else SensorArrays(*(f64(x) for x in sensor_arrays(sensors))),
     )
 
 
@@ -745,18 +778,20 @@ def optimize(
     check_local: bool = True,
     plants: Plant | None = None,
     devices=None,
+    sensors: Sensors | None = None,
 ) -> list[VariantResult]:
     """Multi-start certified optimisation of the given ESπ variants (module docstring).
 
     ``plants`` (a `Plant` with leaves of shape (P,)) tunes one controller for the
     worst case over that plant set; ``plant`` stays the design plant of the
     thesis rules. ``devices`` (default: the first device) splits the starts over
-    several devices.
+    several devices. ``sensors`` optimises under the MISO noise model of that
+    sensor set (`Sensors`) instead of the thesis's SISO model.
     """
     say = progress or (lambda _msg: None)
     variants = check_variants(variants)
     t0 = time.perf_counter()
-    problems = make_problems(variants, plant, ref, weight, band, plants)
+    problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
     key = jax.random.PRNGKey(seed)
     k_start, k_probe = jax.random.split(key)
     z0 = np.asarray(sample_starts(k_start, variants, starts, config.free))

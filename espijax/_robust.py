@@ -163,15 +163,19 @@ def plant_rows(plants: Plant) -> list[dict[str, float]]:
     return [dict(zip(PLANT_KEYS, map(float, row), strict=True)) for row in np.stack(list(plants), axis=1)]
 
 
-def price_of_robustness(variant: int, robust, nominal, plants: Plant, ref, weight, band: float) -> list[dict]:
+def price_of_robustness(
+    variant: int, robust, nominal, plants: Plant, ref, weight, band: float, sensors=None
+) -> list[dict]:
     """Exact figures of the robust and the nominal optimum on every plant of the set.
 
     ``robust``/``nominal`` are `Optimum`s (or None). Each row: the plant, then for
     each controller ``hinf``, ``margin_db`` (thesis grid) and ``ok`` (stable,
     inside the band, finite H∞), from `evaluate` on that plant alone — the
     per-plant path, independent of the worst-case reduction the optimiser used.
+    With ``sensors`` (the MISO noise model) each cell is `certify_controller` on that plant.
     """
     from ._evaluate import evaluate  # noqa: PLC0415
+    from ._optimize import certify_controller  # noqa: PLC0415
 
     rows = []
     for p in plant_rows(plants):
@@ -181,7 +185,11 @@ def price_of_robustness(variant: int, robust, nominal, plants: Plant, ref, weigh
             if opt is None:
                 row[label] = None
                 continue
-            ev = evaluate(variant, opt.controller, plant, ref, weight, band)
-            row[label] = {"hinf": ev.hinf, "margin_db": ev.impedance_margin_db, "ok": bool(ev.certified)}
+            if sensors is None:
+                ev = evaluate(variant, opt.controller, plant, ref, weight, band)
+                row[label] = {"hinf": ev.hinf, "margin_db": ev.impedance_margin_db, "ok": bool(ev.certified)}
+            else:
+                ct = certify_controller(variant, opt.controller, plant, ref, weight, band, sensors)
+                row[label] = {"hinf": ct.hinf, "margin_db": ct.margin_db, "ok": ct.certified}
         rows.append(row)
     return rows

@@ -34,7 +34,8 @@ import numpy as np
 
 from . import _poly as poly
 from ._analysis import THESIS_GRID, freqresp
-from ._model import Controller, Plant, Reference, Weight, closed_loop, objective_row, transfer_functions
+from ._miso import MISO_LENGTH, Sensors, miso_loop, miso_objective_row, miso_transfer_functions
+from ._model import Controller, Plant, Rational, Reference, Weight, closed_loop, objective_row, transfer_functions
 from ._params import from_thesis
 from ._peak import hinf_norm, reference_frequency, routh_first_column
 
@@ -55,9 +56,10 @@ def _vandermonde(omega: np.ndarray, length: int) -> np.ndarray:
     return x[:, None] ** np.arange(length)[None, :]
 
 
-_V_OBJ = _vandermonde(OBJECTIVE_GRID, 10)
-_V_CON = _vandermonde(CONSTRAINT_GRID, 10)
-_V_THESIS = _vandermonde(THESIS_GRID, 10)
+# one Vandermonde per grid, long enough for the MISO polynomials; SISO uses its first 10 columns
+_V_OBJ = _vandermonde(OBJECTIVE_GRID, MISO_LENGTH)
+_V_CON = _vandermonde(CONSTRAINT_GRID, MISO_LENGTH)
+_V_THESIS = _vandermonde(THESIS_GRID, MISO_LENGTH)
 
 
 def abs2_on_grid(p: Array, vander: Array) -> Array:
@@ -68,7 +70,7 @@ def abs2_on_grid(p: Array, vander: Array) -> Array:
     away from jω-axis zeros: good for the surrogate, not used for certificates.
     """
     a = poly.abs2_in_x(poly.scale_variable(p, SURROGATE_SCALE))
-    return jnp.einsum("nk,...k->...n", vander, a)
+    return jnp.einsum("nk,...k->...n", vander[:, : a.shape[-1]], a)
 
 
 THESIS_DIM = 2
@@ -86,6 +88,11 @@ class Problem(NamedTuple):
     tuning: then every objective is the worst case over the set,
     ``max_p ‖[w_N N, D]‖∞(plant_p)``, and the impedance constraint must hold on
     every plant. ``plants=None`` (nominal) evaluates on ``plant`` alone.
+
+    ``sensors`` selects the noise model: None is the thesis's SISO model (3.19)
+    with objective ``[w_N N, D]``; a `Sensors` is the MISO implementation loop
+    (`_miso`) with objective ``[w_N u/n_q, w_N u/n_θ, u/τ_ext]``, its characteristic
+    polynomial χ for stability and its own link impedance for the constraint.
     """
 
     variant: Array
@@ -94,6 +101,28 @@ class Problem(NamedTuple):
     weight: Weight
     band: Array
     plants: Plant | None = None
+    sensors: Sensors | None = None
+
+
+def problem_row(problem: Problem, c: Controller, plant: Plant) -> Rational:
+    """The objective row of the problem's noise model on ``plant``."""
+    if problem.sensors is None:
+        return objective_row(problem.variant, c, plant, problem.weight)
+    return miso_objective_row(problem.variant, c, plant, problem.weight, problem.sensors)
+
+
+def problem_characteristic(problem: Problem, c: Controller, plant: Plant) -> Array:
+    """The closed-loop characteristic polynomial: P (SISO) or χ (MISO)."""
+    if problem.sensors is None:
+        return closed_loop(problem.variant, c, plant).P
+    return miso_loop(problem.variant, c, plant, problem.sensors).chi
+
+
+def problem_z_over_zv(problem: Problem, c: Controller, plant: Plant) -> Rational:
+    """``Z/Z_V`` of the problem's loop on ``plant``, the factor s cancelled by hand."""
+    if problem.sensors is None:
+        return transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
+    return miso_transfer_functions(problem.variant, c, plant, problem.ref, problem.sensors)["Z_over_ZV"]
 
 
 def over_plants(problem: Problem, fn):
@@ -136,8 +165,8 @@ def default_free_z(problem: Problem, theta_thesis: Array) -> Array:
 
 def log_gain_grid(problem: Problem, c: Controller, omega: Array) -> tuple[Array, Array]:
     """``log σ̄`` of ``[w_N N, D]`` on ``omega`` and at ω → ∞."""
-    row = objective_row(problem.variant, c, problem.plant, problem.weight)
-    vals = freqresp(row, omega)  # (2, n)
+    row = problem_row(problem, c, problem.plant)
+    vals = freqresp(row, omega)  # (rows, n)
     log_g = 0.5 * jnp.log(jnp.sum(jnp.abs(vals) ** 2, axis=0))
     w_ref = reference_frequency(row.den)
     num_s = poly.scale_variable(row.num, w_ref)
@@ -148,7 +177,7 @@ def log_gain_grid(problem: Problem, c: Controller, omega: Array) -> tuple[Array,
 
 def impedance_db(problem: Problem, c: Controller, omega: Array) -> Array:
     """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega."""
-    zr = transfer_functions(problem.variant, c, problem.plant, problem.ref)["Z_over_ZV"]
+    zr = problem_z_over_zv(problem, c, problem.plant)
     return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
 
 
@@ -181,7 +210,7 @@ def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
     """
 
     def terms(plant):
-        row = objective_row(problem.variant, c, plant, problem.weight)
+        row = problem_row(problem, c, plant)
         gain2 = jnp.sum(abs2_on_grid(row.num, _V_OBJ), axis=0) / abs2_on_grid(row.den, _V_OBJ)
         lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
         return 0.5 * jnp.log(jnp.concatenate([gain2, jnp.sum(lim**2)[None]]))
@@ -193,7 +222,7 @@ def _impedance_db_on_grid(problem: Problem, c: Controller, vander: Array) -> Arr
     """``20 log10|Z/Z_V|`` on a fixed Vandermonde grid, every plant of the set, flattened: (P·n,)."""
 
     def ratio_db(plant):
-        zr = transfer_functions(problem.variant, c, plant, problem.ref)["Z_over_ZV"]
+        zr = problem_z_over_zv(problem, c, plant)
         return 10.0 / jnp.log(10.0) * jnp.log(abs2_on_grid(zr.num, vander) / abs2_on_grid(zr.den, vander))
 
     return over_plants(problem, ratio_db).reshape(-1)
@@ -210,7 +239,7 @@ def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> A
     """Penalised smooth surrogate ``J_τ + ρ max(0, C_τc + δ)² + barrier``; scalar (barrier summed over plants)."""
     c = controller_from_z(problem, z, free)
     violation = jnp.maximum(soft_margin(problem, c, cfg.tau_c) + cfg.delta, 0.0)
-    barrier = over_plants(problem, lambda plant: routh_barrier(closed_loop(problem.variant, c, plant).P))
+    barrier = over_plants(problem, lambda plant: routh_barrier(problem_characteristic(problem, c, plant)))
     return soft_objective(problem, c, cfg.tau) + cfg.rho * violation**2 + jnp.sum(barrier)
 
 
@@ -219,7 +248,7 @@ def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
     c = controller_from_z(problem, z, free)
 
     def one(plant):
-        row = objective_row(problem.variant, c, plant, problem.weight)
+        row = problem_row(problem, c, plant)
         return hinf_norm(row.num, row.den).value
 
     return over_plants(problem, one)

@@ -9,7 +9,12 @@ import tempfile
 
 # Four CPU devices for the whole session (and its CLI subprocesses), so the sharded
 # sweep is tested in-process; single-device work runs on device 0 as before.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+# The suite is dominated by XLA compilation, not by running the kernels: LLVM's
+# optimisation level 0 compiles about a quarter faster. Results move in the last
+# bits only (measured: the optimize JSON at levels 0 and 2 agree to ~1e-15
+# relative), far inside every tolerance below.
+_FLAGS = " --xla_force_host_platform_device_count=4 --xla_backend_optimization_level=0"
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + _FLAGS).strip()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

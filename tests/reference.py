@@ -147,3 +147,80 @@ def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True):
         if v_inf >= best[0]:
             best = (v_inf, mp.inf)
     return best
+
+
+def miso_linear_solve(variant, p, omega, plant=PLANT, observer_gain=None, derivative_corner=None, velocity_corner=None):
+    """The MISO loop of Section 3.4 solved as a 5×5 linear system at each s = jω, in 50 digits.
+
+    Written from (2.12), (2.13), (2.16)-(2.19), (3.8), (3.14), (3.15) directly, one
+    variant at a time, with the filters as rational factors (no polynomial
+    clearing, no elimination): unknowns x = (q, θ, q_m, τ̂, u), inputs
+    w = (n_q, n_θ, τ_ext). Returns complex lists u/n_q, u/n_θ, u/τ_ext, τ_ext/(s q), det A.
+    """
+    M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
+    Kq, Km, Dq, Deta, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "Deta", "m"))
+    out = {k: [] for k in ("u_nq", "u_ntheta", "u_tau", "Z", "det")}
+    for w in omega:
+        s = mp.mpc(0, mpf(w))
+
+        def form(x=(0, 0, 0, 0, 0), nw=(0, 0, 0)):
+            return [mp.mpc(a) for a in x], [mp.mpc(a) for a in nw]
+
+        def lin(*terms):  # Σ coefficient · form
+            X = [sum(k * f[0][i] for k, f in terms) for i in range(5)]
+            W = [sum(k * f[1][i] for k, f in terms) for i in range(3)]
+            return X, W
+
+        def deriv(corner, s=s):
+            return s if corner is None else mpf(corner) * s / (s + mpf(corner))
+
+        V, F = deriv(velocity_corner), deriv(derivative_corner)
+        q_n = form(x=(1, 0, 0, 0, 0), nw=(1, 0, 0))
+        th_n = form(x=(0, 1, 0, 0, 0), nw=(0, 1, 0))
+        q_m = form(x=(0, 0, 1, 0, 0))
+        tau_hat = form(x=(0, 0, 0, 1, 0))
+        u = form(x=(0, 0, 0, 0, 1))
+        qdd = lin((K / M, th_n), (-K / M, q_n), (1 / M, tau_hat))  # (3.14)
+        qddd = lin((K * V / M, th_n), (-K * V / M, q_n), (F / M, tau_hat))  # (3.15)
+        if variant == 0:
+            u1 = lin((-Kq - Dq * V, q_n))
+            du1 = lin((-Kq * V, q_n), (-Dq, qdd))
+            ddu1 = lin((-Kq, qdd), (-Dq, qddd))
+            qm_row = lin((1, q_m))  # no virtual coordinate: q_m = 0
+        elif variant in (1, 2):
+            mass = m if variant == 2 else 0
+            stiff = Km + Kq
+            u1 = lin((-Km, q_n), (Km, q_m))
+            du1 = lin((-Km * V, q_n), (Km * s, q_m))
+            qm_row = lin((mass * s**2 + Dq * s + stiff, q_m), (-Km, q_n))  # (3.8)
+        else:
+            mass = m if variant == 4 else 0
+            stiff = Km
+            u1 = lin((-Kq - Km, q_n), (Km, q_m))
+            du1 = lin((-(Kq + Km) * V, q_n), (Km * s, q_m))
+            qm_row = lin((mass * s**2 + Dq * s + stiff, q_m), (-Km, q_n))
+        if variant != 0:
+            # q̈_m: s² q_m with a virtual mass; without one the time derivative of
+            # D_q q̇_m + stiff q_m = K_m q_n, whose q̇_n is the filtered V q_n
+            qm_dd = lin((s**2, q_m)) if variant in (2, 4) else lin((Km * V / Dq, q_n), (-stiff * s / Dq, q_m))
+            ddu1 = lin((-(Km if variant in (1, 2) else Kq + Km), qdd), (Km, qm_dd))
+        u2 = lin((-Deta * V, th_n), (Deta / K, du1))
+        law = lin((1, u), (-1, u1), (-1, u2), (-B / K, ddu1))  # u - ū1 - ū2 - (B/K) ü1 = 0
+        q = form(x=(1, 0, 0, 0, 0))
+        th = form(x=(0, 1, 0, 0, 0))
+        tau = form(nw=(0, 0, 1))
+        link = lin((M * s**2 + K, q), (-K, th), (-1, tau))  # (2.12)
+        motor = lin((B * s**2 + K, th), (-K, q), (-1, u))  # (2.13)
+        if observer_gain is None:
+            observer = lin((1, tau_hat), (-1, tau))
+        else:
+            KO = mpf(observer_gain)  # momentum observer: (s + K_O) τ̂ = K_O (M s q̇_n - K(θ_n - q_n))
+            observer = lin((s + KO, tau_hat), (-KO * M * s * V - KO * K, q_n), (KO * K, th_n))
+        rows = [link, motor, qm_row, observer, law]
+        A = mp.matrix([r[0] for r in rows])
+        X = mp.inverse(A) * mp.matrix([[-r[1][j] for j in range(3)] for r in rows])  # A x = -W w
+        for j, key in enumerate(("u_nq", "u_ntheta", "u_tau")):
+            out[key].append(complex(X[4, j]))
+        out["Z"].append(complex(1 / (s * X[0, 2])))
+        out["det"].append(complex(mp.det(A)))
+    return out

@@ -84,6 +84,18 @@ def test_evaluate_table(capsys):
         ("evaluate", "--variant", "2", "--band", "-6"),
         ("evaluate", "--variant", "2", "--params", "free", "--param", "Deta=0"),
         ("evaluate", "--variant", "2", "--bogus"),
+        ("evaluate", "--variant", "2", "--observer-gain", "100"),
+        ("evaluate", "--variant", "2", "--noise-model", "miso", "--velocity-corner", "-5"),
+        ("evaluate", "--variant", "2", "--noise-model", "mimo"),
+        ("optimize", "--variant", "2", "--derivative-corner", "300"),
+        ("optimize", "--variant", "2", "--noise-model", "miso", "--observer-gain", "nan"),
+        ("testbed", "--variant", "2"),
+        ("testbed", "--variant", "2", "--signal", "chirp"),
+        ("testbed", "--variant", "9", "--signal", "noise"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--velocity-corner", "0"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--rate", "inf"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--seconds", "0.5"),
+        ("testbed", "--variant", "2", "--signal", "impact", "--impact-peak", "-3"),
         ("evaluate",),
         (),
     ],
@@ -102,3 +114,32 @@ def test_bad_input_from_the_shell_has_no_traceback():
     out = run("evaluate", "--variant", "2", "--param", "X=-1")
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == ["espijax: error: --param X must be a positive finite number, got -1.0"]
+
+
+def test_evaluate_miso_reports_the_implementation_loop(capsys):
+    code, stdout, stderr = cli(capsys, "evaluate", "--variant", "2", "--noise-model", "miso", "--json")
+    assert code == 0, stderr
+    data = json.loads(stdout)
+    assert set(data) == KEYS | {"miso"}
+    m = data["miso"]
+    assert m["stable"] is True and m["sensors"]["observer_gain"] is None
+    # the SISO objective at the start point is its ω → ∞ limit; the MISO one is finite and lower
+    assert 0 < m["hinf"] < data["hinf"]
+
+
+def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
+    code, stdout, stderr = cli(
+        capsys,
+        *("testbed", "--variant", "2", "--param", "X=2.71935", "--param", "m=0.390913", "--signal", "noise"),
+        *("--seconds", "8", "--out", str(tmp_path), "--json"),
+    )
+    assert code == 0, stderr
+    summary = json.loads(stdout)
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    # 2 s Hann segments, 50 % overlap; at the ESπ2 optimum 1e-9 W/Hz does not saturate u (at the
+    # Table 3.4 start point, X = 10, it does)
+    assert summary["segments"] == 7 and summary["saturated_samples"] == 0
+    assert summary["max_deviation_from_miso_db"] < 1.5  # fewer segments than the 32 s test: more leakage noise
+    header = (tmp_path / "frf.csv").read_text().splitlines()[0].split(",")
+    assert header == ["omega_rad_s", "h1_db", "h1_phase_rad", "coherence", "sampled_db", "miso_db", "siso_db"]
+    assert (tmp_path / "frf.png").stat().st_size > 10_000
