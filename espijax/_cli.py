@@ -413,23 +413,51 @@ def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants, sens
     return 0
 
 
+class _stdout_to_stderr:
+    """Point file descriptor 1 at stderr while active (``enabled``), so C++ libraries'
+    logging cannot mix into the JSON that the command prints on stdout."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def __enter__(self):
+        if self.enabled:
+            import os
+
+            sys.stdout.flush()
+            self.saved = os.dup(1)
+            os.dup2(2, 1)
+        return self
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            import os
+
+            sys.stdout.flush()
+            os.dup2(self.saved, 1)
+            os.close(self.saved)
+        return False
+
+
 def cmd_sweep(args) -> int:
     from pathlib import Path
 
     from ._robust import ConfigError
     from ._sweep import init_distributed, load_config, run_sweep
 
+    multi_host = args.coordinator is not None
     try:
-        init_distributed(args.coordinator, args.num_processes, args.process_id)
         cfg = load_config(args.config)
-        import jax
+        with _stdout_to_stderr(multi_host):  # gloo logs its connections on the C-level stdout
+            init_distributed(args.coordinator, args.num_processes, args.process_id)
+            import jax
 
-        devices = jax.devices()
-        if args.devices is not None:
-            if not 1 <= args.devices <= len(devices):
-                raise UsageError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
-            devices = devices[: args.devices]
-        outcome = run_sweep(cfg, Path(args.out), devices, progress=_progress(sys.stderr.isatty()))
+            devices = jax.devices()
+            if args.devices is not None:
+                if not 1 <= args.devices <= len(devices):
+                    raise UsageError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
+                devices = devices[: args.devices]
+            outcome = run_sweep(cfg, Path(args.out), devices, progress=_progress(sys.stderr.isatty()))
     except ConfigError as e:
         raise UsageError(str(e)) from None
     payload = {

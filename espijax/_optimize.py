@@ -263,13 +263,18 @@ def _certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
 CERTIFY_CHUNK = 64
 
 
-def _certify_batch(free: bool, problems: Problem, z: Array) -> Certificate:
-    """`certify` over z (V, n, dim), in chunks of `CERTIFY_CHUNK` points (padded by repetition)."""
+def _certify_batch(free: bool, problems: Problem, z) -> Certificate:
+    """`certify` over z (V, n, dim), in chunks of `CERTIFY_CHUNK` points (padded by repetition).
+
+    Runs on this process's default device and returns numpy arrays (with several
+    processes every process certifies every point: the inputs are replicated).
+    """
+    z = np.asarray(z)
     n = z.shape[1]
     pad = -n % CERTIFY_CHUNK
-    zp = jnp.concatenate([z, jnp.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1)
+    zp = jnp.asarray(np.concatenate([z, np.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1))
     parts = [_certify_chunk(free, problems, zp[:, i : i + CERTIFY_CHUNK]) for i in range(0, n + pad, CERTIFY_CHUNK)]
-    return jax.tree.map(lambda *a: jnp.concatenate(a, axis=1)[:, :n], *parts)
+    return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a], axis=1)[:, :n], *parts)
 
 
 def active_constraints(problem: Problem, z: Array, free: bool, tol: float = 1e-4):
@@ -576,10 +581,6 @@ def make_problems(
     )
 
 
-def _numpy_tree(tree):
-    return jax.tree.map(np.asarray, _gather(tree))
-
-
 def _gather(tree):
     """Fetch (possibly sharded, possibly multi-host) arrays whole on every process."""
     if jax.process_count() == 1:
@@ -657,9 +658,13 @@ def run_batch(
     With several ``devices`` the surrogate stage (most of the work) is split over
     them along the start axis (`jax.sharding`, `jax.shard_map`); the per-start
     computations are the same, so the result equals a single-device run. The
-    certificates and the polish run on the first local device: on XLA:CPU the
-    peak search deadlocked when several host devices ran it at once (jax 0.10.2,
-    2 cores), so it is not sharded.
+    certificates and the polish run on this process's default device: on
+    XLA:CPU with several host devices the exact peak search deadlocked whenever
+    two devices ran it at once (jax 0.10.2) — under `jax.shard_map`, under
+    `jax.pmap`, and with plain per-device dispatch of the chunks (a 2-device
+    batch of 4 × 4096 starts stopped at 0 % CPU) — so they are not sharded. With
+    several processes each one certifies and polishes every point itself (the
+    inputs are replicated), so nothing after the surrogate stage is gathered.
     """
     say = progress or (lambda _msg: None)
     V, n, _ = z0.shape
@@ -672,7 +677,7 @@ def run_batch(
         z_sur = np.asarray(_gather(z_sharded))[:, :n]
     else:
         z_sur = np.asarray(_surrogate_stage(config, problems, jnp.asarray(z0)))
-    cert = _numpy_tree(_certify_batch(config.free, problems, jnp.asarray(z_sur)))
+    cert = _certify_batch(config.free, problems, z_sur)
     ok = cert.certified
     hinf = np.where(ok, cert.hinf, np.inf)
     say(f"certified surrogate end points: {int(ok.sum())} of {V * n}")
@@ -689,11 +694,11 @@ def run_batch(
             reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
             rep_valid[i, k] = k < len(idx)
     say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
-    z_pol = _polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps))
-    cert_pol = _numpy_tree(_certify_batch(config.free, problems, z_pol))
+    z_pol = np.asarray(_polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps)))
+    cert_pol = _certify_batch(config.free, problems, z_pol)
     rows = np.arange(V)
     return Candidates(
-        z=np.asarray(z_pol),
+        z=z_pol,
         cert=cert_pol,
         valid=rep_valid,
         feasible_starts=ok.sum(axis=1),

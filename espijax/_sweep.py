@@ -347,4 +347,7 @@ def init_distributed(coordinator: str | None, num_processes: int | None, process
         return
     if not all(given):
         raise ConfigError("--coordinator, --num-processes and --process-id go together")
+    # cross-process collectives (the gather of sharded results) need gloo on XLA:CPU;
+    # only the CPU backend reads this setting
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)

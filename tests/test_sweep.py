@@ -201,3 +201,33 @@ def test_bad_sweep_and_plant_set_input_gets_one_line_and_exit_2(tmp_path, capsys
     code = main([a.format(dir=tmp_path) for a in args])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("espijax: error: ") and err.count("\n") == 1 and key in err, err
+
+
+@pytest.mark.slow
+def test_a_two_process_sweep_equals_the_single_device_sweep(whole, tmp_path):
+    # jax.distributed on localhost: two processes with two CPU devices each (gloo collectives);
+    # the surrogate stage is sharded over all four, the exact stages run in each process
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("localhost", 0))
+        port = sock.getsockname()[1]
+    config_file = tmp_path / "sweep.toml"
+    config_file.write_text(CONFIG)
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = env["XLA_FLAGS"].replace("device_count=4", "device_count=2")
+    cmd = [sys.executable, "-m", "espijax", "sweep", str(config_file), "--out", str(tmp_path / "multi"), "--json"]
+    cmd += ["--coordinator", f"localhost:{port}", "--num-processes", "2", "--process-id"]
+    procs = [subprocess.Popen([*cmd, str(i)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for i in (0, 1)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs[0][1].decode()[-2000:]
+    payloads = [json.loads(o[0]) for o in outs]  # stdout is the JSON alone (gloo's logs go to stderr)
+    assert [p["devices"] for p in payloads] == [4, 4]
+    single = json.loads((whole[0] / "results.json").read_text())["results"]
+    multi = json.loads((tmp_path / "multi" / "results.json").read_text())["results"]
+    for m, s in zip(multi, single, strict=True):
+        # sharding changes which starts a device vectorises together: ulps (measured 2e-16 in J)
+        assert m["feasible_starts"] == s["feasible_starts"] and len(m["distinct_optima"]) == len(s["distinct_optima"])
+        assert m["hinf"] == pytest.approx(s["hinf"], rel=1e-9)
+        for k, v in s["params"].items():
+            assert (m["params"][k] is None) if v is None else m["params"][k] == pytest.approx(v, rel=1e-8)
