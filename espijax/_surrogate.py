@@ -34,7 +34,7 @@ import numpy as np
 
 from . import _poly as poly
 from ._analysis import THESIS_GRID, freqresp
-from ._miso import MISO_LENGTH, Sensors, miso_loop, miso_objective_row, miso_transfer_functions
+from ._miso import MISO_LENGTH, SensorArrays, Sensors, miso_loop, miso_objective_row, miso_transfer_functions
 from ._model import Controller, Plant, Rational, Reference, Weight, closed_loop, objective_row, transfer_functions
 from ._params import from_thesis
 from ._peak import hinf_norm, reference_frequency, routh_first_column
@@ -90,7 +90,9 @@ class Problem(NamedTuple):
     every plant. ``plants=None`` (nominal) evaluates on ``plant`` alone.
 
     ``sensors`` selects the noise model: None is the thesis's SISO model (3.19)
-    with objective ``[w_N N, D]``; a `Sensors` is the MISO implementation loop
+    with objective ``[w_N N, D]``; a `Sensors` (stored as `SensorArrays` by
+    `make_problems`, so every sensor configuration shares one compilation) is the
+    MISO implementation loop
     (`_miso`) with objective ``[w_N u/n_q, w_N u/n_θ, u/τ_ext]``, its characteristic
     polynomial χ for stability and its own link impedance for the constraint.
     """
@@ -101,7 +103,7 @@ class Problem(NamedTuple):
     weight: Weight
     band: Array
     plants: Plant | None = None
-    sensors: Sensors | None = None
+    sensors: SensorArrays | Sensors | None = None
 
 
 def problem_row(problem: Problem, c: Controller, plant: Plant) -> Rational:
