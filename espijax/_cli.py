@@ -6,8 +6,10 @@ Bad input ends with one line ``espijax: error: ...`` on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
 
 from ._model import Plant, Reference, Variant, Weight
@@ -57,21 +59,32 @@ def _physics(args) -> tuple[Plant, Reference, Weight, float]:
     return plant, ref, weight, band
 
 
+_SENSOR_FLAGS = {
+    "observer_gain": "--observer-gain",
+    "derivative_corner": "--derivative-corner",
+    "velocity_corner": "--velocity-corner",
+}
+
+
+def _sensor_options(args, defaults):
+    """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``
+    (``defaults`` where one is not given), every value checked positive and finite."""
+    from ._miso import Sensors
+
+    values = {k: getattr(defaults, k) if getattr(args, k) is None else getattr(args, k) for k in _SENSOR_FLAGS}
+    return Sensors(**{k: None if v is None else _positive(_SENSOR_FLAGS[k], v) for k, v in values.items()})
+
+
 def _sensors(args):
     """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model)."""
     from ._miso import Sensors
 
-    opts = {
-        "observer_gain": ("--observer-gain", args.observer_gain),
-        "derivative_corner": ("--derivative-corner", args.derivative_corner),
-        "velocity_corner": ("--velocity-corner", args.velocity_corner),
-    }
     if args.noise_model == "siso":
-        given = [flag for flag, value in opts.values() if value is not None]
+        given = [flag for k, flag in _SENSOR_FLAGS.items() if getattr(args, k) is not None]
         if given:
             raise UsageError(f"{given[0]} needs --noise-model miso (the SISO model has no sensors)")
         return None
-    return Sensors(**{k: None if v is None else _positive(flag, v) for k, (flag, v) in opts.items()})
+    return _sensor_options(args, Sensors())
 
 
 def _objective_label(sensors) -> str:
@@ -413,30 +426,22 @@ def _robust_optimize(args, variants, cfg, plant, ref, weight, band, plants, sens
     return 0
 
 
-class _stdout_to_stderr:
+@contextlib.contextmanager
+def _stdout_to_stderr(enabled: bool):
     """Point file descriptor 1 at stderr while active (``enabled``), so C++ libraries'
     logging cannot mix into the JSON that the command prints on stdout."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-
-    def __enter__(self):
-        if self.enabled:
-            import os
-
-            sys.stdout.flush()
-            self.saved = os.dup(1)
-            os.dup2(2, 1)
-        return self
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            import os
-
-            sys.stdout.flush()
-            os.dup2(self.saved, 1)
-            os.close(self.saved)
-        return False
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def cmd_sweep(args) -> int:
@@ -483,23 +488,12 @@ def cmd_sweep(args) -> int:
 def cmd_testbed(args) -> int:
     from pathlib import Path
 
-    from ._miso import Sensors
     from ._testbed import RATE, TESTBED_SENSORS, run_experiment, summarise_experiment, write_experiment
 
     variant = _variant(args.variant)
     plant, ref, _weight, _band = _physics(args)
     c, named = _controller_from_args(variant, args.param or [], args.params, plant, ref)
-    defaults = TESTBED_SENSORS
-    sensors = Sensors(
-        observer_gain=None if args.observer_gain is None else _positive("--observer-gain", args.observer_gain),
-        derivative_corner=_positive(
-            "--derivative-corner",
-            defaults.derivative_corner if args.derivative_corner is None else args.derivative_corner,
-        ),
-        velocity_corner=_positive(
-            "--velocity-corner", defaults.velocity_corner if args.velocity_corner is None else args.velocity_corner
-        ),
-    )
+    sensors = _sensor_options(args, TESTBED_SENSORS)
     rate = _positive("--rate", args.rate if args.rate is not None else RATE)
     seconds = _positive("--seconds", args.seconds if args.seconds is not None else 32.0)
     extra = {} if args.psd is None else {"psd": _positive("--psd", args.psd)}
@@ -616,8 +610,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _enable_compilation_cache() -> None:
     """Persist XLA compilations between CLI runs (first run compiles, later runs load)."""
-    import os
-
     import jax
 
     path = os.environ.get("ESPIJAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "espijax"))

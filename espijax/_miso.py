@@ -119,16 +119,17 @@ def _filter(on: Array, corner: Array) -> tuple[Array, Array]:
 
 
 def _switches(variant, c: Controller):
-    """(K_q', D_q', K_m, m, g, has_qm) of the unified law (module docstring)."""
+    """(K_q', D_q', K_m, g, massive) of the unified law (module docstring); massive: ESπ2/4."""
     v = jnp.asarray(variant)
     is0 = v == 0
     series = (v == 1) | (v == 2)
-    mass = jnp.where((v == 2) | (v == 4), c.m, 0.0)
+    massive = (v == 2) | (v == 4)
+    mass = jnp.where(massive, c.m, 0.0)
     Km = jnp.where(is0, 0.0, c.Km)
     Kq_direct = jnp.where(series, 0.0, c.Kq)
     Dq_direct = jnp.where(is0, c.Dq, 0.0)
     g = jnp.where(is0, _c(1.0, 0.0, 0.0), _c(Km + jnp.where(series, c.Kq, 0.0), c.Dq, mass))
-    return Kq_direct, Dq_direct, Km, g, (v == 2) | (v == 4)
+    return Kq_direct, Dq_direct, Km, g, massive
 
 
 def miso_loop(variant, c: Controller, plant: Plant = Plant(), sensors: Sensors | SensorArrays = Sensors()) -> MisoLoop:

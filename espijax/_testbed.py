@@ -179,15 +179,14 @@ def make_testbed(
 
 def closed_loop_matrices(tb: Testbed):
     """Discrete closed loop, state (x_p, w), inputs (n_q, n_θ, τ_ext), output u (no saturation)."""
+    # the controller reads y = Cm x_p + (n_q, n_θ, τ_ext): the inputs enter y one to one
     Cm = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 0]])  # (q, θ, 0) of x_p
-    Et = np.array([0, 0, 1.0])  # τ_meas = τ_ext
     A, Bc, C, D = tb.controller
     Gu, Gt = tb.gamma[:, :1], tb.gamma[:, 1:]
     A_cl = np.block([[tb.phi + Gu @ D @ Cm, Gu @ C], [Bc @ Cm, A]])
-    inputs = np.stack([np.eye(3)[0], np.eye(3)[1], Et], axis=1)  # y columns for n_q, n_θ, τ
-    B_cl = np.vstack([Gu @ D @ inputs + np.hstack([np.zeros((4, 2)), Gt]), Bc @ inputs])
+    B_cl = np.vstack([Gu @ D + np.hstack([np.zeros((4, 2)), Gt]), Bc])
     C_cl = np.hstack([D @ Cm, C])
-    return A_cl, B_cl, C_cl, D @ inputs
+    return A_cl, B_cl, C_cl, D
 
 
 def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
@@ -344,29 +343,27 @@ def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:
     """
     est = exp.estimate
     ok = (est.coherence >= min_coherence) & (est.omega > 0) & np.isfinite(est.h1)
+    any_ok = bool(np.any(ok))
 
-    def deviation(ref):
-        if not np.any(ok):
-            return None
-        return float(np.max(np.abs(20 * np.log10(np.abs(est.h1[ok]) / np.abs(ref[ok])))))
+    def deviation(ref, stat=np.max):
+        """``stat`` of |20 log10 |H1/ref|| over the coherent bins (None if there are none)."""
+        return float(stat(np.abs(20 * np.log10(np.abs(est.h1[ok]) / np.abs(ref[ok]))))) if any_ok else None
 
     gain = np.abs(est.h1)
-    peak = int(np.argmax(np.where(ok, gain, -np.inf))) if np.any(ok) else None
+    peak = int(np.argmax(np.where(ok, gain, -np.inf))) if any_ok else None
     return {
         "signal": exp.signal,
         "segments": est.segments,
         "coherent_bins": int(np.sum(ok)),
         "bins": int(est.omega.size - 1),
-        "coherent_up_to_rad_s": float(est.omega[ok].max()) if np.any(ok) else None,
+        "coherent_up_to_rad_s": float(est.omega[ok].max()) if any_ok else None,
         "peak_gain": None if peak is None else float(gain[peak]),
         "peak_gain_frequency_rad_s": None if peak is None else float(est.omega[peak]),
         "peak_control_effort_nm": float(np.max(np.abs(exp.run.u))),
         "saturated_samples": int(np.sum(exp.run.u != exp.run.u_applied)),
         "max_deviation_from_sampled_db": deviation(exp.sampled),
         "max_deviation_from_miso_db": deviation(exp.miso),
-        "p95_deviation_from_miso_db": None
-        if not np.any(ok)
-        else float(np.percentile(np.abs(20 * np.log10(np.abs(est.h1[ok]) / np.abs(exp.miso[ok]))), 95)),
+        "p95_deviation_from_miso_db": deviation(exp.miso, lambda d: np.percentile(d, 95)),
         "min_coherence": min_coherence,
     }
 
