@@ -1,185 +1,39 @@
 """espijax: differentiable frequency-domain tuning of ESπ impedance controllers.
 
-Importing espijax enables float64 in JAX (``jax_enable_x64``).
+Importing espijax enables float64 in JAX (``jax_enable_x64``). The public surface
+is every stage's ``__all__``, re-exported here in stage order (ARCHITECTURE.md):
+model → response → tuning → robust/sweep/testbed → studies; `espijax.cli` is the
+command line.
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._analysis import (  # noqa: E402
-    CONSTRAINT_INTERVAL,
-    THESIS_GRID,
-    Poles,
-    closed_loop_poles,
-    freqresp,
-    frequency_responses,
-    impedance_margin_continuous,
-    impedance_margin_grid,
-    impedance_ratio_db,
-    objective,
-    sensitivity_peaks,
-    substitution_states,
-)
-from ._evaluate import Evaluation, evaluate  # noqa: E402
-from ._frf import FRFEstimate, exponential, h1_estimate, hann  # noqa: E402
-from ._miso import (  # noqa: E402
-    MISO_LENGTH,
-    MisoLoop,
-    SensorArrays,
-    Sensors,
-    miso_loop,
-    miso_objective_row,
-    miso_responses,
-    miso_transfer_functions,
-    sensor_arrays,
-)
-from ._model import (  # noqa: E402
-    LENGTH,
-    ClosedLoop,
-    Controller,
-    Plant,
-    Rational,
-    Reference,
-    Variant,
-    Weight,
-    closed_loop,
-    controller_terms,
-    objective_row,
-    transfer_functions,
-)
-from ._optimize import (  # noqa: E402
-    FREE_BOX,
-    THESIS_BOX,
-    Certificate,
-    LocalCheck,
-    OptimizeConfig,
-    Optimum,
-    SolverState,
-    VariantResult,
-    certify,
-    certify_controller,
-    local_check,
-    make_solver,
-    optimize,
-    sample_starts,
-)
-from ._params import (  # noqa: E402
-    FREE_NAMES,
-    START,
-    TABLE_4_1,
-    THESIS_NAMES,
-    default_deta,
-    default_dq,
-    free_controller,
-    from_thesis,
-    thesis_vector,
-)
-from ._peak import Peak, Stationary, hinf_norm, is_hurwitz, peak_gain, stationary_points  # noqa: E402
-from ._surrogate import (  # noqa: E402
-    Problem,
-    SurrogateConfig,
-    controller_from_z,
-    exact_objective,
-    grid_margin,
-    soft_margin,
-    soft_objective,
-    surrogate,
-)
-from ._testbed import (  # noqa: E402
-    Experiment,
-    Testbed,
-    make_testbed,
-    run_experiment,
-    sampled_response,
-    simulate,
-    summarise_experiment,
-)
-
-__version__ = "0.1.0"
+# ruff: noqa: E402, F403 - the star imports re-export each stage's __all__, its one list of public names
+from . import _config, _errors, _json, _robust, _sweep, model, response, studies, testbed, tuning
+from ._config import *
+from ._errors import *
+from ._json import *
+from ._robust import *
+from ._sweep import *
+from ._version import __version__
+from .model import *
+from .response import *
+from .studies import *
+from .testbed import *
+from .tuning import *
 
 __all__ = [
-    "CONSTRAINT_INTERVAL",
-    "FREE_NAMES",
-    "LENGTH",
-    "START",
-    "TABLE_4_1",
-    "THESIS_GRID",
-    "THESIS_NAMES",
-    "ClosedLoop",
-    "Controller",
-    "Evaluation",
-    "FRFEstimate",
-    "MISO_LENGTH",
-    "MisoLoop",
-    "SensorArrays",
-    "Sensors",
-    "miso_loop",
-    "miso_objective_row",
-    "miso_responses",
-    "miso_transfer_functions",
-    "sensor_arrays",
-    "Experiment",
-    "Testbed",
-    "make_testbed",
-    "run_experiment",
-    "sampled_response",
-    "simulate",
-    "summarise_experiment",
-    "certify_controller",
-    "exponential",
-    "h1_estimate",
-    "hann",
-    "Peak",
-    "Plant",
-    "Poles",
-    "Stationary",
-    "Rational",
-    "Reference",
-    "Variant",
-    "Weight",
-    "closed_loop",
-    "closed_loop_poles",
-    "controller_terms",
-    "default_deta",
-    "default_dq",
-    "evaluate",
-    "free_controller",
-    "freqresp",
-    "frequency_responses",
-    "from_thesis",
-    "hinf_norm",
-    "impedance_margin_continuous",
-    "impedance_margin_grid",
-    "impedance_ratio_db",
-    "is_hurwitz",
-    "objective",
-    "objective_row",
-    "peak_gain",
-    "sensitivity_peaks",
-    "stationary_points",
-    "substitution_states",
-    "thesis_vector",
-    "transfer_functions",
-    "FREE_BOX",
-    "THESIS_BOX",
-    "Certificate",
-    "LocalCheck",
-    "OptimizeConfig",
-    "Optimum",
-    "SolverState",
-    "VariantResult",
-    "certify",
-    "local_check",
-    "make_solver",
-    "optimize",
-    "sample_starts",
-    "Problem",
-    "SurrogateConfig",
-    "controller_from_z",
-    "exact_objective",
-    "grid_margin",
-    "surrogate",
-    "soft_margin",
-    "soft_objective",
+    *_errors.__all__,
+    *_json.__all__,
+    *_config.__all__,
+    *model.__all__,
+    *response.__all__,
+    *tuning.__all__,
+    *_robust.__all__,
+    *_sweep.__all__,
+    *testbed.__all__,
+    *studies.__all__,
+    "__version__",
 ]

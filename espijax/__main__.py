@@ -1,3 +1,3 @@
-from ._cli import entry
+from espijax.cli import entry
 
 entry()

@@ -26,30 +26,29 @@ m = (m/M)·M read the nominal (design) plant.
 from __future__ import annotations
 
 import itertools
-import math
 
 import jax.numpy as jnp
 import numpy as np
 
-from ._model import Plant
+from ._config import config_number, read_toml
+from ._errors import ConfigError
+from .model import Plant, Reference, Sensors, Weight
+from .tuning import Optimum, certify_controller
 
 PLANT_KEYS = ("M", "B", "K")
 #: the largest plant set a command accepts (every stage is vmapped over it)
 MAX_PLANTS = 4096
 
-
-class ConfigError(ValueError):
-    """A malformed plant set or sweep config; the message names the key."""
-
-
-def config_number(where: str, value, kind=float, positive=True):
-    """A TOML number checked for type (bool is not a number; ``kind=int`` wants an integer) and
-    for being finite and positive (non-negative with ``positive=False``); `ConfigError` names ``where``."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)):
-        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {value!r}")
-    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
-        raise ConfigError(f"{where}: must be {'positive' if positive else 'non-negative'} and finite, got {value!r}")
-    return kind(value)
+__all__ = [
+    "MAX_PLANTS",
+    "PLANT_KEYS",
+    "load_plant_set",
+    "parse_plant_range",
+    "plant_grid",
+    "plant_rows",
+    "plant_set_from_table",
+    "price_of_robustness",
+]
 
 
 def _values(where: str, spec) -> list[float]:
@@ -118,19 +117,6 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
     return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
 
 
-def read_toml(path: str) -> dict:
-    """A TOML file as a dict; an unreadable or malformed file is a one-line `ConfigError`."""
-    import tomllib  # noqa: PLC0415
-
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as e:
-        raise ConfigError(f"{path}: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
-
-
 def load_plant_set(path: str, nominal: Plant) -> Plant:
     """`plant_set_from_table` of a TOML file."""
     return plant_set_from_table(read_toml(path), nominal, where=path)
@@ -164,19 +150,22 @@ def plant_rows(plants: Plant) -> list[dict[str, float]]:
 
 
 def price_of_robustness(
-    variant: int, robust, nominal, plants: Plant, ref, weight, band: float, sensors=None
+    variant: int,
+    robust: Optimum | None,
+    nominal: Optimum | None,
+    plants: Plant,
+    ref: Reference,
+    weight: Weight,
+    band: float,
+    sensors: Sensors | None = None,
 ) -> list[dict]:
     """Exact figures of the robust and the nominal optimum on every plant of the set.
 
-    ``robust``/``nominal`` are `Optimum`s (or None). Each row: the plant, then for
-    each controller ``hinf``, ``margin_db`` (thesis grid) and ``ok`` (stable,
-    inside the band, finite H∞), from `evaluate` on that plant alone — the
-    per-plant path, independent of the worst-case reduction the optimiser used.
-    With ``sensors`` (the MISO noise model) each cell is `certify_controller` on that plant.
+    Each row: the plant, then for each controller ``hinf``, ``margin_db`` (thesis
+    grid) and ``ok`` (stable, inside the band, finite H∞), from `certify_controller`
+    on that plant alone (the loop of the problem's noise model) — the per-plant
+    path, independent of the worst-case reduction the optimiser used.
     """
-    from ._evaluate import evaluate  # noqa: PLC0415
-    from ._optimize import certify_controller  # noqa: PLC0415
-
     rows = []
     for p in plant_rows(plants):
         plant = Plant(**p)
@@ -185,11 +174,7 @@ def price_of_robustness(
             if opt is None:
                 row[label] = None
                 continue
-            if sensors is None:
-                ev = evaluate(variant, opt.controller, plant, ref, weight, band)
-                row[label] = {"hinf": ev.hinf, "margin_db": ev.impedance_margin_db, "ok": bool(ev.certified)}
-            else:
-                ct = certify_controller(variant, opt.controller, plant, ref, weight, band, sensors)
-                row[label] = {"hinf": ct.hinf, "margin_db": ct.margin_db, "ok": ct.certified}
+            ct = certify_controller(variant, opt.controller, plant, ref, weight, band, sensors)
+            row[label] = {"hinf": ct.hinf, "margin_db": ct.margin_db, "ok": ct.certified}
         rows.append(row)
     return rows

@@ -41,8 +41,12 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ._model import Plant, Reference, Weight
-from ._optimize import (
+from ._config import config_number, config_table, read_toml
+from ._errors import ConfigError
+from ._json import dumps
+from ._robust import plant_rows, plant_set_from_table
+from .model import Plant, Reference, Weight
+from .tuning import (
     FREE_BOX,
     THESIS_BOX,
     Candidates,
@@ -54,9 +58,9 @@ from ._optimize import (
     sample_starts,
     summarise,
 )
-from ._robust import ConfigError, config_number, plant_rows, plant_set_from_table, read_toml
 
-FORMAT = 1
+#: record format: 2 writes non-finite numbers by the JSON number policy (`_json`)
+FORMAT = 2
 _TOP_KEYS = {
     "seed",
     "variants",
@@ -73,14 +77,15 @@ _TOP_KEYS = {
 }
 _OPTIMIZER_KEYS = {"name": str, "steps": int, "learning_rate": float, "polish_steps": int, "max_clusters": int}
 
-
-def _table(where: str, value, keys) -> dict:
-    if not isinstance(value, dict):
-        raise ConfigError(f"{where}: expected a table")
-    unknown = set(value) - set(keys)
-    if unknown:
-        raise ConfigError(f"{where}.{sorted(unknown)[0]}: unknown key (allowed: {', '.join(keys)})")
-    return value
+__all__ = [
+    "SweepConfig",
+    "SweepOutcome",
+    "init_distributed",
+    "load_config",
+    "parse_config",
+    "read_records",
+    "run_sweep",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,13 +131,7 @@ class SweepConfig:
         return hashlib.sha256(json.dumps(self.canonical(), sort_keys=True).encode()).hexdigest()
 
 
-def parse_config(data: dict, where: str = "config") -> SweepConfig:
-    """`SweepConfig` from a parsed TOML document; `ConfigError` names the bad key."""
-    _table(where, data, sorted(_TOP_KEYS))
-    for key in ("variants", "starts"):
-        if key not in data:
-            raise ConfigError(f"{key}: missing")
-    variants = data["variants"]
+def _variants(variants) -> list[int]:
     if not isinstance(variants, list) or not variants:
         raise ConfigError(f"variants: expected a non-empty list of 1..4, got {variants!r}")
     for i, v in enumerate(variants):
@@ -140,6 +139,40 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
             raise ConfigError(f"variants[{i}]: expected 1, 2, 3 or 4 (ESπ0's objective is infinite), got {v!r}")
     if len(set(variants)) != len(variants):
         raise ConfigError("variants: repeated variant")
+    return variants
+
+
+def _box(table, allowed: dict) -> dict[str, tuple[float, float]]:
+    box = {}
+    for k, v in config_table("box", table, sorted(allowed)).items():
+        if not isinstance(v, list) or len(v) != 2:
+            raise ConfigError(f"box.{k}: expected [lo, hi], got {v!r}")
+        lo, hi = config_number(f"box.{k}[0]", v[0]), config_number(f"box.{k}[1]", v[1])
+        if hi < lo:
+            raise ConfigError(f"box.{k}: hi {hi:g} is below lo {lo:g}")
+        box[k] = (lo, hi)
+    return box
+
+
+def _optimizer(table, free: bool) -> OptimizeConfig:
+    settings = {}
+    for k, v in config_table("optimizer", table, sorted(_OPTIMIZER_KEYS)).items():
+        if k == "name":
+            if v not in ("adam", "lbfgs"):
+                raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
+            settings["optimizer"] = v
+        else:
+            settings[k] = config_number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
+    return OptimizeConfig(free=free, **settings)
+
+
+def parse_config(data: dict, where: str = "config") -> SweepConfig:
+    """`SweepConfig` from a parsed TOML document; `ConfigError` names the bad key."""
+    config_table(where, data, sorted(_TOP_KEYS))
+    for key in ("variants", "starts"):
+        if key not in data:
+            raise ConfigError(f"{key}: missing")
+    variants = _variants(data["variants"])
     starts = config_number("starts", data["starts"], int)
     batch = config_number("batch_starts", data.get("batch_starts", min(starts, 256)), int)
     if starts % batch:
@@ -152,34 +185,15 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     band = config_number("band", data.get("band", 6.0))
 
     def physics(key, cls, names):
-        table = _table(key, data.get(key, {}), names)
+        table = config_table(key, data.get(key, {}), names)
         return cls(**{k: config_number(f"{key}.{k}", v) for k, v in table.items()})
 
     plant = physics("plant", Plant, ("M", "B", "K"))
     ref = physics("reference", Reference, ("Kv", "zeta"))
     weight = physics("weight", Weight, ("KN", "wc"))
 
-    allowed_box = FREE_BOX if free else THESIS_BOX
-    box = {}
-    for k, v in _table("box", data.get("box", {}), sorted(allowed_box)).items():
-        if not isinstance(v, list) or len(v) != 2:
-            raise ConfigError(f"box.{k}: expected [lo, hi], got {v!r}")
-        lo, hi = config_number(f"box.{k}[0]", v[0]), config_number(f"box.{k}[1]", v[1])
-        if hi < lo:
-            raise ConfigError(f"box.{k}: hi {hi:g} is below lo {lo:g}")
-        box[k] = (lo, hi)
-
-    opt = _table("optimizer", data.get("optimizer", {}), sorted(_OPTIMIZER_KEYS))
-    settings = {}
-    for k, v in opt.items():
-        if k == "name":
-            if v not in ("adam", "lbfgs"):
-                raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
-            settings["optimizer"] = v
-        else:
-            settings[k] = config_number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
-    optimizer = OptimizeConfig(free=free, **settings)
-
+    box = _box(data.get("box", {}), FREE_BOX if free else THESIS_BOX)
+    optimizer = _optimizer(data.get("optimizer", {}), free)
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
     return SweepConfig(
         variants=tuple(variants),
@@ -216,22 +230,27 @@ def _encode(c: Candidates) -> dict:
     }
 
 
+def _floats(x) -> np.ndarray:
+    """The inverse of the JSON number policy on an array: null -> NaN, "inf"/"-inf" -> ±∞."""
+    return np.asarray(x, dtype=np.float64)
+
+
 def _decode(d: dict) -> Candidates:
     def cert(x):
         return Certificate(
-            hinf=np.asarray(x["hinf"], dtype=np.float64),
-            peak_frequency=np.asarray(x["peak_frequency"], dtype=np.float64),
-            margin_db=np.asarray(x["margin_db"], dtype=np.float64),
+            hinf=_floats(x["hinf"]),
+            peak_frequency=_floats(x["peak_frequency"]),
+            margin_db=_floats(x["margin_db"]),
             stable=np.asarray(x["stable"], dtype=bool),
             certified=np.asarray(x["certified"], dtype=bool),
         )
 
     return Candidates(
-        z=np.asarray(d["z"], dtype=np.float64),
+        z=_floats(d["z"]),
         cert=cert(d["cert"]),
         valid=np.asarray(d["valid"], dtype=bool),
         feasible_starts=np.asarray(d["feasible_starts"], dtype=np.int64),
-        least_z=np.asarray(d["least_z"], dtype=np.float64),
+        least_z=_floats(d["least_z"]),
         least_cert=cert(d["least_cert"]),
     )
 
@@ -267,6 +286,31 @@ class SweepOutcome:
     seconds: float
 
 
+def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict[int, Candidates]:
+    """Check or write the manifest of ``out``, and read its complete records (a partial last line is cut off)."""
+    manifest_path, records_path = out / "manifest.json", out / "records.jsonl"
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())["config_hash"]
+        except (ValueError, KeyError):
+            raise ConfigError(f"{manifest_path}: unreadable manifest; use another --out") from None
+        if old != digest:
+            raise ConfigError(
+                f"{out} holds a sweep of another config (hash {old[:12]}, this config {digest[:12]}); "
+                "use another --out or delete that folder"
+            )
+    elif writer:
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "manifest.json.tmp"
+        tmp.write_text(dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
+        os.replace(tmp, manifest_path)
+    records, good = read_records(records_path)
+    if writer and records_path.exists() and records_path.stat().st_size != good:
+        with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
+            fh.truncate(good)
+    return records
+
+
 def run_sweep(
     cfg: SweepConfig,
     out: Path,
@@ -283,27 +327,9 @@ def run_sweep(
     devices = list(devices) if devices is not None else jax.devices()
     writer = jax.process_index() == 0
     out = Path(out)
-    manifest_path, records_path = out / "manifest.json", out / "records.jsonl"
+    records_path = out / "records.jsonl"
     digest = cfg.digest()
-    if manifest_path.exists():
-        try:
-            old = json.loads(manifest_path.read_text())["config_hash"]
-        except (ValueError, KeyError):
-            raise ConfigError(f"{manifest_path}: unreadable manifest; use another --out") from None
-        if old != digest:
-            raise ConfigError(
-                f"{out} holds a sweep of another config (hash {old[:12]}, this config {digest[:12]}); "
-                "use another --out or delete that folder"
-            )
-    elif writer:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "manifest.json.tmp"
-        tmp.write_text(json.dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
-        os.replace(tmp, manifest_path)
-    records, good = read_records(records_path)
-    if writer and records_path.exists() and records_path.stat().st_size != good:
-        with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
-            fh.truncate(good)
+    records = _open_folder(cfg, out, digest, writer)
     resumed = len(records)
     variants = list(cfg.variants)
     problems = make_problems(variants, cfg.plant, cfg.ref, cfg.weight, cfg.band, cfg.plants)
@@ -319,7 +345,7 @@ def run_sweep(
         tb = time.perf_counter()
         z0 = np.asarray(sample_starts(jax.random.fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
         cand = run_batch(problems, z0, cfg.optimizer, devices)
-        line = json.dumps({"batch": b, "candidates": _encode(cand)}) + "\n"
+        line = dumps({"batch": b, "candidates": _encode(cand)}) + "\n"
         if writer:
             with open(records_path, "a") as fh:
                 fh.write(line)
@@ -335,7 +361,7 @@ def run_sweep(
     if writer:
         payload = {"config_hash": digest, "results": [r.to_json() for r in results]}
         tmp = out / "results.json.tmp"
-        tmp.write_text(json.dumps(payload, indent=2))
+        tmp.write_text(dumps(payload, indent=2))
         os.replace(tmp, out / "results.json")
     return SweepOutcome(results, ran, resumed, time.perf_counter() - t0)
 

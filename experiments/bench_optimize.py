@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import espijax as ej
-from espijax._surrogate import SurrogateConfig
+from espijax import SurrogateConfig
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _numpy_model import margin_grid, objective_dense  # noqa: E402

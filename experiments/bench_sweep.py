@@ -22,7 +22,7 @@ CHILD = r"""
 import json, sys, time
 import jax, numpy as np
 import espijax as ej
-from espijax._optimize import OptimizeConfig, make_problems, run_batch
+from espijax import OptimizeConfig, make_problems, run_batch
 starts = int(sys.argv[1])
 variants = [1, 2, 3, 4]
 problems = make_problems(variants)

@@ -15,7 +15,7 @@ import argparse
 import math
 
 import espijax as ej
-from espijax._optimize import certify_controller
+from espijax import certify_controller
 
 OBSERVER_GAIN = 100.0  # an example momentum-observer bandwidth [1/s], not the testbed's
 JERK_CORNER = 300.0  # ESπ0's τ̇_ext filter [rad/s] (Fig 4.18's needs one; value assumed)

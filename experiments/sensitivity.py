@@ -2,7 +2,7 @@
 
 import sys
 
-from espijax._figures import run_script
+from espijax import run_study
 
 if __name__ == "__main__":
-    sys.exit(run_script("sensitivity"))
+    sys.exit(run_study("sensitivity"))

@@ -81,6 +81,15 @@ CASES = _cases()
 STABLE_CASES = [c for c in CASES if not c[0].startswith("espi0")]
 
 
+@pytest.fixture(scope="session")
+def quick_study():
+    """One quick `StudyContext` for the session: the optima of `espijax reproduce --quick`,
+    computed once and shared by the optimiser, robust, resonance and report tests."""
+    import espijax as ej
+
+    return ej.StudyContext(quick=True)
+
+
 def case_params(cases):
     return pytest.mark.parametrize("name,variant,params", cases, ids=[c[0] for c in cases])
 

@@ -29,7 +29,7 @@ def run(*args):
 
 def cli(capsys, *args):
     """``espijax ARGS`` in this process: (exit code, stdout, stderr)."""
-    from espijax._cli import main
+    from espijax.cli import main
 
     code = main(list(args))
     captured = capsys.readouterr()
@@ -101,7 +101,7 @@ def test_evaluate_table(capsys):
     ],
 )
 def test_bad_input_gets_one_line_and_exit_2(args, capsys):
-    from espijax._cli import main
+    from espijax.cli import main
 
     code = main(list(args))
     err = capsys.readouterr().err
@@ -143,3 +143,26 @@ def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
     header = (tmp_path / "frf.csv").read_text().splitlines()[0].split(",")
     assert header == ["omega_rad_s", "h1_db", "h1_phase_rad", "coherence", "sampled_db", "miso_db", "siso_db"]
     assert (tmp_path / "frf.png").stat().st_size > 10_000
+
+
+def test_an_internal_error_exits_3_with_one_line_and_a_traceback_only_with_debug(capsys, monkeypatch):
+    from espijax.cli import _evaluate  # the verb's module: its `evaluate` is made to fail
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated bug")
+
+    monkeypatch.setattr(_evaluate, "evaluate", broken)
+    code, stdout, stderr = cli(capsys, "evaluate", "--variant", "2")
+    assert code == 3 and stdout == ""
+    assert stderr.count("\n") == 1 and "internal error: RuntimeError: simulated bug" in stderr
+    code, _, stderr = cli(capsys, "--debug", "evaluate", "--variant", "2")
+    assert code == 3 and "Traceback" in stderr and "simulated bug" in stderr
+
+
+def test_version_flag(capsys):
+    import espijax as ej
+
+    with pytest.raises(SystemExit) as done:
+        cli(capsys, "--version")
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"espijax {ej.__version__}"

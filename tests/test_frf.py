@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from espijax._frf import exponential, h1_estimate, hann
+from espijax import exponential, h1_estimate, hann
 
 RATE = 3000.0  # Hz, the testbed's controller rate (Section 4.2)
 

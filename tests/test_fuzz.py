@@ -16,8 +16,7 @@ import numpy as np
 import scipy.linalg
 
 import espijax as ej
-from espijax._analysis import THESIS_GRID
-from espijax._optimize import _certify_chunk
+from espijax import THESIS_GRID, certify_chunk
 
 PROBLEMS, POINTS = 157, 64  # 10,048 cases; POINTS is the certify chunk of the optimiser
 SPECIAL = np.array([0.0, -1.0, np.nan, np.inf, -np.inf, 1e-12, 1e12])
@@ -97,7 +96,7 @@ def test_no_false_certificate_in_ten_thousand_random_cases():
         weight=ej.Weight(jnp.full(PROBLEMS, f(150.0)), jnp.full(PROBLEMS, f(100.0))),
         band=jnp.full(PROBLEMS, f(6.0)),
     )
-    cert = jax.tree.map(np.asarray, _certify_chunk(True, problems, jnp.asarray(z)))
+    cert = jax.tree.map(np.asarray, certify_chunk(True, problems, jnp.asarray(z)))
 
     # m is not an element of ESπ1/3: its value may be anything there
     used = np.ones((PROBLEMS, 1, 5), dtype=bool)
@@ -130,7 +129,7 @@ def test_no_false_certificate_in_ten_thousand_random_cases():
 
 
 def test_gradients_are_finite_inside_the_start_boxes_and_at_their_corners():
-    from espijax._optimize import start_box
+    from espijax import start_box
 
     cfg = ej.SurrogateConfig(tau=0.002, tau_c=0.01, rho=30.0, delta=0.02)
     grad = jax.jit(jax.vmap(jax.grad(lambda p, z: ej.surrogate(p, z, False, cfg), argnums=1), in_axes=(None, 0)))

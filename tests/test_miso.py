@@ -10,8 +10,7 @@ from conftest import CASES, assert_rel, case_params
 from reference import miso_linear_solve
 
 import espijax as ej
-from espijax._miso import MISO_LENGTH, Sensors, miso_loop, miso_objective_row, miso_responses
-from espijax._optimize import certify_controller
+from espijax import MISO_LENGTH, Sensors, certify_controller, miso_loop, miso_objective_row, miso_responses
 
 OMEGA = np.logspace(-2, 5, 300)
 KEYS = ("u_nq", "u_ntheta", "u_tau", "Z")

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import espijax as ej
-from espijax._optimize import certify_controller
+from espijax import certify_controller
 
 SENSOR = ej.Sensors()  # torque sensor, ideal derivatives
 
 
 def miso_problem(variant, sensors):
-    from espijax._miso import sensor_arrays
+    from espijax import sensor_arrays
 
     return ej.Problem(
         variant=jnp.asarray(variant),
@@ -96,7 +96,7 @@ def test_no_point_of_an_independent_scan_beats_the_miso_optimum(espi2):
 
 @pytest.mark.slow  # the MISO optimize pipeline compiles for 60 s on 2 cores
 def test_cli_optimize_miso_json_matches_the_api(espi2, capsys):
-    from espijax._cli import main
+    from espijax.cli import main
 
     code = main(["optimize", "--variant", "2", "--starts", "8", "--noise-model", "miso", "--json"])
     out = capsys.readouterr()

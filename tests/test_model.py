@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from reference import mechanical, three_dof
 
 import espijax as ej
-from espijax import _poly as poly
+from espijax import poly
 
 OMEGA_WIDE = np.logspace(-3, 7, 67)  # 1e-3 .. 1e7 rad/s
 PLANT_RESONANCE = math.sqrt((0.598 + 1.0) * 374.0 / (0.598 * 1.0))  # zero of S, N on the jω axis

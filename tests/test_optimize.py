@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import espijax as ej
-from espijax._surrogate import CONSTRAINT_GRID, OBJECTIVE_GRID, impedance_db
+from espijax import CONSTRAINT_GRID, OBJECTIVE_GRID, impedance_db
 
 STARTS = 8  # shared shapes: every optimize() call below reuses one compilation
 
@@ -31,13 +31,11 @@ def z_thesis(variant, named):
 
 
 @pytest.fixture(scope="module")
-def results():
-    # the same call as `espijax reproduce --quick` makes (cached there, reused by test_reproduce)
-    from espijax._figures import QUICK_STARTS, optimised
-
-    assert QUICK_STARTS == STARTS
-    opt = optimised(True)
-    return [opt[v]["result"] for v in (1, 2, 3, 4)]
+def results(quick_study):
+    # the same call as `espijax reproduce --quick` makes (shared with test_reproduce through the session's context)
+    assert ej.QUICK_STARTS == STARTS
+    opt = quick_study.optima()
+    return [opt[v] for v in (1, 2, 3, 4)]
 
 
 @pytest.mark.parametrize("named,peak_at_infinity", [(ej.TABLE_4_1[2], True), (ej.START[2], False)])
@@ -196,7 +194,7 @@ def test_every_reported_optimum_is_certified(results):
 
 
 def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):
-    from espijax._cli import main
+    from espijax.cli import main
 
     code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--band", "0.5"])
     out = capsys.readouterr()
@@ -206,7 +204,7 @@ def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):
 
 
 def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, capsys):
-    from espijax._cli import main
+    from espijax.cli import main
 
     assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from reference import objective_gain, peak, three_dof
 
 import espijax as ej
-from espijax import _poly as poly
+from espijax import poly
 
 
 def controller(p):

@@ -13,19 +13,19 @@ import numpy as np
 import pytest
 
 import espijax as ej
-from espijax import _figures as figs
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, quick_study):
     out = tmp_path_factory.mktemp("report")
     artifacts = {}
-    for name, study in figs.STUDIES.items():
-        artifacts[name] = study(out, True)
-        figs.write_artifact(artifacts[name], out)
-    return out, artifacts, figs.reproduce(out, True, names=["plant"])  # the report writer itself
+    for name, study in ej.STUDIES.items():
+        artifacts[name] = study(quick_study, out)
+        ej.write_artifact(artifacts[name], out)
+    # the report writer itself
+    return out, artifacts, ej.reproduce(out, True, names=["plant"], context=quick_study)
 
 
 def test_every_study_writes_non_empty_pngs_and_finite_tables(report):
@@ -55,9 +55,9 @@ def test_table_4_1_side_by_side_has_all_variants(report):
 
 def test_step_response_is_exact_for_the_reference_model():
     # ESπV: q/q_d = K_V/(M s² + D_V s + K_V): closed-form underdamped step response
-    tfs = ej.transfer_functions(2, figs.controller(2))
+    tfs = ej.transfer_functions(2, ej.controller(2))
     t = np.linspace(0, 1.0, 501)
-    y = figs.step_response(tfs["R_V"], t)
+    y = ej.step_response(tfs["R_V"], t)
     wn, z = math.sqrt(200.0), 0.7
     wd = wn * math.sqrt(1 - z * z)
     exact = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t))

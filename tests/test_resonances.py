@@ -12,7 +12,6 @@ import reference as ref
 from conftest import CASES, assert_rel, case_params
 
 import espijax as ej
-from espijax import _figures as figs
 
 FORCED = [c for c in CASES if c[1] != 0 and ("start" in c[0] or "fig41" in c[0] or "random0" in c[0])]
 BY_NAME = {name: params for name, _, params in CASES}
@@ -34,7 +33,7 @@ def test_substitution_states_match_the_mechanical_model(name, variant, params):
 
 
 def test_fig41_modes_are_singularities_of_the_mechanical_model():
-    modes = figs.resonance_modes(4, _controller(FIG41))
+    modes = ej.resonance_modes(4, _controller(FIG41))
     assert len(modes) == 3  # link, virtual mass and motor couple into three oscillatory pairs
     for md in modes:
         lam = mp.mpc(-md["zeta"] * md["omega_n"], md["omega_d"])
@@ -46,7 +45,7 @@ def test_fig41_modes_are_singularities_of_the_mechanical_model():
 
 def test_fig41_oscillation_phases_follow_the_thesis_description():
     # Section 4.1.1: at the resonances M and m oscillate either in or out of phase
-    modes = figs.resonance_modes(4, _controller(FIG41))
+    modes = ej.resonance_modes(4, _controller(FIG41))
     phases = [math.degrees(np.angle(md["qm"] / md["q"])) for md in modes]
     assert abs(phases[0]) < 10 and abs(abs(phases[2]) - 180) < 10, phases
 
@@ -61,7 +60,7 @@ def _abs_z(variant, p, w, plant=ref.PLANT):
     ids=["fig41", "espi2", "espi3"],
 )
 def test_impedance_extrema_are_stationary_points_of_the_mechanical_impedance(variant, params):
-    ext = figs.impedance_extrema(variant, _controller(params))
+    ext = ej.impedance_extrema(variant, _controller(params))
     assert ext or variant != 4
     for e in ext:
         w = mp.mpf(e["omega"])
@@ -79,14 +78,14 @@ def test_fig41_extrema_brute_force():
     ws = [mp.mpf(10) ** (-1 + 4 * k / (n - 1)) for k in range(n)]
     vals = [_abs_z(4, FIG41, w) for w in ws]
     found = [ws[k] for k in range(1, n - 1) if (vals[k] - vals[k - 1]) * (vals[k + 1] - vals[k]) < 0]
-    ext = figs.impedance_extrema(4, _controller(FIG41))
+    ext = ej.impedance_extrema(4, _controller(FIG41))
     assert len(ext) == len(found)
     for e, w in zip(ext, found, strict=True):
         assert abs(math.log(e["omega"] / float(w))) < 4 * math.log(10) / (n - 1)  # one grid step
 
 
-def test_motor_antiresonance_is_near_sqrt_k_over_b_and_opposes_the_force(tmp_path):
-    a = figs.fig_resonances(tmp_path, True)
+def test_motor_antiresonance_is_near_sqrt_k_over_b_and_opposes_the_force(tmp_path, quick_study):
+    a = ej.STUDIES["resonances"](quick_study, tmp_path)
     # Section 4.1.1: B acts as an absorber at its resonance, √(K/B) = 8.65 rad/s for B = 5
     assert abs(a.data["motor_peak"] / math.sqrt(374 / 5.0) - 1) < 0.01
     assert abs(abs(a.data["motor_phase"]) - 180) < 20  # "180° out of phase" (ζ = 0.1 shifts it)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import espijax as ej
-from espijax._robust import ConfigError, parse_plant_range, plant_grid, plant_set_from_table
+from espijax import ConfigError, parse_plant_range, plant_grid, plant_set_from_table
 
 NOMINAL = ej.Plant()
 #: the testbed's spring: 400 N m/rad nominal, 374 measured (issue 6); P = 2 for every robust
@@ -76,7 +76,7 @@ def robust_json():
     import contextlib
     import io
 
-    from espijax._cli import main
+    from espijax.cli import main
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -149,14 +149,12 @@ def test_robust_espi1_matches_a_bisection_on_the_worst_plant(robust_json):
 @pytest.mark.slow
 def test_duplicated_nominal_plant_certifies_like_the_nominal_problem(results_nominal):
     # identical plants: max_p J_p = J and max_p margin_p = margin, at optima and at random points
-    from espijax._optimize import _certify_batch, make_problems
-
     variants = [1, 2, 3, 4]
     twice = ej.Plant(*(jnp.full((2,), float(x)) for x in NOMINAL))
     optima = np.stack([r.best.z for r in results_nominal])[:, None, :]
     z = np.concatenate([optima, np.asarray(ej.sample_starts(jax.random.PRNGKey(5), variants, 7, False))], axis=1)
-    nominal = _certify_batch(False, make_problems(variants), jnp.asarray(z))
-    robust = _certify_batch(False, make_problems(variants, plants=twice), jnp.asarray(z))
+    nominal = ej.certify_batch(False, ej.make_problems(variants), jnp.asarray(z))
+    robust = ej.certify_batch(False, ej.make_problems(variants, plants=twice), jnp.asarray(z))
     for field in ("stable", "certified"):
         np.testing.assert_array_equal(np.asarray(getattr(robust, field)), np.asarray(getattr(nominal, field)))
     # the vmap over plants vectorises differently: a few ulps (measured 3.8e-16 relative in H∞,
@@ -167,8 +165,6 @@ def test_duplicated_nominal_plant_certifies_like_the_nominal_problem(results_nom
 
 
 @pytest.fixture(scope="module")
-def results_nominal():
-    from espijax._figures import optimised
-
-    opt = optimised(True)
-    return [opt[v]["result"] for v in (1, 2, 3, 4)]
+def results_nominal(quick_study):
+    opt = quick_study.optima()
+    return [opt[v] for v in (1, 2, 3, 4)]

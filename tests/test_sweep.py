@@ -16,9 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import espijax as ej
-from espijax._optimize import make_problems, run_batch
-from espijax._robust import ConfigError
-from espijax._sweep import parse_config, read_records, run_sweep
+from espijax import ConfigError, make_problems, parse_config, read_records, run_batch, run_sweep
 
 # the shapes of the test suite's optimize() (4 variants × 8 starts): no new compilation
 CONFIG = """\
@@ -194,7 +192,7 @@ def test_a_folder_of_another_config_is_refused(tmp_path):
     ],
 )
 def test_bad_sweep_and_plant_set_input_gets_one_line_and_exit_2(tmp_path, capsys, args, key):
-    from espijax._cli import main
+    from espijax.cli import main
 
     (tmp_path / "bad.toml").write_text("variants = [1,\n")
     (tmp_path / "keys.toml").write_text(CONFIG + "optimizer = {steps = -3}\n")

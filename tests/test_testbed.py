@@ -8,10 +8,11 @@ from conftest import assert_rel
 from scipy.signal import cont2discrete
 
 import espijax as ej
-from espijax._miso import Sensors, miso_responses
-from espijax._testbed import (
+from espijax import (
+    Sensors,
     controller_matrices,
     make_testbed,
+    miso_responses,
     plant_matrices,
     run_experiment,
     sampled_response,

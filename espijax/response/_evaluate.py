@@ -9,10 +9,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._analysis import CONSTRAINT_INTERVAL, closed_loop_poles, impedance_margin_grid
-from ._model import Controller, Plant, Reference, Variant, Weight, objective_row, transfer_functions
-from ._params import merged_params, physical_dict
-from ._peak import hinf_norm, peak_gain
+from .._json import number
+from ..model import (
+    Controller,
+    Plant,
+    Reference,
+    Variant,
+    Weight,
+    merged_params,
+    objective_row,
+    physical_dict,
+    transfer_functions,
+)
+from ._analysis import closed_loop_poles, continuous_margin, impedance_margin_grid
+from ._peak import hinf_norm
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,12 +60,7 @@ class Evaluation:
         return self.stable and self.feasible and math.isfinite(self.hinf)
 
     def to_json(self) -> dict:
-        def num(x):
-            x = float(x)
-            if math.isnan(x):
-                return None
-            return x if math.isfinite(x) else ("inf" if x > 0 else "-inf")
-
+        num = number
         return {
             "variant": self.variant,
             # the thesis's m is the ratio m/M; "m" is the physical mass [kg m²]
@@ -83,12 +88,7 @@ def _exact_figures(variant: int, c: Controller, plant: Plant, ref: Reference, we
     # the peak kernels are jitted once per shape and shared by all variants
     row, S, T, zr, grid = _functions(variant, c, plant, ref, weight, band)
     obj = hinf_norm(row.num, row.den)
-    lo, hi = CONSTRAINT_INTERVAL
-    up = peak_gain(zr.num, zr.den, lo, hi)
-    down = peak_gain(zr.den, zr.num, lo, hi)
-    worst = jnp.maximum(up.value, down.value)
-    cont = 20.0 * jnp.log10(worst) - band
-    cont_f = jnp.where(up.value >= down.value, up.frequency, down.frequency)
+    cont, cont_f = continuous_margin(zr, band)
     return obj, grid, cont, cont_f, hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
 
 

@@ -25,6 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._errors import InputError
+
 
 def hann(length: int) -> np.ndarray:
     """Periodic Hann window (2.25) of ``length`` samples."""
@@ -35,7 +37,7 @@ def hann(length: int) -> np.ndarray:
 def exponential(length: int, tau: float) -> np.ndarray:
     """Exponential window (2.26) ``exp(-n / (length τ))``; τ is a fraction of the segment."""
     if not tau > 0:
-        raise ValueError(f"exponential window: tau must be positive, got {tau!r}")
+        raise InputError(f"exponential window: tau must be positive, got {tau!r}")
     n = np.arange(length)
     return np.exp(-n / (length * tau))
 
@@ -65,14 +67,14 @@ def h1_estimate(
     e = np.asarray(excitation, dtype=float)
     a = np.asarray(response, dtype=float)
     if e.shape != a.shape or e.ndim != 1:
-        raise ValueError(f"excitation and response must be 1-D of equal length, got {e.shape} and {a.shape}")
+        raise InputError(f"excitation and response must be 1-D of equal length, got {e.shape} and {a.shape}")
     if not 0 <= overlap < 1:
-        raise ValueError(f"overlap must be in [0, 1), got {overlap!r}")
+        raise InputError(f"overlap must be in [0, 1), got {overlap!r}")
     if segment < 2 or segment > e.size:
-        raise ValueError(f"segment must be between 2 and the signal length {e.size}, got {segment}")
+        raise InputError(f"segment must be between 2 and the signal length {e.size}, got {segment}")
     w = hann(segment) if window is None else np.asarray(window, dtype=float)
     if w.shape != (segment,):
-        raise ValueError(f"window must have {segment} samples, got {w.shape}")
+        raise InputError(f"window must have {segment} samples, got {w.shape}")
     step = max(1, int(round(segment * (1.0 - overlap))))
     starts = np.arange(0, e.size - segment + 1, step)
     E = np.fft.rfft(np.stack([w * e[k : k + segment] for k in starts]), axis=1)

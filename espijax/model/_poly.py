@@ -18,6 +18,11 @@ import jax.numpy as jnp
 Array = jax.Array
 
 
+def stack(*coeffs) -> Array:
+    """Ascending coefficient array from scalars ``c0, c1, ...`` (float64; exact zeros stay exact)."""
+    return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in coeffs])
+
+
 def pad(c: Array, length: int) -> Array:
     """Pad (with exact zeros) or check ``c[..., :]`` to ``length`` coefficients."""
     c = jnp.asarray(c)

@@ -47,10 +47,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import _poly as poly
-from ._model import Controller, Plant, Rational, Reference, Weight, plant_polys, reference_polys, weight_den
+from ._siso import plant_polys, reference_polys, weight_den
+from ._types import Controller, Plant, Rational, Reference, Weight
 
 Array = jax.Array
 
@@ -109,13 +109,11 @@ class MisoLoop(NamedTuple):
     q_tau: Array  # numerator of q/τ_ext
 
 
-def _c(*coeffs) -> Array:
-    return jnp.stack([jnp.asarray(x, dtype=jnp.float64) for x in coeffs])
-
-
 def _filter(on: Array, corner: Array) -> tuple[Array, Array]:
     """``(n, d)`` of ω s/(s + ω) (on = 1) or exactly s = s/1 (on = 0), length 2."""
-    return jnp.where(on > 0, _c(0.0, corner), _c(0.0, 1.0)), jnp.where(on > 0, _c(corner, 1.0), _c(1.0, 0.0))
+    return jnp.where(on > 0, poly.stack(0.0, corner), poly.stack(0.0, 1.0)), jnp.where(
+        on > 0, poly.stack(corner, 1.0), poly.stack(1.0, 0.0)
+    )
 
 
 def _switches(variant, c: Controller):
@@ -128,7 +126,7 @@ def _switches(variant, c: Controller):
     Km = jnp.where(is0, 0.0, c.Km)
     Kq_direct = jnp.where(series, 0.0, c.Kq)
     Dq_direct = jnp.where(is0, c.Dq, 0.0)
-    g = jnp.where(is0, _c(1.0, 0.0, 0.0), _c(Km + jnp.where(series, c.Kq, 0.0), c.Dq, mass))
+    g = jnp.where(is0, poly.stack(1.0, 0.0, 0.0), poly.stack(Km + jnp.where(series, c.Kq, 0.0), c.Dq, mass))
     return Kq_direct, Dq_direct, Km, g, massive
 
 
@@ -144,7 +142,7 @@ def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> M
     Kq_d, Dq_d, Km, g, massive = _switches(variant, c)
     v_n, v_d = _filter(sensors.velocity_filter, sensors.velocity_corner)
     f_n, f_d = _filter(sensors.jerk_filter, sensors.derivative_corner)
-    s1 = _c(0.0, 1.0)
+    s1 = poly.stack(0.0, 1.0)
     L = poly.mul(v_d, f_d)
     ops = {  # each operator times L, as a polynomial
         "1": L,
@@ -177,7 +175,7 @@ def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> M
     # observer: o τ̂ = o_q q_n + o_θ θ_n; a torque sensor is o = 1, o_q = o_θ = 0 and τ̂ = τ_ext
     obs = sensors.observer > 0
     KO = sensors.observer_gain
-    o = jnp.where(obs, poly.mul(_c(KO, 1.0), v_d), _c(1.0, 0.0, 0.0))
+    o = jnp.where(obs, poly.mul(poly.stack(KO, 1.0), v_d), poly.stack(1.0, 0.0, 0.0))
     o_q = jnp.where(obs, KO * poly.add(M * poly.mul(s1, v_n), K * v_d), 0.0)
     o_th = jnp.where(obs, -KO * K * v_d, 0.0)
     r_q = poly.add(poly.mul(o, p_q), poly.mul(p_tau, o_q))
@@ -186,7 +184,7 @@ def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> M
     d = poly.mul_all(L, g, o)
 
     d_G, n_Gd = plant_polys(Plant(M, B, K))
-    link = _c(K, 0.0, M)  # M s² + K
+    link = poly.stack(K, 0.0, M)  # M s² + K
     Ln = MISO_LENGTH
     chi = poly.add(poly.mul(d_G, d), -K * r_q, -poly.mul(link, r_th), length=Ln)
     return MisoLoop(
@@ -212,15 +210,20 @@ def miso_transfer_functions(
 @jax.jit
 def _miso_transfer_functions(variant, c, plant, ref, sensors: SensorArrays) -> dict[str, Rational]:
     lp = _miso_loop(variant, c, plant, sensors)
-    s1 = poly.pad(_c(0.0, 1.0), MISO_LENGTH)
-    refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
+    s1 = poly.pad(poly.stack(0.0, 1.0), MISO_LENGTH)
     return {
         "u_nq": Rational(lp.u_nq, lp.chi),
         "u_ntheta": Rational(lp.u_ntheta, lp.chi),
         "D": Rational(lp.u_tau, lp.chi),
         "Z": Rational(lp.chi, poly.mul(s1, lp.q_tau, length=MISO_LENGTH)),
-        "Z_over_ZV": Rational(lp.chi, poly.mul(lp.q_tau, refp, length=MISO_LENGTH)),
+        "Z_over_ZV": miso_z_over_zv(lp, plant, ref),
     }
+
+
+def miso_z_over_zv(lp: MisoLoop, plant: Plant, ref: Reference) -> Rational:
+    """``Z/Z_V = χ / (q_tau (M s² + D_V s + K_V))``, the factor s cancelled by hand."""
+    refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
+    return Rational(lp.chi, poly.mul(lp.q_tau, refp, length=MISO_LENGTH))
 
 
 def miso_objective_row(
@@ -236,7 +239,11 @@ def miso_objective_row(
 
 @jax.jit
 def _miso_objective_row(variant, c, plant, weight, sensors: SensorArrays) -> Rational:
-    lp = _miso_loop(variant, c, plant, sensors)
+    return miso_row(_miso_loop(variant, c, plant, sensors), weight)
+
+
+def miso_row(lp: MisoLoop, weight: Weight) -> Rational:
+    """`miso_objective_row` of an already built MISO loop."""
     cube = weight_den(weight)
     Ln = MISO_LENGTH
     num = jnp.stack(
@@ -247,19 +254,3 @@ def _miso_objective_row(variant, c, plant, weight, sensors: SensorArrays) -> Rat
         ]
     )
     return Rational(num, poly.mul(lp.chi, cube, length=Ln))
-
-
-def miso_responses(
-    variant: int, c: Controller, plant: Plant, omega: np.ndarray, sensors: Sensors = Sensors()
-) -> dict[str, np.ndarray]:
-    """Closed-loop responses at s = jω (ω (n,) rad/s), each complex (n,).
-
-    Keys: ``u_nq`` (u/n_q), ``u_ntheta`` (u/n_θ), ``u_tau`` (u/τ_ext, the MISO D),
-    ``Z`` (τ_ext/(s q), the link impedance).
-    """
-    from ._analysis import freqresp  # noqa: PLC0415
-
-    tfs = miso_transfer_functions(int(variant), c, plant, Reference(), sensors)
-    w = jnp.asarray(omega, dtype=jnp.float64)
-    keys = {"u_nq": "u_nq", "u_ntheta": "u_ntheta", "u_tau": "D", "Z": "Z"}
-    return {k: np.asarray(freqresp(tfs[name], w)) for k, name in keys.items()}

@@ -19,7 +19,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._model import Controller, Plant, Reference, Variant
+from .._errors import InputError
+from ._types import Controller, Plant, Reference, Variant
 
 Array = jax.Array
 
@@ -86,7 +87,7 @@ def thesis_vector(variant: int, named: dict[str, float]) -> Array:
     names = THESIS_NAMES[int(variant)]
     unknown = set(named) - set(names)
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown parameter(s) {', '.join(sorted(unknown))} for ESπ{int(variant)}"
             f" (thesis set: {', '.join(names) or 'none'})"
         )
@@ -110,7 +111,7 @@ def free_controller(
     """
     unknown = set(named) - set(FREE_NAMES)
     if unknown:
-        raise ValueError(f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}")
+        raise InputError(f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}")
     base = from_thesis(variant, thesis_vector(variant, {}), plant, ref)
     values = {k: named.get(k, getattr(base, k)) for k in ("Kq", "Km", "m")}
     values["Dq"] = named.get("Dq", default_dq(jnp.asarray(values["Kq"]), plant))
@@ -130,13 +131,9 @@ def physical_dict(variant: int, c: Controller) -> dict[str, float | None]:
     }
 
 
-def named_dict(variant: int, theta: Array) -> dict[str, float]:
-    """Named thesis parameters from ``theta``."""
-    names = THESIS_NAMES[int(variant)]
-    out = {}
-    for name in names:
-        out[name] = float(theta[1] if name == "m" else theta[0])
-    return out
+def thesis_named(variant: int, theta) -> dict[str, float]:
+    """Named thesis parameters of ``theta = (p1, p2)``: p1 as X or Km, p2 as m (= m/M)."""
+    return {name: float(theta[1] if name == "m" else theta[0]) for name in THESIS_NAMES[int(variant)]}
 
 
 def merged_params(named: dict, physical: dict) -> dict:

@@ -30,13 +30,13 @@ All polynomials are ascending coefficient arrays padded to `LENGTH`.
 
 from __future__ import annotations
 
-import enum
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from . import _poly as poly
+from ._types import Controller, Plant, Rational, Reference, Weight
 
 Array = jax.Array
 
@@ -44,75 +44,6 @@ Array = jax.Array
 LENGTH = 10
 #: padded length of the controller terms n1, n2, d2 (degree <= 2).
 TERM_LENGTH = 3
-
-
-class Variant(enum.IntEnum):
-    """The ESπ controller family of Table 3.3."""
-
-    ESPI0 = 0
-    ESPI1 = 1
-    ESPI2 = 2
-    ESPI3 = 3
-    ESPI4 = 4
-
-    @property
-    def label(self) -> str:
-        return f"ESπ{int(self)}"
-
-    @property
-    def has_virtual_mass(self) -> bool:
-        return self in (Variant.ESPI2, Variant.ESPI4)
-
-    @property
-    def has_km(self) -> bool:
-        return self != Variant.ESPI0
-
-
-class Plant(NamedTuple):
-    """Flexible joint: link inertia M [kg m²], motor inertia B [kg m²], spring K [N m/rad]."""
-
-    M: Array = 1.0
-    B: Array = 0.598
-    K: Array = 374.0
-
-
-class Reference(NamedTuple):
-    """ESπV reference (3.3): stiffness Kv [N m/rad], damping ratio zeta; D_V = 2 ζ √(K_V M)."""
-
-    Kv: Array = 200.0
-    zeta: Array = 0.7
-
-
-class Weight(NamedTuple):
-    """Noise weight (3.32) ``w_N = K_N / (s + ω_c*)³``."""
-
-    KN: Array = 150.0
-    wc: Array = 100.0
-
-
-class Controller(NamedTuple):
-    """Physical virtual parameters: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²].
-
-    Entries a variant does not use (Km and m for ESπ0, m for ESπ1/3) are ignored.
-    """
-
-    Kq: Array
-    Km: Array
-    Dq: Array
-    Deta: Array
-    m: Array
-
-
-class Rational(NamedTuple):
-    """``num(s)/den(s)``; num (..., L) or a row (..., r, L), den (..., L), ascending."""
-
-    num: Array
-    den: Array
-
-
-def _p(*coeffs) -> Array:
-    """Ascending coefficient array from scalars (exact zeros stay exact)."""
-    return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in coeffs])
 
 
 def controller_terms(variant, c: Controller) -> tuple[Array, Array, Array]:
@@ -125,21 +56,21 @@ def controller_terms(variant, c: Controller) -> tuple[Array, Array, Array]:
     Kq, Km, Dq, m = c.Kq, c.Km, c.Dq, c.m
     rows = [
         # ESπ0: K1 = Kq, K2 = Dq s + Kq
-        (_p(Kq, z, z), _p(Kq, Dq, z), _p(1.0 + z, z, z)),
+        (poly.stack(Kq, z, z), poly.stack(Kq, Dq, z), poly.stack(1.0 + z, z, z)),
         # ESπ1: series Km with (Kq || Dq)
-        (_p(Km * Kq, z, z), _p(Km * Kq, Km * Dq, z), _p(Km + Kq, Dq, z)),
+        (poly.stack(Km * Kq, z, z), poly.stack(Km * Kq, Km * Dq, z), poly.stack(Km + Kq, Dq, z)),
         # ESπ2: ESπ1 with a virtual mass m at q_m
-        (_p(Km * Kq, z, z), _p(Km * Kq, Km * Dq, Km * m), _p(Km + Kq, Dq, m)),
+        (poly.stack(Km * Kq, z, z), poly.stack(Km * Kq, Km * Dq, Km * m), poly.stack(Km + Kq, Dq, m)),
         # ESπ3: Kq in parallel with (Km series Dq); K1 = Kq = Kq d2 / d2
-        (_p(Kq * Km, Kq * Dq, z), _p(Km * Kq, (Km + Kq) * Dq, z), _p(Km, Dq, z)),
+        (poly.stack(Kq * Km, Kq * Dq, z), poly.stack(Km * Kq, (Km + Kq) * Dq, z), poly.stack(Km, Dq, z)),
         # ESπ4: ESπ3 with a virtual mass m
         (
-            _p(Kq * Km, Kq * Dq, Kq * m),
-            _p(Km * Kq, (Km + Kq) * Dq, (Km + Kq) * m),
-            _p(Km, Dq, m),
+            poly.stack(Kq * Km, Kq * Dq, Kq * m),
+            poly.stack(Km * Kq, (Km + Kq) * Dq, (Km + Kq) * m),
+            poly.stack(Km, Dq, m),
         ),
     ]
-    if isinstance(variant, int | Variant):
+    if isinstance(variant, int):
         return rows[int(variant)]
     stacked = [jnp.stack([r[i] for r in rows]) for i in range(3)]
     return tuple(s[variant] for s in stacked)
@@ -169,7 +100,7 @@ def plant_polys(plant: Plant) -> tuple[Array, Array]:
     """``(d_G, n_Gd)``: ``d_G = B M s⁴ + (B+M) K s²`` and ``n_Gd = B s² + K``."""
     M, B, K = plant
     z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
-    return _p(z, z, (B + M) * K, z, B * M), _p(K, z, B)
+    return poly.stack(z, z, (B + M) * K, z, B * M), poly.stack(K, z, B)
 
 
 @jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
@@ -179,18 +110,18 @@ def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
     n1, n2, d2 = controller_terms(variant, c)
     z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
     d_G, n_Gd = plant_polys(plant)
-    motor = _p(K, c.Deta, B)  # B s² + D_η s + K
-    link = _p(z, K, z, M)  # s (M s² + K)
+    motor = poly.stack(K, c.Deta, B)  # B s² + D_η s + K
+    link = poly.stack(z, K, z, M)  # s (M s² + K)
     n_Ky = poly.add(c.Deta * poly.mul(link, d2), poly.mul(motor, n2))
     L = LENGTH
     P = K * poly.add(poly.mul(d_G, d2), n_Ky, length=L)
     S_num = K * poly.mul(d2, d_G, length=L)
     T_num = K * poly.fit(n_Ky, L)
     N_num = -poly.mul(n_Ky, d_G, length=L)
-    s_d2 = poly.mul(_p(z, 1.0 + z), d2)
+    s_d2 = poly.mul(poly.stack(z, 1.0 + z), d2)
     D_num = poly.add(-(K**2) * c.Deta * s_d2, -poly.mul_all(n_Gd, motor, n2), length=L)
     R_num = K * poly.mul(n1, motor, length=L)
-    Zinv_num = K * poly.mul_all(_p(z, 1.0 + z), d2, motor, length=L)
+    Zinv_num = K * poly.mul_all(poly.stack(z, 1.0 + z), d2, motor, length=L)
     return ClosedLoop(
         P=P,
         S_num=S_num,
@@ -209,13 +140,13 @@ def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
 def reference_polys(plant: Plant, ref: Reference) -> Array:
     """``M s² + D_V s + K_V`` with ``D_V = 2 ζ √(K_V M)`` (Table 3.2)."""
     Dv = 2.0 * ref.zeta * jnp.sqrt(ref.Kv * plant.M)
-    return _p(ref.Kv, Dv, plant.M)
+    return poly.stack(ref.Kv, Dv, plant.M)
 
 
 def weight_den(weight: Weight) -> Array:
     """``(s + ω_c)³`` ascending."""
     w = jnp.asarray(weight.wc, dtype=jnp.float64)
-    return _p(w**3, 3 * w**2, 3 * w, 1.0 + 0 * w)
+    return poly.stack(w**3, 3 * w**2, 3 * w, 1.0 + 0 * w)
 
 
 @jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
@@ -231,7 +162,7 @@ def transfer_functions(
     d_G, n_Gd = plant_polys(plant)
     refp = reference_polys(plant, ref)
     z = jnp.zeros_like(jnp.asarray(plant.K, dtype=jnp.float64))
-    s = _p(z, 1.0 + z)
+    s = poly.stack(z, 1.0 + z)
     P = cl.P
     return {
         "S": Rational(cl.S_num, P),
@@ -241,13 +172,18 @@ def transfer_functions(
         "R": Rational(cl.R_num, P),
         "Z": Rational(P, cl.Zinv_num),
         "L": Rational(cl.loop_num, cl.loop_den),
-        "G": Rational(poly.pad(_p(plant.K), L), poly.pad(d_G, L)),
+        "G": Rational(poly.pad(poly.stack(plant.K), L), poly.pad(d_G, L)),
         "Gd": Rational(poly.pad(n_Gd, L), poly.pad(d_G, L)),
         "Z_V": Rational(poly.pad(refp, L), poly.pad(s, L)),
-        "R_V": Rational(poly.pad(_p(ref.Kv), L), poly.pad(refp, L)),
-        # Z/Z_V with the factor s cancelled by hand: P / (K d2 (B s²+D_η s+K)(M s²+D_V s+K_V))
-        "Z_over_ZV": Rational(P, plant.K * poly.mul_all(cl.d2, cl.motor, refp, length=L)),
+        "R_V": Rational(poly.pad(poly.stack(ref.Kv), L), poly.pad(refp, L)),
+        "Z_over_ZV": siso_z_over_zv(cl, plant, ref),
     }
+
+
+def siso_z_over_zv(cl: ClosedLoop, plant: Plant, ref: Reference) -> Rational:
+    """``Z/Z_V`` with the factor s cancelled by hand: ``P / (K d2 (B s²+D_η s+K)(M s²+D_V s+K_V))``."""
+    refp = reference_polys(plant, ref)
+    return Rational(cl.P, plant.K * poly.mul_all(cl.d2, cl.motor, refp, length=LENGTH))
 
 
 @jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
@@ -257,7 +193,11 @@ def objective_row(variant, c: Controller, plant: Plant = Plant(), weight: Weight
     ``num`` (2, LENGTH): ``K_N N_num`` and ``D_num (s+ω_c)³``; ``den = P (s+ω_c)³``,
     so ``σ̄²(jω) = (|num_0|² + |num_1|²) / |den|²``.
     """
-    cl = closed_loop(variant, c, plant)
+    return siso_row(closed_loop(variant, c, plant), weight)
+
+
+def siso_row(cl: ClosedLoop, weight: Weight) -> Rational:
+    """`objective_row` of an already built closed loop."""
     cube = weight_den(weight)
     L = LENGTH
     num = jnp.stack([weight.KN * cl.N_num, poly.mul(cl.D_num, cube, length=L)], axis=0)

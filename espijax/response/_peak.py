@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import _poly as poly
+from ..model import poly
 
 Array = jax.Array
 

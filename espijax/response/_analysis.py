@@ -1,4 +1,5 @@
-"""Frequency responses, the impedance constraint and robustness figures.
+"""Exact analysis of one closed loop: the impedance constraint, poles, robustness figures,
+resonances, and the step response.
 
 Impedance margin (Section 3.6.1): with ``r(ω) = |Z(jω)| / |Z_V(jω)|``
 
@@ -17,40 +18,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _poly as poly
-from ._model import (
-    Controller,
-    Plant,
-    Rational,
-    Reference,
-    Weight,
-    closed_loop,
-    objective_row,
-    transfer_functions,
-)
-from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain, reference_frequency
+from ..model import Controller, Plant, Rational, Reference, Weight, closed_loop, objective_row, poly, transfer_functions
+from ._freq import CONSTRAINT_INTERVAL, THESIS_GRID, freqresp
+from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain, reference_frequency, stationary_points
 
 Array = jax.Array
-
-#: ω = 0.1:0.1:10 ∪ 11:1:1000 rad/s (the thesis's MATLAB grid, 1090 points)
-THESIS_GRID = np.concatenate([np.arange(1, 101) * 0.1, np.arange(11.0, 1001.0)])
-#: the continuous constraint interval [rad/s]
-CONSTRAINT_INTERVAL = (0.1, 1000.0)
-
-
-@jax.jit  # also when called eagerly: one compilation per shape, not one per primitive
-def freqresp(tf: Rational, omega: Array) -> Array:
-    """``H(jω)`` for ω (...,) [rad/s]; num (L,) -> (...,) complex, or (r, L) -> (r, ...).
-
-    Evaluated in the scaled variable ``s/ω_ref`` with `_poly.ratio` (no overflow
-    from 1e-3 to 1e7 rad/s and beyond).
-    """
-    w_ref = reference_frequency(tf.den)
-    den = poly.scale_variable(tf.den, w_ref)
-    t = 1j * jnp.asarray(omega) / w_ref
-    if tf.num.ndim == 1:
-        return poly.ratio(poly.scale_variable(tf.num, w_ref), den, t)
-    return jax.vmap(lambda n: poly.ratio(poly.scale_variable(n, w_ref), den, t))(tf.num)
 
 
 def impedance_ratio_db(variant, c: Controller, plant: Plant, ref: Reference, omega: Array) -> Array:
@@ -81,10 +53,17 @@ def impedance_margin_continuous(
     interval: tuple[float, float] = CONSTRAINT_INTERVAL,
 ) -> tuple[Array, Array]:
     """Exact ``max_{ω∈interval} |20 log10(|Z|/|Z_V|)| - band`` and its frequency."""
-    zr = transfer_functions(variant, c, plant, ref)["Z_over_ZV"]
+    return continuous_margin(transfer_functions(variant, c, plant, ref)["Z_over_ZV"], band, interval)
+
+
+def continuous_margin(
+    z_over_zv: Rational, band: float | Array, interval: tuple[float, float] = CONSTRAINT_INTERVAL
+) -> tuple[Array, Array]:
+    """``max_{ω∈interval} |20 log10 |Z/Z_V|(jω)| - band`` [dB] by the exact peak search of
+    ``Z/Z_V`` and of ``Z_V/Z``, and the frequency where it is attained."""
     lo, hi = interval
-    up = peak_gain(zr.num, zr.den, lo, hi)
-    down = peak_gain(zr.den, zr.num, lo, hi)
+    up = peak_gain(z_over_zv.num, z_over_zv.den, lo, hi)
+    down = peak_gain(z_over_zv.den, z_over_zv.num, lo, hi)
     worst = jnp.maximum(up.value, down.value)
     freq = jnp.where(up.value >= down.value, up.frequency, down.frequency)
     return 20.0 * jnp.log10(worst) - band, freq
@@ -130,18 +109,6 @@ def objective(variant, c: Controller, plant: Plant = Plant(), weight: Weight = W
     return hinf_norm(row.num, row.den)
 
 
-def db(x):
-    return 20.0 * np.log10(x)
-
-
-@jax.jit  # the variant is traced: one compilation serves ESπ0-4
-def frequency_responses(
-    variant, c: Controller, omega: Array, plant: Plant = Plant(), ref: Reference = Reference()
-) -> dict[str, Array]:
-    """Every function of `transfer_functions` at ω (...,) rad/s (jitted; the variant may be traced)."""
-    return {k: freqresp(tf, omega) for k, tf in transfer_functions(variant, c, plant, ref).items()}
-
-
 def substitution_states(variant, c: Controller, omega, plant: Plant = Plant()) -> dict[str, np.ndarray]:
     """Responses of the mechanical substitution model to τ_ext (q_d = 0) at s = jω.
 
@@ -168,3 +135,70 @@ def substitution_states(variant, c: Controller, omega, plant: Plant = Plant()) -
         tie = Kq if v in (1, 2) else 0.0
         out["qm"] = q * Km / (m * s**2 + Dq * s + Km + tie)
     return out
+
+
+def resonance_modes(variant: int, c: Controller, plant: Plant = Plant()) -> list[dict]:
+    """Oscillatory closed-loop modes (roots λ of P with Im λ > 0), lowest first.
+
+    Each: natural frequency |λ|, damping ratio -Re λ/|λ|, the forced frequency
+    ω_d = Im λ, and the substitution-model responses q, η, q_m to τ_ext there.
+    """
+    poles = closed_loop_poles(variant, c, plant).poles
+    modes = []
+    for lam in sorted((p for p in poles if p.imag > 1e-9), key=lambda p: p.imag):
+        st = substitution_states(variant, c, [lam.imag], plant)
+        modes.append(
+            {
+                "omega_n": float(abs(lam)),
+                "zeta": float(-lam.real / abs(lam)),
+                "omega_d": float(lam.imag),
+                **{k: complex(v[0]) for k, v in st.items()},
+            }
+        )
+    return modes
+
+
+def impedance_extrema(variant: int, c: Controller, plant: Plant = Plant(), lo=0.1, hi=1000.0) -> list[dict]:
+    """Stationary points of |Z(jω)| in [lo, hi]: dips (resonances) and peaks (anti-resonances)."""
+    tf = transfer_functions(variant, c, plant)["Z"]
+    st = stationary_points(tf.num, tf.den)
+    out = []
+    for w, val, curv, ok in zip(*(np.asarray(a) for a in st), strict=True):
+        if ok and lo <= w <= hi:
+            out.append(
+                {"omega": float(w), "Z_db": float(20.0 * np.log10(np.abs(val))), "kind": "peak" if curv < 0 else "dip"}
+            )
+    return sorted(out, key=lambda e: e["omega"])
+
+
+def step_response(tf: Rational, t: np.ndarray) -> np.ndarray:
+    """Exact step response of a proper ``tf`` at times t (uniform, t[0] = 0).
+
+    Controllable canonical realisation in the scaled time ``ω_ref t`` and the
+    zero-order-hold discretisation ``expm([[A, B], [0, 0]] h)``, exact for a step.
+    """
+    w = float(reference_frequency(tf.den))
+    num = np.asarray(poly.scale_variable(tf.num, w))
+    den = np.asarray(poly.scale_variable(tf.den, w))
+    n = int(poly.degree(jnp.asarray(den)))
+    a = den[: n + 1] / den[n]
+    b = num[: n + 1] / den[n]
+    d = b[n]
+    c = b[:n] - d * a[:n]
+    A = np.zeros((n, n))
+    A[:-1, 1:] = np.eye(n - 1)
+    A[-1, :] = -a[:n]
+    B = np.zeros(n)
+    B[-1] = 1.0
+    h = (t[1] - t[0]) * w
+    # padded to one size (zero rows and columns add identity blocks), so expm compiles once
+    aug = np.zeros((tf.den.shape[-1] + 1, tf.den.shape[-1] + 1))
+    aug[:n, :n], aug[:n, n] = A, B
+    E = np.asarray(jax.scipy.linalg.expm(jnp.asarray(aug * h)))
+    Ad, Bd = E[:n, :n], E[:n, n]
+    x = np.zeros(n)
+    y = np.empty_like(t)
+    for k in range(t.size):
+        y[k] = c @ x + d
+        x = Ad @ x + Bd
+    return y

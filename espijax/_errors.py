@@ -1,0 +1,34 @@
+"""Errors by kind: bad user input is an `InputError`; anything else is an internal error.
+
+The command line maps `InputError` to exit code 2 (one line on stderr), an
+infeasible or failed result to 1, and every other exception to 3 (one line that
+asks for a report; the traceback only with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = [
+    "ConfigError",
+    "InputError",
+]
+
+
+class InputError(ValueError):
+    """Bad concrete input at a public entry point or on the command line; the message names it."""
+
+
+class ConfigError(InputError):
+    """A malformed config, plant set or data file; the message names the file and key."""
+
+
+def check_positive(name: str, value) -> float:
+    """``float(value)`` if it is a positive finite number, else `InputError` naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a positive finite number, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0:
+        raise InputError(f"{name} must be a positive finite number, got {value!r}")
+    return x

@@ -1,0 +1,77 @@
+"""``espijax evaluate``: the exact figures of one controller."""
+
+from __future__ import annotations
+
+from ..model import Variant
+from ..response import evaluate
+from ..tuning import certify_controller
+from . import _options as opt
+from ._render import fmt, objective_label, print_json, print_table
+
+UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
+
+
+def add_parser(sub) -> None:
+    ev = sub.add_parser("evaluate", help="exact figures of one controller")
+    ev.add_argument("--variant", required=True, help="0..4")
+    ev.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="thesis names: X, m (=m/M) for ESπ1/2; Km, m for ESπ3/4; free set: Kq, Km, Dq, Deta, m (kg m²)",
+    )
+    ev.add_argument(
+        "--params",
+        choices=("thesis", "free"),
+        default=None,
+        help="parameter set (default: thesis, or free if Kq, Dq or Deta is given)",
+    )
+    opt.add_problem_options(ev)
+    opt.add_noise_options(ev)
+    ev.set_defaults(func=run)
+
+
+def run(args) -> int:
+    variant = opt.variant(args.variant)
+    plant, ref, weight, band = opt.physics(args)
+    c, named = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
+    sensors = opt.noise_model_sensors(args)
+    ev = evaluate(variant, c, plant, ref, weight, band, named=named)
+    miso = None
+    if sensors is not None:
+        ct = certify_controller(variant, c, plant, ref, weight, band, sensors)
+        miso = {
+            "hinf": ct.hinf,
+            "peak_frequency": ct.peak_frequency,
+            "impedance_margin_db": ct.margin_db,
+            "stable": ct.stable,
+            "certified": ct.certified,
+            "sensors": sensors._asdict(),
+        }
+    if args.json:
+        print_json(ev.to_json() | ({} if miso is None else {"miso": miso}))
+        return 0
+    rows = [("variant", Variant(variant).label)]
+    rows += [("m/M" if k == "m" else k, fmt(val)) for k, val in named.items()]
+    rows += [(k, fmt(val, UNITS[k])) for k, val in ev.physical.items() if val is not None]
+    rows += [
+        ("‖[w_N N, D]‖∞", fmt(ev.hinf)),
+        ("peak frequency", fmt(ev.peak_frequency, " rad/s")),
+        ("impedance margin (grid)", fmt(ev.impedance_margin_db, " dB")),
+        ("impedance margin (exact)", fmt(ev.impedance_margin_continuous_db, " dB")),
+        (f"feasible (±{band:g} dB)", fmt(ev.feasible)),
+        ("stable", fmt(ev.stable)),
+        ("max pole real part", fmt(ev.max_pole_real, " 1/s")),
+        ("min pole damping", fmt(min(ev.damping) if len(ev.damping) else None)),
+        ("M_S", f"{fmt(ev.ms_db, ' dB')} at {fmt(ev.ms_frequency, ' rad/s')}"),
+        ("M_T", f"{fmt(ev.mt_db, ' dB')} at {fmt(ev.mt_frequency, ' rad/s')}"),
+    ]
+    if miso is not None:
+        rows += [
+            ("MISO " + objective_label(sensors), fmt(miso["hinf"])),
+            ("MISO peak frequency", fmt(miso["peak_frequency"], " rad/s")),
+            ("MISO impedance margin (grid)", fmt(miso["impedance_margin_db"], " dB")),
+            ("MISO stable (χ Hurwitz)", fmt(miso["stable"])),
+        ]
+    print_table(rows)
+    return 0

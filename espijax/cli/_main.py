@@ -1,0 +1,74 @@
+"""The command line's entry: the parser of every verb, and the mapping of outcomes to exit codes.
+
+Exit codes: 0 done; 1 an infeasible or failed result; 2 bad input (an
+`InputError`: one line ``espijax: error: ...`` on stderr); 3 an internal error
+(one line that asks for a report; the traceback only with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import traceback
+
+import jax
+
+from .._errors import InputError
+from .._version import __version__
+from . import _evaluate, _optimize, _reproduce, _sweep, _testbed
+from ._options import Parser
+
+_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce)
+_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce")
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="espijax", description="Tune ESπ impedance controllers (H∞, JAX).")
+    parser.add_argument("--version", action="version", version=f"espijax {__version__}")
+    parser.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
+    for verb in _VERBS:
+        verb.add_parser(sub)
+    return parser
+
+
+def _enable_compilation_cache() -> None:
+    """Persist XLA compilations between CLI runs (first run compiles, later runs load)."""
+    path = os.environ.get("ESPIJAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "espijax"))
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    except OSError:
+        pass  # read-only home: run without the cache
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one verb; returns its exit code (module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # wherever it stands, so that a failing parse can show its traceback too
+    argv = [a for a in argv if a != "--debug"]
+    try:
+        _enable_compilation_cache()
+        args = build_parser().parse_args(argv)
+        if not getattr(args, "func", None):
+            raise InputError("choose a command: " + ", ".join(_COMMANDS))
+        return args.func(args)
+    except InputError as e:
+        print(f"espijax: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("espijax: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - every other failure is an internal error, reported in one line
+        if debug:
+            traceback.print_exc()
+        print(
+            f"espijax: internal error: {type(e).__name__}: {e} (please report it; --debug shows the traceback)",
+            file=sys.stderr,
+        )
+        return 3
+
+
+def entry() -> None:
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""``espijax optimize``: certified multi-start optimisation, nominal or robust over a plant set."""
+
+from __future__ import annotations
+
+import sys
+
+from .._errors import InputError
+from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
+from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
+from ..response import evaluate
+from ..tuning import OptimizeConfig, VariantResult, optimize
+from . import _options as opt
+from ._render import objective_label, print_json, progress_printer, result_lines, robust_lines, write_json
+
+
+def add_parser(sub) -> None:
+    op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
+    op.add_argument("--variant", required=True, help="1, 2, 3, 4 or all")
+    op.add_argument("--starts", type=int, default=64, help="random starts per variant (default 64)")
+    op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam", help="surrogate stage (default adam)")
+    op.add_argument("--params", choices=("thesis", "free"), default="thesis", help="parameter set (default thesis)")
+    op.add_argument("--out", help="also write the JSON to this file")
+    op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
+    op.add_argument(
+        "--plant-range",
+        action="append",
+        metavar="NAME=LO:HI[:COUNT]",
+        help="robust tuning over a grid of M, B or K (repeatable; COUNT default 3)",
+    )
+    opt.add_problem_options(op)
+    opt.add_noise_options(op)
+    op.set_defaults(func=run)
+
+
+def plant_set(args, nominal: Plant) -> Plant | None:
+    """The plant set of ``--plant-set FILE`` or ``--plant-range ...`` (None: nominal tuning)."""
+    if args.plant_set and args.plant_range:
+        raise InputError("give --plant-set or --plant-range, not both")
+    if args.plant_set:
+        return load_plant_set(args.plant_set, nominal)
+    if args.plant_range:
+        return plant_grid(nominal, dict(parse_plant_range(t) for t in args.plant_range))
+    return None
+
+
+def run(args) -> int:
+    free = args.params == "free"
+    variants = opt.optimize_variants(args.variant)
+    plant, ref, weight, band = opt.physics(args)
+    if args.starts < 1:
+        raise InputError("--starts must be at least 1")
+    cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
+    sensors = opt.noise_model_sensors(args)
+    plants = plant_set(args, plant)
+    progress = progress_printer(sys.stderr.isatty() and not args.json)
+    common = dict(starts=args.starts, seed=args.seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
+    if plants is not None:
+        return _robust(args, variants, plant, plants, progress, common)
+    results = optimize(variants, plant=plant, progress=progress, **common)
+    # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
+    default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
+    default_problem = default_problem and sensors is None
+    for r in results:
+        if r.best is not None and sensors is None:
+            r.evaluation = evaluate(r.variant, r.best.controller, plant, ref, weight, band, named=r.best.named)
+        if default_problem and r.variant in TABLE_4_1:
+            named = TABLE_4_1[r.variant]
+            r.thesis = evaluate(r.variant, from_thesis(r.variant, thesis_vector(r.variant, named)), named=named)
+    payload = [r.to_json() for r in results]
+    for r, d in zip(results, payload, strict=True):
+        d["noise_model"] = args.noise_model
+        if sensors is not None:
+            d["sensors"] = sensors._asdict()
+        if r.thesis is not None:
+            d["table_4_1"] = r.thesis.to_json()
+    if args.out:
+        write_json(args.out, payload)
+    if args.json:
+        print_json(payload)
+    else:
+        for r in results:
+            print("\n".join(result_lines(r, band, default_problem, objective_label(sensors))))
+    return _infeasible(results, band, robust=False)
+
+
+def _robust(args, variants, plant, plants, progress, common) -> int:
+    """Robust and nominal optimum per variant, and both on every plant (the price of robustness)."""
+    robust = optimize(variants, plant=plant, plants=plants, progress=progress, **common)
+    nominal = optimize(variants, plant=plant, progress=progress, **common)
+    ref, weight, band, sensors = common["ref"], common["weight"], common["band"], common["sensors"]
+    payload = {"plants": plant_rows(plants), "variants": []}
+    tables = []
+    for r, n in zip(robust, nominal, strict=True):
+        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors)
+        tables.append(table)
+        payload["variants"].append(
+            {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
+        )
+    if args.out:
+        write_json(args.out, payload)
+    if args.json:
+        print_json(payload)
+    else:
+        print("\n".join(robust_lines(plant, robust, nominal, tables, band, objective_label(sensors))))
+    return _infeasible(robust, band, robust=True)
+
+
+def _infeasible(results: list[VariantResult], band: float, robust: bool) -> int:
+    """Exit code 1 with one line on stderr if a variant has no certified point, else 0."""
+    failed = [r for r in results if r.best is None]
+    if not failed:
+        return 0
+    labels = ", ".join(Variant(r.variant).label for r in failed)
+    if robust:
+        msg = f"no robust controller of {labels} meets the ±{band:g} dB band on every plant"
+    else:
+        li = min((r.least_infeasible for r in failed), key=lambda o: o.margin_db)
+        msg = (
+            f"no start of {labels} reached the ±{band:g} dB band (least infeasible: grid margin {li.margin_db:+.4g} dB)"
+        )
+    print(f"espijax: infeasible: {msg}", file=sys.stderr)
+    return 1

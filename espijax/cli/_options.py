@@ -1,0 +1,162 @@
+"""Option parsing shared by the verbs: numbers, ``KEY=VALUE`` lists, the problem, sensors, parameters.
+
+Every failure is an `InputError` whose message names the flag (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from .._errors import InputError
+from ..model import (
+    FREE_NAMES,
+    THESIS_NAMES,
+    Controller,
+    Plant,
+    Reference,
+    Sensors,
+    Weight,
+    free_controller,
+    from_thesis,
+    thesis_named,
+    thesis_vector,
+)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: a usage error is an `InputError`, not a usage dump."""
+
+    def error(self, message):
+        raise InputError(message)
+
+
+def positive(name: str, value: float) -> float:
+    """``value`` if positive and finite, else an `InputError` naming ``name``."""
+    if not math.isfinite(value) or value <= 0:
+        raise InputError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def number(name: str, text: str) -> float:
+    """``float(text)``, or an `InputError` naming ``name``."""
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{name}: {text!r} is not a number") from None
+
+
+def keyvals(option: str, text: str, allowed: tuple[str, ...]) -> dict[str, float]:
+    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis), every value positive and finite."""
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        if "=" not in item:
+            raise InputError(f"{option}: expected NAME=VALUE, got {item!r}")
+        k, v = (t.strip() for t in item.split("=", 1))
+        if k not in allowed:
+            raise InputError(f"{option}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+        out[k] = positive(f"{option} {k}", number(f"{option} {k}", v))
+    return out
+
+
+def physics(args) -> tuple[Plant, Reference, Weight, float]:
+    """The problem's plant, reference, weight and band from ``--plant``, ``--reference``, ``--weight``, ``--band``."""
+    plant = Plant(**keyvals("--plant", args.plant or "", ("M", "B", "K")))
+    ref = Reference(**keyvals("--reference", args.reference or "", ("Kv", "zeta")))
+    weight = Weight(**keyvals("--weight", args.weight or "", ("KN", "wc")))
+    band = positive("--band", args.band)
+    return plant, ref, weight, band
+
+
+SENSOR_FLAGS = {
+    "observer_gain": "--observer-gain",
+    "derivative_corner": "--derivative-corner",
+    "velocity_corner": "--velocity-corner",
+}
+
+
+def sensor_options(args, defaults: Sensors) -> Sensors:
+    """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``
+    (``defaults`` where one is not given), every value checked positive and finite."""
+    values = {k: getattr(defaults, k) if getattr(args, k) is None else getattr(args, k) for k in SENSOR_FLAGS}
+    return Sensors(**{k: None if v is None else positive(SENSOR_FLAGS[k], v) for k, v in values.items()})
+
+
+def noise_model_sensors(args) -> Sensors | None:
+    """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model)."""
+    if args.noise_model == "siso":
+        given = [flag for k, flag in SENSOR_FLAGS.items() if getattr(args, k) is not None]
+        if given:
+            raise InputError(f"{given[0]} needs --noise-model miso (the SISO model has no sensors)")
+        return None
+    return sensor_options(args, Sensors())
+
+
+def variant(text: str) -> int:
+    """A variant 0..4 from ``--variant``."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise InputError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)") from None
+    if v not in range(5):
+        raise InputError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)")
+    return v
+
+
+def optimize_variants(text: str) -> list[int]:
+    """The variants of ``optimize --variant``: 1..4 or ``all``."""
+    if text == "all":
+        return [1, 2, 3, 4]
+    v = variant(text)
+    if v == 0:
+        raise InputError("ESπ0 cannot be optimised: its D is improper, so its objective is infinite")
+    return [v]
+
+
+def controller_from_args(variant: int, params: list[str], param_set: str | None, plant, ref) -> tuple[Controller, dict]:
+    """The controller of ``--param NAME=VALUE ...`` in the thesis or free set, and its named thesis parameters."""
+    named = {}
+    for item in params:
+        if "=" not in item:
+            raise InputError(f"--param: expected NAME=VALUE, got {item!r}")
+        k, v = (t.strip() for t in item.split("=", 1))
+        named[k] = positive(f"--param {k}", number(f"--param {k}", v))
+    free_only = {"Kq", "Dq", "Deta"}
+    if param_set is None:
+        param_set = "free" if free_only & set(named) else "thesis"
+    if param_set == "thesis":
+        allowed = THESIS_NAMES[variant]
+        unknown = sorted(set(named) - set(allowed))
+        if unknown:
+            raise InputError(
+                f"unknown parameter {unknown[0]!r} for ESπ{variant} "
+                f"(thesis set: {', '.join(allowed) or 'none'}; free set: {', '.join(FREE_NAMES)})"
+            )
+        theta = thesis_vector(variant, named)
+        return from_thesis(variant, theta, plant, ref), thesis_named(variant, theta)
+    unknown = sorted(set(named) - set(FREE_NAMES))
+    if unknown:
+        raise InputError(f"unknown parameter {unknown[0]!r} (free set: {', '.join(FREE_NAMES)})")
+    return free_controller(variant, named, plant, ref), {}
+
+
+def add_problem_options(p: argparse.ArgumentParser) -> None:
+    """``--plant``, ``--reference``, ``--weight``, ``--band``, ``--json``."""
+    p.add_argument("--plant", help="M=..,B=..,K=.. (kg m², kg m², N m/rad)")
+    p.add_argument("--reference", help="Kv=..,zeta=.. of ESπV")
+    p.add_argument("--weight", help="KN=..,wc=.. of w_N = KN/(s+wc)³")
+    p.add_argument("--band", type=float, default=6.0, help="impedance band [dB] (default 6)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def add_noise_options(p: argparse.ArgumentParser) -> None:
+    """``--noise-model`` and the MISO sensor options."""
+    p.add_argument(
+        "--noise-model",
+        choices=("siso", "miso"),
+        default="siso",
+        help="siso: the thesis model (3.19); miso: q and θ measured separately (Section 3.4)",
+    )
+    p.add_argument("--observer-gain", type=float, help="miso: momentum observer gain K_O [1/s] (default: sensor)")
+    p.add_argument("--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal)")
+    p.add_argument("--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal)")

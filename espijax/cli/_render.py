@@ -1,0 +1,214 @@
+"""All formatting and file writing of the command line: text lines, JSON, progress, testbed files.
+
+JSON goes through `espijax._json.dumps` (the one number policy); text prints
+numbers with `fmt`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .._json import dumps
+from .._plot import new_figure
+from ..model import TABLE_4_1, Variant, merged_params
+from ..testbed import Experiment
+from ..tuning import VariantResult
+
+
+def fmt(x, unit="") -> str:
+    """A number for text output (6 significant digits), "—" for none or NaN, "inf" for ±∞."""
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    x = float(x)
+    if math.isnan(x):
+        return "—"
+    if math.isinf(x):
+        return "inf"
+    return f"{x:.6g}{unit}"
+
+
+def objective_label(sensors) -> str:
+    """The objective's name under the noise model."""
+    return "‖[w_N N, D]‖∞" if sensors is None else "‖[w_N u/n_q, w_N u/n_θ, D]‖∞"
+
+
+def progress_printer(enabled: bool) -> Callable[[str], None] | None:
+    """Progress lines ``[  12.3 s] message`` on stderr (None: silent)."""
+    if not enabled:
+        return None
+    t0 = time.perf_counter()
+    return lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def print_json(payload) -> None:
+    """One JSON document on stdout."""
+    print(dumps(payload))
+
+
+def write_json(path: str | Path, payload) -> None:
+    """``payload`` as indented JSON in ``path``."""
+    Path(path).write_text(dumps(payload, indent=2))
+
+
+def print_table(rows: list[tuple[str, str]]) -> None:
+    """``name  value`` lines, names left-aligned to one width."""
+    width = max(len(k) for k, _ in rows)
+    for k, val in rows:
+        print(f"{k:<{width}}  {val}")
+
+
+def result_lines(r: VariantResult, band: float, default_problem: bool, label: str = "‖[w_N N, D]‖∞") -> list[str]:
+    """The text of one variant's optimisation result (with the Table 4.1 comparison on the default problem)."""
+    v = Variant(r.variant)
+    if r.best is None:
+        li = r.least_infeasible
+        where = ", ".join(
+            f"{k}={val:.6g}" for k, val in merged_params(li.named, li.physical).items() if val is not None
+        )
+        why = "" if li.margin_db > 0 else (" (but unstable)" if not li.stable else " (but ‖·‖∞ is infinite)")
+        return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB{why} at {where}"]
+    b = r.best
+    named = "  ".join(f"{'m/M' if k == 'm' else k} = {val:.6g}" for k, val in b.named.items()) or "  ".join(
+        f"{k} = {val:.6g}" for k, val in b.physical.items() if val is not None
+    )
+    peak = "∞" if math.isinf(b.peak_frequency) else f"{b.peak_frequency:.4g} rad/s"
+    lines = [
+        f"{v.label}: certified optimum  {named}",
+        f"    {label} = {b.hinf:.7g} (peak at {peak}), grid margin {b.margin_db:+.2e} dB, stable",
+        f"    starts {r.starts}, certified end points {r.feasible_starts}, distinct optima {len(r.distinct_optima)}"
+        + (
+            f" (others: {', '.join(f'{o.hinf:.6g}' for o in r.distinct_optima[1:4])})"
+            if len(r.distinct_optima) > 1
+            else ""
+        ),
+    ]
+    if r.local_check is not None:
+        lc = r.local_check
+        verdict = "verified local optimum" if lc.verified else "NOT verified: a feasible probe is better"
+        lines.append(
+            f"    local check: {lc.probes} probes at radii {', '.join(f'{x:g}' for x in lc.radii)} (log space), "
+            f"{lc.feasible_probes} feasible, best relative improvement {lc.best_relative_improvement:+.1e}: {verdict}"
+        )
+    if r.evaluation is not None:
+        ev = r.evaluation
+        lines.append(
+            f"    exact continuous margin {ev.impedance_margin_continuous_db:+.3g} dB, "
+            f"M_S {ev.ms_db:.3g} dB, M_T {ev.mt_db:.3g} dB"
+        )
+    if default_problem and r.variant in TABLE_4_1 and b.named:
+        t = r.thesis
+        rel = ", ".join(
+            f"{'m/M' if k == 'm' else k} {100 * (b.named[k] / val - 1):+.3f} %"
+            for k, val in TABLE_4_1[r.variant].items()
+        )
+        lines.append(
+            f"    Table 4.1: ‖·‖∞ = {t.hinf:.7g}, margin {t.impedance_margin_db:+.3g} dB; "
+            f"ours {100 * (b.hinf / t.hinf - 1):+.3f} % in ‖·‖∞, parameters {rel}"
+        )
+    return lines
+
+
+def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
+    """``frf.csv`` (ω, H1, γ², analytic responses), ``frf.png`` and ``summary.json`` in folder ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    est = exp.estimate
+    db = lambda h: 20 * np.log10(np.abs(h))  # noqa: E731
+    with np.errstate(divide="ignore"):
+        table = np.column_stack(
+            [est.omega, db(est.h1), np.angle(est.h1), est.coherence, db(exp.sampled), db(exp.miso), db(exp.siso)]
+        )
+    csv = out / "frf.csv"
+    header = "omega_rad_s,h1_db,h1_phase_rad,coherence,sampled_db,miso_db,siso_db"
+    np.savetxt(csv, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
+    name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
+    fig, (ax, axc) = new_figure(2, 1, figsize=(7.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    w = est.omega[1:]
+    ax.semilogx(w, db(est.h1[1:]), color="0.6", lw=0.8, label="H1 estimate (virtual testbed)")
+    ax.semilogx(w, db(exp.miso[1:]), "C3", label="MISO, continuous")
+    ax.semilogx(w, db(exp.siso[1:]), "k--", label="SISO model (3.19)" + (" N" if exp.signal == "noise" else " D"))
+    ax.set_ylabel(f"|{name}| [dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{exp.signal} test: estimate against the analytic responses")
+    axc.semilogx(w, est.coherence[1:], color="C0")
+    axc.axhline(summary.get("min_coherence", 0.9), color="k", lw=0.6, ls=":")
+    axc.set_ylabel("γ²")
+    axc.set_xlabel("ω [rad/s]")
+    axc.set_ylim(0, 1.05)
+    axc.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    png = out / "frf.png"
+    fig.savefig(png, dpi=110)
+    js = out / "summary.json"
+    js.write_text(dumps(summary, indent=2))
+    return [csv, png, js]
+
+
+def robust_lines(
+    plant, robust: list[VariantResult], nominal: list[VariantResult], tables: list[list[dict]], band: float, label: str
+) -> list[str]:
+    """The text of a robust run: per variant the robust result, the nominal one on the set, the price, the table."""
+    lines = [f"robust tuning over {len(tables[0])} plants (design plant M={plant.M:g}, B={plant.B:g}, K={plant.K:g})"]
+    for r, n, table in zip(robust, nominal, tables, strict=True):
+        lines += result_lines(r, band, False, label)
+        if r.best is None:
+            lines.append(f"    {Variant(r.variant).label}: no controller meets the band on every plant")
+        worst_nom = max((row["nominal"]["hinf"] for row in table if row["nominal"]), default=math.inf)
+        ok_nom = sum(bool(row["nominal"] and row["nominal"]["ok"]) for row in table)
+        if n.best is not None:
+            lines.append(
+                f"    nominal optimum ‖·‖∞ = {n.best.hinf:.7g} on the design plant; on the set: worst {worst_nom:.7g}, "
+                f"inside the band on {ok_nom} of {len(table)} plants"
+            )
+        if r.best is not None and n.best is not None:
+            lines.append(
+                f"    price of robustness: {100 * (r.best.hinf / n.best.hinf - 1):+.3f} % in ‖·‖∞ over the nominal"
+            )
+        lines.append("    plant (M, B, K)          robust ‖·‖∞ / margin dB     nominal ‖·‖∞ / margin dB")
+        lines += [_plant_row(row) for row in table]
+    return lines
+
+
+def _plant_row(row: dict) -> str:
+    pl = row["plant"]
+    cells = [
+        "—" if row[k] is None else f"{row[k]['hinf']:9.6g} / {row[k]['margin_db']:+8.3g}{'' if row[k]['ok'] else ' ✗'}"
+        for k in ("robust", "nominal")
+    ]
+    return f"    {pl['M']:.4g}, {pl['B']:.4g}, {pl['K']:.4g}".ljust(29) + f"{cells[0]:<28}{cells[1]}"
+
+
+def sweep_lines(cfg, outcome, devices: int, out: Path) -> list[str]:
+    """The text of a sweep: what ran and where the results are, then each variant's result."""
+    lines = [
+        f"sweep: {cfg.batches} batches of {cfg.batch_starts} starts × {len(cfg.variants)} variant(s) "
+        f"({outcome.batches_resumed} found on disk, {outcome.batches_run} run now, {devices} device(s), "
+        f"{outcome.seconds:.1f} s); results in {out / 'results.json'}"
+    ]
+    for r in outcome.results:
+        lines += result_lines(r, cfg.band, False)
+    return lines
+
+
+def testbed_lines(variant: int, signal: str, summary: dict, files: list[Path]) -> list[str]:
+    """The text of a testbed run."""
+    dev = summary["max_deviation_from_miso_db"]
+    return [
+        f"{Variant(variant).label} {signal} test at {summary['rate_hz']:g} Hz for {summary['seconds']:g} s: "
+        f"{summary['segments']} segments, γ² >= 0.9 on {summary['coherent_bins']} of {summary['bins']} bins",
+        f"    peak |H1| {fmt(summary['peak_gain'])} at {fmt(summary['peak_gain_frequency_rad_s'], ' rad/s')}, "
+        f"peak |u| {summary['peak_control_effort_nm']:.4g} N m, saturated samples {summary['saturated_samples']}",
+        f"    deviation where γ² >= 0.9: max {fmt(dev, ' dB')} from the continuous MISO response, "
+        f"{fmt(summary['max_deviation_from_sampled_db'], ' dB')} from the exact sampled loop; "
+        f"95 % of bins within {fmt(summary['p95_deviation_from_miso_db'], ' dB')}",
+        "    " + ", ".join(str(f) for f in files),
+    ]

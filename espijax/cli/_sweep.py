@@ -1,0 +1,70 @@
+"""``espijax sweep``: a resumable, device-sharded sweep from a TOML config."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from pathlib import Path
+
+import jax
+
+from .._errors import InputError
+from .._sweep import init_distributed, load_config, run_sweep
+from ._render import print_json, progress_printer, sweep_lines
+
+
+def add_parser(sub) -> None:
+    sw = sub.add_parser("sweep", help="resumable, device-sharded sweep from a TOML config")
+    sw.add_argument("config", help="sweep config (TOML)")
+    sw.add_argument("--out", required=True, help="output folder: manifest.json, records.jsonl, results.json")
+    sw.add_argument("--devices", type=int, help="use the first N JAX devices (default: all)")
+    sw.add_argument("--json", action="store_true", help="print JSON")
+    sw.add_argument("--coordinator", help="multi-host: jax.distributed coordinator HOST:PORT")
+    sw.add_argument("--num-processes", type=int, help="multi-host: number of processes")
+    sw.add_argument("--process-id", type=int, help="multi-host: this process's index")
+    sw.set_defaults(func=run)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(enabled: bool):
+    """Point file descriptor 1 at stderr while active (``enabled``), so C++ libraries'
+    logging cannot mix into the JSON that the command prints on stdout."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def run(args) -> int:
+    multi_host = args.coordinator is not None
+    cfg = load_config(args.config)
+    with _stdout_to_stderr(multi_host):  # gloo logs its connections on the C-level stdout
+        init_distributed(args.coordinator, args.num_processes, args.process_id)
+        devices = jax.devices()
+        if args.devices is not None:
+            if not 1 <= args.devices <= len(devices):
+                raise InputError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
+            devices = devices[: args.devices]
+        outcome = run_sweep(cfg, Path(args.out), devices, progress=progress_printer(sys.stderr.isatty()))
+    if args.json:
+        print_json(
+            {
+                "batches": cfg.batches,
+                "batches_run": outcome.batches_run,
+                "batches_resumed": outcome.batches_resumed,
+                "devices": len(devices),
+                "results": [r.to_json() for r in outcome.results],
+            }
+        )
+    else:
+        print("\n".join(sweep_lines(cfg, outcome, len(devices), Path(args.out))))
+    return 0 if all(r.best is not None for r in outcome.results) else 1

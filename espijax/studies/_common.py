@@ -1,0 +1,84 @@
+"""What every study shares: its result (`Artifact`), the run's context with the optima, tables."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..model import Controller, Variant, Weight, from_thesis, thesis_vector
+from ..tuning import VariantResult, optimize
+
+#: starts per variant of a quick run (the test suite's optimize() shape: quick runs reuse its compilation)
+QUICK_STARTS = 8
+#: starts per variant of a full run
+FULL_STARTS = 256
+
+
+@dataclasses.dataclass
+class Artifact:
+    """What one study wrote: figure files, a markdown table, and a one-line summary."""
+
+    name: str
+    title: str
+    figures: list[Path]
+    table: str
+    summary: str = ""
+    data: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class StudyContext:
+    """One reproduction run: quick or full, and the certified optima of ESπ1–4, computed on first use."""
+
+    quick: bool = False
+    _optima: dict[int, VariantResult] | None = dataclasses.field(default=None, repr=False)
+
+    @property
+    def starts(self) -> int:
+        return QUICK_STARTS if self.quick else FULL_STARTS
+
+    def optima(self) -> dict[int, VariantResult]:
+        """Certified optima of ESπ1–4 (thesis set, seed 0) by variant; `RuntimeError` if one is missing."""
+        if self._optima is None:
+            results = optimize((1, 2, 3, 4), starts=self.starts, seed=0)
+            for r in results:
+                if r.best is None:
+                    raise RuntimeError(f"ESπ{r.variant}: no certified optimum")
+            self._optima = {r.variant: r for r in results}
+        return self._optima
+
+    def optimum_named(self, variant: int) -> dict:
+        """The named thesis parameters of ESπ``variant``'s certified optimum."""
+        return self.optima()[variant].best.named
+
+
+def controller(variant: int, named: dict | None = None) -> Controller:
+    """The controller of the thesis set's named parameters (Table 3.4 start where not given)."""
+    return from_thesis(variant, thesis_vector(variant, named or {}))
+
+
+def label(variant: int, named: dict) -> str:
+    """``ESπ2 (X=2.719, m/M=0.3909)``."""
+    parts = [f"{'m/M' if k == 'm' else k}={v:.4g}" for k, v in named.items()]
+    return Variant(variant).label + (" (" + ", ".join(parts) + ")" if parts else "")
+
+
+def markdown(header: list[str], rows: list[list]) -> str:
+    """A markdown table; floats to 6 digits, ``|`` inside a cell escaped."""
+
+    def cell(v):
+        if isinstance(v, float):
+            return "inf" if math.isinf(v) else f"{v:.6g}"
+        return str(v).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def weighted_noise(fr: dict, w, weight: Weight = Weight()):
+    """``w_N N`` at ω from the responses ``fr`` of `frequency_responses`, ``w_N = K_N/(s + ω_c)³``."""
+    return weight.KN / (1j * w + weight.wc) ** 3 * np.asarray(fr["N"])

@@ -1,0 +1,60 @@
+"""The virtual testbed: discretisation, the sampled loop, experiments, and the H1 estimator.
+
+`_discrete` discretises the joint (ZOH) and the implemented controller
+(Tustin); `_sampled` runs the sampled loop (`lax.scan`, saturation) and gives
+its exact frequency response; `_experiment` runs a noise or impact test and
+compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses.
+"""
+
+from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
+from ._experiment import (
+    IMPACT_BACKGROUND_PSD,
+    NOISE_PSD,
+    Experiment,
+    band_limited_noise,
+    impact_train,
+    run_experiment,
+    summarise_experiment,
+)
+from ._frf import FRFEstimate, exponential, h1_estimate, hann
+from ._sampled import (
+    RATE,
+    SATURATION,
+    TESTBED_SENSORS,
+    Run,
+    Testbed,
+    closed_loop_matrices,
+    is_stable,
+    make_testbed,
+    sampled_response,
+    simulate,
+)
+
+__all__ = [
+    "IMPACT_BACKGROUND_PSD",
+    "NOISE_PSD",
+    "RATE",
+    "SATURATION",
+    "TESTBED_SENSORS",
+    "Discrete",
+    "Experiment",
+    "FRFEstimate",
+    "Run",
+    "Testbed",
+    "band_limited_noise",
+    "closed_loop_matrices",
+    "controller_matrices",
+    "exponential",
+    "h1_estimate",
+    "hann",
+    "impact_train",
+    "is_stable",
+    "make_testbed",
+    "plant_matrices",
+    "run_experiment",
+    "sampled_response",
+    "simulate",
+    "summarise_experiment",
+    "tustin",
+    "zoh",
+]

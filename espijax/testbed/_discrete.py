@@ -1,0 +1,128 @@
+"""Discretisation: the joint by exact zero-order hold, the implemented controller by Tustin.
+
+Plant. The joint (2.12), (2.13) with state ``x_p = (q, q̇, θ, θ̇)`` and inputs
+``(u, τ_ext)``: ``Φ = e^{A T}``, ``Γ = ∫_0^T e^{A t} dt B`` (one matrix exponential of
+the block matrix ``[[A, B], [0, 0]] T``).
+
+Controller. Written in the time domain as the implementation computes it, not
+from the transfer functions of the MISO model: filtered derivatives
+``q̇_f = ω_v q_n - ω_v² x_q`` with ``ẋ_q = -ω_v x_q + q_n`` (and θ̇_f alike), the
+momentum observer ``τ̂ = K_O (M q̇_f - ξ)``, ``ξ̇ = K(θ_n - q_n) + τ̂``, the τ̇̂
+filter, the virtual coordinate q_m and the law (2.16)-(2.19) with q̈, q⃛ from
+(3.14), (3.15). This continuous LTI system (inputs ``(q_n, θ_n, τ_meas)``, output
+u) is discretised by Tustin's rule ``s = (2/T)(z - 1)/(z + 1)`` in the state-space
+form with feedthrough (scipy's ``cont2discrete(method="bilinear")``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Controller, Plant, Sensors
+
+
+class Discrete(NamedTuple):
+    """A discrete-time LTI system ``w' = A w + B y``, ``u = C w + D y``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def plant_matrices(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous ``(A, B)`` of the joint, state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
+    M, B, K = (float(x) for x in plant)
+    A = np.array([[0, 1, 0, 0], [-K / M, 0, K / M, 0], [0, 0, 0, 1], [K / B, 0, -K / B, 0]], dtype=float)
+    Bm = np.array([[0, 0], [0, 1 / M], [0, 0], [1 / B, 0]], dtype=float)
+    return A, Bm
+
+
+def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation ``(Φ, Γ)`` via one block matrix exponential."""
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    e = np.asarray(jax.scipy.linalg.expm(jnp.asarray(block * T)))
+    return e[:n, :n], e[:n, n:]
+
+
+def tustin(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: float) -> Discrete:
+    """Bilinear (Tustin) discretisation with feedthrough: the map ``s = (2/T)(z-1)/(z+1)``."""
+    ima = np.eye(A.shape[0]) - 0.5 * T * A
+    Bd = np.linalg.solve(ima, T * B)
+    return Discrete(
+        A=np.linalg.solve(ima, np.eye(A.shape[0]) + 0.5 * T * A),
+        B=Bd,
+        C=np.linalg.solve(ima.T, C.T).T,
+        D=D + 0.5 * C @ Bd,
+    )
+
+
+def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sensors):
+    """Continuous ``(A, B, C, D)`` of the implemented controller (module docstring).
+
+    Inputs ``(q_n, θ_n, τ_meas)`` (τ_meas unused with an observer), output u. The
+    state layout depends on the variant and the sensors; the matrices are the
+    Jacobians of the (linear) time-domain law.
+    """
+    v = int(variant)
+    M, B, K = (float(x) for x in plant)
+    Kq, Km, Dq, Deta, m = (float(x) for x in c)
+    if sensors.velocity_corner is None:
+        raise InputError(
+            "the testbed needs a velocity filter: give velocity_corner (an ideal derivative cannot be sampled)"
+        )
+    if v == 0 and sensors.derivative_corner is None:
+        raise InputError("ESπ0 needs the jerk: give derivative_corner for the τ̇_ext filter")
+    wv = float(sensors.velocity_corner)
+    observer = sensors.observer_gain is not None
+    massive = v in (2, 4)
+    names = ["vq", "vth"] + (["xi"] if observer else []) + (["tf"] if v == 0 else [])
+    names += [] if v == 0 else (["qm", "dqm"] if massive else ["qm"])
+
+    def law(x, y):
+        X = dict(zip(names, x, strict=True))
+        qn, thn, tm = y
+        dq = wv * qn - wv**2 * X["vq"]
+        dth = wv * thn - wv**2 * X["vth"]
+        dx = {"vq": -wv * X["vq"] + qn, "vth": -wv * X["vth"] + thn}
+        if observer:
+            KO = float(sensors.observer_gain)
+            tau_hat = KO * (M * dq - X["xi"])
+            dx["xi"] = K * (thn - qn) + tau_hat
+        else:
+            tau_hat = tm
+        qdd = (K * (thn - qn) + tau_hat) / M  # (3.14)
+        if v == 0:
+            wf = float(sensors.derivative_corner)
+            dtau = wf * tau_hat - wf**2 * X["tf"]
+            dx["tf"] = -wf * X["tf"] + tau_hat
+            qddd = (K * (dth - dq) + dtau) / M  # (3.15)
+            u1, du1, ddu1 = -Kq * qn - Dq * dq, -Kq * dq - Dq * qdd, -Kq * qdd - Dq * qddd
+        else:
+            direct = 0.0 if v in (1, 2) else Kq
+            stiff = Km + Kq if v in (1, 2) else Km
+            qm = X["qm"]
+            if massive:
+                dqm = X["dqm"]
+                ddqm = (Km * qn - stiff * qm - Dq * dqm) / m
+                dx["qm"], dx["dqm"] = dqm, ddqm
+            else:
+                dqm = (Km * qn - stiff * qm) / Dq
+                ddqm = (Km * dq - stiff * dqm) / Dq
+                dx["qm"] = dqm
+            u1 = -direct * qn - Km * (qn - qm)
+            du1 = -direct * dq - Km * (dq - dqm)
+            ddu1 = -direct * qdd - Km * (qdd - ddqm)
+        u = u1 - Deta * (dth - du1 / K) + (B / K) * ddu1  # (2.16)-(2.19)
+        return jnp.stack([dx[k] for k in names]), u
+
+    x0, y0 = jnp.zeros(len(names)), jnp.zeros(3)
+    (A, Bc), (C, D) = (jax.jacfwd(lambda x, y, i=i: law(x, y)[i], argnums=(0, 1))(x0, y0) for i in (0, 1))
+    return np.asarray(A), np.asarray(Bc), np.asarray(C)[None, :], np.asarray(D)[None, :]

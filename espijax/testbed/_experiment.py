@@ -1,0 +1,149 @@
+"""Testbed experiments: band-limited noise on q, or impacts at the link; the H1 estimate and its references.
+
+Signals. Band-limited white noise on q with power spectral density Φ_n [W/Hz]
+(Simulink's convention: variance Φ_n · rate); an impact is a half-sine torque
+pulse at the link. The estimate is compared with the exact sampled loop, the
+continuous MISO response and the SISO model (3.19).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Controller, Plant, Sensors, transfer_functions
+from ..response import freqresp, miso_responses
+from ._frf import FRFEstimate, exponential, h1_estimate, hann
+from ._sampled import RATE, TESTBED_SENSORS, Run, is_stable, make_testbed, sampled_response, simulate
+
+#: noise power spectral density used on the testbed [W/Hz]
+NOISE_PSD = 1e-9
+#: background sensor noise on q during impact tests [W/Hz] (an assumption: the thesis gives none)
+IMPACT_BACKGROUND_PSD = 1e-14
+
+
+def band_limited_noise(rng: np.random.Generator, samples: int, rate: float, psd: float = NOISE_PSD) -> np.ndarray:
+    """White noise of power spectral density ``psd`` [W/Hz], band-limited by sampling: variance psd · rate."""
+    return rng.standard_normal(samples) * np.sqrt(psd * rate)
+
+
+def impact_train(samples: int, rate: float, peak: float, width: float, period: float) -> np.ndarray:
+    """Half-sine torque pulses of ``peak`` [N m] and ``width`` [s], one every ``period`` [s]."""
+    t = np.arange(samples) / rate
+    phase = np.mod(t, period)
+    return np.where(phase < width, peak * np.sin(np.pi * phase / width), 0.0)
+
+
+class Experiment(NamedTuple):
+    """One virtual-testbed measurement and its analytic references.
+
+    ``estimate`` is the H1 estimate (`h1_estimate`) of u over the excitation
+    (n_q for noise, τ_ext for impact); ``sampled``, ``miso`` and ``siso`` are the
+    exact sampled-loop, continuous MISO and continuous SISO responses on
+    ``estimate.omega`` (the SISO N for noise, D for impact). ``run`` holds the
+    signals, ``excitation`` the injected one.
+    """
+
+    signal: str
+    estimate: FRFEstimate
+    sampled: np.ndarray
+    miso: np.ndarray
+    siso: np.ndarray
+    run: Run
+    excitation: np.ndarray
+
+
+def run_experiment(
+    variant: int,
+    c: Controller,
+    plant: Plant = Plant(),
+    sensors: Sensors = TESTBED_SENSORS,
+    signal: str = "noise",
+    seconds: float = 30.0,
+    rate: float = RATE,
+    psd: float | None = None,
+    impact_peak: float = 10.0,
+    impact_width: float = 0.004,
+    impact_period: float = 4.0,
+    impact_window: float = 0.25,
+    segment_seconds: float = 2.0,
+    seed: int = 0,
+) -> Experiment:
+    """Noise (Hann windows, 50 % overlap) or impact (exponential windows, one per impact) test.
+
+    ``psd`` is the noise on q [W/Hz]: the excitation of the noise test (default
+    `NOISE_PSD`) and a background sensor noise in the impact test (default
+    `IMPACT_BACKGROUND_PSD`), so that the impact's coherence falls where the pulse
+    has no energy, as on the testbed (Fig 4.16). The exponential window's time
+    constant is ``impact_window`` of the impact period.
+    """
+    if signal not in ("noise", "impact"):
+        raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
+    if not (np.isfinite(seconds) and seconds > 0):
+        raise InputError(f"seconds must be positive, got {seconds!r}")
+    tb = make_testbed(variant, c, plant, sensors, rate)
+    if not is_stable(tb):
+        raise InputError(f"the sampled loop is unstable at {rate:g} Hz: nothing to measure")
+    if psd is None:
+        psd = NOISE_PSD if signal == "noise" else IMPACT_BACKGROUND_PSD
+    n = int(round(seconds * rate))
+    rng = np.random.default_rng(seed)
+    noise = band_limited_noise(rng, n, rate, psd)
+    if signal == "noise":
+        segment = int(round(segment_seconds * rate))
+        if not 2 <= segment <= n:
+            raise InputError(f"the run of {seconds:g} s is shorter than one {segment_seconds:g} s segment")
+        run = simulate(tb, noise)
+        est = h1_estimate(noise, run.u, rate, segment, hann(segment), overlap=0.5)
+        excitation = noise
+    else:
+        segment = int(round(impact_period * rate))
+        if not 2 <= segment <= n:
+            raise InputError(f"the run of {seconds:g} s is shorter than one impact period of {impact_period:g} s")
+        tau = impact_train(n, rate, impact_peak, impact_width, impact_period)
+        run = simulate(tb, noise, tau_ext=tau)
+        est = h1_estimate(tau, run.u, rate, segment, exponential(segment, impact_window), overlap=0.0)
+        excitation = tau
+    w = est.omega
+    key, siso_key = ("u_nq", "N") if signal == "noise" else ("u_tau", "D")
+    sampled = sampled_response(tb, w)[key]
+    w_pos = np.where(w > 0, w, 1e-3)  # the DC bin: evaluated just above 0
+    miso = miso_responses(variant, c, plant, w_pos, sensors)[key]
+    siso = np.asarray(freqresp(transfer_functions(int(variant), c, plant)[siso_key], jnp.asarray(w_pos)))
+    return Experiment(signal, est, sampled, miso, siso, run, excitation)
+
+
+def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:
+    """Figures of an experiment: peaks, effort and the estimate's deviation where γ² >= min_coherence.
+
+    Deviations are ``|20 log10 |H1/H_ref||`` in dB over the coherent bins with ω > 0,
+    against the exact sampled loop and against the continuous MISO response.
+    """
+    est = exp.estimate
+    ok = (est.coherence >= min_coherence) & (est.omega > 0) & np.isfinite(est.h1)
+    any_ok = bool(np.any(ok))
+
+    def deviation(ref, stat=np.max):
+        """``stat`` of |20 log10 |H1/ref|| over the coherent bins (None if there are none)."""
+        return float(stat(np.abs(20 * np.log10(np.abs(est.h1[ok]) / np.abs(ref[ok]))))) if any_ok else None
+
+    gain = np.abs(est.h1)
+    peak = int(np.argmax(np.where(ok, gain, -np.inf))) if any_ok else None
+    return {
+        "signal": exp.signal,
+        "segments": est.segments,
+        "coherent_bins": int(np.sum(ok)),
+        "bins": int(est.omega.size - 1),
+        "coherent_up_to_rad_s": float(est.omega[ok].max()) if any_ok else None,
+        "peak_gain": None if peak is None else float(gain[peak]),
+        "peak_gain_frequency_rad_s": None if peak is None else float(est.omega[peak]),
+        "peak_control_effort_nm": float(np.max(np.abs(exp.run.u))),
+        "saturated_samples": int(np.sum(exp.run.u != exp.run.u_applied)),
+        "max_deviation_from_sampled_db": deviation(exp.sampled),
+        "max_deviation_from_miso_db": deviation(exp.miso),
+        "p95_deviation_from_miso_db": deviation(exp.miso, lambda d: np.percentile(d, 95)),
+        "min_coherence": min_coherence,
+    }

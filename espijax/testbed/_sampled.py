@@ -1,0 +1,117 @@
+"""The sampled loop: the joint (ZOH) with the Tustin controller at 3 kHz (Section 4.2).
+
+The controller reads the sensors at sample k and applies u_k over [kT, (k+1)T)
+(no computational delay); ``u`` is saturated at ±100 N m. The sampled closed
+loop is linear without saturation, so its exact frequency response
+(`sampled_response`) is what an estimator must recover; it tends to the
+continuous MISO response as the rate grows (tested).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Controller, Plant, Sensors
+from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
+
+Array = jax.Array
+
+#: the testbed's controller rate [Hz] (Section 4.2)
+RATE = 3000.0
+#: motor torque limit [N m]
+SATURATION = 100.0
+#: default filters of the virtual testbed [rad/s] (assumptions: the thesis names no corner)
+TESTBED_SENSORS = Sensors(velocity_corner=500.0, derivative_corner=500.0)
+
+
+class Testbed(NamedTuple):
+    """The sampled loop: plant ``(Φ, Γ)`` (inputs u, τ_ext) and the Tustin controller."""
+
+    phi: np.ndarray
+    gamma: np.ndarray
+    controller: Discrete
+    rate: float
+    saturation: float
+
+
+def make_testbed(
+    variant: int,
+    c: Controller,
+    plant: Plant = Plant(),
+    sensors: Sensors = TESTBED_SENSORS,
+    rate: float = RATE,
+    saturation: float = SATURATION,
+) -> Testbed:
+    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]."""
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+    T = 1.0 / rate
+    phi, gamma = zoh(*plant_matrices(plant), T)
+    return Testbed(phi, gamma, tustin(*controller_matrices(variant, c, plant, sensors), T), float(rate), saturation)
+
+
+def closed_loop_matrices(tb: Testbed):
+    """Discrete closed loop, state (x_p, w), inputs (n_q, n_θ, τ_ext), output u (no saturation)."""
+    # the controller reads y = Cm x_p + (n_q, n_θ, τ_ext): the inputs enter y one to one
+    Cm = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 0]])  # (q, θ, 0) of x_p
+    A, Bc, C, D = tb.controller
+    Gu, Gt = tb.gamma[:, :1], tb.gamma[:, 1:]
+    A_cl = np.block([[tb.phi + Gu @ D @ Cm, Gu @ C], [Bc @ Cm, A]])
+    B_cl = np.vstack([Gu @ D + np.hstack([np.zeros((4, 2)), Gt]), Bc])
+    C_cl = np.hstack([D @ Cm, C])
+    return A_cl, B_cl, C_cl, D
+
+
+def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
+    """Exact frequency responses of the sampled loop at ``z = e^{jωT}``: u/n_q, u/n_θ, u/τ_ext."""
+    A, B, C, D = closed_loop_matrices(tb)
+    z = np.exp(1j * np.asarray(omega, dtype=float) / tb.rate)
+    n = A.shape[0]
+    H = np.stack([C @ np.linalg.solve(zk * np.eye(n) - A, B) + D for zk in z])[:, 0, :]
+    return {"u_nq": H[:, 0], "u_ntheta": H[:, 1], "u_tau": H[:, 2]}
+
+
+def is_stable(tb: Testbed) -> bool:
+    """All closed-loop eigenvalues strictly inside the unit circle."""
+    return bool(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))) < 1.0)
+
+
+@jax.jit
+def _run(phi, gamma, ctrl: Discrete, saturation, n_q, n_theta, tau):
+    Gu, Gt = gamma[:, 0], gamma[:, 1]
+
+    def step(carry, inp):
+        xp, w = carry
+        nq, nth, tk = inp
+        y = jnp.stack([xp[0] + nq, xp[2] + nth, tk])
+        u = ctrl.C @ w + ctrl.D @ y
+        ua = jnp.clip(u[0], -saturation, saturation)
+        return (phi @ xp + Gu * ua + Gt * tk, ctrl.A @ w + ctrl.B @ y), (u[0], ua, xp[0])
+
+    carry0 = (jnp.zeros(phi.shape[0]), jnp.zeros(ctrl.A.shape[0]))
+    _, (u, ua, q) = jax.lax.scan(step, carry0, (n_q, n_theta, tau))
+    return u, ua, q
+
+
+class Run(NamedTuple):
+    """Sampled signals (n,): commanded u, applied (saturated) u, link angle q."""
+
+    u: np.ndarray
+    u_applied: np.ndarray
+    q: np.ndarray
+
+
+def simulate(tb: Testbed, n_q: np.ndarray, n_theta: np.ndarray | None = None, tau_ext: np.ndarray | None = None) -> Run:
+    """Run the sampled loop from rest for the given input samples (each (n,))."""
+    n_q = np.asarray(n_q, dtype=float)
+    zeros = np.zeros_like(n_q)
+    n_theta = zeros if n_theta is None else np.asarray(n_theta, dtype=float)
+    tau_ext = zeros if tau_ext is None else np.asarray(tau_ext, dtype=float)
+    ctrl = Discrete(*(jnp.asarray(x) for x in tb.controller))
+    out = _run(jnp.asarray(tb.phi), jnp.asarray(tb.gamma), ctrl, tb.saturation, n_q, n_theta, tau_ext)
+    return Run(*(np.asarray(x) for x in out))

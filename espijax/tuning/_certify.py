@@ -1,0 +1,122 @@
+"""The certificate: exact figures of a point, from the exact machinery only.
+
+``certified = stable & margin <= 0 & finite H∞`` on every plant of the problem:
+stability by the Routh–Hurwitz test of the characteristic polynomial, the grid
+margin on the full thesis grid through `freqresp`, and H∞ by the exact peak
+search. With a plant set ``hinf`` and ``peak_frequency`` are the worst plant's.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model import Controller, Plant, Reference, Sensors, Variant, Weight
+from ..response import hinf_norm, is_hurwitz
+from ._exact import loop_margin
+from ._problem import Problem, active_mask, controller_from_z, make_problems, over_plants, problem_loop, select
+
+Array = jax.Array
+
+#: points per problem in one compiled certification call (one shape for starts and clusters)
+CERTIFY_CHUNK = 64
+
+
+class Certificate(NamedTuple):
+    """Exact figures of a point: ``certified = stable & margin <= 0 & finite hinf``."""
+
+    hinf: Array
+    peak_frequency: Array
+    margin_db: Array
+    stable: Array
+    certified: Array
+
+
+def plant_certificates(problem: Problem, z: Array, free: bool) -> Certificate:
+    """`Certificate` of one controller on each plant: leaves () nominal, (P,) with a plant set."""
+    c = controller_from_z(problem, z, free)
+    finite_z = jnp.all(jnp.isfinite(z))
+
+    def one(plant):
+        lp = problem_loop(problem, c, plant)
+        pk = hinf_norm(lp.row.num, lp.row.den)
+        return pk.value, pk.frequency, loop_margin(lp.z_over_zv, problem.band), is_hurwitz(lp.characteristic)
+
+    hinf, freq, margin, stable = over_plants(problem, one)
+    # NaN compares False, so a NaN margin or H∞ is never certified
+    ok = stable & (margin <= 0) & jnp.isfinite(hinf) & finite_z
+    return Certificate(hinf, freq, margin, stable, ok)
+
+
+def certify(problem: Problem, z: Array, free: bool) -> Certificate:
+    """Certificate of log-parameters z (exact machinery only); worst case over a plant set.
+
+    ``certified = stable & margin <= 0 & finite H∞`` on every plant; ``hinf`` and
+    ``peak_frequency`` are those of the worst plant.
+    """
+    per = plant_certificates(problem, z, free)
+    if problem.plants is None:
+        return per
+    worst = jnp.argmax(jnp.where(jnp.isnan(per.hinf), jnp.inf, per.hinf))
+    return Certificate(
+        hinf=jnp.where(jnp.any(jnp.isnan(per.hinf)), jnp.nan, per.hinf[worst]),
+        peak_frequency=per.peak_frequency[worst],
+        margin_db=jnp.max(per.margin_db),
+        stable=jnp.all(per.stable),
+        certified=jnp.all(per.certified),
+    )
+
+
+@jax.jit
+def _certify_one(problem: Problem, z: Array) -> Certificate:
+    return certify(problem, z, True)
+
+
+def certify_controller(
+    variant: int,
+    c: Controller,
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    sensors: Sensors | None = None,
+    plants: Plant | None = None,
+) -> Certificate:
+    """`certify` a physical controller (floats): the SISO or, with ``sensors``, the MISO loop.
+
+    Entries the variant does not use (K_m of ESπ0, m of ESπ1/3) are ignored, so
+    they may be 0.
+    """
+    variant = int(Variant(variant))
+    problem = select(make_problems([variant], plant, ref, weight, band, plants, sensors), 0)
+    used = np.asarray(active_mask(variant, True)) > 0
+    # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified
+    z = [(math.log(x) if x > 0 else math.nan) if u else 0.0 for x, u in zip(map(float, c), used, strict=True)]
+    cert = _certify_one(problem, jnp.asarray(z))
+    return Certificate(float(cert.hinf), float(cert.peak_frequency), float(cert.margin_db), *map(bool, cert[3:]))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
+    """`certify` over problems (V,) × points z (V, n, dim), one compiled call."""
+    one = lambda p, zz: certify(p, zz, free)  # noqa: E731
+    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
+
+
+def certify_batch(free: bool, problems: Problem, z) -> Certificate:
+    """`certify` over z (V, n, dim), in chunks of `CERTIFY_CHUNK` points (padded by repetition).
+
+    Runs on this process's default device and returns numpy arrays (with several
+    processes every process certifies every point: the inputs are replicated).
+    """
+    z = np.asarray(z)
+    n = z.shape[1]
+    pad = -n % CERTIFY_CHUNK
+    zp = jnp.asarray(np.concatenate([z, np.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1))
+    parts = [certify_chunk(free, problems, zp[:, i : i + CERTIFY_CHUNK]) for i in range(0, n + pad, CERTIFY_CHUNK)]
+    return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a], axis=1)[:, :n], *parts)

@@ -1,0 +1,88 @@
+"""The exact problem: the objective by the exact peak search, the grid constraint, on every plant.
+
+``J(z) = max_p ‖row_p‖∞`` (inf if unstable or improper), with an envelope-theorem
+gradient (`hinf_norm`); the grid margin ``max_p max_k |20 log10|Z_p/Z_V,p|(ω_k)| - band``
+on the thesis grid, exact through `freqresp` (the certificate) or through the
+Vandermonde evaluation (~1e-11 dB from it; inside the polish loop only).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..model import Controller
+from ..response import THESIS_GRID, freqresp, hinf_norm
+from ._problem import Problem, controller_from_z, over_plants, problem_loop
+from ._surrogate import THESIS_VANDERMONDE, ratio_db_on_grid
+
+Array = jax.Array
+
+#: plant soft-max temperature of the robust polish [log units]: its bias is at most
+#: ROBUST_TAU · log P relative, which is also the local check's tolerance there
+ROBUST_TAU = 1e-5
+
+
+def impedance_db(problem: Problem, c: Controller, omega: Array) -> Array:
+    """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega."""
+    zr = problem_loop(problem, c, problem.plant).z_over_zv
+    return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
+
+
+def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact ``‖row‖∞`` of one controller on each plant: () nominal, (P,) with a plant set."""
+    c = controller_from_z(problem, z, free)
+
+    def one(plant):
+        row = problem_loop(problem, c, plant).row
+        return hinf_norm(row.num, row.den).value
+
+    return over_plants(problem, one)
+
+
+def exact_objective(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact (worst-case) ``max_p ‖row‖∞`` (inf if unstable/improper); envelope-theorem gradient."""
+    return jnp.max(plant_objectives(problem, z, free))
+
+
+def polish_log_objective(problem: Problem, z: Array, free: bool) -> Array:
+    """``log J`` for the exact polish: ``log ‖·‖∞`` nominal; with a plant set the smooth
+    ``τ log Σ_p exp(log J_p / τ)`` (τ = `ROBUST_TAU`), whose kinks at plant ties are rounded."""
+    logs = jnp.log(plant_objectives(problem, z, free))
+    if problem.plants is None:
+        return logs
+    return ROBUST_TAU * jax.nn.logsumexp(logs / ROBUST_TAU)
+
+
+def fast_impedance_db(problem: Problem, z: Array, free: bool) -> Array:
+    """``20 log10|Z/Z_V|`` on the full thesis grid (all plants, flattened) through the Vandermonde evaluation."""
+    c = controller_from_z(problem, z, free)
+    ratios = over_plants(
+        problem, lambda plant: ratio_db_on_grid(problem_loop(problem, c, plant).z_over_zv, THESIS_VANDERMONDE)
+    )
+    return ratios.reshape(-1)
+
+
+def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
+    """`grid_margin` through the Vandermonde evaluation (~1e-11 dB from the exact one).
+
+    Used inside the polish loop; every reported margin comes from `grid_margin`.
+    """
+    return jnp.max(jnp.abs(fast_impedance_db(problem, z, free))) - problem.band
+
+
+def loop_margin(z_over_zv, band: Array) -> Array:
+    """Exact thesis-grid impedance margin ``max_k |20 log10|Z/Z_V|(ω_k)| - band`` [dB] of one loop."""
+    r = 20.0 * jnp.log10(jnp.abs(freqresp(z_over_zv, jnp.asarray(THESIS_GRID))))
+    return jnp.max(jnp.abs(r)) - band
+
+
+def plant_margins(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact thesis-grid impedance margin [dB] on each plant: () or (P,)."""
+    c = controller_from_z(problem, z, free)
+    return over_plants(problem, lambda plant: loop_margin(problem_loop(problem, c, plant).z_over_zv, problem.band))
+
+
+def grid_margin(problem: Problem, z: Array, free: bool) -> Array:
+    """Exact thesis-grid impedance margin, worst over the plant set [dB] (subgradient at the argmax)."""
+    return jnp.max(plant_margins(problem, z, free))

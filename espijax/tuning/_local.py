@@ -1,0 +1,87 @@
+"""The local check: is a certified point a local optimum? Feasible-descent probes around it.
+
+Probes ``z + r d`` for ±unit and random unit directions d in the active
+subspace, each first restored onto the active grid constraints (`restore`), so
+a descent along a curved constraint boundary is seen. ``verified`` when no
+feasible probe improves the exact objective by more than the tolerance.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._exact import ROBUST_TAU, exact_objective, grid_margin
+from ._polish import restore
+from ._problem import Problem, active_mask, plant_count
+
+Array = jax.Array
+
+_exact_objective = jax.jit(exact_objective, static_argnums=2)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
+    """Exact ``(J, grid margin)`` at each probe z (n, dim), each first restored onto the active constraints."""
+
+    def f(zz):
+        zz = restore(problem, zz, free, iters=3)  # probe along the active constraint too
+        return exact_objective(problem, zz, free), grid_margin(problem, zz, free)
+
+    return jax.vmap(f)(z)
+
+
+@dataclasses.dataclass(frozen=True)
+class LocalCheck:
+    """Feasible-descent probe around an optimum (``verified``: no feasible probe is better)."""
+
+    probes: int
+    feasible_probes: int
+    best_relative_improvement: float  # (J* - min feasible J_probe)/J*, <= tol when verified
+    radii: tuple[float, ...]
+    verified: bool
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def local_check(
+    problem: Problem,
+    z: np.ndarray,
+    free: bool,
+    key: Array,
+    n_random: int = 16,
+    radii=(1e-3, 1e-5),
+    tol: float | None = None,
+    objective: float | None = None,
+) -> LocalCheck:
+    """Probe ``z + r d`` for ±unit and random unit directions d in the active subspace.
+
+    Each probe is first restored onto the active constraint (`restore`), so a
+    descent along a curved constraint boundary is seen, not only descent into
+    the interior. ``objective`` is the exact J(z) where the caller has it (its
+    certificate). ``tol`` defaults to 1e-9 relative, and to ``ROBUST_TAU · log P``
+    for a plant set (the bias of the smoothed worst case the polish minimises).
+    """
+    if tol is None:
+        tol = 1e-9 + ROBUST_TAU * math.log(plant_count(problem))  # log 1 = 0 for a nominal problem
+    mask = np.asarray(active_mask(problem.variant, free))
+    dims = np.flatnonzero(mask)
+    eye = np.eye(mask.size)[dims]
+    # as many random directions as frozen unit ones: one probe count (one compilation) for all variants
+    rnd = np.asarray(jax.random.normal(key, (n_random + 2 * (mask.size - dims.size), mask.size))) * mask
+    rnd /= np.linalg.norm(rnd, axis=1, keepdims=True) + 1e-300
+    dirs = np.concatenate([eye, -eye, rnd])
+    pts = np.concatenate([z + r * dirs for r in radii])
+    J, g = probe_batch(free, problem, jnp.asarray(pts))
+    J0 = float(objective if objective is not None else _exact_objective(problem, jnp.asarray(z), free))
+    J, g = np.asarray(J), np.asarray(g)
+    feasible = (g <= 0) & np.isfinite(J)
+    best = float(np.min(J[feasible])) if feasible.any() else math.inf
+    improvement = (J0 - best) / J0 if feasible.any() else -math.inf
+    return LocalCheck(int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), bool(improvement <= tol))

@@ -1,0 +1,138 @@
+"""The exact polish: projected gradient steps on ``log J`` along the active grid constraints.
+
+From a surrogate end point, each step moves along ``-∇ log J`` (envelope-theorem
+gradient of the exact objective) projected onto the null space of the active
+grid constraints with positive multipliers, restores onto them by Newton steps
+(``margin = -ε``), and is accepted only if the exact functions say so: feasible
+and J smaller. The state is a `PolishState` pytree and a step a pure function
+``state -> state``, run in a `jax.lax.while_loop` until the step length collapses.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._exact import fast_grid_margin, fast_impedance_db, polish_log_objective
+from ._problem import Problem, active_mask
+
+Array = jax.Array
+
+
+class PolishState(NamedTuple):
+    """The polish carry: the point, its step-length factor, ``log J`` and ``∇ log J`` there, and the step count."""
+
+    z: Array
+    step_scale: Array
+    log_j: Array
+    grad: Array
+    steps: Array
+
+
+#: grid constraints within this many dB of the worst one count as active (polish, KKT sensitivity)
+ACTIVE_TOL_DB = 1e-4
+
+
+def active_grid_points(problem: Problem, z: Array, free: bool, tol: float = ACTIVE_TOL_DB):
+    """The ``dim`` largest grid values of ``|r_k|`` (``r_k = 20 log10|Z/Z_V|(ω_k)``, Vandermonde
+    evaluation): ``(vals, idx, sign, active)``, largest first; ``active`` marks those within
+    ``tol`` dB of the worst. On the thesis grid an optimum is often a vertex of two
+    neighbouring grid constraints (ESπ2: 40 and 41 rad/s)."""
+    r = fast_impedance_db(problem, z, free)
+    vals, idx = jax.lax.top_k(jnp.abs(r), z.shape[-1])
+    idx = jax.lax.stop_gradient(idx)
+    return vals, idx, jnp.sign(r[idx]), vals >= vals[0] - tol
+
+
+def active_constraints(problem: Problem, z: Array, free: bool, tol: float = ACTIVE_TOL_DB):
+    """The grid constraints of `active_grid_points` as functions of z.
+
+    Returns ``(g, A, active, con)``: values ``g_i = |r_{k_i}| - band`` (largest
+    first), their Jacobian ``A`` (dim, dim) w.r.t. z with frozen entries and
+    inactive rows zeroed, the mask of active rows, and ``con(z) = g(z)``.
+    """
+    mask_z = active_mask(problem.variant, free)
+    vals, idx, sign, active = active_grid_points(problem, z, free, tol)
+
+    def con(zz):
+        return sign * fast_impedance_db(problem, zz, free)[idx] - problem.band
+
+    A = jnp.nan_to_num(jax.jacfwd(con)(z)) * mask_z[None, :] * active[:, None]
+    return vals - problem.band, A, active, con
+
+
+def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float = 1e-8) -> Array:
+    """Least-norm Newton steps onto ``g_i(z) = -eps`` for all active grid constraints, where violated or near."""
+
+    def body(_, z):
+        g, A, active, _ = active_constraints(problem, z, free)
+        rhs = jnp.where(active, g + eps, 0.0)
+        step = -jnp.linalg.pinv(A, rtol=1e-10) @ rhs
+        return jnp.where(g[0] > -eps, z + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1), z)
+
+    return jax.lax.fori_loop(0, iters, body, z)
+
+
+def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishState], Callable]:
+    """``(init, step)``: ``init(z)`` is the first `PolishState`, ``step(state) -> state`` one exact step.
+
+    Tangent step along ``-∇ log J`` projected onto the null space of the active
+    grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
+    restoration at the trial point (second-order correction), then an acceptance
+    test on the exact functions: feasible and ``J`` smaller. ``(log J, ∇ log J)``
+    of the accepted point travel in the state, so each step evaluates the exact
+    objective once (at the trial).
+    """
+    base = 0.05
+    mask = active_mask(problem.variant, free)
+    value_and_grad = jax.value_and_grad(lambda z: polish_log_objective(problem, z, free))
+
+    def step(state: PolishState) -> PolishState:
+        z, t, J, gJ = state.z, state.step_scale, state.log_j, state.grad
+        g, A, active, con = active_constraints(problem, z, free)
+        near = g[0] > -1e-3
+        lam = -jnp.linalg.pinv(A.T, rtol=1e-10) @ gJ
+        keep = active & (lam > 0) & near
+        Ak = A * keep[:, None]
+        projector = jnp.eye(z.shape[-1]) - jnp.linalg.pinv(Ak, rtol=1e-10) @ Ak
+        direction = -(projector @ gJ) * mask
+        trial = z + t * base * direction
+
+        # Newton onto the kept constraints from either side: they bind (λ > 0), so moving
+        # onto them lowers J; this is what follows a vertex when the problem changes
+        def onto(_, y):
+            Ay = jnp.nan_to_num(jax.jacfwd(con)(y)) * mask[None, :] * keep[:, None]
+            step = -jnp.linalg.pinv(Ay, rtol=1e-10) @ jnp.where(keep, con(y) + 1e-8, 0.0)
+            return y + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1)
+
+        trial = restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free)
+        J_t, gJ_t = value_and_grad(trial)
+        g_t = fast_grid_margin(problem, trial, free)
+        # from an infeasible point any feasible trial is progress
+        ok = (g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | (g[0] > 0))
+        pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
+        t = jnp.where(ok, jnp.minimum(t * 1.5, 4.0), t * 0.5)
+        return PolishState(pick(trial, z), t, pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ), state.steps + 1)
+
+    def init(z: Array) -> PolishState:
+        J, gJ = value_and_grad(z)
+        return PolishState(z, jnp.asarray(1.0), J, jnp.nan_to_num(gJ * mask), jnp.asarray(0))
+
+    return init, step
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
+    """Polished points of problems (V,) × starts z (V, K, dim): at most ``steps`` steps each,
+    stopping once the accepted step length has collapsed (converged)."""
+
+    def one(problem, z):
+        init, step = polish_step(problem, free)
+        keep_going = lambda s: (s.steps < steps) & (s.step_scale > 1e-7)  # noqa: E731
+        return jax.lax.while_loop(keep_going, step, init(z)).z
+
+    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)

@@ -1,0 +1,130 @@
+"""The optimisation problem: what is tuned (log-parameters z) on which loop, plants and band.
+
+Decision vector ``z = log θ`` (positivity by construction):
+
+- thesis set: ``θ = (p1, p2)`` with p1 = X (ESπ1/2) or K_m (ESπ3/4), p2 = m/M;
+- free set:   ``θ = (K_q, K_m, D_q, D_η, m)``.
+
+Entries a variant does not use are frozen by `active_mask`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..model import (
+    Controller,
+    Loop,
+    Plant,
+    Reference,
+    SensorArrays,
+    Sensors,
+    Weight,
+    build_loop,
+    from_thesis,
+    sensor_arrays,
+)
+
+Array = jax.Array
+
+THESIS_DIM = 2
+FREE_DIM = 5
+
+
+class Problem(NamedTuple):
+    """One optimisation problem; every field is an array, so Problems vmap.
+
+    ``variant`` is an integer array (0..4). Whether z is the thesis or the free
+    set is static (it changes the dimension) and passed beside the problem.
+
+    ``plant`` is the design plant: the thesis rules (3.26), (3.27) and m = (m/M) M
+    read it. ``plants`` (leaves of shape (P,)) is an optional plant set for robust
+    tuning: then every objective is the worst case over the set,
+    ``max_p ‖[w_N N, D]‖∞(plant_p)``, and the impedance constraint must hold on
+    every plant. ``plants=None`` (nominal) evaluates on ``plant`` alone.
+
+    ``sensors`` selects the noise model (`build_loop`): None is the thesis's SISO
+    model (3.19); `SensorArrays` (as `make_problems` stores them, so every sensor
+    configuration shares one compilation) the MISO implementation loop.
+    """
+
+    variant: Array
+    plant: Plant
+    ref: Reference
+    weight: Weight
+    band: Array
+    plants: Plant | None = None
+    sensors: SensorArrays | Sensors | None = None
+
+
+def problem_loop(problem: Problem, c: Controller, plant: Plant) -> Loop:
+    """The closed `Loop` of controller c on ``plant`` under the problem's noise model."""
+    return build_loop(problem.variant, c, plant, problem.ref, problem.weight, problem.sensors)
+
+
+def over_plants(problem: Problem, fn: Callable[[Plant], object]):
+    """``fn(plant)`` on the nominal plant, or stacked over ``problem.plants`` (leading axis P)."""
+    if problem.plants is None:
+        return fn(problem.plant)
+    return jax.vmap(fn)(problem.plants)
+
+
+def plant_count(problem: Problem) -> int:
+    """P, the size of the evaluation plant set (1 for a nominal problem)."""
+    return 1 if problem.plants is None else int(jnp.shape(problem.plants.K)[-1])
+
+
+def active_mask(variant: Array, free: bool) -> Array:
+    """1 for the decision entries the variant uses, 0 for frozen ones."""
+    v = jnp.asarray(variant)
+    if not free:
+        return jnp.stack([jnp.where(v == 0, 0.0, 1.0), jnp.where((v == 2) | (v == 4), 1.0, 0.0)])
+    has_km = jnp.where(v == 0, 0.0, 1.0)
+    has_m = jnp.where((v == 2) | (v == 4), 1.0, 0.0)
+    return jnp.stack([1.0, has_km, 1.0, 1.0, has_m])
+
+
+def controller_from_z(problem: Problem, z: Array, free: bool) -> Controller:
+    """Physical controller for log-parameters z."""
+    theta = jnp.exp(z)
+    if not free:
+        return from_thesis(problem.variant, theta, problem.plant, problem.ref)
+    return Controller(*(theta[i] for i in range(FREE_DIM)))
+
+
+def make_problems(
+    variants: list[int],
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    plants: Plant | None = None,
+    sensors: Sensors | None = None,
+) -> Problem:
+    """One `Problem` per variant (leading axis V), strongly typed float64 leaves.
+
+    ``plants`` (leaves (P,)) makes every problem robust over that plant set;
+    ``sensors`` switches to the MISO noise model (`Problem`).
+    """
+    V = len(variants)
+    f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
+    if plants is not None:
+        plants = Plant(*(jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (V, jnp.size(x))) for x in plants))
+    return Problem(
+        variant=jnp.asarray(variants),
+        plant=Plant(*(f64(x) for x in plant)),
+        ref=Reference(*(f64(x) for x in ref)),
+        weight=Weight(*(f64(x) for x in weight)),
+        band=f64(band),
+        plants=plants,
+        sensors=None if sensors is None else SensorArrays(*(f64(x) for x in sensor_arrays(sensors))),
+    )
+
+
+def select(tree, i, j=None):
+    """Entry ``i`` (or ``i, j``) of every leaf: one problem of a batch, one point of a certificate."""
+    return jax.tree.map(lambda x: x[i] if j is None else x[i, j], tree)

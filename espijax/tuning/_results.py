@@ -1,0 +1,119 @@
+"""Result types: a certified optimum, one variant's multi-start result, and clustering of end points."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._json import number
+from ..model import Controller, merged_params, physical_dict, thesis_named
+from ..response import Evaluation
+from ._certify import Certificate
+from ._local import LocalCheck
+from ._problem import Problem, controller_from_z
+
+
+def cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
+    """Greedy clustering by ∞-norm distance in log space; returns representative indices (best first)."""
+    order = np.argsort(values)
+    reps: list[int] = []
+    for i in order:
+        if not np.isfinite(values[i]):
+            continue
+        if all(np.max(np.abs(z[i] - z[j])) > tol for j in reps):
+            reps.append(int(i))
+    return reps
+
+
+@dataclasses.dataclass
+class Optimum:
+    """A certified (or, as ``least_infeasible``, a rejected) point with its exact figures."""
+
+    z: np.ndarray
+    controller: Controller
+    named: dict
+    physical: dict
+    hinf: float
+    peak_frequency: float
+    margin_db: float
+    stable: bool
+
+
+@dataclasses.dataclass
+class VariantResult:
+    """Result of one variant's multi-start sweep; ``best`` is None if nothing was certified."""
+
+    variant: int
+    starts: int
+    feasible_starts: int
+    best: Optimum | None
+    distinct_optima: list[Optimum]
+    local_check: LocalCheck | None
+    least_infeasible: Optimum | None
+    seconds: float
+    unverified_points: int = 0  # certified polished points that failed the local check (not reported as optima)
+    evaluation: Evaluation | None = None  # full `Evaluation` of the best point (set by callers)
+    thesis: Evaluation | None = None  # `Evaluation` of the Table 4.1 point, where it applies
+
+    def to_json(self) -> dict:
+        num = number
+        out = {"variant": self.variant, "starts": self.starts, "feasible_starts": self.feasible_starts}
+        if self.best is None:
+            li = self.least_infeasible
+            out.update(
+                certified=False,
+                least_infeasible={
+                    "params": merged_params(li.named, li.physical),
+                    "impedance_margin_db": num(li.margin_db),
+                }
+                if li
+                else None,
+                seconds=self.seconds,
+            )
+            return out
+        b = self.best
+        out.update(
+            params=merged_params(b.named, b.physical),
+            hinf=num(b.hinf),
+            peak_frequency=num(b.peak_frequency),
+            impedance_margin_db=num(b.margin_db),
+            stable=b.stable,
+            certified=True,
+            distinct_optima=[
+                {
+                    "params": merged_params(o.named, o.physical),
+                    "hinf": num(o.hinf),
+                }
+                for o in self.distinct_optima
+            ],
+            local_check=self.local_check.to_json() if self.local_check else None,
+            unverified_points=self.unverified_points,
+            seconds=self.seconds,
+        )
+        if self.evaluation is not None:
+            ev = self.evaluation
+            out.update(
+                impedance_margin_continuous_db=num(ev.impedance_margin_continuous_db),
+                ms_db=num(ev.ms_db),
+                mt_db=num(ev.mt_db),
+                max_pole_real=num(ev.max_pole_real),
+            )
+        return out
+
+
+def make_optimum(problem: Problem, variant: int, z: np.ndarray, cert: Certificate, free: bool) -> Optimum:
+    """The `Optimum` of log-parameters z with the figures of its certificate."""
+    c = controller_from_z(problem, jnp.asarray(z), free)
+    return Optimum(
+        z=np.asarray(z),
+        controller=jax.tree.map(float, c),
+        named={} if free else thesis_named(variant, np.exp(z)),
+        physical=physical_dict(variant, c),
+        hinf=float(cert.hinf),
+        peak_frequency=float(cert.peak_frequency),
+        margin_db=float(cert.margin_db),
+        stable=bool(cert.stable),
+    )

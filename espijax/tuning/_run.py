@@ -1,0 +1,217 @@
+"""The run driver: starts → surrogate stage → certificates → clusters → polish → distinct optima.
+
+Pipeline for each variant (all variants and starts in one compiled call per stage):
+
+1. starts ``z0 ~ U(box)`` in log space (`sample_starts`);
+2. the surrogate stage (`surrogate_stage`, optionally sharded over devices);
+3. every end point is certified exactly (`certify_batch`) and the certified
+   ones are grouped into clusters;
+4. exact polish of one representative per cluster (`polish_batch`);
+5. polished points are certified again, merged into distinct optima, and each
+   is probed for feasible descent (`local_check`); a point that fails the
+   probe is not reported as a distinct local optimum.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Plant, Reference, Sensors, Variant, Weight
+from ._certify import Certificate, certify_batch
+from ._descent import OptimizeConfig, sample_starts, surrogate_stage
+from ._local import local_check
+from ._polish import polish_batch
+from ._problem import Problem, make_problems, select
+from ._results import VariantResult, cluster, make_optimum
+from ._sharding import sharded_surrogate_end_points
+
+Array = jax.Array
+
+
+def _argmin_finite(values: np.ndarray) -> int:
+    """Index of the smallest finite value (0 if none is finite)."""
+    return int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
+
+
+class Candidates(NamedTuple):
+    """What a batch of starts leaves for the final summary, per variant (numpy, leading axis V).
+
+    ``z``/``cert``: the polished cluster representatives (V, K, ·) with ``valid`` (V, K);
+    ``feasible_starts`` (V,): certified surrogate end points; ``least_z``/``least_cert``:
+    the end point with the smallest grid margin (reported when nothing is certified).
+    """
+
+    z: np.ndarray
+    cert: Certificate
+    valid: np.ndarray
+    feasible_starts: np.ndarray
+    least_z: np.ndarray
+    least_cert: Certificate
+
+
+def run_batch(
+    problems: Problem,
+    z0: np.ndarray,
+    config: OptimizeConfig,
+    devices=None,
+    progress: Callable[[str], None] | None = None,
+) -> Candidates:
+    """Stages 2-4 on starts z0 (V, n, dim): surrogate descent, certification, clustering, polish.
+
+    With several ``devices`` the surrogate stage (most of the work) is split over
+    them along the start axis (`jax.sharding`, `jax.shard_map`); the per-start
+    computations are the same, so the result equals a single-device run. The
+    certificates and the polish run on this process's default device: on
+    XLA:CPU with several host devices the exact peak search deadlocked whenever
+    two devices ran it at once (jax 0.10.2) — under `jax.shard_map`, under
+    `jax.pmap`, and with plain per-device dispatch of the chunks (a 2-device
+    batch of 4 × 4096 starts stopped at 0 % CPU) — so they are not sharded. With
+    several processes each one certifies and polishes every point itself (the
+    inputs are replicated), so nothing after the surrogate stage is gathered.
+    """
+    say = progress or (lambda _msg: None)
+    V, n, _ = z0.shape
+    devices = list(devices) if devices is not None else [jax.devices()[0]]
+    if len(devices) > 1:
+        z_sur = sharded_surrogate_end_points(config, problems, z0, devices)
+    else:
+        z_sur = np.asarray(surrogate_stage(config, problems, jnp.asarray(z0)))
+    cert = certify_batch(config.free, problems, z_sur)
+    ok = cert.certified
+    hinf = np.where(ok, cert.hinf, np.inf)
+    say(f"certified surrogate end points: {int(ok.sum())} of {V * n}")
+
+    # one representative per cluster of certified end points, padded to a fixed count
+    K = config.max_clusters
+    reps = np.zeros((V, K, config.dim))
+    rep_valid = np.zeros((V, K), dtype=bool)
+    least = np.zeros(V, dtype=int)
+    for i in range(V):
+        least[i] = _argmin_finite(cert.margin_db[i])
+        idx = cluster(z_sur[i], hinf[i], tol=0.02)[:K]
+        for k in range(K):
+            reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
+            rep_valid[i, k] = k < len(idx)
+    say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
+    z_pol = np.asarray(polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps)))
+    cert_pol = certify_batch(config.free, problems, z_pol)
+    rows = np.arange(V)
+    return Candidates(
+        z=z_pol,
+        cert=cert_pol,
+        valid=rep_valid,
+        feasible_starts=ok.sum(axis=1),
+        least_z=z_sur[rows, least],
+        least_cert=jax.tree.map(lambda a: a[rows, least], cert),
+    )
+
+
+def summarise(
+    problems: Problem,
+    variants: list[int],
+    batches: list[Candidates],
+    starts: int,
+    config: OptimizeConfig,
+    probe_key: Array,
+    seconds: float,
+    check_local: bool = True,
+) -> list[VariantResult]:
+    """Distinct certified optima per variant from the candidates of one or more batches (stage 5)."""
+    z = np.concatenate([b.z for b in batches], axis=1)
+    cert = jax.tree.map(lambda *a: np.concatenate(a, axis=1), *[b.cert for b in batches])
+    valid = np.concatenate([b.valid for b in batches], axis=1)
+    results = []
+    for i, v in enumerate(variants):
+        prob_i = select(problems, i)
+        ok_i = np.asarray(cert.certified[i]) & valid[i]
+        vals = np.where(ok_i, np.asarray(cert.hinf[i]), np.inf)
+        distinct = cluster(z[i], vals, tol=1e-3)
+        optima = [make_optimum(prob_i, v, z[i, k], select(cert, i, k), config.free) for k in distinct]
+        least = None
+        check = None
+        unverified = 0
+        if not optima:
+            j = _argmin_finite(np.array([b.least_cert.margin_db[i] for b in batches]))
+            least = make_optimum(prob_i, v, batches[j].least_z[i], select(batches[j].least_cert, i), config.free)
+        elif check_local:
+            # the best certified point is always reported (with its check); another point only
+            # counts as a distinct local optimum if the probe finds no feasible descent from it
+            checks = [
+                local_check(prob_i, o.z, config.free, jax.random.fold_in(probe_key, i), objective=o.hinf)
+                for o in optima
+            ]
+            check = checks[0]
+            unverified = sum(not c.verified for c in checks[1:])
+            optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
+        results.append(
+            VariantResult(
+                variant=v,
+                starts=starts,
+                feasible_starts=int(sum(int(b.feasible_starts[i]) for b in batches)),
+                best=optima[0] if optima else None,
+                distinct_optima=optima,
+                local_check=check,
+                least_infeasible=least,
+                seconds=seconds,
+                unverified_points=unverified,
+            )
+        )
+    return results
+
+
+def check_variants(variants) -> list[int]:
+    """The variants as ints; an unknown variant or ESπ0 (whose objective is infinite) is an `InputError`."""
+    try:
+        variants = [int(Variant(v)) for v in variants]
+    except (ValueError, TypeError):
+        raise InputError(f"variants must be among 1, 2, 3, 4, got {list(variants)!r}") from None
+    if 0 in variants:
+        raise InputError(
+            "ESπ0 cannot be optimised: its disturbance response D is improper, so ‖[w_N N, D]‖∞ = ∞ "
+            "for every parameter set"
+        )
+    return variants
+
+
+def optimize(
+    variants: list[int] | tuple[int, ...] = (1, 2, 3, 4),
+    starts: int = 64,
+    seed: int = 0,
+    config: OptimizeConfig = OptimizeConfig(),
+    plant: Plant = Plant(),
+    ref: Reference = Reference(),
+    weight: Weight = Weight(),
+    band: float = 6.0,
+    progress: Callable[[str], None] | None = None,
+    check_local: bool = True,
+    plants: Plant | None = None,
+    devices=None,
+    sensors: Sensors | None = None,
+) -> list[VariantResult]:
+    """Multi-start certified optimisation of the given ESπ variants (module docstring).
+
+    ``plants`` (a `Plant` with leaves of shape (P,)) tunes one controller for the
+    worst case over that plant set; ``plant`` stays the design plant of the
+    thesis rules. ``devices`` (default: the first device) splits the starts over
+    several devices. ``sensors`` optimises under the MISO noise model of that
+    sensor set (`Sensors`) instead of the thesis's SISO model.
+    """
+    say = progress or (lambda _msg: None)
+    variants = check_variants(variants)
+    t0 = time.perf_counter()
+    problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
+    key = jax.random.PRNGKey(seed)
+    k_start, k_probe = jax.random.split(key)
+    z0 = np.asarray(sample_starts(k_start, variants, starts, config.free))
+    say(f"surrogate stage: {len(variants)} variant(s) × {starts} starts × {config.steps} {config.optimizer} steps")
+    batch = run_batch(problems, z0, config, devices, say)
+    return summarise(
+        problems, variants, [batch], starts, config, k_probe, time.perf_counter() - t0, check_local=check_local
+    )

@@ -1,0 +1,91 @@
+"""The one-way dependency rule of ARCHITECTURE.md, read off the source: no module imports a
+higher stage, and no function imports anything but matplotlib (so `import espijax` stays light)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "espijax"
+
+#: stage of each top-level unit of the package (ARCHITECTURE.md); a module may import its own stage or lower
+STAGES = {
+    "_errors": 0,
+    "_json": 0,
+    "_version": 0,
+    "_plot": 0,
+    "_config": 0,
+    "model": 1,
+    "response": 2,
+    "tuning": 3,
+    "_robust": 4,
+    "_sweep": 4,
+    "testbed": 4,
+    "studies": 5,
+    "cli": 5,
+    "__init__": 6,
+    "__main__": 6,
+}
+
+
+def _unit(path: Path) -> str:
+    rel = path.relative_to(PACKAGE)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def _imported_units(path: Path, root: Path = PACKAGE) -> set[str]:
+    """The package units a module imports (relative imports resolved against its location under ``root``)."""
+    tree = ast.parse(path.read_text())
+    rel = path.relative_to(root)
+    depth = len(rel.parts) - 1  # 0 for espijax/x.py, 1 for espijax/sub/x.py
+    units = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            if node.level - 1 < depth:  # within the same subpackage
+                continue
+            target = (node.module or "").split(".")[0]
+            names = [a.name for a in node.names] if not target else [target]
+            units.update(n for n in names if n in STAGES)
+        elif isinstance(node, ast.ImportFrom | ast.Import):
+            mods = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
+            units.update(m.split(".")[1] for m in mods if m and m.startswith("espijax.") and m.count(".") >= 1)
+    return units
+
+
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", MODULES, ids=[str(p.relative_to(PACKAGE)) for p in MODULES])
+def test_no_module_imports_a_higher_stage(path):
+    unit = _unit(path)
+    for other in _imported_units(path):
+        assert STAGES[other] <= STAGES[unit], f"{path.relative_to(PACKAGE)} (stage {STAGES[unit]}) imports {other}"
+
+
+@pytest.mark.parametrize("path", MODULES, ids=[str(p.relative_to(PACKAGE)) for p in MODULES])
+def test_no_function_local_imports_but_matplotlib(path):
+    tree = ast.parse(path.read_text())
+    for fn in (n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)):
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                mods = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
+                assert all(m.startswith("matplotlib") for m in mods), f"{path.name}:{node.lineno} imports {mods}"
+
+
+def test_the_rule_catches_an_upward_import(tmp_path):
+    # the checker itself: a model module importing tuning (relatively and absolutely) is found
+    root = tmp_path / "espijax"
+    fake = root / "model" / "_bad.py"
+    fake.parent.mkdir(parents=True)
+    fake.write_text("from ..tuning import optimize\nfrom ._siso import closed_loop\nimport espijax.cli\n")
+    assert _imported_units(fake, root) == {"tuning", "cli"}
+
+
+def test_import_espijax_loads_neither_matplotlib_nor_scipy():
+    code = "import sys, espijax; print(sorted(m for m in ('matplotlib', 'scipy') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
