@@ -7,8 +7,6 @@ asks for a report; the traceback only with ``--debug``).
 
 from __future__ import annotations
 
-import math
-
 __all__ = [
     "ConfigError",
     "InputError",
@@ -21,14 +19,3 @@ class InputError(ValueError):
 
 class ConfigError(InputError):
     """A malformed config, plant set or data file; the message names the file and key."""
-
-
-def check_positive(name: str, value) -> float:
-    """``float(value)`` if it is a positive finite number, else `InputError` naming ``name``."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a positive finite number, got {value!r}") from None
-    if not math.isfinite(x) or x <= 0:
-        raise InputError(f"{name} must be a positive finite number, got {value!r}")
-    return x

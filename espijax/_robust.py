@@ -26,6 +26,7 @@ m = (m/M)·M read the nominal (design) plant.
 from __future__ import annotations
 
 import itertools
+import math
 
 import jax.numpy as jnp
 import numpy as np
@@ -66,6 +67,8 @@ def _values(where: str, spec) -> list[float]:
                 raise ConfigError(f"{where}.{k}: missing")
         lo, hi = config_number(f"{where}.min", spec["min"]), config_number(f"{where}.max", spec["max"])
         count = config_number(f"{where}.count", spec["count"], int)
+        if count > MAX_PLANTS:
+            raise ConfigError(f"{where}.count: {count} values, more than the {MAX_PLANTS} plants a set may hold")
         if hi < lo:
             raise ConfigError(f"{where}: max {hi:g} is below min {lo:g}")
         if count == 1 and hi != lo:
@@ -77,9 +80,10 @@ def _values(where: str, spec) -> list[float]:
 def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
     """Cartesian product of ``values`` (name -> list); unlisted names keep ``nominal``'s value."""
     axes = [values.get(k, [float(getattr(nominal, k))]) for k in PLANT_KEYS]
+    size = math.prod(len(a) for a in axes)
+    if size > MAX_PLANTS:  # refused before the product is built
+        raise ConfigError(f"plant set: {size} plants, more than {MAX_PLANTS}")
     rows = np.array(list(itertools.product(*axes)), dtype=np.float64)
-    if rows.shape[0] > MAX_PLANTS:
-        raise ConfigError(f"plant set: {rows.shape[0]} plants, more than {MAX_PLANTS}")
     return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
 
 

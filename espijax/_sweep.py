@@ -42,7 +42,7 @@ import jax
 import numpy as np
 
 from ._config import config_number, config_table, read_toml
-from ._errors import ConfigError
+from ._errors import ConfigError, InputError
 from ._json import dumps
 from ._robust import plant_rows, plant_set_from_table
 from .model import Plant, Reference, Weight
@@ -53,12 +53,15 @@ from .tuning import (
     Certificate,
     OptimizeConfig,
     VariantResult,
+    check_memory,
     make_problems,
     run_batch,
     sample_starts,
     summarise,
 )
 
+#: the most batches a sweep may have (its progress is kept per batch)
+MAX_BATCHES = 10**6
 #: record format: 2 writes non-finite numbers by the JSON number policy (`_json`)
 FORMAT = 2
 _TOP_KEYS = {
@@ -177,6 +180,8 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     batch = config_number("batch_starts", data.get("batch_starts", min(starts, 256)), int)
     if starts % batch:
         raise ConfigError(f"batch_starts: starts ({starts}) must be a multiple of batch_starts ({batch})")
+    if starts // batch > MAX_BATCHES:
+        raise ConfigError(f"starts: {starts // batch} batches of {batch}, more than {MAX_BATCHES}; raise batch_starts")
     seed = config_number("seed", data.get("seed", 0), int, positive=False)
     param_set = data.get("param_set", "thesis")
     if param_set not in ("thesis", "free"):
@@ -195,6 +200,10 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     box = _box(data.get("box", {}), FREE_BOX if free else THESIS_BOX)
     optimizer = _optimizer(data.get("optimizer", {}), free)
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
+    try:
+        check_memory(len(variants), batch, 1 if plants is None else len(plants.K))
+    except InputError as e:
+        raise ConfigError(f"batch_starts: {e}") from None
     return SweepConfig(
         variants=tuple(variants),
         starts=starts,
@@ -287,9 +296,15 @@ class SweepOutcome:
 
 
 def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict[int, Candidates]:
-    """Check or write the manifest of ``out``, and read its complete records (a partial last line is cut off)."""
+    """Check or write the manifest of ``out``, and read its complete records (a partial last line is cut off).
+
+    A manifest of another config is refused only where complete records stand behind it.
+    """
     manifest_path, records_path = out / "manifest.json", out / "records.jsonl"
-    if manifest_path.exists():
+    # a folder without a complete record holds nothing to lose: a sweep that failed before its
+    # first batch (a bad config found late, an interrupt) does not keep its folder from another config
+    held = bool(read_records(records_path)[0])
+    if manifest_path.exists() and held:
         try:
             old = json.loads(manifest_path.read_text())["config_hash"]
         except (ValueError, KeyError):

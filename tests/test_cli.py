@@ -7,20 +7,31 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 KEYS = {
+    "schema_version",
+    "verb",
+    "problem",
     "variant",
     "params",
     "hinf",
     "peak_frequency",
     "impedance_margin_db",
     "impedance_margin_continuous_db",
+    "impedance_margin_frequency",
+    "feasible",
     "stable",
+    "certified",
     "max_pole_real",
+    "min_pole_damping",
     "ms_db",
+    "ms_frequency",
     "mt_db",
+    "mt_frequency",
 }
+PROBLEM_KEYS = {"plant", "reference", "weight", "band_db", "param_set", "noise_model", "sensors", "plant_set_size"}
 
 
 def run(*args):
@@ -41,6 +52,10 @@ def test_evaluate_json_at_the_espi2_start_point(capsys):
     assert code == 0, stderr
     data = json.loads(stdout)
     assert set(data) == KEYS
+    assert data["schema_version"] == 2 and data["verb"] == "evaluate"
+    assert set(data["problem"]) == PROBLEM_KEYS
+    assert data["problem"]["plant"] == {"M": 1.0, "B": 0.598, "K": 374.0} and data["problem"]["band_db"] == 6.0
+    assert data["problem"]["param_set"] == "thesis" and data["problem"]["noise_model"] == "siso"
     assert data["variant"] == 2
     assert data["params"]["X"] == 10.0 and data["params"]["m/M"] == 0.1
     assert data["params"]["Kq"] == pytest.approx(220.0) and data["params"]["Km"] == pytest.approx(2200.0)
@@ -96,6 +111,26 @@ def test_evaluate_table(capsys):
         ("testbed", "--variant", "2", "--signal", "noise", "--rate", "inf"),
         ("testbed", "--variant", "2", "--signal", "noise", "--seconds", "0.5"),
         ("testbed", "--variant", "2", "--signal", "impact", "--impact-peak", "-3"),
+        # found by a new user's trial (issue 13): each refused before any work
+        ("evaluate", "--variant", "2", "--param", "X=3", "--param", "X=4"),
+        ("evaluate", "--variant", "2", "--plant", "M=1,M=2"),
+        ("evaluate", "--variant", "2", "--plant", ",,"),
+        ("evaluate", "--variant", "2", "--plant", ""),
+        ("evaluate", "--variant", "2", "--band", "1e6"),
+        ("optimize", "--variant", "2", "--plant-range", "K=350"),
+        ("optimize", "--variant", "2", "--plant-range", "K=350:400", "--plant-range", "K=300:380"),
+        ("optimize", "--variant", "2", "--seed", "99999999999999999999"),
+        ("optimize", "--variant", "2", "--seed", "-1"),
+        ("optimize", "--variant", "2", "--starts", "1000000000"),
+        ("optimize", "--variant", "2", "--out", "/proc/x"),
+        ("optimize", "--variant", "2", "--out", "/nonexistent-folder/x.json"),
+        ("optimize", "--variant", "2", "--out", "/"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--seconds", "1e9"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--rate", "1e12"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--seed", "-1"),
+        ("testbed", "--variant", "2", "--signal", "impact", "--seconds", "4"),
+        ("testbed", "--variant", "2", "--signal", "noise", "--out", "/proc/x"),
+        ("reproduce", "--out", "/proc/x"),
         ("evaluate",),
         (),
     ],
@@ -135,13 +170,18 @@ def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
     )
     assert code == 0, stderr
     summary = json.loads(stdout)
+    assert summary["out"] == str(tmp_path) and summary["verb"] == "testbed"
+    files = summary.pop("files")
+    assert sorted(files) == sorted(str(tmp_path / f) for f in ("frf.csv", "frf.png", "summary.json"))
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
     # 2 s Hann segments, 50 % overlap; at the ESπ2 optimum 1e-9 W/Hz does not saturate u (at the
     # Table 3.4 start point, X = 10, it does)
     assert summary["segments"] == 7 and summary["saturated_samples"] == 0
     assert summary["max_deviation_from_miso_db"] < 1.5  # fewer segments than the 32 s test: more leakage noise
     header = (tmp_path / "frf.csv").read_text().splitlines()[0].split(",")
-    assert header == ["omega_rad_s", "h1_db", "h1_phase_rad", "coherence", "sampled_db", "miso_db", "siso_db"]
+    assert header == ["omega_rad_s", "h1_db", "h1_phase_deg", "coherence", "sampled_db", "miso_db", "siso_db"]
+    phase = np.loadtxt(tmp_path / "frf.csv", delimiter=",", skiprows=1)[:, 2]
+    assert np.all(np.abs(phase) <= 180.0) and np.max(np.abs(phase)) > np.pi  # degrees, not radians
     assert (tmp_path / "frf.png").stat().st_size > 10_000
 
 

@@ -101,7 +101,7 @@ def test_cli_optimize_miso_json_matches_the_api(espi2, capsys):
     code = main(["optimize", "--variant", "2", "--starts", "8", "--noise-model", "miso", "--json"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    (data,) = json.loads(out.out)
+    (data,) = json.loads(out.out)["variants"]
     assert data["noise_model"] == "miso" and data["sensors"]["observer_gain"] is None
     assert data["hinf"] == pytest.approx(espi2.best.hinf, rel=1e-12)  # same seed, same kernels
     assert "table_4_1" not in data  # the SISO comparison is not printed for the MISO model

@@ -207,7 +207,10 @@ def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, capsys
     from espijax.cli import main
 
     assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--json"]) == 0
-    data = json.loads(capsys.readouterr().out)
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["schema_version"] == 2 and doc["verb"] == "optimize"
+    assert doc["problem"]["param_set"] == "thesis" and doc["problem"]["noise_model"] == "siso"
+    data = doc["variants"]
     assert [d["variant"] for d in data] == [1, 2, 3, 4]
     # a second, independent run with the same seed gives the same result, bit for bit
     for d, r in zip(data, results, strict=True):
@@ -245,3 +248,20 @@ def test_steps_are_pure_and_jittable():
         float(ej.surrogate(prob, z1, False, ej.SurrogateConfig()))
         <= float(ej.surrogate(prob, z, False, ej.SurrogateConfig())) + 1e-12
     )
+
+
+def test_printed_optima_round_trip_to_the_certified_points(results, capsys):
+    # the text output's parameters, fed back through evaluate, give the certified point again
+    import re
+
+    from espijax.cli import main
+
+    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("problem: plant M=1, B=0.598, K=374; ESπV Kv=200, ζ=0.7")
+    for r in results:
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"ESπ{r.variant}: certified optimum"))
+        named = {("m" if k == "m/M" else k): float(v) for k, v in re.findall(r"(\w+/?\w*) = ([-+0-9.e]+)", line)}
+        ev = ej.evaluate(r.variant, ej.from_thesis(r.variant, ej.thesis_vector(r.variant, named)))
+        assert ev.certified and ev.impedance_margin_db <= 0, (line, ev.impedance_margin_db)
+        assert ev.hinf == pytest.approx(r.best.hinf, rel=1e-12)  # the same point: repr round-trips floats exactly

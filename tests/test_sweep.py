@@ -172,12 +172,41 @@ def test_a_killed_sweep_resumes_and_ends_identical(whole, tmp_path):
     assert run_sweep(cfg, killed, ONE_DEVICE).batches_run == 0
 
 
-def test_a_folder_of_another_config_is_refused(tmp_path):
+def _minimal_record(batch: int) -> str:
+    """One complete record line (one variant, one point) as `run_sweep` writes it."""
+    cert = {
+        "hinf": [[1.0]],
+        "peak_frequency": [["inf"]],
+        "margin_db": [[-1.0]],
+        "stable": [[True]],
+        "certified": [[True]],
+    }
+    least = {k: v[0] for k, v in cert.items()}
+    candidates = {"z": [[[0.0, 0.0]]], "cert": cert, "valid": [[True]], "feasible_starts": [1], "least_z": [[0.0, 0.0]]}
+    return json.dumps({"batch": batch, "candidates": candidates | {"least_cert": least}}) + "\n"
+
+
+def test_a_folder_of_another_config_is_refused_where_records_stand_behind_it(tmp_path):
     run_sweep_dir = tmp_path / "s"
     run_sweep_dir.mkdir()
     (run_sweep_dir / "manifest.json").write_text(json.dumps({"config_hash": "0" * 64}))
+    (run_sweep_dir / "records.jsonl").write_text(_minimal_record(0))
+    assert len(read_records(run_sweep_dir / "records.jsonl")[0]) == 1  # the record is complete
     with pytest.raises(ConfigError, match="holds a sweep of another config"):
         run_sweep(_config(), run_sweep_dir)
+
+
+def test_a_failed_sweep_does_not_poison_its_folder(tmp_path):
+    # a sweep that stopped before its first record left a manifest and nothing else: the
+    # corrected config takes the folder over (tested on the folder check itself: no sweep runs)
+    from espijax._sweep import _open_folder
+
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "manifest.json").write_text(json.dumps({"config_hash": "0" * 64}))
+    cfg = _config()
+    assert _open_folder(cfg, folder, cfg.digest(), writer=True) == {}
+    assert json.loads((folder / "manifest.json").read_text())["config_hash"] == cfg.digest()
 
 
 @pytest.mark.parametrize(

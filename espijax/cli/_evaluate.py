@@ -6,7 +6,7 @@ from ..model import Variant
 from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
-from ._render import fmt, objective_label, print_json, print_table
+from ._render import echo_lines, fmt, objective_label, print_json, print_table, problem_echo, versioned
 
 UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
 
@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     variant = opt.variant(args.variant)
     plant, ref, weight, band = opt.physics(args)
-    c, named = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
+    c, named, param_set = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
     sensors = opt.noise_model_sensors(args)
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)
     miso = None
@@ -48,21 +48,26 @@ def run(args) -> int:
             "certified": ct.certified,
             "sensors": sensors._asdict(),
         }
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     if args.json:
-        print_json(ev.to_json() | ({} if miso is None else {"miso": miso}))
+        print_json(versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso})))
         return 0
-    rows = [("variant", Variant(variant).label)]
-    rows += [("m/M" if k == "m" else k, fmt(val)) for k, val in named.items()]
-    rows += [(k, fmt(val, UNITS[k])) for k, val in ev.physical.items() if val is not None]
+    rows = [("problem", echo_lines(echo)[0].removeprefix("problem: ")), ("variant", Variant(variant).label)]
+    # parameters in full precision (shortest round-trip repr): the printed values give the same point back
+    rows += [("m/M" if k == "m" else k, repr(val)) for k, val in named.items()]
+    rows += [(k, f"{val!r}{UNITS[k]}") for k, val in ev.physical.items() if val is not None and k not in named]
     rows += [
         ("‖[w_N N, D]‖∞", fmt(ev.hinf)),
         ("peak frequency", fmt(ev.peak_frequency, " rad/s")),
-        ("impedance margin (grid)", fmt(ev.impedance_margin_db, " dB")),
-        ("impedance margin (exact)", fmt(ev.impedance_margin_continuous_db, " dB")),
+        ("band excess, grid (≤ 0 inside)", fmt(ev.impedance_margin_db, " dB")),
+        (
+            "band excess, exact (≤ 0 inside)",
+            f"{fmt(ev.impedance_margin_continuous_db, ' dB')} at {fmt(ev.impedance_margin_frequency, ' rad/s')}",
+        ),
         (f"feasible (±{band:g} dB)", fmt(ev.feasible)),
         ("stable", fmt(ev.stable)),
         ("max pole real part", fmt(ev.max_pole_real, " 1/s")),
-        ("min pole damping", fmt(min(ev.damping) if len(ev.damping) else None)),
+        ("min pole damping", fmt(ev.min_damping)),
         ("M_S", f"{fmt(ev.ms_db, ' dB')} at {fmt(ev.ms_frequency, ' rad/s')}"),
         ("M_T", f"{fmt(ev.mt_db, ' dB')} at {fmt(ev.mt_frequency, ' rad/s')}"),
     ]
@@ -70,7 +75,7 @@ def run(args) -> int:
         rows += [
             ("MISO " + objective_label(sensors), fmt(miso["hinf"])),
             ("MISO peak frequency", fmt(miso["peak_frequency"], " rad/s")),
-            ("MISO impedance margin (grid)", fmt(miso["impedance_margin_db"], " dB")),
+            ("MISO band excess, grid (≤ 0 inside)", fmt(miso["impedance_margin_db"], " dB")),
             ("MISO stable (χ Hurwitz)", fmt(miso["stable"])),
         ]
     print_table(rows)

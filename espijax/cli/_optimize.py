@@ -8,9 +8,19 @@ from .._errors import InputError
 from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
 from ..response import evaluate
-from ..tuning import OptimizeConfig, VariantResult, optimize
+from ..tuning import OptimizeConfig, VariantResult, check_memory, optimize
 from . import _options as opt
-from ._render import objective_label, print_json, progress_printer, result_lines, robust_lines, write_json
+from ._render import (
+    echo_lines,
+    objective_label,
+    print_json,
+    problem_echo,
+    progress_printer,
+    result_lines,
+    robust_lines,
+    versioned,
+    write_json,
+)
 
 
 def add_parser(sub) -> None:
@@ -30,6 +40,7 @@ def add_parser(sub) -> None:
     )
     opt.add_problem_options(op)
     opt.add_noise_options(op)
+    opt.add_progress_option(op)
     op.set_defaults(func=run)
 
 
@@ -38,10 +49,23 @@ def plant_set(args, nominal: Plant) -> Plant | None:
     if args.plant_set and args.plant_range:
         raise InputError("give --plant-set or --plant-range, not both")
     if args.plant_set:
-        return load_plant_set(args.plant_set, nominal)
+        plants = load_plant_set(args.plant_set, nominal)
+        if len(plants.K) < 2:
+            raise InputError(f"--plant-set {args.plant_set}: one plant is the nominal problem; give at least two")
+        return plants
     if args.plant_range:
-        return plant_grid(nominal, dict(parse_plant_range(t) for t in args.plant_range))
-    return None
+        ranges = [parse_plant_range(t) for t in args.plant_range]
+        names = [name for name, _ in ranges]
+        if len(set(names)) < len(names):
+            raise InputError(f"--plant-range: {next(n for n in names if names.count(n) > 1)} given twice")
+        plants = plant_grid(nominal, dict(ranges))
+    else:
+        return None
+    if len(plants.K) < 2:
+        raise InputError(
+            "--plant-range: a plant set of one plant is the nominal problem; give LO:HI[:COUNT] or two values"
+        )
+    return plants
 
 
 def run(args) -> int:
@@ -50,13 +74,20 @@ def run(args) -> int:
     plant, ref, weight, band = opt.physics(args)
     if args.starts < 1:
         raise InputError("--starts must be at least 1")
+    seed = opt.seed(args.seed)
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
     sensors = opt.noise_model_sensors(args)
     plants = plant_set(args, plant)
-    progress = progress_printer(sys.stderr.isatty() and not args.json)
-    common = dict(starts=args.starts, seed=args.seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
+    try:
+        check_memory(len(variants), args.starts, 1 if plants is None else len(plants.K))
+    except InputError as e:
+        raise InputError(f"--starts {args.starts}: {e}") from None
+    out = None if args.out is None else opt.output_file("--out", args.out)
+    progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
+    common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
+    echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)
     if plants is not None:
-        return _robust(args, variants, plant, plants, progress, common)
+        return _robust(args, out, echo, variants, plant, plants, progress, common)
     results = optimize(variants, plant=plant, progress=progress, **common)
     # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
     default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
@@ -67,29 +98,31 @@ def run(args) -> int:
         if default_problem and r.variant in TABLE_4_1:
             named = TABLE_4_1[r.variant]
             r.thesis = evaluate(r.variant, from_thesis(r.variant, thesis_vector(r.variant, named)), named=named)
-    payload = [r.to_json() for r in results]
-    for r, d in zip(results, payload, strict=True):
+    variants_json = [r.to_json() for r in results]
+    for r, d in zip(results, variants_json, strict=True):
         d["noise_model"] = args.noise_model
         if sensors is not None:
             d["sensors"] = sensors._asdict()
         if r.thesis is not None:
             d["table_4_1"] = r.thesis.to_json()
-    if args.out:
-        write_json(args.out, payload)
+    payload = versioned("optimize", echo, variants=variants_json)
+    if out is not None:
+        write_json(out, payload)
     if args.json:
         print_json(payload)
     else:
+        print("\n".join(echo_lines(echo)))
         for r in results:
             print("\n".join(result_lines(r, band, default_problem, objective_label(sensors))))
     return _infeasible(results, band, robust=False)
 
 
-def _robust(args, variants, plant, plants, progress, common) -> int:
+def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
     """Robust and nominal optimum per variant, and both on every plant (the price of robustness)."""
     robust = optimize(variants, plant=plant, plants=plants, progress=progress, **common)
     nominal = optimize(variants, plant=plant, progress=progress, **common)
     ref, weight, band, sensors = common["ref"], common["weight"], common["band"], common["sensors"]
-    payload = {"plants": plant_rows(plants), "variants": []}
+    payload = versioned("optimize", echo, plants=plant_rows(plants), variants=[])
     tables = []
     for r, n in zip(robust, nominal, strict=True):
         table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors)
@@ -97,12 +130,14 @@ def _robust(args, variants, plant, plants, progress, common) -> int:
         payload["variants"].append(
             {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
         )
-    if args.out:
-        write_json(args.out, payload)
+    if out is not None:
+        write_json(out, payload)
     if args.json:
         print_json(payload)
     else:
-        print("\n".join(robust_lines(plant, robust, nominal, tables, band, objective_label(sensors))))
+        print(
+            "\n".join(echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, objective_label(sensors)))
+        )
     return _infeasible(robust, band, robust=True)
 
 

@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
+import tempfile
+from pathlib import Path
 
 from .._errors import InputError
 from ..model import (
@@ -46,26 +50,57 @@ def number(name: str, text: str) -> float:
         raise InputError(f"{name}: {text!r} is not a number") from None
 
 
-def keyvals(option: str, text: str, allowed: tuple[str, ...]) -> dict[str, float]:
-    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis), every value positive and finite."""
+def keyvals(option: str, text: str | None, allowed: tuple[str, ...]) -> dict[str, float]:
+    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis), every value positive and finite.
+
+    An empty item (``,,``), a repeated key or an option given with no item at all is refused.
+    """
+    if text is None:
+        return {}
+    items = [t.strip() for t in text.split(",")]
+    if not any(items) or "" in items:
+        raise InputError(f"{option}: empty item in {text!r} (expected NAME=VALUE[,NAME=VALUE...])")
     out = {}
-    for item in filter(None, (t.strip() for t in text.split(","))):
+    for item in items:
         if "=" not in item:
             raise InputError(f"{option}: expected NAME=VALUE, got {item!r}")
         k, v = (t.strip() for t in item.split("=", 1))
         if k not in allowed:
             raise InputError(f"{option}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+        if k in out:
+            raise InputError(f"{option}: {k} given twice")
         out[k] = positive(f"{option} {k}", number(f"{option} {k}", v))
     return out
 
 
+#: the widest impedance band accepted [dB]: ±60 dB is a factor of 1000 in |Z/Z_V|, past which
+#: the constraint no longer shapes the loop
+MAX_BAND_DB = 60.0
+#: the largest seed (`jax.random.PRNGKey` and numpy's generator take 64-bit integers)
+MAX_SEED = 2**63 - 1
+
+
+def band(value: float) -> float:
+    """``--band`` in (0, `MAX_BAND_DB`] dB."""
+    positive("--band", value)
+    if value > MAX_BAND_DB:
+        raise InputError(f"--band {value:g} dB is beyond ±{MAX_BAND_DB:g} dB, where the band no longer constrains Z")
+    return value
+
+
+def seed(value: int) -> int:
+    """``--seed`` in [0, 2⁶³)."""
+    if not 0 <= value <= MAX_SEED:
+        raise InputError(f"--seed must be a whole number in [0, {MAX_SEED}], got {value}")
+    return value
+
+
 def physics(args) -> tuple[Plant, Reference, Weight, float]:
     """The problem's plant, reference, weight and band from ``--plant``, ``--reference``, ``--weight``, ``--band``."""
-    plant = Plant(**keyvals("--plant", args.plant or "", ("M", "B", "K")))
-    ref = Reference(**keyvals("--reference", args.reference or "", ("Kv", "zeta")))
-    weight = Weight(**keyvals("--weight", args.weight or "", ("KN", "wc")))
-    band = positive("--band", args.band)
-    return plant, ref, weight, band
+    plant = Plant(**keyvals("--plant", args.plant, ("M", "B", "K")))
+    ref = Reference(**keyvals("--reference", args.reference, ("Kv", "zeta")))
+    weight = Weight(**keyvals("--weight", args.weight, ("KN", "wc")))
+    return plant, ref, weight, band(args.band)
 
 
 SENSOR_FLAGS = {
@@ -113,13 +148,17 @@ def optimize_variants(text: str) -> list[int]:
     return [v]
 
 
-def controller_from_args(variant: int, params: list[str], param_set: str | None, plant, ref) -> tuple[Controller, dict]:
-    """The controller of ``--param NAME=VALUE ...`` in the thesis or free set, and its named thesis parameters."""
+def controller_from_args(
+    variant: int, params: list[str], param_set: str | None, plant, ref
+) -> tuple[Controller, dict, str]:
+    """The controller of ``--param NAME=VALUE ...``, its named thesis parameters, and the set (thesis or free)."""
     named = {}
     for item in params:
         if "=" not in item:
             raise InputError(f"--param: expected NAME=VALUE, got {item!r}")
         k, v = (t.strip() for t in item.split("=", 1))
+        if k in named:
+            raise InputError(f"--param {k} given twice")
         named[k] = positive(f"--param {k}", number(f"--param {k}", v))
     free_only = {"Kq", "Dq", "Deta"}
     if param_set is None:
@@ -133,11 +172,11 @@ def controller_from_args(variant: int, params: list[str], param_set: str | None,
                 f"(thesis set: {', '.join(allowed) or 'none'}; free set: {', '.join(FREE_NAMES)})"
             )
         theta = thesis_vector(variant, named)
-        return from_thesis(variant, theta, plant, ref), thesis_named(variant, theta)
+        return from_thesis(variant, theta, plant, ref), thesis_named(variant, theta), "thesis"
     unknown = sorted(set(named) - set(FREE_NAMES))
     if unknown:
         raise InputError(f"unknown parameter {unknown[0]!r} (free set: {', '.join(FREE_NAMES)})")
-    return free_controller(variant, named, plant, ref), {}
+    return free_controller(variant, named, plant, ref), {}, "free"
 
 
 def add_problem_options(p: argparse.ArgumentParser) -> None:
@@ -160,3 +199,62 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--observer-gain", type=float, help="miso: momentum observer gain K_O [1/s] (default: sensor)")
     p.add_argument("--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal)")
     p.add_argument("--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal)")
+
+
+def output_file(option: str, path: str) -> Path:
+    """``path`` as a file this process can write, tried by writing before any work (an existing file is replaced).
+
+    Trying is the only sure test: permission bits do not bind root, and folders such as /proc refuse files.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{option} {path}: is a folder, not a file")
+    existed = p.exists()
+    try:
+        with open(p, "a"):
+            pass
+    except OSError as e:
+        raise InputError(f"{option} {path}: cannot write there ({e.strerror})") from None
+    if not existed:
+        p.unlink()
+    return p
+
+
+def output_folder(option: str, path: str) -> Path:
+    """``path`` as a folder this process can write into: created if missing, tried by writing before any work."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{option} {path}: exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=p, prefix=".espijax-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError(f"{option} {path}: cannot write there ({e.strerror})") from None
+    return p
+
+
+def new_folder(base: str) -> Path:
+    """The first of ``base``, ``base-2``, ``base-3``, ... that does not exist, created (never an existing folder)."""
+    p, k = Path(base), 2
+    while p.exists():
+        p, k = Path(f"{base}-{k}"), k + 1
+    return output_folder("--out", str(p))
+
+
+def add_progress_option(p: argparse.ArgumentParser) -> None:
+    """``--progress auto|always|never``: progress lines on stderr (auto: only on a terminal)."""
+    p.add_argument(
+        "--progress",
+        choices=("auto", "always", "never"),
+        default="auto",
+        help="progress lines on stderr: auto (only on a terminal, the default), always, never",
+    )
+
+
+def progress_enabled(args, quiet: bool = False) -> bool:
+    """Whether ``--progress`` asks for progress lines (auto: stderr is a terminal and the output is not JSON)."""
+    if args.progress == "auto":
+        return sys.stderr.isatty() and not quiet
+    return args.progress == "always"

@@ -20,6 +20,52 @@ from ..model import TABLE_4_1, Variant, merged_params
 from ..testbed import Experiment
 from ..tuning import VariantResult
 
+#: the version of every verb's JSON layout (README, "JSON output"); 2: results inside an object that echoes the problem
+SCHEMA_VERSION = 2
+
+
+def problem_echo(plant, ref, weight, band: float, param_set: str | None, sensors=None, plants=None) -> dict:
+    """The problem a verb solved, as it echoes it in text and JSON (plain floats; None where it does not apply)."""
+    return {
+        "plant": {"M": float(plant.M), "B": float(plant.B), "K": float(plant.K)},
+        "reference": {"Kv": float(ref.Kv), "zeta": float(ref.zeta)},
+        "weight": {"KN": float(weight.KN), "wc": float(weight.wc)},
+        "band_db": float(band),
+        "param_set": param_set,
+        "noise_model": "siso" if sensors is None else "miso",
+        "sensors": None if sensors is None else sensors._asdict(),
+        "plant_set_size": None if plants is None else int(len(plants.K)),
+    }
+
+
+def echo_lines(echo: dict) -> list[str]:
+    """The problem in one line of text."""
+    p, r, w = echo["plant"], echo["reference"], echo["weight"]
+    sens = echo["sensors"]
+    noise = (
+        "SISO noise model (3.19)"
+        if sens is None
+        else "MISO noise model (" + ", ".join(f"{k}={fmt(v)}" for k, v in sens.items() if v is not None) + ")"
+    )
+    noise = noise.replace(" ()", " (torque sensor, ideal derivatives)")
+    parts = [
+        f"plant M={p['M']:g}, B={p['B']:g}, K={p['K']:g}",
+        f"ESπV Kv={r['Kv']:g}, ζ={r['zeta']:g}",
+        f"w_N = {w['KN']:g}/(s+{w['wc']:g})³",
+        f"band ±{echo['band_db']:g} dB",
+    ]
+    if echo["param_set"]:
+        parts.append(f"{echo['param_set']} parameter set")
+    parts.append(noise)
+    if echo["plant_set_size"]:
+        parts.append(f"robust over {echo['plant_set_size']} plants")
+    return ["problem: " + "; ".join(parts)]
+
+
+def versioned(verb: str, echo: dict, **body) -> dict:
+    """A verb's JSON document: ``schema_version``, the verb, the problem it solved, then its results."""
+    return {"schema_version": SCHEMA_VERSION, "verb": verb, "problem": echo, **body}
+
 
 def fmt(x, unit="") -> str:
     """A number for text output (6 significant digits), "—" for none or NaN, "inf" for ±∞."""
@@ -70,14 +116,12 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
     v = Variant(r.variant)
     if r.best is None:
         li = r.least_infeasible
-        where = ", ".join(
-            f"{k}={val:.6g}" for k, val in merged_params(li.named, li.physical).items() if val is not None
-        )
+        where = ", ".join(f"{k}={val!r}" for k, val in merged_params(li.named, li.physical).items() if val is not None)
         why = "" if li.margin_db > 0 else (" (but unstable)" if not li.stable else " (but ‖·‖∞ is infinite)")
         return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB{why} at {where}"]
     b = r.best
-    named = "  ".join(f"{'m/M' if k == 'm' else k} = {val:.6g}" for k, val in b.named.items()) or "  ".join(
-        f"{k} = {val:.6g}" for k, val in b.physical.items() if val is not None
+    named = "  ".join(f"{'m/M' if k == 'm' else k} = {val!r}" for k, val in b.named.items()) or "  ".join(
+        f"{k} = {val!r}" for k, val in b.physical.items() if val is not None
     )
     peak = "∞" if math.isinf(b.peak_frequency) else f"{b.peak_frequency:.4g} rad/s"
     lines = [
@@ -124,10 +168,18 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
     db = lambda h: 20 * np.log10(np.abs(h))  # noqa: E731
     with np.errstate(divide="ignore"):
         table = np.column_stack(
-            [est.omega, db(est.h1), np.angle(est.h1), est.coherence, db(exp.sampled), db(exp.miso), db(exp.siso)]
+            [
+                est.omega,
+                db(est.h1),
+                np.degrees(np.angle(est.h1)),
+                est.coherence,
+                db(exp.sampled),
+                db(exp.miso),
+                db(exp.siso),
+            ]
         )
     csv = out / "frf.csv"
-    header = "omega_rad_s,h1_db,h1_phase_rad,coherence,sampled_db,miso_db,siso_db"
+    header = "omega_rad_s,h1_db,h1_phase_deg,coherence,sampled_db,miso_db,siso_db"
     np.savetxt(csv, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
     name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
     fig, (ax, axc) = new_figure(2, 1, figsize=(7.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})

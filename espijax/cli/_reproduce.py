@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 from ..studies import reproduce
+from . import _options as opt
 from ._render import progress_printer
 
 
@@ -13,9 +11,11 @@ def add_parser(sub) -> None:
     rp = sub.add_parser("reproduce", help="the thesis's figures and tables, and new studies -> report.md")
     rp.add_argument("--out", default="out", help="output folder (default ./out)")
     rp.add_argument("--quick", action="store_true", help="few starts, coarse grids")
+    opt.add_progress_option(rp)
     rp.set_defaults(func=run)
 
 
 def run(args) -> int:
-    print(reproduce(Path(args.out), args.quick, progress=progress_printer(sys.stderr.isatty())))
+    out = opt.output_folder("--out", args.out)
+    print(reproduce(out, args.quick, progress=progress_printer(opt.progress_enabled(args))))
     return 0

@@ -5,13 +5,13 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from pathlib import Path
 
 import jax
 
 from .._errors import InputError
 from .._sweep import init_distributed, load_config, run_sweep
-from ._render import print_json, progress_printer, sweep_lines
+from . import _options as opt
+from ._render import SCHEMA_VERSION, print_json, progress_printer, sweep_lines
 
 
 def add_parser(sub) -> None:
@@ -23,6 +23,7 @@ def add_parser(sub) -> None:
     sw.add_argument("--coordinator", help="multi-host: jax.distributed coordinator HOST:PORT")
     sw.add_argument("--num-processes", type=int, help="multi-host: number of processes")
     sw.add_argument("--process-id", type=int, help="multi-host: this process's index")
+    opt.add_progress_option(sw)
     sw.set_defaults(func=run)
 
 
@@ -47,6 +48,7 @@ def _stdout_to_stderr(enabled: bool):
 def run(args) -> int:
     multi_host = args.coordinator is not None
     cfg = load_config(args.config)
+    out = opt.output_folder("--out", args.out)
     with _stdout_to_stderr(multi_host):  # gloo logs its connections on the C-level stdout
         init_distributed(args.coordinator, args.num_processes, args.process_id)
         devices = jax.devices()
@@ -54,10 +56,14 @@ def run(args) -> int:
             if not 1 <= args.devices <= len(devices):
                 raise InputError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
             devices = devices[: args.devices]
-        outcome = run_sweep(cfg, Path(args.out), devices, progress=progress_printer(sys.stderr.isatty()))
+        outcome = run_sweep(cfg, out, devices, progress=progress_printer(opt.progress_enabled(args)))
     if args.json:
         print_json(
             {
+                "schema_version": SCHEMA_VERSION,
+                "verb": "sweep",
+                "config": cfg.canonical(),
+                "out": str(out),
                 "batches": cfg.batches,
                 "batches_run": outcome.batches_run,
                 "batches_resumed": outcome.batches_resumed,
@@ -66,5 +72,5 @@ def run(args) -> int:
             }
         )
     else:
-        print("\n".join(sweep_lines(cfg, outcome, len(devices), Path(args.out))))
+        print("\n".join(sweep_lines(cfg, outcome, len(devices), out)))
     return 0 if all(r.best is not None for r in outcome.results) else 1

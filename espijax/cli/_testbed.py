@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import math
 
+from .._errors import InputError
 from ..model import merged_params
-from ..testbed import RATE, TESTBED_SENSORS, run_experiment, summarise_experiment
+from ..testbed import BYTES_PER_SAMPLE, MAX_SAMPLES, RATE, TESTBED_SENSORS, run_experiment, summarise_experiment
 from . import _options as opt
-from ._render import print_json, testbed_lines, write_experiment
+from ._render import echo_lines, print_json, problem_echo, progress_printer, testbed_lines, versioned, write_experiment
 
 
 def add_parser(sub) -> None:
@@ -21,31 +22,46 @@ def add_parser(sub) -> None:
     tb.add_argument("--psd", type=float, help="noise on q [W/Hz] (default 1e-9 noise test, 1e-14 impact test)")
     tb.add_argument("--impact-peak", type=float, default=10.0, help="impact torque peak [N m] (default 10)")
     tb.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
-    tb.add_argument("--out", default="out/testbed", help="output folder (default out/testbed)")
+    tb.add_argument(
+        "--out", help="output folder, files replaced (default: a new folder out/testbed, out/testbed-2, ...)"
+    )
     tb.add_argument("--observer-gain", type=float, help="momentum observer gain K_O [1/s] (default: torque sensor)")
     tb.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
     tb.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
     opt.add_problem_options(tb)
+    opt.add_progress_option(tb)
     tb.set_defaults(func=run)
 
 
 def run(args) -> int:
     variant = opt.variant(args.variant)
     plant, ref, _weight, _band = opt.physics(args)
-    c, named = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
+    c, named, param_set = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 32.0)
     extra = {} if args.psd is None else {"psd": opt.positive("--psd", args.psd)}
     if args.signal == "impact":
         extra |= {"impact_peak": opt.positive("--impact-peak", args.impact_peak)}
-    exp = run_experiment(variant, c, plant, sensors, args.signal, seconds, rate, seed=args.seed, **extra)
+    seed = opt.seed(args.seed)
+    if not math.isfinite(seconds * rate) or seconds * rate > MAX_SAMPLES:
+        raise InputError(
+            f"--seconds {seconds:g} × --rate {rate:g} = {seconds * rate:.3g} samples, more than {MAX_SAMPLES:.0e} "
+            f"(about {seconds * rate * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals)"
+        )
+    out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
+    say = progress_printer(opt.progress_enabled(args, quiet=args.json)) or (lambda _msg: None)
+    say(f"{args.signal} test: {seconds * rate:.0f} samples at {rate:g} Hz")
+    exp = run_experiment(variant, c, plant, sensors, args.signal, seconds, rate, seed=seed, **extra)
+    say("H1 estimate done; writing files")
     summary = summarise_experiment(exp)
     summary |= {"variant": variant, "params": merged_params(named, {}), "rate_hz": rate, "seconds": seconds}
     summary["sensors"] = sensors._asdict()
-    files = write_experiment(exp, summary, Path(args.out))
+    echo = problem_echo(plant, ref, _weight, _band, param_set, sensors)
+    payload = versioned("testbed", echo, **summary, out=str(out))
+    files = write_experiment(exp, payload, out)
     if args.json:
-        print_json(summary)
+        print_json(payload | {"files": [str(f) for f in files]})
         return 0
-    print("\n".join(testbed_lines(variant, args.signal, summary, files)))
+    print("\n".join(echo_lines(echo) + testbed_lines(variant, args.signal, summary, files)))
     return 0

@@ -29,11 +29,13 @@ from ._params import (
     from_thesis,
     merged_params,
     physical_dict,
+    thesis_controller,
     thesis_named,
     thesis_vector,
 )
 from ._siso import LENGTH, ClosedLoop, closed_loop, controller_terms, objective_row, transfer_functions
 from ._types import Controller, Plant, Rational, Reference, Variant, Weight
+from ._validate import check_controller, check_fields, check_positive, check_problem, check_variant
 
 __all__ = [
     "FREE_NAMES",
@@ -54,6 +56,11 @@ __all__ = [
     "Variant",
     "Weight",
     "build_loop",
+    "check_controller",
+    "check_fields",
+    "check_positive",
+    "check_problem",
+    "check_variant",
     "closed_loop",
     "controller_terms",
     "default_deta",
@@ -68,6 +75,7 @@ __all__ = [
     "physical_dict",
     "poly",
     "sensor_arrays",
+    "thesis_controller",
     "thesis_named",
     "thesis_vector",
     "transfer_functions",

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._errors import InputError
 from ._types import Controller, Plant, Reference, Variant
+from ._validate import check_positive, check_problem, check_variant
 
 Array = jax.Array
 
@@ -68,8 +70,24 @@ def default_dq(Kq: Array, plant: Plant) -> Array:
 def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
     """Physical `Controller` from the thesis vector ``theta = (p1, p2)``.
 
-    ``variant`` may be traced. For ESπ3/4 p1 = K_m; for ESπ1/2 p1 = X.
+    ``variant`` may be traced. For ESπ3/4 p1 = K_m; for ESπ1/2 p1 = X. Concrete input
+    is checked (`InputError`): the plant, the reference and the entries of theta the
+    variant uses must be positive and finite; traced values are not checked.
     """
+    variant = check_variant(variant)
+    check_problem(plant, ref)
+    if isinstance(variant, int) and not isinstance(theta, jax.core.Tracer):
+        th = np.asarray(theta, dtype=np.float64)
+        if variant != 0:
+            check_positive("theta[0] (X or Km)", th[0])
+        if variant in (2, 4):
+            check_positive("theta[1] (m/M)", th[1])
+    return thesis_controller(variant, theta, plant, ref)
+
+
+def thesis_controller(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
+    """`from_thesis` without the input checks: the kernel that the optimiser and the certificate trace,
+    where a non-physical value is a point to reject (never certified), not bad input."""
     theta = jnp.asarray(theta, dtype=jnp.float64)
     p1, p2 = theta[0], theta[1]
     v = jnp.asarray(variant)
@@ -83,14 +101,16 @@ def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = 
 
 
 def thesis_vector(variant: int, named: dict[str, float]) -> Array:
-    """``theta`` from named thesis parameters (missing/unused entries -> 1.0)."""
-    names = THESIS_NAMES[int(variant)]
+    """``theta`` from named thesis parameters (missing/unused entries -> 1.0); each value positive and finite."""
+    names = THESIS_NAMES[check_variant(variant)]
     unknown = set(named) - set(names)
     if unknown:
         raise InputError(
             f"unknown parameter(s) {', '.join(sorted(unknown))} for ESπ{int(variant)}"
             f" (thesis set: {', '.join(names) or 'none'})"
         )
+    for k, v in named.items():
+        check_positive(k, v)
     full = dict(START[int(variant)])
     full.update(named)
     p1 = full.get("X", full.get("Km", 1.0))
@@ -112,6 +132,8 @@ def free_controller(
     unknown = set(named) - set(FREE_NAMES)
     if unknown:
         raise InputError(f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}")
+    for k, v in named.items():
+        check_positive(k, v)
     base = from_thesis(variant, thesis_vector(variant, {}), plant, ref)
     values = {k: named.get(k, getattr(base, k)) for k in ("Kq", "Km", "m")}
     values["Dq"] = named.get("Dq", default_dq(jnp.asarray(values["Kq"]), plant))

@@ -14,8 +14,10 @@ from ..model import (
     Controller,
     Plant,
     Reference,
-    Variant,
     Weight,
+    check_controller,
+    check_problem,
+    check_variant,
     merged_params,
     objective_row,
     physical_dict,
@@ -55,6 +57,11 @@ class Evaluation:
         return bool(self.impedance_margin_db <= 0.0)
 
     @property
+    def min_damping(self) -> float | None:
+        """The smallest damping ratio of the closed-loop poles (None without poles)."""
+        return float(np.min(self.damping)) if len(self.damping) else None
+
+    @property
     def certified(self) -> bool:
         """Stable, grid constraint met and a finite exact H∞."""
         return self.stable and self.feasible and math.isfinite(self.hinf)
@@ -69,10 +76,16 @@ class Evaluation:
             "peak_frequency": num(self.peak_frequency),
             "impedance_margin_db": num(self.impedance_margin_db),
             "impedance_margin_continuous_db": num(self.impedance_margin_continuous_db),
+            "impedance_margin_frequency": num(self.impedance_margin_frequency),
+            "feasible": self.feasible,
             "stable": self.stable,
+            "certified": self.certified,
             "max_pole_real": num(self.max_pole_real),
+            "min_pole_damping": num(self.min_damping),
             "ms_db": num(self.ms_db),
+            "ms_frequency": num(self.ms_frequency),
             "mt_db": num(self.mt_db),
+            "mt_frequency": num(self.mt_frequency),
         }
 
 
@@ -101,8 +114,15 @@ def evaluate(
     band: float = 6.0,
     named: dict | None = None,
 ) -> Evaluation:
-    """All exact figures of ESπ``variant`` with physical parameters ``c``."""
-    variant = int(Variant(variant))
+    """All exact figures of ESπ``variant`` with physical parameters ``c``.
+
+    Concrete input is checked first (`InputError` naming the argument): every
+    element the variant uses, the plant, reference, weight and band must be
+    positive and finite.
+    """
+    variant = check_variant(variant)
+    check_problem(plant, ref, weight, band)
+    check_controller(variant, c)
     f64 = lambda t: type(t)(*(jnp.asarray(x, dtype=jnp.float64) for x in t))  # noqa: E731
     c, plant, ref, weight = f64(c), f64(plant), f64(ref), f64(weight)
     obj, grid, cont, cont_f, ms, mt = _exact_figures(variant, c, plant, ref, weight, jnp.float64(band))

@@ -17,6 +17,9 @@ from ..model import (
     Rational,
     Reference,
     Sensors,
+    check_controller,
+    check_problem,
+    check_variant,
     miso_transfer_functions,
     poly,
     transfer_functions,
@@ -42,11 +45,22 @@ def freqresp(tf: Rational, omega: Array) -> Array:
     return jax.vmap(lambda n: poly.ratio(poly.scale_variable(n, w_ref), den, t))(tf.num)
 
 
-@jax.jit  # the variant is traced: one compilation serves ESπ0-4
 def frequency_responses(
     variant, c: Controller, omega: Array, plant: Plant = Plant(), ref: Reference = Reference()
 ) -> dict[str, Array]:
-    """Every function of `transfer_functions` at ω (...,) rad/s (jitted; the variant may be traced)."""
+    """Every function of `transfer_functions` at ω (...,) rad/s (jitted; the variant may be traced).
+
+    Concrete input is checked (`InputError`): the controller's elements, the plant and
+    the reference positive and finite, ω finite. Traced values are not checked.
+    """
+    variant = check_variant(variant)
+    check_problem(plant, ref)
+    check_controller(variant, c)
+    return _frequency_responses(variant, c, omega, plant, ref)
+
+
+@jax.jit  # the variant is traced: one compilation serves ESπ0-4
+def _frequency_responses(variant, c: Controller, omega: Array, plant: Plant, ref: Reference) -> dict[str, Array]:
     return {k: freqresp(tf, omega) for k, tf in transfer_functions(variant, c, plant, ref).items()}
 
 
@@ -58,7 +72,10 @@ def miso_responses(
     Keys: ``u_nq`` (u/n_q), ``u_ntheta`` (u/n_θ), ``u_tau`` (u/τ_ext, the MISO D),
     ``Z`` (τ_ext/(s q), the link impedance).
     """
-    tfs = miso_transfer_functions(int(variant), c, plant, Reference(), sensors)
+    variant = check_variant(variant)
+    check_problem(plant)
+    check_controller(variant, c)
+    tfs = miso_transfer_functions(variant, c, plant, Reference(), sensors)
     w = jnp.asarray(omega, dtype=jnp.float64)
     keys = {"u_nq": "u_nq", "u_ntheta": "u_ntheta", "u_tau": "D", "Z": "Z"}
     return {k: np.asarray(freqresp(tfs[name], w)) for k, name in keys.items()}

@@ -8,7 +8,9 @@ compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses.
 
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
 from ._experiment import (
+    BYTES_PER_SAMPLE,
     IMPACT_BACKGROUND_PSD,
+    MAX_SAMPLES,
     NOISE_PSD,
     Experiment,
     band_limited_noise,
@@ -31,7 +33,9 @@ from ._sampled import (
 )
 
 __all__ = [
+    "BYTES_PER_SAMPLE",
     "IMPACT_BACKGROUND_PSD",
+    "MAX_SAMPLES",
     "NOISE_PSD",
     "RATE",
     "SATURATION",

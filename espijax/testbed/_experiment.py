@@ -56,6 +56,26 @@ class Experiment(NamedTuple):
     excitation: np.ndarray
 
 
+#: the longest run [samples]: about 0.8 GiB of signals at `BYTES_PER_SAMPLE`
+MAX_SAMPLES = 1e7
+#: memory per sample of a run: excitations, noise, u, applied u, q and the estimator's copies [bytes]
+BYTES_PER_SAMPLE = 80
+
+
+def _check_segments(signal: str, seconds: float, segment_seconds: float, impact_period: float) -> None:
+    """A coherence needs at least two averaged segments: two impacts, or two half-overlapping noise segments."""
+    if signal == "noise" and seconds < 1.5 * segment_seconds:
+        raise InputError(
+            f"seconds: {seconds:g} s holds fewer than 2 of the {segment_seconds:g} s noise segments "
+            f"(50 % overlap), so no coherence can be estimated; give at least {1.5 * segment_seconds:g} s"
+        )
+    if signal == "impact" and seconds < 2 * impact_period:
+        raise InputError(
+            f"seconds: {seconds:g} s holds fewer than 2 impacts (one every {impact_period:g} s), "
+            f"so no coherence can be estimated; give at least {2 * impact_period:g} s"
+        )
+
+
 def run_experiment(
     variant: int,
     c: Controller,
@@ -84,6 +104,20 @@ def run_experiment(
         raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
     if not (np.isfinite(seconds) and seconds > 0):
         raise InputError(f"seconds must be positive, got {seconds!r}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+    samples = seconds * rate
+    if samples > MAX_SAMPLES:
+        raise InputError(
+            f"seconds × rate = {samples:.3g} samples, more than {MAX_SAMPLES:.0e} "
+            f"(about {samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals); shorten the run or lower the rate"
+        )
+    for name, value in (("psd", psd), ("impact_peak", impact_peak)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be a positive finite number, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise InputError(f"seed must be a whole number in [0, 2^63), got {seed!r}")
+    _check_segments(signal, seconds, segment_seconds, impact_period)
     tb = make_testbed(variant, c, plant, sensors, rate)
     if not is_stable(tb):
         raise InputError(f"the sampled loop is unstable at {rate:g} Hz: nothing to measure")

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import Controller, Plant, Sensors
+from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
 
 Array = jax.Array
@@ -47,7 +47,10 @@ def make_testbed(
     rate: float = RATE,
     saturation: float = SATURATION,
 ) -> Testbed:
-    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]."""
+    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]; concrete input checked (`InputError`)."""
+    variant = check_variant(variant)
+    check_controller(variant, c)
+    check_problem(plant)
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
     T = 1.0 / rate

@@ -51,7 +51,16 @@ from ._problem import (
     select,
 )
 from ._results import Optimum, VariantResult
-from ._run import Candidates, check_variants, optimize, run_batch, summarise
+from ._run import (
+    BYTES_PER_START,
+    MAX_BATCH_BYTES,
+    Candidates,
+    check_memory,
+    check_variants,
+    optimize,
+    run_batch,
+    summarise,
+)
 from ._sensitivity import SENSITIVITY_BASE, SENSITIVITY_PARAMS, optimum_sensitivity, reoptimised
 from ._surrogate import (
     CONSTRAINT_GRID,
@@ -64,10 +73,12 @@ from ._surrogate import (
 )
 
 __all__ = [
+    "BYTES_PER_START",
     "CERTIFY_CHUNK",
     "CONSTRAINT_GRID",
     "FREE_BOX",
     "FREE_DIM",
+    "MAX_BATCH_BYTES",
     "OBJECTIVE_GRID",
     "ROBUST_TAU",
     "SENSITIVITY_BASE",
@@ -90,6 +101,7 @@ __all__ = [
     "certify_batch",
     "certify_chunk",
     "certify_controller",
+    "check_memory",
     "check_variants",
     "controller_from_z",
     "exact_objective",

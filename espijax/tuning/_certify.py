@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model import Controller, Plant, Reference, Sensors, Variant, Weight
+from ..model import Controller, Plant, Reference, Sensors, Weight, check_controller, check_problem, check_variant
 from ..response import hinf_norm, is_hurwitz
 from ._exact import loop_margin
 from ._problem import Problem, active_mask, controller_from_z, make_problems, over_plants, problem_loop, select
@@ -90,9 +90,12 @@ def certify_controller(
     """`certify` a physical controller (floats): the SISO or, with ``sensors``, the MISO loop.
 
     Entries the variant does not use (K_m of ESπ0, m of ESπ1/3) are ignored, so
-    they may be 0.
+    they may be 0. Concrete input is checked first (`InputError`): the elements the
+    variant uses, the plant, reference, weight and band positive and finite.
     """
-    variant = int(Variant(variant))
+    variant = check_variant(variant)
+    check_controller(variant, c)
+    check_problem(plant, ref, weight, band)
     problem = select(make_problems([variant], plant, ref, weight, band, plants, sensors), 0)
     used = np.asarray(active_mask(variant, True)) > 0
     # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified

@@ -25,8 +25,8 @@ from ..model import (
     Sensors,
     Weight,
     build_loop,
-    from_thesis,
     sensor_arrays,
+    thesis_controller,
 )
 
 Array = jax.Array
@@ -92,7 +92,7 @@ def controller_from_z(problem: Problem, z: Array, free: bool) -> Controller:
     """Physical controller for log-parameters z."""
     theta = jnp.exp(z)
     if not free:
-        return from_thesis(problem.variant, theta, problem.plant, problem.ref)
+        return thesis_controller(problem.variant, theta, problem.plant, problem.ref)
     return Controller(*(theta[i] for i in range(FREE_DIM)))
 
 

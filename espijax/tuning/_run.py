@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import Plant, Reference, Sensors, Variant, Weight
+from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem
 from ._certify import Certificate, certify_batch
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check
@@ -180,6 +180,42 @@ def check_variants(variants) -> list[int]:
     return variants
 
 
+#: the largest seed (`jax.random.PRNGKey` takes a 64-bit integer)
+MAX_SEED = 2**63 - 1
+
+
+def check_run(starts, seed) -> None:
+    """``starts`` a whole number ≥ 1 and ``seed`` a whole number in [0, 2⁶³); else `InputError`."""
+    if isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1:
+        raise InputError(f"starts must be a whole number of at least 1, got {starts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= MAX_SEED:
+        raise InputError(f"seed must be a whole number in [0, {MAX_SEED}], got {seed!r}")
+
+
+#: working memory of one start in one compiled batch, per plant of the set [bytes] (measured: README)
+BYTES_PER_START = 64 * 1024
+#: the most working memory a batch may ask for [bytes]
+MAX_BATCH_BYTES = 8 * 2**30
+
+
+def check_memory(variants: int, starts: int, plants: int = 1) -> None:
+    """`InputError` if ``variants × starts`` starts over ``plants`` plants need more than `MAX_BATCH_BYTES`."""
+    need = variants * starts * plants * BYTES_PER_START
+    if need > MAX_BATCH_BYTES:
+        most = MAX_BATCH_BYTES // (variants * plants * BYTES_PER_START)
+        raise InputError(
+            f"about {need / 2**30:.3g} GiB of working memory for {variants} variant(s) × {starts} starts"
+            f" × {plants} plant(s), more than the {MAX_BATCH_BYTES / 2**30:g} GiB limit: at most {most} starts"
+        )
+
+
+def check_sensors(sensors: Sensors) -> None:
+    """Every given sensor setting (observer gain, filter corners) positive and finite."""
+    for name in ("observer_gain", "derivative_corner", "velocity_corner"):
+        if getattr(sensors, name) is not None:
+            check_positive(f"sensors.{name}", getattr(sensors, name))
+
+
 def optimize(
     variants: list[int] | tuple[int, ...] = (1, 2, 3, 4),
     starts: int = 64,
@@ -202,9 +238,19 @@ def optimize(
     thesis rules. ``devices`` (default: the first device) splits the starts over
     several devices. ``sensors`` optimises under the MISO noise model of that
     sensor set (`Sensors`) instead of the thesis's SISO model.
+
+    Input is checked before any work (`InputError`): the variants, ``starts ≥ 1``,
+    the seed, and every plant, reference, weight, band and sensor value positive and finite.
     """
     say = progress or (lambda _msg: None)
     variants = check_variants(variants)
+    check_run(starts, seed)
+    check_memory(len(variants), starts, 1 if plants is None else int(np.size(plants.K)))
+    check_problem(plant, ref, weight, band)
+    if plants is not None:
+        check_fields("plants", plants, ("M", "B", "K"))
+    if sensors is not None:
+        check_sensors(sensors)
     t0 = time.perf_counter()
     problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
     key = jax.random.PRNGKey(seed)
