@@ -1,5 +1,6 @@
 """The one-way dependency rule of ARCHITECTURE.md, read off the source: no module imports a
-higher stage, and no function imports anything but matplotlib (so `import espijax` stays light)."""
+higher stage, and no function imports anything but matplotlib or the optional python-control
+(so `import espijax` stays light)."""
 
 from __future__ import annotations
 
@@ -57,6 +58,8 @@ def _imported_units(path: Path, root: Path = PACKAGE) -> set[str]:
 
 
 MODULES = sorted(PACKAGE.rglob("*.py"))
+#: what a function may import: matplotlib (only where a plot is drawn) and python-control (never a dependency)
+OPTIONAL_LOCAL = ("matplotlib", "control")
 
 
 @pytest.mark.parametrize("path", MODULES, ids=[str(p.relative_to(PACKAGE)) for p in MODULES])
@@ -67,13 +70,14 @@ def test_no_module_imports_a_higher_stage(path):
 
 
 @pytest.mark.parametrize("path", MODULES, ids=[str(p.relative_to(PACKAGE)) for p in MODULES])
-def test_no_function_local_imports_but_matplotlib(path):
+def test_no_function_local_imports_but_matplotlib_and_optional_packages(path):
     tree = ast.parse(path.read_text())
     for fn in (n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)):
         for node in ast.walk(fn):
             if isinstance(node, ast.Import | ast.ImportFrom):
                 mods = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
-                assert all(m.startswith("matplotlib") for m in mods), f"{path.name}:{node.lineno} imports {mods}"
+                allowed = all(m.startswith(OPTIONAL_LOCAL) for m in mods)
+                assert allowed, f"{path.name}:{node.lineno} imports {mods}"
 
 
 def test_the_rule_catches_an_upward_import(tmp_path):

@@ -33,7 +33,15 @@ from ._params import (
     thesis_named,
     thesis_vector,
 )
-from ._siso import LENGTH, ClosedLoop, closed_loop, controller_terms, objective_row, transfer_functions
+from ._siso import (
+    LENGTH,
+    ClosedLoop,
+    closed_loop,
+    controller_terms,
+    controller_transfer_functions,
+    objective_row,
+    transfer_functions,
+)
 from ._types import Controller, Plant, Rational, Reference, Variant, Weight
 from ._validate import check_controller, check_fields, check_positive, check_problem, check_variant
 
@@ -63,6 +71,7 @@ __all__ = [
     "check_variant",
     "closed_loop",
     "controller_terms",
+    "controller_transfer_functions",
     "default_deta",
     "default_dq",
     "free_controller",

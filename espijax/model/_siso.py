@@ -203,3 +203,24 @@ def siso_row(cl: ClosedLoop, weight: Weight) -> Rational:
     num = jnp.stack([weight.KN * cl.N_num, poly.mul(cl.D_num, cube, length=L)], axis=0)
     den = poly.mul(cl.P, cube, length=L)
     return Rational(num, den)
+
+
+@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
+def controller_transfer_functions(variant, c: Controller, plant: Plant = Plant()) -> dict[str, Rational]:
+    """The 3-DoF controller (3.19) ``u = K_v q_d - K_y q + K_τ τ_ext`` as `Rational`s of length LENGTH.
+
+    ``K_y = n_Ky/(K d2)``, ``K_v = n1 (B s² + D_η s + K)/(K d2)``, ``K_τ = D_η s/K``
+    (module docstring); K_τ is improper by one degree, as the thesis's law is.
+    """
+    n1, n2, d2 = controller_terms(variant, c)
+    M, B, K = plant
+    z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
+    motor = poly.stack(K, c.Deta, B)
+    link = poly.stack(z, K, z, M)
+    n_Ky = poly.add(c.Deta * poly.mul(link, d2), poly.mul(motor, n2))
+    den = poly.pad(K * d2, LENGTH)
+    return {
+        "K_v": Rational(poly.mul(n1, motor, length=LENGTH), den),
+        "K_y": Rational(poly.fit(n_Ky, LENGTH), den),
+        "K_tau": Rational(poly.pad(poly.stack(z, c.Deta), LENGTH), poly.pad(poly.stack(K + z), LENGTH)),
+    }

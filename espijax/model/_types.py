@@ -10,6 +10,9 @@ import enum
 from typing import NamedTuple
 
 import jax
+import numpy as np
+
+from .._errors import InputError
 
 Array = jax.Array
 
@@ -72,7 +75,43 @@ class Controller(NamedTuple):
 
 
 class Rational(NamedTuple):
-    """``num(s)/den(s)``; num (..., L) or a row (..., r, L), den (..., L), ascending."""
+    """``num(s)/den(s)``; num (..., L) or a row (..., r, L), den (..., L), ascending and zero-padded.
+
+    `coefficients` gives numpy's form (descending, trimmed) of one concrete function, as
+    scipy.signal and python-control take it.
+    """
 
     num: Array
     den: Array
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray] | tuple[list[np.ndarray], np.ndarray]:
+        """``(num, den)`` in descending powers, leading zeros trimmed; for a row, a list of numerators."""
+        den = _descending(self.den)
+        num = np.asarray(self.num, dtype=np.float64)
+        if num.ndim == 1:
+            return _descending(num), den
+        return [_descending(n) for n in num], den
+
+    def to_scipy(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` for `scipy.signal` (``freqresp``, ``lti``, ``TransferFunction``) of a SISO function."""
+        num, den = self.coefficients()
+        if isinstance(num, list):
+            raise InputError("to_scipy takes one function: this Rational is a row; use coefficients() per entry")
+        return num, den
+
+    def to_control(self):
+        """A ``control.TransferFunction`` (python-control, never a dependency: install it to use this)."""
+        try:
+            import control  # an optional package, only where it is asked for
+        except ImportError:
+            raise InputError("to_control needs python-control: pip install control") from None
+        return control.TransferFunction(*self.to_scipy())
+
+
+def _descending(c) -> np.ndarray:
+    """Ascending padded coefficients -> numpy's descending form without leading zeros (at least one entry)."""
+    c = np.asarray(c, dtype=np.float64)
+    if c.ndim != 1:
+        raise InputError(f"coefficients: expected one polynomial, got an array of shape {c.shape}")
+    nz = np.flatnonzero(c)
+    return c[: nz[-1] + 1][::-1].copy() if nz.size else np.zeros(1)
