@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "InputError",
+    "NumericalError",
 ]
 
 
@@ -19,3 +20,8 @@ class InputError(ValueError):
 
 class ConfigError(InputError):
     """A malformed config, plant set or data file; the message names the file and key."""
+
+
+class NumericalError(ArithmeticError):
+    """A computation float64 cannot carry out (coefficients that overflow): a failed result, never a
+    property of the controller. The command line reports it in one line with exit code 1."""

@@ -203,11 +203,24 @@ def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):
     assert out.out.count("no certified point") == 4
 
 
-def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, capsys):
+@pytest.fixture(scope="module")
+def cli_run(results, tmp_path_factory):
+    """One `espijax optimize --variant all` run: its text on stdout and its JSON through --out."""
+    import contextlib
+    import io
+
     from espijax.cli import main
 
-    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--json"]) == 0
-    doc = json.loads(capsys.readouterr().out)
+    path = tmp_path_factory.mktemp("cli") / "optimize.json"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--out", str(path)])
+    return code, text.getvalue(), json.loads(path.read_text())
+
+
+def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, cli_run):
+    code, _, doc = cli_run
+    assert code == 0
     assert doc["schema_version"] == 2 and doc["verb"] == "optimize"
     assert doc["problem"]["param_set"] == "thesis" and doc["problem"]["noise_model"] == "siso"
     data = doc["variants"]
@@ -233,6 +246,21 @@ def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, capsys
         assert d["certified"] and d["stable"] and d["impedance_margin_db"] <= 0
 
 
+def test_printed_optima_round_trip_to_the_certified_points(results, cli_run):
+    # the text output's parameters, fed back through evaluate, give the certified point again
+    import re
+
+    _, text, _ = cli_run
+    assert text.startswith("problem: plant M=1, B=0.598, K=374; ESπV Kv=200, ζ=0.7")
+    for r in results:
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"ESπ{r.variant}: certified optimum"))
+        named = {("m" if k == "m/M" else k): float(v) for k, v in re.findall(r"(\w+/?\w*) = ([-+0-9.e]+)", line)}
+        assert set(named) == set(r.best.named), line
+        ev = ej.evaluate(r.variant, ej.from_thesis(r.variant, ej.thesis_vector(r.variant, named)))
+        assert ev.certified and ev.impedance_margin_db <= 0, (line, ev.impedance_margin_db)
+        assert ev.hinf == pytest.approx(r.best.hinf, rel=1e-12)  # the same point: repr round-trips floats exactly
+
+
 def test_steps_are_pure_and_jittable():
     # a step is a pure function (params, state) -> (params, state)
     init, update = ej.make_solver(ej.OptimizeConfig(optimizer="lbfgs", steps=3))
@@ -248,20 +276,3 @@ def test_steps_are_pure_and_jittable():
         float(ej.surrogate(prob, z1, False, ej.SurrogateConfig()))
         <= float(ej.surrogate(prob, z, False, ej.SurrogateConfig())) + 1e-12
     )
-
-
-def test_printed_optima_round_trip_to_the_certified_points(results, capsys):
-    # the text output's parameters, fed back through evaluate, give the certified point again
-    import re
-
-    from espijax.cli import main
-
-    assert main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0"]) == 0
-    text = capsys.readouterr().out
-    assert text.startswith("problem: plant M=1, B=0.598, K=374; ESπV Kv=200, ζ=0.7")
-    for r in results:
-        line = next(ln for ln in text.splitlines() if ln.startswith(f"ESπ{r.variant}: certified optimum"))
-        named = {("m" if k == "m/M" else k): float(v) for k, v in re.findall(r"(\w+/?\w*) = ([-+0-9.e]+)", line)}
-        ev = ej.evaluate(r.variant, ej.from_thesis(r.variant, ej.thesis_vector(r.variant, named)))
-        assert ev.certified and ev.impedance_margin_db <= 0, (line, ev.impedance_margin_db)
-        assert ev.hinf == pytest.approx(r.best.hinf, rel=1e-12)  # the same point: repr round-trips floats exactly

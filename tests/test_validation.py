@@ -65,3 +65,15 @@ def test_traced_values_are_not_checked():
 def test_valid_input_passes_unchanged():
     ev = ej.evaluate(2, C2)
     assert ev.stable and math.isfinite(ev.hinf)
+
+
+def test_an_overflow_is_a_numerical_failure_not_instability(capsys):
+    # X = 1e300 makes K_m = K_V (X + 1) ~ 2e302, and the closed-loop products overflow float64
+    c = ej.from_thesis(2, ej.thesis_vector(2, {"X": 1e300}))
+    with pytest.raises(ej.NumericalError, match="overflow"):
+        ej.evaluate(2, c)
+    from espijax.cli import main
+
+    assert main(["evaluate", "--variant", "2", "--param", "X=1e300"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("espijax: numerical failure:")

@@ -13,7 +13,7 @@ import traceback
 
 import jax
 
-from .._errors import InputError
+from .._errors import InputError, NumericalError
 from .._version import __version__
 from . import _evaluate, _optimize, _reproduce, _sweep, _testbed
 from ._options import Parser
@@ -57,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"espijax: error: {e}", file=sys.stderr)
         return 2
+    except NumericalError as e:
+        print(f"espijax: numerical failure: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("espijax: interrupted", file=sys.stderr)
         return 130

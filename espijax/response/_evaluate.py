@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import NumericalError
 from .._json import number
 from ..model import (
     Controller,
@@ -98,8 +99,16 @@ def _functions(variant: int, c: Controller, plant: Plant, ref: Reference, weight
 
 
 def _exact_figures(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
+    """The peaks of one loop; `NumericalError` first if a closed-loop coefficient overflows float64
+    (then no figure would mean anything, and 'unstable' would be a lie)."""
     # the peak kernels are jitted once per shape and shared by all variants
     row, S, T, zr, grid = _functions(variant, c, plant, ref, weight, band)
+    polys = (row.num, row.den, S.num, S.den, T.num, zr.num, zr.den)
+    if not all(bool(np.all(np.isfinite(np.asarray(p)))) for p in polys):
+        raise NumericalError(
+            f"ESπ{variant}: the closed-loop polynomial coefficients overflow float64 (beyond 1.8e308); "
+            "these parameters cannot be evaluated in double precision"
+        )
     obj = hinf_norm(row.num, row.den)
     cont, cont_f = continuous_margin(zr, band)
     return obj, grid, cont, cont_f, hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
