@@ -71,3 +71,30 @@ def test_to_control_hands_the_coefficients_to_python_control(monkeypatch):
     monkeypatch.setitem(sys.modules, "control", None)  # not installed
     with pytest.raises(ej.InputError, match="python-control"):
         tf.to_control()
+
+
+MISO_SENSORS = {
+    "sensor": ej.Sensors(),
+    "observer": ej.Sensors(observer_gain=100.0, velocity_corner=500.0),
+    "filters": ej.Sensors(velocity_corner=300.0, derivative_corner=400.0),
+}
+
+
+@pytest.mark.parametrize("sensor", list(MISO_SENSORS))
+@case_params([c for c in STABLE_CASES if "start" in c[0]])
+def test_the_miso_controller_rows_close_to_the_miso_loop(name, variant, params, sensor):
+    # u = C_q q_n + C_θ θ_n + C_τ τ_meas on the plant (θ/u = (M s² + K)/d_G, G = K/d_G,
+    # θ from the link equation): the loop's u/n_q, u/n_θ, u/τ_ext follow, evaluated by scipy
+    c, s_ = ej.Controller(**params), MISO_SENSORS[sensor]
+    rows = ej.miso_controller(variant, c, ej.Plant(), s_)
+    Cq, Ct, Cs = (scipy_response(rows[k]) for k in ("u_qn", "u_thetan", "u_tau"))
+    tfs = ej.transfer_functions(variant, c)
+    G, Gd = scipy_response(tfs["G"]), scipy_response(tfs["Gd"])
+    M, K = 1.0, 374.0
+    link = (M * (1j * W) ** 2 + K) / K  # θ = link q - τ/K
+    loop = 1 - Cq * G - Ct * link * G
+    ours = ej.miso_responses(variant, c, ej.Plant(), W, s_)
+    assert_rel(Cq / loop, ours["u_nq"], 1e-7, "u/n_q from the controller rows")
+    assert_rel(Ct / loop, ours["u_ntheta"], 1e-7, "u/n_θ from the controller rows")
+    u_tau = (Cq * Gd + Ct * (link * Gd - 1 / K) + Cs) / loop
+    assert_rel(u_tau, ours["u_tau"], 1e-7, "u/τ_ext from the controller rows")

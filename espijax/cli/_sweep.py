@@ -11,7 +11,7 @@ import jax
 from .._errors import InputError
 from .._sweep import init_distributed, load_config, run_sweep
 from . import _options as opt
-from ._render import SCHEMA_VERSION, print_json, progress_printer, sweep_lines
+from ._render import SCHEMA_VERSION, echo_lines, print_json, problem_echo, progress_printer, sweep_lines
 
 
 def add_parser(sub) -> None:
@@ -57,11 +57,13 @@ def run(args) -> int:
                 raise InputError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
             devices = devices[: args.devices]
         outcome = run_sweep(cfg, out, devices, progress=progress_printer(opt.progress_enabled(args)))
+    echo = problem_echo(cfg.plant, cfg.ref, cfg.weight, cfg.band, "free" if cfg.free else "thesis", None, cfg.plants)
     if args.json:
         print_json(
             {
                 "schema_version": SCHEMA_VERSION,
                 "verb": "sweep",
+                "problem": echo,
                 "config": cfg.canonical(),
                 "out": str(out),
                 "batches": cfg.batches,
@@ -72,5 +74,5 @@ def run(args) -> int:
             }
         )
     else:
-        print("\n".join(sweep_lines(cfg, outcome, len(devices), out)))
+        print("\n".join(echo_lines(echo) + sweep_lines(cfg, outcome, len(devices), out)))
     return 0 if all(r.best is not None for r in outcome.results) else 1

@@ -135,8 +135,8 @@ def miso_loop(variant, c: Controller, plant: Plant = Plant(), sensors: Sensors |
     return _miso_loop(variant, c, plant, sensor_arrays(sensors))
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
-def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> MisoLoop:
+def _miso_law(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> tuple[Array, Array, Array, Array]:
+    """``(r_q, r_θ, c, d)`` of the cleared law ``u = (r_q q_n + r_θ θ_n + c τ_meas) / d`` (module docstring)."""
     M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
     c = Controller(*(jnp.asarray(x, dtype=jnp.float64) for x in c))
     Kq_d, Dq_d, Km, g, massive = _switches(variant, c)
@@ -181,8 +181,13 @@ def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> M
     r_q = poly.add(poly.mul(o, p_q), poly.mul(p_tau, o_q))
     r_th = poly.add(poly.mul(o, p_th), poly.mul(p_tau, o_th))
     c_tau = jnp.where(obs, 0.0, p_tau)
-    d = poly.mul_all(L, g, o)
+    return r_q, r_th, c_tau, poly.mul_all(L, g, o)
 
+
+@jax.jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
+def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> MisoLoop:
+    r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
+    M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
     d_G, n_Gd = plant_polys(Plant(M, B, K))
     link = poly.stack(K, 0.0, M)  # M s² + K
     Ln = MISO_LENGTH
@@ -254,3 +259,22 @@ def miso_row(lp: MisoLoop, weight: Weight) -> Rational:
         ]
     )
     return Rational(num, poly.mul(lp.chi, cube, length=Ln))
+
+
+def miso_controller(
+    variant, c: Controller, plant: Plant = Plant(), sensors: Sensors | SensorArrays = Sensors()
+) -> dict[str, Rational]:
+    """The implemented controller's rows ``u = C_q q_n + C_θ θ_n + C_τ τ_meas`` as `Rational`s (MISO_LENGTH).
+
+    Keys ``u_qn``, ``u_thetan``, ``u_tau`` over one denominator d (module docstring); with a
+    momentum observer ``C_τ = 0`` (τ is estimated from q_n and θ_n).
+    """
+    return _miso_controller(variant, c, plant, sensor_arrays(sensors))
+
+
+@jax.jit
+def _miso_controller(variant, c, plant, sensors: SensorArrays) -> dict[str, Rational]:
+    r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
+    Ln = MISO_LENGTH
+    den = poly.fit(d, Ln)
+    return {key: Rational(poly.fit(n, Ln), den) for key, n in (("u_qn", r_q), ("u_thetan", r_th), ("u_tau", c_tau))}

@@ -59,10 +59,11 @@ def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
         a.set_xlabel(xl)
         a.set_ylabel(yl)
         a.grid(alpha=0.3, which="both")
-    ax[0, 1].legend(fontsize=6)
-    ax[0, 0].legend(fontsize=6)
+    # one legend for all four panels, below them, at a readable size
+    handles, labels = ax[0, 1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
     fig.suptitle("Fig 4.7: optimised ESπ1–4 against ESπ0 (K_q = K_V)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
     f = save(fig, out, "fig4_7_comparison")
     table = markdown(
         [

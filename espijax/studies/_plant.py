@@ -33,9 +33,19 @@ def fig_plant(ctx: StudyContext, out: Path) -> Artifact:
     bode(ax, w, np.asarray(freqresp(tfs["Gd"], w)), "G_d = q/τ_ext")
     ax[0].axvline(w_pole, color="k", ls=":", lw=1)
     ax[0].axvline(w_zero, color="gray", ls=":", lw=1)
-    ax[0].annotate(f"resonance {w_pole:.1f} rad/s", (w_pole, 0), xytext=(40, 20), textcoords="offset points")
+    # labels in axes-fraction heights inside the axes: clear of the title whatever the peak's height
+    at = ("data", "axes fraction")
     ax[0].annotate(
-        f"anti-resonance of G_d {w_zero:.1f} rad/s", (w_zero, -60), xytext=(-170, -30), textcoords="offset points"
+        f"resonance {w_pole:.1f} rad/s", (w_pole, 0.9), xycoords=at, xytext=(6, 0), textcoords="offset points", va="top"
+    )
+    ax[0].annotate(
+        f"anti-resonance of G_d {w_zero:.1f} rad/s",
+        (w_zero, 0.1),
+        xycoords=at,
+        xytext=(-6, 0),
+        textcoords="offset points",
+        ha="right",
+        va="bottom",
     )
     ax[0].set_title("Fig 3.1: plant and disturbance model (M=1, B=0.598, K=374)")
     ax[0].legend()

@@ -6,6 +6,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
+from ..model import Plant, Reference, Weight
 from ._band import fig_band
 from ._common import Artifact, StudyContext
 from ._comparison import fig_comparison
@@ -54,10 +55,14 @@ def reproduce(
     ``context`` shares the optima with earlier studies of the same run (default: a new one).
     """
     ctx = context or StudyContext(quick)
+    p, r, w = Plant(), Reference(), Weight()
     out.mkdir(parents=True, exist_ok=True)
     parts = [
         "# espijax: reproduction of the thesis's analysis\n",
         f"Mode: {'quick' if quick else 'full'}; figures and tables written by `espijax reproduce`.\n",
+        f"Problem: the thesis's, plant M={p.M:g}, B={p.B:g}, K={p.K:g}; ESπV Kv={r.Kv:g}, ζ={r.zeta:g}; "
+        f"w_N = {w.KN:g}/(s+{w.wc:g})³; band ±6 dB; thesis parameter set; SISO noise model (3.19), "
+        f"optima from {ctx.starts} starts per variant, seed 0.\n",
     ]
     for name in names or list(STUDIES):
         if progress:
