@@ -32,9 +32,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    variant = opt.variant(args.variant)
-    plant, ref, weight, band = opt.physics(args)
-    c, named, param_set = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
+    variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.noise_model_sensors(args)
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)
     miso = None

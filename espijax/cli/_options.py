@@ -11,6 +11,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import NamedTuple
 
 from .._errors import InputError
 from ..model import (
@@ -177,6 +178,27 @@ def controller_from_args(
     if unknown:
         raise InputError(f"unknown parameter {unknown[0]!r} (free set: {', '.join(FREE_NAMES)})")
     return free_controller(variant, named, plant, ref), {}, "free"
+
+
+class OneController(NamedTuple):
+    """The problem and controller of a verb that takes ``--variant`` and ``--param``."""
+
+    variant: int
+    plant: Plant
+    ref: Reference
+    weight: Weight
+    band: float
+    controller: Controller
+    named: dict
+    param_set: str
+
+
+def one_controller(args) -> OneController:
+    """``--variant``, the problem options and ``--param``/``--params``, checked."""
+    v = variant(args.variant)
+    plant, ref, weight, band_db = physics(args)
+    c, named, param_set = controller_from_args(v, args.param or [], args.params, plant, ref)
+    return OneController(v, plant, ref, weight, band_db, c, named, param_set)
 
 
 def add_problem_options(p: argparse.ArgumentParser) -> None:

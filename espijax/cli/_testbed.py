@@ -34,9 +34,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    variant = opt.variant(args.variant)
-    plant, ref, _weight, _band = opt.physics(args)
-    c, named, param_set = opt.controller_from_args(variant, args.param or [], args.params, plant, ref)
+    variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 32.0)
@@ -57,7 +55,7 @@ def run(args) -> int:
     summary = summarise_experiment(exp)
     summary |= {"variant": variant, "params": merged_params(named, {}), "rate_hz": rate, "seconds": seconds}
     summary["sensors"] = sensors._asdict()
-    echo = problem_echo(plant, ref, _weight, _band, param_set, sensors)
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("testbed", echo, **summary, out=str(out))
     files = write_experiment(exp, payload, out)
     if args.json:
