@@ -152,7 +152,8 @@ def _infeasible(results: list[VariantResult], band: float, robust: bool) -> int:
     else:
         li = min((r.least_infeasible for r in failed), key=lambda o: o.margin_db)
         msg = (
-            f"no start of {labels} reached the ±{band:g} dB band (least infeasible: grid margin {li.margin_db:+.4g} dB)"
+            f"no start of {labels} reached the ±{band:g} dB band "
+            f"(least infeasible: grid margin {li.margin_db:+.4g} dB, ≤ 0 would be inside)"
         )
     print(f"espijax: infeasible: {msg}", file=sys.stderr)
     return 1

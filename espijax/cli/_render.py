@@ -118,7 +118,10 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
         li = r.least_infeasible
         where = ", ".join(f"{k}={val!r}" for k, val in merged_params(li.named, li.physical).items() if val is not None)
         why = "" if li.margin_db > 0 else (" (but unstable)" if not li.stable else " (but ‖·‖∞ is infinite)")
-        return [f"{v.label}: no certified point: smallest grid margin {li.margin_db:+.4g} dB{why} at {where}"]
+        return [
+            f"{v.label}: no certified point: smallest band excess on the grid {li.margin_db:+.4g} dB "
+            f"(≤ 0 is inside){why} at {where}"
+        ]
     b = r.best
     named = "  ".join(f"{'m/M' if k == 'm' else k} = {val!r}" for k, val in b.named.items()) or "  ".join(
         f"{k} = {val!r}" for k, val in b.physical.items() if val is not None
@@ -126,7 +129,8 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
     peak = "∞" if math.isinf(b.peak_frequency) else f"{b.peak_frequency:.4g} rad/s"
     lines = [
         f"{v.label}: certified optimum  {named}",
-        f"    {label} = {b.hinf:.7g} (peak at {peak}), grid margin {b.margin_db:+.2e} dB, stable",
+        f"    {label} = {b.hinf:.7g} (peak at {peak}), band excess on the grid {b.margin_db:+.2e} dB (≤ 0 inside), "
+        "stable",
         f"    starts {r.starts}, certified end points {r.feasible_starts}, distinct optima {len(r.distinct_optima)}"
         + (
             f" (others: {', '.join(f'{o.hinf:.6g}' for o in r.distinct_optima[1:4])})"
@@ -144,7 +148,7 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
     if r.evaluation is not None:
         ev = r.evaluation
         lines.append(
-            f"    exact continuous margin {ev.impedance_margin_continuous_db:+.3g} dB, "
+            f"    band excess on [0.1, 1000] rad/s {ev.impedance_margin_continuous_db:+.3g} dB (exact), "
             f"M_S {ev.ms_db:.3g} dB, M_T {ev.mt_db:.3g} dB"
         )
     if default_problem and r.variant in TABLE_4_1 and b.named:
