@@ -206,3 +206,13 @@ def test_version_flag(capsys):
         cli(capsys, "--version")
     assert done.value.code == 0
     assert capsys.readouterr().out.strip() == f"espijax {ej.__version__}"
+
+
+def test_the_default_testbed_folder_is_never_an_existing_one(tmp_path):
+    from espijax.cli._options import new_folder  # the chooser of the default --out
+
+    base = tmp_path / "out" / "testbed"
+    assert new_folder(str(base)) == base and not base.exists()  # chosen, not created: the writer creates it
+    base.mkdir(parents=True)
+    (tmp_path / "out" / "testbed-2").mkdir()
+    assert new_folder(str(base)) == tmp_path / "out" / "testbed-3"

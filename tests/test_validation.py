@@ -77,3 +77,25 @@ def test_an_overflow_is_a_numerical_failure_not_instability(capsys):
     assert main(["evaluate", "--variant", "2", "--param", "X=1e300"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("espijax: numerical failure:")
+
+
+def test_an_overflowing_testbed_is_a_numerical_failure(capsys, tmp_path):
+    from espijax.cli import main
+
+    code = main(
+        [
+            "testbed",
+            "--variant",
+            "2",
+            "--param",
+            "X=1e300",
+            "--signal",
+            "noise",
+            "--seconds",
+            "4",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and err[0].startswith("espijax: numerical failure:"), err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 from .._errors import InputError
@@ -147,6 +148,13 @@ def _infeasible(results: list[VariantResult], band: float, robust: bool) -> int:
     if not failed:
         return 0
     labels = ", ".join(Variant(r.variant).label for r in failed)
+    if any(not math.isfinite(r.least_infeasible.margin_db) for r in failed if r.least_infeasible is not None):
+        print(
+            f"espijax: numerical failure: {labels}: the closed loop cannot be evaluated in float64 at any start "
+            "(coefficients overflow); check the plant, reference and weight",
+            file=sys.stderr,
+        )
+        return 1
     if robust:
         msg = f"no robust controller of {labels} meets the ±{band:g} dB band on every plant"
     else:

@@ -258,11 +258,18 @@ def output_folder(option: str, path: str) -> Path:
 
 
 def new_folder(base: str) -> Path:
-    """The first of ``base``, ``base-2``, ``base-3``, ... that does not exist, created (never an existing folder)."""
+    """The first of ``base``, ``base-2``, ``base-3``, ... that does not exist (never an existing folder).
+
+    Not created here (the writer creates it); its nearest existing ancestor is tried by writing.
+    """
     p, k = Path(base), 2
     while p.exists():
         p, k = Path(f"{base}-{k}"), k + 1
-    return output_folder("--out", str(p))
+    ancestor = p.parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    output_folder("--out", str(ancestor))
+    return p
 
 
 def add_progress_option(p: argparse.ArgumentParser) -> None:

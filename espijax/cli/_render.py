@@ -114,6 +114,8 @@ def print_table(rows: list[tuple[str, str]]) -> None:
 def result_lines(r: VariantResult, band: float, default_problem: bool, label: str = "‖[w_N N, D]‖∞") -> list[str]:
     """The text of one variant's optimisation result (with the Table 4.1 comparison on the default problem)."""
     v = Variant(r.variant)
+    if r.best is None and not math.isfinite(r.least_infeasible.margin_db):
+        return [f"{v.label}: numerical failure: no start could be evaluated in float64 (non-finite band excess)"]
     if r.best is None:
         li = r.least_infeasible
         where = ", ".join(f"{k}={val!r}" for k, val in merged_params(li.named, li.physical).items() if val is not None)

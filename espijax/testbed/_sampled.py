@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, NumericalError
 from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
 
@@ -54,8 +54,15 @@ def make_testbed(
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
     T = 1.0 / rate
-    phi, gamma = zoh(*plant_matrices(plant), T)
-    return Testbed(phi, gamma, tustin(*controller_matrices(variant, c, plant, sensors), T), float(rate), saturation)
+    with np.errstate(all="ignore"):  # an overflow is reported below, as what it is
+        phi, gamma = zoh(*plant_matrices(plant), T)
+        ctrl = tustin(*controller_matrices(variant, c, plant, sensors), T)
+    if not all(np.all(np.isfinite(m)) for m in (phi, gamma, *ctrl)):
+        raise NumericalError(
+            f"ESπ{variant}: the sampled loop's matrices overflow float64 at {rate:g} Hz; "
+            "these parameters cannot be simulated in double precision"
+        )
+    return Testbed(phi, gamma, ctrl, float(rate), saturation)
 
 
 def closed_loop_matrices(tb: Testbed):

@@ -1,0 +1,84 @@
+"""What a question costs: wall time of each verb in a fresh process, cold and warm, against the JAX floor.
+
+`python experiments/bench_latency.py [--repeats N]` prints, for `evaluate`, `optimize --variant all`
+(64 starts), `testbed` (noise, 4 s) and `reproduce --quick`:
+
+- the floor: a fresh `python -c` that imports jax, enables x64 and runs one tiny jitted function
+  (median of ``--repeats``);
+- cold (an empty compilation cache folder) and warm (the same folder again) wall times, each in a
+  fresh process, and their ratios to the floor;
+- the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
+
+A benchmark, not a test: it prints figures and checks nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+FLOOR = "import jax; jax.config.update('jax_enable_x64', True); jax.jit(lambda x: x + 1)(1.0).block_until_ready()"
+
+# runs one verb in-process with jax.monitoring listeners, and prints the compile-time totals on stderr
+PROBE = """
+import json, sys, collections
+from jax import monitoring
+tot = collections.Counter()
+monitoring.register_event_duration_secs_listener(lambda name, d, **kw: tot.update({name: d}))
+from espijax.cli import main
+code = main(sys.argv[1:])
+keys = {"trace": "/jax/core/compile/jaxpr_trace_duration", "lower": "/jax/core/compile/jaxpr_to_mlir_module_duration",
+        "compile": "/jax/core/compile/backend_compile_duration"}
+print("PROBE " + json.dumps({k: tot[v] for k, v in keys.items()}), file=sys.stderr)
+sys.exit(code)
+"""
+
+
+def wall(argv: list[str], env: dict) -> tuple[float, dict]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True, env=env)
+    seconds = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}): {proc.stderr.strip()[-300:]}")
+    probe = [ln for ln in proc.stderr.splitlines() if ln.startswith("PROBE ")]
+    return seconds, json.loads(probe[-1][6:]) if probe else {}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="floor runs (median)")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="espijax-latency-"))
+    env = dict(os.environ)
+    floor = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
+    verbs = {
+        "evaluate --variant 2 --json": ["evaluate", "--variant", "2", "--json"],
+        "optimize --variant all --json": ["optimize", "--variant", "all", "--json"],
+        "testbed noise 4 s --json": ["testbed", "--variant", "2", "--signal", "noise", "--seconds", "4", "--json"],
+        "reproduce --quick": ["reproduce", "--quick"],
+    }
+    print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s (median of {args.repeats})")
+    print(
+        f"{'command':<32} {'cold s':>7} {'warm s':>7} {'cold/floor':>10} {'warm/floor':>10}  warm: trace/lower/compile"
+    )
+    for i, (name, argv) in enumerate(verbs.items()):
+        cache = work / f"cache{i}"
+        out = work / f"out{i}"
+        extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce") else []
+        run_env = env | {"ESPIJAX_CACHE": str(cache)}
+        cmd = [sys.executable, "-c", PROBE, *argv, *extra]
+        cold, _ = wall(cmd, run_env)
+        warm, probe = wall(cmd, run_env)
+        parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
+        print(f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}  {parts}")
+
+
+if __name__ == "__main__":
+    main()
