@@ -216,3 +216,12 @@ def test_the_default_testbed_folder_is_never_an_existing_one(tmp_path):
     base.mkdir(parents=True)
     (tmp_path / "out" / "testbed-2").mkdir()
     assert new_folder(str(base)) == tmp_path / "out" / "testbed-3"
+
+
+def test_evaluate_text_lists_each_parameter_once_in_full_precision(capsys):
+    code, stdout, _ = cli(capsys, "evaluate", "--variant", "4", "--param", "Km=801.653962353394")
+    assert code == 0
+    names = [line.split()[0] for line in stdout.splitlines()]
+    assert names.count("Km") == 1 and names.count("m/M") == 1 and names.count("m") == 1  # m/M and m [kg m²]
+    assert any(line.split() == ["Km", "801.653962353394"] for line in stdout.splitlines())
+    assert stdout.startswith("problem ")

@@ -53,7 +53,10 @@ def run(args) -> int:
     rows = [("problem", echo_lines(echo)[0].removeprefix("problem: ")), ("variant", Variant(variant).label)]
     # parameters in full precision (shortest round-trip repr): the printed values give the same point back
     rows += [("m/M" if k == "m" else k, repr(val)) for k, val in named.items()]
-    rows += [(k, f"{val!r}{UNITS[k]}") for k, val in ev.physical.items() if val is not None and k not in named]
+    # Km is listed once; the physical m [kg m²] stays beside the thesis's m/M
+    rows += [
+        (k, f"{val!r}{UNITS[k]}") for k, val in ev.physical.items() if val is not None and k not in named.keys() - {"m"}
+    ]
     rows += [
         ("‖[w_N N, D]‖∞", fmt(ev.hinf)),
         ("peak frequency", fmt(ev.peak_frequency, " rad/s")),
