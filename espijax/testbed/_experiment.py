@@ -62,6 +62,27 @@ MAX_SAMPLES = 1e7
 BYTES_PER_SAMPLE = 80
 
 
+def _check_run(signal: str, seconds: float, rate: float, psd, impact_peak: float, seed) -> None:
+    """The run's settings, before any work: `InputError` naming the first bad one."""
+    if signal not in ("noise", "impact"):
+        raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
+    if not (np.isfinite(seconds) and seconds > 0):
+        raise InputError(f"seconds must be positive, got {seconds!r}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+    samples = seconds * rate
+    if samples > MAX_SAMPLES:
+        raise InputError(
+            f"seconds × rate = {samples:.3g} samples, more than {MAX_SAMPLES:.0e} "
+            f"(about {samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals); shorten the run or lower the rate"
+        )
+    for name, value in (("psd", psd), ("impact_peak", impact_peak)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be a positive finite number, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
+        raise InputError(f"seed must be a whole number in [0, 2^63), got {seed!r}")
+
+
 def _check_segments(signal: str, seconds: float, segment_seconds: float, impact_period: float) -> None:
     """A coherence needs at least two averaged segments: two impacts, or two half-overlapping noise segments."""
     if signal == "noise" and seconds < 1.5 * segment_seconds:
@@ -100,23 +121,7 @@ def run_experiment(
     has no energy, as on the testbed (Fig 4.16). The exponential window's time
     constant is ``impact_window`` of the impact period.
     """
-    if signal not in ("noise", "impact"):
-        raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
-    if not (np.isfinite(seconds) and seconds > 0):
-        raise InputError(f"seconds must be positive, got {seconds!r}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
-    samples = seconds * rate
-    if samples > MAX_SAMPLES:
-        raise InputError(
-            f"seconds × rate = {samples:.3g} samples, more than {MAX_SAMPLES:.0e} "
-            f"(about {samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals); shorten the run or lower the rate"
-        )
-    for name, value in (("psd", psd), ("impact_peak", impact_peak)):
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise InputError(f"{name} must be a positive finite number, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
-        raise InputError(f"seed must be a whole number in [0, 2^63), got {seed!r}")
+    _check_run(signal, seconds, rate, psd, impact_peak, seed)
     _check_segments(signal, seconds, segment_seconds, impact_period)
     tb = make_testbed(variant, c, plant, sensors, rate)
     if not is_stable(tb):
