@@ -22,6 +22,7 @@ from ..model import (
     Reference,
     Sensors,
     Weight,
+    check_seed,
     free_controller,
     from_thesis,
     thesis_named,
@@ -77,8 +78,6 @@ def keyvals(option: str, text: str | None, allowed: tuple[str, ...]) -> dict[str
 #: the widest impedance band accepted [dB]: ±60 dB is a factor of 1000 in |Z/Z_V|, past which
 #: the constraint no longer shapes the loop
 MAX_BAND_DB = 60.0
-#: the largest seed (`jax.random.PRNGKey` and numpy's generator take 64-bit integers)
-MAX_SEED = 2**63 - 1
 
 
 def band(value: float) -> float:
@@ -91,9 +90,7 @@ def band(value: float) -> float:
 
 def seed(value: int) -> int:
     """``--seed`` in [0, 2⁶³)."""
-    if not 0 <= value <= MAX_SEED:
-        raise InputError(f"--seed must be a whole number in [0, {MAX_SEED}], got {value}")
-    return value
+    return check_seed(value, "--seed")
 
 
 def physics(args) -> tuple[Plant, Reference, Weight, float]:

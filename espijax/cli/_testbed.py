@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import math
-
-from .._errors import InputError
 from ..model import merged_params
-from ..testbed import BYTES_PER_SAMPLE, MAX_SAMPLES, RATE, TESTBED_SENSORS, run_experiment, summarise_experiment
+from ..testbed import RATE, TESTBED_SENSORS, check_samples, run_experiment, summarise_experiment
 from . import _options as opt
 from ._render import echo_lines, print_json, problem_echo, progress_printer, testbed_lines, versioned, write_experiment
 
@@ -42,11 +39,7 @@ def run(args) -> int:
     if args.signal == "impact":
         extra |= {"impact_peak": opt.positive("--impact-peak", args.impact_peak)}
     seed = opt.seed(args.seed)
-    if not math.isfinite(seconds * rate) or seconds * rate > MAX_SAMPLES:
-        raise InputError(
-            f"--seconds {seconds:g} × --rate {rate:g} = {seconds * rate:.3g} samples, more than {MAX_SAMPLES:.0e} "
-            f"(about {seconds * rate * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals)"
-        )
+    check_samples(seconds, rate, ("--seconds", "--rate"))
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
     say = progress_printer(opt.progress_enabled(args, quiet=args.json)) or (lambda _msg: None)
     say(f"{args.signal} test: {seconds * rate:.0f} samples at {rate:g} Hz")

@@ -44,11 +44,20 @@ from ._siso import (
     transfer_functions,
 )
 from ._types import Controller, Plant, Rational, Reference, Variant, Weight
-from ._validate import check_controller, check_fields, check_positive, check_problem, check_variant
+from ._validate import (
+    MAX_SEED,
+    check_controller,
+    check_fields,
+    check_positive,
+    check_problem,
+    check_seed,
+    check_variant,
+)
 
 __all__ = [
     "FREE_NAMES",
     "LENGTH",
+    "MAX_SEED",
     "MISO_LENGTH",
     "START",
     "TABLE_4_1",
@@ -69,6 +78,7 @@ __all__ = [
     "check_fields",
     "check_positive",
     "check_problem",
+    "check_seed",
     "check_variant",
     "closed_loop",
     "controller_terms",

@@ -34,6 +34,17 @@ def check_positive(name: str, value) -> None:
         raise InputError(f"{name} must be positive and finite, got {shown!r}")
 
 
+#: the largest seed (`jax.random.PRNGKey` and numpy's generator take 64-bit integers)
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(seed, name: str = "seed") -> int:
+    """``seed`` a whole number in [0, `MAX_SEED`], else `InputError` naming ``name``."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= MAX_SEED:
+        raise InputError(f"{name} must be a whole number in [0, {MAX_SEED}], got {seed!r}")
+    return int(seed)
+
+
 def check_fields(owner: str, values, names: tuple[str, ...]) -> None:
     """`check_positive` of the named fields of a NamedTuple, named ``owner.field``."""
     for name in names:

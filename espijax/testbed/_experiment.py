@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import Controller, Plant, Sensors, transfer_functions
+from ..model import Controller, Plant, Sensors, check_seed, transfer_functions
 from ..response import freqresp, miso_responses
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
 from ._sampled import RATE, TESTBED_SENSORS, Run, is_stable, make_testbed, sampled_response, simulate
@@ -70,17 +70,21 @@ def _check_run(signal: str, seconds: float, rate: float, psd, impact_peak: float
         raise InputError(f"seconds must be positive, got {seconds!r}")
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
-    samples = seconds * rate
-    if samples > MAX_SAMPLES:
-        raise InputError(
-            f"seconds × rate = {samples:.3g} samples, more than {MAX_SAMPLES:.0e} "
-            f"(about {samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals); shorten the run or lower the rate"
-        )
+    check_samples(seconds, rate)
     for name, value in (("psd", psd), ("impact_peak", impact_peak)):
         if value is not None and not (np.isfinite(value) and value > 0):
             raise InputError(f"{name} must be a positive finite number, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
-        raise InputError(f"seed must be a whole number in [0, 2^63), got {seed!r}")
+    check_seed(seed)
+
+
+def check_samples(seconds: float, rate: float, names: tuple[str, str] = ("seconds", "rate")) -> None:
+    """`InputError` (naming ``names``) if ``seconds × rate`` exceeds `MAX_SAMPLES`, with the memory it would take."""
+    samples = seconds * rate
+    if not np.isfinite(samples) or samples > MAX_SAMPLES:
+        raise InputError(
+            f"{names[0]} {seconds:g} × {names[1]} {rate:g} = {samples:.3g} samples, more than {MAX_SAMPLES:.0e} "
+            f"(about {samples * BYTES_PER_SAMPLE / 2**30:.3g} GiB of signals); shorten the run or lower the rate"
+        )
 
 
 def _check_segments(signal: str, seconds: float, segment_seconds: float, impact_period: float) -> None:

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem
+from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem, check_seed
 from ._certify import Certificate, certify_batch
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check
@@ -180,16 +180,11 @@ def check_variants(variants) -> list[int]:
     return variants
 
 
-#: the largest seed (`jax.random.PRNGKey` takes a 64-bit integer)
-MAX_SEED = 2**63 - 1
-
-
 def check_run(starts, seed) -> None:
     """``starts`` a whole number ≥ 1 and ``seed`` a whole number in [0, 2⁶³); else `InputError`."""
     if isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1:
         raise InputError(f"starts must be a whole number of at least 1, got {starts!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= MAX_SEED:
-        raise InputError(f"seed must be a whole number in [0, {MAX_SEED}], got {seed!r}")
+    check_seed(seed)
 
 
 #: working memory of one start in one compiled batch, per plant of the set [bytes] (measured: README)
