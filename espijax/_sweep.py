@@ -303,8 +303,8 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
     manifest_path, records_path = out / "manifest.json", out / "records.jsonl"
     # a folder without a complete record holds nothing to lose: a sweep that failed before its
     # first batch (a bad config found late, an interrupt) does not keep its folder from another config
-    held = bool(read_records(records_path)[0])
-    if manifest_path.exists() and held:
+    records, good = read_records(records_path)
+    if manifest_path.exists() and records:
         try:
             old = json.loads(manifest_path.read_text())["config_hash"]
         except (ValueError, KeyError):
@@ -319,7 +319,6 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
         tmp = out / "manifest.json.tmp"
         tmp.write_text(dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
         os.replace(tmp, manifest_path)
-    records, good = read_records(records_path)
     if writer and records_path.exists() and records_path.stat().st_size != good:
         with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
             fh.truncate(good)
