@@ -11,7 +11,7 @@ import jax
 from .._errors import InputError
 from .._sweep import init_distributed, load_config, run_sweep
 from . import _options as opt
-from ._render import SCHEMA_VERSION, echo_lines, print_json, problem_echo, progress_printer, sweep_lines
+from ._render import echo_lines, print_json, problem_echo, progress_printer, sweep_lines, versioned
 
 
 def add_parser(sub) -> None:
@@ -60,18 +60,17 @@ def run(args) -> int:
     echo = problem_echo(cfg.plant, cfg.ref, cfg.weight, cfg.band, "free" if cfg.free else "thesis", None, cfg.plants)
     if args.json:
         print_json(
-            {
-                "schema_version": SCHEMA_VERSION,
-                "verb": "sweep",
-                "problem": echo,
-                "config": cfg.canonical(),
-                "out": str(out),
-                "batches": cfg.batches,
-                "batches_run": outcome.batches_run,
-                "batches_resumed": outcome.batches_resumed,
-                "devices": len(devices),
-                "results": [r.to_json() for r in outcome.results],
-            }
+            versioned(
+                "sweep",
+                echo,
+                config=cfg.canonical(),
+                out=str(out),
+                batches=cfg.batches,
+                batches_run=outcome.batches_run,
+                batches_resumed=outcome.batches_resumed,
+                devices=len(devices),
+                results=[r.to_json() for r in outcome.results],
+            )
         )
     else:
         print("\n".join(echo_lines(echo) + sweep_lines(cfg, outcome, len(devices), out)))
