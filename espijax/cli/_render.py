@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .._json import dumps
-from .._plot import new_figure
+from .._plot import db, new_figure
 from ..model import TABLE_4_1, Variant, merged_params
 from ..testbed import Experiment
 from ..tuning import VariantResult
@@ -171,7 +171,6 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = exp.estimate
-    db = lambda h: 20 * np.log10(np.abs(h))  # noqa: E731
     with np.errstate(divide="ignore"):
         table = np.column_stack(
             [
