@@ -2,7 +2,7 @@
 
 Importing espijax enables float64 in JAX (``jax_enable_x64``). The public surface
 is every stage's ``__all__``, re-exported here in stage order (ARCHITECTURE.md):
-model → response → tuning → robust/sweep/testbed → studies; `espijax.cli` is the
+model → response → tuning (and proof, independent of JAX) → robust/sweep/testbed → studies; `espijax.cli` is the
 command line.
 """
 
@@ -11,7 +11,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 # ruff: noqa: E402, F403 - the star imports re-export each stage's __all__, its one list of public names
-from . import _config, _errors, _json, _robust, _sweep, model, response, studies, testbed, tuning
+from . import _config, _errors, _json, _robust, _sweep, model, proof, response, studies, testbed, tuning
 from ._config import *
 from ._errors import *
 from ._json import *
@@ -19,6 +19,7 @@ from ._robust import *
 from ._sweep import *
 from ._version import __version__
 from .model import *
+from .proof import *
 from .response import *
 from .studies import *
 from .testbed import *
@@ -31,6 +32,7 @@ __all__ = [
     *model.__all__,
     *response.__all__,
     *tuning.__all__,
+    *proof.__all__,
     *_robust.__all__,
     *_sweep.__all__,
     *testbed.__all__,

@@ -8,6 +8,8 @@ models (Section 3.3, appendix) are solved as linear systems at each s.
 
 from __future__ import annotations
 
+import functools
+
 import mpmath as mp
 
 mp.mp.dps = 50
@@ -147,6 +149,17 @@ def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True):
         if v_inf >= best[0]:
             best = (v_inf, mp.inf)
     return best
+
+
+@functools.cache
+def _objective_peak(variant, items, n):
+    return peak(lambda w: objective_gain(variant, dict(items), w), n=n)
+
+
+def objective_peak(variant, params, n=600):
+    """`peak` of `objective_gain` (‖[w_N N, D]‖∞ to ~40 digits, and where), computed once per case
+    in a test session (the peak-search and the proof tests share it)."""
+    return _objective_peak(variant, tuple(sorted(params.items())), n)
 
 
 def miso_linear_solve(variant, p, omega, plant=PLANT, observer_gain=None, derivative_corner=None, velocity_corner=None):

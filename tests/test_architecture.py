@@ -23,6 +23,7 @@ STAGES = {
     "model": 1,
     "response": 2,
     "tuning": 3,
+    "proof": 3,
     "_robust": 4,
     "_sweep": 4,
     "testbed": 4,
@@ -93,3 +94,26 @@ def test_import_espijax_loads_neither_matplotlib_nor_scipy():
     code = "import sys, espijax; print(sorted(m for m in ('matplotlib', 'scipy') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+#: what the proof stage may import: the standard library and espijax's base modules, nothing of JAX
+PROOF_ALLOWED = {"__future__", "dataclasses", "fractions", "json", "math", "pathlib", "typing"}
+
+
+@pytest.mark.parametrize("path", sorted((PACKAGE / "proof").glob("*.py")), ids=lambda p: p.name)
+def test_the_proof_stage_is_independent_of_jax_and_the_float_pipeline(path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 1:  # within the proof package
+                continue
+            if node.level == 2:  # espijax's base: errors only
+                assert node.module == "_errors", f"{path.name}:{node.lineno} imports ..{node.module}"
+                continue
+            mods = [node.module]
+        else:
+            continue
+        for m in mods:
+            assert m.split(".")[0] in PROOF_ALLOWED, f"{path.name}:{node.lineno} imports {m}"

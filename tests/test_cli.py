@@ -30,6 +30,7 @@ KEYS = {
     "ms_frequency",
     "mt_db",
     "mt_frequency",
+    "proof",
 }
 PROBLEM_KEYS = {"plant", "reference", "weight", "band_db", "param_set", "noise_model", "sensors", "plant_set_size"}
 

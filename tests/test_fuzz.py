@@ -13,6 +13,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 import scipy.linalg
 
 import espijax as ej
@@ -68,7 +69,9 @@ def independent_margin(variant, p, plant, ref=ej.Reference(), band=6.0):
     return float(np.max(np.abs(20 * np.log10(np.abs(Z / Zv))))) - band
 
 
-def test_no_false_certificate_in_ten_thousand_random_cases():
+@pytest.fixture(scope="module")
+def fuzz():
+    """The 10,048 cases and their certificates, computed once for the module."""
     rng = np.random.default_rng(6)
     variants = rng.integers(1, 5, PROBLEMS)
     half = PROBLEMS // 2
@@ -97,7 +100,11 @@ def test_no_false_certificate_in_ten_thousand_random_cases():
         band=jnp.full(PROBLEMS, f(6.0)),
     )
     cert = jax.tree.map(np.asarray, certify_chunk(True, problems, jnp.asarray(z)))
+    return variants, plants, theta, z, cert
 
+
+def test_no_false_certificate_in_ten_thousand_random_cases(fuzz):
+    variants, plants, theta, z, cert = fuzz
     # m is not an element of ESπ1/3: its value may be anything there
     used = np.ones((PROBLEMS, 1, 5), dtype=bool)
     used[np.isin(variants, (1, 3)), :, 4] = False
@@ -149,3 +156,34 @@ def test_gradients_are_finite_inside_the_start_boxes_and_at_their_corners():
         )
         g = np.asarray(grad(prob, z))
         assert np.isfinite(g).all(), (v, z[~np.isfinite(g).all(axis=1)])
+
+
+def test_the_exact_proof_agrees_with_the_certificate_on_a_fuzz_sample(fuzz):
+    """A sample of the physical fuzz cases (both halves, certified or not) re-proven in exact
+    arithmetic (`espijax.proof`): the same stability, the same grid verdict wherever the float
+    margin is more than 1e-9 dB from the band's edge, and every certified H∞ inside the enclosure."""
+    from espijax.proof import ExactProblem, prove_point
+
+    variants, plants, theta, z, cert = fuzz
+    rng = np.random.default_rng(11)
+    with np.errstate(invalid="ignore"):
+        physical = (theta > 0).all(axis=2) & np.isfinite(theta).all(axis=2) & (plants > 0).all(axis=1)[:, None]
+    certified = np.argwhere(cert.certified & physical)
+    others = np.argwhere(~cert.certified & physical)
+    sample = [
+        *certified[rng.choice(len(certified), 8, replace=False)],
+        *others[rng.choice(len(others), 8, replace=False)],
+    ]
+    for i, j in sample:
+        v = int(variants[i])
+        params = dict(zip(("Kq", "Km", "Dq", "Deta", "m"), map(float, theta[i, j]), strict=True))
+        problem = ExactProblem.of(tuple(map(float, plants[i])), (200.0, 0.7), (150.0, 100.0), 6.0)
+        proof = prove_point(v, params, problem)
+        case = (v, params, plants[i].tolist())
+        assert proof.stable == bool(cert.stable[i, j]), case
+        margin = float(cert.margin_db[i, j])
+        if proof.stable and abs(margin) > 1e-9:
+            assert proof.grid_band_inside == (margin <= 0), (case, margin)
+        if cert.certified[i, j]:
+            enc = proof.hinf
+            assert enc.proven and enc.lo * (1 - 1e-9) <= float(cert.hinf[i, j]) <= enc.hi * (1 + 1e-9), case

@@ -105,3 +105,7 @@ def test_cli_optimize_miso_json_matches_the_api(espi2, capsys):
     assert data["noise_model"] == "miso" and data["sensors"]["observer_gain"] is None
     assert data["hinf"] == pytest.approx(espi2.best.hinf, rel=1e-12)  # same seed, same kernels
     assert "table_4_1" not in data  # the SISO comparison is not printed for the MISO model
+    # the MISO optimum is proven on the MISO loop (χ with observer and filters rebuilt exactly)
+    proof = data["proof"]
+    assert proof["certified"] and proof["grid_band"] == "inside"
+    assert proof["hinf_enclosure"][0] * (1 - 1e-12) <= data["hinf"] <= proof["hinf_enclosure"][1]

@@ -215,11 +215,11 @@ def cli_run(results, tmp_path_factory):
     text = io.StringIO()
     with contextlib.redirect_stdout(text):
         code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--out", str(path)])
-    return code, text.getvalue(), json.loads(path.read_text())
+    return code, text.getvalue(), json.loads(path.read_text()), path
 
 
 def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, cli_run):
-    code, _, doc = cli_run
+    code, _, doc, _ = cli_run
     assert code == 0
     assert doc["schema_version"] == 2 and doc["verb"] == "optimize"
     assert doc["problem"]["param_set"] == "thesis" and doc["problem"]["noise_model"] == "siso"
@@ -228,8 +228,10 @@ def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, cli_ru
     # a second, independent run with the same seed gives the same result, bit for bit
     for d, r in zip(data, results, strict=True):
         ref = r.to_json()
-        for key in ("params", "hinf", "peak_frequency", "impedance_margin_db", "distinct_optima", "local_check"):
+        for key in ("params", "hinf", "peak_frequency", "impedance_margin_db", "local_check"):
             assert json.dumps(d[key]) == json.dumps(ref[key]), key
+        unproven = [{k: v for k, v in o.items() if k != "proof"} for o in d["distinct_optima"]]  # the CLI adds proofs
+        assert json.dumps(unproven) == json.dumps(ref["distinct_optima"])
     for d in data:
         assert {
             "variant",
@@ -246,11 +248,33 @@ def test_cli_optimize_json_keys_and_a_fixed_seed_is_reproducible(results, cli_ru
         assert d["certified"] and d["stable"] and d["impedance_margin_db"] <= 0
 
 
+def test_every_reported_point_carries_its_proof_and_verify_reproves_the_file(cli_run, capsys):
+    from espijax.cli import main
+
+    _, text, doc, path = cli_run
+    points = []
+    for d in doc["variants"]:
+        points += [d, *d["distinct_optima"], *([d["table_4_1"]] if "table_4_1" in d else [])]
+    for p in points:
+        proof = p["proof"]
+        # optima are certified; the rounded Table 4.1 points of ESπ1/3 sit just outside (+1.6e-5, +1.4e-4 dB)
+        claimed = p.get("certified", True)
+        assert proof["stable"] and proof["certified"] == claimed
+        assert proof["grid_band"] == ("inside" if claimed else "outside")
+        lo, hi = proof["hinf_enclosure"]
+        # the float peak search's value lies in the exact enclosure (to its ~1e-13 accuracy)
+        assert lo * (1 - 1e-12) <= p["hinf"] <= hi and hi / lo - 1 <= 1e-10
+    assert text.count("‖·‖∞ ∈ [") == len(points)  # one proof line per point in the text
+    assert main(["verify", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "REFUTED" not in out and "UNDECIDED" not in out and f"on {len(points)} point(s)" in out
+
+
 def test_printed_optima_round_trip_to_the_certified_points(results, cli_run):
     # the text output's parameters, fed back through evaluate, give the certified point again
     import re
 
-    _, text, _ = cli_run
+    _, text, _, _ = cli_run
     assert text.startswith("problem: plant M=1, B=0.598, K=374; ESπV Kv=200, ζ=0.7")
     for r in results:
         line = next(ln for ln in text.splitlines() if ln.startswith(f"ESπ{r.variant}: certified optimum"))

@@ -12,7 +12,7 @@ import pytest
 from conftest import STABLE_CASES, case_params
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import objective_gain, peak, three_dof
+from reference import objective_peak, peak, three_dof
 
 import espijax as ej
 from espijax import poly
@@ -29,7 +29,7 @@ def padded(*coeffs):
 @case_params(STABLE_CASES)
 def test_objective_hinf_matches_mpmath(name, variant, params):
     pk = ej.objective(variant, controller(params))
-    ref_value, ref_freq = peak(lambda w: objective_gain(variant, params, w), n=600)
+    ref_value, ref_freq = objective_peak(variant, params)
     # 1e-9 is the bound; the reference is refined to ~1e-30 by golden section
     assert float(pk.value) == pytest.approx(float(ref_value), rel=1e-9)
     if ref_freq == mp.inf:

@@ -101,6 +101,20 @@ def test_robust_optimum_is_certified_on_every_plant_by_the_per_plant_path(robust
 
 
 @pytest.mark.slow
+def test_robust_and_nominal_optima_are_proven_plant_by_plant(robust_json):
+    from espijax import points_of, verify_points
+
+    _, payload = robust_json
+    for entry in payload["variants"]:
+        proof = entry["robust"]["proof"]
+        assert proof["certified"] and "(2 plant(s))" in proof["stability"]
+        lo, hi = proof["hinf_enclosure"]
+        assert lo * (1 - 1e-12) <= entry["robust"]["hinf"] <= hi  # the worst plant's norm, enclosed
+    verdicts = verify_points(points_of(payload, "robust"))
+    assert verdicts and all(v.status == "proven" for v in verdicts), [v for v in verdicts if v.status != "proven"][:3]
+
+
+@pytest.mark.slow
 def test_price_of_robustness_is_consistent(robust_json):
     _, payload = robust_json
     for entry in payload["variants"]:

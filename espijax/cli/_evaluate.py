@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..model import Variant
+from ..proof import attach_proofs, proof_line
 from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
@@ -47,8 +48,10 @@ def run(args) -> int:
             "sensors": sensors._asdict(),
         }
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
+    payload = versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso}))
+    proofs = [proof for _, proof in attach_proofs(payload)]
     if args.json:
-        print_json(versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso})))
+        print_json(payload)
         return 0
     rows = [("problem", echo_lines(echo)[0].removeprefix("problem: ")), ("variant", Variant(variant).label)]
     # parameters in full precision (shortest round-trip repr): the printed values give the same point back
@@ -79,5 +82,9 @@ def run(args) -> int:
             ("MISO band excess, grid (≤ 0 inside)", fmt(miso["impedance_margin_db"], " dB")),
             ("MISO stable (χ Hurwitz)", fmt(miso["stable"])),
         ]
+    rows += [
+        ("proof" if i == 0 else "MISO proof", proof_line(p).removeprefix("proof (exact): "))
+        for i, p in enumerate(proofs)
+    ]
     print_table(rows)
     return 0

@@ -15,11 +15,11 @@ import jax
 
 from .._errors import InputError, NumericalError
 from .._version import __version__
-from . import _evaluate, _optimize, _reproduce, _sweep, _testbed
+from . import _evaluate, _optimize, _reproduce, _sweep, _testbed, _verify
 from ._options import Parser
 
-_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce)
-_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce")
+_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify)
+_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify")
 
 
 def build_parser() -> Parser:

@@ -8,6 +8,7 @@ import sys
 from .._errors import InputError
 from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
+from ..proof import attach_proofs
 from ..response import evaluate
 from ..tuning import OptimizeConfig, VariantResult, check_memory, optimize
 from . import _options as opt
@@ -17,6 +18,7 @@ from ._render import (
     print_json,
     problem_echo,
     progress_printer,
+    proof_lines,
     result_lines,
     robust_lines,
     versioned,
@@ -107,6 +109,7 @@ def run(args) -> int:
         if r.thesis is not None:
             d["table_4_1"] = r.thesis.to_json()
     payload = versioned("optimize", echo, variants=variants_json)
+    proofs = attach_proofs(payload)
     if out is not None:
         write_json(out, payload)
     if args.json:
@@ -115,6 +118,7 @@ def run(args) -> int:
         print("\n".join(echo_lines(echo)))
         for r in results:
             print("\n".join(result_lines(r, band, default_problem, objective_label(sensors))))
+        print("\n".join(proof_lines(proofs)))
     return _infeasible(results, band, robust=False)
 
 
@@ -131,14 +135,14 @@ def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
         payload["variants"].append(
             {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
         )
+    proofs = attach_proofs(payload)
     if out is not None:
         write_json(out, payload)
     if args.json:
         print_json(payload)
     else:
-        print(
-            "\n".join(echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, objective_label(sensors)))
-        )
+        lines = echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, objective_label(sensors))
+        print("\n".join(lines + proof_lines(proofs)))
     return _infeasible(robust, band, robust=True)
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from .._json import dumps
 from .._plot import db, new_figure
 from ..model import TABLE_4_1, Variant, merged_params
+from ..proof import proof_line
 from ..testbed import Experiment
 from ..tuning import VariantResult
 
@@ -164,6 +165,14 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
             f"ours {100 * (b.hinf / t.hinf - 1):+.3f} % in ‖·‖∞, parameters {rel}"
         )
     return lines
+
+
+def proof_lines(proofs) -> list[str]:
+    """The proofs of a document's points (`espijax.proof.attach_proofs`), one line each."""
+    if not proofs:
+        return []
+    lines = ["proofs (exact rational arithmetic; `espijax verify` re-checks a JSON file):"]
+    return lines + [f"    {pt.label}: {proof_line(proof).removeprefix('proof (exact): ')}" for pt, proof in proofs]
 
 
 def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:

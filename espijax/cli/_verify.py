@@ -1,0 +1,42 @@
+"""``espijax verify FILE.json``: re-prove every point of a result file from the file alone.
+
+Exit 0 when every claim is proven, 1 when any is refuted or undecided (each named), 2 for
+a file that is not an espijax result.
+"""
+
+from __future__ import annotations
+
+from ..proof import read_points, verify_points
+from ._render import print_json, versioned
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("verify", help="re-prove a result file (optimize, evaluate, sweep JSON) in exact arithmetic")
+    p.add_argument("file", help="a JSON file that espijax wrote (optimize/evaluate --json or --out, a sweep's results)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    points = read_points(args.file)
+    verdicts = verify_points(points)
+    failed = [v for v in verdicts if v.status != "proven"]
+    labels = len({p.label for p in points})
+    if args.json:
+        print_json(
+            versioned(
+                "verify",
+                {"file": args.file},
+                points=labels,
+                claims=len(verdicts),
+                proven=len(verdicts) - len(failed),
+                verdicts=[v.to_json() for v in verdicts],
+            )
+        )
+    else:
+        print(f"verifying {args.file}: every point re-proven from its parameters and the problem in the file")
+        for v in verdicts:
+            mark = {"proven": "proven   ", "refuted": "REFUTED  ", "undecided": "UNDECIDED"}[v.status]
+            print(f"{mark} {v.point}: {v.claim}: {v.detail}")
+        print(f"{args.file}: {len(verdicts) - len(failed)} of {len(verdicts)} claims proven on {labels} point(s)")
+    return 1 if failed else 0

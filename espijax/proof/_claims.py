@@ -1,0 +1,237 @@
+"""Claims of a result file, re-proven: what `espijax verify` checks.
+
+A result point claims, through its fields:
+
+- ``stable``: the closed loop is stable (or not);
+- ``hinf``: the value of ‖·‖∞ ("inf" for an unstable or improper loop);
+- ``impedance_margin_db`` ≤ 0: every thesis-grid point inside the band (> 0: one outside);
+- ``impedance_margin_continuous_db`` ≤ 0: the band holds on all of [0.1, 1000] rad/s;
+- ``certified``: stable, grid band inside and a finite ‖·‖∞;
+- a ``proof`` block: the verdicts written with the point.
+
+Each claim is **proven**, **refuted** or **undecided**. A claimed ‖·‖∞ is proven when it
+lies in the proven enclosure widened by `CLAIM_RTOL` (the float peak search's value is
+accurate to about 1e-13 relative; the enclosure is 1e-10 wide).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._prove import PointProof, prove_point
+
+#: relative tolerance of a claimed ‖·‖∞ against the proven enclosure
+CLAIM_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One claim of one point: ``status`` is "proven", "refuted" or "undecided"."""
+
+    point: str
+    claim: str
+    status: str
+    detail: str
+
+    def to_json(self) -> dict:
+        return {"point": self.point, "claim": self.claim, "status": self.status, "detail": self.detail}
+
+
+def _number(x) -> float | None:
+    """A JSON number by the espijax number policy ("inf", "-inf" strings; null: absent)."""
+    if x is None or isinstance(x, bool):
+        return None
+    if isinstance(x, str):
+        return {"inf": math.inf, "-inf": -math.inf}.get(x)
+    return float(x)
+
+
+def _verdict(point: str, claim: str, claimed, proven, detail: str) -> Verdict:
+    if proven is None:
+        return Verdict(point, claim, "undecided", detail)
+    return Verdict(point, claim, "proven" if claimed == proven else "refuted", detail)
+
+
+def _hinf_verdict(point: str, claimed: float, proof: PointProof) -> Verdict:
+    enc = proof.hinf
+    if enc is None:  # unstable: the objective is ∞ by definition
+        ok = claimed == math.inf
+        return Verdict(point, "hinf", "proven" if ok else "refuted", f"claimed {claimed!r}; the loop is unstable: ∞")
+    where = f"claimed {claimed!r}; proven ‖·‖∞ ∈ [{enc.lo!r}, {enc.hi!r}]"
+    if not enc.proven:
+        if claimed < enc.lo * (1 - CLAIM_RTOL):
+            return Verdict(point, "hinf", "refuted", where + " (below the proven lower bound)")
+        return Verdict(point, "hinf", "undecided", where + " (the upper bound could not be proven)")
+    if claimed < enc.lo * (1 - CLAIM_RTOL):
+        return Verdict(point, "hinf", "refuted", where + " (below the true norm)")
+    if claimed > enc.hi * (1 + CLAIM_RTOL):
+        return Verdict(point, "hinf", "refuted", where + " (above the true norm)")
+    return Verdict(point, "hinf", "proven", where)
+
+
+def _band_word(inside: bool | None) -> str:
+    return {True: "inside", False: "outside", None: "undecided"}[inside]
+
+
+def check_point(label: str, fields: dict, proof: PointProof) -> list[Verdict]:
+    """The verdicts on the claims in ``fields`` (a point of a result file) against ``proof``."""
+    out = []
+    if isinstance(fields.get("stable"), bool):
+        out.append(_verdict(label, "stable", fields["stable"], proof.stable, f"Routh–Hurwitz: {_stability(proof)}"))
+    hinf = _number(fields.get("hinf"))
+    if hinf is not None:
+        out.append(_hinf_verdict(label, hinf, proof))
+    margin = _number(fields.get("impedance_margin_db"))
+    if margin is not None and not math.isnan(margin):
+        out.append(
+            _verdict(
+                label,
+                "grid band",
+                margin <= 0,
+                proof.grid_band_inside,
+                f"claimed {'inside' if margin <= 0 else 'outside'} (margin {margin!r} dB); "
+                f"proven {_band_word(proof.grid_band_inside)}{_grid_where(proof)}",
+            )
+        )
+    cont = _number(fields.get("impedance_margin_continuous_db"))
+    if cont is not None and not math.isnan(cont):
+        out.append(
+            _verdict(
+                label,
+                "continuous band",
+                cont <= 0,
+                proof.continuous_band_inside,
+                f"claimed {'inside' if cont <= 0 else 'outside'} (margin {cont!r} dB); "
+                f"proven {_band_word(proof.continuous_band_inside)}{_continuous_where(proof)}",
+            )
+        )
+    if isinstance(fields.get("certified"), bool):
+        proven = proof.certified if proof.grid_band_inside is not None or not proof.stable else None
+        detail = f"claimed {fields['certified']}; proven {'undecided' if proven is None else proven}"
+        out.append(
+            _verdict(
+                label, "certified", fields["certified"], proven, detail + " (stable, grid band inside, finite ‖·‖∞)"
+            )
+        )
+    if isinstance(fields.get("proof"), dict):
+        out += _check_proof_block(label, fields["proof"], proof)
+    return out
+
+
+def _check_proof_block(label: str, block: dict, proof: PointProof) -> list[Verdict]:
+    """A written proof block must say what the proof says now."""
+    fresh = proof_json(proof)
+    out = []
+    for key in ("stable", "grid_band", "continuous_band"):
+        if key in block:
+            ok = block[key] == fresh[key]
+            out.append(
+                Verdict(
+                    label, f"proof.{key}", "proven" if ok else "refuted", f"written {block[key]!r}, now {fresh[key]!r}"
+                )
+            )
+    if "hinf_enclosure" in block and fresh["hinf_enclosure"] is not None and block["hinf_enclosure"] is not None:
+        lo, hi = (_number(x) for x in block["hinf_enclosure"])
+        new_lo, new_hi = (_number(x) for x in fresh["hinf_enclosure"])
+        ok = lo <= new_hi * (1 + CLAIM_RTOL) and new_lo <= hi * (1 + CLAIM_RTOL)
+        out.append(
+            Verdict(
+                label,
+                "proof.hinf_enclosure",
+                "proven" if ok else "refuted",
+                f"written [{lo!r}, {hi!r}], now [{new_lo!r}, {new_hi!r}]",
+            )
+        )
+    return out
+
+
+def _stability(proof: PointProof) -> str:
+    bad = [lp.stability for lp in proof.loops if not lp.stability.stable]
+    if not bad:
+        return f"every root of χ in the open left half plane ({len(proof.loops)} plant(s))"
+    s = bad[0]
+    n = (
+        "a zero in the first column"
+        if s.right_half_plane_roots is None
+        else f"{s.right_half_plane_roots} root(s) with Re ≥ 0"
+    )
+    root = f", a real root in [{s.real_root[0]:.6g}, {s.real_root[1]:.6g}]" if s.real_root else ""
+    return f"unstable: {n}{root}"
+
+
+def _grid_where(proof: PointProof) -> str:
+    for lp in proof.loops:
+        f, w = lp.grid_band.first_outside, lp.grid_band.worst_outside
+        if f:
+            return (
+                f" (first at ω = {f[0]:g} rad/s, {f[2]} side, excess {f[1]:.3g} dB; "
+                f"largest at ω = {w[0]:g} rad/s, {w[1]:.6g} dB)"
+            )
+    return ""
+
+
+def _continuous_where(proof: PointProof) -> str:
+    for lp in proof.loops:
+        cb = lp.continuous_band
+        if cb.inside is False:
+            return f" (on ω ∈ [{cb.outside_on[0]:.9g}, {cb.outside_on[1]:.9g}] rad/s, {cb.side} side)"
+    return ""
+
+
+def proof_json(proof: PointProof) -> dict:
+    """The ``proof`` block of a point in a result file (floats by the JSON number policy)."""
+    enc = proof.hinf
+    grid = next((lp.grid_band for lp in proof.loops if lp.grid_band.first_outside), None)
+    cont = next((lp.continuous_band for lp in proof.loops if lp.continuous_band.inside is False), None)
+    return {
+        "method": "exact rational arithmetic (espijax.proof)",
+        "stable": proof.stable,
+        "stability": _stability(proof),
+        "hinf_enclosure": None if enc is None else [enc.lo, enc.hi],
+        "hinf_upper_bound_proven": None if enc is None else enc.proven,
+        "hinf_witness_frequency": None if enc is None else enc.witness,
+        "grid_band": _band_word(proof.grid_band_inside),
+        "grid_band_first_outside": None if grid is None else _outside_json(grid.first_outside),
+        "grid_band_worst_outside": None if grid is None else _outside_json(grid.worst_outside),
+        "continuous_band": _band_word(proof.continuous_band_inside),
+        "continuous_band_outside_on": None if cont is None else list(cont.outside_on),
+        "certified": proof.certified,
+    }
+
+
+def _outside_json(o: tuple[float, float, str]) -> dict:
+    return {"frequency": o[0], "excess_db": o[1], "side": o[2]}
+
+
+def proof_line(proof: PointProof) -> str:
+    """The proof of a point in one line of text."""
+    enc = proof.hinf
+    stable = "stable" if proof.stable else "UNSTABLE"
+    hinf = "‖·‖∞ = ∞ (unstable)" if enc is None else f"‖·‖∞ ∈ [{enc.lo:.12g}, {enc.hi:.12g}]"
+    if enc is not None and not enc.proven:
+        hinf += " (upper bound not proven)"
+    grid = f"grid band {_band_word(proof.grid_band_inside)}{_grid_where(proof)}"
+    cont = f"continuous band {_band_word(proof.continuous_band_inside)}{_continuous_where(proof)}"
+    return f"proof (exact): {stable}, {hinf}, {grid}, {cont}"
+
+
+def prove_points(points) -> list[PointProof]:
+    """`prove_point` of each `ResultPoint`; a point met twice (the optimum is also its first distinct
+    optimum) is proven once."""
+    cache: dict = {}
+    out = []
+    for pt in points:
+        key = (pt.variant, tuple(sorted((k, v) for k, v in pt.params.items() if v is not None)), id(pt.problem))
+        if key not in cache:
+            cache[key] = prove_point(pt.variant, pt.params, pt.problem)
+        out.append(cache[key])
+    return out
+
+
+def verify_points(points) -> list[Verdict]:
+    """Re-prove each `ResultPoint` and check its claims (its fields and the claims its place implies)."""
+    out = []
+    for pt, proof in zip(points, prove_points(points), strict=True):
+        out += check_point(pt.label, {**pt.implied, **pt.fields}, proof)
+    return out

@@ -1,0 +1,165 @@
+"""Result files as points to prove: the documents that `optimize`, `evaluate` and `sweep` write.
+
+Every point is rebuilt from the file alone: the problem from the document's echo (or a
+sweep's config), the controller from the physical parameters the point prints.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import NamedTuple
+
+from .._errors import InputError
+from ._claims import proof_json, prove_points
+from ._prove import ExactProblem, PointProof
+
+
+class ResultPoint(NamedTuple):
+    """A reported point: ``fields`` is the point's own object in the document (its claims; a
+    ``proof`` block is written into it), ``implied`` the claims its place makes (a distinct
+    optimum is certified)."""
+
+    label: str
+    variant: int
+    params: dict
+    fields: dict
+    problem: ExactProblem
+    implied: dict
+
+
+def _get(d: dict, key: str, where: str):
+    if not isinstance(d, dict) or key not in d:
+        raise InputError(f"{where}: no key {key!r}")
+    return d[key]
+
+
+def _problem(echo: dict, where: str, sensors=None, plants=None) -> ExactProblem:
+    plant = _get(echo, "plant", where)
+    ref = _get(echo, "reference", where)
+    weight = _get(echo, "weight", where)
+    band = echo.get("band_db", echo.get("band"))
+    rows = None if plants is None else [(_get(p, "M", where), _get(p, "B", where), _get(p, "K", where)) for p in plants]
+    try:
+        return ExactProblem.of(
+            (_get(plant, "M", where), _get(plant, "B", where), _get(plant, "K", where)),
+            (_get(ref, "Kv", where), _get(ref, "zeta", where)),
+            (_get(weight, "KN", where), _get(weight, "wc", where)),
+            band,
+            sensors,
+            rows,
+        )
+    except InputError as e:
+        raise InputError(f"{where}: {e}") from None
+
+
+def _variant(d: dict, where: str) -> int:
+    v = _get(d, "variant", where)
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 4:
+        raise InputError(f"{where}: variant must be 0..4, got {v!r}")
+    return v
+
+
+def _params(d: dict, where: str) -> dict:
+    p = _get(d, "params", where)
+    if not isinstance(p, dict):
+        raise InputError(f"{where}: params must be an object")
+    return p
+
+
+def _result_points(label: str, r: dict, problem: ExactProblem, where: str) -> list[ResultPoint]:
+    """The points of one variant result (`VariantResult.to_json`): the optimum, its distinct
+    optima (certified by construction), the least infeasible point, the Table 4.1 point."""
+    v = _variant(r, where)
+    out = []
+    if r.get("certified") and "params" in r:
+        out.append(ResultPoint(f"{label} optimum", v, _params(r, where), r, problem, {}))
+        for j, o in enumerate(r.get("distinct_optima") or []):
+            out.append(
+                ResultPoint(f"{label} distinct optimum {j + 1}", v, _params(o, where), o, problem, {"certified": True})
+            )
+    li = r.get("least_infeasible")
+    if isinstance(li, dict):
+        out.append(ResultPoint(f"{label} least infeasible point", v, _params(li, where), li, problem, {}))
+    t41 = r.get("table_4_1")
+    if isinstance(t41, dict):
+        t41_problem = _nominal_siso(problem)
+        out.append(
+            ResultPoint(f"{label} Table 4.1 point", _variant(t41, where), _params(t41, where), t41, t41_problem, {})
+        )
+    return out
+
+
+def _nominal_siso(problem: ExactProblem) -> ExactProblem:
+    """The Table 4.1 points are evaluated on the nominal SISO problem."""
+    return ExactProblem(problem.plants[:1], problem.ref, problem.weight, problem.band_db, None)
+
+
+def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
+    """Every reported point of a result document (see the module docstring)."""
+    verb = doc.get("verb") if isinstance(doc, dict) else None
+    if verb is None and isinstance(doc, dict) and "results" in doc and sibling_manifest is not None:
+        cfg = _get(sibling_manifest, "config", where)
+        verb, doc = "sweep", {"config": cfg, "results": doc["results"], "problem": cfg}
+    if verb == "evaluate":
+        echo = _get(doc, "problem", where)
+        v = _variant(doc, where)
+        pts = [ResultPoint(f"ESπ{v} evaluate (SISO)", v, _params(doc, where), doc, _problem(echo, where), {})]
+        if isinstance(doc.get("miso"), dict):
+            miso = doc["miso"]
+            prob = _problem(echo, where, sensors=_get(miso, "sensors", where))
+            pts.append(ResultPoint(f"ESπ{v} evaluate (MISO)", v, _params(doc, where), miso, prob, {}))
+        return pts
+    if verb == "optimize":
+        echo = _get(doc, "problem", where)
+        nominal = _problem(echo, where, sensors=echo.get("sensors"))
+        pts = []
+        if doc.get("plants") is not None:
+            robust = _problem(echo, where, sensors=echo.get("sensors"), plants=doc["plants"])
+            for entry in _get(doc, "variants", where):
+                v = _variant(entry, where)
+                pts += _result_points(f"ESπ{v} robust", _get(entry, "robust", where), robust, where)
+                pts += _result_points(f"ESπ{v} nominal", _get(entry, "nominal", where), nominal, where)
+            return pts
+        for r in _get(doc, "variants", where):
+            pts += _result_points(f"ESπ{_variant(r, where)}", r, nominal, where)
+        return pts
+    if verb == "sweep":
+        cfg = _get(doc, "config", where)
+        prob = _problem(cfg, where, plants=cfg.get("plants"))
+        pts = []
+        for r in _get(doc, "results", where):
+            pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
+        return pts
+    raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})")
+
+
+def read_points(path: str) -> list[ResultPoint]:
+    """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(f"{path}: not a readable JSON file ({type(e).__name__})") from None
+    manifest = None
+    if isinstance(doc, dict) and "verb" not in doc and (p.parent / "manifest.json").exists():
+        try:
+            manifest = json.loads((p.parent / "manifest.json").read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError):
+            raise InputError(f"{p.parent / 'manifest.json'}: not a readable JSON file") from None
+    pts = points_of(doc, path, manifest)
+    if not pts:
+        raise InputError(f"{path}: no reported point to verify")
+    return pts
+
+
+def attach_proofs(doc: dict) -> list[tuple[ResultPoint, PointProof]]:
+    """Prove every reported point of a document a verb is about to write, and write each
+    point's ``proof`` block into it (the same traversal `espijax verify` reads back)."""
+    points = points_of(doc, "output")
+    proofs = prove_points(points)
+    for pt, proof in zip(points, proofs, strict=True):
+        pt.fields["proof"] = proof_json(proof)
+    return list(zip(points, proofs, strict=True))

@@ -1,0 +1,174 @@
+"""Proof of one reported point: a controller on a problem, from its floats alone.
+
+`prove_point` rebuilds the loop on every plant of the problem (`siso_loop` or
+`miso_loop`), proves stability, encloses H∞ and decides the band on the thesis grid and
+on the continuous interval. Like the float certificate, a plant set is proven plant by
+plant, and the enclosure is that of the worst plant: ``[max_p lo_p, max_p hi_p]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+from .._errors import InputError
+from ._bounds import (
+    ContinuousBandProof,
+    Enclosure,
+    GridBandProof,
+    StabilityProof,
+    prove_continuous_band,
+    prove_grid_band,
+    prove_hinf,
+    prove_stability,
+)
+from ._loops import exact_miso_loop, exact_siso_loop
+
+CONTROLLER_KEYS = ("Kq", "Km", "Dq", "Deta", "m")
+SENSOR_KEYS = ("observer_gain", "derivative_corner", "velocity_corner")
+
+
+@dataclass(frozen=True)
+class ExactProblem:
+    """A problem as exact rationals: ``plants`` (the nominal plant, or the set), ``ref``
+    (K_V, ζ), ``weight`` (K_N, ω_c), ``band_db`` and ``sensors`` (None: the SISO loop)."""
+
+    plants: tuple[tuple[Fraction, Fraction, Fraction], ...]
+    ref: tuple[Fraction, Fraction]
+    weight: tuple[Fraction, Fraction]
+    band_db: float
+    sensors: dict | None
+
+    @staticmethod
+    def of(plant, ref, weight, band_db: float, sensors: dict | None = None, plants=None) -> ExactProblem:
+        """From floats: ``plant``/``plants`` rows (M, B, K), ``ref`` (Kv, ζ), ``weight`` (KN, ω_c)."""
+        rows = [plant] if plants is None else list(plants)
+        if not rows:
+            raise InputError("proof: the plant set is empty")
+        exact_rows = tuple(tuple(_positive(f"plant {k}", x) for k, x in zip("MBK", r, strict=True)) for r in rows)
+        sens = None
+        if sensors is not None:
+            unknown = set(sensors) - set(SENSOR_KEYS)
+            if unknown:
+                raise InputError(f"proof: unknown sensor key(s) {', '.join(sorted(unknown))}")
+            sens = {k: None if sensors.get(k) is None else _positive(k, sensors[k]) for k in SENSOR_KEYS}
+        return ExactProblem(
+            plants=exact_rows,
+            ref=(_positive("Kv", ref[0]), _positive("zeta", ref[1])),
+            weight=(_positive("KN", weight[0]), _positive("wc", weight[1])),
+            band_db=float(_positive("band_db", band_db)),
+            sensors=sens,
+        )
+
+
+def _finite(name: str, x) -> Fraction:
+    if isinstance(x, bool) or not isinstance(x, int | float | Fraction):
+        raise InputError(f"proof: {name} must be a number, got {x!r}")
+    if not math.isfinite(x):
+        raise InputError(f"proof: {name} must be finite, got {x!r}")
+    return Fraction(x)
+
+
+def _positive(name: str, x) -> Fraction:
+    value = _finite(name, x)
+    if value <= 0:
+        raise InputError(f"proof: {name} must be positive, got {x!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class LoopProof:
+    """The proofs on one plant."""
+
+    stability: StabilityProof
+    hinf: Enclosure | None  # None where the loop is unstable (then ‖·‖∞ is taken as ∞)
+    grid_band: GridBandProof
+    continuous_band: ContinuousBandProof
+
+
+@dataclass(frozen=True)
+class PointProof:
+    """The proofs of one point, on every plant; the worst plant decides each figure."""
+
+    variant: int
+    loops: tuple[LoopProof, ...]
+
+    @property
+    def stable(self) -> bool:
+        return all(lp.stability.stable for lp in self.loops)
+
+    @property
+    def hinf(self) -> Enclosure | None:
+        """The worst plant's enclosure (None if any loop is unstable)."""
+        if not self.stable:
+            return None
+        encs = [lp.hinf for lp in self.loops]
+        worst = max(encs, key=lambda e: e.lo_squared if math.isfinite(e.lo) else math.inf)
+        hi = max(e.hi for e in encs)
+        return Enclosure(worst.lo, hi, worst.witness, all(e.proven for e in encs), worst.lo_squared, worst.hi_squared)
+
+    @property
+    def grid_band_inside(self) -> bool | None:
+        return _all3(lp.grid_band.inside for lp in self.loops)
+
+    @property
+    def continuous_band_inside(self) -> bool | None:
+        return _all3(lp.continuous_band.inside for lp in self.loops)
+
+    @property
+    def certified(self) -> bool:
+        """What the float certificate claims, proven: stable, grid band inside, finite H∞ (proven)."""
+        h = self.hinf
+        return self.stable and self.grid_band_inside is True and h is not None and h.proven and math.isfinite(h.hi)
+
+
+def _all3(values) -> bool | None:
+    """Three-valued conjunction: False if any is False, else None if any is None, else True."""
+    values = list(values)
+    if any(v is False for v in values):
+        return False
+    return None if any(v is None for v in values) else True
+
+
+def exact_controller(variant: int, params: dict) -> dict[str, Fraction]:
+    """The physical controller as exact rationals; entries the variant does not use are 0.
+
+    Any finite value is accepted: a non-physical controller (a negative K_m or m) is a point
+    to prove unstable or infeasible, not bad input.
+    """
+    if variant not in range(5):
+        raise InputError(f"proof: variant must be 0..4, got {variant!r}")
+    used = {"Kq", "Dq", "Deta"} | ({"Km"} if variant else set()) | ({"m"} if variant in (2, 4) else set())
+    out = {}
+    for k in CONTROLLER_KEYS:
+        if k in used:
+            if params.get(k) is None:
+                raise InputError(f"proof: ESπ{variant} needs the physical parameter {k}")
+            out[k] = _finite(k, params[k])
+        else:
+            out[k] = Fraction(0)
+    return out
+
+
+def prove_point(variant: int, params: dict, problem: ExactProblem) -> PointProof:
+    """Prove one point: ``params`` holds the physical Kq, Km, Dq, Deta, m (floats, as a result
+    file prints them; unused entries may be None)."""
+    c = exact_controller(variant, params)
+    loops = []
+    for plant in problem.plants:
+        if problem.sensors is None:
+            lp = exact_siso_loop(variant, c, plant, problem.ref, problem.weight)
+        else:
+            lp = exact_miso_loop(variant, c, plant, problem.ref, problem.weight, problem.sensors)
+        stability = prove_stability(lp.characteristic)
+        hinf = prove_hinf(*lp.objective) if stability.stable else None
+        loops.append(
+            LoopProof(
+                stability,
+                hinf,
+                prove_grid_band(*lp.band, problem.band_db),
+                prove_continuous_band(*lp.band, problem.band_db),
+            )
+        )
+    return PointProof(variant, tuple(loops))
