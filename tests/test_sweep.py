@@ -124,6 +124,17 @@ def whole(tmp_path_factory):
 
 
 @pytest.mark.slow
+def test_verify_reproves_a_sweeps_results_file_from_its_manifest(whole, capsys):
+    from espijax.cli import main
+
+    out, outcome = whole
+    assert main(["verify", str(out / "results.json"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    # every variant's optimum and distinct optima, re-proven from the file and its manifest alone
+    assert doc["points"] >= len(outcome.results) and doc["proven"] == doc["claims"]
+
+
+@pytest.mark.slow
 def test_a_sweep_resumes_after_a_partial_record(whole, tmp_path):
     out, outcome = whole
     assert outcome.batches_run == 2 and outcome.batches_resumed == 0
