@@ -3,7 +3,8 @@
 A plant set is a `Plant` whose leaves have shape (P,). It is given as
 
 - a grid: the Cartesian product of per-parameter value lists (``M``, ``B``,
-  ``K``; a parameter not listed keeps its nominal value), each list either
+  ``K`` and the dampers ``dK``, ``dtheta``, ``dq``, which may be 0; a parameter not
+  listed keeps its nominal value), each list either
   explicit values or ``min``/``max``/``count`` (linearly spaced, ends included);
 - or explicit samples ``[{M = .., B = .., K = ..}, ...]``.
 
@@ -33,16 +34,14 @@ import numpy as np
 
 from ._config import config_number, read_toml
 from ._errors import ConfigError
-from .model import Plant, Reference, Sensors, Weight
+from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Sensors, Weight
 from .tuning import Optimum, certify_controller
 
-PLANT_KEYS = ("M", "B", "K")
 #: the largest plant set a command accepts (every stage is vmapped over it)
 MAX_PLANTS = 4096
 
 __all__ = [
     "MAX_PLANTS",
-    "PLANT_KEYS",
     "load_plant_set",
     "parse_plant_range",
     "plant_grid",
@@ -52,12 +51,12 @@ __all__ = [
 ]
 
 
-def _values(where: str, spec) -> list[float]:
-    """An explicit list, a single number, or ``{min, max, count}``."""
+def _values(where: str, spec, positive: bool = True) -> list[float]:
+    """An explicit list, a single number, or ``{min, max, count}`` (non-negative for a damper)."""
     if isinstance(spec, list):
         if not spec:
             raise ConfigError(f"{where}: empty list")
-        return [config_number(f"{where}[{i}]", v) for i, v in enumerate(spec)]
+        return [config_number(f"{where}[{i}]", v, positive=positive) for i, v in enumerate(spec)]
     if isinstance(spec, dict):
         unknown = set(spec) - {"min", "max", "count"}
         if unknown:
@@ -65,7 +64,8 @@ def _values(where: str, spec) -> list[float]:
         for k in ("min", "max", "count"):
             if k not in spec:
                 raise ConfigError(f"{where}.{k}: missing")
-        lo, hi = config_number(f"{where}.min", spec["min"]), config_number(f"{where}.max", spec["max"])
+        lo = config_number(f"{where}.min", spec["min"], positive=positive)
+        hi = config_number(f"{where}.max", spec["max"], positive=positive)
         count = config_number(f"{where}.count", spec["count"], int)
         if count > MAX_PLANTS:
             raise ConfigError(f"{where}.count: {count} values, more than the {MAX_PLANTS} plants a set may hold")
@@ -74,7 +74,7 @@ def _values(where: str, spec) -> list[float]:
         if count == 1 and hi != lo:
             raise ConfigError(f"{where}.count: 1 point cannot span {lo:g}..{hi:g}")
         return [float(v) for v in np.linspace(lo, hi, count)]
-    return [config_number(where, spec)]
+    return [config_number(where, spec, positive=positive)]
 
 
 def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
@@ -84,7 +84,7 @@ def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
     if size > MAX_PLANTS:  # refused before the product is built
         raise ConfigError(f"plant set: {size} plants, more than {MAX_PLANTS}")
     rows = np.array(list(itertools.product(*axes)), dtype=np.float64)
-    return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
+    return Plant(*(jnp.asarray(rows[:, i]) for i in range(len(PLANT_KEYS))))
 
 
 def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> Plant:
@@ -99,11 +99,12 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
     if "grid" in table:
         grid = table["grid"]
         if not isinstance(grid, dict) or not grid:
-            raise ConfigError(f"{where}.grid: expected a non-empty table of M, B, K")
+            raise ConfigError(f"{where}.grid: expected a non-empty table of {', '.join(PLANT_KEYS)}")
         bad = set(grid) - set(PLANT_KEYS)
         if bad:
-            raise ConfigError(f"{where}.grid.{sorted(bad)[0]}: unknown plant parameter (use M, B, K)")
-        return plant_grid(nominal, {k: _values(f"{where}.grid.{k}", v) for k, v in grid.items()})
+            raise ConfigError(f"{where}.grid.{sorted(bad)[0]}: unknown plant parameter (use {', '.join(PLANT_KEYS)})")
+        values = {k: _values(f"{where}.grid.{k}", v, positive=k not in DAMPERS) for k, v in grid.items()}
+        return plant_grid(nominal, values)
     samples = table["samples"]
     if not isinstance(samples, list) or not samples:
         raise ConfigError(f"{where}.samples: expected a non-empty list of {{M, B, K}} tables")
@@ -115,10 +116,19 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
             raise ConfigError(f"{where}.samples[{i}]: expected a table {{M, B, K}}")
         bad = set(s) - set(PLANT_KEYS)
         if bad:
-            raise ConfigError(f"{where}.samples[{i}].{sorted(bad)[0]}: unknown plant parameter (use M, B, K)")
-        rows.append([config_number(f"{where}.samples[{i}].{k}", s.get(k, getattr(nominal, k))) for k in PLANT_KEYS])
+            raise ConfigError(
+                f"{where}.samples[{i}].{sorted(bad)[0]}: unknown plant parameter (use {', '.join(PLANT_KEYS)})"
+            )
+        rows.append(
+            [
+                config_number(
+                    f"{where}.samples[{i}].{k}", s.get(k, float(getattr(nominal, k))), positive=k not in DAMPERS
+                )
+                for k in PLANT_KEYS
+            ]
+        )
     rows = np.asarray(rows, dtype=np.float64)
-    return Plant(*(jnp.asarray(rows[:, i]) for i in range(3)))
+    return Plant(*(jnp.asarray(rows[:, i]) for i in range(len(PLANT_KEYS))))
 
 
 def load_plant_set(path: str, nominal: Plant) -> Plant:
@@ -132,16 +142,17 @@ def parse_plant_range(text: str) -> tuple[str, list[float]]:
         raise ConfigError(f"--plant-range: expected NAME=LO:HI[:COUNT], got {text!r}")
     name, spec = (t.strip() for t in text.split("=", 1))
     if name not in PLANT_KEYS:
-        raise ConfigError(f"--plant-range: unknown plant parameter {name!r} (use M, B, K)")
+        raise ConfigError(f"--plant-range: unknown plant parameter {name!r} (use {', '.join(PLANT_KEYS)})")
     where = f"--plant-range {name}"
+    positive = name not in DAMPERS
     try:
         if ":" in spec:
             parts = spec.split(":")
             if len(parts) not in (2, 3):
                 raise ValueError
             count = int(parts[2]) if len(parts) == 3 else 3
-            return name, _values(where, {"min": float(parts[0]), "max": float(parts[1]), "count": count})
-        return name, _values(where, [float(v) for v in spec.split(",")])
+            return name, _values(where, {"min": float(parts[0]), "max": float(parts[1]), "count": count}, positive)
+        return name, _values(where, [float(v) for v in spec.split(",")], positive)
     except ValueError as e:
         if isinstance(e, ConfigError):
             raise
@@ -150,7 +161,9 @@ def parse_plant_range(text: str) -> tuple[str, list[float]]:
 
 def plant_rows(plants: Plant) -> list[dict[str, float]]:
     """The plant set as a list of ``{M, B, K}`` dicts."""
-    return [dict(zip(PLANT_KEYS, map(float, row), strict=True)) for row in np.stack(list(plants), axis=1)]
+    size = np.size(plants.K)
+    columns = [np.broadcast_to(np.asarray(x, dtype=np.float64), (size,)) for x in plants]
+    return [dict(zip(PLANT_KEYS, map(float, row), strict=True)) for row in np.stack(columns, axis=1)]
 
 
 def price_of_robustness(

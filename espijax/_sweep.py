@@ -45,7 +45,7 @@ from ._config import config_number, config_table, read_toml
 from ._errors import ConfigError, InputError
 from ._json import dumps
 from ._robust import plant_rows, plant_set_from_table
-from .model import Plant, Reference, Weight
+from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
 from .tuning import (
     FREE_BOX,
     THESIS_BOX,
@@ -122,7 +122,8 @@ class SweepConfig:
             "seed": self.seed,
             "param_set": "free" if self.free else "thesis",
             "band": self.band,
-            "plant": dict(zip(("M", "B", "K"), map(float, self.plant), strict=True)),
+            # dampers only where set: an undamped config keeps the hash it had before them
+            "plant": {k: float(v) for k, v in zip(PLANT_KEYS, self.plant, strict=True) if k not in DAMPERS or v},
             "reference": {"Kv": float(self.ref.Kv), "zeta": float(self.ref.zeta)},
             "weight": {"KN": float(self.weight.KN), "wc": float(self.weight.wc)},
             "box": {k: list(v) for k, v in sorted(self.box.items())},
@@ -189,11 +190,11 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     free = param_set == "free"
     band = config_number("band", data.get("band", 6.0))
 
-    def physics(key, cls, names):
+    def physics(key, cls, names, nonnegative=()):
         table = config_table(key, data.get(key, {}), names)
-        return cls(**{k: config_number(f"{key}.{k}", v) for k, v in table.items()})
+        return cls(**{k: config_number(f"{key}.{k}", v, positive=k not in nonnegative) for k, v in table.items()})
 
-    plant = physics("plant", Plant, ("M", "B", "K"))
+    plant = physics("plant", Plant, PLANT_KEYS, DAMPERS)
     ref = physics("reference", Reference, ("Kv", "zeta"))
     weight = physics("weight", Weight, ("KN", "wc"))
 

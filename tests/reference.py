@@ -40,16 +40,23 @@ def k_terms(variant, p, s):
 
 
 def three_dof(variant, p, s, plant=PLANT):
-    """Closed loop of the 3-DoF controller at complex s (eqs. 3.19-3.25, 2.2-2.5)."""
+    """Closed loop of the 3-DoF controller at complex s (eqs. 3.19-3.25, 2.2-2.5).
+
+    ``plant`` may hold the dampers dK, dtheta, dq (absent: 0); they enter G and G_d only, the
+    law (3.19) reads M, B, K.
+    """
     M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
+    dK, dth, dq = (mpf(plant.get(k, 0.0)) for k in ("dK", "dtheta", "dq"))
     Deta = mpf(p["Deta"])
     K1, K2 = k_terms(variant, p, s)
     Kv = B * K1 * s**2 / K + Deta * K1 * s / K + K1
     Ky = Deta * M * s**3 / K + B * K2 * s**2 / K + (Deta * K + Deta * K2) * s / K + K2
     Kt = Deta * s / K
-    dG = B * M * s**4 + (B * K + K * M) * s**2
-    G = K / dG
-    Gd = (B * s**2 + K) / dG
+    # the plant (2.12), (2.13) with its dampers: [[M s² + dq s + k, -k], [-k, B s² + dθ s + k]] (q, θ) = (τ, u)
+    k = K + dK * s
+    dG = (M * s**2 + dq * s + k) * (B * s**2 + dth * s + k) - k**2
+    G = k / dG
+    Gd = (B * s**2 + dth * s + k) / dG
     L = Ky * G
     S = 1 / (1 + L)
     T = L * S
@@ -171,6 +178,7 @@ def miso_linear_solve(variant, p, omega, plant=PLANT, observer_gain=None, deriva
     w = (n_q, n_θ, τ_ext). Returns complex lists u/n_q, u/n_θ, u/τ_ext, τ_ext/(s q), det A.
     """
     M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
+    dK, dth, dq = (mpf(plant.get(k, 0.0)) for k in ("dK", "dtheta", "dq"))
     Kq, Km, Dq, Deta, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "Deta", "m"))
     out = {k: [] for k in ("u_nq", "u_ntheta", "u_tau", "Z", "det")}
     for w in omega:
@@ -222,8 +230,9 @@ def miso_linear_solve(variant, p, omega, plant=PLANT, observer_gain=None, deriva
         q = form(x=(1, 0, 0, 0, 0))
         th = form(x=(0, 1, 0, 0, 0))
         tau = form(nw=(0, 0, 1))
-        link = lin((M * s**2 + K, q), (-K, th), (-1, tau))  # (2.12)
-        motor = lin((B * s**2 + K, th), (-K, q), (-1, u))  # (2.13)
+        k = K + dK * s  # the spring and its damper; dq, dθ: viscous friction of link and motor
+        link = lin((M * s**2 + dq * s + k, q), (-k, th), (-1, tau))  # (2.12)
+        motor = lin((B * s**2 + dth * s + k, th), (-k, q), (-1, u))  # (2.13)
         if observer_gain is None:
             observer = lin((1, tau_hat), (-1, tau))
         else:

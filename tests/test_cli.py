@@ -55,7 +55,10 @@ def test_evaluate_json_at_the_espi2_start_point(capsys):
     assert set(data) == KEYS
     assert data["schema_version"] == 2 and data["verb"] == "evaluate"
     assert set(data["problem"]) == PROBLEM_KEYS
-    assert data["problem"]["plant"] == {"M": 1.0, "B": 0.598, "K": 374.0} and data["problem"]["band_db"] == 6.0
+    assert (
+        data["problem"]["plant"] == {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.0, "dtheta": 0.0, "dq": 0.0}
+        and data["problem"]["band_db"] == 6.0
+    )
     assert data["problem"]["param_set"] == "thesis" and data["problem"]["noise_model"] == "siso"
     assert data["variant"] == 2
     assert data["params"]["X"] == 10.0 and data["params"]["m/M"] == 0.1

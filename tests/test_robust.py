@@ -37,7 +37,7 @@ def nominal_problem(variant, plant):
 def test_plant_grid_is_the_cartesian_product_with_nominal_defaults():
     plants = plant_set_from_table({"grid": {"K": {"min": 350, "max": 400, "count": 3}, "M": [0.76, 1.0]}}, NOMINAL)
     rows = sorted(zip(*(np.asarray(x).tolist() for x in plants), strict=True))
-    expected = sorted((M, 0.598, K) for M in (0.76, 1.0) for K in (350.0, 375.0, 400.0))
+    expected = sorted((M, 0.598, K, 0.0, 0.0, 0.0) for M in (0.76, 1.0) for K in (350.0, 375.0, 400.0))
     assert rows == expected
 
 

@@ -15,7 +15,9 @@ from typing import NamedTuple
 
 from .._errors import InputError
 from ..model import (
+    DAMPERS,
     FREE_NAMES,
+    PLANT_KEYS,
     THESIS_NAMES,
     Controller,
     Plant,
@@ -52,8 +54,11 @@ def number(name: str, text: str) -> float:
         raise InputError(f"{name}: {text!r} is not a number") from None
 
 
-def keyvals(option: str, text: str | None, allowed: tuple[str, ...]) -> dict[str, float]:
-    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis), every value positive and finite.
+def keyvals(
+    option: str, text: str | None, allowed: tuple[str, ...], nonnegative: tuple[str, ...] = ()
+) -> dict[str, float]:
+    """Parse ``A=1,B=2`` (keys case-sensitive, as in the thesis), every value positive and finite
+    (the keys in ``nonnegative`` may also be 0).
 
     An empty item (``,,``), a repeated key or an option given with no item at all is refused.
     """
@@ -71,7 +76,13 @@ def keyvals(option: str, text: str | None, allowed: tuple[str, ...]) -> dict[str
             raise InputError(f"{option}: unknown key {k!r} (allowed: {', '.join(allowed)})")
         if k in out:
             raise InputError(f"{option}: {k} given twice")
-        out[k] = positive(f"{option} {k}", number(f"{option} {k}", v))
+        value = number(f"{option} {k}", v)
+        if k in nonnegative:
+            if not (math.isfinite(value) and value >= 0):
+                raise InputError(f"{option} {k} must be non-negative and finite, got {v}")
+            out[k] = value
+        else:
+            out[k] = positive(f"{option} {k}", value)
     return out
 
 
@@ -95,7 +106,7 @@ def seed(value: int) -> int:
 
 def physics(args) -> tuple[Plant, Reference, Weight, float]:
     """The problem's plant, reference, weight and band from ``--plant``, ``--reference``, ``--weight``, ``--band``."""
-    plant = Plant(**keyvals("--plant", args.plant, ("M", "B", "K")))
+    plant = Plant(**keyvals("--plant", args.plant, PLANT_KEYS, DAMPERS))
     ref = Reference(**keyvals("--reference", args.reference, ("Kv", "zeta")))
     weight = Weight(**keyvals("--weight", args.weight, ("KN", "wc")))
     return plant, ref, weight, band(args.band)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._json import dumps
 from .._plot import db, new_figure
-from ..model import TABLE_4_1, Variant, merged_params
+from ..model import PLANT_KEYS, TABLE_4_1, Variant, merged_params
 from ..proof import proof_line
 from ..testbed import Experiment
 from ..tuning import VariantResult
@@ -28,7 +28,7 @@ SCHEMA_VERSION = 2
 def problem_echo(plant, ref, weight, band: float, param_set: str | None, sensors=None, plants=None) -> dict:
     """The problem a verb solved, as it echoes it in text and JSON (plain floats; None where it does not apply)."""
     return {
-        "plant": {"M": float(plant.M), "B": float(plant.B), "K": float(plant.K)},
+        "plant": {k: float(getattr(plant, k)) for k in PLANT_KEYS},
         "reference": {"Kv": float(ref.Kv), "zeta": float(ref.zeta)},
         "weight": {"KN": float(weight.KN), "wc": float(weight.wc)},
         "band_db": float(band),
@@ -50,7 +50,8 @@ def echo_lines(echo: dict) -> list[str]:
     )
     noise = noise.replace(" ()", " (torque sensor, ideal derivatives)")
     parts = [
-        f"plant M={p['M']:g}, B={p['B']:g}, K={p['K']:g}",
+        f"plant M={p['M']:g}, B={p['B']:g}, K={p['K']:g}"
+        + "".join(f", {k}={p[k]:g}" for k in ("dK", "dtheta", "dq") if p.get(k)),
         f"ESπV Kv={r['Kv']:g}, ζ={r['zeta']:g}",
         f"w_N = {w['KN']:g}/(s+{w['wc']:g})³",
         f"band ±{echo['band_db']:g} dB",

@@ -43,11 +43,13 @@ from ._siso import (
     objective_row,
     transfer_functions,
 )
-from ._types import Controller, Plant, Rational, Reference, Variant, Weight
+from ._types import PLANT_KEYS, Controller, Plant, Rational, Reference, Variant, Weight
 from ._validate import (
+    DAMPERS,
     MAX_SEED,
     check_controller,
     check_fields,
+    check_nonnegative,
     check_positive,
     check_problem,
     check_seed,
@@ -57,7 +59,9 @@ from ._validate import (
 __all__ = [
     "FREE_NAMES",
     "LENGTH",
+    "DAMPERS",
     "MAX_SEED",
+    "PLANT_KEYS",
     "MISO_LENGTH",
     "START",
     "TABLE_4_1",
@@ -76,6 +80,7 @@ __all__ = [
     "build_loop",
     "check_controller",
     "check_fields",
+    "check_nonnegative",
     "check_positive",
     "check_problem",
     "check_seed",

@@ -26,12 +26,15 @@ virtual mass q̈_m = (K_m V q_n - g(0) q̇_m)/D_q, the derivative of the q_m equ
 Polynomial form. Multiplying the law by ``L = v_d f_d`` (the filter denominators),
 the q_m row by g and the observer row by ``o = (s + K_O) v_d`` clears every
 fraction; eliminating q_m and τ̂ leaves ``u = (r_q q_n + r_θ θ_n + c τ_ext)/d``
-(d = L g or L g o) and with the plant (2.12), (2.13), d_G = B M s⁴ + (B+M)K s²:
+(d = L g or L g o) and with the plant (2.12), (2.13), d_G = B M s⁴ + (B+M)K s² (undamped; with the dampers of
+`Plant`, k = K + dK s, n_Gd = B s² + dθ s + k and d_G as in `plant_polys`):
 
-    χ     = d_G d - K r_q - (M s² + K) r_θ           (the characteristic polynomial)
+    χ     = d_G d - k r_q - (M s² + dq s + k) r_θ     (the characteristic polynomial)
     u/n_q = d_G r_q / χ,   u/n_θ = d_G r_θ / χ
-    u/τ   = (r_q (B s² + K) + K r_θ + d_G c) / χ      (the MISO D)
-    q/τ   = ((B s² + K) d - r_θ + K c) / χ            (Z = χ / (s · numerator))
+    u/τ   = (r_q n_Gd + k r_θ + d_G c) / χ            (the MISO D)
+    q/τ   = (n_Gd d - r_θ + k c) / χ                  (Z = χ / (s · numerator))
+
+The law and the observer read M, B and K only: the dampers are the plant's.
 
 χ is the determinant of the cleared 5×5 system in (q, θ, q_m, τ̂, u), so its roots
 are every closed-loop mode, observer and filters included. With exact signals
@@ -137,7 +140,7 @@ def miso_loop(variant, c: Controller, plant: Plant = Plant(), sensors: Sensors |
 
 def _miso_law(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> tuple[Array, Array, Array, Array]:
     """``(r_q, r_θ, c, d)`` of the cleared law ``u = (r_q q_n + r_θ θ_n + c τ_meas) / d`` (module docstring)."""
-    M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
+    M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant[:3])  # the law's model: no dampers
     c = Controller(*(jnp.asarray(x, dtype=jnp.float64) for x in c))
     Kq_d, Dq_d, Km, g, massive = _switches(variant, c)
     v_n, v_d = _filter(sensors.velocity_filter, sensors.velocity_corner)
@@ -187,17 +190,27 @@ def _miso_law(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> tu
 @jax.jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
 def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> MisoLoop:
     r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
-    M, B, K = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
-    d_G, n_Gd = plant_polys(Plant(M, B, K))
-    link = poly.stack(K, 0.0, M)  # M s² + K
+    plant = Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant))
+    M, K, dK, dq = plant.M, plant.K, plant.dK, plant.dq
+    d_G, n_Gd = plant_polys(plant)
+    link = poly.stack(K, 0.0, M)  # M s² + K (damped: + (dq + dK) s, added below)
+    s1 = poly.stack(0.0, 1.0)
     Ln = MISO_LENGTH
-    chi = poly.add(poly.mul(d_G, d), -K * r_q, -poly.mul(link, r_th), length=Ln)
+    # the plant's k = K + dK s and M s² + dq s + k; the damper terms are exact zeros when undamped
+    chi = poly.add(
+        poly.mul(d_G, d),
+        -K * r_q,
+        -poly.mul(link, r_th),
+        -dK * poly.mul(s1, r_q),
+        -(dq + dK) * poly.mul(s1, r_th),
+        length=Ln,
+    )
     return MisoLoop(
         chi=chi,
         u_nq=poly.mul(d_G, r_q, length=Ln),
         u_ntheta=poly.mul(d_G, r_th, length=Ln),
-        u_tau=poly.add(poly.mul(r_q, n_Gd), K * r_th, poly.mul(d_G, c_tau), length=Ln),
-        q_tau=poly.add(poly.mul(n_Gd, d), -r_th, K * c_tau, length=Ln),
+        u_tau=poly.add(poly.mul(r_q, n_Gd), K * r_th, poly.mul(d_G, c_tau), dK * poly.mul(s1, r_th), length=Ln),
+        q_tau=poly.add(poly.mul(n_Gd, d), -r_th, K * c_tau, dK * poly.mul(s1, c_tau), length=Ln),
     )
 
 

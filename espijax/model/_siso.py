@@ -1,10 +1,14 @@
 """The single flexible joint, the ESπ controller family and its closed loop.
 
-Plant (thesis eqs. 2.12, 2.13, 3.1, 3.2)::
+Plant (thesis eqs. 2.12, 2.13, 3.1, 3.2, with the dampers of `Plant`, k = K + dK s)::
 
-    M q'' = K (θ - q) + τ_ext,      B θ'' + K (θ - q) = u
-    G   = q/u     = K / d_G,        d_G = B M s⁴ + (B K + K M) s²
-    G_d = q/τ_ext = (B s² + K) / d_G
+    M q'' = K (θ - q) + τ_ext,      B θ'' + K (θ - q) = u          (undamped)
+    G   = q/u     = k / d_G,        d_G = (M s² + dq s + k)(B s² + dθ s + k) - k²
+    G_d = q/τ_ext = (B s² + dθ s + k) / d_G
+
+undamped ``d_G = B M s⁴ + (B K + K M) s²``. Every polynomial is written as its undamped
+form plus the damper terms, so with the dampers 0 the arithmetic, and every bit, is the
+thesis plant's.
 
 Controller (Sections 3.4-3.5, Table 3.3): ``ū1 = K1 q_d - K2 q`` with
 ``K2 = n2/d2``, ``K1 = n1/d2`` and the ESπ transformation (2.19) give the
@@ -24,6 +28,19 @@ Closed loop (eqs. 2.2-2.5, 3.24, 3.25) over one characteristic polynomial
 The numerator of D follows from ``D_η s d_G d2 - n_Ky n_Gd`` with the identity
 ``d_G - (M s² + K)(B s² + K) = -K²``: the s⁷ terms of ESπ2/ESπ4 that MATLAB's
 minreal had to cancel numerically never appear, so properness is exact.
+
+A damped plant: the law (3.19) is the controller's and reads M, B and K only (as the
+D_η rule (3.26) does); the dampers enter through G and G_d. The factor K that the
+controller's denominator ``K d2`` shared with G's numerator is now ``k = K + dK s``,
+so that cancellation no longer holds and the polynomials are formed without it::
+
+    P = K (d_G d2 + n_Ky) + dK s n_Ky                     T = (K + dK s) n_Ky / P
+    R = (K + dK s) n1 (B s² + D_η s + K) / P
+    D = (D_η s d2 ((dq + dK) s n_Gd - k²) - n_Gd (B s² + D_η s + K) n2) / P
+    1/Z = s d2 (K (B s² + D_η s + K) + K (dθ + dK) s + dK D_η s²) / P
+
+(the identity is now ``d_G - (M s² + K) n_Gd = (dq + dK) s n_Gd - k²``); S and N keep
+their form. With dK = dθ = dq = 0 each is the undamped formula above.
 
 All polynomials are ascending coefficient arrays padded to `LENGTH`.
 """
@@ -97,31 +114,57 @@ class ClosedLoop(NamedTuple):
 
 
 def plant_polys(plant: Plant) -> tuple[Array, Array]:
-    """``(d_G, n_Gd)``: ``d_G = B M s⁴ + (B+M) K s²`` and ``n_Gd = B s² + K``."""
-    M, B, K = plant
-    z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
-    return poly.stack(z, z, (B + M) * K, z, B * M), poly.stack(K, z, B)
+    """``(d_G, n_Gd)`` (module docstring); undamped ``d_G = B M s⁴ + (B+M) K s²``, ``n_Gd = B s² + K``.
+
+    Damped, ``d_G = B M s⁴ + (M dθ + B dq + (B+M) dK) s³ + ((B+M) K + dq dθ + (dq+dθ) dK) s²
+    + (dq+dθ) K s`` and ``n_Gd = B s² + (dθ + dK) s + K``, each the undamped coefficient plus
+    the damper terms (exact zeros when undamped).
+    """
+    M, B, K, dK, dth, dq = plant
+    d_G = poly.stack(
+        0.0 * K,
+        (dq + dth) * K,
+        (B + M) * K + (dq * dth + (dq + dth) * dK),
+        M * dth + B * dq + (B + M) * dK,
+        B * M,
+    )
+    return d_G, poly.stack(K, dth + dK, B)
 
 
 @jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
     """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring)."""
-    M, B, K = plant
+    M, B, K, dK, dth, dq = plant
     n1, n2, d2 = controller_terms(variant, c)
     z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
     d_G, n_Gd = plant_polys(plant)
-    motor = poly.stack(K, c.Deta, B)  # B s² + D_η s + K
-    link = poly.stack(z, K, z, M)  # s (M s² + K)
+    motor = poly.stack(K, c.Deta, B)  # B s² + D_η s + K, the controller's
+    link = poly.stack(z, K, z, M)  # s (M s² + K), the controller's
     n_Ky = poly.add(c.Deta * poly.mul(link, d2), poly.mul(motor, n2))
     L = LENGTH
-    P = K * poly.add(poly.mul(d_G, d2), n_Ky, length=L)
+    s1 = poly.stack(z, 1.0 + z)
+    s_nKy = poly.mul(s1, n_Ky)  # the damper terms: exact zeros when undamped
+    P = poly.add(K * poly.add(poly.mul(d_G, d2), n_Ky, length=L), dK * s_nKy, length=L)
     S_num = K * poly.mul(d2, d_G, length=L)
-    T_num = K * poly.fit(n_Ky, L)
+    T_num = poly.add(K * poly.fit(n_Ky, L), dK * s_nKy, length=L)
     N_num = -poly.mul(n_Ky, d_G, length=L)
-    s_d2 = poly.mul(poly.stack(z, 1.0 + z), d2)
-    D_num = poly.add(-(K**2) * c.Deta * s_d2, -poly.mul_all(n_Gd, motor, n2), length=L)
-    R_num = K * poly.mul(n1, motor, length=L)
-    Zinv_num = K * poly.mul_all(poly.stack(z, 1.0 + z), d2, motor, length=L)
+    s_d2 = poly.mul(s1, d2)
+    damped_identity = poly.add(
+        (dq + dK) * poly.mul(s1, n_Gd), poly.stack(z, -2.0 * K * dK, -(dK**2))
+    )  # (dq + dK) s n_Gd - k² + K²
+    D_num = poly.add(
+        -(K**2) * c.Deta * s_d2,
+        -poly.mul_all(n_Gd, motor, n2),
+        c.Deta * poly.mul(s_d2, damped_identity),
+        length=L,
+    )
+    n1_motor = poly.mul(n1, motor)
+    R_num = poly.add(K * poly.fit(n1_motor, L), dK * poly.mul(s1, n1_motor), length=L)
+    Zinv_num = poly.add(
+        K * poly.mul_all(s1, d2, motor, length=L),
+        poly.mul_all(s1, d2, poly.stack(z, K * (dth + dK), dK * c.Deta), length=L),
+        length=L,
+    )
     return ClosedLoop(
         P=P,
         S_num=S_num,
@@ -130,7 +173,7 @@ def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
         D_num=D_num,
         R_num=R_num,
         Zinv_num=Zinv_num,
-        loop_num=poly.fit(n_Ky, L),
+        loop_num=poly.add(poly.fit(n_Ky, L), (dK / K) * s_nKy, length=L),
         loop_den=poly.mul(d2, d_G, length=L),
         d2=d2,
         motor=motor,
@@ -172,7 +215,7 @@ def transfer_functions(
         "R": Rational(cl.R_num, P),
         "Z": Rational(P, cl.Zinv_num),
         "L": Rational(cl.loop_num, cl.loop_den),
-        "G": Rational(poly.pad(poly.stack(plant.K), L), poly.pad(d_G, L)),
+        "G": Rational(poly.pad(poly.stack(plant.K, plant.dK), L), poly.pad(d_G, L)),
         "Gd": Rational(poly.pad(n_Gd, L), poly.pad(d_G, L)),
         "Z_V": Rational(poly.pad(refp, L), poly.pad(s, L)),
         "R_V": Rational(poly.pad(poly.stack(ref.Kv), L), poly.pad(refp, L)),
@@ -181,9 +224,19 @@ def transfer_functions(
 
 
 def siso_z_over_zv(cl: ClosedLoop, plant: Plant, ref: Reference) -> Rational:
-    """``Z/Z_V`` with the factor s cancelled by hand: ``P / (K d2 (B s²+D_η s+K)(M s²+D_V s+K_V))``."""
+    """``Z/Z_V`` with the factor s cancelled by hand: ``P / (K d2 (B s²+D_η s+K)(M s²+D_V s+K_V))``
+    (damped: ``K (B s²+D_η s+K)`` gains ``K (dθ + dK) s + dK D_η s²``, module docstring)."""
     refp = reference_polys(plant, ref)
-    return Rational(cl.P, plant.K * poly.mul_all(cl.d2, cl.motor, refp, length=LENGTH))
+    deta = cl.motor[1]
+    extra = poly.stack(0.0 * plant.K, plant.K * (plant.dtheta + plant.dK), plant.dK * deta)
+    return Rational(
+        cl.P,
+        poly.add(
+            plant.K * poly.mul_all(cl.d2, cl.motor, refp, length=LENGTH),
+            poly.mul_all(cl.d2, extra, refp, length=LENGTH),
+            length=LENGTH,
+        ),
+    )
 
 
 @jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
@@ -213,7 +266,7 @@ def controller_transfer_functions(variant, c: Controller, plant: Plant = Plant()
     (module docstring); K_τ is improper by one degree, as the thesis's law is.
     """
     n1, n2, d2 = controller_terms(variant, c)
-    M, B, K = plant
+    M, B, K = plant.M, plant.B, plant.K
     z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
     motor = poly.stack(K, c.Deta, B)
     link = poly.stack(z, K, z, M)

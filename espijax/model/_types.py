@@ -40,11 +40,29 @@ class Variant(enum.IntEnum):
 
 
 class Plant(NamedTuple):
-    """Flexible joint: link inertia M [kg m²], motor inertia B [kg m²], spring K [N m/rad]."""
+    """Flexible joint: link inertia M [kg m²], motor inertia B [kg m²], spring K [N m/rad], and
+    dampers [N m s/rad]: dK in parallel with the spring, dtheta (motor) and dq (link) viscous
+    friction. The dampers default to 0, the thesis's plant::
+
+        M q'' = K (θ - q) + dK (θ' - q') - dq q' + τ_ext
+        B θ'' + K (θ - q) + dK (θ' - q') + dtheta θ' = u
+    """
 
     M: Array = 1.0
     B: Array = 0.598
     K: Array = 374.0
+    dK: Array = 0.0
+    dtheta: Array = 0.0
+    dq: Array = 0.0
+
+    @property
+    def damped(self) -> bool:
+        """Whether a damper is non-zero (concrete plants only)."""
+        return any(bool(np.any(np.asarray(x) != 0)) for x in (self.dK, self.dtheta, self.dq))
+
+
+#: the plant's parameters, as the CLI, plant sets and result files name them
+PLANT_KEYS = ("M", "B", "K", "dK", "dtheta", "dq")
 
 
 class Reference(NamedTuple):

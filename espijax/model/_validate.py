@@ -4,7 +4,7 @@ Only concrete values are checked: a traced value (inside jit, vmap or grad) is
 passed through unchecked, so validation never enters a compiled kernel and costs
 nothing there. Every physical quantity must be positive and finite: masses and
 inertias (M, B, m), stiffnesses (K, K_q, K_m, K_V), dampings (D_q, D_η, ζ), the
-band and the weight (K_N, ω_c).
+band and the weight (K_N, ω_c). The plant's dampers (dK, dtheta, dq) may also be 0.
 """
 
 from __future__ import annotations
@@ -14,6 +14,9 @@ import numpy as np
 
 from .._errors import InputError
 from ._types import Controller, Plant, Reference, Variant, Weight
+
+#: the plant's dampers: 0 (the thesis's plant) or positive
+DAMPERS = ("dK", "dtheta", "dq")
 
 
 def _concrete(x) -> np.ndarray | None:
@@ -38,6 +41,14 @@ def check_positive(name: str, value) -> None:
 MAX_SEED = 2**63 - 1
 
 
+def check_nonnegative(name: str, value) -> None:
+    """`InputError` naming ``name`` unless every entry of a concrete ``value`` is non-negative and finite."""
+    arr = _concrete(value)
+    if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):
+        shown = value if arr.ndim == 0 else arr.tolist()
+        raise InputError(f"{name} must be non-negative and finite, got {shown!r}")
+
+
 def check_seed(seed, name: str = "seed") -> int:
     """``seed`` a whole number in [0, `MAX_SEED`], else `InputError` naming ``name``."""
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= MAX_SEED:
@@ -54,6 +65,8 @@ def check_fields(owner: str, values, names: tuple[str, ...]) -> None:
 def check_problem(plant: Plant, ref: Reference | None = None, weight: Weight | None = None, band=None) -> None:
     """The plant, and the reference, weight and band where given."""
     check_fields("plant", plant, ("M", "B", "K"))
+    for name in DAMPERS:
+        check_nonnegative(f"plant.{name}", getattr(plant, name))
     if ref is not None:
         check_fields("ref", ref, ("Kv", "zeta"))
     if weight is not None:

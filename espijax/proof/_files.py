@@ -34,15 +34,20 @@ def _get(d: dict, key: str, where: str):
     return d[key]
 
 
+def _plant(p: dict, where: str) -> tuple:
+    """(M, B, K, dK, dtheta, dq) of a plant object; dampers absent (files before them) are 0."""
+    return tuple(_get(p, k, where) for k in ("M", "B", "K")) + tuple(p.get(k, 0.0) for k in ("dK", "dtheta", "dq"))
+
+
 def _problem(echo: dict, where: str, sensors=None, plants=None) -> ExactProblem:
     plant = _get(echo, "plant", where)
     ref = _get(echo, "reference", where)
     weight = _get(echo, "weight", where)
     band = echo.get("band_db", echo.get("band"))
-    rows = None if plants is None else [(_get(p, "M", where), _get(p, "B", where), _get(p, "K", where)) for p in plants]
+    rows = None if plants is None else [_plant(p, where) for p in plants]
     try:
         return ExactProblem.of(
-            (_get(plant, "M", where), _get(plant, "B", where), _get(plant, "K", where)),
+            _plant(plant, where),
             (_get(ref, "Kv", where), _get(ref, "zeta", where)),
             (_get(weight, "KN", where), _get(weight, "wc", where)),
             band,

@@ -5,8 +5,9 @@ transfer functions, the MISO loop is the implementation's equations solved as a
 linear system over the rational functions. Every input is an exact rational (a
 float is the binary rational it is).
 
-SISO (ESπ0–4, Sections 2.1, 3.5): the plant (2.12), (2.13) solved for q,
-``G = K/d_G``, ``G_d = (B s² + K)/d_G`` with ``d_G = (M s² + K)(B s² + K) - K²``; K1, K2 of
+SISO (ESπ0–4, Sections 2.1, 3.5): the plant (2.12), (2.13) with its dampers (k = K + dK s)
+solved for q, ``G = k/d_G``, ``G_d = (B s² + dθ s + k)/d_G`` with
+``d_G = (M s² + dq s + k)(B s² + dθ s + k) - k²``; K1, K2 of
 Table 3.3; the 3-DoF law (3.19)
 
     K_y = D_η M/K s³ + (B/K) K2 s² + D_η (K + K2)/K s + K2,   K_τ = D_η s / K,
@@ -14,7 +15,7 @@ Table 3.3; the 3-DoF law (3.19)
 and (2.2)–(2.5), (3.24), (3.25): ``L = K_y G``, ``S = 1/(1+L)``, ``T = L S``,
 ``N = -K_y S``, ``D = K_y S (K_d - G_d)`` with ``K_d = K_τ/K_y``,
 ``Z = 1/(s (G_d S + K_d T))``. The characteristic polynomial is that of the
-interconnection as built, ``χ = d2 d_G + K n_c`` with ``K_y = n_c/d2`` over the Table 3.3
+interconnection as built, ``χ = d2 d_G + k n_c`` with ``K_y = n_c/d2`` over the Table 3.3
 denominator d2 (nothing cancelled, so a hidden controller mode is one of its roots).
 
 MISO (Section 3.4): unknowns (q, θ, q_m, τ̂, u), inputs (n_q, n_θ, τ_ext); the rows are
@@ -26,7 +27,8 @@ matrix and every transfer function follows by Cramer's rule.
 
 Both give, in ``x = ω²``: ``σ̄²(ω) = f(x)/g(x)`` of the objective row and
 ``|Z/Z_V|²(ω) = n(x)/d(x)`` with ``|M s² + D_V s + K_V|² = (K_V - M x)² + 4ζ² K_V M x``
-(D_V² is rational even where D_V is not).
+(D_V² is rational even where D_V is not). The law reads the plant's M, B and K; the
+dampers are the plant's alone.
 """
 
 from __future__ import annotations
@@ -62,11 +64,19 @@ def _table_3_3(variant: int, c: dict) -> tuple[RF, RF, Poly]:
     return RF.of(poly(Kq)), RF.of(poly(Km * Kq, Dq * Km + Dq * Kq, mass), d2), d2
 
 
-def plant_terms(plant) -> tuple[Poly, Poly]:
-    """``(d_G, B s² + K)``: the plant (2.12), (2.13) solved for q (Cramer's rule)."""
-    M, B, K = plant
-    link, motor = poly(K, 0, M), poly(K, 0, B)
-    return sub(mul(link, motor), poly(K * K)), motor
+def plant_matrix(plant) -> tuple[Poly, Poly, Poly]:
+    """``(M s² + dq s + k, B s² + dθ s + k, k)`` with ``k = K + dK s``: the plant (2.12), (2.13) with
+    its dampers is ``[[link, -k], [-k, motor]] (q, θ) = (τ_ext, u)``."""
+    M, B, K, dK, dth, dq = tuple(plant) + (0,) * (6 - len(plant))  # (M, B, K): undamped
+    k = poly(K, dK)
+    return add(poly(0, dq, M), k), add(poly(0, dth, B), k), k
+
+
+def plant_terms(plant) -> tuple[Poly, Poly, Poly]:
+    """``(d_G, n_Gd, k)``: the plant solved for q by Cramer's rule, ``q = (n_Gd τ + k u)/d_G``,
+    ``d_G = link · motor - k²``, ``n_Gd = motor``."""
+    link, motor, k = plant_matrix(plant)
+    return sub(mul(link, motor), mul(k, k)), motor, k
 
 
 def reference_abs2(plant, ref) -> Poly:
@@ -108,11 +118,11 @@ def _weighted_sum(terms: list[tuple[int, RF]], weight) -> tuple[Poly, Poly]:
 
 def exact_siso_loop(variant: int, c: dict, plant, ref, weight) -> ExactLoop:
     """The SISO loop of ESπ``variant`` (module docstring), exactly."""
-    M, B, K = plant
+    M, B, K = plant[:3]  # the law (3.19) reads M, B, K: the dampers are the plant's
     Deta = c["Deta"]
     K1, K2, d2 = _table_3_3(variant, c)
-    d_G, n_Gd = plant_terms(plant)
-    G, G_d = RF.of(poly(K), d_G), RF.of(n_Gd, d_G)
+    d_G, n_Gd, k = plant_terms(plant)
+    G, G_d = RF.of(k, d_G), RF.of(n_Gd, d_G)
     K_y = K2 * RF.of(poly(1, Deta / K, B / K)) + RF.of(poly(0, Deta, 0, Deta * M / K))
     K_tau = RF.of(poly(0, Deta / K))
     one = RF.of(poly(1))
@@ -125,7 +135,7 @@ def exact_siso_loop(variant: int, c: dict, plant, ref, weight) -> ExactLoop:
     Q = G_d * S_ + K_d * T  # q/τ_ext; Z = 1/(s Q)
     n_c = K_y * RF.of(d2)
     assert len(n_c.den) == 1  # K_y d2 is a polynomial: d2 is K_y's denominator
-    chi = add(mul(d2, d_G), scale(K / n_c.den[0], n_c.num))
+    chi = add(mul(d2, d_G), scale(1 / n_c.den[0], mul(k, n_c.num)))  # d2 d_G + k (K_y d2)
     q_num, q_den = _abs2(Q)
     # |Z/Z_V|² = |1/(s Q)|² · x/|refp|² = 1/(|Q|² |refp|²)
     band = (q_den, mul(q_num, reference_abs2(plant, ref)))
@@ -162,7 +172,7 @@ def _const(a) -> RF:
 
 def _law(variant: int, c: dict, plant, V: RF, F: RF) -> _Form:
     """``u`` of the law (2.16)–(2.19) as a form in q_n, θ_n, q_m, τ̂ (signal names 'qn', 'thn', 'qm', 'tauhat')."""
-    M, B, K = plant
+    M, B, K = plant[:3]  # the controller's model: no dampers
     Kq, Km, Dq, m, Deta = c["Kq"], c["Km"], c["Dq"], c["m"], c["Deta"]
     series = variant in (1, 2)
     Km = 0 if variant == 0 else Km
@@ -196,16 +206,16 @@ def _measured(form: _Form) -> _Form:
 
 def _miso_rows(variant: int, c: dict, plant, sensors: dict) -> list[_Form]:
     """The five equations ``Σ coeff · signal = 0`` (unknowns and inputs together)."""
-    M, B, K = plant
+    M, B, K = plant[:3]
     Km = 0 if variant == 0 else c["Km"]
     series = variant in (1, 2)
     mass = c["m"] if variant in (2, 4) else 0
     g = poly(1) if variant == 0 else poly(Km + (c["Kq"] if series else 0), c["Dq"], mass)
     V = _filter(sensors.get("velocity_corner"))
     F = _filter(sensors.get("derivative_corner"))
-    s2 = RF.of(mul(S, S))
-    link = _Form(q=s2.scaled(M) + _const(K), theta=_const(-K), tau=_const(-1))  # M q'' + K(q - θ) - τ = 0
-    motor = _Form(theta=s2.scaled(B) + _const(K), q=_const(-K), u=_const(-1))  # B θ'' + K(θ - q) - u = 0
+    link_p, motor_p, k_p = (RF.of(x) for x in plant_matrix(plant))
+    link = _Form(q=link_p, theta=k_p.scaled(-1), tau=_const(-1))  # M q'' + dq q' + k(q - θ) - τ = 0
+    motor = _Form(theta=motor_p, q=k_p.scaled(-1), u=_const(-1))  # B θ'' + dθ θ' + k(θ - q) - u = 0
     virtual = _Form(qm=RF.of(g), qn=_const(-Km)) if variant else _Form(qm=_const(1))
     KO = sensors.get("observer_gain")
     if KO is None:

@@ -34,7 +34,7 @@ class ExactProblem:
     """A problem as exact rationals: ``plants`` (the nominal plant, or the set), ``ref``
     (K_V, ζ), ``weight`` (K_N, ω_c), ``band_db`` and ``sensors`` (None: the SISO loop)."""
 
-    plants: tuple[tuple[Fraction, Fraction, Fraction], ...]
+    plants: tuple[tuple[Fraction, ...], ...]  # (M, B, K, dK, dtheta, dq)
     ref: tuple[Fraction, Fraction]
     weight: tuple[Fraction, Fraction]
     band_db: float
@@ -42,11 +42,11 @@ class ExactProblem:
 
     @staticmethod
     def of(plant, ref, weight, band_db: float, sensors: dict | None = None, plants=None) -> ExactProblem:
-        """From floats: ``plant``/``plants`` rows (M, B, K), ``ref`` (Kv, ζ), ``weight`` (KN, ω_c)."""
+        """From floats: ``plant``/``plants`` rows (M, B, K[, dK, dtheta, dq]), ``ref`` (Kv, ζ), ``weight`` (KN, ω_c)."""
         rows = [plant] if plants is None else list(plants)
         if not rows:
             raise InputError("proof: the plant set is empty")
-        exact_rows = tuple(tuple(_positive(f"plant {k}", x) for k, x in zip("MBK", r, strict=True)) for r in rows)
+        exact_rows = tuple(_plant_row(r) for r in rows)
         sens = None
         if sensors is not None:
             unknown = set(sensors) - set(SENSOR_KEYS)
@@ -60,6 +60,23 @@ class ExactProblem:
             band_db=float(_positive("band_db", band_db)),
             sensors=sens,
         )
+
+
+PLANT_KEYS = ("M", "B", "K", "dK", "dtheta", "dq")
+
+
+def _plant_row(row) -> tuple[Fraction, ...]:
+    """(M, B, K) positive, the dampers (dK, dtheta, dq; 0 where not given) non-negative."""
+    row = tuple(row)
+    if len(row) not in (3, 6):
+        raise InputError(f"proof: a plant is (M, B, K) or (M, B, K, dK, dtheta, dq), got {len(row)} values")
+    row = row + (0.0,) * (6 - len(row))
+    out = tuple(_positive(f"plant {k}", x) for k, x in zip(PLANT_KEYS[:3], row[:3], strict=True))
+    dampers = tuple(_finite(f"plant {k}", x) for k, x in zip(PLANT_KEYS[3:], row[3:], strict=True))
+    for k, x in zip(PLANT_KEYS[3:], dampers, strict=True):
+        if x < 0:
+            raise InputError(f"proof: plant {k} must be non-negative, got {float(x)!r}")
+    return out + dampers
 
 
 def _finite(name: str, x) -> Fraction:

@@ -36,9 +36,17 @@ class Discrete(NamedTuple):
 
 
 def plant_matrices(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous ``(A, B)`` of the joint, state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
-    M, B, K = (float(x) for x in plant)
-    A = np.array([[0, 1, 0, 0], [-K / M, 0, K / M, 0], [0, 0, 0, 1], [K / B, 0, -K / B, 0]], dtype=float)
+    """Continuous ``(A, B)`` of the joint with its dampers (`Plant`), state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
+    M, B, K, dK, dth, dq = (float(x) for x in plant)
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-K / M, -(dK + dq) / M, K / M, dK / M],
+            [0, 0, 0, 1],
+            [K / B, dK / B, -K / B, -(dK + dth) / B],
+        ],
+        dtype=float,
+    )
     Bm = np.array([[0, 0], [0, 1 / M], [0, 0], [1 / B, 0]], dtype=float)
     return A, Bm
 
@@ -72,7 +80,7 @@ def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sens
     Jacobians of the (linear) time-domain law.
     """
     v = int(variant)
-    M, B, K = (float(x) for x in plant)
+    M, B, K = (float(x) for x in plant[:3])  # the controller's model: the plant's dampers are not in the law
     Kq, Km, Dq, Deta, m = (float(x) for x in c)
     if sensors.velocity_corner is None:
         raise InputError(

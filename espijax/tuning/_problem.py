@@ -113,7 +113,8 @@ def make_problems(
     V = len(variants)
     f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
     if plants is not None:
-        plants = Plant(*(jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (V, jnp.size(x))) for x in plants))
+        P = jnp.size(plants.K)  # a field given as one number (a damper left at 0) is the same on every plant
+        plants = Plant(*(jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (V, P)) for x in plants))
     return Problem(
         variant=jnp.asarray(variants),
         plant=Plant(*(f64(x) for x in plant)),
