@@ -19,6 +19,8 @@ from ._experiment import (
     run_experiment,
     summarise_experiment,
 )
+from ._export import INPUTS as EXPORT_INPUTS
+from ._export import ExportedController, c_header, c_source, export_controller
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
 from ._sampled import (
     RATE,
@@ -34,6 +36,11 @@ from ._sampled import (
 )
 
 __all__ = [
+    "EXPORT_INPUTS",
+    "ExportedController",
+    "c_header",
+    "c_source",
+    "export_controller",
     "BYTES_PER_SAMPLE",
     "IMPACT_BACKGROUND_PSD",
     "MAX_SAMPLES",

@@ -72,12 +72,16 @@ def tustin(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: float)
     )
 
 
-def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sensors):
+def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sensors, setpoint: bool = False):
     """Continuous ``(A, B, C, D)`` of the implemented controller (module docstring).
 
-    Inputs ``(q_n, θ_n, τ_meas)`` (τ_meas unused with an observer), output u. The
-    state layout depends on the variant and the sensors; the matrices are the
-    Jacobians of the (linear) time-domain law.
+    Inputs ``(q_n, θ_n, τ_meas)`` (τ_meas unused with an observer), output u; with
+    ``setpoint`` the desired link position q_d comes first, ``(q_d, q_n, θ_n, τ_meas)``:
+    it enters the springs to the set point, ``-K_q (q_n - q_d)`` (ESπ0, 3, 4) or the
+    virtual coordinate, ``g q_m = K_m q_n + K_q q_d`` (ESπ1, 2), which is K1 of Table 3.3,
+    and its derivatives are omitted as the implementation omits them (q_d constant,
+    Section 3.5.1). The state layout depends on the variant and the sensors; the
+    matrices are the Jacobians of the (linear) time-domain law.
     """
     v = int(variant)
     M, B, K = (float(x) for x in plant[:3])  # the controller's model: the plant's dampers are not in the law
@@ -96,7 +100,7 @@ def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sens
 
     def law(x, y):
         X = dict(zip(names, x, strict=True))
-        qn, thn, tm = y
+        qd, qn, thn, tm = y if setpoint else (0.0, *y)
         dq = wv * qn - wv**2 * X["vq"]
         dth = wv * thn - wv**2 * X["vth"]
         dx = {"vq": -wv * X["vq"] + qn, "vth": -wv * X["vth"] + thn}
@@ -112,25 +116,26 @@ def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sens
             dtau = wf * tau_hat - wf**2 * X["tf"]
             dx["tf"] = -wf * X["tf"] + tau_hat
             qddd = (K * (dth - dq) + dtau) / M  # (3.15)
-            u1, du1, ddu1 = -Kq * qn - Dq * dq, -Kq * dq - Dq * qdd, -Kq * qdd - Dq * qddd
+            u1, du1, ddu1 = -Kq * (qn - qd) - Dq * dq, -Kq * dq - Dq * qdd, -Kq * qdd - Dq * qddd
         else:
             direct = 0.0 if v in (1, 2) else Kq
             stiff = Km + Kq if v in (1, 2) else Km
+            pull = Kq * qd if v in (1, 2) else 0.0  # the set point through K_q on q_m (ESπ1/2)
             qm = X["qm"]
             if massive:
                 dqm = X["dqm"]
-                ddqm = (Km * qn - stiff * qm - Dq * dqm) / m
+                ddqm = (Km * qn + pull - stiff * qm - Dq * dqm) / m
                 dx["qm"], dx["dqm"] = dqm, ddqm
             else:
-                dqm = (Km * qn - stiff * qm) / Dq
-                ddqm = (Km * dq - stiff * dqm) / Dq
+                dqm = (Km * qn + pull - stiff * qm) / Dq
+                ddqm = (Km * dq - stiff * dqm) / Dq  # q̇_d omitted (q_d constant)
                 dx["qm"] = dqm
-            u1 = -direct * qn - Km * (qn - qm)
+            u1 = -direct * (qn - qd) - Km * (qn - qm)
             du1 = -direct * dq - Km * (dq - dqm)
             ddu1 = -direct * qdd - Km * (qdd - ddqm)
         u = u1 - Deta * (dth - du1 / K) + (B / K) * ddu1  # (2.16)-(2.19)
         return jnp.stack([dx[k] for k in names]), u
 
-    x0, y0 = jnp.zeros(len(names)), jnp.zeros(3)
+    x0, y0 = jnp.zeros(len(names)), jnp.zeros(4 if setpoint else 3)
     (A, Bc), (C, D) = (jax.jacfwd(lambda x, y, i=i: law(x, y)[i], argnums=(0, 1))(x0, y0) for i in (0, 1))
     return np.asarray(A), np.asarray(Bc), np.asarray(C)[None, :], np.asarray(D)[None, :]

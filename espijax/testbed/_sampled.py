@@ -101,19 +101,21 @@ def _run(phi, gamma, ctrl: Discrete, saturation, n_q, n_theta, tau):
         y = jnp.stack([xp[0] + nq, xp[2] + nth, tk])
         u = ctrl.C @ w + ctrl.D @ y
         ua = jnp.clip(u[0], -saturation, saturation)
-        return (phi @ xp + Gu * ua + Gt * tk, ctrl.A @ w + ctrl.B @ y), (u[0], ua, xp[0])
+        return (phi @ xp + Gu * ua + Gt * tk, ctrl.A @ w + ctrl.B @ y), (u[0], ua, xp[0], xp[2])
 
     carry0 = (jnp.zeros(phi.shape[0]), jnp.zeros(ctrl.A.shape[0]))
-    _, (u, ua, q) = jax.lax.scan(step, carry0, (n_q, n_theta, tau))
-    return u, ua, q
+    _, (u, ua, q, theta) = jax.lax.scan(step, carry0, (n_q, n_theta, tau))
+    return u, ua, q, theta
 
 
 class Run(NamedTuple):
-    """Sampled signals (n,): commanded u, applied (saturated) u, link angle q."""
+    """Sampled signals (n,): commanded u, applied (saturated) u, link angle q, motor angle θ
+    (the controller read ``(q + n_q, θ + n_θ, τ_ext)`` at each sample)."""
 
     u: np.ndarray
     u_applied: np.ndarray
     q: np.ndarray
+    theta: np.ndarray
 
 
 def simulate(tb: Testbed, n_q: np.ndarray, n_theta: np.ndarray | None = None, tau_ext: np.ndarray | None = None) -> Run:

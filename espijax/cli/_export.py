@@ -1,0 +1,62 @@
+"""``espijax export``: the tuned controller as the discrete-time system the testbed runs, for a real-time target.
+
+Writes ``controller.json`` (A, B, C, D and the metadata), and with ``--format c`` also
+``espi_controller.h`` and ``espi_controller.c`` (dependency-free C99).
+"""
+
+from __future__ import annotations
+
+from ..model import merged_params
+from ..testbed import RATE, TESTBED_SENSORS, c_header, c_source, export_controller
+from . import _options as opt
+from ._render import echo_lines, fmt, print_json, problem_echo, versioned, write_json
+
+
+def add_parser(sub) -> None:
+    ex = sub.add_parser("export", help="the discrete controller (JSON, C99) for a real-time system")
+    ex.add_argument("--variant", required=True, help="0..4")
+    ex.add_argument("--param", action="append", metavar="NAME=VALUE", help="as for evaluate")
+    ex.add_argument("--params", choices=("thesis", "free"), default=None, help="parameter set (as for evaluate)")
+    ex.add_argument("--rate", type=float, default=RATE, help="controller rate [Hz] (default 3000)")
+    ex.add_argument("--format", choices=("json", "c"), default="json", help="json, or c (JSON and C99)")
+    ex.add_argument("--out", required=True, help="output folder (files replaced)")
+    ex.add_argument(
+        "--noise-model", choices=("miso",), default="miso", help="the export is the implementation's loop (miso)"
+    )
+    ex.add_argument("--observer-gain", type=float, help="momentum observer gain K_O [1/s] (default: torque sensor)")
+    ex.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
+    ex.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
+    opt.add_problem_options(ex)
+    ex.set_defaults(func=run)
+
+
+def run(args) -> int:
+    variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
+    sensors = opt.sensor_options(args, TESTBED_SENSORS)
+    rate = opt.positive("--rate", args.rate)
+    out = opt.output_folder("--out", args.out)
+    exported = export_controller(variant, c, plant, sensors, rate)
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
+    physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
+    payload = versioned("export", echo, variant=variant, params=merged_params(named, physical), **exported.to_json())
+    files = [out / "controller.json"]
+    write_json(files[0], payload)
+    if args.format == "c":
+        files += [out / "espi_controller.h", out / "espi_controller.c"]
+        files[1].write_text(c_header(exported))
+        files[2].write_text(c_source(exported))
+    if args.json:
+        print_json(payload | {"files": [str(f) for f in files]})
+        return 0
+    meta = exported.metadata()
+    lines = echo_lines(echo) + [
+        f"ESπ{variant} controller at {fmt(rate)} Hz: {meta['states']} states, {meta['discretisation']}",
+        f"    inputs y = ({', '.join(meta['inputs'])}); output {meta['output']}",
+        f"    velocity filter {fmt(meta['velocity_filter_corner_rad_s'])} rad/s; "
+        f"external torque {meta['external_torque']}"
+        + (f"; jerk filter {fmt(meta['jerk_filter_corner_rad_s'])} rad/s" if variant == 0 else ""),
+        f"    sampled closed loop on this plant: spectral radius {exported.spectral_radius:.9g} (< 1: stable)",
+        "files: " + ", ".join(str(f) for f in files),
+    ]
+    print("\n".join(lines))
+    return 0

@@ -1,0 +1,180 @@
+"""The tuned controller for a real-time system: the testbed's discrete controller, exported.
+
+The controller is the one the virtual testbed runs (`controller_matrices`, Tustin at the
+rate, no pre-warping), with the desired link position as a first input::
+
+    x_{k+1} = A x_k + B y_k,     u_k = C x_k + D y_k,     y = (q_d, q_n, θ_n, τ_meas)
+
+q_d the desired link position [rad], q_n and θ_n the measured link and motor angles [rad],
+τ_meas the measured external torque [N m] (its column is 0 with a momentum observer,
+which estimates τ_ext from q_n and θ_n). u is the motor torque [N m] to apply over the
+next sample period (the testbed applies it with no computational delay and saturates
+it at ±100 N m; the export does not saturate).
+
+An export is refused where the sampled closed loop on the given plant is unstable
+(spectral radius ≥ 1); the spectral radius at the rate is always reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import InputError, NumericalError
+from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
+from ._discrete import controller_matrices, tustin
+from ._sampled import closed_loop_matrices, make_testbed
+
+#: the input names of an exported controller, in order
+INPUTS = ("q_d", "q_n", "theta_n", "tau_meas")
+
+
+@dataclass(frozen=True)
+class ExportedController:
+    """The discrete controller (module docstring) and what it was made from."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    rate_hz: float
+    spectral_radius: float
+    variant: int
+    sensors: Sensors
+
+    @property
+    def states(self) -> int:
+        return int(self.A.shape[0])
+
+    def metadata(self) -> dict:
+        """What a real-time engineer needs besides the matrices."""
+        s = self.sensors
+        return {
+            "rate_hz": self.rate_hz,
+            "sample_period_s": 1.0 / self.rate_hz,
+            "discretisation": "Tustin (bilinear) s = (2/T)(z-1)/(z+1), no pre-warping",
+            "inputs": list(INPUTS),
+            "output": "u: motor torque [N m], applied over the next sample period, not saturated",
+            "states": self.states,
+            "velocity_filter_corner_rad_s": s.velocity_corner,
+            "jerk_filter_corner_rad_s": s.derivative_corner if self.variant == 0 else None,
+            "external_torque": "measured (tau_meas)"
+            if s.observer_gain is None
+            else f"momentum observer, gain {s.observer_gain:g} 1/s (tau_meas unused)",
+            "closed_loop_spectral_radius": self.spectral_radius,
+        }
+
+    def to_json(self) -> dict:
+        """``A``, ``B``, ``C``, ``D`` as lists of rows (full precision through the JSON number policy)."""
+        rows = lambda m: [[float(x) for x in r] for r in np.atleast_2d(m)]  # noqa: E731
+        return {"A": rows(self.A), "B": rows(self.B), "C": rows(self.C), "D": rows(self.D), **self.metadata()}
+
+
+def export_controller(variant: int, c: Controller, plant: Plant, sensors: Sensors, rate: float) -> ExportedController:
+    """The discrete controller of ESπ``variant`` at ``rate`` [Hz] (module docstring).
+
+    `InputError` for bad concrete input or a rate at which the sampled loop on ``plant``
+    is unstable; `NumericalError` where the matrices overflow float64.
+    """
+    variant = check_variant(variant)
+    check_controller(variant, c)
+    check_problem(plant)
+    tb = make_testbed(variant, c, plant, sensors, rate)  # checks the rate and the sensors
+    radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))))
+    if not radius < 1.0:
+        raise InputError(
+            f"--rate {rate:g}: the sampled closed loop on this plant is unstable at {rate:g} Hz "
+            f"(spectral radius {radius:.6g} ≥ 1); raise the rate"
+        )
+    with np.errstate(all="ignore"):
+        ctrl = tustin(*controller_matrices(variant, c, plant, sensors, setpoint=True), 1.0 / rate)
+    if not all(np.all(np.isfinite(m)) for m in ctrl):
+        raise NumericalError(f"ESπ{variant}: the controller's matrices overflow float64 at {rate:g} Hz")
+    return ExportedController(*(np.asarray(m, dtype=np.float64) for m in ctrl), float(rate), radius, variant, sensors)
+
+
+def _literal(x: float) -> str:
+    """A C double literal that reads back as exactly ``x`` (17 significant digits)."""
+    text = f"{x:.17g}"
+    return text if any(ch in text for ch in ".en") else text + ".0"
+
+
+def _matrix(name: str, m: np.ndarray) -> str:
+    rows = ",\n".join("    {" + ", ".join(_literal(v) for v in r) + "}" for r in np.atleast_2d(m))
+    n, k = np.atleast_2d(m).shape
+    return f"static const double {name}[{n}][{k}] = {{\n{rows}\n}};\n"
+
+
+def c_header(ex: ExportedController, name: str = "espi_controller") -> str:
+    """The C99 header: the state type and the two functions."""
+    guard = name.upper() + "_H"
+    return f"""/* {name}.h: ESπ{ex.variant} controller exported by espijax ({ex.rate_hz:g} Hz, Tustin, no pre-warping).
+ * x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k], y = (q_d, q, theta, tau) [rad, rad, rad, N m].
+ * Closed-loop spectral radius on the export's plant: {ex.spectral_radius:.17g}. */
+#ifndef {guard}
+#define {guard}
+
+#define {name.upper()}_STATES {ex.states}
+#define {name.upper()}_RATE_HZ {_literal(ex.rate_hz)}
+
+typedef struct {{
+    double x[{name.upper()}_STATES];
+}} {name}_state;
+
+/* x = 0 (the controller at rest). */
+void {name}_init({name}_state *state);
+
+/* u[k] = C x[k] + D y[k], then x[k+1] = A x[k] + B y[k]; returns u[k] [N m]. */
+double {name}_step({name}_state *state, double q_d, double q, double theta, double tau);
+
+#endif
+"""
+
+
+def c_source(ex: ExportedController, name: str = "espi_controller") -> str:
+    """The C99 source: the matrices as literals that round-trip exactly, init and step."""
+    n = ex.states
+    return f"""/* {name}.c: generated by espijax; see {name}.h. No dependencies beyond C99. */
+#include "{name}.h"
+
+{_matrix("A", ex.A)}
+{_matrix("B", ex.B)}
+{_matrix("C", ex.C)}
+{_matrix("D", ex.D)}
+void {name}_init({name}_state *state)
+{{
+    int i;
+    for (i = 0; i < {n}; ++i) {{
+        state->x[i] = 0.0;
+    }}
+}}
+
+double {name}_step({name}_state *state, double q_d, double q, double theta, double tau)
+{{
+    const double y[4] = {{q_d, q, theta, tau}};
+    double next[{n}];
+    double u = 0.0;
+    int i, j;
+    for (i = 0; i < {n}; ++i) {{
+        u += C[0][i] * state->x[i];
+    }}
+    for (j = 0; j < 4; ++j) {{
+        u += D[0][j] * y[j];
+    }}
+    for (i = 0; i < {n}; ++i) {{
+        double acc = 0.0;
+        for (j = 0; j < {n}; ++j) {{
+            acc += A[i][j] * state->x[j];
+        }}
+        for (j = 0; j < 4; ++j) {{
+            acc += B[i][j] * y[j];
+        }}
+        next[i] = acc;
+    }}
+    for (i = 0; i < {n}; ++i) {{
+        state->x[i] = next[i];
+    }}
+    return u;
+}}
+"""
