@@ -11,13 +11,14 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 # ruff: noqa: E402, F403 - the star imports re-export each stage's __all__, its one list of public names
-from . import _config, _errors, _json, _robust, _sweep, model, proof, response, studies, testbed, tuning
+from . import _config, _errors, _json, _robust, _sweep, identification, model, proof, response, studies, testbed, tuning
 from ._config import *
 from ._errors import *
 from ._json import *
 from ._robust import *
 from ._sweep import *
 from ._version import __version__
+from .identification import *
 from .model import *
 from .proof import *
 from .response import *
@@ -36,6 +37,7 @@ __all__ = [
     *_robust.__all__,
     *_sweep.__all__,
     *testbed.__all__,
+    *identification.__all__,
     *studies.__all__,
     "__version__",
 ]

@@ -27,6 +27,7 @@ STAGES = {
     "_robust": 4,
     "_sweep": 4,
     "testbed": 4,
+    "identification": 4,
     "studies": 5,
     "cli": 5,
     "__init__": 6,

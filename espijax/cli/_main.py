@@ -15,11 +15,11 @@ import jax
 
 from .._errors import InputError, NumericalError
 from .._version import __version__
-from . import _evaluate, _export, _optimize, _reproduce, _sweep, _testbed, _verify
+from . import _evaluate, _export, _identify, _optimize, _reproduce, _sweep, _testbed, _verify
 from ._options import Parser
 
-_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify, _export)
-_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify", "export")
+_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify, _identify, _export)
+_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify", "identify", "export")
 
 
 def build_parser() -> Parser:

@@ -7,6 +7,7 @@ import sys
 
 from .._errors import InputError
 from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
+from ..identification import read_plant_file, sigma_box
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
 from ..proof import attach_proofs
 from ..response import evaluate
@@ -36,6 +37,11 @@ def add_parser(sub) -> None:
     op.add_argument("--out", help="also write the JSON to this file")
     op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
     op.add_argument(
+        "--robust-sigma",
+        type=float,
+        help="with --plant-file: robust tuning over the corners of the ±SIGMA·stderr box of the fitted parameters",
+    )
+    op.add_argument(
         "--plant-range",
         action="append",
         metavar="NAME=LO:HI[:COUNT]",
@@ -48,9 +54,17 @@ def add_parser(sub) -> None:
 
 
 def plant_set(args, nominal: Plant) -> Plant | None:
-    """The plant set of ``--plant-set FILE`` or ``--plant-range ...`` (None: nominal tuning)."""
-    if args.plant_set and args.plant_range:
-        raise InputError("give --plant-set or --plant-range, not both")
+    """The plant set of ``--plant-set FILE``, ``--plant-range ...`` or ``--robust-sigma`` (None: nominal tuning)."""
+    given = [f for f, v in (("--plant-set", args.plant_set), ("--plant-range", args.plant_range)) if v]
+    if args.robust_sigma is not None:
+        given.append("--robust-sigma")
+    if len(given) > 1:
+        raise InputError(f"give one of --plant-set, --plant-range and --robust-sigma, not {' and '.join(given)}")
+    if args.robust_sigma is not None:
+        if args.plant_file is None:
+            raise InputError("--robust-sigma needs --plant-file (the standard errors of an identified plant)")
+        plant, stderr = read_plant_file(args.plant_file)
+        return plant_grid(nominal, sigma_box(plant, stderr, opt.positive("--robust-sigma", args.robust_sigma)))
     if args.plant_set:
         plants = load_plant_set(args.plant_set, nominal)
         if len(plants.K) < 2:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
+from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
     FREE_NAMES,
@@ -106,7 +107,12 @@ def seed(value: int) -> int:
 
 def physics(args) -> tuple[Plant, Reference, Weight, float]:
     """The problem's plant, reference, weight and band from ``--plant``, ``--reference``, ``--weight``, ``--band``."""
-    plant = Plant(**keyvals("--plant", args.plant, PLANT_KEYS, DAMPERS))
+    if getattr(args, "plant_file", None) is not None:
+        if args.plant is not None:
+            raise InputError("give --plant or --plant-file, not both")
+        plant = read_plant_file(args.plant_file)[0]
+    else:
+        plant = Plant(**keyvals("--plant", args.plant, PLANT_KEYS, DAMPERS))
     ref = Reference(**keyvals("--reference", args.reference, ("Kv", "zeta")))
     weight = Weight(**keyvals("--weight", args.weight, ("KN", "wc")))
     return plant, ref, weight, band(args.band)
@@ -211,7 +217,11 @@ def one_controller(args) -> OneController:
 
 def add_problem_options(p: argparse.ArgumentParser) -> None:
     """``--plant``, ``--reference``, ``--weight``, ``--band``, ``--json``."""
-    p.add_argument("--plant", help="M=..,B=..,K=.. (kg m², kg m², N m/rad)")
+    p.add_argument(
+        "--plant",
+        help="M=..,B=..,K=.. (kg m², kg m², N m/rad) and dampers dK=..,dtheta=..,dq=.. (N m s/rad, default 0)",
+    )
+    p.add_argument("--plant-file", help="the plant from a plant.json that `espijax identify` wrote")
     p.add_argument("--reference", help="Kv=..,zeta=.. of ESπV")
     p.add_argument("--weight", help="KN=..,wc=.. of w_N = KN/(s+wc)³")
     p.add_argument("--band", type=float, default=6.0, help="impedance band [dB] (default 6)")

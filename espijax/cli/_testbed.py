@@ -2,18 +2,37 @@
 
 from __future__ import annotations
 
+import csv
+
+from .._errors import InputError
 from ..model import merged_params
-from ..testbed import RATE, TESTBED_SENSORS, check_samples, run_experiment, summarise_experiment
+from ..testbed import (
+    PLANT_TEST_PD,
+    PLANT_TEST_SENSOR_PSD,
+    PLANT_TEST_TORQUE,
+    RATE,
+    TESTBED_SENSORS,
+    check_samples,
+    plant_test,
+    run_experiment,
+    summarise_experiment,
+)
 from . import _options as opt
 from ._render import echo_lines, print_json, problem_echo, progress_printer, testbed_lines, versioned, write_experiment
 
 
 def add_parser(sub) -> None:
     tb = sub.add_parser("testbed", help="virtual testbed: sampled loop, noise or impact test, H1 estimate")
-    tb.add_argument("--variant", required=True, help="0..4")
+    tb.add_argument("--variant", help="0..4 (not for --signal plant)")
     tb.add_argument("--param", action="append", metavar="NAME=VALUE", help="as for evaluate")
     tb.add_argument("--params", choices=("thesis", "free"), default=None, help="parameter set (as for evaluate)")
-    tb.add_argument("--signal", required=True, choices=("noise", "impact"), help="excitation")
+    tb.add_argument(
+        "--signal",
+        required=True,
+        choices=("noise", "impact", "plant"),
+        help="noise on q or impacts at the link (closed loop), or plant: torque noise on the plant alone "
+        "(a weak PD holds it) for identification, written as time_s,u,q,theta",
+    )
     tb.add_argument("--seconds", type=float, help="simulated time [s] (default 32)")
     tb.add_argument("--rate", type=float, help="controller rate [Hz] (default 3000)")
     tb.add_argument("--psd", type=float, help="noise on q [W/Hz] (default 1e-9 noise test, 1e-14 impact test)")
@@ -31,6 +50,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    if args.signal == "plant":
+        return _plant_test(args)
+    if args.variant is None:
+        raise InputError("--variant is required for the noise and impact tests")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
@@ -55,4 +78,49 @@ def run(args) -> int:
         print_json(payload | {"files": [str(f) for f in files]})
         return 0
     print("\n".join(echo_lines(echo) + testbed_lines(variant, args.signal, summary, files)))
+    return 0
+
+
+def _plant_test(args) -> int:
+    """``--signal plant``: the open-loop plant test, written as a time-series CSV for `espijax identify`."""
+    if args.variant is not None or args.param:
+        raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
+    plant, ref, weight, band = opt.physics(args)
+    rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
+    seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 30.0)
+    seed = opt.seed(args.seed)
+    check_samples(seconds, rate, ("--seconds", "--rate"))
+    psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.positive("--psd", args.psd)
+    out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
+    test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "plant_test.csv"
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "u", "q", "theta"])
+        w.writerows([repr(float(v)) for v in row] for row in zip(test.time, test.u, test.q, test.theta, strict=True))
+    echo = problem_echo(plant, ref, weight, band, None)
+    summary = {
+        "signal": "plant",
+        "rate_hz": rate,
+        "seconds": seconds,
+        "samples": int(test.time.size),
+        "torque_std_nm": PLANT_TEST_TORQUE,
+        "sensor_psd": psd,
+        "pd": {"kp": test.pd[0], "kd": test.pd[1], "omega0_rad_s": PLANT_TEST_PD[0], "zeta": PLANT_TEST_PD[1]},
+        "files": [str(path)],
+    }
+    if args.json:
+        print_json(versioned("testbed", echo, **summary))
+        return 0
+    print(
+        "\n".join(
+            echo_lines(echo)
+            + [
+                f"plant test: {seconds:g} s at {rate:g} Hz, torque noise {PLANT_TEST_TORQUE:g} N m (std), "
+                f"weak PD on θ (K_p {test.pd[0]:.3g}, K_d {test.pd[1]:.3g}), sensor noise {psd:g} W/Hz",
+                f"files: {path}  (espijax identify {path})",
+            ]
+        )
+    )
     return 0

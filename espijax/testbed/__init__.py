@@ -12,10 +12,15 @@ from ._experiment import (
     IMPACT_BACKGROUND_PSD,
     MAX_SAMPLES,
     NOISE_PSD,
+    PLANT_TEST_PD,
+    PLANT_TEST_SENSOR_PSD,
+    PLANT_TEST_TORQUE,
     Experiment,
+    PlantTest,
     band_limited_noise,
     check_samples,
     impact_train,
+    plant_test,
     run_experiment,
     summarise_experiment,
 )
@@ -36,6 +41,11 @@ from ._sampled import (
 )
 
 __all__ = [
+    "PLANT_TEST_PD",
+    "PLANT_TEST_SENSOR_PSD",
+    "PLANT_TEST_TORQUE",
+    "PlantTest",
+    "plant_test",
     "EXPORT_INPUTS",
     "ExportedController",
     "c_header",

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import Controller, Plant, Sensors, check_seed, transfer_functions
+from ..model import Controller, Plant, Sensors, check_problem, check_seed, transfer_functions
 from ..response import freqresp, miso_responses
+from ._discrete import plant_matrices, zoh
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
 from ._sampled import RATE, TESTBED_SENSORS, Run, is_stable, make_testbed, sampled_response, simulate
 
@@ -157,6 +159,78 @@ def run_experiment(
     miso = miso_responses(variant, c, plant, w_pos, sensors)[key]
     siso = np.asarray(freqresp(transfer_functions(int(variant), c, plant)[siso_key], jnp.asarray(w_pos)))
     return Experiment(signal, est, sampled, miso, siso, run, excitation)
+
+
+#: the weak PD that keeps the rigid-body mode of an open-loop plant test in place: ω0 [rad/s], ζ
+PLANT_TEST_PD = (1.0, 0.7)
+#: the excitation of a plant test: std of the band-limited torque noise [N m]
+PLANT_TEST_TORQUE = 5.0
+#: sensor noise on the recorded q and θ of a plant test [W/Hz] (an encoder of ~5e-5 rad at 3 kHz)
+PLANT_TEST_SENSOR_PSD = 1e-15
+
+
+class PlantTest(NamedTuple):
+    """An open-loop plant test: samples (n,) of time [s], the motor torque u [N m] and the
+    measured q, θ [rad] (sensor noise added), and the PD gains that held the joint."""
+
+    time: np.ndarray
+    u: np.ndarray
+    q: np.ndarray
+    theta: np.ndarray
+    pd: tuple[float, float]
+
+
+def plant_test(
+    plant: Plant = Plant(),
+    seconds: float = 30.0,
+    rate: float = RATE,
+    torque: float = PLANT_TEST_TORQUE,
+    sensor_psd: float = PLANT_TEST_SENSOR_PSD,
+    seed: int = 0,
+) -> PlantTest:
+    """Band-limited torque noise on the plant without the ESπ controller (``--signal plant``).
+
+    The joint has a rigid-body mode (a pole at s = 0), so a weak PD on the motor angle holds
+    it: ``u = r - K_p θ - K_d θ̇`` with ``K_p = (M + B) ω0²``, ``K_d = 2 ζ ω0 (M + B)`` (ω0 =
+    1 rad/s, ζ = 0.7: `PLANT_TEST_PD`), far below the joint's resonance. The PD reads the
+    true angle (a drive's own loop); the recorded u is the torque applied, so q/u and θ/u
+    are the plant's own responses, and the recorded q, θ carry sensor noise of ``sensor_psd``.
+    The plant is discretised by zero-order hold at ``rate``.
+    """
+    check_problem(plant)
+    if not (np.isfinite(seconds) and seconds > 0):
+        raise InputError(f"seconds must be positive, got {seconds!r}")
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+    check_samples(seconds, rate)
+    for name, value in (("torque", torque), ("sensor_psd", sensor_psd)):
+        if not (np.isfinite(value) and value >= 0):
+            raise InputError(f"{name} must be a non-negative finite number, got {value!r}")
+    check_seed(seed)
+    n = int(round(seconds * rate))
+    inertia = float(plant.M) + float(plant.B)
+    w0, zeta = PLANT_TEST_PD
+    kp, kd = inertia * w0**2, 2.0 * zeta * w0 * inertia
+    phi, gamma = zoh(*plant_matrices(plant), 1.0 / rate)
+    rng = np.random.default_rng(seed)
+    r = rng.standard_normal(n) * torque
+    gain = np.array([0.0, 0.0, kp, kd])
+    u, x = _pd_run(jnp.asarray(phi), jnp.asarray(gamma[:, 0]), jnp.asarray(gain), jnp.asarray(r))
+    x = np.asarray(x)
+    sensor = np.sqrt(sensor_psd * rate)
+    q = x[:, 0] + rng.standard_normal(n) * sensor
+    theta = x[:, 2] + rng.standard_normal(n) * sensor
+    return PlantTest(np.arange(n) / rate, np.asarray(u), q, theta, (kp, kd))
+
+
+@jax.jit
+def _pd_run(phi, gamma_u, gain, r):
+    def step(x, rk):
+        u = rk - gain @ x
+        return phi @ x + gamma_u * u, (u, x)
+
+    _, (u, x) = jax.lax.scan(step, jnp.zeros(phi.shape[0]), r)
+    return u, x
 
 
 def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:

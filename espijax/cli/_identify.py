@@ -1,0 +1,118 @@
+"""``espijax identify DATA.csv``: the plant fitted to a measured frequency response or time series.
+
+Writes ``plant.json`` (M, B, K, dK, dtheta, dq and ``<name>_stderr`` of each fitted one, the
+file `--plant-file` reads), ``identify.png`` (Bode plots of the data against the fit) and, for
+a time series, ``frf.csv`` (its H1 estimate, in the frequency-response format).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._errors import InputError
+from .._plot import bode, new_figure, save
+from ..identification import (
+    frf_from_time_series,
+    identify,
+    is_time_series,
+    plant_responses,
+    read_frf_csv,
+    sampled_plant_responses,
+    write_frf_csv,
+)
+from ..model import DAMPERS, PLANT_KEYS
+from . import _options as opt
+from ._render import print_json, versioned, write_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("identify", help="fit the plant (M, B, K and dampers) to measured responses")
+    p.add_argument(
+        "data",
+        help="frequency-response CSV (frequency_rad_s, y_mag_db, y_phase_deg[, y_coherence]) "
+        "or time series (time_s,u,q,theta)",
+    )
+    p.add_argument("--fit", default=",".join(PLANT_KEYS), help="parameters to fit (default: all six)")
+    p.add_argument("--fix", action="append", metavar="NAME=VALUE", help="a parameter held fixed (repeatable)")
+    p.add_argument("--segment-seconds", type=float, default=10.0, help="time series: H1 segment [s] (default 10)")
+    p.add_argument("--overlap", type=float, default=0.5, help="time series: segment overlap in [0, 1) (default 0.5)")
+    p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/100)")
+    p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=run)
+
+
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in PLANT_KEYS]
+    if bad or not names:
+        raise InputError(f"--fit: unknown parameter {bad[0] if bad else text!r} (use {', '.join(PLANT_KEYS)})")
+    if len(set(names)) < len(names):
+        raise InputError(f"--fit: {next(n for n in names if names.count(n) > 1)} given twice")
+    return names
+
+
+def run(args) -> int:
+    fit = _names(args.fit)
+    fixed = {}
+    for item in args.fix or []:
+        fixed |= opt.keyvals("--fix", item, PLANT_KEYS, DAMPERS)
+    out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
+    info = None
+    if is_time_series(args.data):
+        seg = opt.positive("--segment-seconds", args.segment_seconds)
+        top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
+        data, info = frf_from_time_series(args.data, seg, args.overlap, top)
+    else:
+        data = read_frf_csv(args.data)
+    result = identify(data, fit, fixed)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "plant.json", result.plant_json())
+    files = [out / "plant.json"]
+    if info is not None:
+        files.append(write_frf_csv(out / "frf.csv", data))
+    files.append(_figure(data, result, out))
+    payload = versioned(
+        "identify",
+        {"data": args.data, "source": data.source, "fit": list(fit), "fixed": fixed, "time_series": info},
+        plant=result.plant_json(),
+        residual_db=result.residual_db,
+        residual_deg=result.residual_deg,
+        points=result.points,
+        starts=result.starts,
+        files=[str(f) for f in files],
+    )
+    if args.json:
+        print_json(payload)
+        return 0
+    lines = [f"identify: {data.source}; {result.points} complex points, {result.starts} starts"]
+    for k in PLANT_KEYS:
+        v = result.params[k]
+        if k in result.stderr:
+            se = result.stderr[k]
+            rel = f" ({100 * se / v:.2g} %)" if v else ""
+            lines.append(f"    {k:7s} = {v:.9g} ± {se:.3g}{rel}")
+        else:
+            lines.append(f"    {k:7s} = {v:.9g} (fixed)")
+    for y in result.residual_db:
+        lines.append(f"    residual {y}/u: {result.residual_db[y]:.3g} dB, {result.residual_deg[y]:.3g}° (RMS)")
+    lines.append("files: " + ", ".join(str(f) for f in files))
+    print("\n".join(lines))
+    return 0
+
+
+def _figure(data, result, out):
+    fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False)
+    p = np.array([result.params[k] for k in PLANT_KEYS])
+    if data.sample_rate is None:
+        model = plant_responses(p, data.omega)
+    else:
+        model = sampled_plant_responses(p, data.omega, 1.0 / data.sample_rate)
+    model = dict(zip(("q", "theta"), (np.asarray(m) for m in model), strict=True))
+    for j, y in enumerate(data.responses):
+        ax = axes[:, j]
+        bode(ax, data.omega, data.responses[y], "data", marker=".", linestyle="none", markersize=3)
+        bode(ax, data.omega, model[y], "fit")
+        ax[0].set_title(f"{'q' if y == 'q' else 'θ'}/u")
+        ax[0].legend()
+    return save(fig, out, "identify")

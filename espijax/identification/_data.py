@@ -1,0 +1,186 @@
+"""Measured data for identification: a frequency-response CSV, or a time series turned into one by H1.
+
+Frequency-response CSV: a header with ``frequency_rad_s`` and, for each measured output y in
+{``q``, ``theta``}, ``y_mag_db`` and ``y_phase_deg`` (the response y/u to the motor torque u),
+optionally ``y_coherence`` (γ² in [0, 1]). Frequencies positive and strictly increasing.
+
+Time-series CSV: the header ``time_s,u,q,theta`` at a constant rate (relative jitter at
+most 1e-6 of the step). It runs through the H1 estimator (`h1_estimate`): segments of
+`SEGMENT_SECONDS` (10 s: 0.63 rad/s bins, fine enough for a lightly damped resonance), a
+Hann window, 50 % overlap, bins from the 10th (below it the window's leakage from the
+rigid-body mode biases H1) up to 2π·rate/100 rad/s (188 rad/s at 3 kHz, past the joint's
+resonances; the options of `frf_from_time_series`). The responses are those of the sampled
+signals, and the fit compares them with the sampled plant.
+
+Every malformed file is refused with one `InputError` that names the file and the row or
+column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .._errors import InputError
+from ..testbed import h1_estimate, hann
+
+OUTPUTS = ("q", "theta")
+#: H1 defaults for a time series: segment length [s], overlap; bins up to 2π·rate/MAX_FREQUENCY_DIVISOR
+SEGMENT_SECONDS = 10.0
+OVERLAP = 0.5
+MAX_FREQUENCY_DIVISOR = 100.0
+#: the first bins dropped: the Hann window's leakage biases H1 where |H| ~ 1/ω² falls steeply
+MIN_BIN = 10
+
+
+class FRFData(NamedTuple):
+    """Measured responses to u: ``omega`` (N,) [rad/s]; ``responses`` name -> complex (N,);
+    ``coherence`` name -> (N,) in [0, 1] or None (no coherence given); ``sample_rate`` [Hz]
+    where the responses are those of sampled signals (H1 of a time series), else None."""
+
+    omega: np.ndarray
+    responses: dict
+    coherence: dict
+    source: str
+    sample_rate: float | None = None
+
+
+def _rows(path: str) -> tuple[list[str], list[list[str]]]:
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read it as UTF-8 text ({type(e).__name__})") from None
+    if not rows:
+        raise InputError(f"{path}: empty file (expected a header row)")
+    return [h.strip() for h in rows[0]], rows[1:]
+
+
+def _columns(path: str, header: list[str], rows: list[list[str]], names: list[str]) -> dict[str, np.ndarray]:
+    """The named columns as floats; a bad cell names its row (1 = the header) and column."""
+    if len(set(header)) < len(header):
+        dup = next(h for h in header if header.count(h) > 1)
+        raise InputError(f"{path}: column {dup!r} appears twice in the header")
+    index = {h: i for i, h in enumerate(header)}
+    out = {n: np.empty(len(rows)) for n in names}
+    for r, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise InputError(f"{path}: row {r} has {len(row)} fields, the header has {len(header)}")
+        for n in names:
+            cell = row[index[n]].strip()
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(f"{path}: row {r}, column {n!r}: not a number ({cell!r})") from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}: row {r}, column {n!r}: {cell} is not a finite number")
+            out[n][r - 2] = value
+    return out
+
+
+def read_frf_csv(path: str) -> FRFData:
+    """A frequency-response CSV (module docstring)."""
+    header, rows = _rows(path)
+    if "frequency_rad_s" not in header:
+        raise InputError(f"{path}: missing column 'frequency_rad_s'")
+    outputs = [y for y in OUTPUTS if f"{y}_mag_db" in header or f"{y}_phase_deg" in header]
+    if not outputs:
+        raise InputError(f"{path}: missing columns: give q_mag_db and q_phase_deg, or theta_mag_db and theta_phase_deg")
+    for y in outputs:
+        for col in (f"{y}_mag_db", f"{y}_phase_deg"):
+            if col not in header:
+                raise InputError(f"{path}: missing column {col!r}")
+    names = ["frequency_rad_s"] + [c for y in outputs for c in (f"{y}_mag_db", f"{y}_phase_deg", f"{y}_coherence")]
+    cols = _columns(path, header, rows, [n for n in names if n in header])
+    w = cols["frequency_rad_s"]
+    bad = np.flatnonzero(w <= 0)
+    if bad.size:
+        raise InputError(f"{path}: row {bad[0] + 2}, column 'frequency_rad_s': frequencies must be positive")
+    bad = np.flatnonzero(np.diff(w) <= 0)
+    if bad.size:
+        raise InputError(f"{path}: row {bad[0] + 3}, column 'frequency_rad_s': frequencies must increase strictly")
+    responses, coherence = {}, {}
+    for y in outputs:
+        responses[y] = 10.0 ** (cols[f"{y}_mag_db"] / 20.0) * np.exp(1j * np.radians(cols[f"{y}_phase_deg"]))
+        g = cols.get(f"{y}_coherence")
+        if g is not None:
+            bad = np.flatnonzero((g < 0) | (g > 1))
+            if bad.size:
+                raise InputError(f"{path}: row {bad[0] + 2}, column '{y}_coherence': must be in [0, 1]")
+        coherence[y] = g
+    return FRFData(w, responses, coherence, f"frequency-response CSV {path}")
+
+
+def frf_from_time_series(
+    path: str, segment_seconds: float = SEGMENT_SECONDS, overlap: float = OVERLAP, max_frequency: float | None = None
+) -> tuple[FRFData, dict]:
+    """A time-series CSV through H1 (Hann window): the FRF up to ``max_frequency`` [rad/s] (default
+    2π·rate/100) and the series' figures (rate, duration)."""
+    header, rows = _rows(path)
+    for col in ("time_s", "u", "q", "theta"):
+        if col not in header:
+            raise InputError(f"{path}: missing column {col!r} (a time series has time_s,u,q,theta)")
+    cols = _columns(path, header, rows, ["time_s", "u", "q", "theta"])
+    t = cols["time_s"]
+    if t.size < 4:
+        raise InputError(f"{path}: {t.size} samples, too few for a frequency response")
+    dt = np.diff(t)
+    step = (t[-1] - t[0]) / (t.size - 1)
+    if not step > 0:
+        raise InputError(f"{path}: column 'time_s' must increase")
+    bad = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
+    if bad.size:
+        raise InputError(
+            f"{path}: row {bad[0] + 3}, column 'time_s': the time step {dt[bad[0]]:.9g} s differs from "
+            f"{step:.9g} s (a constant rate is needed)"
+        )
+    rate = 1.0 / step
+    segment = int(round(segment_seconds * rate))
+    if not 0 <= overlap < 1:
+        raise InputError(f"--overlap must be in [0, 1), got {overlap!r}")
+    if segment < 8 or segment > t.size:
+        raise InputError(
+            f"{path}: {t.size} samples at {rate:.6g} Hz do not hold one {segment_seconds:g} s segment; "
+            "give a shorter --segment-seconds"
+        )
+    responses, coherence = {}, {}
+    top = max_frequency if max_frequency is not None else 2.0 * np.pi * rate / MAX_FREQUENCY_DIVISOR
+    for y in OUTPUTS:
+        est = h1_estimate(cols["u"], cols[y], rate, segment, hann(segment), overlap)
+        keep = (est.omega >= MIN_BIN * est.omega[1]) & (est.omega <= top)
+        responses[y], coherence[y] = est.h1[keep], est.coherence[keep]
+        omega, segments = est.omega[keep], est.segments
+    info = {"rate_hz": rate, "seconds": float(t[-1] - t[0] + step), "segments": segments, "overlap": overlap}
+    info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top)}
+    source = f"time series {path} (H1, Hann, {segments} segments)"
+    return FRFData(omega, responses, coherence, source, rate), info
+
+
+def is_time_series(path: str) -> bool:
+    """Whether the file's header is that of a time series (``time_s`` in it)."""
+    header, _ = _rows(path)
+    return "time_s" in header
+
+
+def write_frf_csv(path: Path, data: FRFData) -> Path:
+    """The frequency-response CSV of ``data`` (the format `read_frf_csv` reads)."""
+    cols = ["frequency_rad_s"]
+    for y in data.responses:
+        cols += [f"{y}_mag_db", f"{y}_phase_deg"] + ([f"{y}_coherence"] if data.coherence.get(y) is not None else [])
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for k, omega in enumerate(data.omega):
+            row = [repr(float(omega))]
+            for y, h in data.responses.items():
+                row += [repr(float(20 * np.log10(abs(h[k])))), repr(float(np.degrees(np.angle(h[k]))))]
+                if data.coherence.get(y) is not None:
+                    row.append(repr(float(data.coherence[y][k])))
+            w.writerow(row)
+    return path

@@ -1,0 +1,137 @@
+"""Plant identification (`espijax identify`): exact recovery on noiseless data, honest standard
+errors on noisy data (a coverage check over 40 fixed seeds), recovery from a virtual-testbed time
+series, bad CSVs refused in one line, and identified plants in the tuning."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import espijax as ej
+from espijax.identification import FRFData, identify, plant_responses, read_frf_csv, write_frf_csv
+
+TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
+P = np.array([TRUTH[k] for k in ej.PLANT_KEYS])
+OMEGA = np.logspace(0, 2.5, 60)  # 1 … 316 rad/s, the resonances in the middle
+SIGMA = 0.01  # noise on the complex log of the responses: 1 % in magnitude, 0.57° in phase
+
+
+def synthetic(rng=None, coherence=None):
+    q, th = (np.asarray(x) for x in plant_responses(jnp.asarray(P), jnp.asarray(OMEGA)))
+    if rng is not None:
+        q = q * np.exp(SIGMA * (rng.standard_normal(q.size) + 1j * rng.standard_normal(q.size)))
+        th = th * np.exp(SIGMA * (rng.standard_normal(th.size) + 1j * rng.standard_normal(th.size)))
+    return FRFData(OMEGA, {"q": q, "theta": th}, {"q": coherence, "theta": coherence}, "synthetic")
+
+
+def test_noiseless_data_gives_every_parameter_to_1e_6():
+    r = identify(synthetic())
+    for k, v in TRUTH.items():
+        assert r.params[k] == pytest.approx(v, rel=1e-6), k
+
+
+@pytest.mark.slow  # 40 fits: 35 s on 2 cores
+def test_the_truth_lies_within_3_standard_errors_in_95_percent_of_40_seeds():
+    """A statistical check with a stated false-failure rate. With Gaussian noise on the complex log the
+    weighted least squares is the maximum-likelihood estimate, so each parameter's 3σ interval covers the
+    truth with probability ≈ 0.997: in 40 seeds, 2 or more misses per parameter (the failure) happen with
+    probability < 1e-2 (binomial, p = 0.003), if the standard errors are right. Seeds 0..39, fixed."""
+    misses = dict.fromkeys(TRUTH, 0)
+    for seed in range(40):
+        r = identify(synthetic(np.random.default_rng(seed)))
+        for k, v in TRUTH.items():
+            misses[k] += abs(r.params[k] - v) > 3 * r.stderr[k]
+    assert all(m <= 2 for m in misses.values()), misses  # ≥ 95 % covered: at most 2 misses of 40
+
+
+def test_frf_csv_round_trips_and_coherence_weights(tmp_path):
+    data = synthetic(coherence=np.full(OMEGA.size, 0.99))
+    path = write_frf_csv(tmp_path / "frf.csv", data)
+    back = read_frf_csv(str(path))
+    np.testing.assert_allclose(back.omega, OMEGA, rtol=0)
+    for y in ("q", "theta"):
+        np.testing.assert_allclose(back.responses[y], data.responses[y], rtol=1e-12)
+    r = identify(back)
+    assert r.params["K"] == pytest.approx(374.0, rel=1e-6)
+
+
+BAD = {
+    "missing column": ("frequency_rad_s,q_mag_db\n1,0\n", "q_phase_deg"),
+    "no output": ("frequency_rad_s,x\n1,0\n", "missing columns"),
+    "non-increasing": ("frequency_rad_s,q_mag_db,q_phase_deg\n1,0,0\n1,0,0\n", "row 3"),
+    "non-positive": ("frequency_rad_s,q_mag_db,q_phase_deg\n0,0,0\n1,0,0\n", "row 2"),
+    "nan": ("frequency_rad_s,q_mag_db,q_phase_deg\n1,nan,0\n2,0,0\n", "row 2, column 'q_mag_db'"),
+    "not a number": ("frequency_rad_s,q_mag_db,q_phase_deg\n1,x,0\n", "row 2, column 'q_mag_db'"),
+    "short row": ("frequency_rad_s,q_mag_db,q_phase_deg\n1,0\n", "row 2"),
+    "too few points": ("frequency_rad_s,q_mag_db,q_phase_deg\n1,0,0\n2,0,0\n", "fewer points than parameters"),
+    "coherence above 1": ("frequency_rad_s,q_mag_db,q_phase_deg,q_coherence\n1,0,0,1.5\n", "q_coherence"),
+    "time step": ("time_s,u,q,theta\n0,0,0,0\n0.1,0,0,0\n0.25,0,0,0\n0.3,0,0,0\n0.4,0,0,0\n", "row 4, column 'time_s'"),
+    "time series column": ("time_s,u,q\n0,0,0\n", "theta"),
+}
+
+
+@pytest.mark.parametrize("case", BAD, ids=list(BAD))
+def test_bad_csv_is_refused_in_one_line_naming_file_and_place(tmp_path, capsys, case):
+    from espijax.cli import main
+
+    text, where = BAD[case]
+    path = tmp_path / "data.csv"
+    path.write_text(text)
+    assert main(["identify", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and where in err, err
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    """The lab workflow's first half on the virtual testbed: a 30 s plant test of a damped plant, then
+    `espijax identify` of its time series (H1, then the fit against the sampled plant)."""
+    from espijax.cli import main
+
+    folder = tmp_path_factory.mktemp("lab")
+    plant = ",".join(f"{k}={v}" for k, v in TRUTH.items() if k not in ("M", "B", "K"))
+    assert main(["testbed", "--signal", "plant", "--plant", plant, "--seconds", "30", "--out", str(folder)]) == 0
+    with open(folder / "plant_test.csv") as fh:
+        header = next(csv.reader(fh))
+    assert header == ["time_s", "u", "q", "theta"]
+    assert main(["identify", str(folder / "plant_test.csv"), "--out", str(folder / "id"), "--json"]) == 0
+    return folder
+
+
+@pytest.mark.slow  # a 30 s plant test and its identification: 20 s on 2 cores
+def test_a_30_s_testbed_plant_test_recovers_the_plant(identified, capsys):
+    capsys.readouterr()
+    plant = json.loads((identified / "id" / "plant.json").read_text())
+    assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS}
+    # the inertias and the spring to 1 % (measured: M 0.05 %, B 0.4 %, K 0.24 %, seed 0)
+    for k in ("M", "B", "K"):
+        assert plant[k] == pytest.approx(TRUTH[k], rel=0.01), k
+    # the dampers are what 30 s of H1 can tell: dK to 10 % (measured 7 %), the frictions within 4 stderr
+    assert plant["dK"] == pytest.approx(TRUTH["dK"], rel=0.1)
+    for k in ("dtheta", "dq"):
+        assert abs(plant[k] - TRUTH[k]) <= 4 * plant[f"{k}_stderr"], k
+    assert (identified / "id" / "identify.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow  # shares the plant test above
+def test_plant_file_feeds_evaluate_and_robust_sigma_builds_the_box(identified, capsys):
+    from espijax import plant_grid, read_plant_file, sigma_box
+    from espijax.cli import main
+
+    path = identified / "id" / "plant.json"
+    plant, stderr = read_plant_file(str(path))
+    assert main(["evaluate", "--variant", "2", "--plant-file", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["problem"]["plant"] == {k: getattr(plant, k) for k in ej.PLANT_KEYS}
+    box = sigma_box(plant, stderr, 2.0)
+    grid = plant_grid(plant, box)
+    assert len(grid.K) == 2 ** len(stderr)  # the corners of the ±2σ box
+    for k, (lo, hi) in box.items():
+        assert hi == pytest.approx(getattr(plant, k) + 2 * stderr[k])
+        assert lo == pytest.approx(max(getattr(plant, k) - 2 * stderr[k], 0.0))
+    assert main(["optimize", "--variant", "2", "--robust-sigma", "2"]) == 2
+    assert "--plant-file" in capsys.readouterr().err
