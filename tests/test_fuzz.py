@@ -78,7 +78,7 @@ def fuzz():
     # first half near the thesis problem (plants ±30 %, controllers in the free start box), where
     # certificates are common; second half absurd (plants over 4-5 decades, controllers over 13);
     # specials (0, <0, nan, ±inf, 1e±12) everywhere
-    nominal = np.array(ej.Plant(), dtype=float)
+    nominal = np.array(ej.Plant()[:3], dtype=float)  # M, B, K (undamped)
     near = nominal * _draw(rng, (half, 3), 0.7, 1.3)
     wide = np.stack([_draw(rng, PROBLEMS - half, lo, hi) for lo, hi in ((0.01, 100), (0.01, 100), (1.0, 1e5))], 1)
     plants = np.concatenate([near, wide])
@@ -94,7 +94,7 @@ def fuzz():
     f = jnp.float64
     problems = ej.Problem(
         variant=jnp.asarray(variants),
-        plant=ej.Plant(*(jnp.asarray(plants[:, i]) for i in range(3))),
+        plant=ej.Plant(*(jnp.asarray(plants[:, i]) for i in range(3)), *(jnp.zeros(PROBLEMS),) * 3),
         ref=ej.Reference(jnp.full(PROBLEMS, f(200.0)), jnp.full(PROBLEMS, f(0.7))),
         weight=ej.Weight(jnp.full(PROBLEMS, f(150.0)), jnp.full(PROBLEMS, f(100.0))),
         band=jnp.full(PROBLEMS, f(6.0)),

@@ -34,6 +34,28 @@ def test_noiseless_data_gives_every_parameter_to_1e_6():
         assert r.params[k] == pytest.approx(v, rel=1e-6), k
 
 
+@pytest.mark.parametrize("output", ["q", "theta"])
+def test_one_measured_output_suffices(output):
+    data = synthetic()
+    one = FRFData(OMEGA, {output: data.responses[output]}, {output: None}, "synthetic")
+    r = identify(one, fit=("M", "B", "K"), fixed={k: TRUTH[k] for k in ("dK", "dtheta", "dq")})
+    for k in ("M", "B", "K"):
+        assert r.params[k] == pytest.approx(TRUTH[k], rel=1e-6), k
+
+
+def test_coherence_weights_each_output_on_both_its_parts():
+    """θ corrupted where its coherence says so (γ² = 0.95: weight 19 against q's 1e4) is outweighed."""
+    data = synthetic()
+    bad = data.responses["theta"] * np.where(np.arange(OMEGA.size) % 3 == 0, 1.2 * np.exp(0.2j), 1.0)
+    g_theta = np.where(np.arange(OMEGA.size) % 3 == 0, 0.95, 0.9999)
+    noisy = FRFData(
+        OMEGA, {"q": data.responses["q"], "theta": bad}, {"q": np.full(OMEGA.size, 0.9999), "theta": g_theta}, "w"
+    )
+    r = identify(noisy)
+    for k in ("M", "B", "K"):
+        assert r.params[k] == pytest.approx(TRUTH[k], rel=0.02), k
+
+
 @pytest.mark.slow  # 40 fits: 35 s on 2 cores
 def test_the_truth_lies_within_3_standard_errors_in_95_percent_of_40_seeds():
     """A statistical check with a stated false-failure rate. With Gaussian noise on the complex log the

@@ -109,7 +109,8 @@ def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period):
     p = _physical(z, fitted, fixed, logged)
     model = _model(p, omega, period)
     ratio = jnp.log(model / data)  # (2, N) complex: log-magnitude and wrapped phase
-    r = sqrt_w * present[:, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
+    # (output, re/im, frequency): each output's weights and presence on both of its parts
+    r = sqrt_w[:, None, :] * present[:, None, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
     return r.reshape(-1)
 
 
@@ -203,14 +204,8 @@ def _starts(data: FRFData, fitted_mask, fixed_values) -> np.ndarray:
     return np.array(starts)
 
 
-def identify(
-    data: FRFData,
-    fit: tuple[str, ...] = PLANT_KEYS,
-    fixed: dict | None = None,
-) -> Identification:
-    """Fit the plant to ``data`` (module docstring); the names in ``fit`` are fitted, ``fixed`` gives the
-    others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given)."""
-    fixed = dict(fixed or {})
+def _check_fit(fit: tuple[str, ...], fixed: dict) -> None:
+    """The names to fit and the fixed values, before any work."""
     unknown = (set(fit) | set(fixed)) - set(PLANT_KEYS)
     if unknown:
         raise InputError(f"identify: unknown plant parameter {sorted(unknown)[0]!r} (use {', '.join(PLANT_KEYS)})")
@@ -225,57 +220,80 @@ def identify(
     for k, v in fixed.items():
         if not (math.isfinite(v) and (v >= 0 if k in DAMPERS else v > 0)):
             raise InputError(f"identify: --fix {k}={v!r} must be {'non-negative' if k in DAMPERS else 'positive'}")
-    data = _coherent(data)
-    outputs = list(data.responses)
-    points = data.omega.size * len(outputs)
-    if points < len(fit):
-        raise InputError(
-            f"{data.source}: {points} complex points for {len(fit)} parameters; fewer points than parameters"
-        )
+
+
+def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
+    """The traced inputs of `_lm`: masks, fixed values, frequencies, data, √weights, outputs, period."""
     fitted_mask = np.array([k in fit for k in PLANT_KEYS])
     fixed_values = np.array([fixed.get(k, 0.0) for k in PLANT_KEYS], dtype=np.float64)
-    logged = np.arange(6) < 3
     present = np.array([y in data.responses for y in ("q", "theta")], dtype=np.float64)
     ones = np.ones_like(data.omega, dtype=complex)
     measured = np.stack([data.responses.get(y, ones) for y in ("q", "theta")])
     weights = []
     for y in ("q", "theta"):
         g = data.coherence.get(y)
-        weights.append(
-            np.ones_like(data.omega) if g is None else np.minimum(g, COHERENCE_CAP) / (1 - np.minimum(g, COHERENCE_CAP))
-        )
-    sqrt_w = np.sqrt(np.stack(weights))
+        capped = None if g is None else np.minimum(g, COHERENCE_CAP)
+        weights.append(np.ones_like(data.omega) if g is None else capped / (1 - capped))
     period = 0.0 if data.sample_rate is None else 1.0 / data.sample_rate
-    arrays = (fitted_mask, fixed_values, logged, data.omega, measured, sqrt_w, present, period)
-    args = tuple(jnp.asarray(a) for a in arrays)
-    z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
-    z_end, costs = _lm(z0, *args)
-    best = int(np.nanargmin(np.asarray(costs)))
-    z = z_end[best]
+    arrays = (
+        fitted_mask,
+        fixed_values,
+        np.arange(6) < 3,
+        data.omega,
+        measured,
+        np.sqrt(np.stack(weights)),
+        present,
+        period,
+    )
+    return tuple(jnp.asarray(a) for a in arrays)
+
+
+def _standard_errors(z, args, points: int, names: list[str]) -> dict:
+    """``σ² (JᵀJ)⁻¹`` at the optimum (module docstring), in physical units."""
+    fitted_mask, logged = np.asarray(args[0]), np.asarray(args[2])
     p = np.asarray(_physical(z, *args[:3]))
     r = np.asarray(_residuals(z, *args))
     J = np.asarray(jax.jacfwd(lambda zz: _residuals(zz, *args))(z))[:, fitted_mask]
     dof = 2 * points - int(fitted_mask.sum())  # the real and imaginary residuals of the measured outputs
-    sigma2 = float(r @ r) / max(dof, 1)
-    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    cov = float(r @ r) / max(dof, 1) * np.linalg.pinv(J.T @ J)
     se_z = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    names = [k for k in PLANT_KEYS if k in fit]
-    stderr = {}
+    out = {}
     for k, s in zip(names, se_z, strict=True):
         i = PLANT_KEYS.index(k)
-        stderr[k] = float(p[i] * s) if logged[i] else float(s)
+        out[k] = float(p[i] * s) if logged[i] else float(s)
+    return out
+
+
+def identify(
+    data: FRFData,
+    fit: tuple[str, ...] = PLANT_KEYS,
+    fixed: dict | None = None,
+) -> Identification:
+    """Fit the plant to ``data`` (module docstring); the names in ``fit`` are fitted, ``fixed`` gives the
+    others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given)."""
+    fixed = dict(fixed or {})
+    _check_fit(fit, fixed)
+    data = _coherent(data)
+    points = data.omega.size * len(data.responses)
+    if points < len(fit):
+        raise InputError(
+            f"{data.source}: {points} complex points for {len(fit)} parameters; fewer points than parameters"
+        )
+    args = _problem_arrays(data, fit, fixed)
+    z0 = jnp.asarray(_starts(data, np.asarray(args[0]), np.asarray(args[1])))
+    z_end, costs = _lm(z0, *args)
+    best = int(np.nanargmin(np.asarray(costs)))
+    z = z_end[best]
+    p = np.asarray(_physical(z, *args[:3]))
+    names = [k for k in PLANT_KEYS if k in fit]
     model = dict(zip(("q", "theta"), np.asarray(_model(jnp.asarray(p), args[3], args[7])), strict=True))
-    res_db, res_deg = {}, {}
-    for y in outputs:
-        ratio = model[y] / data.responses[y]
-        res_db[y] = float(np.sqrt(np.mean((20 * np.log10(np.abs(ratio))) ** 2)))
-        res_deg[y] = float(np.sqrt(np.mean(np.degrees(np.angle(ratio)) ** 2)))
+    ratios = {y: model[y] / data.responses[y] for y in data.responses}
     return Identification(
         params={k: float(v) for k, v in zip(PLANT_KEYS, p, strict=True)},
-        stderr=stderr,
+        stderr=_standard_errors(z, args, points, names),
         fitted=tuple(names),
-        residual_db=res_db,
-        residual_deg=res_deg,
+        residual_db={y: float(np.sqrt(np.mean((20 * np.log10(np.abs(r))) ** 2))) for y, r in ratios.items()},
+        residual_deg={y: float(np.sqrt(np.mean(np.degrees(np.angle(r)) ** 2))) for y, r in ratios.items()},
         cost=float(np.asarray(costs)[best]),
         points=points,
         starts=int(z0.shape[0]),

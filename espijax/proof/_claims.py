@@ -82,30 +82,15 @@ def check_point(label: str, fields: dict, proof: PointProof) -> list[Verdict]:
     hinf = _number(fields.get("hinf"))
     if hinf is not None:
         out.append(_hinf_verdict(label, hinf, proof))
-    margin = _number(fields.get("impedance_margin_db"))
-    if margin is not None and not math.isnan(margin):
-        out.append(
-            _verdict(
-                label,
-                "grid band",
-                margin <= 0,
-                proof.grid_band_inside,
-                f"claimed {'inside' if margin <= 0 else 'outside'} (margin {margin!r} dB); "
-                f"proven {_band_word(proof.grid_band_inside)}{_grid_where(proof)}",
-            )
-        )
-    cont = _number(fields.get("impedance_margin_continuous_db"))
-    if cont is not None and not math.isnan(cont):
-        out.append(
-            _verdict(
-                label,
-                "continuous band",
-                cont <= 0,
-                proof.continuous_band_inside,
-                f"claimed {'inside' if cont <= 0 else 'outside'} (margin {cont!r} dB); "
-                f"proven {_band_word(proof.continuous_band_inside)}{_continuous_where(proof)}",
-            )
-        )
+    for claim, key, inside, where in (
+        ("grid band", "impedance_margin_db", proof.grid_band_inside, _grid_where(proof)),
+        ("continuous band", "impedance_margin_continuous_db", proof.continuous_band_inside, _continuous_where(proof)),
+    ):
+        margin = _number(fields.get(key))
+        if margin is not None and not math.isnan(margin):
+            said = "inside" if margin <= 0 else "outside"
+            detail = f"claimed {said} (margin {margin!r} dB); proven {_band_word(inside)}{where}"
+            out.append(_verdict(label, claim, margin <= 0, inside, detail))
     if isinstance(fields.get("certified"), bool):
         proven = proof.certified if proof.grid_band_inside is not None or not proof.stable else None
         detail = f"claimed {fields['certified']}; proven {'undecided' if proven is None else proven}"

@@ -121,6 +121,10 @@ def substitution_states(variant, c: Controller, omega, plant: Plant = Plant()) -
 
     omega (n,) rad/s; returns complex arrays (n,) for "q", "eta", "qm" [rad per N m]
     (``qm`` is absent for ESπ0, which has no virtual mass coordinate).
+
+    A damped plant (`Plant` dampers): q comes from the damped loop's Z and q_m/q is the
+    controller's own, both exact; η/q is (3.7), the substitution model of the undamped
+    plant, which the dampers perturb (the thesis's substitution model has none).
     """
     v = int(variant)
     w = np.asarray(omega, dtype=float)

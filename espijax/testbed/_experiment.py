@@ -68,15 +68,20 @@ def _check_run(signal: str, seconds: float, rate: float, psd, impact_peak: float
     """The run's settings, before any work: `InputError` naming the first bad one."""
     if signal not in ("noise", "impact"):
         raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
+    _check_duration(seconds, rate)
+    for name, value in (("psd", psd), ("impact_peak", impact_peak)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be a positive finite number, got {value!r}")
+    check_seed(seed)
+
+
+def _check_duration(seconds: float, rate: float) -> None:
+    """A positive duration and rate, and at most `MAX_SAMPLES` samples."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise InputError(f"seconds must be positive, got {seconds!r}")
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
     check_samples(seconds, rate)
-    for name, value in (("psd", psd), ("impact_peak", impact_peak)):
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise InputError(f"{name} must be a positive finite number, got {value!r}")
-    check_seed(seed)
 
 
 def check_samples(seconds: float, rate: float, names: tuple[str, str] = ("seconds", "rate")) -> None:
@@ -198,11 +203,7 @@ def plant_test(
     The plant is discretised by zero-order hold at ``rate``.
     """
     check_problem(plant)
-    if not (np.isfinite(seconds) and seconds > 0):
-        raise InputError(f"seconds must be positive, got {seconds!r}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
-    check_samples(seconds, rate)
+    _check_duration(seconds, rate)
     for name, value in (("torque", torque), ("sensor_psd", sensor_psd)):
         if not (np.isfinite(value) and value >= 0):
             raise InputError(f"{name} must be a non-negative finite number, got {value!r}")
