@@ -129,13 +129,12 @@ def test_a_30_s_testbed_plant_test_recovers_the_plant(identified, capsys):
     capsys.readouterr()
     plant = json.loads((identified / "id" / "plant.json").read_text())
     assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS}
-    # the inertias and the spring to 1 % (measured: M 0.05 %, B 0.4 %, K 0.24 %, seed 0)
-    for k in ("M", "B", "K"):
+    # the inertias, the spring and its damper to 1 % (measured, seed 0: M 0.36 %, B 0.0004 %, K 0.09 %,
+    # dK 0.75 %); the frictions as far as 30 s of H1 can tell them (dθ 7 %, dq 2 %): to 10 %
+    for k in ("M", "B", "K", "dK"):
         assert plant[k] == pytest.approx(TRUTH[k], rel=0.01), k
-    # the dampers are what 30 s of H1 can tell: dK to 10 % (measured 7 %), the frictions within 4 stderr
-    assert plant["dK"] == pytest.approx(TRUTH["dK"], rel=0.1)
     for k in ("dtheta", "dq"):
-        assert abs(plant[k] - TRUTH[k]) <= 4 * plant[f"{k}_stderr"], k
+        assert plant[k] == pytest.approx(TRUTH[k], rel=0.1), k
     assert (identified / "id" / "identify.png").stat().st_size > 10_000
 
 
