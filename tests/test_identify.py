@@ -81,6 +81,23 @@ def test_frf_csv_round_trips_and_coherence_weights(tmp_path):
     assert r.params["K"] == pytest.approx(374.0, rel=1e-6)
 
 
+def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_path):
+    from espijax.identification import frf_from_time_series
+
+    test = ej.plant_test(ej.Plant(**TRUTH), seconds=3.0, rate=3000.0)
+    path = tmp_path / "series.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "u", "q", "theta"])
+        w.writerows(zip(test.time, test.u, test.q, test.theta, strict=True))
+    held, info = frf_from_time_series(str(path), segment_seconds=1.0)
+    assert held.sample_rate == pytest.approx(3000.0) and info["hold"] == "zoh"
+    continuous, _ = frf_from_time_series(str(path), segment_seconds=1.0, hold=False)
+    assert continuous.sample_rate is None
+    # bins from the 10th (1 s segments: 2π·10 rad/s) to 2π·rate/100 = 2π·30 rad/s
+    assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 30)
+
+
 BAD = {
     "missing column": ("frequency_rad_s,q_mag_db\n1,0\n", "q_phase_deg"),
     "no output": ("frequency_rad_s,x\n1,0\n", "missing columns"),

@@ -37,6 +37,13 @@ def add_parser(sub) -> None:
     p.add_argument("--segment-seconds", type=float, default=10.0, help="time series: H1 segment [s] (default 10)")
     p.add_argument("--overlap", type=float, default=0.5, help="time series: segment overlap in [0, 1) (default 0.5)")
     p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/100)")
+    p.add_argument(
+        "--hold",
+        choices=("zoh", "none"),
+        default="zoh",
+        help="time series: u held over each sample (zoh, a digital drive: fit the sampled plant; the default) "
+        "or continuous (none: fit the continuous plant)",
+    )
     p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
@@ -62,7 +69,7 @@ def run(args) -> int:
     if is_time_series(args.data):
         seg = opt.positive("--segment-seconds", args.segment_seconds)
         top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
-        data, info = frf_from_time_series(args.data, seg, args.overlap, top)
+        data, info = frf_from_time_series(args.data, seg, args.overlap, top, hold=args.hold == "zoh")
     else:
         data = read_frf_csv(args.data)
     result = identify(data, fit, fixed)

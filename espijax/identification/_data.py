@@ -118,10 +118,16 @@ def read_frf_csv(path: str) -> FRFData:
 
 
 def frf_from_time_series(
-    path: str, segment_seconds: float = SEGMENT_SECONDS, overlap: float = OVERLAP, max_frequency: float | None = None
+    path: str,
+    segment_seconds: float = SEGMENT_SECONDS,
+    overlap: float = OVERLAP,
+    max_frequency: float | None = None,
+    hold: bool = True,
 ) -> tuple[FRFData, dict]:
     """A time-series CSV through H1 (Hann window): the FRF up to ``max_frequency`` [rad/s] (default
-    2π·rate/100) and the series' figures (rate, duration)."""
+    2π·rate/100) and the series' figures (rate, duration). ``hold``: u was held constant over
+    each sample (a digital drive's zero-order hold), so the fit compares with the sampled plant;
+    False compares with the continuous one (u itself continuous, only sampled for the file)."""
     header, rows = _rows(path)
     for col in ("time_s", "u", "q", "theta"):
         if col not in header:
@@ -159,7 +165,8 @@ def frf_from_time_series(
     info = {"rate_hz": rate, "seconds": float(t[-1] - t[0] + step), "segments": segments, "overlap": overlap}
     info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top)}
     source = f"time series {path} (H1, Hann, {segments} segments)"
-    return FRFData(omega, responses, coherence, source, rate), info
+    info["hold"] = "zoh" if hold else "none"
+    return FRFData(omega, responses, coherence, source, rate if hold else None), info
 
 
 def is_time_series(path: str) -> bool:
