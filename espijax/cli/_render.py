@@ -240,18 +240,22 @@ def robust_lines(
             lines.append(
                 f"    price of robustness: {100 * (r.best.hinf / n.best.hinf - 1):+.3f} % in ‖·‖∞ over the nominal"
             )
-        lines.append("    plant (M, B, K)          robust ‖·‖∞ / margin dB     nominal ‖·‖∞ / margin dB")
-        lines += [_plant_row(row) for row in table]
+        damped = any(row["plant"].get(k) for row in table for k in ("dK", "dtheta", "dq"))
+        keys = "M, B, K, dK, dθ, dq" if damped else "M, B, K"
+        width = 49 if damped else 29
+        lines.append(f"    plant ({keys})".ljust(width) + "robust ‖·‖∞ / margin dB     nominal ‖·‖∞ / margin dB")
+        lines += [_plant_row(row, damped, width) for row in table]
     return lines
 
 
-def _plant_row(row: dict) -> str:
+def _plant_row(row: dict, damped: bool = False, width: int = 29) -> str:
     pl = row["plant"]
     cells = [
         "—" if row[k] is None else f"{row[k]['hinf']:9.6g} / {row[k]['margin_db']:+8.3g}{'' if row[k]['ok'] else ' ✗'}"
         for k in ("robust", "nominal")
     ]
-    return f"    {pl['M']:.4g}, {pl['B']:.4g}, {pl['K']:.4g}".ljust(29) + f"{cells[0]:<28}{cells[1]}"
+    names = ("M", "B", "K", "dK", "dtheta", "dq") if damped else ("M", "B", "K")
+    return ("    " + ", ".join(f"{pl.get(k, 0.0):.4g}" for k in names)).ljust(width) + f"{cells[0]:<28}{cells[1]}"
 
 
 def sweep_lines(cfg, outcome, devices: int, out: Path) -> list[str]:
