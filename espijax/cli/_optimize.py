@@ -123,17 +123,25 @@ def run(args) -> int:
         if r.thesis is not None:
             d["table_4_1"] = r.thesis.to_json()
     payload = versioned("optimize", echo, variants=variants_json)
+    label = objective_label(sensors)
+    _emit(
+        args,
+        out,
+        payload,
+        lambda: echo_lines(echo) + [ln for r in results for ln in result_lines(r, band, default_problem, label)],
+    )
+    return _infeasible(results, band, robust=False)
+
+
+def _emit(args, out, payload: dict, text) -> None:
+    """Prove every point of ``payload`` (its proof blocks), write ``--out``, print JSON or ``text()`` and the proofs."""
     proofs = attach_proofs(payload)
     if out is not None:
         write_json(out, payload)
     if args.json:
         print_json(payload)
     else:
-        print("\n".join(echo_lines(echo)))
-        for r in results:
-            print("\n".join(result_lines(r, band, default_problem, objective_label(sensors))))
-        print("\n".join(proof_lines(proofs)))
-    return _infeasible(results, band, robust=False)
+        print("\n".join(text() + proof_lines(proofs)))
 
 
 def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
@@ -149,14 +157,8 @@ def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
         payload["variants"].append(
             {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
         )
-    proofs = attach_proofs(payload)
-    if out is not None:
-        write_json(out, payload)
-    if args.json:
-        print_json(payload)
-    else:
-        lines = echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, objective_label(sensors))
-        print("\n".join(lines + proof_lines(proofs)))
+    label = objective_label(sensors)
+    _emit(args, out, payload, lambda: echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, label))
     return _infeasible(robust, band, robust=True)
 
 
