@@ -94,8 +94,8 @@ def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_
     assert held.sample_rate == pytest.approx(3000.0) and info["hold"] == "zoh"
     continuous, _ = frf_from_time_series(str(path), segment_seconds=1.0, hold=False)
     assert continuous.sample_rate is None
-    # bins from the 10th (1 s segments: 2π·10 rad/s) to 2π·rate/100 = 2π·30 rad/s
-    assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 30)
+    # bins from the 10th (1 s segments: 2π·10 rad/s) to 2π·rate/20 = 2π·150 rad/s
+    assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 150)
 
 
 BAD = {
@@ -146,8 +146,8 @@ def test_a_30_s_testbed_plant_test_recovers_the_plant(identified, capsys):
     capsys.readouterr()
     plant = json.loads((identified / "id" / "plant.json").read_text())
     assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS}
-    # the inertias, the spring and its damper to 1 % (measured, seed 0: M 0.36 %, B 0.0004 %, K 0.09 %,
-    # dK 0.75 %); the frictions as far as 30 s of H1 can tell them (dθ 7 %, dq 2 %): to 10 %
+    # the inertias, the spring and its damper to 1 % (measured, seed 0: M 0.36 %, B 0.002 %, K 0.09 %,
+    # dK 0.66 %); the frictions as far as 30 s of H1 can tell them (dθ 6.3 %, dq 3.5 %): to 10 %
     for k in ("M", "B", "K", "dK"):
         assert plant[k] == pytest.approx(TRUTH[k], rel=0.01), k
     for k in ("dtheta", "dq"):

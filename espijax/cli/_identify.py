@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
     p.add_argument("--fix", action="append", metavar="NAME=VALUE", help="a parameter held fixed (repeatable)")
     p.add_argument("--segment-seconds", type=float, default=10.0, help="time series: H1 segment [s] (default 10)")
     p.add_argument("--overlap", type=float, default=0.5, help="time series: segment overlap in [0, 1) (default 0.5)")
-    p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/100)")
+    p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/20)")
     p.add_argument(
         "--hold",
         choices=("zoh", "none"),

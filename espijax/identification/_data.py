@@ -8,9 +8,10 @@ Time-series CSV: the header ``time_s,u,q,theta`` at a constant rate (relative ji
 most 1e-6 of the step). It runs through the H1 estimator (`h1_estimate`): segments of
 `SEGMENT_SECONDS` (10 s: 0.63 rad/s bins, fine enough for a lightly damped resonance), a
 Hann window, 50 % overlap, bins from the 10th (below it the window's leakage from the
-rigid-body mode biases H1) up to 2π·rate/100 rad/s (188 rad/s at 3 kHz, past the joint's
-resonances; the options of `frf_from_time_series`). The responses are those of the sampled
-signals, and the fit compares them with the sampled plant.
+rigid-body mode biases H1) up to 2π·rate/20 rad/s (942 rad/s at 3 kHz; past the plant's
+measurable range the coherence drops and the fit drops those bins); these are the options
+of `frf_from_time_series`. The responses are those of the sampled signals, and the fit
+compares them with the sampled plant.
 
 Every malformed file is refused with one `InputError` that names the file and the row or
 column.
@@ -32,7 +33,7 @@ OUTPUTS = ("q", "theta")
 #: H1 defaults for a time series: segment length [s], overlap; bins up to 2π·rate/MAX_FREQUENCY_DIVISOR
 SEGMENT_SECONDS = 10.0
 OVERLAP = 0.5
-MAX_FREQUENCY_DIVISOR = 100.0
+MAX_FREQUENCY_DIVISOR = 20.0
 #: the first bins dropped: the Hann window's leakage biases H1 where |H| ~ 1/ω² falls steeply
 MIN_BIN = 10
 
@@ -125,7 +126,7 @@ def frf_from_time_series(
     hold: bool = True,
 ) -> tuple[FRFData, dict]:
     """A time-series CSV through H1 (Hann window): the FRF up to ``max_frequency`` [rad/s] (default
-    2π·rate/100) and the series' figures (rate, duration). ``hold``: u was held constant over
+    2π·rate/20) and the series' figures (rate, duration). ``hold``: u was held constant over
     each sample (a digital drive's zero-order hold), so the fit compares with the sampled plant;
     False compares with the continuous one (u itself continuous, only sampled for the file)."""
     header, rows = _rows(path)

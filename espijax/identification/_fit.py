@@ -153,8 +153,8 @@ class Identification:
     params: dict
     stderr: dict
     fitted: tuple[str, ...]
-    residual_db: dict  # output -> RMS of the magnitude error [dB]
-    residual_deg: dict  # output -> RMS of the phase error [deg]
+    residual_db: dict  # output -> RMS of the magnitude error over its fitted bins [dB]
+    residual_deg: dict  # output -> RMS of the phase error over its fitted bins [deg]
     cost: float
     points: int
     starts: int
@@ -287,7 +287,9 @@ def identify(
     p = np.asarray(_physical(z, *args[:3]))
     names = [k for k in PLANT_KEYS if k in fit]
     model = dict(zip(("q", "theta"), np.asarray(_model(jnp.asarray(p), args[3], args[7])), strict=True))
-    ratios = {y: model[y] / data.responses[y] for y in data.responses}
+    # the residual figures over the bins each output was fitted on (its weight > 0)
+    used = {y: np.asarray(args[5])[("q", "theta").index(y)] > 0 for y in data.responses}
+    ratios = {y: (model[y] / data.responses[y])[used[y]] for y in data.responses}
     return Identification(
         params={k: float(v) for k, v in zip(PLANT_KEYS, p, strict=True)},
         stderr=_standard_errors(z, args, points, names),
