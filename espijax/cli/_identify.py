@@ -12,11 +12,9 @@ import numpy as np
 from .._errors import InputError
 from .._plot import bode, new_figure, save
 from ..identification import (
-    frf_from_time_series,
     identify,
-    is_time_series,
     plant_responses,
-    read_frf_csv,
+    read_measurements,
     sampled_plant_responses,
     write_frf_csv,
 )
@@ -65,13 +63,9 @@ def run(args) -> int:
     for item in args.fix or []:
         fixed |= opt.keyvals("--fix", item, PLANT_KEYS, DAMPERS)
     out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
-    info = None
-    if is_time_series(args.data):
-        seg = opt.positive("--segment-seconds", args.segment_seconds)
-        top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
-        data, info = frf_from_time_series(args.data, seg, args.overlap, top, hold=args.hold == "zoh")
-    else:
-        data = read_frf_csv(args.data)
+    seg = opt.positive("--segment-seconds", args.segment_seconds)
+    top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
+    data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold == "zoh")
     result = identify(data, fit, fixed)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "plant.json", result.plant_json())

@@ -7,8 +7,8 @@ from ._data import (
     OUTPUTS,
     FRFData,
     frf_from_time_series,
-    is_time_series,
     read_frf_csv,
+    read_measurements,
     write_frf_csv,
 )
 from ._fit import (
@@ -28,11 +28,11 @@ __all__ = [
     "Identification",
     "frf_from_time_series",
     "identify",
-    "is_time_series",
     "plant_responses",
     "read_plant_file",
     "sampled_plant_responses",
     "sigma_box",
     "read_frf_csv",
+    "read_measurements",
     "write_frf_csv",
 ]

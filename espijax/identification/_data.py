@@ -87,7 +87,10 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
 
 def read_frf_csv(path: str) -> FRFData:
     """A frequency-response CSV (module docstring)."""
-    header, rows = _rows(path)
+    return _frf(path, *_rows(path))
+
+
+def _frf(path: str, header: list[str], rows: list[list[str]]) -> FRFData:
     if "frequency_rad_s" not in header:
         raise InputError(f"{path}: missing column 'frequency_rad_s'")
     outputs = [y for y in OUTPUTS if f"{y}_mag_db" in header or f"{y}_phase_deg" in header]
@@ -129,7 +132,10 @@ def frf_from_time_series(
     2π·rate/20) and the series' figures (rate, duration). ``hold``: u was held constant over
     each sample (a digital drive's zero-order hold), so the fit compares with the sampled plant;
     False compares with the continuous one (u itself continuous, only sampled for the file)."""
-    header, rows = _rows(path)
+    return _series(path, *_rows(path), segment_seconds, overlap, max_frequency, hold)
+
+
+def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -> tuple[FRFData, dict]:
     for col in ("time_s", "u", "q", "theta"):
         if col not in header:
             raise InputError(f"{path}: missing column {col!r} (a time series has time_s,u,q,theta)")
@@ -170,10 +176,19 @@ def frf_from_time_series(
     return FRFData(omega, responses, coherence, source, rate if hold else None), info
 
 
-def is_time_series(path: str) -> bool:
-    """Whether the file's header is that of a time series (``time_s`` in it)."""
-    header, _ = _rows(path)
-    return "time_s" in header
+def read_measurements(
+    path: str,
+    segment_seconds: float = SEGMENT_SECONDS,
+    overlap: float = OVERLAP,
+    max_frequency: float | None = None,
+    hold: bool = True,
+) -> tuple[FRFData, dict | None]:
+    """Either kind of CSV, read once: a time series (``time_s`` in the header) through H1, with its
+    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None."""
+    header, rows = _rows(path)
+    if "time_s" in header:
+        return _series(path, header, rows, segment_seconds, overlap, max_frequency, hold)
+    return _frf(path, header, rows), None
 
 
 def write_frf_csv(path: Path, data: FRFData) -> Path:

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -228,6 +229,7 @@ class BandThreshold:
     hi: Fraction
 
     @staticmethod
+    @functools.cache  # one bracket per band: every loop of every point proves against the same one
     def of(band_db: float) -> BandThreshold:
         b = Fraction(repr(float(band_db)))  # the decimal the band means (6.0 -> 6)
         p, q = b.numerator, b.denominator

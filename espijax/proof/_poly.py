@@ -133,10 +133,6 @@ def evaluate(p: Poly, x) -> Fraction:
     return acc
 
 
-def derivative(p: Poly) -> Poly:
-    return trim(k * c for k, c in enumerate(p) if k)
-
-
 def abs2_on_axis(p: Poly) -> Poly:
     """``|p(jω)|²`` as a polynomial in ``x = ω²`` (real coefficients, so ``= Re² + ω² Im'²``).
 
