@@ -113,6 +113,15 @@ BAD = {
 }
 
 
+def test_a_parameter_fixed_twice_is_refused(tmp_path, capsys):
+    from espijax.cli import main
+
+    path = write_frf_csv(tmp_path / "frf.csv", synthetic())
+    args = ["identify", str(path), "--fit", "M,B,K", "--fix", "dK=0.8", "--fix", "dK=0.9", "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    assert "--fix: dK given twice" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("case", BAD, ids=list(BAD))
 def test_bad_csv_is_refused_in_one_line_naming_file_and_place(tmp_path, capsys, case):
     from espijax.cli import main

@@ -61,7 +61,11 @@ def run(args) -> int:
     fit = _names(args.fit)
     fixed = {}
     for item in args.fix or []:
-        fixed |= opt.keyvals("--fix", item, PLANT_KEYS, DAMPERS)
+        values = opt.keyvals("--fix", item, PLANT_KEYS, DAMPERS)
+        again = set(values) & set(fixed)
+        if again:
+            raise InputError(f"--fix: {sorted(again)[0]} given twice")
+        fixed |= values
     out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
