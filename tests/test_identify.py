@@ -17,6 +17,7 @@ from espijax.identification import FRFData, identify, plant_responses, read_frf_
 TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
 P = np.array([TRUTH[k] for k in ej.PLANT_KEYS])
 OMEGA = np.logspace(0, 2.5, 60)  # 1 … 316 rad/s, the resonances in the middle
+K_OVER_MU = 374.0 * (1.0 + 0.598) / 0.598  # the joint's resonance ω_r² = K (M + B) / (M B)
 SIGMA = 0.01  # noise on the complex log of the responses: 1 % in magnitude, 0.57° in phase
 
 
@@ -91,11 +92,80 @@ def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_
         w.writerow(["time_s", "u", "q", "theta"])
         w.writerows(zip(test.time, test.u, test.q, test.theta, strict=True))
     held, info = frf_from_time_series(str(path), segment_seconds=1.0)
-    assert held.sample_rate == pytest.approx(3000.0) and info["hold"] == "zoh"
-    continuous, _ = frf_from_time_series(str(path), segment_seconds=1.0, hold=False)
-    assert continuous.sample_rate is None
+    assert held.sample_rate == pytest.approx(3000.0) and info["hold"] == "auto" == held.hold
+    continuous, _ = frf_from_time_series(str(path), segment_seconds=1.0, hold="none")
+    assert continuous.hold == "none"
     # bins from the 10th (1 s segments: 2π·10 rad/s) to 2π·rate/20 = 2π·150 rad/s
     assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 150)
+
+
+def lsim_series(path, hold, seconds=8.0, rate=1000.0):
+    """A time-series CSV of the damped plant simulated by scipy's ``lsim`` (an independent simulator:
+    its own matrix exponentials), open loop under white torque noise, u held (zoh) or linear (foh)
+    between samples; no sensor noise. The state space is written out here from the equations of
+    motion of `Plant`'s docstring, not taken from espijax."""
+    from scipy.signal import lsim
+
+    M, B, K, dK, dth, dq = P
+    A = [[0, 1, 0, 0], [-K / M, -(dK + dq) / M, K / M, dK / M], [0, 0, 0, 1], [K / B, dK / B, -K / B, -(dK + dth) / B]]
+    system = (A, [[0], [0], [0], [1 / B]], [[1, 0, 0, 0], [0, 0, 1, 0]], [[0], [0]])
+    t = np.arange(int(seconds * rate)) / rate
+    u = np.random.default_rng(7).standard_normal(t.size)
+    _, y, _ = lsim(system, u, t, interp=hold == "foh")
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "u", "q", "theta"])
+        w.writerows(zip(t, u, y[:, 0], y[:, 1], strict=True))
+    return str(path)
+
+
+@pytest.mark.parametrize("hold", ["zoh", "foh"])
+def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, hold):
+    """Noiseless data from another simulator: the record fit is exact (its model of the DFT is, transient
+    included), so every parameter comes back to 1e-6, where H1 alone is off by its window's leakage;
+    and the hold, not given (auto), is found: the wrong ones score worse."""
+    from espijax.identification import read_measurements
+
+    data, _ = read_measurements(lsim_series(tmp_path / "s.csv", hold), segment_seconds=4.0)
+    r = identify(data)
+    assert (r.method, r.hold) == ("record", hold)
+    assert set(r.hold_scores) == {"zoh", "foh", "none"} and min(r.hold_scores, key=r.hold_scores.get) == hold
+    for k, v in TRUTH.items():
+        assert r.params[k] == pytest.approx(v, rel=1e-6), k
+    if hold == "zoh":  # once: H1 alone is off by more than 1e-3, so the record fit is what did it
+        h1 = identify(data._replace(hold=hold), method="h1")
+        assert max(abs(h1.params[k] / v - 1) for k, v in TRUTH.items()) > 1e-3
+
+
+def test_the_sampled_responses_equal_a_direct_solve_for_either_hold():
+    """`sampled_plant_responses` (Faddeev–LeVerrier in the delta form) against numpy's solve of
+    (zI - Φ) x = Γ + (z - 1) Γ1, with Φ, Γ, Γ1 from scipy's expm of the block matrix (rel. 1e-9: the
+    delta form's ~2 digits of cancellation next to the resonance, at 3 kHz)."""
+    from scipy.linalg import expm
+
+    from espijax.identification import plant_state_space
+
+    T = 1 / 3000.0
+    A, b = (np.asarray(x) for x in plant_state_space(jnp.asarray(P)))
+    block = np.zeros((6, 6))
+    block[:4, :4], block[:4, 4], block[4, 5] = A, b, 1 / T
+    e = expm(block * T)
+    omega = np.concatenate([np.logspace(-1, 3.9, 300), [np.sqrt(K_OVER_MU)]])
+    z = np.exp(1j * omega * T)
+    for hold, g1 in (("zoh", 0 * e[:4, 5]), ("foh", e[:4, 5])):
+        direct = np.array([np.linalg.solve(zk * np.eye(4) - e[:4, :4], e[:4, 4] + (zk - 1) * g1) for zk in z])
+        got = ej.sampled_plant_responses(jnp.asarray(P), jnp.asarray(omega), T, hold)
+        np.testing.assert_allclose(np.asarray(got[0]), direct[:, 0], rtol=1e-9)
+        np.testing.assert_allclose(np.asarray(got[1]), direct[:, 2], rtol=1e-9)
+
+
+def test_method_record_needs_a_time_series(tmp_path, capsys):
+    from espijax.cli import main
+
+    path = write_frf_csv(tmp_path / "frf.csv", synthetic())
+    assert main(["identify", str(path), "--method", "record", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--method record" in err and str(path) in err, err
 
 
 BAD = {
@@ -155,12 +225,12 @@ def test_a_30_s_testbed_plant_test_recovers_the_plant(identified, capsys):
     capsys.readouterr()
     plant = json.loads((identified / "id" / "plant.json").read_text())
     assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS}
-    # the inertias, the spring and its damper to 1 % (measured, seed 0: M 0.36 %, B 0.002 %, K 0.09 %,
-    # dK 0.66 %); the frictions as far as 30 s of H1 can tell them (dθ 6.3 %, dq 3.5 %): to 10 %
-    for k in ("M", "B", "K", "dK"):
+    # every parameter to 1 %, the issue's figure (the record fit, seed 0, measured: M 0.0003 %, B 0.0004 %,
+    # K 0.0001 %, dK 0.002 %, dθ 0.006 %, dq 0.04 %; the H1 fit alone gave dθ 6.3 %, dq 3.5 %), and each
+    # standard error below 1 % of its parameter, so the ±2σ box of the robust tuning stays narrow
+    for k in ej.PLANT_KEYS:
         assert plant[k] == pytest.approx(TRUTH[k], rel=0.01), k
-    for k in ("dtheta", "dq"):
-        assert plant[k] == pytest.approx(TRUTH[k], rel=0.1), k
+        assert plant[f"{k}_stderr"] < 0.01 * TRUTH[k], k
     assert (identified / "id" / "identify.png").stat().st_size > 10_000
 
 

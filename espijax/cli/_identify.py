@@ -12,6 +12,8 @@ import numpy as np
 from .._errors import InputError
 from .._plot import bode, new_figure, save
 from ..identification import (
+    HOLDS,
+    METHODS,
     identify,
     plant_responses,
     read_measurements,
@@ -37,10 +39,17 @@ def add_parser(sub) -> None:
     p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/20)")
     p.add_argument(
         "--hold",
-        choices=("zoh", "none"),
-        default="zoh",
-        help="time series: u held over each sample (zoh, a digital drive: fit the sampled plant; the default) "
-        "or continuous (none: fit the continuous plant)",
+        choices=(*HOLDS, "auto"),
+        default="auto",
+        help="time series: u held over each sample (zoh, a digital drive), linear between samples (foh, scipy's "
+        "lsim), or continuous (none: fit the continuous plant); auto (the default) fits each and keeps the "
+        "most likely",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        help="time series: record (the default: the whole record's DFT with its transient, started from the H1 "
+        "fit) or h1 (the H1 estimate only); a frequency-response CSV is always fitted as it is (h1)",
     )
     p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -69,8 +78,8 @@ def run(args) -> int:
     out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
-    data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold == "zoh")
-    result = identify(data, fit, fixed)
+    data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
+    result = identify(data, fit, fixed, method=args.method)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "plant.json", result.plant_json())
     files = [out / "plant.json"]
@@ -79,7 +88,16 @@ def run(args) -> int:
     files.append(_figure(data, result, out))
     payload = versioned(
         "identify",
-        {"data": args.data, "source": data.source, "fit": list(fit), "fixed": fixed, "time_series": info},
+        {
+            "data": args.data,
+            "source": data.source,
+            "method": result.method,
+            "hold": result.hold,
+            "hold_scores": result.hold_scores,
+            "fit": list(fit),
+            "fixed": fixed,
+            "time_series": info,
+        },
         plant=result.plant_json(),
         residual_db=result.residual_db,
         residual_deg=result.residual_deg,
@@ -90,7 +108,12 @@ def run(args) -> int:
     if args.json:
         print_json(payload)
         return 0
-    lines = [f"identify: {data.source}; {result.points} complex points, {result.starts} starts"]
+    how = "the whole record's DFT with its transient, from the H1 fit" if result.method == "record" else "H1"
+    lines = [f"identify: {data.source}; fit: {how}; {result.points} complex points, {result.starts} starts"]
+    if info is not None:
+        scores = result.hold_scores
+        tried = "" if not scores else " (scores " + ", ".join(f"{h} {v:.6g}" for h, v in scores.items()) + ")"
+        lines.append(f"    hold: {result.hold}{' (auto)' if scores else ''}{tried}")
     for k in PLANT_KEYS:
         v = result.params[k]
         if k in result.stderr:
@@ -109,10 +132,10 @@ def run(args) -> int:
 def _figure(data, result, out):
     fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False)
     p = np.array([result.params[k] for k in PLANT_KEYS])
-    if data.sample_rate is None:
+    if result.hold == "none":
         model = plant_responses(p, data.omega)
     else:
-        model = sampled_plant_responses(p, data.omega, 1.0 / data.sample_rate)
+        model = sampled_plant_responses(p, data.omega, 1.0 / data.sample_rate, result.hold)
     model = dict(zip(("q", "theta"), (np.asarray(m) for m in model), strict=True))
     for j, y in enumerate(data.responses):
         ax = axes[:, j]

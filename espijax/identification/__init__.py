@@ -6,29 +6,32 @@
 from ._data import (
     OUTPUTS,
     FRFData,
+    TimeSeries,
     frf_from_time_series,
     read_frf_csv,
     read_measurements,
     write_frf_csv,
 )
-from ._fit import (
-    MIN_COHERENCE,
-    Identification,
-    identify,
-    plant_responses,
-    read_plant_file,
-    sampled_plant_responses,
-    sigma_box,
-)
+from ._fit import METHODS, MIN_COHERENCE, Identification, identify, read_plant_file, sigma_box
+from ._model import HOLDS, plant_responses, plant_state_space, sampled_plant_responses
+from ._record import RecordFit, RecordSpectra, fit_record, record_spectra
 
 __all__ = [
+    "HOLDS",
+    "METHODS",
     "MIN_COHERENCE",
     "OUTPUTS",
     "FRFData",
     "Identification",
+    "RecordFit",
+    "RecordSpectra",
+    "TimeSeries",
+    "fit_record",
     "frf_from_time_series",
+    "record_spectra",
     "identify",
     "plant_responses",
+    "plant_state_space",
     "read_plant_file",
     "sampled_plant_responses",
     "sigma_box",

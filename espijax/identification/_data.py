@@ -28,6 +28,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..testbed import h1_estimate, hann
+from ._model import HOLDS
 
 OUTPUTS = ("q", "theta")
 #: H1 defaults for a time series: segment length [s], overlap; bins up to 2π·rate/MAX_FREQUENCY_DIVISOR
@@ -38,16 +39,34 @@ MAX_FREQUENCY_DIVISOR = 20.0
 MIN_BIN = 10
 
 
+class TimeSeries(NamedTuple):
+    """A measured record at a constant rate: ``u`` (n,) the motor torque [N m], ``outputs`` name ->
+    (n,) [rad] for q and θ, ``rate`` [Hz], and the band analysed, bins up to ``max_frequency`` [rad/s]."""
+
+    u: np.ndarray
+    outputs: dict
+    rate: float
+    max_frequency: float
+    source: str
+
+
 class FRFData(NamedTuple):
     """Measured responses to u: ``omega`` (N,) [rad/s]; ``responses`` name -> complex (N,);
     ``coherence`` name -> (N,) in [0, 1] or None (no coherence given); ``sample_rate`` [Hz]
-    where the responses are those of sampled signals (H1 of a time series), else None."""
+    where the responses are those of sampled signals (H1 of a time series), else None;
+    ``hold`` how u was reconstructed between those samples: "zoh" or "foh" (the sampled plant,
+    `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV, or a series of a
+    continuous u) or "auto" (a series: `identify` tries each); ``series`` the time series the
+    responses were estimated from (None for a frequency-response CSV), which the record fit
+    (`fit_record`) reads."""
 
     omega: np.ndarray
     responses: dict
     coherence: dict
     source: str
     sample_rate: float | None = None
+    hold: str = "none"
+    series: TimeSeries | None = None
 
 
 def _rows(path: str) -> tuple[list[str], list[list[str]]]:
@@ -126,16 +145,20 @@ def frf_from_time_series(
     segment_seconds: float = SEGMENT_SECONDS,
     overlap: float = OVERLAP,
     max_frequency: float | None = None,
-    hold: bool = True,
+    hold: str = "auto",
 ) -> tuple[FRFData, dict]:
     """A time-series CSV through H1 (Hann window): the FRF up to ``max_frequency`` [rad/s] (default
-    2π·rate/20) and the series' figures (rate, duration). ``hold``: u was held constant over
-    each sample (a digital drive's zero-order hold), so the fit compares with the sampled plant;
-    False compares with the continuous one (u itself continuous, only sampled for the file)."""
+    2π·rate/20) and the series' figures (rate, duration). ``hold``: how u was reconstructed between
+    samples: held (zoh, a digital drive) or linear (foh, ``scipy.signal.lsim``'s default), so the fit
+    compares with the sampled plant; "none" compares with the continuous one (u itself continuous,
+    only sampled for the file); "auto" (the default) lets `identify` try each. The series itself
+    rides along (``FRFData.series``)."""
     return _series(path, *_rows(path), segment_seconds, overlap, max_frequency, hold)
 
 
 def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -> tuple[FRFData, dict]:
+    if hold not in (*HOLDS, "auto"):
+        raise InputError(f"--hold must be one of {', '.join(HOLDS)} or auto, got {hold!r}")
     for col in ("time_s", "u", "q", "theta"):
         if col not in header:
             raise InputError(f"{path}: missing column {col!r} (a time series has time_s,u,q,theta)")
@@ -172,8 +195,9 @@ def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -
     info = {"rate_hz": rate, "seconds": float(t[-1] - t[0] + step), "segments": segments, "overlap": overlap}
     info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top)}
     source = f"time series {path} (H1, Hann, {segments} segments)"
-    info["hold"] = "zoh" if hold else "none"
-    return FRFData(omega, responses, coherence, source, rate if hold else None), info
+    info["hold"] = hold
+    series = TimeSeries(cols["u"], {y: cols[y] for y in OUTPUTS}, rate, float(top), f"time series {path}")
+    return FRFData(omega, responses, coherence, source, rate, hold, series), info
 
 
 def read_measurements(
@@ -181,7 +205,7 @@ def read_measurements(
     segment_seconds: float = SEGMENT_SECONDS,
     overlap: float = OVERLAP,
     max_frequency: float | None = None,
-    hold: bool = True,
+    hold: str = "auto",
 ) -> tuple[FRFData, dict | None]:
     """Either kind of CSV, read once: a time series (``time_s`` in the header) through H1, with its
     figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None."""

@@ -1,6 +1,7 @@
-"""The plant fitted to measured responses: weighted least squares on the complex logarithm.
+"""The plant fitted to measured responses: weighted least squares on the complex logarithm
+(``method="h1"``), refined for a time series on the whole record (``method="record"``, `fit_record`).
 
-Model (`Plant`, k = K + dK s): with ``d_G = (M s² + dq s + k)(B s² + dθ s + k) - k²``,
+Model (`Plant`, `plant_responses`, k = K + dK s): with ``d_G = (M s² + dq s + k)(B s² + dθ s + k) - k²``,
 
     q/u = k / d_G,      θ/u = (M s² + dq s + k) / d_G.
 
@@ -12,14 +13,13 @@ Residuals, for each measured output y and frequency ω_i::
 with ``w_i = γ²/(1 - γ²)`` where a coherence is given (the inverse of the H1 estimate's
 log-variance, up to a constant; γ² is capped at 1 - 1e-9; bins with γ² < 0.6 are dropped,
 where that approximation fails and sensor noise, not the plant, is measured) and 1 otherwise. Data from a
-time series is compared with the *sampled* plant (`sampled_plant_responses`: zero-order
-hold at the series' rate), which is what H1 estimates; a frequency-response CSV with the
+time series is compared with the *sampled* plant (`sampled_plant_responses`: the series' hold,
+zoh or foh, at its rate), which is what H1 estimates; a frequency-response CSV with the
 continuous one.
 
-The fit is Levenberg–Marquardt in JAX (the Jacobian by forward-mode differentiation,
-the damping λ multiplied by 1/3 on an accepted step and by 4 on a refused one, at most
-200 iterations, stopping where an accepted step changes the cost by less than 1e-13
-relative or λ passes 1e12; one compiled program vmapped over the starts). M, B, K are fitted in
+The fit is Levenberg–Marquardt in JAX (`levenberg_marquardt`; one compiled program vmapped
+over the starts): 30 iterations from every start, then up to 200 more from the 4 lowest (only
+the 30 where the record fit follows, which needs starts, not an optimum). M, B, K are fitted in
 logarithms; the dampers linearly and projected onto ≥ 0 (a damper may be 0). Starts:
 the low-frequency asymptote gives ``M + B`` (|H| ≈ 1/((M+B) ω²)), the peak of |q/u| ω²
 the resonance ω_r² = K (M+B)/(M B); the split M/(M+B) runs over 12 values and the
@@ -28,13 +28,16 @@ dampers start at 0 and at 1 % of √(K M).
 Standard errors from the Jacobian J of the weighted residuals at the optimum:
 ``cov = σ² (JᵀJ)⁻¹`` with ``σ² = ‖r‖²/(n - p)`` (n residuals, p fitted parameters),
 mapped to physical units (``se(p) = p · se(log p)`` for M, B, K).
+
+For a time series the record fit starts from the best end points of this one and replaces its
+parameters and standard errors; the residual figures stay those against the H1 estimate.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import jax
@@ -44,70 +47,34 @@ import numpy as np
 from .._errors import InputError
 from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._data import FRFData
+from ._lm import levenberg_marquardt
+from ._model import HOLDS, hold_flags, responses
+from ._model import physical as _physical
+from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
 
-#: LM iterations per start, and the number of starts
+#: LM iterations: every start for the first, the polished ones for the second; the starts polished
+SCREEN_ITERATIONS = 30
 ITERATIONS = 200
+POLISHED = 4
 SPLITS = 12
 COHERENCE_CAP = 1.0 - 1e-9
 #: bins whose coherence is below this carry no weight (the log-variance approximation fails there)
 MIN_COHERENCE = 0.9
+#: the fits `identify` runs (its ``method``)
+METHODS = ("h1", "record")
 
 
-def plant_responses(p: jax.Array, omega: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``(q/u, θ/u)`` at s = jω for the six parameters ``p = (M, B, K, dK, dθ, dq)`` (module docstring)."""
-    M, B, K, dK, dth, dq = (p[i] for i in range(6))
-    s = 1j * omega
-    k = K + dK * s
-    link = M * s**2 + dq * s + k
-    motor = B * s**2 + dth * s + k
-    d = link * motor - k**2
-    return k / d, link / d
+def model_of(data: FRFData) -> str:
+    """How ``data`` is compared with the plant: "none" (continuous) for an FRF CSV or a continuous
+    series, else the series' hold ("zoh" or "foh") for the sampled plant."""
+    if data.hold not in HOLDS:
+        raise ValueError(f"the hold of {data.source} is {data.hold!r}: resolve it to one of {HOLDS} first")
+    return data.hold
 
 
-def sampled_plant_responses(p: jax.Array, omega: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``(q_k/u_k, θ_k/u_k)`` at z = e^{jωT} of the plant held by a zero-order hold and sampled at T:
-    ``C (zI - Φ)⁻¹ Γ`` with ``Φ = e^{AT}``, ``Γ = ∫_0^T e^{At} dt b`` (u_k over [kT, (k+1)T), q_k at kT).
-
-    What H1 estimates from a sampled time series: the continuous model would be off by the
-    hold's half-sample delay and more near the Nyquist frequency.
-    """
-    M, B, K, dK, dth, dq = (p[i] for i in range(6))
-    zero, one = jnp.zeros_like(M), jnp.ones_like(M)
-    A = jnp.stack(
-        [
-            jnp.stack([zero, one, zero, zero]),
-            jnp.stack([-K / M, -(dK + dq) / M, K / M, dK / M]),
-            jnp.stack([zero, zero, zero, one]),
-            jnp.stack([K / B, dK / B, -K / B, -(dK + dth) / B]),
-        ]
-    )
-    b = jnp.stack([zero, zero, zero, 1.0 / B])
-    block = jnp.zeros((5, 5)).at[:4, :4].set(A).at[:4, 4].set(b)
-    e = jax.scipy.linalg.expm(block * period)
-    phi, gamma = e[:4, :4], e[:4, 4]
-    z = jnp.exp(1j * omega * period)
-    x = jax.vmap(lambda zk: jnp.linalg.solve(zk * jnp.eye(4) - phi, gamma.astype(jnp.complex128)))(z)
-    return x[:, 0], x[:, 2]
-
-
-def _physical(z: jax.Array, fitted: jax.Array, fixed: jax.Array, logged: jax.Array) -> jax.Array:
-    """The six parameters from the decision vector z (6,): fitted entries from z (log or linear), others fixed."""
-    value = jnp.where(logged, jnp.exp(z), jnp.maximum(z, 0.0))
-    return jnp.where(fitted, value, fixed)
-
-
-def _model(p, omega, period):
-    """The continuous responses (period 0) or the sampled ones (period T > 0)."""
-    return jax.lax.cond(
-        period > 0,
-        lambda: jnp.stack(sampled_plant_responses(p, omega, jnp.where(period > 0, period, 1.0))),
-        lambda: jnp.stack(plant_responses(p, omega)),
-    )
-
-
-def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period):
+def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold):
     p = _physical(z, fitted, fixed, logged)
-    model = _model(p, omega, period)
+    model = responses(p, omega, period, hold)
     ratio = jnp.log(model / data)  # (2, N) complex: log-magnitude and wrapped phase
     # (output, re/im, frequency): each output's weights and presence on both of its parts
     r = sqrt_w[:, None, :] * present[:, None, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
@@ -115,35 +82,29 @@ def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period):
 
 
 @jax.jit
-def _lm(z0, fitted, fixed, logged, omega, data, sqrt_w, present, period):
-    """Levenberg–Marquardt from each start z0 (S, 6); returns the end points and their costs."""
-    res = lambda z: _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period)  # noqa: E731
-    mask = fitted.astype(jnp.float64)
+def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold):
+    """Levenberg–Marquardt (`levenberg_marquardt`) from each start z0 (S, 6), for at most ``iterations``
+    (traced: the screening and the polishing pass share this program).
 
-    def one(z):
-        def step(carry):
-            z, lam, cost, i, _ = carry
-            r = res(z)
-            J = jax.jacfwd(res)(z) * mask[None, :]
-            A = J.T @ J
-            g = J.T @ r
-            damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - mask) + 1e-300
-            dz = jnp.linalg.solve(A + damp, -g) * mask
-            z_new = jnp.where(logged, z + dz, jnp.maximum(z + dz, 0.0))
-            new_cost = jnp.sum(res(z_new) ** 2)
-            ok = new_cost < cost
-            # converged: an accepted step that changed the cost by less than 1e-13 relative, or λ past 1e12
-            done = (ok & (cost - new_cost <= 1e-13 * cost)) | (lam > 1e12)
-            z, cost = jnp.where(ok, z_new, z), jnp.where(ok, new_cost, cost)
-            return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done
+    Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), its responses
+    (2, N), the residuals and their Jacobian."""
+    res = lambda z: _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold)  # noqa: E731
+    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, fitted, ~logged, iterations))(z0)
+    z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
+    p = _physical(z, fitted, fixed, logged)
+    return z_end, costs, p, responses(p, omega, period, hold), res(z), jax.jacfwd(res)(z)
 
-        def going(carry):
-            return (carry[3] < ITERATIONS) & ~carry[4]
 
-        z, _, cost, _, _ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(res(z) ** 2), 0, False))
-        return z, cost
-
-    return jax.vmap(one)(z0)
+def _screen_and_polish(z0, args, hold, polish: bool):
+    """`_lm` from every start for `SCREEN_ITERATIONS`, then, if ``polish``, from the `POLISHED` lowest
+    (each repeated to fill the batch, so the compiled program is the same) for up to `ITERATIONS`.
+    The record fit needs only the screened points as its starts."""
+    out = _lm(z0, SCREEN_ITERATIONS, *args, hold=hold)
+    if not polish:
+        return out
+    c_mid = np.asarray(out[1])
+    keep = np.argsort(np.where(np.isnan(c_mid), np.inf, c_mid))[:POLISHED]
+    return _lm(out[0][np.resize(keep, z0.shape[0])], ITERATIONS, *args, hold=hold)
 
 
 @dataclass(frozen=True)
@@ -159,6 +120,10 @@ class Identification:
     points: int
     starts: int
     source: str
+    method: str = "h1"  # "h1" (the frequency response) or "record" (the whole record: `fit_record`)
+    hold: str = "none"  # the hold the data was compared under (`HOLDS`)
+    #: hold -> the fit's score where several were tried (``hold="auto"``): lower is better (`_score`)
+    hold_scores: dict | None = None
 
     @property
     def plant(self) -> Plant:
@@ -182,7 +147,7 @@ def _coherent(data: FRFData) -> FRFData:
         y: None if g is None else np.where(g >= MIN_COHERENCE, g, 0.0)[keep] for y, g in data.coherence.items()
     }
     responses = {y: h[keep] for y, h in data.responses.items()}
-    return FRFData(data.omega[keep], responses, coherence, data.source, data.sample_rate)
+    return data._replace(omega=data.omega[keep], responses=responses, coherence=coherence)
 
 
 def _starts(data: FRFData, fitted_mask, fixed_values) -> np.ndarray:
@@ -234,7 +199,8 @@ def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
         g = data.coherence.get(y)
         capped = None if g is None else np.minimum(g, COHERENCE_CAP)
         weights.append(np.ones_like(data.omega) if g is None else capped / (1 - capped))
-    period = 0.0 if data.sample_rate is None else 1.0 / data.sample_rate
+    # continuous data: any finite T (`responses`); a continuous series keeps its own
+    period = 1e-3 if data.sample_rate is None else 1.0 / data.sample_rate
     arrays = (
         fitted_mask,
         fixed_values,
@@ -248,59 +214,109 @@ def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
     return tuple(jnp.asarray(a) for a in arrays)
 
 
-def _standard_errors(z, args, points: int, names: list[str]) -> dict:
+def _standard_errors(p, r, J, fitted_mask, points: int, names: list[str]) -> dict:
     """``σ² (JᵀJ)⁻¹`` at the optimum (module docstring), in physical units."""
-    fitted_mask, logged = np.asarray(args[0]), np.asarray(args[2])
-    p = np.asarray(_physical(z, *args[:3]))
-    r = np.asarray(_residuals(z, *args))
-    J = np.asarray(jax.jacfwd(lambda zz: _residuals(zz, *args))(z))[:, fitted_mask]
+    J = J[:, fitted_mask]
     dof = 2 * points - int(fitted_mask.sum())  # the real and imaginary residuals of the measured outputs
     cov = float(r @ r) / max(dof, 1) * np.linalg.pinv(J.T @ J)
     se_z = np.sqrt(np.maximum(np.diag(cov), 0.0))
     out = {}
     for k, s in zip(names, se_z, strict=True):
         i = PLANT_KEYS.index(k)
-        out[k] = float(p[i] * s) if logged[i] else float(s)
+        out[k] = float(p[i] * s) if i < 3 else float(s)  # M, B, K are fitted in logarithms
     return out
+
+
+def _method(data: FRFData, method: str | None) -> str:
+    """The fit to run: "record" (the default for a time series) or "h1"; "record" needs the series."""
+    if method is None:
+        return "h1" if data.series is None else "record"
+    if method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "record" and data.series is None:
+        raise InputError(f"--method record: {data.source} is not a time series (time_s,u,q,theta)")
+    return method
 
 
 def identify(
     data: FRFData,
     fit: tuple[str, ...] = PLANT_KEYS,
     fixed: dict | None = None,
+    method: str | None = None,
 ) -> Identification:
     """Fit the plant to ``data`` (module docstring); the names in ``fit`` are fitted, ``fixed`` gives the
-    others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given)."""
+    others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given).
+
+    ``method``: "h1" fits the frequency response (an FRF CSV, or a series' H1 estimate); "record",
+    the default for a time series, then refines that fit on the DFT of the whole record with its
+    transient (`fit_record`), which is free of H1's leakage and reaches the lowest bins.
+
+    A series whose hold is "auto" is fitted under each of `HOLDS` and the best score wins
+    (`_score`): the same plant, so the same parameter count, and the maximum likelihood.
+    A wrong hold is no small bias here: zoh fitted to foh data (scipy's ``lsim``) ends far from
+    the plant, where foh recovers it to 1e-10.
+    """
     fixed = dict(fixed or {})
     _check_fit(fit, fixed)
+    method = _method(data, method)
     data = _coherent(data)
     points = data.omega.size * len(data.responses)
     if points < len(fit):
         raise InputError(
             f"{data.source}: {points} complex points for {len(fit)} parameters; fewer points than parameters"
         )
+    if data.hold != "auto":
+        return _fit_one(data, fit, fixed, method)[0]
+    tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method) for h in HOLDS}
+    best = min(tried, key=lambda h: tried[h][1])
+    return replace(tried[best][0], hold_scores={h: float(score) for h, (_, score) in tried.items()})
+
+
+def _score(cost: float, record: RecordFit | None) -> float:
+    """What the holds are compared by (lower is better): the record fit's ``Σ_y n_y log σ̂_y²`` (the
+    Gaussian log-likelihood with each output's noise variance at its estimate, up to a constant), or
+    the H1 fit's cost (the same data and weights under every hold)."""
+    return cost if record is None else record.score
+
+
+def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> tuple[Identification, float]:
+    """One fit of ``data`` under its (resolved) hold, and its score (`_score`)."""
+    points = data.omega.size * len(data.responses)
+    hold = model_of(data)
     args = _problem_arrays(data, fit, fixed)
-    z0 = jnp.asarray(_starts(data, np.asarray(args[0]), np.asarray(args[1])))
-    z_end, costs = _lm(z0, *args)
-    best = int(np.nanargmin(np.asarray(costs)))
-    z = z_end[best]
-    p = np.asarray(_physical(z, *args[:3]))
+    fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
+    z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
+    z_end, costs, p, model, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
+    costs, p, model, r, J = (np.asarray(a) for a in (costs, p, model, r, J))
+    order = np.argsort(np.where(np.isnan(costs), np.inf, costs))
     names = [k for k in PLANT_KEYS if k in fit]
-    model = dict(zip(("q", "theta"), np.asarray(_model(jnp.asarray(p), args[3], args[7])), strict=True))
-    # the residual figures over the bins each output was fitted on (its weight > 0)
+    stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+    rec = None
+    if method == "record":
+        ends = np.asarray(z_end[order[:RECORD_STARTS]])
+        starts = np.where(fitted_mask, np.where(np.arange(6) < 3, np.exp(ends), np.maximum(ends, 0.0)), fixed_values)
+        rec = fit_record(record_spectra(data.series, hold), starts, fitted_mask, fixed_values, data.omega)
+        p, cost, model = rec.params, rec.cost, rec.responses
+        stderr = {k: float(rec.stderr[PLANT_KEYS.index(k)]) for k in names}
+        points = rec.bins * len(data.series.outputs)
+    model = dict(zip(("q", "theta"), model, strict=True))
+    # the residual figures against the frequency response, over the bins each output was fitted on (weight > 0)
     used = {y: np.asarray(args[5])[("q", "theta").index(y)] > 0 for y in data.responses}
     ratios = {y: (model[y] / data.responses[y])[used[y]] for y in data.responses}
-    return Identification(
+    result = Identification(
         params={k: float(v) for k, v in zip(PLANT_KEYS, p, strict=True)},
-        stderr=_standard_errors(z, args, points, names),
+        stderr=stderr,
         fitted=tuple(names),
         residual_db={y: float(np.sqrt(np.mean((20 * np.log10(np.abs(r))) ** 2))) for y, r in ratios.items()},
         residual_deg={y: float(np.sqrt(np.mean(np.degrees(np.angle(r)) ** 2))) for y, r in ratios.items()},
-        cost=float(np.asarray(costs)[best]),
+        cost=cost,
         points=points,
         starts=int(z0.shape[0]),
         source=data.source,
+        method=method,
+        hold=hold,
     )
+    return result, _score(cost, rec)
 
 
 def read_plant_file(path: str) -> tuple[Plant, dict]:

@@ -1,0 +1,61 @@
+"""Levenberg–Marquardt for one start, in JAX: the solver both fits (`identify`'s FRF fit and the
+record fit) run, vmapped over their starts.
+
+For residuals r(z) (n,) of the decision vector z (p,), each iteration solves
+
+    (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr,      J = ∂r/∂z by forward-mode differentiation,
+
+over the free entries of z (the others stay put), projects the ``projected`` entries onto ≥ 0,
+and accepts the step where it lowers ‖r‖², dividing λ by 3, else multiplies λ by 4. It stops
+after ``iterations`` steps, where an accepted step changes the cost by less than
+`COST_TOLERANCE` relative or moves no entry by more than `STEP_TOLERANCE` of max(|z_i|, 1)
+(MINPACK's xtol, tighter: on exact data the cost falls towards 0 and the first test alone would
+run every iteration), or where λ passes 1e12.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+#: an accepted step that lowers the cost by less than this, relative, ends the iteration: the
+#: parameters are then within ~1e-5 standard errors of the optimum (MINPACK's ftol is 1.5e-8)
+COST_TOLERANCE = 1e-10
+#: an accepted step this small, relative to max(|z_i|, 1), ends the iteration
+STEP_TOLERANCE = 1e-12
+
+
+def levenberg_marquardt(
+    residuals: Callable[[jax.Array], jax.Array],
+    z: jax.Array,
+    free: jax.Array,
+    projected: jax.Array,
+    iterations: int,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The end point (p,), its cost ‖r‖² and the iterations run, from the start ``z`` (p,); ``free``,
+    ``projected``: (p,) bool."""
+    mask = free.astype(jnp.float64)
+
+    def step(carry):
+        z, lam, cost, i, _ = carry
+        r = residuals(z)
+        J = jax.jacfwd(residuals)(z) * mask[None, :]
+        A = J.T @ J
+        g = J.T @ r
+        damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - mask) + 1e-300
+        dz = jnp.linalg.solve(A + damp, -g) * mask
+        z_new = jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz)
+        new_cost = jnp.sum(residuals(z_new) ** 2)
+        ok = new_cost < cost
+        small = jnp.max(jnp.abs(dz) / jnp.maximum(jnp.abs(z), 1.0)) <= STEP_TOLERANCE
+        done = (ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12)
+        z, cost = jnp.where(ok, z_new, z), jnp.where(ok, new_cost, cost)
+        return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done
+
+    def going(carry):
+        return (carry[3] < iterations) & ~carry[4]
+
+    z, _, cost, i, _ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(residuals(z) ** 2), 0, False))
+    return z, cost, i

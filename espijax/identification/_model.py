@@ -1,0 +1,164 @@
+"""The plant's responses to the motor torque u, continuous and sampled, in JAX (traced parameters).
+
+State x = (q, q̇, θ, θ̇) of the joint with its dampers (`Plant`, k = K + dK s)::
+
+    A = [[0, 1, 0, 0], [-K/M, -(dK+dq)/M, K/M, dK/M], [0, 0, 0, 1], [K/B, dK/B, -K/B, -(dK+dθ)/B]],
+    b = (0, 0, 0, 1/B),
+
+so that, with ``d_G = (M s² + dq s + k)(B s² + dθ s + k) - k²``,
+
+    q/u = k / d_G,      θ/u = (M s² + dq s + k) / d_G.
+
+Sampled at T, with u held over each sample (zoh) or interpolated linearly between samples (foh,
+the triangle hold of ``scipy.signal.lsim``'s default)::
+
+    x_{n+1} = Φ x_n + (Γ - Γ1) u_n + Γ1 u_{n+1},   Φ = e^{AT},  Γ = ∫_0^T e^{At} dt b,
+                                                   Γ1 = ∫_0^T e^{A(T-t)} b t/T dt    (Γ1 = 0 for zoh)
+
+so that ``x/u = (zI - Φ)⁻¹ γ(z)`` with ``γ(z) = Γ + (z - 1) Γ1``, at z = e^{jωT}.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+#: how u is reconstructed between samples: held (zoh), linear (foh), or continuous data (none)
+HOLDS = ("zoh", "foh", "none")
+
+
+def physical(z: jax.Array, fitted: jax.Array, fixed: jax.Array, logged: jax.Array) -> jax.Array:
+    """The six parameters from a fit's decision vector z (6,): the fitted entries from z, in logarithms
+    where ``logged`` (M, B, K) and projected onto ≥ 0 otherwise (the dampers); the others ``fixed``."""
+    value = jnp.where(logged, jnp.exp(z), jnp.maximum(z, 0.0))
+    return jnp.where(fitted, value, fixed)
+
+
+def plant_state_space(p: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(A, b)``, (4, 4) and (4,), for the six parameters ``p = (M, B, K, dK, dθ, dq)`` (module docstring)."""
+    M, B, K, dK, dth, dq = (p[i] for i in range(6))
+    zero, one = jnp.zeros_like(M), jnp.ones_like(M)
+    A = jnp.stack(
+        [
+            jnp.stack([zero, one, zero, zero]),
+            jnp.stack([-K / M, -(dK + dq) / M, K / M, dK / M]),
+            jnp.stack([zero, zero, zero, one]),
+            jnp.stack([K / B, dK / B, -K / B, -(dK + dth) / B]),
+        ]
+    )
+    return A, jnp.stack([zero, zero, zero, 1.0 / B])
+
+
+#: Taylor order of `expm_small`: the remainder of e^X with ‖X‖₁ ≤ 1/2 is below 0.5¹⁷/17! ≈ 2e-20
+TAYLOR_ORDER = 16
+
+
+def expm_small(x: jax.Array) -> jax.Array:
+    """``e^X`` by scaling and squaring a Taylor polynomial: ``(Σ_{k≤16} (X/2^s)^k / k!)^(2^s)`` with the
+    least s ≥ 0 for which ``‖X/2^s‖₁ ≤ 1/2``.
+
+    Small to compile (one Horner loop and one squaring loop), where ``jax.scipy.linalg.expm``'s
+    Padé branches make the fits' programs several times larger; accurate to the rounding of the
+    squarings for the plant's block matrices (tested against scipy's expm).
+    """
+    norm = jnp.max(jnp.sum(jnp.abs(x), axis=0))
+    s = jnp.maximum(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.5)), 0.0)
+    y = x / 2.0**s
+    eye = jnp.eye(x.shape[0], dtype=x.dtype)
+    e = jax.lax.fori_loop(0, TAYLOR_ORDER, lambda i, e: eye + y @ e / (TAYLOR_ORDER - i), eye)
+    return jax.lax.fori_loop(0, s.astype(jnp.int32), lambda _, e: e @ e, e)
+
+
+def discretise(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(Φ, Γ, Γ1)`` (module docstring) from one block exponential: ``exp([[A, b, 0], [0, 0, 1/T], [0, 0, 0]] T)``
+    holds Φ, Γ and Γ1 in its first four rows."""
+    block = jnp.zeros((6, 6)).at[:4, :4].set(A).at[:4, 4].set(b).at[4, 5].set(1.0 / period)
+    e = expm_small(block * period)
+    return e[:4, :4], e[:4, 4], e[:4, 5]
+
+
+def plant_responses(p: jax.Array, omega: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(q/u, θ/u)`` (N,) at s = jω, ω (N,) (module docstring)."""
+    M, B, K, dK, dth, dq = (p[i] for i in range(6))
+    s = 1j * omega
+    k = K + dK * s
+    link = M * s**2 + dq * s + k
+    motor = B * s**2 + dth * s + k
+    d = link * motor - k**2
+    return k / d, link / d
+
+
+def resolvent_rows(F: jax.Array, xi: jax.Array, rows: tuple[int, ...] = (0, 2)) -> jax.Array:
+    """Rows of ``(ξI - F)⁻¹`` (N, len(rows), 4) for F (4, 4) at ξ (N,), by Faddeev–LeVerrier::
+
+        (ξI - F)⁻¹ = Σ_{k=0}^{3} ξ^{3-k} N_k / p(ξ),   N_0 = I,  N_k = F N_{k-1} + c_k I,
+        c_k = -tr(F N_{k-1}) / k,   p(ξ) = ξ⁴ + c_1 ξ³ + c_2 ξ² + c_3 ξ + c_4,
+
+    elementwise over the bins (no batched LAPACK call). For a sampled plant F is taken in the
+    delta form ``(Φ - I)/T`` at ``ξ = (z - 1)/T`` (`sampled_plant_responses`): its eigenvalues lie
+    next to those of A, not clustered at 1, so p(ξ) keeps its digits at every bin.
+    """
+    eye = jnp.eye(4, dtype=F.dtype)
+    n, coeffs = [eye], [1.0]
+    for k in range(1, 5):
+        fn = F @ n[-1]
+        c = -jnp.trace(fn) / k
+        coeffs.append(c)
+        if k < 4:
+            n.append(fn + c * eye)
+    p = ((((xi + coeffs[1]) * xi + coeffs[2]) * xi + coeffs[3]) * xi) + coeffs[4]
+    sel = jnp.stack([nk[jnp.asarray(rows), :] for nk in n])  # (4, R, 4)
+    powers = jnp.stack([xi**3, xi**2, xi, jnp.ones_like(xi)], axis=1)  # (N, 4)
+    return jnp.einsum("nk,kri->nri", powers, sel) / p[:, None, None]
+
+
+def delta_form(p: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(Φ - I)/T``, ``Γ/T`` and ``Γ1/T`` of the sampled plant (module docstring), so that at
+    ``ξ = (z - 1)/T``: ``(zI - Φ)⁻¹ γ(z) = (ξI - (Φ - I)/T)⁻¹ (Γ/T + ξ Γ1)``."""
+    phi, gamma, gamma1 = discretise(*plant_state_space(p), period)
+    return (phi - jnp.eye(4)) / period, gamma / period, gamma1 / period
+
+
+def hold_flags(hold: str) -> jax.Array:
+    """``(continuous, linear)`` (2,) float, the traced form of ``hold`` in `HOLDS`: one compiled fit
+    serves every hold (the responses select by these flags, not by Python branches)."""
+    if hold not in HOLDS:
+        raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
+    return jnp.asarray([hold == "none", hold == "foh"], dtype=jnp.float64)
+
+
+def sampled_terms(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array):
+    """``(F, ξ, g, z)`` with ``C (zI - Φ)⁻¹ γ(z) = rows of (ξI - F)⁻¹ g`` at z = e^{jωT} (N,): the delta
+    form (`delta_form`) ``F = (Φ - I)/T``, ``ξ = (z - 1)/T``, ``g = Γ/T + foh·ξ Γ1``; where ``flags``
+    says continuous, ``F = A``, ``ξ = jω``, ``g = b`` and z = 1 (`hold_flags`)."""
+    A, b = plant_state_space(p)
+    f, gamma, gamma1 = delta_form(p, period)
+    z = jnp.exp(1j * omega * period)
+    continuous = flags[0] > 0
+    xi = jnp.where(continuous, 1j * omega, (z - 1.0) / period)
+    g = jnp.where(continuous, b[None, :], gamma[None, :] + flags[1] * xi[:, None] * period * gamma1[None, :])
+    return jnp.where(continuous, A, f), xi, g, jnp.where(continuous, 1.0 + 0j, z)
+
+
+def sampled_plant_responses(
+    p: jax.Array, omega: jax.Array, period: jax.Array, hold: str = "zoh"
+) -> tuple[jax.Array, jax.Array]:
+    """``(q_n/u_n, θ_n/u_n)`` (N,) at z = e^{jωT}: ``C (zI - Φ)⁻¹ γ(z)`` for ``hold`` zoh or foh (module
+    docstring; u_n over [nT, (n+1)T), q_n at nT), evaluated in the delta form (`delta_form`).
+
+    What H1 estimates from a sampled time series: the continuous model would be off by the
+    hold's half-sample delay and more near the Nyquist frequency.
+    """
+    if hold not in ("zoh", "foh"):
+        raise ValueError(f"hold must be 'zoh' or 'foh', got {hold!r}")
+    x = responses(p, omega, period, hold_flags(hold))
+    return x[0], x[1]
+
+
+def responses(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
+    """``(q/u, θ/u)`` (2, N) as the data's hold says (`hold_flags`): continuous (`plant_responses`) or
+    sampled at ``period`` (`sampled_plant_responses`). A continuous call still needs a ``period`` at
+    which the unused sampled branch is finite (its gradient would turn a NaN there into the result's)."""
+    f, xi, g, _ = sampled_terms(p, omega, period, flags)
+    sampled = jnp.einsum("nri,ni->rn", resolvent_rows(f, xi), g)
+    return jnp.where(flags[0] > 0, jnp.stack(plant_responses(p, omega)), sampled)

@@ -1,0 +1,171 @@
+"""The record fit of a time series: the plant and the record's transient, fitted on the DFT of the
+whole record.
+
+H1 averages windowed segments, which biases it near a lightly damped resonance (leakage) and
+leaves out the lowest bins, where the frictions show. The DFT of the whole record,
+``U_k = Σ_n u_n z_k⁻ⁿ`` with ``z_k = e^{jω_k T}``, ``ω_k = 2πk/(NT)``, of the sampled plant
+(`sampled_plant_responses`) satisfies *exactly*, since ``z_kᴺ = 1``,
+
+    X_k = (z_k I - Φ)⁻¹ (γ(z_k) U_k + z_k Δx),
+
+with ``Δx = x_0 - x_N`` (for foh plus ``Γ1 (u_N - u_0)``): the difference of the record's first
+and last states, the transient that leaks into every bin of a non-periodic record. It is four
+more real unknowns, fitted with the plant. For continuous data (hold none) the same holds for the
+Fourier integral, which the DFT approximates below the Nyquist frequency:
+``z → jω, Φ → A, γ → b, z Δx → Δx``.
+
+Residuals, real and imaginary parts, for each measured output y ∈ {q, θ} and bin k = 1 … k_max
+(``ω_k ≤ max_frequency``)::
+
+    r_{y,k} = (Y_{y,k} - X_{y,k}) / σ_y
+
+the output-error form: the maximum-likelihood estimate for white sensor noise on y with u known.
+σ_y is estimated in two passes: the RMS of |Y_y| first (scale-free), then the RMS of y's
+residual after the first pass. Start points: the best `RECORD_STARTS` end points of the H1 fit,
+with Δx from the linear least squares at that plant. The solver is `levenberg_marquardt`; the
+standard errors are ``σ² (JᵀJ)⁻¹`` over the plant and Δx, ``σ² = ‖r‖²/(n - p)``, which is right
+for white noise; coloured noise leaves the estimate consistent and the standard errors approximate.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._data import OUTPUTS, TimeSeries
+from ._lm import levenberg_marquardt
+from ._model import hold_flags, physical, resolvent_rows, responses, sampled_terms
+
+#: the H1 fit's end points the record fit starts from, and its iterations per start
+RECORD_STARTS = 2
+ITERATIONS = 200
+
+
+class RecordSpectra(NamedTuple):
+    """The record's DFT over the bins fitted: ``omega`` (N,) [rad/s], ``u`` (N,), ``y`` (2, N)
+    (q, θ; zeros where not measured), ``present`` (2,), the sample ``period`` [s] and the hold."""
+
+    omega: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    present: np.ndarray
+    period: float
+    hold: str
+
+
+class RecordFit(NamedTuple):
+    """The record fit's plant ``params`` (6,), standard errors ``stderr`` (6,; 0 where not fitted),
+    its cost ‖r‖², the real residuals n, the bins, the plant's ``responses`` (2, M) of q and θ at
+    the frequencies asked for, each output's residual RMS ``sigma`` (2,; the noise estimate σ̂_y,
+    per real part of a bin, 0 where not measured) and the ``score`` ``Σ_y n_y log σ̂_y²``."""
+
+    params: np.ndarray
+    stderr: np.ndarray
+    cost: float
+    residuals: int
+    bins: int
+    responses: np.ndarray
+    sigma: np.ndarray
+    score: float
+
+
+def record_spectra(series: TimeSeries, hold: str) -> RecordSpectra:
+    """The DFT of the whole record over the bins 1 … k_max with ``ω_k ≤ series.max_frequency``, for
+    the record's ``hold`` (one of `HOLDS`)."""
+    n = series.u.size
+    omega = 2.0 * np.pi * np.fft.rfftfreq(n, 1.0 / series.rate)
+    keep = (omega > 0) & (omega <= series.max_frequency)
+    u = np.fft.rfft(series.u)[keep]
+    present = np.array([y in series.outputs for y in OUTPUTS])
+    y = np.stack([np.fft.rfft(series.outputs[o])[keep] if o in series.outputs else np.zeros(u.size) for o in OUTPUTS])
+    return RecordSpectra(omega[keep], u, y.astype(complex), present, 1.0 / series.rate, hold)
+
+
+def _terms(p, omega, u, period, flags):
+    """The forced response ``C (zI - Φ)⁻¹ γ U`` (2, N) and the transient basis ``C (zI - Φ)⁻¹ z`` (2, N, 4)
+    of q and θ (module docstring), in the delta form (`sampled_terms`: the basis is scaled by T, which
+    Δx absorbs); for a continuous record ``C (jωI - A)⁻¹ b U`` and ``C (jωI - A)⁻¹``."""
+    f, xi, g, scale = sampled_terms(p, omega, period, flags)
+    rows = resolvent_rows(f, xi)  # (N, 2, 4)
+    forced = jnp.einsum("nri,ni->rn", rows, g) * u[None, :]
+    return forced, jnp.moveaxis(rows * scale[:, None, None], 0, 1)
+
+
+def _residuals(z, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold):
+    p = physical(z[:6], fitted, fixed, logged)
+    forced, basis = _terms(p, omega, u, period, hold)
+    e = (y - forced - basis @ z[6:]) * (inv_sigma * present)[:, None]
+    return jnp.concatenate([e.real, e.imag], axis=1).reshape(-1)
+
+
+def _transient(p, omega, u, y, inv_sigma, present, period, hold):
+    """Δx (4,) of the linear least squares at the plant p (6,)."""
+    forced, basis = _terms(p, omega, u, period, hold)
+    w = (inv_sigma * present)[:, None]
+    e = ((y - forced) * w).reshape(-1)
+    a = (basis * w[:, :, None]).reshape(-1, 4)
+    return jnp.linalg.lstsq(jnp.concatenate([a.real, a.imag]), jnp.concatenate([e.real, e.imag]))[0]
+
+
+@jax.jit
+def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold, model_omega):
+    """`levenberg_marquardt` from each start (S, 6) in plant coordinates, with its Δx (`_transient`).
+
+    Returns the end points (S, 10) and costs (S,), and at the best one the plant (6,), the residuals
+    (n,), their Jacobian (n, 10) and the plant's responses (2, M) at ``model_omega`` (M,): one
+    compiled program for the whole pass."""
+    res = lambda z: _residuals(z, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold)  # noqa: E731
+    free = jnp.concatenate([fitted, jnp.ones(4, bool)])
+    projected = jnp.concatenate([~logged, jnp.zeros(4, bool)])
+    p0 = jax.vmap(lambda c: physical(c, fitted, fixed, logged))(coords)
+    dx = jax.vmap(lambda p: _transient(p, omega, u, y, inv_sigma, present, period, hold))(p0)
+    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, free, projected, ITERATIONS))(
+        jnp.concatenate([coords, dx], axis=1)
+    )
+    z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
+    p = physical(z[:6], fitted, fixed, logged)
+    return z_end, costs, p, res(z), jax.jacfwd(res)(z), responses(p, model_omega, period, hold)
+
+
+def fit_record(
+    spectra: RecordSpectra,
+    starts: np.ndarray,
+    fitted: np.ndarray,
+    fixed: np.ndarray,
+    model_omega: np.ndarray | None = None,
+) -> RecordFit:
+    """The record fit (module docstring) from the start plants ``starts`` (S, 6); ``fitted`` (6,) bool,
+    ``fixed`` (6,) the values of the others; the fitted plant's responses are given at ``model_omega``
+    (M,) [rad/s] (default: the record's bins)."""
+    logged = np.arange(6) < 3
+    masks = tuple(jnp.asarray(a) for a in (fitted, fixed, logged))
+    data = (*(jnp.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
+    present = jnp.asarray(spectra.present.astype(np.float64))
+    period, hold = jnp.float64(spectra.period), hold_flags(spectra.hold)
+    at = jnp.asarray(spectra.omega if model_omega is None else model_omega)
+    # pass 1: σ_y from the data's scale; pass 2: from pass 1's residual of each output
+    rms = np.sqrt(np.mean(np.abs(spectra.y) ** 2, axis=1))
+    inv_sigma = np.where(spectra.present & (rms > 0), 1.0 / np.where(rms > 0, rms, 1.0), 0.0)
+    coords = jnp.asarray(np.where(logged, np.log(np.maximum(starts, 1e-300)), starts))
+    for first in (True, False):
+        out = _record_lm(coords, *masks, *data, jnp.asarray(inv_sigma), present, period, hold, at)
+        z_end, p, r, J, model = out[0], *(np.asarray(a) for a in out[2:])
+        if first:  # σ_y = RMS of y's residual (r is e/σ_y: rescaled by the σ_y used)
+            sigma = np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / np.where(inv_sigma > 0, inv_sigma, 1.0)
+            inv_sigma = np.where(spectra.present & (sigma > 0), 1.0 / np.where(sigma > 0, sigma, 1.0), 0.0)
+            coords = z_end[:, :6]
+    free = np.concatenate([fitted, np.ones(4, bool)])
+    J = J[:, free]  # an output not measured has zero rows: no effect on JᵀJ
+    n = 2 * spectra.omega.size * int(spectra.present.sum())
+    cov = float(r @ r) / max(n - int(free.sum()), 1) * np.linalg.pinv(J.T @ J)
+    se_free = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se = np.zeros(6)
+    se[fitted] = se_free[: int(fitted.sum())]
+    used = np.where(inv_sigma > 0, inv_sigma, 1.0)
+    sigma = np.where(spectra.present, np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / used, 0.0)
+    score = float(np.sum(np.where(spectra.present, r.size / 2 * np.log(np.where(sigma > 0, sigma, 1.0) ** 2), 0.0)))
+    bins = int(spectra.omega.size)
+    return RecordFit(p, np.where(logged, p * se, se), float(r @ r), n, bins, model, sigma, score)
