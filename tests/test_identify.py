@@ -159,6 +159,15 @@ def test_the_sampled_responses_equal_a_direct_solve_for_either_hold():
         np.testing.assert_allclose(np.asarray(got[1]), direct[:, 2], rtol=1e-9)
 
 
+def test_a_parameter_both_fitted_and_fixed_is_refused(tmp_path, capsys):
+    from espijax.cli import main
+
+    path = write_frf_csv(tmp_path / "frf.csv", synthetic())
+    assert main(["identify", str(path), "--fit", "M,B,K", "--fix", "K=374", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "K is both fitted (--fit) and fixed (--fix)" in err, err
+
+
 def test_method_record_needs_a_time_series(tmp_path, capsys):
     from espijax.cli import main
 

@@ -14,6 +14,7 @@ from .._plot import bode, new_figure, save
 from ..identification import (
     HOLDS,
     METHODS,
+    MIN_COHERENCE,
     identify,
     plant_responses,
     read_measurements,
@@ -139,7 +140,14 @@ def _figure(data, result, out):
     model = dict(zip(("q", "theta"), (np.asarray(m) for m in model), strict=True))
     for j, y in enumerate(data.responses):
         ax = axes[:, j]
-        bode(ax, data.omega, data.responses[y], "data", marker=".", linestyle="none", markersize=3)
+        g = data.coherence.get(y)
+        ok = np.ones(data.omega.size, bool) if g is None else g >= MIN_COHERENCE
+        bode(ax, data.omega[ok], data.responses[y][ok], "data", marker=".", linestyle="none", markersize=3)
+        if not ok.all():  # sensor noise, not the plant: magnitude only (its phase is noise)
+            low = f"γ² < {MIN_COHERENCE:g}"
+            ax[0].semilogx(
+                data.omega[~ok], 20 * np.log10(np.abs(data.responses[y][~ok])), ".", ms=2, c="0.7", label=low
+            )
         bode(ax, data.omega, model[y], "fit")
         ax[0].set_title(f"{'q' if y == 'q' else 'θ'}/u")
         ax[0].legend()
