@@ -168,6 +168,30 @@ def test_a_parameter_both_fitted_and_fixed_is_refused(tmp_path, capsys):
     assert err.count("\n") == 1 and "K is both fitted (--fit) and fixed (--fix)" in err, err
 
 
+@pytest.mark.parametrize("period", [1e-4, 1 / 3000.0, 1e-3, 0.1, 10.0])
+def test_the_small_exponential_equals_scipys_on_the_plants_block_matrix(period):
+    """`expm_small` (Taylor 16, scaling and squaring) against scipy's Padé expm, on the block matrix the
+    sampled plant is built from, from 1e-4 s to 10 s (‖X‖₁ from 1 to 1e4: 1 to 15 squarings); rel. 1e-11,
+    the squarings' rounding growth."""
+    from scipy.linalg import expm
+
+    A, b = (np.asarray(x) for x in ej.plant_state_space(jnp.asarray(P)))
+    block = np.zeros((6, 6))
+    block[:4, :4], block[:4, 4], block[4, 5] = A, b, 1 / period
+    ref = expm(block * period)
+    got = np.asarray(ej.expm_small(jnp.asarray(block * period)))
+    np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+
+
+def test_the_small_exponential_of_a_non_finite_matrix_is_nan_at_once():
+    """A start that diverges gives X with inf or NaN: its exponential is NaN, not ~2³¹ squarings (a NaN
+    trip count once hung the vmapped fit)."""
+    for bad in (np.inf, np.nan):
+        x = np.eye(6)
+        x[1, 2] = bad
+        assert np.isnan(np.asarray(ej.expm_small(jnp.asarray(x)))).any()
+
+
 def test_method_record_needs_a_time_series(tmp_path, capsys):
     from espijax.cli import main
 

@@ -13,7 +13,7 @@ from ._data import (
     write_frf_csv,
 )
 from ._fit import METHODS, MIN_COHERENCE, Identification, identify, read_plant_file, sigma_box
-from ._model import HOLDS, plant_responses, plant_state_space, sampled_plant_responses
+from ._model import HOLDS, expm_small, plant_responses, plant_state_space, sampled_plant_responses
 from ._record import RecordFit, RecordSpectra, fit_record, record_spectra
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "RecordFit",
     "RecordSpectra",
     "TimeSeries",
+    "expm_small",
     "fit_record",
     "frf_from_time_series",
     "record_spectra",

@@ -11,7 +11,7 @@ Residuals, for each measured output y and frequency ω_i::
                                                             and imaginary (phase, wrapped) parts
 
 with ``w_i = γ²/(1 - γ²)`` where a coherence is given (the inverse of the H1 estimate's
-log-variance, up to a constant; γ² is capped at 1 - 1e-9; bins with γ² < 0.6 are dropped,
+log-variance, up to a constant; γ² is capped at 1 - 1e-9; bins with γ² < 0.9 (`MIN_COHERENCE`) are dropped,
 where that approximation fails and sensor noise, not the plant, is measured) and 1 otherwise. Data from a
 time series is compared with the *sampled* plant (`sampled_plant_responses`: the series' hold,
 zoh or foh, at its rate), which is what H1 estimates; a frequency-response CSV with the

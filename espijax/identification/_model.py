@@ -55,14 +55,17 @@ TAYLOR_ORDER = 16
 
 def expm_small(x: jax.Array) -> jax.Array:
     """``e^X`` by scaling and squaring a Taylor polynomial: ``(Σ_{k≤16} (X/2^s)^k / k!)^(2^s)`` with the
-    least s ≥ 0 for which ``‖X/2^s‖₁ ≤ 1/2``.
+    least s ≥ 0 for which ``‖X/2^s‖₁ ≤ 1/2`` (s ≤ 64; NaN for a non-finite X).
 
     Small to compile (one Horner loop and one squaring loop), where ``jax.scipy.linalg.expm``'s
     Padé branches make the fits' programs several times larger; accurate to the rounding of the
     squarings for the plant's block matrices (tested against scipy's expm).
     """
     norm = jnp.max(jnp.sum(jnp.abs(x), axis=0))
-    s = jnp.maximum(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.5)), 0.0)
+    # at most 64 squarings, none for a non-finite X (whose e^X is NaN anyway): a NaN cast to an
+    # integer trip count would run the squaring loop for ~2³¹ iterations
+    s = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.5)), 0.0, 64.0)
+    s = jnp.where(jnp.isfinite(norm), s, 0.0)
     y = x / 2.0**s
     eye = jnp.eye(x.shape[0], dtype=x.dtype)
     e = jax.lax.fori_loop(0, TAYLOR_ORDER, lambda i, e: eye + y @ e / (TAYLOR_ORDER - i), eye)
