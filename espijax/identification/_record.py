@@ -166,6 +166,7 @@ def fit_record(
     se[fitted] = se_free[: int(fitted.sum())]
     used = np.where(inv_sigma > 0, inv_sigma, 1.0)
     sigma = np.where(spectra.present, np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / used, 0.0)
-    score = float(np.sum(np.where(spectra.present, r.size / 2 * np.log(np.where(sigma > 0, sigma, 1.0) ** 2), 0.0)))
+    # an exact fit (σ̂ = 0) scores lowest, not 0
+    score = float(np.sum(np.where(spectra.present, r.size / 2 * np.log(np.maximum(sigma, 1e-300) ** 2), 0.0)))
     bins = int(spectra.omega.size)
     return RecordFit(p, np.where(logged, p * se, se), float(r @ r), n, bins, model, sigma, score)
