@@ -290,11 +290,11 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> t
     costs, p, model, r, J = (np.asarray(a) for a in (costs, p, model, r, J))
     order = np.argsort(np.where(np.isnan(costs), np.inf, costs))
     names = [k for k in PLANT_KEYS if k in fit]
-    stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
     rec = None
-    if method == "record":
-        ends = np.asarray(z_end[order[:RECORD_STARTS]])
-        starts = np.where(fitted_mask, np.where(np.arange(6) < 3, np.exp(ends), np.maximum(ends, 0.0)), fixed_values)
+    if method == "h1":
+        stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+    else:
+        starts = np.asarray(_physical(z_end[order[:RECORD_STARTS]], *args[:3]))  # (S, 6): broadcasts
         rec = fit_record(record_spectra(data.series, hold), starts, fitted_mask, fixed_values, data.omega)
         p, cost, model = rec.params, rec.cost, rec.responses
         stderr = {k: float(rec.stderr[PLANT_KEYS.index(k)]) for k in names}
