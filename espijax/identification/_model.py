@@ -115,10 +115,10 @@ def resolvent_rows(F: jax.Array, xi: jax.Array, rows: tuple[int, ...] = (0, 2)) 
     return jnp.einsum("nk,kri->nri", powers, sel) / p[:, None, None]
 
 
-def delta_form(p: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``(Φ - I)/T``, ``Γ/T`` and ``Γ1/T`` of the sampled plant (module docstring), so that at
-    ``ξ = (z - 1)/T``: ``(zI - Φ)⁻¹ γ(z) = (ξI - (Φ - I)/T)⁻¹ (Γ/T + ξ Γ1)``."""
-    phi, gamma, gamma1 = discretise(*plant_state_space(p), period)
+def delta_form(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(Φ - I)/T``, ``Γ/T`` and ``Γ1/T`` of the plant ``(A, b)`` sampled at T (module docstring), so that
+    at ``ξ = (z - 1)/T``: ``(zI - Φ)⁻¹ γ(z) = (ξI - (Φ - I)/T)⁻¹ (Γ/T + ξ Γ1)``."""
+    phi, gamma, gamma1 = discretise(A, b, period)
     return (phi - jnp.eye(4)) / period, gamma / period, gamma1 / period
 
 
@@ -135,7 +135,7 @@ def sampled_terms(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.
     form (`delta_form`) ``F = (Φ - I)/T``, ``ξ = (z - 1)/T``, ``g = Γ/T + foh·ξ Γ1``; where ``flags``
     says continuous, ``F = A``, ``ξ = jω``, ``g = b`` and z = 1 (`hold_flags`)."""
     A, b = plant_state_space(p)
-    f, gamma, gamma1 = delta_form(p, period)
+    f, gamma, gamma1 = delta_form(A, b, period)
     z = jnp.exp(1j * omega * period)
     continuous = flags[0] > 0
     xi = jnp.where(continuous, 1j * omega, (z - 1.0) / period)
