@@ -11,7 +11,22 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 # ruff: noqa: E402, F403 - the star imports re-export each stage's __all__, its one list of public names
-from . import _config, _errors, _json, _robust, _sweep, identification, model, proof, response, studies, testbed, tuning
+from . import (
+    _aot,
+    _config,
+    _errors,
+    _json,
+    _robust,
+    _sweep,
+    identification,
+    model,
+    proof,
+    response,
+    studies,
+    testbed,
+    tuning,
+)
+from ._aot import *
 from ._config import *
 from ._errors import *
 from ._json import *
@@ -28,6 +43,7 @@ from .tuning import *
 
 __all__ = [
     *_errors.__all__,
+    *_aot.__all__,
     *_json.__all__,
     *_config.__all__,
     *model.__all__,

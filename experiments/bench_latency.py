@@ -4,7 +4,7 @@
 (64 starts), `testbed` (noise, 4 s) and `reproduce --quick`:
 
 - the floor: a fresh `python -c` that imports jax, enables x64 and runs one tiny jitted function
-  (median of ``--repeats``);
+  (median of ``--repeats``), and a fresh `import espijax` beside it;
 - cold (an empty compilation cache folder) and warm (the same folder again) wall times, each in a
   fresh process, and their ratios to the floor;
 - the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
@@ -64,7 +64,9 @@ def main() -> None:
         "testbed noise 4 s --json": ["testbed", "--variant", "2", "--signal", "noise", "--seconds", "4", "--json"],
         "reproduce --quick": ["reproduce", "--quick"],
     }
+    imported = statistics.median(wall([sys.executable, "-c", "import espijax"], env)[0] for _ in range(args.repeats))
     print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s (median of {args.repeats})")
+    print(f"import espijax: {imported:.2f} s (median of {args.repeats}), {imported / floor:.2f}x the floor")
     print(
         f"{'command':<32} {'cold s':>7} {'warm s':>7} {'cold/floor':>10} {'warm/floor':>10}  warm: trace/lower/compile"
     )

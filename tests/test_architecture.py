@@ -16,6 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "espijax"
 #: stage of each top-level unit of the package (ARCHITECTURE.md); a module may import its own stage or lower
 STAGES = {
     "_errors": 0,
+    "_aot": 0,
     "_json": 0,
     "_version": 0,
     "_plot": 0,

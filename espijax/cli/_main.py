@@ -13,6 +13,7 @@ import traceback
 
 import jax
 
+from .._aot import set_kernel_cache_dir
 from .._errors import InputError, NumericalError
 from .._version import __version__
 from . import _evaluate, _export, _identify, _optimize, _reproduce, _sweep, _testbed, _verify
@@ -33,14 +34,16 @@ def build_parser() -> Parser:
 
 
 def _enable_compilation_cache() -> None:
-    """Persist XLA compilations between CLI runs (first run compiles, later runs load)."""
+    """Persist kernels between CLI runs: the exported programs (`kernel`: no tracing, no lowering)
+    and XLA's compilations (no compiling). The first run builds both, later runs load them."""
     path = os.environ.get("ESPIJAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "espijax"))
     try:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        set_kernel_cache_dir(path)
     except OSError:
-        pass  # read-only home: run without the cache
+        set_kernel_cache_dir(None)  # read-only home: run without the caches
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from .._errors import InputError
 from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._data import FRFData
@@ -81,7 +82,7 @@ def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, h
     return r.reshape(-1)
 
 
-@jax.jit
+@kernel
 def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold):
     """Levenberg–Marquardt (`levenberg_marquardt`) from each start z0 (S, 6), for at most ``iterations``
     (traced: the screening and the polishing pass share this program).

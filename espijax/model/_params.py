@@ -82,26 +82,37 @@ def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = 
             check_positive("theta[0] (X or Km)", th[0])
         if variant in (2, 4):
             check_positive("theta[1] (m/M)", th[1])
+        if all(not isinstance(x, jax.core.Tracer) for x in (*plant, *ref)):
+            # concrete input: the same formulas in numpy (IEEE, so the same numbers) cost no compilation
+            return _thesis_controller(np, variant, th, plant, ref)
     return thesis_controller(variant, theta, plant, ref)
 
 
 def thesis_controller(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
     """`from_thesis` without the input checks: the kernel that the optimiser and the certificate trace,
     where a non-physical value is a point to reject (never certified), not bad input."""
-    theta = jnp.asarray(theta, dtype=jnp.float64)
+    return _thesis_controller(jnp, variant, theta, plant, ref)
+
+
+def _thesis_controller(xp, variant, theta, plant: Plant, ref: Reference) -> Controller:
+    """(3.26)-(3.31) in the array module ``xp`` (jax.numpy when traced, numpy for concrete input)."""
+    theta = xp.asarray(theta, dtype=xp.float64)
     p1, p2 = theta[0], theta[1]
-    v = jnp.asarray(variant)
+    v = xp.asarray(variant)
     uses_x = (v == 1) | (v == 2)
-    x = jnp.where(uses_x, p1, 1.0)
-    Kq = jnp.where(uses_x, ref.Kv * (x + 1.0) / x, ref.Kv * jnp.ones_like(p1))
-    Km = jnp.where(uses_x, ref.Kv * (x + 1.0), jnp.where(v == 0, 0.0, p1))
+    x = xp.where(uses_x, p1, 1.0)
+    Kq = xp.where(uses_x, ref.Kv * (x + 1.0) / x, ref.Kv * xp.ones_like(p1))
+    Km = xp.where(uses_x, ref.Kv * (x + 1.0), xp.where(v == 0, 0.0, p1))
     has_mass = (v == 2) | (v == 4)
-    m = jnp.where(has_mass, p2 * plant.M, 0.0)
-    return Controller(Kq=Kq, Km=Km, Dq=default_dq(Kq, plant), Deta=default_deta(plant), m=m)
+    m = xp.where(has_mass, p2 * plant.M, 0.0)
+    Dq = LINK_DAMPING * 2.0 * xp.sqrt(Kq * plant.M)  # (3.27), as default_dq
+    Deta = ETA_DAMPING * 2.0 * xp.sqrt(plant.K * plant.B)  # (3.26), as default_deta
+    return Controller(Kq=Kq, Km=Km, Dq=Dq, Deta=Deta, m=m)
 
 
-def thesis_vector(variant: int, named: dict[str, float]) -> Array:
-    """``theta`` from named thesis parameters (missing/unused entries -> 1.0); each value positive and finite."""
+def thesis_vector(variant: int, named: dict[str, float]) -> np.ndarray:
+    """``theta`` (2,) float64 from named thesis parameters (missing/unused entries -> 1.0); each value
+    positive and finite. A numpy array: built on the host, it costs no compilation."""
     names = THESIS_NAMES[check_variant(variant)]
     unknown = set(named) - set(names)
     if unknown:
@@ -115,7 +126,7 @@ def thesis_vector(variant: int, named: dict[str, float]) -> Array:
     full.update(named)
     p1 = full.get("X", full.get("Km", 1.0))
     p2 = full.get("m", 1.0)
-    return jnp.array([p1, p2], dtype=jnp.float64)
+    return np.array([p1, p2], dtype=np.float64)
 
 
 def free_controller(
@@ -155,6 +166,7 @@ def physical_dict(variant: int, c: Controller) -> dict[str, float | None]:
 
 def thesis_named(variant: int, theta) -> dict[str, float]:
     """Named thesis parameters of ``theta = (p1, p2)``: p1 as X or Km, p2 as m (= m/M)."""
+    theta = np.asarray(theta)  # one host copy, not one device slice per entry
     return {name: float(theta[1] if name == "m" else theta[0]) for name in THESIS_NAMES[int(variant)]}
 
 

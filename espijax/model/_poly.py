@@ -127,6 +127,32 @@ def ratio(num: Array, den: Array, s: Array) -> Array:
     return jnp.where(small, forward, backward)
 
 
+def ratios(nums: Array, den: Array, s: Array) -> Array:
+    """`ratio` of every row of ``nums`` (R, L) over one ``den`` (L,) at s (...) -> (R, ...).
+
+    The same arithmetic as ``vmap(ratio)``, but ``den`` is evaluated once and the
+    rows share one Horner scan: one small program however many rows there are.
+    """
+    if nums.shape[-1] != den.shape[-1]:
+        raise ValueError("num and den must have the same padded length")
+    s = jnp.asarray(s)
+    small = jnp.abs(s) <= 1.0
+    s_in = jnp.where(small, s, 0.0)
+    u_in = jnp.where(small, 0.0, 1.0 / jnp.where(small, 1.0, s))
+    den_f = jnp.where(small, horner(den, s_in), 1.0)
+    den_b = jnp.where(small, 1.0, horner(den[..., ::-1], u_in))
+    expand = (slice(None),) + (None,) * s.ndim
+
+    def rows(c, z):  # Horner of each row of c (R, L) at z (...) -> (R, ...)
+        acc0 = jnp.zeros(c.shape[:1] + z.shape, dtype=jnp.result_type(c, z))
+        acc, _ = jax.lax.scan(lambda acc, ck: (acc * z + ck[expand], None), acc0, c.T[::-1])
+        return acc
+
+    forward = rows(nums, s_in) / den_f
+    backward = rows(nums[:, ::-1], u_in) / den_b
+    return jnp.where(small, forward, backward)
+
+
 def limit_at_infinity(num: Array, den: Array) -> Array:
     """``lim_{|s|->inf} |num(s)/den(s)|``: 0, ``|lead ratio|`` or ``inf``.
 

@@ -69,12 +69,15 @@ def continuous_margin(
     return 20.0 * jnp.log10(worst) - band, freq
 
 
-@jax.jit  # the variant is traced: one compilation serves ESπ0-4
-def _poles_kernel(variant, c: Controller, plant: Plant):
+def poles_kernel(variant, c: Controller, plant: Plant):
+    """``(P, roots, valid, ω_ref)``: the characteristic polynomial and its roots in ``s/ω_ref`` (traceable)."""
     P = closed_loop(variant, c, plant).P
     w_ref = reference_frequency(P)
     r, valid = poly.roots(poly.scale_variable(P, w_ref))
     return P, r, valid, w_ref
+
+
+_poles_jit = jax.jit(poles_kernel)  # the variant is traced: one compilation serves ESπ0-4
 
 
 class Poles(NamedTuple):
@@ -86,15 +89,20 @@ class Poles(NamedTuple):
     stable: bool
 
 
-def closed_loop_poles(variant, c: Controller, plant: Plant = Plant()) -> Poles:
-    """Roots of the characteristic polynomial P; ``stable`` = Routh–Hurwitz and max Re < 0."""
-    P, r, valid, w_ref = _poles_kernel(variant, c, plant)
-    r = np.asarray(r)[np.asarray(valid)] * float(w_ref)
+def poles_from_roots(roots, valid, w_ref, hurwitz: bool) -> Poles:
+    """`Poles` from the scaled roots of `poles_kernel` (numpy): sorted by real part, largest first;
+    ``stable`` = Routh–Hurwitz and max Re < 0."""
+    r = np.asarray(roots)[np.asarray(valid)] * float(w_ref)
     r = r[np.argsort(-r.real)]
     max_real = float(np.max(r.real)) if r.size else -np.inf
     damping = -r.real / np.abs(r)
-    stable = bool(is_hurwitz(P)) and max_real < 0
-    return Poles(poles=r, max_real=max_real, damping=damping, stable=stable)
+    return Poles(poles=r, max_real=max_real, damping=damping, stable=bool(hurwitz) and max_real < 0)
+
+
+def closed_loop_poles(variant, c: Controller, plant: Plant = Plant()) -> Poles:
+    """Roots of the characteristic polynomial P; ``stable`` = Routh–Hurwitz and max Re < 0."""
+    P, r, valid, w_ref = _poles_jit(variant, c, plant)
+    return poles_from_roots(r, valid, w_ref, bool(is_hurwitz(P)))
 
 
 def sensitivity_peaks(variant, c: Controller, plant: Plant = Plant()) -> dict[str, Peak]:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from .._errors import NumericalError
 from .._json import number
 from ..model import (
@@ -24,8 +24,8 @@ from ..model import (
     physical_dict,
     transfer_functions,
 )
-from ._analysis import closed_loop_poles, continuous_margin, impedance_margin_grid
-from ._peak import hinf_norm
+from ._analysis import continuous_margin, impedance_margin_grid, poles_from_roots, poles_kernel
+from ._peak import hinf_norm, is_hurwitz
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,28 +90,33 @@ class Evaluation:
         }
 
 
-@jax.jit  # the variant is traced: one compilation serves ESπ0-4
-def _functions(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
+@kernel  # the variant is traced: one program serves ESπ0-4, shared between processes
+def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weight: Weight, band) -> dict:
+    """Every exact figure of one loop in one program: the peaks (objective row, S, T), the grid
+    and continuous impedance margins, the poles (roots of P) and whether P is Hurwitz."""
     tfs = transfer_functions(variant, c, plant, ref)
     row = objective_row(variant, c, plant, weight)
-    grid = impedance_margin_grid(variant, c, plant, ref, band)
-    return row, tfs["S"], tfs["T"], tfs["Z_over_ZV"], grid
-
-
-def _exact_figures(variant: int, c: Controller, plant: Plant, ref: Reference, weight: Weight, band):
-    """The peaks of one loop; `NumericalError` first if a closed-loop coefficient overflows float64
-    (then no figure would mean anything, and 'unstable' would be a lie)."""
-    # the peak kernels are jitted once per shape and shared by all variants
-    row, S, T, zr, grid = _functions(variant, c, plant, ref, weight, band)
+    S, T, zr = tfs["S"], tfs["T"], tfs["Z_over_ZV"]
     polys = (row.num, row.den, S.num, S.den, T.num, zr.num, zr.den)
-    if not all(bool(np.all(np.isfinite(np.asarray(p)))) for p in polys):
-        raise NumericalError(
-            f"ESπ{variant}: the closed-loop polynomial coefficients overflow float64 (beyond 1.8e308); "
-            "these parameters cannot be evaluated in double precision"
-        )
-    obj = hinf_norm(row.num, row.den)
+    obj, ms, mt = hinf_norm(row.num, row.den), hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
     cont, cont_f = continuous_margin(zr, band)
-    return obj, grid, cont, cont_f, hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
+    P, roots, valid, w_ref = poles_kernel(variant, c, plant)
+    return {
+        "finite": jnp.all(jnp.stack([jnp.all(jnp.isfinite(p)) for p in polys])),
+        "hinf": obj.value,
+        "peak_frequency": obj.frequency,
+        "grid_margin": impedance_margin_grid(variant, c, plant, ref, band),
+        "continuous_margin": cont,
+        "continuous_frequency": cont_f,
+        "ms": ms.value,
+        "ms_frequency": ms.frequency,
+        "mt": mt.value,
+        "mt_frequency": mt.frequency,
+        "roots": roots,
+        "roots_valid": valid,
+        "roots_scale": w_ref,
+        "hurwitz": is_hurwitz(P),
+    }
 
 
 def evaluate(
@@ -132,26 +137,32 @@ def evaluate(
     variant = check_variant(variant)
     check_problem(plant, ref, weight, band)
     check_controller(variant, c)
-    f64 = lambda t: type(t)(*(jnp.asarray(x, dtype=jnp.float64) for x in t))  # noqa: E731
-    c, plant, ref, weight = f64(c), f64(plant), f64(ref), f64(weight)
-    obj, grid, cont, cont_f, ms, mt = _exact_figures(variant, c, plant, ref, weight, jnp.float64(band))
-    poles = closed_loop_poles(variant, c, plant)
+    f64 = lambda t: type(t)(*(np.float64(x) for x in t))  # noqa: E731
+    k = _evaluate_kernel(np.int64(variant), f64(c), f64(plant), f64(ref), f64(weight), np.float64(band))
+    k = {name: np.asarray(x) for name, x in k.items()}
+    if not k["finite"]:
+        # then no figure would mean anything, and 'unstable' would be a lie
+        raise NumericalError(
+            f"ESπ{variant}: the closed-loop polynomial coefficients overflow float64 (beyond 1.8e308); "
+            "these parameters cannot be evaluated in double precision"
+        )
+    poles = poles_from_roots(k["roots"], k["roots_valid"], k["roots_scale"], bool(k["hurwitz"]))
     return Evaluation(
         variant=variant,
         named=dict(named or {}),
         physical=physical_dict(variant, c),
-        hinf=float(obj.value),
-        peak_frequency=float(obj.frequency),
-        impedance_margin_db=float(grid),
-        impedance_margin_continuous_db=float(cont),
-        impedance_margin_frequency=float(cont_f),
+        hinf=float(k["hinf"]),
+        peak_frequency=float(k["peak_frequency"]),
+        impedance_margin_db=float(k["grid_margin"]),
+        impedance_margin_continuous_db=float(k["continuous_margin"]),
+        impedance_margin_frequency=float(k["continuous_frequency"]),
         stable=poles.stable,
         max_pole_real=poles.max_real,
         poles=poles.poles,
         damping=poles.damping,
-        ms_db=float(20 * np.log10(float(ms.value))),
-        ms_frequency=float(ms.frequency),
-        mt_db=float(20 * np.log10(float(mt.value))),
-        mt_frequency=float(mt.frequency),
+        ms_db=float(20 * np.log10(float(k["ms"]))),
+        ms_frequency=float(k["ms_frequency"]),
+        mt_db=float(20 * np.log10(float(k["mt"]))),
+        mt_frequency=float(k["mt_frequency"]),
         band=float(band),
     )

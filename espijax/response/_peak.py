@@ -76,13 +76,16 @@ def routh_first_column(c: Array, omega_ref: Array | None = None) -> tuple[Array,
     width = (L + 1) // 2 + 1
     prev = poly.pad(desc[0::2], width)
     cur = poly.pad(desc[1::2], width)
-    first = [prev[0], cur[0]]
-    for _ in range(L - 2):
+
+    def row(carry, _):  # one row of the Routh array from the two above it
+        prev, cur = carry
         pivot = jnp.where(cur[0] == 0, 1.0, cur[0])  # a zero pivot already fails the test
         nxt = poly.pad((cur[0] * prev[1:] - prev[0] * cur[1:]) / pivot, width)
-        prev, cur = cur, nxt
-        first.append(cur[0])
-    first = jnp.stack(first)
+        return (cur, nxt), nxt[0]
+
+    # a scan, not a Python loop: the compiled program does not grow with L
+    _, rest = jax.lax.scan(row, (prev, cur), None, length=L - 2)
+    first = jnp.concatenate([jnp.stack([prev[0], cur[0]]), rest])
     return first * jnp.sign(first[0]), i <= n
 
 
@@ -100,8 +103,7 @@ def is_hurwitz(c: Array) -> Array:
 
 def _gain2(nums: Array, den: Array, omega_scaled: Array) -> Array:
     """``Σ_i |num_i(j t)|² / |den(j t)|²`` at scaled frequencies t; nums (r, L)."""
-    s = 1j * omega_scaled
-    vals = jax.vmap(lambda n: poly.ratio(n, den, s))(nums)
+    vals = poly.ratios(nums, den, 1j * omega_scaled)
     return jnp.sum(jnp.abs(vals) ** 2, axis=0)
 
 
@@ -142,17 +144,16 @@ def _log_gain2_derivatives(nums: Array, den: Array, t: Array) -> tuple[Array, Ar
         φ_t = f'/f - g'/g,  φ_tt = f''/f - (f'/f)² - g''/g + (g'/g)²
         φ_u = t φ_t,  φ_uu = t φ_t + t² φ_tt
     """
-    s = 1j * t
-    r = lambda p: poly.ratio(p, den, s)  # noqa: E731
+    r = nums.shape[0]
     d1, d2 = poly.derivative(nums), poly.derivative(poly.derivative(nums))
-    a = jax.vmap(r)(nums)
-    b = jax.vmap(r)(d1)
-    c = jax.vmap(r)(d2)
+    dens = jnp.stack([poly.derivative(den), poly.derivative(poly.derivative(den))])
+    # every ratio over den in one evaluation (one small program)
+    vals = poly.ratios(jnp.concatenate([nums, d1, d2, dens]), den, 1j * t)
+    a, b, c = vals[:r], vals[r : 2 * r], vals[2 * r : 3 * r]
+    e1, e2 = vals[3 * r], vals[3 * r + 1]
     f0 = jnp.sum(jnp.abs(a) ** 2, axis=0)
     f1 = jnp.sum(2.0 * jnp.real(jnp.conj(a) * 1j * b), axis=0) / f0
     f2 = jnp.sum(2.0 * (jnp.abs(b) ** 2 - jnp.real(jnp.conj(a) * c)), axis=0) / f0
-    e1 = r(poly.derivative(den))
-    e2 = r(poly.derivative(poly.derivative(den)))
     g1 = -2.0 * jnp.imag(e1)
     g2 = 2.0 * (jnp.abs(e1) ** 2 - jnp.real(e2))
     phi_t = f1 - g1

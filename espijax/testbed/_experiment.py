@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from .._errors import InputError
 from ..model import Controller, Plant, Sensors, check_problem, check_seed, transfer_functions
 from ..response import freqresp, miso_responses
@@ -224,7 +225,7 @@ def plant_test(
     return PlantTest(np.arange(n) / rate, np.asarray(u), q, theta, (kp, kd))
 
 
-@jax.jit
+@kernel
 def _pd_run(phi, gamma_u, gain, r):
     def step(x, rk):
         u = rk - gain @ x

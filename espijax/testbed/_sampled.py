@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from .._errors import InputError, NumericalError
 from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
@@ -91,7 +92,7 @@ def is_stable(tb: Testbed) -> bool:
     return bool(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))) < 1.0)
 
 
-@jax.jit
+@kernel
 def _run(phi, gamma, ctrl: Discrete, saturation, n_q, n_theta, tau):
     Gu, Gt = gamma[:, 0], gamma[:, 1]
 

@@ -8,7 +8,6 @@ search. With a plant set ``hinf`` and ``peak_frequency`` are the worst plant's.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -16,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from ..model import Controller, Plant, Reference, Sensors, Weight, check_controller, check_problem, check_variant
 from ..response import hinf_norm, is_hurwitz
 from ._exact import loop_margin
@@ -104,7 +104,7 @@ def certify_controller(
     return Certificate(float(cert.hinf), float(cert.peak_frequency), float(cert.margin_db), *map(bool, cert[3:]))
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@kernel(static_argnums=(0,))
 def certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
     """`certify` over problems (V,) × points z (V, n, dim), one compiled call."""
     one = lambda p, zz: certify(p, zz, free)  # noqa: E731

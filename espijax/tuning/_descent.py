@@ -10,7 +10,6 @@ one compiled program, vmapped over variants and starts.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -19,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._aot import kernel
 from .._errors import InputError
 from ._problem import FREE_DIM, THESIS_DIM, Problem, active_mask
 from ._surrogate import SurrogateConfig, surrogate
@@ -128,7 +128,7 @@ def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
     return init, update
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@kernel(static_argnums=(0,))
 def surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
     """The end points of ``cfg.steps`` solver steps from every start: z0 (V, n, dim) -> (V, n, dim)."""
     init, update = make_solver(cfg)

@@ -9,13 +9,13 @@ feasible probe improves the exact objective by more than the tolerance.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from ._exact import ROBUST_TAU, exact_objective, grid_margin
 from ._polish import restore
 from ._problem import Problem, active_mask, plant_count
@@ -25,7 +25,7 @@ Array = jax.Array
 _exact_objective = jax.jit(exact_objective, static_argnums=2)
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@kernel(static_argnums=(0,))
 def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
     """Exact ``(J, grid margin)`` at each probe z (n, dim), each first restored onto the active constraints."""
 

@@ -10,13 +10,13 @@ and J smaller. The state is a `PolishState` pytree and a step a pure function
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from .._aot import kernel
 from ._exact import fast_grid_margin, fast_impedance_db, polish_log_objective
 from ._problem import Problem, active_mask
 
@@ -125,7 +125,7 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     return init, step
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@kernel(static_argnums=(0, 1))
 def polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
     """Polished points of problems (V,) × starts z (V, K, dim): at most ``steps`` steps each,
     stopping once the accepted step length has collapsed (converged)."""

@@ -1,0 +1,299 @@
+"""Ahead-of-time kernels: `jax.export` artefacts in the user cache, so a warm process neither traces nor lowers.
+
+A `kernel` is called like ``jax.jit(fun, static_argnums=...)``. The first call
+with a new *signature* (the static arguments, the argument tree and every leaf's
+shape, dtype and weak type) exports ``fun`` (trace and lower once), writes the
+serialised StableHLO to ``<cache>/aot/<name>-<digest>.jaxexport`` and runs the
+exported program; a later process with the same signature deserialises it
+instead, and the persistent compilation cache then skips the XLA compile too.
+
+The artefact key is the signature plus everything the program depends on:
+the espijax version and a digest of its source files, the jax and jaxlib
+versions, the backend and ``jax_enable_x64``. The key is hashed into the file
+name and repeated in the file's first line, so a stale artefact (any part of
+the key differs) is never used; a corrupt one is ignored with a one-line
+warning on stderr and rebuilt.
+
+Called inside a trace (any leaf a tracer), a kernel is inlined into the caller's
+program like a plain function. Without a cache folder (`set_kernel_cache_dir`, or the
+environment variable ``ESPIJAX_CACHE``) it is a plain ``jax.jit``.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib
+import inspect
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jaxlib
+import numpy as np
+from jax import export as _export
+
+from ._version import __version__
+
+__all__ = ["Kernel", "kernel", "set_kernel_cache_dir", "kernel_cache_dir", "environment_key"]
+
+_CACHE_DIR: list[str | None] = [os.environ.get("ESPIJAX_CACHE")]
+
+
+def set_kernel_cache_dir(path: str | os.PathLike | None) -> None:
+    """Write and read kernel artefacts under ``path/aot`` (None: no artefacts, plain jit)."""
+    _CACHE_DIR[0] = None if path is None else os.fspath(path)
+
+
+def kernel_cache_dir() -> Path | None:
+    """The artefact folder (``<cache>/aot``), or None when artefacts are off."""
+    return None if _CACHE_DIR[0] is None else Path(_CACHE_DIR[0]) / "aot"
+
+
+@functools.cache
+def _source_digest() -> str:
+    """sha256 of every espijax source file (path and bytes): a change to any of them is a new key."""
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def environment_key() -> dict:
+    """What every artefact depends on beyond its own signature."""
+    return {
+        "espijax": __version__,
+        "source": _source_digest(),
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
+        "backend": jax.default_backend(),
+        "x64": bool(jax.config.jax_enable_x64),
+    }
+
+
+def _leaf_spec(x) -> list:
+    aval = jax.typeof(x)
+    return [list(aval.shape), str(aval.dtype), bool(getattr(aval, "weak_type", False))]
+
+
+class Kernel:
+    """A jitted function whose compiled form is shared between processes (module docstring)."""
+
+    def __init__(self, fun: Callable, static_argnums: tuple[int, ...], name: str):
+        self.fun = fun
+        self.static_argnums = tuple(static_argnums)
+        self.name = name
+        self._jit = jax.jit(fun, static_argnums=self.static_argnums)
+        self._loaded: dict[str, Callable] = {}
+        functools.update_wrapper(self, fun)
+
+    def _split(self, args):
+        statics = tuple(args[i] for i in self.static_argnums)
+        dynamic = tuple(a for i, a in enumerate(args) if i not in self.static_argnums)
+        return statics, dynamic
+
+    def _bound(self, statics, tree):
+        """``fun`` of the flat dynamic leaves: the exported calling convention is a flat list of arrays."""
+
+        def bound(*leaves):
+            dynamic = jax.tree.unflatten(tree, leaves)
+            given, st = iter(dynamic), iter(statics)
+            n = len(statics) + len(dynamic)
+            return self.fun(*(next(st) if i in self.static_argnums else next(given) for i in range(n)))
+
+        bound.__name__, bound.__qualname__ = self.fun.__name__, self.fun.__qualname__  # for profiles
+        return bound
+
+    def key(self, args) -> dict:
+        """The full artefact key of a call with ``args`` (signature and environment)."""
+        statics, dynamic = self._split(args)
+        leaves, tree = jax.tree.flatten(dynamic)
+        return {
+            "kernel": self.name,
+            "statics": repr(statics),
+            "tree": str(tree),
+            "leaves": [_leaf_spec(x) for x in leaves],
+            **environment_key(),
+        }
+
+    def __call__(self, *args, **kwargs):
+        if kwargs:  # keyword arguments by position: one signature however the call spells them
+            args = inspect.signature(self.fun).bind(*args, **kwargs).args
+        folder = kernel_cache_dir()
+        statics, dynamic = self._split(args)
+        if folder is None or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
+            return self._jit(*args)
+        key = self.key(args)
+        text = json.dumps(key, sort_keys=True)
+        digest = hashlib.sha256(text.encode()).hexdigest()[:32]
+        leaves, tree = jax.tree.flatten(dynamic)
+        call = self._loaded.get(digest)
+        if call is None:
+            path = folder / f"{self.name}-{digest}.jaxexport"
+            exported = _read(path, text)
+            if exported is None:
+                exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
+                _write(path, text, exported)
+            call = self._loaded[digest] = jax.jit(exported.call)
+        return call(*leaves)
+
+
+def kernel(fun: Callable | None = None, *, static_argnums: tuple[int, ...] = (), name: str | None = None):
+    """Decorator: ``fun`` as a `Kernel` (``jax.jit`` with artefacts shared between processes)."""
+
+    def wrap(f):
+        return Kernel(f, static_argnums, name or f"{f.__module__}.{f.__qualname__}".replace("<", "").replace(">", ""))
+
+    return wrap if fun is None else wrap(fun)
+
+
+def _encode_tree(t) -> object:
+    """A `PyTreeDef` as JSON: ``"*"`` a leaf, null None, tuples, lists, dicts and espijax NamedTuples."""
+    data = t.node_data()
+    if data is None:
+        return "*"
+    typ, aux = data
+    kids = [_encode_tree(c) for c in t.children()]
+    if typ is type(None):
+        return None
+    if typ in (tuple, list):
+        return {typ.__name__: kids}
+    if typ is dict:
+        return {"dict": [list(aux), kids]}
+    if issubclass(typ, tuple) and hasattr(typ, "_fields") and typ.__module__.startswith("espijax."):
+        return {"namedtuple": f"{typ.__module__}:{typ.__qualname__}", "children": kids}
+    raise TypeError(f"a kernel cannot serialise a {typ.__name__} node")
+
+
+def _decode_tree(j):
+    """The `PyTreeDef` of `_encode_tree`'s JSON (only espijax classes are looked up)."""
+
+    def example(j):
+        if j == "*":
+            return 0
+        if j is None:
+            return None
+        if "tuple" in j or "list" in j:
+            kind = tuple if "tuple" in j else list
+            return kind(example(k) for k in j[kind.__name__])
+        if "dict" in j:
+            keys, kids = j["dict"]
+            return {k: example(v) for k, v in zip(keys, kids, strict=True)}
+        module, qualname = j["namedtuple"].split(":")
+        if not module.startswith("espijax."):
+            raise ValueError(f"not an espijax type: {module}")
+        cls = importlib.import_module(module)
+        for part in qualname.split("."):
+            cls = getattr(cls, part)
+        return cls(*(example(k) for k in j["children"]))
+
+    return jax.tree.structure(example(j))
+
+
+def _encode(exported: _export.Exported) -> bytes | None:
+    """The exported program as ``metadata JSON line + StableHLO bytecode``; None where it cannot be
+    (shardings, effects or safety-check exceptions, which the kernels never have)."""
+    e = exported
+    plain = (
+        not any(x is not None for x in (*e._in_named_shardings, *e._out_named_shardings))
+        and not any(x is not None for x in (*e.in_shardings_hlo, *e.out_shardings_hlo))
+        and not (e.ordered_effects or e.unordered_effects or e.disabled_safety_checks)
+    )
+    if not plain:
+        return None
+    avals = lambda avs: [[list(a.shape), str(a.dtype), bool(a.weak_type)] for a in avs]  # noqa: E731
+    meta = {
+        "fun_name": e.fun_name,
+        "in_tree": _encode_tree(e.in_tree),
+        "out_tree": _encode_tree(e.out_tree),
+        "in_avals": avals(e.in_avals),
+        "out_avals": avals(e.out_avals),
+        "has_named_shardings": bool(e._has_named_shardings),
+        "nr_devices": e.nr_devices,
+        "platforms": list(e.platforms),
+        "calling_convention_version": e.calling_convention_version,
+        "module_kept_var_idx": list(e.module_kept_var_idx),
+        "uses_global_constants": bool(e.uses_global_constants),
+    }
+    return json.dumps(meta).encode() + b"\n" + bytes(e.mlir_module_serialized)
+
+
+def _decode(blob: bytes) -> _export.Exported:
+    """The inverse of `_encode` (raises on anything malformed)."""
+    line, sep, module = blob.partition(b"\n")
+    if not sep or not module:
+        raise ValueError("truncated")
+    m = json.loads(line)
+    avals = lambda avs: tuple(jax.core.ShapedArray(tuple(s), np.dtype(d), weak_type=w) for s, d, w in avs)  # noqa: E731
+    n_in, n_out = len(m["in_avals"]), len(m["out_avals"])
+    return _export.Exported(
+        fun_name=m["fun_name"],
+        in_tree=_decode_tree(m["in_tree"]),
+        in_avals=avals(m["in_avals"]),
+        out_tree=_decode_tree(m["out_tree"]),
+        out_avals=avals(m["out_avals"]),
+        _has_named_shardings=m["has_named_shardings"],
+        _in_named_shardings=(None,) * n_in,
+        _out_named_shardings=(None,) * n_out,
+        in_shardings_hlo=(None,) * n_in,
+        out_shardings_hlo=(None,) * n_out,
+        nr_devices=m["nr_devices"],
+        platforms=tuple(m["platforms"]),
+        ordered_effects=(),
+        unordered_effects=(),
+        disabled_safety_checks=(),
+        mlir_module_serialized=module,
+        calling_convention_version=m["calling_convention_version"],
+        module_kept_var_idx=tuple(m["module_kept_var_idx"]),
+        uses_global_constants=m["uses_global_constants"],
+        _get_vjp=None,
+    )
+
+
+def _read(path: Path, key_text: str):
+    """The artefact at ``path`` if it is there and its key is ``key_text``; None otherwise.
+
+    A file that cannot be read or decoded is corrupt: one warning line, then None (rebuilt).
+    """
+    try:
+        blob = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        print(f"espijax: warning: kernel artefact {path} cannot be read ({exc}); rebuilding it", file=sys.stderr)
+        return None
+    header, _, body = blob.partition(b"\n")
+    if header.decode(errors="replace") != key_text:
+        try:
+            json.loads(header)
+        except ValueError:
+            print(f"espijax: warning: kernel artefact {path} is corrupt (no key); rebuilding it", file=sys.stderr)
+            return None
+        return None  # stale: written under another key, never used
+    try:
+        return _decode(body)
+    except Exception as exc:  # anything malformed is a corrupt file
+        reason = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+        print(f"espijax: warning: kernel artefact {path} is corrupt ({reason}); rebuilding it", file=sys.stderr)
+        return None
+
+
+def _write(path: Path, key_text: str, exported: _export.Exported) -> None:
+    """Atomically write the artefact (a concurrent reader sees the old file or the new one, never half)."""
+    body = _encode(exported)
+    if body is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+        with os.fdopen(fd, "wb") as f:
+            f.write(key_text.encode() + b"\n" + body)
+        os.replace(tmp, path)
+    except OSError as exc:  # a read-only cache costs speed, not correctness
+        print(f"espijax: warning: cannot write kernel artefact {path} ({exc})", file=sys.stderr)

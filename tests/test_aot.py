@@ -1,0 +1,138 @@
+"""Kernel artefacts (`espijax.kernel`): a deserialised program gives the numbers of a fresh trace, is
+loaded without tracing, a stale one is never used and a corrupt one is rebuilt with one warning."""
+
+from __future__ import annotations
+
+import collections
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax import monitoring
+
+import espijax as ej
+
+_TRACES = collections.Counter()
+monitoring.register_event_duration_secs_listener(
+    lambda name, _d, **kw: _TRACES.update({kw.get("fun_name"): 1}) if name.endswith("jaxpr_trace_duration") else None
+)
+
+
+def _peaks(scale, num, den):
+    """A small real kernel: the exact H∞ norm of ``scale · num/den`` (static ``scale``)."""
+    pk = ej.hinf_norm(scale * num, den)
+    return {"value": pk.value, "frequency": pk.frequency}
+
+
+def _fresh(fun=_peaks, name="tests.peaks"):
+    """A new `Kernel` object: what a new process has (nothing loaded in memory)."""
+    return ej.kernel(fun, static_argnums=(0,), name=name)
+
+
+@pytest.fixture
+def cache(tmp_path):
+    before = ej.kernel_cache_dir()
+    ej.set_kernel_cache_dir(tmp_path)
+    yield tmp_path / "aot"
+    ej.set_kernel_cache_dir(None if before is None else before.parent)
+
+
+def _row():
+    row = ej.objective_row(2, ej.controller(2), ej.Plant(), ej.Weight())
+    return jnp.asarray(row.num), jnp.asarray(row.den)
+
+
+def test_an_artefact_gives_the_numbers_of_a_fresh_trace_and_is_loaded_without_tracing(cache):
+    num, den = _row()
+    fresh = jax.jit(_peaks, static_argnums=0)(2.0, num, den)  # a plain trace, no artefact
+    built = _fresh()(2.0, num, den)  # exports and writes the artefact
+    (path,) = cache.glob("tests.peaks-*.jaxexport")
+    traced = _TRACES["_peaks"]
+    loaded = _fresh()(2.0, num, den)  # a new kernel object: reads the file
+    assert _TRACES["_peaks"] == traced, "a loaded artefact must not trace the function again"
+    for out in (built, loaded):
+        for k in ("value", "frequency"):
+            # the same StableHLO compiled by the same XLA: equal to rounding (1e-12 is the issue's bound)
+            np.testing.assert_allclose(np.asarray(out[k]), np.asarray(fresh[k]), rtol=1e-12, atol=0)
+    # and the independent figure: the ESπ2 start point peaks at 178.3 rad/s (test_cli), twice the gain here
+    assert float(loaded["frequency"]) == pytest.approx(178.3, rel=1e-3)
+    assert path.read_bytes().split(b"\n", 1)[0] == json.dumps(_fresh().key((2.0, num, den)), sort_keys=True).encode()
+
+
+def test_a_new_signature_or_static_argument_is_a_new_artefact(cache):
+    num, den = _row()
+    k = _fresh()
+    k(2.0, num, den)
+    k(3.0, num, den)  # another static value
+    k(2.0, num[:, :-1], den[:-1])  # another shape
+    assert len(list(cache.glob("tests.peaks-*.jaxexport"))) == 3
+    np.testing.assert_allclose(float(k(3.0, num, den)["value"]), 1.5 * float(k(2.0, num, den)["value"]), rtol=1e-12)
+
+
+def test_a_stale_artefact_is_never_used(cache, monkeypatch):
+    num, den = _row()
+    _fresh()(2.0, num, den)
+    (path,) = cache.glob("tests.peaks-*.jaxexport")
+    # another espijax source: another key, so another file; the old one is left alone and not read
+    key = ej.environment_key()
+    monkeypatch.setattr("espijax._aot.environment_key", lambda: {**key, "source": "0" * 64})
+    traced = _TRACES["_peaks"]
+    _fresh()(2.0, num, den)
+    assert _TRACES["_peaks"] == traced + 1 and len(list(cache.glob("tests.peaks-*.jaxexport"))) == 2
+    # a file under the right name but written under another key (a hash collision) is not used either
+    monkeypatch.undo()
+    header, body = path.read_bytes().split(b"\n", 1)
+    other = json.loads(header) | {"jax": "0.0.0"}
+    path.write_bytes(json.dumps(other, sort_keys=True).encode() + b"\n" + body)
+    out = _fresh()(2.0, num, den)
+    assert _TRACES["_peaks"] == traced + 2  # rebuilt, not loaded
+    assert path.read_bytes().split(b"\n", 1)[0] == header  # and rewritten under its own key
+    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_peaks, static_argnums=0)(2.0, num, den)["value"]))
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "no-header"])
+def test_a_corrupt_artefact_is_rebuilt_with_one_warning_line(cache, capsys, damage):
+    num, den = _row()
+    _fresh()(2.0, num, den)
+    (path,) = cache.glob("tests.peaks-*.jaxexport")
+    blob = path.read_bytes()
+    header = blob.split(b"\n", 1)[0]
+    damaged = {
+        "truncated": blob[: len(header) + 40],
+        "garbage": header + b"\n" + b"\x00not an artefact\n" * 8,
+        "no-header": b"\x89PNG",
+    }[damage]
+    path.write_bytes(damaged)
+    capsys.readouterr()
+    out = _fresh()(2.0, num, den)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "corrupt" in err and str(path) in err, err
+    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_peaks, static_argnums=0)(2.0, num, den)["value"]))
+    # rebuilt: a valid artefact again, loaded by the next process without a warning or a trace
+    assert path.read_bytes() != damaged
+    traced = _TRACES["_peaks"]
+    _fresh()(2.0, num, den)
+    assert capsys.readouterr().err == "" and _TRACES["_peaks"] == traced
+
+
+def test_inside_a_trace_a_kernel_is_inlined(cache):
+    num, den = _row()
+    k = _fresh()
+    grad = jax.grad(lambda s: k(2.0, s * num, den)["value"])(1.0)  # tracers: differentiable
+    assert not list(cache.glob("*.jaxexport"))  # and nothing exported for a traced call
+    np.testing.assert_allclose(float(grad), float(k(2.0, num, den)["value"]), rtol=1e-9)  # J is linear in s
+    assert len(list(cache.glob("*.jaxexport"))) == 1
+
+
+def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):
+    c = ej.controller(2)
+    ej.set_kernel_cache_dir(None)
+    plain = ej.evaluate(2, c)
+    ej.set_kernel_cache_dir(cache.parent)
+    via = ej.evaluate(2, c)
+    assert list(cache.glob("espijax.response._evaluate._evaluate_kernel-*.jaxexport"))
+    for field in ("hinf", "peak_frequency", "impedance_margin_db", "impedance_margin_continuous_db", "ms_db", "mt_db"):
+        np.testing.assert_allclose(getattr(via, field), getattr(plain, field), rtol=1e-12, atol=1e-12, err_msg=field)
+    np.testing.assert_allclose(via.poles, plain.poles, rtol=1e-12)
