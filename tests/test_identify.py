@@ -99,7 +99,7 @@ def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_
     assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 150)
 
 
-def lsim_series(path, hold, seconds=8.0, rate=1000.0):
+def lsim_series(path, hold, seconds=4.0, rate=1000.0):
     """A time-series CSV of the damped plant simulated by scipy's ``lsim`` (an independent simulator:
     its own matrix exponentials), open loop under white torque noise, u held (zoh) or linear (foh)
     between samples; no sensor noise. The state space is written out here from the equations of
@@ -126,7 +126,7 @@ def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, hold):
     and the hold, not given (auto), is found: the wrong ones score worse."""
     from espijax.identification import read_measurements
 
-    data, _ = read_measurements(lsim_series(tmp_path / "s.csv", hold), segment_seconds=4.0)
+    data, _ = read_measurements(lsim_series(tmp_path / "s.csv", hold), segment_seconds=2.0)
     r = identify(data)
     assert (r.method, r.hold) == ("record", hold)
     assert set(r.hold_scores) == {"zoh", "foh", "none"} and min(r.hold_scores, key=r.hold_scores.get) == hold
