@@ -112,19 +112,7 @@ def ratio(num: Array, den: Array, s: Array) -> Array:
     ``O(L eps sum|c_k||s|^k / |p(s)|)``. Scale s beforehand (`scale_variable`)
     so that the split ``|s| = 1`` falls in the middle of the dynamics.
     """
-    if num.shape[-1] != den.shape[-1]:
-        raise ValueError("num and den must have the same padded length")
-    s = jnp.asarray(s)
-    small = jnp.abs(s) <= 1.0
-    s_in = jnp.where(small, s, 0.0)
-    u_in = jnp.where(small, 0.0, 1.0 / jnp.where(small, 1.0, s))
-    # the branch not taken may divide by zero (a padded leading 0 at u = 0, or a
-    # root at s = 0): give it a safe denominator so gradients stay finite
-    den_f = jnp.where(small, horner(den, s_in), 1.0)
-    den_b = jnp.where(small, 1.0, horner(den[..., ::-1], u_in))
-    forward = horner(num, s_in) / den_f
-    backward = horner(num[..., ::-1], u_in) / den_b
-    return jnp.where(small, forward, backward)
+    return ratios(num[None, :], den, s)[0]
 
 
 def ratios(nums: Array, den: Array, s: Array) -> Array:
@@ -139,6 +127,8 @@ def ratios(nums: Array, den: Array, s: Array) -> Array:
     small = jnp.abs(s) <= 1.0
     s_in = jnp.where(small, s, 0.0)
     u_in = jnp.where(small, 0.0, 1.0 / jnp.where(small, 1.0, s))
+    # the branch not taken may divide by zero (a padded leading 0 at u = 0, or a
+    # root at s = 0): give it a safe denominator so gradients stay finite
     den_f = jnp.where(small, horner(den, s_in), 1.0)
     den_b = jnp.where(small, 1.0, horner(den[..., ::-1], u_in))
     expand = (slice(None),) + (None,) * s.ndim
