@@ -8,12 +8,19 @@ compiles, the second is timed. scipy: a plain loop of scipy.optimize.minimize
 (SLSQP or COBYLA) over a numpy dense-grid objective (2000 points, 1..1e4 rad/s,
 plus the ω → ∞ limit) with the thesis-grid constraint, finite-difference
 gradients. Both best points are re-evaluated with the exact machinery.
+
+``--whole-process`` also times a whole ``espijax optimize --variant all --starts N --json``
+process, start-up included, with a warm cache folder (a first process fills it), against
+the same scipy loop's starts per second.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -88,14 +95,28 @@ def cost_per_step(n: int) -> float:
     return (time.perf_counter() - t0) / 5 / (4 * n) * 1e6
 
 
+def whole_process(starts: int, seed: int) -> float:
+    """Wall time of a second ``espijax optimize --variant all --starts N --json`` process with the
+    cache folder the first one filled (kernel artefacts and XLA compilations)."""
+    env = os.environ | {"ESPIJAX_CACHE": tempfile.mkdtemp(prefix="espijax-bench-")}
+    argv = [sys.executable, "-m", "espijax", "optimize", "--variant", "all", "--starts", str(starts)]
+    argv += ["--seed", str(seed), "--json"]
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    t0 = time.perf_counter()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=1024, help="espijax starts per variant")
     ap.add_argument("--scipy-starts", type=int, default=16, help="scipy starts per variant")
     ap.add_argument("--method", default="SLSQP", choices=("SLSQP", "COBYLA"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--whole-process", action="store_true", help="also time a whole CLI process (warm cache)")
     args = ap.parse_args()
 
+    process = whole_process(args.starts, args.seed) if args.whole_process else None
     t0 = time.perf_counter()
     ej.optimize(VARIANTS, starts=args.starts, seed=args.seed + 1)
     first = time.perf_counter() - t0
@@ -123,6 +144,12 @@ def main() -> None:
         print(
             f"{label:<28}{e_best:>14.6f}{s_best:>16.6f}{e_best / s_best:>10.5f}"
             f"   (scipy point's exact grid margin {s_margin:+.1e} dB)"
+        )
+    if process is not None:
+        rate = n_ej / process
+        print(
+            f"{'whole CLI process [s]':<28}{process:>14.2f}{'':>16}   (warm cache; start-up included)"
+            f"\n{'  starts per second':<28}{rate:>14.1f}{n_sp / sp_wall:>16.2f}{rate / (n_sp / sp_wall):>9.0f}x"
         )
     print(f"compile (first call minus second): {first - wall:.1f} s")
     print(f"surrogate objective+gradient per start per step: {step_us:.1f} µs (batched over {n_ej} starts)")
