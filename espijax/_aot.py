@@ -90,7 +90,7 @@ class Kernel:
         self.static_argnums = tuple(static_argnums)
         self.name = name
         self._jit = jax.jit(fun, static_argnums=self.static_argnums)
-        self._loaded: dict[str, Callable] = {}
+        self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
         functools.update_wrapper(self, fun)
 
     def _split(self, args):
@@ -133,14 +133,14 @@ class Kernel:
         text = json.dumps(key, sort_keys=True)
         digest = hashlib.sha256(text.encode()).hexdigest()[:32]
         leaves, tree = jax.tree.flatten(dynamic)
-        call = self._loaded.get(digest)
+        call = self._loaded.get((folder, digest))
         if call is None:
             path = folder / f"{self.name}-{digest}.jaxexport"
             exported = _read(path, text)
             if exported is None:
                 exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
                 _write(path, text, exported)
-            call = self._loaded[digest] = jax.jit(exported.call)
+            call = self._loaded[folder, digest] = jax.jit(exported.call)
         return call(*leaves)
 
 

@@ -62,10 +62,11 @@ def continuous_margin(
     """``max_{ω∈interval} |20 log10 |Z/Z_V|(jω)| - band`` [dB] by the exact peak search of
     ``Z/Z_V`` and of ``Z_V/Z``, and the frequency where it is attained."""
     lo, hi = interval
-    up = peak_gain(z_over_zv.num, z_over_zv.den, lo, hi)
-    down = peak_gain(z_over_zv.den, z_over_zv.num, lo, hi)
-    worst = jnp.maximum(up.value, down.value)
-    freq = jnp.where(up.value >= down.value, up.frequency, down.frequency)
+    # both directions as one loop: one copy of the peak search in the compiled program
+    num, den = z_over_zv.num, z_over_zv.den
+    pk = jax.lax.map(lambda nd: peak_gain(nd[0], nd[1], lo, hi), (jnp.stack([num, den]), jnp.stack([den, num])))
+    worst = jnp.maximum(pk.value[0], pk.value[1])
+    freq = jnp.where(pk.value[0] >= pk.value[1], pk.frequency[0], pk.frequency[1])
     return 20.0 * jnp.log10(worst) - band, freq
 
 

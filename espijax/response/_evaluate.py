@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -98,7 +99,12 @@ def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weigh
     row = objective_row(variant, c, plant, weight)
     S, T, zr = tfs["S"], tfs["T"], tfs["Z_over_ZV"]
     polys = (row.num, row.den, S.num, S.den, T.num, zr.num, zr.den)
-    obj, ms, mt = hinf_norm(row.num, row.den), hinf_norm(S.num, S.den), hinf_norm(T.num, T.den)
+    # the three peaks as one loop over (row, S, T), S and T as rows with a zero second entry: one copy
+    # of the peak search in the compiled program, whose size (not its run time) is a cold start's cost
+    zero = jnp.zeros_like(S.num)
+    nums = jnp.stack([row.num, jnp.stack([S.num, zero]), jnp.stack([T.num, zero])])
+    peaks = jax.lax.map(lambda nd: hinf_norm(*nd), (nums, jnp.stack([row.den, S.den, T.den])))
+    obj, ms, mt = (jax.tree.map(lambda x, i=i: x[i], peaks) for i in range(3))
     cont, cont_f = continuous_margin(zr, band)
     P, roots, valid, w_ref = poles_kernel(variant, c, plant)
     return {
