@@ -4,7 +4,8 @@
 (64 starts), `testbed` (noise, 4 s) and `reproduce --quick`:
 
 - the floor: a fresh `python -c` that imports jax, enables x64 and runs one tiny jitted function
-  (median of ``--repeats``), and a fresh `import espijax` beside it;
+  (median of ``--repeats``), and a fresh `import espijax` beside it; the floor again at the end
+  (the machine's speed may drift during the run);
 - cold (an empty compilation cache folder) and warm (the same folder again) wall times, each in a
   fresh process, and their ratios to the floor;
 - the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
@@ -80,6 +81,9 @@ def main() -> None:
         warm, probe = wall(cmd, run_env)
         parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
         print(f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}  {parts}")
+    # the machine's speed may drift during the run: the floor again, after the verbs
+    after = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
+    print(f"floor again, after the commands: {after:.2f} s (median of {args.repeats})")
 
 
 if __name__ == "__main__":
