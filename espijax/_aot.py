@@ -113,7 +113,9 @@ class Kernel:
     def key(self, args) -> dict:
         """The full artefact key of a call with ``args`` (signature and environment)."""
         statics, dynamic = self._split(args)
-        leaves, tree = jax.tree.flatten(dynamic)
+        return self._key(statics, *jax.tree.flatten(dynamic))
+
+    def _key(self, statics, leaves, tree) -> dict:
         return {
             "kernel": self.name,
             "statics": repr(statics),
@@ -129,10 +131,9 @@ class Kernel:
         statics, dynamic = self._split(args)
         if folder is None or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
             return self._jit(*args)
-        key = self.key(args)
-        text = json.dumps(key, sort_keys=True)
-        digest = hashlib.sha256(text.encode()).hexdigest()[:32]
         leaves, tree = jax.tree.flatten(dynamic)
+        text = json.dumps(self._key(statics, leaves, tree), sort_keys=True)
+        digest = hashlib.sha256(text.encode()).hexdigest()[:32]
         call = self._loaded.get((folder, digest))
         if call is None:
             path = folder / f"{self.name}-{digest}.jaxexport"
@@ -207,11 +208,15 @@ def _encode(exported: _export.Exported) -> bytes | None:
     )
     if not plain:
         return None
+    try:
+        trees = _encode_tree(e.in_tree), _encode_tree(e.out_tree)
+    except TypeError:  # a pytree node this format does not carry: run, but keep no artefact
+        return None
     avals = lambda avs: [[list(a.shape), str(a.dtype), bool(a.weak_type)] for a in avs]  # noqa: E731
     meta = {
         "fun_name": e.fun_name,
-        "in_tree": _encode_tree(e.in_tree),
-        "out_tree": _encode_tree(e.out_tree),
+        "in_tree": trees[0],
+        "out_tree": trees[1],
         "in_avals": avals(e.in_avals),
         "out_avals": avals(e.out_avals),
         "has_named_shardings": bool(e._has_named_shardings),

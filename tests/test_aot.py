@@ -4,6 +4,7 @@ loaded without tracing, a stale one is never used and a corrupt one is rebuilt w
 from __future__ import annotations
 
 import collections
+import dataclasses
 import json
 
 import jax
@@ -136,3 +137,17 @@ def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):
     for field in ("hinf", "peak_frequency", "impedance_margin_db", "impedance_margin_continuous_db", "ms_db", "mt_db"):
         np.testing.assert_allclose(getattr(via, field), getattr(plain, field), rtol=1e-12, atol=1e-12, err_msg=field)
     np.testing.assert_allclose(via.poles, plain.poles, rtol=1e-12)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass
+class _Box:
+    value: jax.Array
+
+
+def test_a_result_the_file_format_cannot_carry_runs_but_keeps_no_artefact(cache):
+    k = ej.kernel(lambda x: _Box(2.0 * x), name="tests.box")
+    out = k(jnp.arange(3.0))
+    assert isinstance(out, _Box)
+    np.testing.assert_array_equal(np.asarray(out.value), [0.0, 2.0, 4.0])
+    assert not list(cache.glob("tests.box-*"))  # an unknown pytree node: no file, and no error
