@@ -57,14 +57,14 @@ TABLE_4_1: dict[int, dict[str, float]] = {
 }
 
 
-def default_deta(plant: Plant) -> Array:
-    """D_η = 0.3 · 2 √(K B)."""
-    return ETA_DAMPING * 2.0 * jnp.sqrt(plant.K * plant.B)
+def default_deta(plant: Plant, xp=jnp) -> Array:
+    """D_η = 0.3 · 2 √(K B) (3.26), in the array module ``xp`` (numpy for concrete input: no compilation)."""
+    return ETA_DAMPING * 2.0 * xp.sqrt(plant.K * plant.B)
 
 
-def default_dq(Kq: Array, plant: Plant) -> Array:
-    """D_q = 0.7 · 2 √(K_q M)."""
-    return LINK_DAMPING * 2.0 * jnp.sqrt(Kq * plant.M)
+def default_dq(Kq: Array, plant: Plant, xp=jnp) -> Array:
+    """D_q = 0.7 · 2 √(K_q M) (3.27), in the array module ``xp``."""
+    return LINK_DAMPING * 2.0 * xp.sqrt(Kq * plant.M)
 
 
 def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
@@ -105,9 +105,7 @@ def _thesis_controller(xp, variant, theta, plant: Plant, ref: Reference) -> Cont
     Km = xp.where(uses_x, ref.Kv * (x + 1.0), xp.where(v == 0, 0.0, p1))
     has_mass = (v == 2) | (v == 4)
     m = xp.where(has_mass, p2 * plant.M, 0.0)
-    Dq = LINK_DAMPING * 2.0 * xp.sqrt(Kq * plant.M)  # (3.27), as default_dq
-    Deta = ETA_DAMPING * 2.0 * xp.sqrt(plant.K * plant.B)  # (3.26), as default_deta
-    return Controller(Kq=Kq, Km=Km, Dq=Dq, Deta=Deta, m=m)
+    return Controller(Kq=Kq, Km=Km, Dq=default_dq(Kq, plant, xp), Deta=default_deta(plant, xp), m=m)
 
 
 def thesis_vector(variant: int, named: dict[str, float]) -> np.ndarray:
