@@ -5,16 +5,32 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 
 # Four CPU devices for the whole session (and its CLI subprocesses), so the sharded
 # sweep is tested in-process; single-device work runs on device 0 as before.
+_DEVICES = "--xla_force_host_platform_device_count=4"
 # The suite is dominated by XLA compilation, not by running the kernels: LLVM's
-# optimisation level 0 compiles about a quarter faster. Results move in the last
-# bits only (measured: the optimize JSON at levels 0 and 2 agree to ~1e-15
-# relative), far inside every tolerance below.
-_FLAGS = " --xla_force_host_platform_device_count=4 --xla_backend_optimization_level=0"
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + _FLAGS).strip()
+# optimisation level 0 compiles about a quarter faster, and XLA's older fusion
+# emitters compile a cold `optimize --variant all` in 15-17 s against 35-36 s (3 runs
+# each, the same execution time). Results move in the last bits only (measured: the
+# optimize JSON at levels 0 and 2 agree to ~1e-15 relative), far inside every
+# tolerance below. XLA aborts on a flag it does not know, so another jaxlib gets
+# them only if a probe process starts with them.
+_SPEED = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+
+
+def _xla_flags() -> str:
+    given = os.environ.get("XLA_FLAGS", "")
+    fast = f"{given} {_DEVICES} {_SPEED}".strip()
+    probe = [sys.executable, "-c", "import jax; jax.devices()"]
+    ok = subprocess.run(probe, env=os.environ | {"XLA_FLAGS": fast}, capture_output=True).returncode == 0
+    return fast if ok else f"{given} {_DEVICES}".strip()
+
+
+os.environ["XLA_FLAGS"] = _xla_flags()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

@@ -40,7 +40,9 @@ def _enable_compilation_cache() -> None:
     try:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        # every program, the small eager ones too: loading one takes milliseconds, compiling it
+        # ~0.03-0.25 s (measured: a warm optimize spends 1.7-1.8 s in XLA against 2.2-2.4 s at 0.2 s)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         set_kernel_cache_dir(path)
     except OSError:
         set_kernel_cache_dir(None)  # read-only home: run without the caches

@@ -88,10 +88,13 @@ def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = 
     return thesis_controller(variant, theta, plant, ref)
 
 
-def thesis_controller(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
+def thesis_controller(
+    variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference(), xp=jnp
+) -> Controller:
     """`from_thesis` without the input checks: the kernel that the optimiser and the certificate trace,
-    where a non-physical value is a point to reject (never certified), not bad input."""
-    return _thesis_controller(jnp, variant, theta, plant, ref)
+    where a non-physical value is a point to reject (never certified), not bad input. In the
+    array module ``xp`` (numpy for concrete host input: no compilation)."""
+    return _thesis_controller(xp, variant, theta, plant, ref)
 
 
 def _thesis_controller(xp, variant, theta, plant: Plant, ref: Reference) -> Controller:

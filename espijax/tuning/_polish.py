@@ -125,14 +125,29 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     return init, step
 
 
-@kernel(static_argnums=(0, 1))
-def polish_batch(free: bool, steps: int, problems: Problem, z: Array) -> Array:
+def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Array | None = None) -> Array:
     """Polished points of problems (V,) × starts z (V, K, dim): at most ``steps`` steps each,
-    stopping once the accepted step length has collapsed (converged)."""
+    stopping once the accepted step length has collapsed (converged).
 
-    def one(problem, z):
+    ``valid`` (V, K) bool, default all: a lane marked False is returned unchanged without a
+    step (the run driver pads its cluster representatives to a fixed count with such lanes).
+    """
+    valid = jnp.ones(z.shape[:2], dtype=bool) if valid is None else jnp.asarray(valid, dtype=bool)
+    return _polish_lanes(free, steps, problems, z, valid)
+
+
+@kernel(static_argnums=(0, 1))
+def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Array) -> Array:
+    """`polish_batch` as one program: the V·K lanes one after another (`lax.map`), each in its
+    own while loop. Lanes need from ~25 to ~400 steps; under `vmap` every lane would run as
+    long as the slowest (measured: 5.6 s against 13.7 s on the quick study's 4 × 6 lanes)."""
+    V, K, dim = z.shape
+
+    def one(lane):
+        problem, z0, ok = lane
         init, step = polish_step(problem, free)
-        keep_going = lambda s: (s.steps < steps) & (s.step_scale > 1e-7)  # noqa: E731
-        return jax.lax.while_loop(keep_going, step, init(z)).z
+        keep_going = lambda s: ok & (s.steps < steps) & (s.step_scale > 1e-7)  # noqa: E731
+        return jax.lax.while_loop(keep_going, step, init(z0)).z
 
-    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
+    lanes = (jax.tree.map(lambda a: jnp.repeat(a, K, axis=0), problems), z.reshape(V * K, dim), valid.reshape(-1))
+    return jax.lax.map(one, lanes).reshape(V, K, dim)

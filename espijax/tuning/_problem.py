@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..model import (
     Controller,
@@ -78,21 +79,30 @@ def plant_count(problem: Problem) -> int:
     return 1 if problem.plants is None else int(jnp.shape(problem.plants.K)[-1])
 
 
+def _array_module(*trees):
+    """numpy where every leaf is concrete host data, else jax.numpy: concrete problems and points
+    (the run driver's) are then computed on the host, with the same IEEE operations and no compilation."""
+    return jnp if any(isinstance(x, jax.Array) for x in jax.tree.leaves(trees)) else np
+
+
 def active_mask(variant: Array, free: bool) -> Array:
     """1 for the decision entries the variant uses, 0 for frozen ones."""
-    v = jnp.asarray(variant)
+    xp = _array_module(variant)
+    v = xp.asarray(variant)
+    has_km = xp.where(v == 0, 0.0, 1.0)
+    has_m = xp.where((v == 2) | (v == 4), 1.0, 0.0)
     if not free:
-        return jnp.stack([jnp.where(v == 0, 0.0, 1.0), jnp.where((v == 2) | (v == 4), 1.0, 0.0)])
-    has_km = jnp.where(v == 0, 0.0, 1.0)
-    has_m = jnp.where((v == 2) | (v == 4), 1.0, 0.0)
-    return jnp.stack([1.0, has_km, 1.0, 1.0, has_m])
+        return xp.stack([has_km, has_m])
+    one = xp.ones_like(has_km)
+    return xp.stack([one, has_km, one, one, has_m])
 
 
 def controller_from_z(problem: Problem, z: Array, free: bool) -> Controller:
     """Physical controller for log-parameters z."""
-    theta = jnp.exp(z)
+    xp = _array_module(problem, z)
+    theta = xp.exp(z)
     if not free:
-        return thesis_controller(problem.variant, theta, problem.plant, problem.ref)
+        return thesis_controller(problem.variant, theta, problem.plant, problem.ref, xp=xp)
     return Controller(*(theta[i] for i in range(FREE_DIM)))
 
 
@@ -111,12 +121,13 @@ def make_problems(
     ``sensors`` switches to the MISO noise model (`Problem`).
     """
     V = len(variants)
-    f64 = lambda x: jnp.full((V,), float(x), dtype=jnp.float64)  # strongly typed: one compilation for all callers
+    # strongly typed host arrays: one compilation for all callers, and none to build them
+    f64 = lambda x: np.full((V,), float(x), dtype=np.float64)  # noqa: E731
     if plants is not None:
-        P = jnp.size(plants.K)  # a field given as one number (a damper left at 0) is the same on every plant
-        plants = Plant(*(jnp.broadcast_to(jnp.asarray(x, dtype=jnp.float64), (V, P)) for x in plants))
+        P = np.size(plants.K)  # a field given as one number (a damper left at 0) is the same on every plant
+        plants = Plant(*(np.broadcast_to(np.asarray(x, dtype=np.float64), (V, P)) for x in plants))
     return Problem(
-        variant=jnp.asarray(variants),
+        variant=np.asarray(variants, dtype=np.int64),
         plant=Plant(*(f64(x) for x in plant)),
         ref=Reference(*(f64(x) for x in ref)),
         weight=Weight(*(f64(x) for x in weight)),

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._json import number
@@ -106,7 +105,7 @@ class VariantResult:
 
 def make_optimum(problem: Problem, variant: int, z: np.ndarray, cert: Certificate, free: bool) -> Optimum:
     """The `Optimum` of log-parameters z with the figures of its certificate."""
-    c = controller_from_z(problem, jnp.asarray(z), free)
+    c = controller_from_z(problem, np.asarray(z), free)
     return Optimum(
         z=np.asarray(z),
         controller=jax.tree.map(float, c),

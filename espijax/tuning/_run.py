@@ -100,7 +100,7 @@ def run_batch(
             reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
             rep_valid[i, k] = k < len(idx)
     say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
-    z_pol = np.asarray(polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps)))
+    z_pol = np.asarray(polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps), rep_valid))
     cert_pol = certify_batch(config.free, problems, z_pol)
     rows = np.arange(V)
     return Candidates(
