@@ -45,7 +45,36 @@ jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 
+# `espijax reproduce --quick` from the shell, started once the tests are collected if any of
+# them uses the quick study: it runs the same kernels, at the same shapes, as the in-process
+# quick study and the report studies, on the core the suite leaves idle, and fills the
+# session's caches for them. `shell_reproduce` waits for it; its own test checks the run.
+_SHELL_REPRODUCE: dict = {}
+
+
+def pytest_collection_finish(session):
+    if not any("quick_study" in getattr(item, "fixturenames", ()) for item in session.items):
+        return
+    out = tempfile.mkdtemp(prefix="espijax-test-reproduce-")
+    cmd = [sys.executable, "-m", "espijax", "reproduce", "--quick", "--out", out, "--progress", "never"]
+    log = open(os.path.join(out, "stderr.txt"), "w+")  # noqa: SIM115 (closed in shell_reproduce)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+    _SHELL_REPRODUCE.update(proc=proc, out=out, log=log)
+
+
+def shell_reproduce():
+    """``(exit code, stderr, output folder)`` of the background ``espijax reproduce --quick``."""
+    proc, log = _SHELL_REPRODUCE["proc"], _SHELL_REPRODUCE["log"]
+    code = proc.wait(timeout=900)
+    log.seek(0)
+    return code, log.read(), _SHELL_REPRODUCE["out"]
+
+
 def pytest_sessionfinish(session, exitstatus):
+    if "proc" in _SHELL_REPRODUCE:
+        _SHELL_REPRODUCE["proc"].kill()
+        _SHELL_REPRODUCE["proc"].wait()
+        shutil.rmtree(_SHELL_REPRODUCE["out"], ignore_errors=True)
     shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
 
 
@@ -103,6 +132,8 @@ def quick_study():
     computed once and shared by the optimiser, robust, resonance and report tests."""
     import espijax as ej
 
+    if "proc" in _SHELL_REPRODUCE:
+        shell_reproduce()  # its programs are then in the session's caches: none is built twice at once
     return ej.StudyContext(quick=True)
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shell_reproduce
 
 import espijax as ej
 
@@ -45,6 +46,18 @@ def test_report_embeds_figures_and_tables(report):
     text = report_path.read_text()
     assert "![fig3_1_plant_bode](fig3_1_plant_bode.png)" in text
     assert "| resonance of G, G_d [rad/s] |" in text
+
+
+def test_reproduce_quick_from_the_shell_writes_the_same_report(report):
+    """The background `espijax reproduce --quick` of this session (conftest) exits 0, says nothing on
+    stderr with ``--progress never``, and writes every figure and the same tables as the studies run here."""
+    code, err, shell_out = shell_reproduce()
+    assert (code, err) == (0, "")
+    out, artifacts, _ = report
+    assert (Path(shell_out) / "report.md").exists()
+    for name in artifacts:
+        assert (Path(shell_out) / f"{name}.md").read_text() == (out / f"{name}.md").read_text(), name
+    assert sorted(p.name for p in Path(shell_out).glob("*.png")) == sorted(p.name for p in out.glob("*.png"))
 
 
 def test_table_4_1_side_by_side_has_all_variants(report):

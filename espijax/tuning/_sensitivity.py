@@ -141,7 +141,8 @@ def reoptimised(variant: int, z_opt: np.ndarray, changes: list[dict]) -> list[tu
         # numpy leaves: strongly typed, so the avals equal `make_problems`' and its compilation is reused
         batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *probs[i : i + n])
         z = jnp.broadcast_to(jnp.asarray(z_opt), (n, cfg.max_clusters, 2))
-        zp = polish_batch(False, cfg.polish_steps, batch, z)
+        only_first = np.arange(cfg.max_clusters) == 0  # the batch's shape is the run driver's; one lane is used
+        zp = polish_batch(False, cfg.polish_steps, batch, z, np.broadcast_to(only_first, (n, cfg.max_clusters)))
         cert = certify_batch(False, batch, zp)
         for j in range(n):
             if not bool(cert.certified[j, 0]):
