@@ -45,37 +45,79 @@ jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 
-# `espijax reproduce --quick` from the shell, started once the tests are collected if any of
-# them uses the quick study: it runs the same kernels, at the same shapes, as the in-process
-# quick study and the report studies, on the core the suite leaves idle, and fills the
-# session's caches for them. `shell_reproduce` waits for it; its own test checks the run.
-_SHELL_REPRODUCE: dict = {}
+# CLI runs from the shell beside the suite. Each starts once the tests are collected, if a
+# collected test needs it, and runs on the core the suite leaves idle: the same kernels, at
+# the same shapes, as in-process tests that come later, so it fills the session's caches
+# for them (those tests wait for it: nothing is built twice at once). A test checks each run.
+_SHELL_RUNS: dict[str, dict] = {}
+
+
+def _lsim_identify_args(folder: str) -> list[str]:
+    path = lsim_series(os.path.join(folder, "lsim-zoh.csv"), "zoh")
+    return ["identify", path, "--segment-seconds", "2", "--json"]
+
+
+#: name -> (a collected test's node id contains this, the verb's arguments given a scratch folder)
+SHELL_RUN_SPECS = {
+    "reproduce": ("test_reproduce.py", lambda folder: ["reproduce", "--quick", "--out", folder, "--progress", "never"]),
+    "identify": ("test_identify.py", _lsim_identify_args),
+}
 
 
 def pytest_collection_finish(session):
-    if not any("quick_study" in getattr(item, "fixturenames", ()) for item in session.items):
-        return
-    out = tempfile.mkdtemp(prefix="espijax-test-reproduce-")
-    cmd = [sys.executable, "-m", "espijax", "reproduce", "--quick", "--out", out, "--progress", "never"]
-    log = open(os.path.join(out, "stderr.txt"), "w+")  # noqa: SIM115 (closed in shell_reproduce)
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
-    _SHELL_REPRODUCE.update(proc=proc, out=out, log=log)
+    for name, (marker, args) in SHELL_RUN_SPECS.items():
+        if not any(marker in item.nodeid for item in session.items):
+            continue
+        folder = tempfile.mkdtemp(prefix=f"espijax-test-{name}-")
+        out, err = (open(os.path.join(folder, f), "w+") for f in ("stdout.txt", "stderr.txt"))  # noqa: SIM115
+        proc = subprocess.Popen([sys.executable, "-m", "espijax", *args(folder)], stdout=out, stderr=err)
+        _SHELL_RUNS[name] = {"proc": proc, "folder": folder, "out": out, "err": err}
 
 
-def shell_reproduce():
-    """``(exit code, stderr, output folder)`` of the background ``espijax reproduce --quick``."""
-    proc, log = _SHELL_REPRODUCE["proc"], _SHELL_REPRODUCE["log"]
-    code = proc.wait(timeout=900)
-    log.seek(0)
-    return code, log.read(), _SHELL_REPRODUCE["out"]
+def shell_run(name: str):
+    """``(exit code, stdout, stderr, scratch folder)`` of the background run ``name``, once it has ended;
+    None if this session did not start it."""
+    if name not in _SHELL_RUNS:
+        return None
+    run = _SHELL_RUNS[name]
+    code = run["proc"].wait(timeout=900)
+    run["out"].seek(0)
+    run["err"].seek(0)
+    return code, run["out"].read(), run["err"].read(), run["folder"]
 
 
 def pytest_sessionfinish(session, exitstatus):
-    if "proc" in _SHELL_REPRODUCE:
-        _SHELL_REPRODUCE["proc"].kill()
-        _SHELL_REPRODUCE["proc"].wait()
-        shutil.rmtree(_SHELL_REPRODUCE["out"], ignore_errors=True)
+    for run in _SHELL_RUNS.values():
+        run["proc"].kill()
+        run["proc"].wait()
+        shutil.rmtree(run["folder"], ignore_errors=True)
     shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
+
+
+def lsim_series(path, hold, seconds=4.0, rate=1000.0):
+    """A time-series CSV of the damped plant simulated by scipy's ``lsim`` (an independent simulator:
+    its own matrix exponentials), open loop under white torque noise, u held (zoh) or linear (foh)
+    between samples; no sensor noise. The state space is written out here from the equations of
+    motion of `Plant`'s docstring, not taken from espijax."""
+    import csv
+
+    from scipy.signal import lsim
+
+    M, B, K, dK, dth, dq = (LSIM_TRUTH[k] for k in ("M", "B", "K", "dK", "dtheta", "dq"))
+    A = [[0, 1, 0, 0], [-K / M, -(dK + dq) / M, K / M, dK / M], [0, 0, 0, 1], [K / B, dK / B, -K / B, -(dK + dth) / B]]
+    system = (A, [[0], [0], [0], [1 / B]], [[1, 0, 0, 0], [0, 0, 1, 0]], [[0], [0]])
+    t = np.arange(int(seconds * rate)) / rate
+    u = np.random.default_rng(7).standard_normal(t.size)
+    _, y, _ = lsim(system, u, t, interp=hold == "foh")
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "u", "q", "theta"])
+        w.writerows(zip(t, u, y[:, 0], y[:, 1], strict=True))
+    return str(path)
+
+
+#: the damped plant of the identification tests
+LSIM_TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
 
 
 PLANT = {"M": 1.0, "B": 0.598, "K": 374.0}
@@ -132,8 +174,7 @@ def quick_study():
     computed once and shared by the optimiser, robust, resonance and report tests."""
     import espijax as ej
 
-    if "proc" in _SHELL_REPRODUCE:
-        shell_reproduce()  # its programs are then in the session's caches: none is built twice at once
+    shell_run("reproduce")  # its programs are then in the session's caches: none is built twice at once
     return ej.StudyContext(quick=True)
 
 

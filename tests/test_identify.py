@@ -10,11 +10,12 @@ import json
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import LSIM_TRUTH, lsim_series, shell_run
 
 import espijax as ej
 from espijax.identification import FRFData, identify, plant_responses, read_frf_csv, write_frf_csv
 
-TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
+TRUTH = LSIM_TRUTH
 P = np.array([TRUTH[k] for k in ej.PLANT_KEYS])
 OMEGA = np.logspace(0, 2.5, 60)  # 1 … 316 rad/s, the resonances in the middle
 K_OVER_MU = 374.0 * (1.0 + 0.598) / 0.598  # the joint's resonance ω_r² = K (M + B) / (M B)
@@ -99,26 +100,6 @@ def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_
     assert held.omega[0] == pytest.approx(2 * np.pi * 10) and held.omega[-1] == pytest.approx(2 * np.pi * 150)
 
 
-def lsim_series(path, hold, seconds=4.0, rate=1000.0):
-    """A time-series CSV of the damped plant simulated by scipy's ``lsim`` (an independent simulator:
-    its own matrix exponentials), open loop under white torque noise, u held (zoh) or linear (foh)
-    between samples; no sensor noise. The state space is written out here from the equations of
-    motion of `Plant`'s docstring, not taken from espijax."""
-    from scipy.signal import lsim
-
-    M, B, K, dK, dth, dq = P
-    A = [[0, 1, 0, 0], [-K / M, -(dK + dq) / M, K / M, dK / M], [0, 0, 0, 1], [K / B, dK / B, -K / B, -(dK + dth) / B]]
-    system = (A, [[0], [0], [0], [1 / B]], [[1, 0, 0, 0], [0, 0, 1, 0]], [[0], [0]])
-    t = np.arange(int(seconds * rate)) / rate
-    u = np.random.default_rng(7).standard_normal(t.size)
-    _, y, _ = lsim(system, u, t, interp=hold == "foh")
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time_s", "u", "q", "theta"])
-        w.writerows(zip(t, u, y[:, 0], y[:, 1], strict=True))
-    return str(path)
-
-
 @pytest.mark.parametrize("hold", ["zoh", "foh"])
 def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, hold):
     """Noiseless data from another simulator: the record fit is exact (its model of the DFT is, transient
@@ -126,8 +107,18 @@ def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, hold):
     and the hold, not given (auto), is found: the wrong ones score worse."""
     from espijax.identification import read_measurements
 
+    shell = shell_run("identify") if hold == "zoh" else None  # conftest: the same file, fitted from the shell
     data, _ = read_measurements(lsim_series(tmp_path / "s.csv", hold), segment_seconds=2.0)
     r = identify(data)
+    if shell is not None:
+        # `espijax identify FILE --segment-seconds 2 --json` on the same CSV: the same fit, to the last
+        # digits (the same kernels on the same numbers; JSON's repr of a float round-trips)
+        code, out, err, _ = shell
+        assert (code, err) == (0, "")
+        doc = json.loads(out)
+        assert (doc["problem"]["method"], doc["problem"]["hold"]) == ("record", "zoh")
+        assert doc["problem"]["hold_scores"] == pytest.approx(r.hold_scores, rel=1e-12)
+        assert {k: doc["plant"][k] for k in TRUTH} == pytest.approx(r.params, rel=1e-12)
     assert (r.method, r.hold) == ("record", hold)
     assert set(r.hold_scores) == {"zoh", "foh", "none"} and min(r.hold_scores, key=r.hold_scores.get) == hold
     for k, v in TRUTH.items():

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shell_reproduce
+from conftest import shell_run
 
 import espijax as ej
 
@@ -51,7 +51,7 @@ def test_report_embeds_figures_and_tables(report):
 def test_reproduce_quick_from_the_shell_writes_the_same_report(report):
     """The background `espijax reproduce --quick` of this session (conftest) exits 0, says nothing on
     stderr with ``--progress never``, and writes every figure and the same tables as the studies run here."""
-    code, err, shell_out = shell_reproduce()
+    code, _, err, shell_out = shell_run("reproduce")
     assert (code, err) == (0, "")
     out, artifacts, _ = report
     assert (Path(shell_out) / "report.md").exists()
