@@ -127,6 +127,23 @@ def test_vmapped_solver_steps_equal_looped():
     np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
 
 
+def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
+    """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, so the quick study's program):
+    a lane marked invalid comes back as it went in, and every other lane is what it is in a run with
+    every lane valid, bit for bit (each lane is its own while loop)."""
+    cfg = ej.OptimizeConfig()
+    problems = ej.make_problems([1, 2, 3, 4])
+    # each variant's certified optimum, lanes 1, 3, 5 moved off it by 1e-5 in log space
+    shift = np.where(np.arange(cfg.max_clusters) % 2 == 1, 1e-5, 0.0)[None, :, None]
+    z = np.stack([np.broadcast_to(r.best.z, (cfg.max_clusters, 2)) for r in results]) + shift
+    valid = np.arange(4 * cfg.max_clusters).reshape(4, cfg.max_clusters) % 3 != 2
+    every = np.asarray(ej.polish_batch(False, cfg.polish_steps, problems, jnp.asarray(z)))
+    some = np.asarray(ej.polish_batch(False, cfg.polish_steps, problems, jnp.asarray(z), valid))
+    np.testing.assert_array_equal(some[~valid], z[~valid])
+    np.testing.assert_array_equal(some[valid], every[valid])
+    assert np.any(every[valid] != z[valid])  # the moved lanes were stepped
+
+
 def test_certificate_rejects_unstable_and_infeasible_points():
     z = z_thesis(2, ej.START[2])
     ok = ej.certify(problem(2), z, False)

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._aot import kernel
 from ._exact import fast_grid_margin, fast_impedance_db, polish_log_objective
@@ -132,7 +133,7 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     ``valid`` (V, K) bool, default all: a lane marked False is returned unchanged without a
     step (the run driver pads its cluster representatives to a fixed count with such lanes).
     """
-    valid = jnp.ones(z.shape[:2], dtype=bool) if valid is None else jnp.asarray(valid, dtype=bool)
+    valid = np.ones(np.shape(z)[:2], dtype=bool) if valid is None else valid
     return _polish_lanes(free, steps, problems, z, valid)
 
 
