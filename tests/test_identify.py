@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -143,9 +144,10 @@ def test_the_sampled_responses_equal_a_direct_solve_for_either_hold():
     e = expm(block * T)
     omega = np.concatenate([np.logspace(-1, 3.9, 300), [np.sqrt(K_OVER_MU)]])
     z = np.exp(1j * omega * T)
+    sampled = jax.jit(ej.sampled_plant_responses, static_argnums=(2, 3))  # one compilation, not one per op
     for hold, g1 in (("zoh", 0 * e[:4, 5]), ("foh", e[:4, 5])):
         direct = np.array([np.linalg.solve(zk * np.eye(4) - e[:4, :4], e[:4, 4] + (zk - 1) * g1) for zk in z])
-        got = ej.sampled_plant_responses(jnp.asarray(P), jnp.asarray(omega), T, hold)
+        got = sampled(jnp.asarray(P), jnp.asarray(omega), T, hold)
         np.testing.assert_allclose(np.asarray(got[0]), direct[:, 0], rtol=1e-9)
         np.testing.assert_allclose(np.asarray(got[1]), direct[:, 2], rtol=1e-9)
 

@@ -38,11 +38,16 @@ def results(quick_study):
     return [opt[v] for v in (1, 2, 3, 4)]
 
 
+# jitted here: one compilation each, where eager calls compile every operation on its own
+_controller_from_z = jax.jit(ej.controller_from_z, static_argnums=2)
+_exact_objective = jax.jit(ej.exact_objective, static_argnums=2)
+
+
 @pytest.mark.parametrize("named,peak_at_infinity", [(ej.TABLE_4_1[2], True), (ej.START[2], False)])
 def test_surrogate_objective_tends_to_the_exact_objective(named, peak_at_infinity):
     prob = problem(2)
-    c = ej.controller_from_z(prob, z_thesis(2, named), False)
-    exact = float(ej.exact_objective(prob, z_thesis(2, named), False))
+    c = _controller_from_z(prob, z_thesis(2, named), False)
+    exact = float(_exact_objective(prob, z_thesis(2, named), False))
     values, errors = [], []
     soft = jax.jit(ej.soft_objective)
     for tau in (0.1, 0.01, 1e-3, 1e-4):
@@ -62,10 +67,11 @@ def test_surrogate_objective_tends_to_the_exact_objective(named, peak_at_infinit
 
 def test_soft_margin_tends_to_the_grid_margin():
     prob = problem(4)
-    c = ej.controller_from_z(prob, z_thesis(4, ej.START[4]), False)
-    hard = float(jnp.max(jnp.abs(impedance_db(prob, c, jnp.asarray(CONSTRAINT_GRID))))) - 6.0
+    c = _controller_from_z(prob, z_thesis(4, ej.START[4]), False)
+    hard = float(jax.jit(lambda c: jnp.max(jnp.abs(impedance_db(prob, c, jnp.asarray(CONSTRAINT_GRID)))))(c)) - 6.0
+    soft_margin = jax.jit(ej.soft_margin)
     for tau_c in (0.3, 0.03, 0.003):
-        soft = float(ej.soft_margin(prob, c, tau_c))
+        soft = float(soft_margin(prob, c, tau_c))
         assert hard - 1e-9 <= soft <= hard + tau_c * math.log(2 * CONSTRAINT_GRID.size) + 1e-9
 
 
@@ -307,13 +313,11 @@ def test_steps_are_pure_and_jittable():
     init, update = ej.make_solver(ej.OptimizeConfig(optimizer="lbfgs", steps=3))
     prob = problem(3)
     z = z_thesis(3, ej.START[3])
-    state = init(prob, z)
+    state = jax.jit(init)(prob, z)  # jitted, like the step: one compilation, not one per eager op
     step = jax.jit(update)
     z1, s1 = step(prob, z, state)
     z1b, _ = step(prob, z, state)
     np.testing.assert_array_equal(np.asarray(z1), np.asarray(z1b))
     assert int(s1.step) == 1 and np.all(np.isfinite(np.asarray(z1)))
-    assert (
-        float(ej.surrogate(prob, z1, False, ej.SurrogateConfig()))
-        <= float(ej.surrogate(prob, z, False, ej.SurrogateConfig())) + 1e-12
-    )
+    surrogate = jax.jit(lambda z: ej.surrogate(prob, z, False, ej.SurrogateConfig()))
+    assert float(surrogate(z1)) <= float(surrogate(z)) + 1e-12
