@@ -27,7 +27,17 @@ def _peaks(scale, num, den):
     return {"value": pk.value, "frequency": pk.frequency}
 
 
-def _fresh(fun=_peaks, name="tests.peaks"):
+_GRID = np.logspace(-1, 4, 64)
+
+
+def _gains(scale, num, den):
+    """A cheap kernel for the artefact mechanics (keys, files, warnings, inlining): the largest
+    ``|scale · num/den (jω)|`` on a fixed grid and its ω (static ``scale``)."""
+    g = jnp.abs(scale * ej.freqresp(ej.Rational(num, den), jnp.asarray(_GRID)))
+    return {"value": jnp.max(g), "frequency": jnp.asarray(_GRID)[jnp.argmax(g.reshape(-1)) % _GRID.size]}
+
+
+def _fresh(fun=_gains, name="tests.gains"):
     """A new `Kernel` object: what a new process has (nothing loaded in memory)."""
     return ej.kernel(fun, static_argnums=(0,), name=name)
 
@@ -48,10 +58,10 @@ def _row():
 def test_an_artefact_gives_the_numbers_of_a_fresh_trace_and_is_loaded_without_tracing(cache):
     num, den = _row()
     fresh = jax.jit(_peaks, static_argnums=0)(2.0, num, den)  # a plain trace, no artefact
-    built = _fresh()(2.0, num, den)  # exports and writes the artefact
+    built = _fresh(_peaks, "tests.peaks")(2.0, num, den)  # exports and writes the artefact
     (path,) = cache.glob("tests.peaks-*.jaxexport")
     traced = _TRACES["_peaks"]
-    loaded = _fresh()(2.0, num, den)  # a new kernel object: reads the file
+    loaded = _fresh(_peaks, "tests.peaks")(2.0, num, den)  # a new kernel object: reads the file
     assert _TRACES["_peaks"] == traced, "a loaded artefact must not trace the function again"
     for out in (built, loaded):
         for k in ("value", "frequency"):
@@ -59,7 +69,10 @@ def test_an_artefact_gives_the_numbers_of_a_fresh_trace_and_is_loaded_without_tr
             np.testing.assert_allclose(np.asarray(out[k]), np.asarray(fresh[k]), rtol=1e-12, atol=0)
     # and the independent figure: the ESπ2 start point peaks at 178.3 rad/s (test_cli), twice the gain here
     assert float(loaded["frequency"]) == pytest.approx(178.3, rel=1e-3)
-    assert path.read_bytes().split(b"\n", 1)[0] == json.dumps(_fresh().key((2.0, num, den)), sort_keys=True).encode()
+    assert (
+        path.read_bytes().split(b"\n", 1)[0]
+        == json.dumps(_fresh(_peaks, "tests.peaks").key((2.0, num, den)), sort_keys=True).encode()
+    )
 
 
 def test_a_new_signature_or_static_argument_is_a_new_artefact(cache):
@@ -68,36 +81,36 @@ def test_a_new_signature_or_static_argument_is_a_new_artefact(cache):
     k(2.0, num, den)
     k(3.0, num, den)  # another static value
     k(2.0, num[:, :-1], den[:-1])  # another shape
-    assert len(list(cache.glob("tests.peaks-*.jaxexport"))) == 3
+    assert len(list(cache.glob("tests.gains-*.jaxexport"))) == 3
     np.testing.assert_allclose(float(k(3.0, num, den)["value"]), 1.5 * float(k(2.0, num, den)["value"]), rtol=1e-12)
 
 
 def test_a_stale_artefact_is_never_used(cache, monkeypatch):
     num, den = _row()
     _fresh()(2.0, num, den)
-    (path,) = cache.glob("tests.peaks-*.jaxexport")
+    (path,) = cache.glob("tests.gains-*.jaxexport")
     # another espijax source: another key, so another file; the old one is left alone and not read
     key = ej.environment_key()
     monkeypatch.setattr("espijax._aot.environment_key", lambda: {**key, "source": "0" * 64})
-    traced = _TRACES["_peaks"]
+    traced = _TRACES["_gains"]
     _fresh()(2.0, num, den)
-    assert _TRACES["_peaks"] == traced + 1 and len(list(cache.glob("tests.peaks-*.jaxexport"))) == 2
+    assert _TRACES["_gains"] == traced + 1 and len(list(cache.glob("tests.gains-*.jaxexport"))) == 2
     # a file under the right name but written under another key (a hash collision) is not used either
     monkeypatch.undo()
     header, body = path.read_bytes().split(b"\n", 1)
     other = json.loads(header) | {"jax": "0.0.0"}
     path.write_bytes(json.dumps(other, sort_keys=True).encode() + b"\n" + body)
     out = _fresh()(2.0, num, den)
-    assert _TRACES["_peaks"] == traced + 2  # rebuilt, not loaded
+    assert _TRACES["_gains"] == traced + 2  # rebuilt, not loaded
     assert path.read_bytes().split(b"\n", 1)[0] == header  # and rewritten under its own key
-    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_peaks, static_argnums=0)(2.0, num, den)["value"]))
+    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_gains, static_argnums=0)(2.0, num, den)["value"]))
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage", "no-header"])
 def test_a_corrupt_artefact_is_rebuilt_with_one_warning_line(cache, capsys, damage):
     num, den = _row()
     _fresh()(2.0, num, den)
-    (path,) = cache.glob("tests.peaks-*.jaxexport")
+    (path,) = cache.glob("tests.gains-*.jaxexport")
     blob = path.read_bytes()
     header = blob.split(b"\n", 1)[0]
     damaged = {
@@ -110,12 +123,12 @@ def test_a_corrupt_artefact_is_rebuilt_with_one_warning_line(cache, capsys, dama
     out = _fresh()(2.0, num, den)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "corrupt" in err and str(path) in err, err
-    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_peaks, static_argnums=0)(2.0, num, den)["value"]))
+    np.testing.assert_allclose(float(out["value"]), float(jax.jit(_gains, static_argnums=0)(2.0, num, den)["value"]))
     # rebuilt: a valid artefact again, loaded by the next process without a warning or a trace
     assert path.read_bytes() != damaged
-    traced = _TRACES["_peaks"]
+    traced = _TRACES["_gains"]
     _fresh()(2.0, num, den)
-    assert capsys.readouterr().err == "" and _TRACES["_peaks"] == traced
+    assert capsys.readouterr().err == "" and _TRACES["_gains"] == traced
 
 
 def test_inside_a_trace_a_kernel_is_inlined(cache):
