@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import shutil
@@ -88,10 +89,16 @@ def shell_run(name: str):
 
 def pytest_sessionfinish(session, exitstatus):
     for run in _SHELL_RUNS.values():
-        run["proc"].kill()
+        run["proc"].kill()  # a run no test waited for (a failed or deselected one) ends with the session
         run["proc"].wait()
+        run["out"].close()
+        run["err"].close()
         shutil.rmtree(run["folder"], ignore_errors=True)
     shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
+
+
+#: the damped plant of the identification tests
+LSIM_TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
 
 
 def lsim_series(path, hold, seconds=4.0, rate=1000.0):
@@ -99,9 +106,7 @@ def lsim_series(path, hold, seconds=4.0, rate=1000.0):
     its own matrix exponentials), open loop under white torque noise, u held (zoh) or linear (foh)
     between samples; no sensor noise. The state space is written out here from the equations of
     motion of `Plant`'s docstring, not taken from espijax."""
-    import csv
-
-    from scipy.signal import lsim
+    from scipy.signal import lsim  # the test extra's; imported only where a test simulates
 
     M, B, K, dK, dth, dq = (LSIM_TRUTH[k] for k in ("M", "B", "K", "dK", "dtheta", "dq"))
     A = [[0, 1, 0, 0], [-K / M, -(dK + dq) / M, K / M, dK / M], [0, 0, 0, 1], [K / B, dK / B, -K / B, -(dK + dth) / B]]
@@ -114,10 +119,6 @@ def lsim_series(path, hold, seconds=4.0, rate=1000.0):
         w.writerow(["time_s", "u", "q", "theta"])
         w.writerows(zip(t, u, y[:, 0], y[:, 1], strict=True))
     return str(path)
-
-
-#: the damped plant of the identification tests
-LSIM_TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
 
 
 PLANT = {"M": 1.0, "B": 0.598, "K": 374.0}
