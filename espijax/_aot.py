@@ -14,9 +14,13 @@ name and repeated in the file's first line, so a stale artefact (any part of
 the key differs) is never used; a corrupt one is ignored with a one-line
 warning on stderr and rebuilt.
 
-Called inside a trace (any leaf a tracer), a kernel is inlined into the caller's
+Called inside a trace (under jit, grad or vmap), a kernel is inlined into the caller's
 program like a plain function. Without a cache folder (`set_kernel_cache_dir`, or the
 environment variable ``ESPIJAX_CACHE``) it is a plain ``jax.jit``.
+
+On XLA:CPU every kernel compiles with `CPU_COMPILER_OPTIONS` (XLA's older loop
+fusion emitters): measured on a cold ``optimize --variant all``, the five kernels'
+XLA compile took 15.0 s against 31.1 s, and the warm run was no slower.
 """
 
 from __future__ import annotations
@@ -36,10 +40,14 @@ import jax
 import jaxlib
 import numpy as np
 from jax import export as _export
+from jax._src import core as _jax_core  # trace_state_clean has no public spelling; jit asks the same
 
 from ._version import __version__
 
-__all__ = ["Kernel", "kernel", "set_kernel_cache_dir", "kernel_cache_dir", "environment_key"]
+__all__ = ["Kernel", "kernel", "set_kernel_cache_dir", "kernel_cache_dir", "environment_key", "CPU_COMPILER_OPTIONS"]
+
+#: XLA options of every kernel on the CPU backend (module docstring: half the compile time)
+CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 _CACHE_DIR: list[str | None] = [os.environ.get("ESPIJAX_CACHE")]
 
@@ -82,16 +90,53 @@ def _leaf_spec(x) -> list:
     return [list(aval.shape), str(aval.dtype), bool(getattr(aval, "weak_type", False))]
 
 
+def _trace_state_clean() -> bool:
+    """False inside any trace, even of a call whose own arguments are all concrete."""
+    return _jax_core.trace_state_clean()
+
+
+@functools.cache
+def _options_supported(items: tuple) -> bool:
+    """Whether this jax and XLA take these compile options: another version may not know one
+    (XLA refuses an unknown option), and then the kernels compile without any."""
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=dict(items))(np.float64(0.0))
+    except Exception:  # TypeError (no compiler_options in this jax) or XLA's INVALID_ARGUMENT
+        return False
+    return True
+
+
 class Kernel:
     """A jitted function whose compiled form is shared between processes (module docstring)."""
 
-    def __init__(self, fun: Callable, static_argnums: tuple[int, ...], name: str):
+    def __init__(self, fun: Callable, static_argnums: tuple[int, ...], name: str, cpu_options: dict | None = None):
         self.fun = fun
         self.static_argnums = tuple(static_argnums)
         self.name = name
-        self._jit = jax.jit(fun, static_argnums=self.static_argnums)
+        self.cpu_options = {**CPU_COMPILER_OPTIONS, **(cpu_options or {})}
+        self._inline = jax.jit(fun, static_argnums=self.static_argnums)  # inside a trace: no options allowed
+        self._jits: list[Callable] = []  # the top-level jit, made at the first call (the backend is known then)
         self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
         functools.update_wrapper(self, fun)
+
+    def _jit(self, *args):
+        if not self._jits:
+            self._jits.append(jax.jit(self.fun, static_argnums=self.static_argnums, compiler_options=self._options()))
+        return self._jits[0](*args)
+
+    def _options(self) -> dict | None:
+        if jax.default_backend() != "cpu" or not _options_supported(tuple(sorted(self.cpu_options.items()))):
+            return None
+        return dict(self.cpu_options)
+
+    def _load(self, exported: _export.Exported) -> Callable:
+        """The jitted exported program, named after the kernel (profiles and `jax.monitoring` say which)."""
+
+        def run(*leaves):
+            return exported.call(*leaves)
+
+        run.__name__ = run.__qualname__ = self.name.rsplit(".", 1)[-1]
+        return jax.jit(run, compiler_options=self._options())
 
     def _split(self, args):
         statics = tuple(args[i] for i in self.static_argnums)
@@ -129,7 +174,9 @@ class Kernel:
             args = inspect.signature(self.fun).bind(*args, **kwargs).args
         folder = kernel_cache_dir()
         statics, dynamic = self._split(args)
-        if folder is None or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
+        if not _trace_state_clean() or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
+            return self._inline(*args)
+        if folder is None:
             return self._jit(*args)
         leaves, tree = jax.tree.flatten(dynamic)
         text = json.dumps(self._key(statics, leaves, tree), sort_keys=True)
@@ -141,15 +188,23 @@ class Kernel:
             if exported is None:
                 exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
                 _write(path, text, exported)
-            call = self._loaded[folder, digest] = jax.jit(exported.call)
+            call = self._loaded[folder, digest] = self._load(exported)
         return call(*leaves)
 
 
-def kernel(fun: Callable | None = None, *, static_argnums: tuple[int, ...] = (), name: str | None = None):
-    """Decorator: ``fun`` as a `Kernel` (``jax.jit`` with artefacts shared between processes)."""
+def kernel(
+    fun: Callable | None = None,
+    *,
+    static_argnums: tuple[int, ...] = (),
+    name: str | None = None,
+    cpu_options: dict | None = None,
+):
+    """Decorator: ``fun`` as a `Kernel` (``jax.jit`` with artefacts shared between processes);
+    ``cpu_options`` are XLA options on top of `CPU_COMPILER_OPTIONS` for the CPU backend."""
 
     def wrap(f):
-        return Kernel(f, static_argnums, name or f"{f.__module__}.{f.__qualname__}".replace("<", "").replace(">", ""))
+        name_ = name or f"{f.__module__}.{f.__qualname__}".replace("<", "").replace(">", "")
+        return Kernel(f, static_argnums, name_, cpu_options)
 
     return wrap if fun is None else wrap(fun)
 

@@ -135,9 +135,20 @@ def test_inside_a_trace_a_kernel_is_inlined(cache):
     num, den = _row()
     k = _fresh()
     grad = jax.grad(lambda s: k(2.0, s * num, den)["value"])(1.0)  # tracers: differentiable
+    # under jit with concrete arguments: still inside a trace (top-level XLA options would be refused there)
+    jitted = jax.jit(lambda: k(2.0, np.asarray(num), np.asarray(den))["value"])()
     assert not list(cache.glob("*.jaxexport"))  # and nothing exported for a traced call
     np.testing.assert_allclose(float(grad), float(k(2.0, num, den)["value"]), rtol=1e-9)  # J is linear in s
+    np.testing.assert_allclose(float(jitted), float(k(2.0, num, den)["value"]), rtol=1e-12)  # same program
     assert len(list(cache.glob("*.jaxexport"))) == 1
+
+
+def test_an_xla_option_this_version_does_not_know_is_dropped(cache):
+    num, den = _row()
+    plain = _fresh()(2.0, num, den)
+    unknown = ej.kernel(_gains, static_argnums=(0,), name="tests.gains", cpu_options={"xla_no_such_option": True})
+    # XLA refuses the option (INVALID_ARGUMENT); the kernel compiles without options and gives the same numbers
+    np.testing.assert_allclose(float(unknown(2.0, num, den)["value"]), float(plain["value"]), rtol=1e-12)
 
 
 def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):

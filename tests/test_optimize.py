@@ -135,8 +135,9 @@ def test_vmapped_solver_steps_equal_looped():
 
 def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
     """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, so the quick study's program):
-    a lane marked invalid comes back as it went in, and every other lane is what it is in a run with
-    every lane valid, bit for bit (each lane is its own while loop)."""
+    a lane marked invalid comes back as it went in, every other lane is what it is in a run with
+    every lane valid, bit for bit (each lane is its own while loop), and a lane's early stop is where
+    stepping on until the step length collapses would end."""
     cfg = ej.OptimizeConfig()
     problems = ej.make_problems([1, 2, 3, 4])
     # each variant's certified optimum, lanes 1, 3, 5 moved off it by 1e-5 in log space
@@ -148,6 +149,18 @@ def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results)
     np.testing.assert_array_equal(some[~valid], z[~valid])
     np.testing.assert_array_equal(some[valid], every[valid])
     assert np.any(every[valid] != z[valid])  # the moved lanes were stepped
+
+    # a lane stops early once its trial is rejected and then repeated bit for bit; stepping on until
+    # the step length has collapsed (every rejection repeats) ends at the same point, bit for bit
+    @jax.jit
+    def until_collapse(prob, z0):
+        init, step = ej.polish_step(prob, False)
+        go = lambda s: (s.steps < cfg.polish_steps) & (s.step_scale > 1e-7)  # noqa: E731
+        return jax.lax.while_loop(go, step, init(z0)).z
+
+    for v, k in ((1, 1), (2, 1), (3, 0)):  # ESπ2, ESπ3 moved off the optimum, ESπ4 on it
+        prob = jax.tree.map(lambda a: a[v], problems)  # noqa: B023
+        np.testing.assert_array_equal(np.asarray(until_collapse(prob, jnp.asarray(z[v, k]))), every[v, k])
 
 
 def test_certificate_rejects_unstable_and_infeasible_points():

@@ -91,7 +91,9 @@ class Evaluation:
         }
 
 
-@kernel  # the variant is traced: one program serves ESπ0-4, shared between processes
+# the variant is traced: one program serves ESπ0-4, shared between processes; one point per call,
+# so XLA's level 0 (measured: cold evaluate 5.3 s against 6.2 s, the same warm run)
+@kernel(cpu_options={"xla_backend_optimization_level": 0})
 def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weight: Weight, band) -> dict:
     """Every exact figure of one loop in one program: the peaks (objective row, S, T), the grid
     and continuous impedance margins, the poles (roots of P) and whether P is Hurwitz."""

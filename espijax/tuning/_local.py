@@ -25,7 +25,8 @@ Array = jax.Array
 _exact_objective = jax.jit(exact_objective, static_argnums=2)
 
 
-@kernel(static_argnums=(0,))
+# 40 probes, once per optimum: XLA's level 0 (measured: compile 1.2 s against 2.8 s, +0.1 s of run)
+@kernel(static_argnums=(0,), cpu_options={"xla_backend_optimization_level": 0})
 def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
     """Exact ``(J, grid margin)`` at each probe z (n, dim), each first restored onto the active constraints."""
 

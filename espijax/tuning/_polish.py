@@ -5,7 +5,8 @@ gradient of the exact objective) projected onto the null space of the active
 grid constraints with positive multipliers, restores onto them by Newton steps
 (``margin = -ε``), and is accepted only if the exact functions say so: feasible
 and J smaller. The state is a `PolishState` pytree and a step a pure function
-``state -> state``, run in a `jax.lax.while_loop` until the step length collapses.
+``state -> state``, run in a `jax.lax.while_loop` until the step length collapses
+or a rejected trial repeats bit for bit (every later step would reject it again).
 """
 
 from __future__ import annotations
@@ -25,14 +26,25 @@ Array = jax.Array
 
 
 class PolishState(NamedTuple):
-    """The polish carry: the point, its step-length factor, ``log J`` and ``∇ log J`` there, and the step count."""
+    """The polish carry: the accepted point with its ``log J`` and ``∇ log J`` and whether it
+    violates the band, the step-length factor, the trial point the next step evaluates, whether
+    that trial is the one just rejected, bit for bit (then every later step would reject it
+    again: converged), and the step count (-1 before the start point has been evaluated)."""
 
     z: Array
     step_scale: Array
     log_j: Array
     grad: Array
+    infeasible: Array
+    trial: Array
+    stalled: Array
     steps: Array
 
+
+#: the largest step-length factor (accepted steps grow it by 1.5). A cap of 64 polishes the thesis
+#: set's 24 lanes in 1.5 s against 3.9 s, to the same optima, but stops the free-set ESπ4 at
+#: 2.2212778 against 2.2209084 (measured), so the cap stays 4
+MAX_STEP_SCALE = 4.0
 
 #: grid constraints within this many dB of the worst one count as active (polish, KKT sensitivity)
 ACTIVE_TOL_DB = 1e-4
@@ -81,19 +93,19 @@ def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float =
 def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishState], Callable]:
     """``(init, step)``: ``init(z)`` is the first `PolishState`, ``step(state) -> state`` one exact step.
 
-    Tangent step along ``-∇ log J`` projected onto the null space of the active
-    grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
-    restoration at the trial point (second-order correction), then an acceptance
-    test on the exact functions: feasible and ``J`` smaller. ``(log J, ∇ log J)``
-    of the accepted point travel in the state, so each step evaluates the exact
-    objective once (at the trial).
+    A step evaluates the exact ``(log J, ∇ log J)`` and grid margin at the pending trial and
+    accepts it if it is feasible and lowers ``J`` (from an infeasible point any feasible trial
+    is progress; the first step accepts the start point itself). From the accepted point it
+    then makes the next trial: a tangent step along ``-∇ log J`` projected onto the null space
+    of the active grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
+    restoration (second-order correction). So the program holds one copy of the exact
+    objective and its gradient, evaluated once per step.
     """
     base = 0.05
     mask = active_mask(problem.variant, free)
     value_and_grad = jax.value_and_grad(lambda z: polish_log_objective(problem, z, free))
 
-    def step(state: PolishState) -> PolishState:
-        z, t, J, gJ = state.z, state.step_scale, state.log_j, state.grad
+    def next_trial(z: Array, t: Array, gJ: Array) -> tuple[Array, Array]:
         g, A, active, con = active_constraints(problem, z, free)
         near = g[0] > -1e-3
         lam = -jnp.linalg.pinv(A.T, rtol=1e-10) @ gJ
@@ -110,18 +122,25 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
             step = -jnp.linalg.pinv(Ay, rtol=1e-10) @ jnp.where(keep, con(y) + 1e-8, 0.0)
             return y + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1)
 
-        trial = restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free)
-        J_t, gJ_t = value_and_grad(trial)
-        g_t = fast_grid_margin(problem, trial, free)
-        # from an infeasible point any feasible trial is progress
-        ok = (g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | (g[0] > 0))
+        return restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free), g[0] > 0
+
+    def step(state: PolishState) -> PolishState:
+        z, t, J, gJ = state.z, state.step_scale, state.log_j, state.grad
+        J_t, gJ_t = value_and_grad(state.trial)
+        g_t = fast_grid_margin(problem, state.trial, free)
+        first = state.steps < 0
+        ok = first | ((g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | state.infeasible))
         pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
-        t = jnp.where(ok, jnp.minimum(t * 1.5, 4.0), t * 0.5)
-        return PolishState(pick(trial, z), t, pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ), state.steps + 1)
+        t = jnp.where(first, t, jnp.where(ok, jnp.minimum(t * 1.5, MAX_STEP_SCALE), t * 0.5))
+        z, J, gJ = pick(state.trial, z), pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ)
+        trial, infeasible = next_trial(z, t, gJ)
+        stalled = ~ok & jnp.all(trial == state.trial)
+        return PolishState(z, t, J, gJ, infeasible, trial, stalled, state.steps + 1)
 
     def init(z: Array) -> PolishState:
-        J, gJ = value_and_grad(z)
-        return PolishState(z, jnp.asarray(1.0), J, jnp.nan_to_num(gJ * mask), jnp.asarray(0))
+        inf = jnp.asarray(jnp.inf, z.dtype)
+        no = jnp.asarray(False)
+        return PolishState(z, jnp.asarray(1.0), inf, jnp.zeros_like(z), jnp.asarray(True), z, no, jnp.asarray(-1))
 
     return init, step
 
@@ -147,7 +166,7 @@ def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Ar
     def one(lane):
         problem, z0, ok = lane
         init, step = polish_step(problem, free)
-        keep_going = lambda s: ok & (s.steps < steps) & (s.step_scale > 1e-7)  # noqa: E731
+        keep_going = lambda s: ok & (s.steps < steps) & (s.step_scale > 1e-7) & ~s.stalled  # noqa: E731
         return jax.lax.while_loop(keep_going, step, init(z0)).z
 
     lanes = (jax.tree.map(lambda a: jnp.repeat(a, K, axis=0), problems), z.reshape(V * K, dim), valid.reshape(-1))
