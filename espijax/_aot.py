@@ -121,13 +121,15 @@ class Kernel:
 
     def _jit(self, *args):
         if not self._jits:
-            self._jits.append(jax.jit(self.fun, static_argnums=self.static_argnums, compiler_options=self._options()))
+            self._jits.append(jax.jit(self.fun, static_argnums=self.static_argnums, **self._options()))
         return self._jits[0](*args)
 
-    def _options(self) -> dict | None:
+    def _options(self) -> dict:
+        """``jax.jit``'s keyword for the XLA options: none off the CPU, or where this jax or XLA
+        does not take them (an older jax has no ``compiler_options`` keyword at all)."""
         if jax.default_backend() != "cpu" or not _options_supported(tuple(sorted(self.cpu_options.items()))):
-            return None
-        return dict(self.cpu_options)
+            return {}
+        return {"compiler_options": dict(self.cpu_options)}
 
     def _load(self, exported: _export.Exported) -> Callable:
         """The jitted exported program, named after the kernel (profiles and `jax.monitoring` say which)."""
@@ -136,7 +138,7 @@ class Kernel:
             return exported.call(*leaves)
 
         run.__name__ = run.__qualname__ = self.name.rsplit(".", 1)[-1]
-        return jax.jit(run, compiler_options=self._options())
+        return jax.jit(run, **self._options())
 
     def _split(self, args):
         statics = tuple(args[i] for i in self.static_argnums)
