@@ -115,14 +115,13 @@ class Kernel:
         self.name = name
         self.cpu_options = {**CPU_COMPILER_OPTIONS, **(cpu_options or {})}
         self._inline = jax.jit(fun, static_argnums=self.static_argnums)  # inside a trace: no options allowed
-        self._jits: list[Callable] = []  # the top-level jit, made at the first call (the backend is known then)
         self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
         functools.update_wrapper(self, fun)
 
-    def _jit(self, *args):
-        if not self._jits:
-            self._jits.append(jax.jit(self.fun, static_argnums=self.static_argnums, **self._options()))
-        return self._jits[0](*args)
+    @functools.cached_property
+    def _jit(self) -> Callable:
+        """The top-level jit with the XLA options, made at the first call (the backend is known then)."""
+        return jax.jit(self.fun, static_argnums=self.static_argnums, **self._options())
 
     def _options(self) -> dict:
         """``jax.jit``'s keyword for the XLA options: none off the CPU, or where this jax or XLA
