@@ -25,14 +25,18 @@ XLA compile took 15.0 s against 31.1 s, and the warm run was no slower.
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import hashlib
+import heapq
 import importlib
 import inspect
+import itertools
 import json
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -44,7 +48,15 @@ from jax._src import core as _jax_core  # trace_state_clean has no public spelli
 
 from ._version import __version__
 
-__all__ = ["Kernel", "kernel", "set_kernel_cache_dir", "kernel_cache_dir", "environment_key", "CPU_COMPILER_OPTIONS"]
+__all__ = [
+    "Kernel",
+    "kernel",
+    "set_kernel_cache_dir",
+    "kernel_cache_dir",
+    "environment_key",
+    "CPU_COMPILER_OPTIONS",
+    "spec",
+]
 
 #: XLA options of every kernel on the CPU backend (module docstring: half the compile time)
 CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
@@ -85,9 +97,61 @@ def environment_key() -> dict:
     }
 
 
-def _leaf_spec(x) -> list:
+def spec(x) -> jax.ShapeDtypeStruct:
+    """The shape, dtype and weak type of array ``x`` (or of a `jax.ShapeDtypeStruct`): what a
+    kernel's signature sees of an argument, for `Kernel.prefetch`."""
+    if isinstance(x, jax.ShapeDtypeStruct):
+        return x
     aval = jax.typeof(x)
-    return [list(aval.shape), str(aval.dtype), bool(getattr(aval, "weak_type", False))]
+    return jax.ShapeDtypeStruct(aval.shape, aval.dtype, weak_type=bool(getattr(aval, "weak_type", False)))
+
+
+def _leaf_spec(x) -> list:
+    s = spec(x)
+    return [list(s.shape), str(s.dtype), bool(s.weak_type)]
+
+
+class _Prefetcher:
+    """One background thread that runs prefetch jobs by (priority, order of asking).
+
+    One thread: XLA's compile already uses both cores of a small machine, and the calls want
+    their programs in the order they come. The thread ends when the queue is empty, and takes
+    no new job once the main thread has ended (an exit does not wait for unneeded compiles).
+    """
+
+    def __init__(self):
+        self._queue: list = []
+        self._lock = threading.Lock()
+        self._order = itertools.count()
+        self._threads = 0
+
+    def submit(self, priority: int, job: Callable) -> concurrent.futures.Future:
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        with self._lock:
+            heapq.heappush(self._queue, (priority, next(self._order), job, future))
+            if self._threads == 0:
+                self._threads += 1
+                threading.Thread(target=self._work, name="espijax-prefetch").start()
+        return future
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                if not self._queue or not threading.main_thread().is_alive():
+                    for *_, future in self._queue:
+                        future.cancel()
+                    self._queue.clear()
+                    self._threads -= 1
+                    return
+                *_, job, future = heapq.heappop(self._queue)
+            if future.set_running_or_notify_cancel():
+                try:
+                    future.set_result(job())
+                except BaseException as exc:  # the call that waits for it sees it
+                    future.set_exception(exc)
+
+
+_PREFETCHER = _Prefetcher()
 
 
 def _trace_state_clean() -> bool:
@@ -116,6 +180,9 @@ class Kernel:
         self.cpu_options = {**CPU_COMPILER_OPTIONS, **(cpu_options or {})}
         self._inline = jax.jit(fun, static_argnums=self.static_argnums)  # inside a trace: no options allowed
         self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
+        self._compiled: dict[tuple[Path | None, str], Callable] = {}  # (folder, digest) -> prefetched executable
+        self._pending: dict = {}  # (folder, digest) -> the prefetch's future
+        self._lock = threading.Lock()
         functools.update_wrapper(self, fun)
 
     @functools.cached_property
@@ -170,18 +237,15 @@ class Kernel:
             **environment_key(),
         }
 
-    def __call__(self, *args, **kwargs):
-        if kwargs:  # keyword arguments by position: one signature however the call spells them
-            args = inspect.signature(self.fun).bind(*args, **kwargs).args
-        folder = kernel_cache_dir()
+    def _signature(self, args):
+        """(statics, flat dynamic leaves, their tree, the key as JSON text, its digest)."""
         statics, dynamic = self._split(args)
-        if not _trace_state_clean() or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
-            return self._inline(*args)
-        if folder is None:
-            return self._jit(*args)
         leaves, tree = jax.tree.flatten(dynamic)
         text = json.dumps(self._key(statics, leaves, tree), sort_keys=True)
-        digest = hashlib.sha256(text.encode()).hexdigest()[:32]
+        return statics, leaves, tree, text, hashlib.sha256(text.encode()).hexdigest()[:32]
+
+    def _program(self, folder: Path, statics, leaves, tree, text: str, digest: str) -> Callable:
+        """The loaded program of this signature: from memory, from its artefact, or exported now."""
         call = self._loaded.get((folder, digest))
         if call is None:
             path = folder / f"{self.name}-{digest}.jaxexport"
@@ -190,7 +254,64 @@ class Kernel:
                 exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
                 _write(path, text, exported)
             call = self._loaded[folder, digest] = self._load(exported)
-        return call(*leaves)
+        return call
+
+    def prefetch(self, *args, priority: int = 0) -> concurrent.futures.Future | None:
+        """Make the compiled program of a call with ``args`` on a background thread, so that it is
+        ready (or under way) when the call comes; any array may be given as a `jax.ShapeDtypeStruct`
+        (`spec`). Jobs run by ``priority`` (smaller first), then in the order asked. Export,
+        artefact and XLA compile are those of the call itself, so its result is the same; a
+        prefetch that fails leaves no trace, and the call then does its own work. A call that
+        comes before its prefetch has started cancels it and does the work itself.
+
+        Returns the job's future (done when the program is ready, or the prefetch gave up), or
+        None where there is nothing to do: inside a trace, or the program is ready already.
+        """
+        if not _trace_state_clean():
+            return None
+        folder = kernel_cache_dir()
+        statics, leaves, tree, text, digest = self._signature(args)
+        slot = (folder, digest)
+        with self._lock:
+            if slot in self._compiled:
+                return None
+            if slot not in self._pending:
+                job = functools.partial(self._compile, slot, statics, leaves, tree, text)
+                self._pending[slot] = _PREFETCHER.submit(priority, job)
+            return self._pending[slot]
+
+    def _compile(self, slot, statics, leaves, tree, text: str) -> None:
+        folder, digest = slot
+        specs = [spec(x) for x in leaves]
+        try:
+            if folder is None:
+                jitted = jax.jit(self._bound(statics, tree), **self._options())
+            else:
+                jitted = self._program(folder, statics, leaves, tree, text, digest)
+            self._compiled[slot] = jitted.lower(*specs).compile()
+        except Exception:  # the call itself will do the work again and report what fails
+            pass
+
+    def __call__(self, *args, **kwargs):
+        if kwargs:  # keyword arguments by position: one signature however the call spells them
+            args = inspect.signature(self.fun).bind(*args, **kwargs).args
+        folder = kernel_cache_dir()
+        if not _trace_state_clean() or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
+            return self._inline(*args)
+        if folder is None and not self._pending and not self._compiled:
+            return self._jit(*args)
+        statics, leaves, tree, text, digest = self._signature(args)
+        slot = (folder, digest)
+        with self._lock:
+            pending = self._pending.pop(slot, None)
+        if pending is not None and not pending.cancel():
+            pending.exception()  # the prefetch of this very call is under way: wait for it
+        compiled = self._compiled.get(slot)
+        if compiled is not None:
+            return compiled(*leaves)
+        if folder is None:
+            return self._jit(*args)
+        return self._program(folder, statics, leaves, tree, text, digest)(*leaves)
 
 
 def kernel(

@@ -175,3 +175,67 @@ def test_a_result_the_file_format_cannot_carry_runs_but_keeps_no_artefact(cache)
     assert isinstance(out, _Box)
     np.testing.assert_array_equal(np.asarray(out.value), [0.0, 2.0, 4.0])
     assert not list(cache.glob("tests.box-*"))  # an unknown pytree node: no file, and no error
+
+
+@pytest.mark.parametrize("with_folder", [True, False], ids=["artefacts", "plain-jit"])
+def test_a_prefetched_call_gives_the_numbers_of_the_call_and_does_not_trace_again(cache, with_folder):
+    num, den = _row()
+    if not with_folder:
+        ej.set_kernel_cache_dir(None)
+    expected = _fresh()(2.0, num, den)  # no prefetch: the call does its own work
+    k = _fresh()
+    future = k.prefetch(2.0, ej.spec(num), jax.ShapeDtypeStruct(den.shape, den.dtype))
+    assert future is not None
+    future.result(timeout=120)
+    traced = _TRACES["_gains"]
+    out = k(2.0, num, den)
+    assert _TRACES["_gains"] == traced, "the call must use the prefetched program"
+    for key in ("value", "frequency"):
+        # the same program (same StableHLO, same XLA options): the same bits
+        assert np.asarray(out[key]).tobytes() == np.asarray(expected[key]).tobytes()
+    assert k.prefetch(2.0, num, den) is None  # made already: nothing to do
+
+
+def test_a_call_before_its_prefetch_started_cancels_it_and_works_alone(cache):
+    import threading
+
+    release = threading.Event()
+
+    def blocking(scale, x):
+        release.wait(60)  # holds the prefetch thread while it traces
+        return scale * x
+
+    num, den = _row()
+    first = ej.kernel(blocking, static_argnums=(0,), name="tests.blocking").prefetch(2.0, ej.spec(num))
+    k = _fresh()
+    queued = k.prefetch(2.0, ej.spec(num), ej.spec(den))
+    try:
+        out = k(2.0, num, den)  # before the queued job started: it is cancelled, the call works alone
+        assert queued.cancelled()
+    finally:
+        release.set()
+    first.result(timeout=120)
+    np.testing.assert_allclose(float(out["value"]), float(_fresh()(2.0, num, den)["value"]), rtol=0, atol=0)
+
+
+def test_a_prefetch_that_fails_leaves_the_call_to_report_the_error(cache):
+    def bad(scale, x):
+        return scale * x @ jnp.ones((x.shape[0] + 1,))  # a shape error when traced
+
+    x = jnp.ones(3)
+    future = ej.kernel(bad, static_argnums=(0,), name="tests.bad").prefetch(2.0, ej.spec(x))
+    future.result(timeout=120)  # the prefetch gave up quietly
+    with pytest.raises(TypeError, match="dot_general"):
+        ej.kernel(bad, static_argnums=(0,), name="tests.bad")(2.0, x)
+    k = ej.kernel(bad, static_argnums=(0,), name="tests.bad")
+    k.prefetch(2.0, ej.spec(x)).result(timeout=120)
+    with pytest.raises(TypeError, match="dot_general"):  # and the same kernel object reports it too
+        k(2.0, x)
+
+
+def test_a_prefetch_inside_a_trace_does_nothing(cache):
+    num, den = _row()
+    k = _fresh()
+    futures = []
+    jax.jit(lambda n: futures.append(k.prefetch(2.0, n, den)) or n)(num)
+    assert futures == [None] and not list(cache.glob("*.jaxexport"))

@@ -334,3 +334,49 @@ def test_steps_are_pure_and_jittable():
     assert int(s1.step) == 1 and np.all(np.isfinite(np.asarray(z1)))
     surrogate = jax.jit(lambda z: ej.surrogate(prob, z, False, ej.SurrogateConfig()))
     assert float(surrogate(z1)) <= float(surrogate(z)) + 1e-12
+
+
+def test_the_run_prefetches_exactly_the_programs_its_stages_call(quick_study, tmp_path):
+    """`prefetch_run` compiles the certificate, polish and probe programs on the prefetch thread;
+    the stages' own calls must then lower nothing (a prefetch with another signature than the
+    stage's call would leave the call to lower its own program). A new cache folder, so nothing
+    is loaded yet, with the quick study's artefacts copied in, so nothing is traced."""
+    import shutil
+    import threading
+
+    from jax import monitoring
+
+    optima = quick_study.optima()  # its programs are then in the session's artefact folder
+    shutil.copytree(ej.kernel_cache_dir(), tmp_path / "aot")
+    lowered = []
+    watched = {"jit(certify_chunk)", "jit(_polish_lanes)", "jit(probe_batch)"}
+
+    def listen(name, _seconds, **kw):
+        if name.endswith("jaxpr_to_mlir_module_duration") and kw.get("fun_name") in watched:
+            lowered.append((kw["fun_name"], threading.current_thread().name))
+
+    monitoring.register_event_duration_secs_listener(listen)
+    before = ej.kernel_cache_dir().parent
+    ej.set_kernel_cache_dir(tmp_path)
+    try:
+        cfg = ej.OptimizeConfig()
+        problems = ej.make_problems([1, 2, 3, 4])
+        for future in ej.prefetch_run(problems, cfg):
+            future.result(timeout=300)
+        prefetched = list(lowered)
+        # the stages as the run calls them, at the run's shapes (the quick study's 8 starts)
+        z = np.stack([np.repeat(optima[v].best.z[None], STARTS, axis=0) for v in (1, 2, 3, 4)])
+        cert = ej.certify_batch(cfg.free, problems, z)
+        ej.polish_batch(
+            cfg.free, cfg.polish_steps, problems, jnp.asarray(z[:, : cfg.max_clusters]), np.zeros((4, 6), bool)
+        )
+        ej.local_check(
+            ej.select(problems, 1), z[1, 0], cfg.free, jax.random.PRNGKey(0), objective=float(cert.hinf[1, 0])
+        )
+    finally:
+        ej.set_kernel_cache_dir(before)
+        monitoring.unregister_event_duration_listener(listen)
+    assert sorted(fun for fun, _ in prefetched) == sorted(watched)  # each loaded once, in the new folder
+    assert {thread for _, thread in prefetched} == {"espijax-prefetch"}
+    assert lowered == prefetched, "a stage lowered its own program: its prefetch had another signature"
+    assert np.all(cert.certified)  # and the prefetched certificate certifies the quick study's optima

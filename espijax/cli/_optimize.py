@@ -10,7 +10,7 @@ from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows,
 from ..identification import read_plant_file, sigma_box
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
 from ..proof import attach_proofs
-from ..response import evaluate
+from ..response import evaluate, prefetch_evaluate
 from ..tuning import OptimizeConfig, VariantResult, check_memory, optimize
 from . import _options as opt
 from ._render import (
@@ -105,7 +105,8 @@ def run(args) -> int:
     echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)
     if plants is not None:
         return _robust(args, out, echo, variants, plant, plants, progress, common)
-    results = optimize(variants, plant=plant, progress=progress, **common)
+    then = (prefetch_evaluate,) if sensors is None else ()  # the evaluations below
+    results = optimize(variants, plant=plant, progress=progress, prefetch=then, **common)
     # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
     default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
     default_problem = default_problem and sensors is None

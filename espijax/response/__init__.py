@@ -20,7 +20,7 @@ from ._analysis import (
     step_response,
     substitution_states,
 )
-from ._evaluate import Evaluation, evaluate
+from ._evaluate import Evaluation, evaluate, prefetch_evaluate
 from ._freq import CONSTRAINT_INTERVAL, THESIS_GRID, freqresp, frequency_responses, miso_responses
 from ._peak import (
     Peak,
@@ -54,6 +54,7 @@ __all__ = [
     "miso_responses",
     "objective",
     "peak_gain",
+    "prefetch_evaluate",
     "reference_frequency",
     "resonance_modes",
     "routh_first_column",

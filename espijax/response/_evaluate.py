@@ -127,6 +127,16 @@ def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weigh
     }
 
 
+def prefetch_evaluate(priority: int = 0):
+    """Compile `evaluate`'s program (one for every variant and problem) on the background thread
+    (`espijax.Kernel.prefetch`: its future, or None)."""
+    s, i = jax.ShapeDtypeStruct((), np.float64), jax.ShapeDtypeStruct((), np.int64)
+    fill = lambda cls: cls(*(s for _ in cls._fields))  # noqa: E731
+    return _evaluate_kernel.prefetch(
+        i, fill(Controller), fill(Plant), fill(Reference), fill(Weight), s, priority=priority
+    )
+
+
 def evaluate(
     variant: int,
     c: Controller,

@@ -58,6 +58,7 @@ from ._run import (
     check_memory,
     check_variants,
     optimize,
+    prefetch_run,
     run_batch,
     summarise,
 )
@@ -126,6 +127,7 @@ __all__ = [
     "reoptimised",
     "restore",
     "routh_barrier",
+    "prefetch_run",
     "run_batch",
     "sample_starts",
     "select",

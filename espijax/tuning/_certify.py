@@ -111,6 +111,13 @@ def certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
     return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
 
 
+def prefetch_certify(free: bool, problems: Problem, dim: int):
+    """Compile `certify_batch`'s chunk program for problems (V,) on the background thread
+    (`espijax.Kernel.prefetch`: its future, or None)."""
+    V = np.shape(problems.variant)[0]
+    return certify_chunk.prefetch(free, problems, jax.ShapeDtypeStruct((V, CERTIFY_CHUNK, dim), np.float64))
+
+
 def certify_batch(free: bool, problems: Problem, z) -> Certificate:
     """`certify` over z (V, n, dim), in chunks of `CERTIFY_CHUNK` points (padded by repetition).
 

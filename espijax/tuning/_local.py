@@ -37,6 +37,20 @@ def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
     return jax.vmap(f)(z)
 
 
+def _probe_count(size: int, n_random: int, radii) -> int:
+    """Probes of `local_check`: ± the active unit directions and as many random ones as there are
+    frozen unit ones, ``n_random + 2·size`` per radius, the same for every variant."""
+    return len(radii) * (n_random + 2 * size)
+
+
+def prefetch_local_check(problem: Problem, free: bool, n_random: int = 16, radii=(1e-3, 1e-5)):
+    """Compile `local_check`'s probe program for one problem on the background thread
+    (`espijax.Kernel.prefetch`: its future, or None)."""
+    size = np.size(active_mask(np.int64(0), free))
+    probes = jax.ShapeDtypeStruct((_probe_count(size, n_random, radii), size), np.float64)
+    return probe_batch.prefetch(free, problem, probes)
+
+
 @dataclasses.dataclass(frozen=True)
 class LocalCheck:
     """Feasible-descent probe around an optimum (``verified``: no feasible probe is better)."""

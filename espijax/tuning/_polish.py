@@ -145,6 +145,14 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     return init, step
 
 
+def prefetch_polish(free: bool, steps: int, problems: Problem, lanes: int, dim: int):
+    """Compile `polish_batch`'s program for problems (V,) × ``lanes`` starts on the background
+    thread (`espijax.Kernel.prefetch`: its future, or None)."""
+    V = np.shape(problems.variant)[0]
+    z, valid = jax.ShapeDtypeStruct((V, lanes, dim), np.float64), jax.ShapeDtypeStruct((V, lanes), np.bool_)
+    return _polish_lanes.prefetch(free, steps, problems, z, valid)
+
+
 def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Array | None = None) -> Array:
     """Polished points of problems (V,) × starts z (V, K, dim): at most ``steps`` steps each,
     stopping once the accepted step length has collapsed (converged).

@@ -15,7 +15,7 @@ Pipeline for each variant (all variants and starts in one compiled call per stag
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -24,10 +24,10 @@ import numpy as np
 
 from .._errors import InputError
 from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem, check_seed
-from ._certify import Certificate, certify_batch
+from ._certify import Certificate, certify_batch, prefetch_certify
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
-from ._local import local_check
-from ._polish import polish_batch
+from ._local import local_check, prefetch_local_check
+from ._polish import polish_batch, prefetch_polish
 from ._problem import Problem, make_problems, select
 from ._results import VariantResult, cluster, make_optimum
 from ._sharding import sharded_surrogate_end_points
@@ -38,6 +38,23 @@ Array = jax.Array
 def _argmin_finite(values: np.ndarray) -> int:
     """Index of the smallest finite value (0 if none is finite)."""
     return int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
+
+
+def prefetch_run(problems: Problem, config: OptimizeConfig, check_local: bool = True) -> list:
+    """Compile the programs that follow the surrogate stage (certificates, polish, local check) on
+    the background thread, while this one traces, compiles and runs the surrogate stage.
+
+    Returns the prefetch futures (`espijax.Kernel.prefetch`; None for a program already made).
+    Measured on a cold ``optimize --variant all`` (64 starts): 29.5 s against 32.4 s, and warm
+    7.1 s against 7.6 s (README, latency).
+    """
+    futures = [
+        prefetch_certify(config.free, problems, config.dim),
+        prefetch_polish(config.free, config.polish_steps, problems, config.max_clusters, config.dim),
+    ]
+    if check_local:
+        futures.append(prefetch_local_check(select(problems, 0), config.free))
+    return futures
 
 
 class Candidates(NamedTuple):
@@ -225,6 +242,7 @@ def optimize(
     plants: Plant | None = None,
     devices=None,
     sensors: Sensors | None = None,
+    prefetch: Sequence[Callable[[], None]] = (),
 ) -> list[VariantResult]:
     """Multi-start certified optimisation of the given ESπ variants (module docstring).
 
@@ -233,6 +251,10 @@ def optimize(
     thesis rules. ``devices`` (default: the first device) splits the starts over
     several devices. ``sensors`` optimises under the MISO noise model of that
     sensor set (`Sensors`) instead of the thesis's SISO model.
+
+    The programs after the surrogate stage compile on a background thread while it runs
+    (`prefetch_run`); each of ``prefetch`` (e.g. `espijax.prefetch_evaluate`) is called right
+    after, so the programs the caller needs next queue behind them.
 
     Input is checked before any work (`InputError`): the variants, ``starts ≥ 1``,
     the seed, and every plant, reference, weight, band and sensor value positive and finite.
@@ -250,6 +272,9 @@ def optimize(
     problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
     key = jax.random.PRNGKey(seed)
     k_start, k_probe = jax.random.split(key)
+    prefetch_run(problems, config, check_local)
+    for job in prefetch:
+        job()
     z0 = np.asarray(sample_starts(k_start, variants, starts, config.free))
     say(f"surrogate stage: {len(variants)} variant(s) × {starts} starts × {config.steps} {config.optimizer} steps")
     batch = run_batch(problems, z0, config, devices, say)
