@@ -55,6 +55,7 @@ from .tuning import (
     VariantResult,
     check_memory,
     make_problems,
+    prefetch_run,
     run_batch,
     sample_starts,
     summarise,
@@ -356,6 +357,7 @@ def run_sweep(
     ran = 0
     if todo:
         say(f"{len(todo)} batch(es) to run; the first one includes compilation")
+        prefetch_run(problems, cfg.optimizer)  # compiled beside the first batch's surrogate stage
     for b in todo:
         tb = time.perf_counter()
         z0 = np.asarray(sample_starts(jax.random.fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
