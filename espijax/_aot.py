@@ -56,6 +56,8 @@ __all__ = [
     "environment_key",
     "CPU_COMPILER_OPTIONS",
     "spec",
+    "strong_jit",
+    "outside_trace",
 ]
 
 #: XLA options of every kernel on the CPU backend (module docstring: half the compile time)
@@ -104,6 +106,37 @@ def spec(x) -> jax.ShapeDtypeStruct:
         return x
     aval = jax.typeof(x)
     return jax.ShapeDtypeStruct(aval.shape, aval.dtype, weak_type=bool(getattr(aval, "weak_type", False)))
+
+
+def _strong(x):
+    """A concrete leaf as a strongly typed array of its own dtype (a Python float is float64, an
+    int int64); a tracer, a bool and None stay as they are."""
+    if isinstance(x, jax.core.Tracer) or x is None or isinstance(x, bool):
+        return x
+    if isinstance(x, jax.Array):
+        return jax.numpy.asarray(x, dtype=x.dtype) if jax.typeof(x).weak_type else x
+    return np.asarray(x)
+
+
+def outside_trace(*trees) -> bool:
+    """True when called outside any trace with no tracer among the leaves of ``trees``: a call
+    whose arguments are all concrete, so its shapes and dtypes may be chosen (bucketed) freely."""
+    return _trace_state_clean() and not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
+
+
+def strong_jit(fun: Callable) -> Callable:
+    """``jax.jit(fun)`` whose calls see every concrete argument strongly typed (`_strong`), so a
+    Python number, a numpy scalar and a 0-d array of one dtype share one compilation (under plain
+    jit each is its own signature). Inside a trace it is ``fun`` inlined, like any jit."""
+    jitted = jax.jit(fun)
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        args, kwargs = jax.tree.map(_strong, (args, kwargs))
+        return jitted(*args, **kwargs)
+
+    call.lower = jitted.lower
+    return call
 
 
 def _leaf_spec(x) -> list:

@@ -51,6 +51,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._aot import strong_jit
 from . import _poly as poly
 from ._siso import plant_polys, reference_polys, weight_den
 from ._types import Controller, Plant, Rational, Reference, Weight
@@ -187,7 +188,7 @@ def _miso_law(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> tu
     return r_q, r_th, c_tau, poly.mul_all(L, g, o)
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
+@strong_jit  # eager callers compile once; inside jit it is inlined (variant and sensors may be traced)
 def _miso_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays) -> MisoLoop:
     r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
     plant = Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant))
@@ -225,7 +226,7 @@ def miso_transfer_functions(
     return _miso_transfer_functions(variant, c, plant, ref, sensor_arrays(sensors))
 
 
-@jax.jit
+@strong_jit
 def _miso_transfer_functions(variant, c, plant, ref, sensors: SensorArrays) -> dict[str, Rational]:
     lp = _miso_loop(variant, c, plant, sensors)
     s1 = poly.pad(poly.stack(0.0, 1.0), MISO_LENGTH)
@@ -255,7 +256,7 @@ def miso_objective_row(
     return _miso_objective_row(variant, c, plant, weight, sensor_arrays(sensors))
 
 
-@jax.jit
+@strong_jit
 def _miso_objective_row(variant, c, plant, weight, sensors: SensorArrays) -> Rational:
     return miso_row(_miso_loop(variant, c, plant, sensors), weight)
 
@@ -285,7 +286,7 @@ def miso_controller(
     return _miso_controller(variant, c, plant, sensor_arrays(sensors))
 
 
-@jax.jit
+@strong_jit
 def _miso_controller(variant, c, plant, sensors: SensorArrays) -> dict[str, Rational]:
     r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
     Ln = MISO_LENGTH

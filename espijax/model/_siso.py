@@ -52,6 +52,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._aot import strong_jit
 from . import _poly as poly
 from ._types import Controller, Plant, Rational, Reference, Weight
 
@@ -131,7 +132,7 @@ def plant_polys(plant: Plant) -> tuple[Array, Array]:
     return d_G, poly.stack(K, dth + dK, B)
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
+@strong_jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
     """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring)."""
     M, B, K, dK, dth, dq = plant
@@ -192,7 +193,7 @@ def weight_den(weight: Weight) -> Array:
     return poly.stack(w**3, 3 * w**2, 3 * w, 1.0 + 0 * w)
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
+@strong_jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def transfer_functions(
     variant, c: Controller, plant: Plant = Plant(), ref: Reference = Reference()
 ) -> dict[str, Rational]:
@@ -239,7 +240,7 @@ def siso_z_over_zv(cl: ClosedLoop, plant: Plant, ref: Reference) -> Rational:
     )
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
+@strong_jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def objective_row(variant, c: Controller, plant: Plant = Plant(), weight: Weight = Weight()) -> Rational:
     """The thesis objective row ``[w_N N, D]`` (3.33) over one common denominator.
 
@@ -258,7 +259,7 @@ def siso_row(cl: ClosedLoop, weight: Weight) -> Rational:
     return Rational(num, den)
 
 
-@jax.jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
+@strong_jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def controller_transfer_functions(variant, c: Controller, plant: Plant = Plant()) -> dict[str, Rational]:
     """The 3-DoF controller (3.19) ``u = K_v q_d - K_y q + K_τ τ_ext`` as `Rational`s of length LENGTH.
 

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import strong_jit
 from ..model import Controller, Plant, Rational, Reference, Weight, closed_loop, objective_row, poly, transfer_functions
 from ._freq import CONSTRAINT_INTERVAL, THESIS_GRID, freqresp
 from ._peak import Peak, hinf_norm, is_hurwitz, peak_gain, reference_frequency, stationary_points
@@ -78,7 +79,7 @@ def poles_kernel(variant, c: Controller, plant: Plant):
     return P, r, valid, w_ref
 
 
-_poles_jit = jax.jit(poles_kernel)  # the variant is traced: one compilation serves ESπ0-4
+_poles_jit = strong_jit(poles_kernel)  # the variant is traced: one compilation serves ESπ0-4
 
 
 class Poles(NamedTuple):

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel, outside_trace, strong_jit
 from ..model import (
     Controller,
     Plant,
@@ -34,9 +35,40 @@ THESIS_GRID = np.concatenate([np.arange(1, 101) * 0.1, np.arange(11.0, 1001.0)])
 CONSTRAINT_INTERVAL = (0.1, 1000.0)
 
 
-@jax.jit  # also when called eagerly: one compilation per shape, not one per primitive
+#: concrete grids are padded to ``max(GRID_BUCKET, 2^k)`` points: one compiled program serves every
+#: grid up to that length (the studies' grids of 800-1200 points compiled 7 programs)
+GRID_BUCKET = 2048
+
+
+def _bucketed(omega) -> tuple[np.ndarray, tuple[int, ...], int]:
+    """ω flattened and padded with its last value to a bucketed length; its shape and size."""
+    w = np.asarray(omega, dtype=np.float64)
+    flat = w.reshape(-1)
+    size = max(GRID_BUCKET, 1 << max(flat.size - 1, 0).bit_length())
+    fill = flat[-1] if flat.size else 1.0
+    return np.concatenate([flat, np.full(size - flat.size, fill)]), w.shape, flat.size
+
+
+def _unbucketed(h, shape: tuple[int, ...], n: int) -> np.ndarray:
+    """A response on a bucketed grid (..., N) back on the caller's grid (..., *shape)."""
+    h = np.asarray(h)
+    return h[..., :n].reshape(h.shape[:-1] + shape)
+
+
 def freqresp(tf: Rational, omega: Array) -> Array:
-    """``H(jω)`` for ω (...,) [rad/s]; num (L,) -> (...,) complex, or (r, L) -> (r, ...)."""
+    """``H(jω)`` for ω (...,) [rad/s]; num (L,) -> (...,) complex, or (r, L) -> (r, ...).
+
+    Called with concrete arrays it evaluates on ω padded to a bucketed length (`GRID_BUCKET`,
+    one compilation for every grid up to it) and returns numpy; inside a trace it is inlined.
+    """
+    if outside_trace(tf, omega):
+        padded, shape, n = _bucketed(omega)
+        return _unbucketed(_freqresp(tf, padded), shape, n)
+    return _freqresp(tf, omega)
+
+
+@strong_jit  # also when called eagerly: one compilation per shape, not one per primitive
+def _freqresp(tf: Rational, omega: Array) -> Array:
     w_ref = reference_frequency(tf.den)
     den = poly.scale_variable(tf.den, w_ref)
     t = 1j * jnp.asarray(omega) / w_ref
@@ -56,10 +88,15 @@ def frequency_responses(
     variant = check_variant(variant)
     check_problem(plant, ref)
     check_controller(variant, c)
+    if outside_trace(variant, c, omega, plant, ref):  # a bucketed grid, float64 leaves: one program
+        padded, shape, n = _bucketed(omega)
+        f64 = lambda t: type(t)(*(None if x is None else np.asarray(x, np.float64) for x in t))  # noqa: E731
+        out = _frequency_responses(np.int64(variant), f64(c), padded, f64(plant), f64(ref))
+        return {k: _unbucketed(h, shape, n) for k, h in out.items()}
     return _frequency_responses(variant, c, omega, plant, ref)
 
 
-@jax.jit  # the variant is traced: one compilation serves ESπ0-4
+@kernel  # the variant is traced: one program serves ESπ0-4, shared between processes
 def _frequency_responses(variant, c: Controller, omega: Array, plant: Plant, ref: Reference) -> dict[str, Array]:
     return {k: freqresp(tf, omega) for k, tf in transfer_functions(variant, c, plant, ref).items()}
 

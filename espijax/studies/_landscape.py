@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from .._plot import new_figure, no_minor_labels, save
 from ..model import (
     START,
@@ -19,7 +20,7 @@ from ..response import impedance_margin_grid, objective
 from ._common import Artifact, StudyContext, markdown
 
 
-@jax.jit  # traced variant: ESπ2 and ESπ4 share one compilation
+@kernel  # traced variant: ESπ2 and ESπ4 share one program, shared between processes
 def _landscape_values(variant, theta: jax.Array):
     def one(th):
         c = from_thesis(variant, th)
@@ -38,7 +39,7 @@ def fig_landscape(ctx: StudyContext, out: Path) -> Artifact:
         p1 = np.geomspace(lo, hi, n)
         m = np.geomspace(0.01, 1.5, n)
         P1, Mm = np.meshgrid(p1, m)
-        J, g = _landscape_values(v, jnp.asarray(np.stack([P1.ravel(), Mm.ravel()], axis=1)))
+        J, g = _landscape_values(np.int64(v), jnp.asarray(np.stack([P1.ravel(), Mm.ravel()], axis=1)))
         J, g = np.asarray(J).reshape(P1.shape), np.asarray(g).reshape(P1.shape)
         fig, ax = new_figure(figsize=(6.5, 5))
         pc = ax.pcolormesh(P1, Mm, np.log10(J), shading="auto", cmap="viridis")

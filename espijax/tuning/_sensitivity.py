@@ -14,12 +14,11 @@ re-optimisation (`reoptimised`) of perturbed problems.
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel
 from ..model import Plant, Reference, Weight, objective_row, poly
 from ..response import THESIS_GRID
 from ._certify import certify_batch
@@ -79,7 +78,7 @@ def _constraints(variant: int, z: jax.Array, lp: jax.Array, w_act: jax.Array, si
     return signs * impedance_db(prob, controller_from_z(prob, z, False), w_act) - prob.band
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@kernel(static_argnums=(0, 1))  # shared between processes: its trace alone takes about 2 s
 def _kkt_solve(variant: int, dims: tuple[int, ...], z0, lp0, w_act, signs):
     """``(d log J*/dp, dz/dp, λ)`` of the KKT system (module docstring), derivatives in x = (y, log p) at once."""
     d = len(dims)
