@@ -186,3 +186,60 @@ def test_gradient_of_frequency_response_matches_finite_differences(key):
     assert np.all(np.isfinite(g))
     # central differences with h = 1e-6 in log-parameters: truncation ~h², rounding ~eps/h
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
+
+
+def _count_traces(fun_name):
+    """A counter of the traces of ``fun_name`` from now on (jax.monitoring), and its stop."""
+    from jax import monitoring
+
+    seen = []
+
+    def listen(name, _seconds, **kw):
+        if name.endswith("jaxpr_trace_duration") and kw.get("fun_name") == fun_name:
+            seen.append(1)
+
+    monitoring.register_event_duration_secs_listener(listen)
+    return seen, lambda: monitoring.unregister_event_duration_listener(listen)
+
+
+def test_concrete_responses_on_bucketed_grids_equal_the_traced_ones_and_share_a_program(tmp_path):
+    """Concrete grids are padded to a bucketed length; inside a trace nothing is padded. The two
+    must agree and keep ω's shape (rows first), and grids up to GRID_BUCKET points share one
+    program: in a new artefact folder, 67, 900 and 1 points write one artefact."""
+    c = ej.controller(4)
+    grids = [np.logspace(-3, 7, 67), np.logspace(-1, 4, 900).reshape(30, 30), np.asarray([3.0])]
+    before = ej.kernel_cache_dir()
+    ej.set_kernel_cache_dir(tmp_path)
+    try:
+        concrete = [ej.frequency_responses(4, c, w) for w in grids]
+    finally:
+        ej.set_kernel_cache_dir(None if before is None else before.parent)
+    assert len(list((tmp_path / "aot").glob("espijax.response._freq._frequency_responses-*"))) == 1
+    inline = jax.jit(lambda w: ej.frequency_responses(4, c, w))
+    for w, fr in zip(grids, concrete, strict=True):
+        ref = inline(jnp.asarray(w))
+        for key in ("N", "D", "Z", "S", "T"):
+            assert np.shape(fr[key]) == w.shape == np.shape(ref[key])
+            # the same polynomials evaluated at the same ω: equal up to the last bits of Horner's sums
+            np.testing.assert_allclose(fr[key], np.asarray(ref[key]), rtol=1e-14, atol=0, err_msg=key)
+        row = ej.objective_row(4, c, ej.Plant(), ej.Weight())
+        assert np.shape(ej.freqresp(row, w)) == (2, *w.shape)  # rows first
+
+
+def test_strong_jit_gives_a_python_number_and_a_numpy_scalar_one_compilation():
+    python_args = (2, ej.Controller(250.0, 2000.0, 20.0, 9.0, 0.3), ej.Plant(1.0, 0.598, 374.0))
+    numpy_args = (np.int64(2), *(type(t)(*map(np.float64, t)) for t in python_args[1:]))
+    for wrap, traces in ((ej.strong_jit, 1), (jax.jit, 2)):  # plain jit: two signatures (weak types)
+
+        def loop_of_test(variant, c, plant):  # a new function each time: jit caches traces per function
+            return ej.closed_loop(variant, c, plant)
+
+        seen, stop = _count_traces("loop_of_test")
+        try:
+            f = wrap(loop_of_test)
+            a, b = f(*python_args), f(*numpy_args)
+        finally:
+            stop()
+        assert len(seen) == traces, wrap
+        for x, y in zip(a, b, strict=True):
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
