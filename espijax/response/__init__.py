@@ -21,7 +21,7 @@ from ._analysis import (
     substitution_states,
 )
 from ._evaluate import Evaluation, evaluate, prefetch_evaluate
-from ._freq import CONSTRAINT_INTERVAL, THESIS_GRID, freqresp, frequency_responses, miso_responses
+from ._freq import CONSTRAINT_INTERVAL, GRID_BUCKET, THESIS_GRID, freqresp, frequency_responses, miso_responses
 from ._peak import (
     Peak,
     Stationary,
@@ -35,6 +35,7 @@ from ._peak import (
 
 __all__ = [
     "CONSTRAINT_INTERVAL",
+    "GRID_BUCKET",
     "THESIS_GRID",
     "Evaluation",
     "Peak",
