@@ -45,8 +45,8 @@ def prefetch_run(problems: Problem, config: OptimizeConfig, check_local: bool = 
     the background thread, while this one traces, compiles and runs the surrogate stage.
 
     Returns the prefetch futures (`espijax.Kernel.prefetch`; None for a program already made).
-    Measured on a cold ``optimize --variant all`` (64 starts): 29.5 s against 32.4 s, and warm
-    7.1 s against 7.6 s (README, latency).
+    Measured on the CLI's ``optimize --variant all`` (64 starts), alternating with the commit
+    before: cold 23.7 and 25.0 s against 32.2 and 27.9 s (README, Latency).
     """
     futures = [
         prefetch_certify(config.free, problems, config.dim),
