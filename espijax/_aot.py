@@ -341,7 +341,10 @@ class Kernel:
             pending.exception()  # the prefetch of this very call is under way: wait for it
         compiled = self._compiled.get(slot)
         if compiled is not None:
-            return compiled(*leaves)
+            try:
+                return compiled(*leaves)
+            except ValueError:  # arguments committed to another device than the prefetch's: jit's own path
+                pass
         if folder is None:
             return self._jit(*args)
         return self._program(folder, statics, leaves, tree, text, digest)(*leaves)

@@ -239,3 +239,17 @@ def test_a_prefetch_inside_a_trace_does_nothing(cache):
     futures = []
     jax.jit(lambda n: futures.append(k.prefetch(2.0, n, den)) or n)(num)
     assert futures == [None] and not list(cache.glob("*.jaxexport"))
+
+
+def test_a_prefetched_kernel_called_with_arrays_on_another_device_still_runs(cache):
+    """The prefetched executable is for the default device; an argument committed to another
+    device (the suite has four) takes jit's own path and gives the same numbers."""
+    devices = jax.devices()
+    if len(devices) < 2:
+        pytest.skip("needs a second device (the suite forces four CPU devices)")
+    num, den = _row()
+    k = _fresh()
+    k.prefetch(2.0, ej.spec(num), ej.spec(den)).result(timeout=120)
+    moved = k(2.0, jax.device_put(num, devices[1]), jax.device_put(den, devices[1]))
+    here = k(2.0, num, den)
+    assert np.asarray(moved["value"]).tobytes() == np.asarray(here["value"]).tobytes()
