@@ -220,8 +220,10 @@ def test_concrete_responses_on_bucketed_grids_equal_the_traced_ones_and_share_a_
         ref = inline(jnp.asarray(w))
         for key in ("N", "D", "Z", "S", "T"):
             assert np.shape(fr[key]) == w.shape == np.shape(ref[key])
-            # the same polynomials evaluated at the same ω: equal up to the last bits of Horner's sums
-            np.testing.assert_allclose(fr[key], np.asarray(ref[key]), rtol=1e-14, atol=0, err_msg=key)
+            # the same polynomials at the same ω in two programs (the traced one folds c's constants at
+            # compile time): a few ulps apart, which Horner's condition number near N's zeros magnifies
+            # (measured up to 1.0e-14 relative); 1e-12 is 5,000 ulps, far below any figure's tolerance
+            np.testing.assert_allclose(fr[key], np.asarray(ref[key]), rtol=1e-12, atol=0, err_msg=key)
         row = ej.objective_row(4, c, ej.Plant(), ej.Weight())
         assert np.shape(ej.freqresp(row, w)) == (2, *w.shape)  # rows first
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 Array = jax.Array
 
@@ -29,8 +30,8 @@ def pad(c: Array, length: int) -> Array:
     n = c.shape[-1]
     if n > length:
         raise ValueError(f"polynomial of length {n} does not fit in {length}")
-    widths = [(0, 0)] * (c.ndim - 1) + [(0, length - n)]
-    return jnp.pad(c, widths)
+    widths = [(0, 0, 0)] * (c.ndim - 1) + [(0, length - n, 0)]
+    return jax.lax.pad(c, jnp.zeros((), c.dtype), widths)  # one primitive (jnp.pad traces several)
 
 
 def mul(a: Array, b: Array, length: int | None = None) -> Array:
@@ -42,8 +43,8 @@ def mul(a: Array, b: Array, length: int | None = None) -> Array:
     b = jnp.asarray(b)
     la, lb = a.shape[-1], b.shape[-1]
     lc = la + lb - 1
-    k = jnp.arange(lc)[:, None] - jnp.arange(la)[None, :]
-    toeplitz = jnp.where((k >= 0) & (k < lb), b[..., jnp.clip(k, 0, lb - 1)], 0.0)
+    k = np.arange(lc)[:, None] - np.arange(la)[None, :]  # static: the index work is done here, not traced
+    toeplitz = jnp.where((k >= 0) & (k < lb), b[..., np.clip(k, 0, lb - 1)], 0.0)
     c = jnp.einsum("...ki,...i->...k", toeplitz, a)
     if length is None:
         return c
@@ -162,7 +163,7 @@ def even_odd_parts(c: Array) -> tuple[Array, Array]:
     L = c.shape[-1]
     half = (L + 1) // 2
     cp = pad(c, 2 * half)
-    sign = (-1.0) ** jnp.arange(half)
+    sign = (-1.0) ** np.arange(half)  # static
     return cp[..., 0::2] * sign, cp[..., 1::2] * sign
 
 
