@@ -17,6 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "espijax"
 STAGES = {
     "_errors": 0,
     "_aot": 0,
+    "_artefact": 0,
     "_json": 0,
     "_version": 0,
     "_plot": 0,

@@ -26,6 +26,7 @@ from ..model import (
     transfer_functions,
 )
 from ._analysis import continuous_margin, impedance_margin_grid, poles_from_roots, poles_kernel
+from ._freq import float64_fields
 from ._peak import hinf_norm, is_hurwitz
 
 
@@ -155,7 +156,7 @@ def evaluate(
     variant = check_variant(variant)
     check_problem(plant, ref, weight, band)
     check_controller(variant, c)
-    f64 = lambda t: type(t)(*(np.float64(x) for x in t))  # noqa: E731
+    f64 = float64_fields
     k = _evaluate_kernel(np.int64(variant), f64(c), f64(plant), f64(ref), f64(weight), np.float64(band))
     k = {name: np.asarray(x) for name, x in k.items()}
     if not k["finite"]:

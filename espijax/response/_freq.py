@@ -40,6 +40,12 @@ CONSTRAINT_INTERVAL = (0.1, 1000.0)
 GRID_BUCKET = 2048
 
 
+def float64_fields(t):
+    """A NamedTuple (`Controller`, `Plant`, ...) with every field a float64 array (None stays None):
+    one kernel signature for every caller, whatever number types it passes."""
+    return type(t)(*(None if x is None else np.asarray(x, np.float64) for x in t))
+
+
 def _bucketed(omega) -> tuple[np.ndarray, tuple[int, ...], int]:
     """ω flattened and padded with its last value to a bucketed length; its shape and size."""
     w = np.asarray(omega, dtype=np.float64)
@@ -90,7 +96,7 @@ def frequency_responses(
     check_controller(variant, c)
     if outside_trace(variant, c, omega, plant, ref):  # a bucketed grid, float64 leaves: one program
         padded, shape, n = _bucketed(omega)
-        f64 = lambda t: type(t)(*(None if x is None else np.asarray(x, np.float64) for x in t))  # noqa: E731
+        f64 = float64_fields
         out = _frequency_responses(np.int64(variant), f64(c), padded, f64(plant), f64(ref))
         return {k: _unbucketed(h, shape, n) for k, h in out.items()}
     return _frequency_responses(variant, c, omega, plant, ref)
