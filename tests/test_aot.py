@@ -152,11 +152,26 @@ def test_an_xla_option_this_version_does_not_know_is_dropped(cache):
 
 
 def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):
+    """... and through the program `prefetch_evaluate` made: the call itself lowers nothing."""
+    import threading
+
     c = ej.controller(2)
     ej.set_kernel_cache_dir(None)
     plain = ej.evaluate(2, c)
     ej.set_kernel_cache_dir(cache.parent)
-    via = ej.evaluate(2, c)
+    ej.prefetch_evaluate().result(timeout=300)
+    lowered = []
+
+    def listen(name, _seconds, **kw):
+        if name.endswith("jaxpr_to_mlir_module_duration") and kw.get("fun_name") == "jit(_evaluate_kernel)":
+            lowered.append(threading.current_thread().name)
+
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        via = ej.evaluate(2, c)
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert lowered == [], "evaluate lowered its own program: prefetch_evaluate made another signature"
     assert list(cache.glob("espijax.response._evaluate._evaluate_kernel-*.jaxexport"))
     for field in ("hinf", "peak_frequency", "impedance_margin_db", "impedance_margin_continuous_db", "ms_db", "mt_db"):
         np.testing.assert_allclose(getattr(via, field), getattr(plain, field), rtol=1e-12, atol=1e-12, err_msg=field)
