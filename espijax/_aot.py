@@ -133,7 +133,6 @@ def strong_jit(fun: Callable) -> Callable:
         args, kwargs = jax.tree.map(_strong, (args, kwargs))
         return jitted(*args, **kwargs)
 
-    call.lower = jitted.lower
     return call
 
 
