@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 
 import mpmath as mp
+import numpy as np
 
 mp.mp.dps = 50
 
@@ -21,9 +22,9 @@ def mpf(x):
     return mp.mpf(float(x)) if not isinstance(x, mp.mpf) else x
 
 
-def k_terms(variant, p, s):
+def k_terms(variant, p, s, num=mpf):
     """Table 3.3: (K1, K2)."""
-    Kq, Km, Dq, m = (mpf(p[k]) for k in ("Kq", "Km", "Dq", "m"))
+    Kq, Km, Dq, m = (num(p[k]) for k in ("Kq", "Km", "Dq", "m"))
     if variant == 0:
         return Kq, Dq * s + Kq
     if variant == 1:
@@ -39,16 +40,17 @@ def k_terms(variant, p, s):
     raise ValueError(variant)
 
 
-def three_dof(variant, p, s, plant=PLANT):
+def three_dof(variant, p, s, plant=PLANT, num=mpf):
     """Closed loop of the 3-DoF controller at complex s (eqs. 3.19-3.25, 2.2-2.5).
 
     ``plant`` may hold the dampers dK, dtheta, dq (absent: 0); they enter G and G_d only, the
-    law (3.19) reads M, B, K.
+    law (3.19) reads M, B, K. ``num=float`` with a numpy array ``s`` evaluates the same formulas
+    in float64 on every point at once (`peak` locates its candidate maxima so).
     """
-    M, B, K = (mpf(plant[k]) for k in ("M", "B", "K"))
-    dK, dth, dq = (mpf(plant.get(k, 0.0)) for k in ("dK", "dtheta", "dq"))
-    Deta = mpf(p["Deta"])
-    K1, K2 = k_terms(variant, p, s)
+    M, B, K = (num(plant[k]) for k in ("M", "B", "K"))
+    dK, dth, dq = (num(plant.get(k, 0.0)) for k in ("dK", "dtheta", "dq"))
+    Deta = num(p["Deta"])
+    K1, K2 = k_terms(variant, p, s, num)
     Kv = B * K1 * s**2 / K + Deta * K1 * s / K + K1
     Ky = Deta * M * s**3 / K + B * K2 * s**2 / K + (Deta * K + Deta * K2) * s / K + K2
     Kt = Deta * s / K
@@ -120,18 +122,29 @@ def objective_gain(variant, p, omega, KN=150.0, wc=100.0, plant=PLANT):
     return mp.sqrt(abs(wN * cl["N"]) ** 2 + abs(cl["D"]) ** 2)
 
 
-def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True):
+def objective_gain_float64(variant, p, omega, KN=150.0, wc=100.0, plant=PLANT):
+    """`objective_gain` on an array of ω in float64 (the same formulas): to locate peaks only."""
+    s = 1j * np.asarray(omega, dtype=float)
+    cl = three_dof(variant, p, s, plant, num=float)
+    wN = KN / (s + wc) ** 3
+    return np.sqrt(np.abs(wN * cl["N"]) ** 2 + np.abs(cl["D"]) ** 2)
+
+
+def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True, locate=None):
     """Max of a scalar gain function over [lo, hi] (and ω → ∞), to ~40 digits.
 
     Dense log grid, then golden-section refinement around the best local maxima;
     ω → ∞ is the value at 1e40 rad/s (the gain tends to a constant with
-    O(1/ω) corrections). Returns (value, frequency).
+    O(1/ω) corrections). Returns (value, frequency). ``locate``, the same gain in
+    float64 on an array of ω, ranks the grid's points instead of ``func``: it only
+    picks where to refine; every value returned is ``func``'s, in 50 digits.
     """
     ws = [mp.mpf(lo) * (mp.mpf(hi) / lo) ** (mp.mpf(k) / (n - 1)) for k in range(n)]
-    vals = [func(w) for w in ws]
+    vals = [func(w) for w in ws] if locate is None else list(locate(np.array([float(w) for w in ws])))
     local = [k for k in range(1, n - 1) if vals[k] >= vals[k - 1] and vals[k] >= vals[k + 1]]
     local = sorted(local, key=lambda k: -vals[k])[:top]
-    best = (max(vals), ws[vals.index(max(vals))])
+    k_max = max(range(n), key=lambda k: vals[k])
+    best = (func(ws[k_max]) if locate is not None else vals[k_max], ws[k_max])
     invphi = (mp.sqrt(5) - 1) / 2
     for k in local:
         a, b = mp.log(ws[k - 1]), mp.log(ws[k + 1])
@@ -160,7 +173,8 @@ def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True):
 
 @functools.cache
 def _objective_peak(variant, items, n):
-    return peak(lambda w: objective_gain(variant, dict(items), w), n=n)
+    p = dict(items)
+    return peak(lambda w: objective_gain(variant, p, w), n=n, locate=lambda w: objective_gain_float64(variant, p, w))
 
 
 def objective_peak(variant, params, n=600):

@@ -62,10 +62,10 @@ def test_narrow_peak_in_a_row_is_found():
         abs(mp.mpf(10 * w1**2 * 1e-4) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
         + abs((5 + 1j * w) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
     )
-    # the resonance dominates; golden-section around w1 in 50 digits
-    lo, hi = mp.mpf(w1) * (1 - 1e-4), mp.mpf(w1) * (1 + 1e-4)
-    ref = max(gain(lo + (hi - lo) * k / 20000) for k in range(20001))
-    assert float(pk.value) >= float(ref) * (1 - 1e-9)
+    # the resonance dominates: golden section around w1 in 50 digits (its half-power band, 2ζw1 =
+    # 6e-4 rad/s, spans 5 points of the 41 in ±1e-4 w1)
+    ref, _ = peak(gain, lo=w1 * (1 - 1e-4), hi=w1 * (1 + 1e-4), n=41, at_infinity=False)
+    assert float(pk.value) == pytest.approx(float(ref), rel=1e-9)
     assert float(pk.frequency) == pytest.approx(w1, rel=1e-5)
 
 
@@ -84,7 +84,11 @@ def test_unstable_marginal_and_improper_are_infinite():
 def test_sensitivity_peaks_match_mpmath(name, variant, params):
     peaks = ej.sensitivity_peaks(variant, controller(params))
     for key in ("S", "T"):
-        ref_value, _ = peak(lambda w, key=key: abs(three_dof(variant, params, mp.mpc(0, w))[key]), n=400)
+        ref_value, _ = peak(
+            lambda w, key=key: abs(three_dof(variant, params, mp.mpc(0, w))[key]),
+            n=400,
+            locate=lambda w, key=key: np.abs(three_dof(variant, params, 1j * w, num=float)[key]),
+        )
         assert float(peaks[key].value) == pytest.approx(float(ref_value), rel=1e-9)
 
 
@@ -99,8 +103,12 @@ def test_continuous_impedance_margin_matches_mpmath(name, variant, params):
         zv = (s**2 + Dv * s + 200) / s
         return abs(mp.log10(abs(three_dof(variant, params, s)["Z"] / zv)))
 
+    def log_ratio_float64(w):
+        s = 1j * w
+        return np.abs(np.log10(np.abs(three_dof(variant, params, s, num=float)["Z"] * s / (s**2 + Dv * s + 200))))
+
     # on [0.1, 1000] with both end points: dense grid + golden section
-    ref, _ = peak(log_ratio, lo=0.1, hi=1000.0, n=800, at_infinity=False)
+    ref, _ = peak(log_ratio, lo=0.1, hi=1000.0, n=800, at_infinity=False, locate=log_ratio_float64)
     ref = max(ref, log_ratio(mp.mpf("0.1")), log_ratio(mp.mpf(1000)))
     assert float(margin) == pytest.approx(20 * float(ref) - 6.0, abs=1e-9)
     # the continuous margin can only be worse than the thesis-grid margin
