@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 
@@ -46,6 +47,16 @@ def cli(capsys, *args):
     code = main(list(args))
     captured = capsys.readouterr()
     return code, captured.out, captured.err
+
+
+def test_a_verb_called_in_process_keeps_the_host_s_compilation_cache(capsys):
+    """conftest set the session's cache and a 0.2 s threshold before any verb ran: `main` keeps both
+    (it sets ESPIJAX_CACHE and 0 s only in a process without a compilation cache)."""
+    before = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
+    assert before[1] == 0.2
+    code, _, stderr = cli(capsys, "evaluate", "--variant", "2", "--json")
+    assert code == 0, stderr
+    assert (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs) == before
 
 
 def test_evaluate_json_at_the_espi2_start_point(capsys):

@@ -35,14 +35,17 @@ def build_parser() -> Parser:
 
 def _enable_compilation_cache() -> None:
     """Persist kernels between CLI runs: the exported programs (`kernel`: no tracing, no lowering)
-    and XLA's compilations (no compiling). The first run builds both, later runs load them."""
+    and XLA's compilations (no compiling). The first run builds both, later runs load them.
+    A process that already has a compilation cache (``main`` called from a program that set
+    ``jax_compilation_cache_dir``) keeps it and its settings."""
     path = os.environ.get("ESPIJAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "espijax"))
     try:
         os.makedirs(path, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", path)
-        # every program, the small eager ones too: loading one takes milliseconds, compiling it
-        # ~0.03-0.25 s (measured: a warm optimize spends 1.7-1.8 s in XLA against 2.2-2.4 s at 0.2 s)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        if jax.config.jax_compilation_cache_dir is None:
+            jax.config.update("jax_compilation_cache_dir", path)
+            # every program, the small eager ones too: loading one takes milliseconds, compiling it
+            # ~0.03-0.25 s (measured: a warm optimize spends 1.7-1.8 s in XLA against 2.2-2.4 s at 0.2 s)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         set_kernel_cache_dir(path)
     except OSError:
         set_kernel_cache_dir(None)  # read-only home: run without the caches
