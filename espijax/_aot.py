@@ -136,6 +136,26 @@ def strong_jit(fun: Callable) -> Callable:
     return call
 
 
+def _default_device():
+    given = jax.config.jax_default_device
+    if isinstance(given, jax.Device):
+        return given
+    return jax.devices(given)[0] if isinstance(given, str) else jax.devices()[0]
+
+
+def _uncommitted(x):
+    """``x`` as jit sees an array that it places itself, where ``x`` is a CPU array committed to the
+    default device alone: jit lowers a committed and an uncommitted argument as two programs, so a
+    loaded kernel called first with numpy and then with an earlier call's result compiled twice
+    (measured: `identify`'s `_lm`, 1.9 s each). A host copy on the CPU only; anything else (a weak
+    type, another device, several devices, an accelerator) is left as it is."""
+    if isinstance(x, jax.Array) and x.committed and not x.weak_type:
+        devices = x.sharding.device_set
+        if len(devices) == 1 and devices == {_default_device()} and next(iter(devices)).platform == "cpu":
+            return np.asarray(x)
+    return x
+
+
 def _leaf_spec(x) -> list:
     s = spec(x)
     return [list(s.shape), str(s.dtype), bool(s.weak_type)]
@@ -344,7 +364,7 @@ class Kernel:
                 pass
         if folder is None:
             return self._jit(*args)
-        return self._program(folder, statics, leaves, tree, text, digest)(*leaves)
+        return self._program(folder, statics, leaves, tree, text, digest)(*map(_uncommitted, leaves))
 
 
 def kernel(

@@ -178,6 +178,30 @@ def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):
     np.testing.assert_allclose(via.poles, plain.poles, rtol=1e-12)
 
 
+def test_a_numpy_a_committed_and_a_result_argument_share_one_loaded_program(cache):
+    """jit lowers a committed argument and an uncommitted one as two programs; a loaded kernel fed
+    numpy first and then an earlier call's result (committed to the device) must lower once."""
+    k = ej.kernel(lambda x: 2.0 * x, name="tests.commitment")
+    lowered = []
+
+    def listen(name, _seconds, **kw):
+        if name.endswith("jaxpr_to_mlir_module_duration") and kw.get("fun_name") == "jit(commitment)":
+            lowered.append(name)
+
+    x = np.arange(3.0)
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        a = k(x)
+        b = k(jax.device_put(x, jax.devices()[0]))
+        c = k(a)
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert len(lowered) == 1, lowered
+    np.testing.assert_array_equal(np.asarray(a), 2 * x)
+    np.testing.assert_array_equal(np.asarray(b), 2 * x)
+    np.testing.assert_array_equal(np.asarray(c), 4 * x)
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass
 class _Box:
