@@ -62,8 +62,9 @@ def test_narrow_peak_in_a_row_is_found():
         abs(mp.mpf(10 * w1**2 * 1e-4) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
         + abs((5 + 1j * w) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
     )
-    # the resonance dominates: golden section around w1 in 50 digits (its half-power band, 2ζw1 =
-    # 6e-4 rad/s, spans 5 points of the 41 in ±1e-4 w1)
+    # the resonance dominates: golden section around w1 in 50 digits. The 41 points in ±1e-4 w1 are
+    # 1.5e-3 rad/s apart, wider than the half-power band (2ζw1 = 6e-4 rad/s), but the gain is unimodal
+    # there, so the peak lies between the best point's neighbours, which bracket the refinement
     ref, _ = peak(gain, lo=w1 * (1 - 1e-4), hi=w1 * (1 + 1e-4), n=41, at_infinity=False)
     assert float(pk.value) == pytest.approx(float(ref), rel=1e-9)
     assert float(pk.frequency) == pytest.approx(w1, rel=1e-5)
