@@ -346,7 +346,7 @@ class Kernel:
         if kwargs:  # keyword arguments by position: one signature however the call spells them
             args = inspect.signature(self.fun).bind(*args, **kwargs).args
         folder = kernel_cache_dir()
-        if not _trace_state_clean() or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
+        if not outside_trace(args):
             return self._inline(*args)
         if folder is None and not self._pending and not self._compiled:
             return self._jit(*args)
