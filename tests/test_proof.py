@@ -26,6 +26,7 @@ from espijax.proof import (
     exact_miso_loop,
     exact_siso_loop,
     is_hurwitz_exact,
+    isolate_roots,
     prove_point,
     right_half_plane_roots,
 )
@@ -107,6 +108,48 @@ def test_sturm_counts_the_distinct_real_roots_in_an_interval(roots, a, width):
             p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
     b = a + width
     assert count_roots(p, a, b) == len({r for r in roots if a < r <= b})
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.fractions(-20, 20, max_denominator=50), min_size=1, max_size=6, unique=True),
+    st.lists(st.integers(1, 3), min_size=7, max_size=7),
+    st.fractions(-25, 25, max_denominator=7),
+    st.fractions(0, 30, max_denominator=7),
+    st.sampled_from([Fraction(1, 10**9), Fraction(1, 1000), Fraction(1, 3), Fraction(100)]),
+    st.sampled_from(["none", "a", "midpoint", "b"]),
+)
+def test_isolated_root_intervals_each_hold_one_root_and_are_narrow(roots, multiplicity, a, length, width, extra):
+    # p = Π (x - r_i)^m_i (x² + 1), with a root drawn on a, on b or on the first bisection point:
+    # each interval (lo, hi] holds exactly one distinct r_i of (a, b], in order
+    b = a + length
+    roots += {"none": [], "a": [a], "midpoint": [a + length / 2], "b": [b]}[extra]
+    p = (Fraction(1), Fraction(0), Fraction(1))
+    for r, m in zip(roots, multiplicity, strict=False):
+        for _ in range(m):
+            p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    inside = sorted({r for r in roots if a < r <= b})
+    intervals = isolate_roots(p, a, b, width)
+    assert len(intervals) == len(inside)
+    for (lo, hi), r in zip(intervals, inside, strict=True):  # sorted, so the k-th holds the k-th root
+        assert a <= lo < r <= hi <= b and hi - lo <= width
+    assert all(h1 <= l2 for (_, h1), (l2, _) in zip(intervals, intervals[1:], strict=False))  # disjoint
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_roots_over_twenty_decades_are_isolated_from_a_loose_bound(sign):
+    # roots at ±1e-9 ... ±1e11 (as ω² spreads over the thesis's 1e-3 ... 1e7 rad/s), some double,
+    # from the interval (0, 2^200] (or its mirror): each interval, 1e-12 wide, holds its own root
+    roots = [sign * Fraction(10) ** k for k in range(-9, 12, 2)] + [sign * Fraction(3, 7)]
+    p = (Fraction(1),)
+    for i, r in enumerate(roots):
+        for _ in range(1 + i % 2):
+            p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    a, b = (Fraction(0), Fraction(2) ** 200) if sign > 0 else (-(Fraction(2) ** 200), Fraction(0))
+    intervals = isolate_roots(p, a, b, Fraction(1, 10**12))
+    assert len(intervals) == len(roots)
+    for (lo, hi), r in zip(intervals, sorted(roots), strict=True):
+        assert lo < r <= hi and hi - lo <= Fraction(1, 10**12)
 
 
 # ---- the exact loops against the 50-digit models ----

@@ -23,7 +23,7 @@ from ._claims import CLAIM_RTOL, Verdict, check_point, proof_json, proof_line, p
 from ._files import ResultPoint, attach_proofs, points_of, read_points
 from ._loops import ExactLoop, exact_miso_loop, exact_siso_loop
 from ._prove import ExactProblem, LoopProof, PointProof, exact_controller, prove_point
-from ._sturm import count_roots, right_half_plane_roots, sturm_sequence
+from ._sturm import count_roots, isolate_roots, right_half_plane_roots, sturm_sequence
 from ._sturm import is_hurwitz as is_hurwitz_exact  # espijax.is_hurwitz is the float test
 
 
@@ -49,6 +49,7 @@ __all__ = [
     "attach_proofs",
     "check_point",
     "count_roots",
+    "isolate_roots",
     "exact_controller",
     "exact_miso_loop",
     "exact_siso_loop",

@@ -69,7 +69,8 @@ def count_roots(p: Poly, a, b, seq: list[tuple[int, ...]] | None = None) -> int:
 
 def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tuple[Fraction, Fraction]]:
     """Disjoint intervals ``(lo, hi]``, each holding exactly one distinct real root of p in ``(a, b]``,
-    narrowed by bisection until ``hi - lo <= width`` (exact Sturm counts)."""
+    ``hi - lo <= width``: splitting (`_split`) by exact Sturm counts until each interval holds one
+    root, then by the sign of the square-free part alone (`_narrow`)."""
     seq = sturm_sequence(p)
     out = []
     stack = [(Fraction(a), Fraction(b), count_roots(p, a, b, seq))]
@@ -77,13 +78,53 @@ def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tu
         lo, hi, n = stack.pop()
         if n == 0:
             continue
-        if n == 1 and hi - lo <= width:
-            out.append((lo, hi))
+        if n == 1:
+            out.append(_narrow(seq[0], lo, hi, width))
             continue
-        mid = (lo + hi) / 2
+        mid = _split(lo, hi)
         left = count_roots(p, lo, mid, seq)
         stack += [(mid, hi, n - left), (lo, mid, left)]
     return sorted(out)
+
+
+def _split(lo: Fraction, hi: Fraction) -> Fraction:
+    """A point strictly inside ``(lo, hi)``: 0 where the interval holds it; where one end's magnitude
+    is more than 4 times the other's (1 for an end at 0), a power of two near their geometric mean,
+    so that a root bound of 1e30 comes down to a root at 1e-3 in a few dozen splits where halving
+    takes a hundred; else the midpoint."""
+    if lo < 0 < hi:
+        return Fraction(0)
+    a, b = (lo, hi) if lo >= 0 else (-hi, -lo)  # 0 <= a < b
+    small = a if a > 0 else Fraction(1)
+    if b > 4 * small:
+        mid = Fraction(2) ** ((_log2(small) + _log2(b)) // 2) * (1 if lo >= 0 else -1)
+        if lo < mid < hi:
+            return mid
+    return (lo + hi) / 2
+
+
+def _log2(x: Fraction) -> int:
+    """``log2 x`` to within 1, for x > 0."""
+    return x.numerator.bit_length() - x.denominator.bit_length()
+
+
+def _narrow(q: tuple[int, ...], lo: Fraction, hi: Fraction, width: Fraction) -> tuple[Fraction, Fraction]:
+    """``(lo', hi'] ⊆ (lo, hi]`` with ``hi' - lo' <= width`` around the one root r of the square-free q
+    in ``(lo, hi]``. r is simple, so q has the sign of q(hi) on (r, hi] and the other sign on
+    (lo, r): one evaluation of q per split, where a Sturm count evaluates the whole sequence."""
+    s_hi = sign_at(q, hi)
+    while hi - lo > width:
+        if s_hi == 0:  # r = hi
+            return max(lo, hi - width), hi
+        mid = _split(lo, hi)
+        s_mid = sign_at(q, mid)
+        if s_mid == 0:  # r = mid
+            return max(lo, mid - width), mid
+        if s_mid == s_hi:
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
 
 
 def routh_first_column(p: Poly) -> list[Fraction] | None:
