@@ -253,10 +253,19 @@ def miso_linear_solve(variant, p, omega, plant=PLANT, observer_gain=None, deriva
             KO = mpf(observer_gain)  # momentum observer: (s + K_O) τ̂ = K_O (M s q̇_n - K(θ_n - q_n))
             observer = lin((s + KO, tau_hat), (-KO * M * s * V - KO * K, q_n), (KO * K, th_n))
         rows = [link, motor, qm_row, observer, law]
-        A = mp.matrix([r[0] for r in rows])
-        X = mp.inverse(A) * mp.matrix([[-r[1][j] for j in range(3)] for r in rows])  # A x = -W w
-        for j, key in enumerate(("u_nq", "u_ntheta", "u_tau")):
-            out[key].append(complex(X[4, j]))
-        out["Z"].append(complex(1 / (s * X[0, 2])))
-        out["det"].append(complex(mp.det(A)))
+        x, det = _solve_columns(mp.matrix([r[0] for r in rows]), [[-r[1][j] for r in rows] for j in range(3)])
+        for j, key in enumerate(("u_nq", "u_ntheta", "u_tau")):  # A x = -W w, one column per input
+            out[key].append(complex(x[j][4]))
+        out["Z"].append(complex(1 / (s * x[2][0])))
+        out["det"].append(complex(det))
     return out
+
+
+def _solve_columns(A, columns):
+    """``(solutions, det A)`` from one LU factorisation of A (partial pivoting), 20 guard digits:
+    ``det A = ±Π U_ii``, the sign that of the row permutation."""
+    with mp.extradps(20):
+        lu, perm = mp.mp.LU_decomp(A.copy())
+        solutions = [mp.mp.U_solve(lu, mp.mp.L_solve(lu, mp.matrix(b), perm)) for b in columns]
+        det = mp.fprod(lu[i, i] for i in range(A.rows)) * (-1) ** sum(i != k for i, k in enumerate(perm))
+    return solutions, det
