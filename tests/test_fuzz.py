@@ -69,6 +69,16 @@ def independent_margin(variant, p, plant, ref=ej.Reference(), band=6.0):
     return float(np.max(np.abs(20 * np.log10(np.abs(Z / Zv))))) - band
 
 
+# The certificate's own program at XLA's default optimisation level, not the suite's level 0
+# (conftest): run on 10,048 points its execution outweighs the compile (measured: 2.4 s against
+# 6.0 s to run, 1.7 s against 0.8 s to compile); the same function, so the same certificate
+_certify_fuzz = jax.jit(
+    certify_chunk.fun,
+    static_argnums=0,
+    compiler_options={**ej.CPU_COMPILER_OPTIONS, "xla_backend_optimization_level": 2},
+)
+
+
 @pytest.fixture(scope="module")
 def fuzz():
     """The 10,048 cases and their certificates, computed once for the module."""
@@ -99,7 +109,7 @@ def fuzz():
         weight=ej.Weight(jnp.full(PROBLEMS, f(150.0)), jnp.full(PROBLEMS, f(100.0))),
         band=jnp.full(PROBLEMS, f(6.0)),
     )
-    cert = jax.tree.map(np.asarray, certify_chunk(True, problems, jnp.asarray(z)))
+    cert = jax.tree.map(np.asarray, _certify_fuzz(True, problems, jnp.asarray(z)))
     return variants, plants, theta, z, cert
 
 
