@@ -70,8 +70,8 @@ def independent_margin(variant, p, plant, ref=ej.Reference(), band=6.0):
 
 
 # The certificate's own program at XLA's default optimisation level, not the suite's level 0
-# (conftest): run on 10,048 points its execution outweighs the compile (measured: 2.4 s against
-# 6.0 s to run, 1.7 s against 0.8 s to compile); the same function, so the same certificate
+# (conftest): on 10,048 points its run outweighs the compile (measured in one process: 3.3 s
+# against 7.3 s to run, 3.1 s against 1.2 s to compile); the same function, the same certificate
 _certify_fuzz = jax.jit(
     certify_chunk.fun,
     static_argnums=0,
