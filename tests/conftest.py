@@ -65,6 +65,16 @@ SHELL_RUN_SPECS = {
 }
 
 
+#: files run after all others: the artefact tests' evaluate program is the one the shell's
+#: `reproduce` compiles, so from the session's cache it is loaded, where first in the session
+#: (alphabetically) it was compiled twice at once, beside that run (measured: 8.0 s and 8.5 s)
+RUN_LAST = ("test_aot.py",)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    items.sort(key=lambda item: item.nodeid.split("::")[0].endswith(RUN_LAST))  # stable: else as collected
+
+
 def pytest_collection_finish(session):
     for name, (marker, args) in SHELL_RUN_SPECS.items():
         if not any(marker in item.nodeid for item in session.items):
