@@ -179,10 +179,12 @@ def test_gradient_of_frequency_response_matches_finite_differences(key):
         c = ej.Controller(*jnp.exp(x))
         return jnp.sum(jnp.log(jnp.abs(ej.freqresp(ej.transfer_functions(2, c)[key], w))))
 
-    f = jax.jit(f)
-    g = np.asarray(jax.jit(jax.grad(f))(x0))
+    value_and_grad = jax.jit(jax.value_and_grad(f))  # one program for both
+    g = np.asarray(value_and_grad(x0)[1])
     h = 1e-6
-    fd = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(5)])
+    fd = np.array(
+        [(value_and_grad(x0.at[i].add(h))[0] - value_and_grad(x0.at[i].add(-h))[0]) / (2 * h) for i in range(5)]
+    )
     assert np.all(np.isfinite(g))
     # central differences with h = 1e-6 in log-parameters: truncation ~h², rounding ~eps/h
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)

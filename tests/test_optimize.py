@@ -76,10 +76,10 @@ def test_soft_margin_tends_to_the_grid_margin():
 
 
 _FD_CONFIG = ej.SurrogateConfig(tau=0.01, tau_c=0.05, rho=30.0, delta=0.02)
-# the problem (variant included) is traced: one compilation per parameter set, shared by variants
-_surrogate_jit = jax.jit(lambda prob, z, free: ej.surrogate(prob, z, free, _FD_CONFIG), static_argnums=2)
-_surrogate_grad = jax.jit(
-    jax.grad(lambda prob, z, free: ej.surrogate(prob, z, free, _FD_CONFIG), argnums=1), static_argnums=2
+# the problem (variant included) is traced: one compilation per parameter set, shared by variants;
+# one program for the value (of the finite differences) and the gradient
+_surrogate_value_and_grad = jax.jit(
+    jax.value_and_grad(lambda prob, z, free: ej.surrogate(prob, z, free, _FD_CONFIG), argnums=1), static_argnums=2
 )
 
 
@@ -91,8 +91,8 @@ def test_surrogate_gradient_matches_finite_differences(variant, free):
         c = ej.from_thesis(variant, ej.thesis_vector(variant, ej.START[variant]))
         z0 = jnp.log(jnp.stack([c.Kq, c.Km, c.Dq, c.Deta, c.m]))
     z0 = z0 + 0.05  # off the start point, so the penalty is active for some cases
-    f = lambda z: _surrogate_jit(prob, z, free)  # noqa: E731
-    g = np.asarray(_surrogate_grad(prob, z0, free))
+    f = lambda z: _surrogate_value_and_grad(prob, z, free)[0]  # noqa: E731
+    g = np.asarray(_surrogate_value_and_grad(prob, z0, free)[1])
     h = 1e-6
     fd = np.array([(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in range(z0.size)])
     # central differences, h = 1e-6 in log space: truncation ~h² and rounding ~eps/h
@@ -108,10 +108,12 @@ def test_exact_objective_gradient_wrt_plant_reference_and_weight():
         return ej.exact_objective(prob, z, False)
 
     x0 = jnp.log(jnp.asarray([1.0, 0.598, 374.0, 200.0, 150.0, 100.0]))
-    f = jax.jit(f)
-    g = np.asarray(jax.jit(jax.grad(f))(x0))
+    value_and_grad = jax.jit(jax.value_and_grad(f))  # one program for both
+    g = np.asarray(value_and_grad(x0)[1])
     h = 1e-6
-    fd = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(6)])
+    fd = np.array(
+        [(value_and_grad(x0.at[i].add(h))[0] - value_and_grad(x0.at[i].add(-h))[0]) / (2 * h) for i in range(6)]
+    )
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)
 
 

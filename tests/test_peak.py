@@ -158,11 +158,12 @@ def test_hinf_gradient_matches_finite_differences():
         row = ej.objective_row(v, ej.from_thesis(v, jnp.exp(x)))
         return ej.hinf_norm(row.num, row.den).value
 
-    f, grad = jax.jit(objective), jax.jit(jax.grad(objective))  # traced variant: compiled once
+    value_and_grad = jax.jit(jax.value_and_grad(objective))  # traced variant: one program for all, and both
+    f = lambda x, v: value_and_grad(x, v)[0]  # noqa: E731
     for variant, named in ((2, ej.START[2]), (2, ej.TABLE_4_1[2]), (4, ej.START[4])):
         x0 = jnp.log(ej.thesis_vector(variant, named))
         v = jnp.asarray(variant)
-        g = np.asarray(grad(x0, v))
+        g = np.asarray(value_and_grad(x0, v)[1])
         h = 1e-5
         fd = np.array([(f(x0.at[i].add(h), v) - f(x0.at[i].add(-h), v)) / (2 * h) for i in range(2)])
         # central differences of a max-function: O(h²) truncation away from ties
