@@ -133,7 +133,8 @@ def objective_gain_float64(variant, p, omega, KN=150.0, wc=100.0, plant=PLANT):
 def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True, locate=None):
     """Max of a scalar gain function over [lo, hi] (and ω → ∞), to ~40 digits.
 
-    Dense log grid, then golden-section refinement around the best local maxima;
+    Dense log grid, then Brent's refinement (golden section with parabolic steps) in log ω around
+    the best local maxima, to 1e-25 in log ω (the flatness of a maximum in 50 digits);
     ω → ∞ is the value at 1e40 rad/s (the gain tends to a constant with
     O(1/ω) corrections). Returns (value, frequency). ``locate``, the same gain in
     float64 on an array of ω, ranks the grid's points instead of ``func``: it only
@@ -145,23 +146,8 @@ def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True, locate=None):
     local = sorted(local, key=lambda k: -vals[k])[:top]
     k_max = max(range(n), key=lambda k: vals[k])
     best = (func(ws[k_max]) if locate is not None else vals[k_max], ws[k_max])
-    invphi = (mp.sqrt(5) - 1) / 2
     for k in local:
-        a, b = mp.log(ws[k - 1]), mp.log(ws[k + 1])
-        f = lambda u: func(mp.exp(u))  # noqa: E731
-        c, d = b - invphi * (b - a), a + invphi * (b - a)
-        fc, fd = f(c), f(d)
-        for _ in range(120):
-            if fc > fd:
-                b, d, fd = d, c, fc
-                c = b - invphi * (b - a)
-                fc = f(c)
-            else:
-                a, c, fc = c, d, fd
-                d = a + invphi * (b - a)
-                fd = f(d)
-        u = (a + b) / 2
-        v = f(u)
+        u, v = _brent_max(lambda u: func(mp.exp(u)), mp.log(ws[k - 1]), mp.log(ws[k + 1]))
         if v > best[0]:
             best = (v, mp.exp(u))
     if at_infinity:
@@ -169,6 +155,49 @@ def peak(func, lo=1e-2, hi=1e6, n=2000, top=3, at_infinity=True, locate=None):
         if v_inf >= best[0]:
             best = (v_inf, mp.inf)
     return best
+
+
+def _brent_max(f, a, b, tol=mp.mpf(10) ** -25, max_evaluations=300):
+    """``(u, f(u))`` at the maximum of f on [a, b] by Brent's method (Brent 1973, "Algorithms for
+    Minimization without Derivatives", ch. 5): golden-section steps, parabolic ones where they fall
+    inside the bracket and shrink it; the bracket ends once ``|u - mid| <= 2 tol (1 + |u|) - half``."""
+    golden = (3 - mp.sqrt(5)) / 2
+    x = w = v = a + golden * (b - a)
+    fx = fw = fv = -f(x)
+    d = e = mp.mpf(0)
+    for _ in range(max_evaluations):
+        mid = (a + b) / 2
+        tol1 = tol * (1 + abs(x))
+        if abs(x - mid) <= 2 * tol1 - (b - a) / 2:
+            break
+        parabolic = False
+        if abs(e) > tol1:  # a parabola through x, w, v
+            r = (x - w) * (fx - fv)
+            q = (x - v) * (fx - fw)
+            p = (x - v) * q - (x - w) * r
+            q = 2 * (q - r)
+            p = -p if q > 0 else p
+            q = abs(q)
+            e_before, e = e, d
+            if abs(p) < abs(q * e_before / 2) and q * (a - x) < p < q * (b - x):
+                d, parabolic = p / q, True
+                if (x + d) - a < 2 * tol1 or b - (x + d) < 2 * tol1:
+                    d = tol1 if mid >= x else -tol1
+        if not parabolic:
+            e = (a - x) if x >= mid else (b - x)
+            d = golden * e
+        u = x + (d if abs(d) >= tol1 else (tol1 if d >= 0 else -tol1))
+        fu = -f(u)
+        if fu <= fx:
+            a, b = (x, b) if u >= x else (a, x)
+            v, w, x, fv, fw, fx = w, x, u, fw, fx, fu
+        else:
+            a, b = (u, b) if u < x else (a, u)
+            if fu <= fw or w == x:
+                v, w, fv, fw = w, u, fw, fu
+            elif fu <= fv or v in (x, w):
+                v, fv = u, fu
+    return x, -fx
 
 
 @functools.cache

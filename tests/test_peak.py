@@ -30,7 +30,7 @@ def padded(*coeffs):
 def test_objective_hinf_matches_mpmath(name, variant, params):
     pk = ej.objective(variant, controller(params))
     ref_value, ref_freq = objective_peak(variant, params)
-    # 1e-9 is the bound; the reference is refined to ~1e-30 by golden section
+    # 1e-9 is the bound; the reference is refined to 1e-25 in log ω (Brent), ~40 digits in value
     assert float(pk.value) == pytest.approx(float(ref_value), rel=1e-9)
     if ref_freq == mp.inf:
         assert math.isinf(float(pk.frequency))
@@ -62,7 +62,7 @@ def test_narrow_peak_in_a_row_is_found():
         abs(mp.mpf(10 * w1**2 * 1e-4) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
         + abs((5 + 1j * w) / ((w1**2 - w**2 + 2j * z * w1 * w) * (10 + 1j * w))) ** 2
     )
-    # the resonance dominates: golden section around w1 in 50 digits. The 41 points in ±1e-4 w1 are
+    # the resonance dominates: Brent's refinement around w1 in 50 digits. The 41 points in ±1e-4 w1 are
     # 1.5e-3 rad/s apart, wider than the half-power band (2ζw1 = 6e-4 rad/s), but the gain is unimodal
     # there, so the peak lies between the best point's neighbours, which bracket the refinement
     ref, _ = peak(gain, lo=w1 * (1 - 1e-4), hi=w1 * (1 + 1e-4), n=41, at_infinity=False)
@@ -108,7 +108,7 @@ def test_continuous_impedance_margin_matches_mpmath(name, variant, params):
         s = 1j * w
         return np.abs(np.log10(np.abs(three_dof(variant, params, s, num=float)["Z"] * s / (s**2 + Dv * s + 200))))
 
-    # on [0.1, 1000] with both end points: dense grid + golden section
+    # on [0.1, 1000] with both end points: dense grid + Brent's refinement
     ref, _ = peak(log_ratio, lo=0.1, hi=1000.0, n=800, at_infinity=False, locate=log_ratio_float64)
     ref = max(ref, log_ratio(mp.mpf("0.1")), log_ratio(mp.mpf(1000)))
     assert float(margin) == pytest.approx(20 * float(ref) - 6.0, abs=1e-9)
