@@ -294,7 +294,7 @@ def _solve_columns(A, columns):
     """``(solutions, det A)`` from one LU factorisation of A (partial pivoting), 20 guard digits:
     ``det A = ±Π U_ii``, the sign that of the row permutation."""
     with mp.extradps(20):
-        lu, perm = mp.mp.LU_decomp(A.copy())
+        lu, perm = mp.mp.LU_decomp(A)  # a copy: A itself is kept
         solutions = [mp.mp.U_solve(lu, mp.mp.L_solve(lu, mp.matrix(b), perm)) for b in columns]
         det = mp.fprod(lu[i, i] for i in range(A.rows)) * (-1) ** sum(i != k for i, k in enumerate(perm))
     return solutions, det
