@@ -100,7 +100,7 @@ def test_import_espijax_loads_neither_matplotlib_nor_scipy():
 
 
 #: what the proof stage may import: the standard library and espijax's base modules, nothing of JAX
-PROOF_ALLOWED = {"__future__", "dataclasses", "fractions", "functools", "json", "math", "pathlib", "typing"}
+PROOF_ALLOWED = {"__future__", "dataclasses", "decimal", "fractions", "functools", "json", "math", "pathlib", "typing"}
 
 
 @pytest.mark.parametrize("path", sorted((PACKAGE / "proof").glob("*.py")), ids=lambda p: p.name)

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from reference import miso_linear_solve, objective_gain, objective_peak, three_dof
 from test_fuzz import independent_poles
 
+import espijax as ej
 from espijax.proof import (
     ExactProblem,
     check_point,
@@ -27,6 +28,7 @@ from espijax.proof import (
     exact_siso_loop,
     is_hurwitz_exact,
     isolate_roots,
+    proof_line,
     prove_point,
     right_half_plane_roots,
 )
@@ -265,6 +267,36 @@ def test_the_unstable_negative_x_and_m_optimum_is_proven_unstable():
     claims = {"stable": True, "hinf": 3.599243478376, "certified": True}
     verdicts = {v.claim: v.status for v in check_point("negative", claims, proof)}
     assert verdicts == {"stable": "refuted", "hinf": "refuted", "certified": "refuted"}
+
+
+#: the certified optima of `espijax optimize --variant all` (seed 0) as printed: their continuous bands
+#: are proven outside on an interval (Section 4.2: the grid hides a dip between its points)
+PRINTED_OPTIMA = [
+    (1, {"X": 5.398030568791927}),
+    (2, {"X": 2.7193532303315426, "m": 0.3909134396276584}),
+    (3, {"Km": 1154.6430160326865}),
+    (4, {"Km": 801.6539623533926, "m": 0.22148136475028982}),
+]
+
+
+@pytest.mark.parametrize("variant,named", PRINTED_OPTIMA, ids=[f"espi{v}" for v, _ in PRINTED_OPTIMA])
+def test_the_printed_proof_line_rounds_each_bound_the_way_that_keeps_it_true(variant, named):
+    """The enclosure printed holds the proven one (lo down, hi up) and the proven-outside interval
+    printed lies inside the proven one (start up, end down), each within one unit of its last digit."""
+    import re
+
+    c = ej.from_thesis(variant, ej.thesis_vector(variant, named))
+    proof = prove_point(variant, {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}, DEFAULT)
+    line = proof_line(proof)
+    lo, hi = map(Fraction, re.search(r"‖·‖∞ ∈ \[([^,]+), ([^\]]+)\]", line).groups())
+    enc = proof.hinf
+    assert lo <= Fraction(enc.lo) and Fraction(enc.hi) <= hi, line
+    assert Fraction(enc.lo) - lo < lo * Fraction(1, 10**11) and hi - Fraction(enc.hi) < hi * Fraction(1, 10**11)
+    band = proof.loops[0].continuous_band
+    assert band.inside is False  # the reason these points are here
+    a, b = map(Fraction, re.search(r"on ω ∈ \[([^,]+), ([^\]]+)\]", line).groups())
+    assert Fraction(band.outside_on[0]) <= a < b <= Fraction(band.outside_on[1]), line
+    assert a - Fraction(band.outside_on[0]) < a * Fraction(1, 10**8), line
 
 
 # ---- the band: a point 1e-9 dB outside ----

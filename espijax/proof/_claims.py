@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from decimal import ROUND_CEILING, ROUND_FLOOR, Context, Decimal
 
 from ._prove import PointProof, prove_point
 
@@ -141,7 +142,7 @@ def _stability(proof: PointProof) -> str:
         if s.right_half_plane_roots is None
         else f"{s.right_half_plane_roots} root(s) with Re ≥ 0"
     )
-    root = f", a real root in [{s.real_root[0]:.6g}, {s.real_root[1]:.6g}]" if s.real_root else ""
+    root = f", a real root in {_interval(*s.real_root, 6, outward=True)}" if s.real_root else ""
     return f"unstable: {n}{root}"
 
 
@@ -160,7 +161,7 @@ def _continuous_where(proof: PointProof) -> str:
     for lp in proof.loops:
         cb = lp.continuous_band
         if cb.inside is False:
-            return f" (on ω ∈ [{cb.outside_on[0]:.9g}, {cb.outside_on[1]:.9g}] rad/s, {cb.side} side)"
+            return f" (on ω ∈ {_interval(*cb.outside_on, 9, outward=False)} rad/s, {cb.side} side)"
     return ""
 
 
@@ -189,11 +190,31 @@ def _outside_json(o: tuple[float, float, str]) -> dict:
     return {"frequency": o[0], "excess_db": o[1], "side": o[2]}
 
 
+def _interval(lo: float, hi: float, digits: int, outward: bool) -> str:
+    """``[lo, hi]`` in ``digits`` significant digits, each end rounded the safe way: the printed
+    interval holds [lo, hi] (``outward``: an enclosure, a root's bracket) or lies inside it (a
+    proven-outside interval), so the printed claim is as true as the proven one. Inward, a few more
+    digits are taken where the interval is narrower than the last one."""
+    while True:
+        a, b = _directed(lo, digits, up=not outward), _directed(hi, digits, up=outward)
+        if outward or digits >= 15 or float(a) <= float(b):
+            return f"[{a}, {b}]"
+        digits += 1
+
+
+def _directed(x: float, digits: int, up: bool) -> str:
+    """x in ``digits`` (≤ 15) significant digits, rounded toward +∞ (``up``) or -∞, as ``:g`` writes it."""
+    if not math.isfinite(x):
+        return f"{x:g}"
+    rounded = Context(prec=digits, rounding=ROUND_CEILING if up else ROUND_FLOOR).plus(Decimal(x))
+    return f"{float(rounded):.{digits}g}"  # the float nearest a ≤15-digit decimal prints as that decimal
+
+
 def proof_line(proof: PointProof) -> str:
     """The proof of a point in one line of text."""
     enc = proof.hinf
     stable = "stable" if proof.stable else "UNSTABLE"
-    hinf = "‖·‖∞ = ∞ (unstable)" if enc is None else f"‖·‖∞ ∈ [{enc.lo:.12g}, {enc.hi:.12g}]"
+    hinf = "‖·‖∞ = ∞ (unstable)" if enc is None else f"‖·‖∞ ∈ {_interval(enc.lo, enc.hi, 12, outward=True)}"
     if enc is not None and not enc.proven:
         hinf += " (upper bound not proven)"
     grid = f"grid band {_band_word(proof.grid_band_inside)}{_grid_where(proof)}"
