@@ -66,8 +66,8 @@ SHELL_RUN_SPECS = {
 
 
 #: files run after all others. First in the session (alphabetically), the artefact tests compiled
-#: evaluate twice (with and without an artefact) beside the shell runs, 8.0 s and 8.5 s of XLA on a
-#: slow day; last, the artefact is a persistent-cache hit of the session's evaluate program (the
+#: evaluate twice (with and without an artefact) beside the shell runs, 8.0 s and 8.5 s of XLA in a
+#: slow run; last, the artefact is a persistent-cache hit of the session's evaluate program (the
 #: one the CLI tests and the shell's `reproduce` use) and the plain compile runs once those are done
 RUN_LAST = ("test_aot.py",)
 
