@@ -96,6 +96,14 @@ def test_routh_counts_the_right_half_plane_roots_that_numpy_finds(pairs):
     assert rhp == expected if rhp is not None else expected > 0
 
 
+def from_roots(roots, base=(Fraction(1),)):
+    """``base(x) · Π (x - r)`` over ``roots`` (repeat a root for its multiplicity), ascending coefficients."""
+    p = tuple(base)
+    for r in roots:
+        p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    return p
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.lists(st.fractions(-20, 20, max_denominator=50), min_size=1, max_size=7),
@@ -104,10 +112,7 @@ def test_routh_counts_the_right_half_plane_roots_that_numpy_finds(pairs):
 )
 def test_sturm_counts_the_distinct_real_roots_in_an_interval(roots, a, width):
     # p = Π (x - r_i)² (x² + 1): double roots and a complex pair, so the count is of distinct roots
-    p = (Fraction(1), Fraction(0), Fraction(1))
-    for r in roots:
-        for _ in range(2):
-            p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    p = from_roots([r for r in roots for _ in range(2)], base=(Fraction(1), Fraction(0), Fraction(1)))
     b = a + width
     assert count_roots(p, a, b) == len({r for r in roots if a < r <= b})
 
@@ -122,14 +127,12 @@ def test_sturm_counts_the_distinct_real_roots_in_an_interval(roots, a, width):
     st.sampled_from(["none", "a", "midpoint", "b"]),
 )
 def test_isolated_root_intervals_each_hold_one_root_and_are_narrow(roots, multiplicity, a, length, width, extra):
-    # p = Π (x - r_i)^m_i (x² + 1), with a root drawn on a, on b or on the first bisection point:
+    # p = Π (x - r_i)^m_i (x² + 1), with a root drawn on a, on b or on the midpoint of (a, b]:
     # each interval (lo, hi] holds exactly one distinct r_i of (a, b], in order
     b = a + length
     roots += {"none": [], "a": [a], "midpoint": [a + length / 2], "b": [b]}[extra]
-    p = (Fraction(1), Fraction(0), Fraction(1))
-    for r, m in zip(roots, multiplicity, strict=False):
-        for _ in range(m):
-            p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    repeated = [r for r, m in zip(roots, multiplicity, strict=False) for _ in range(m)]
+    p = from_roots(repeated, base=(Fraction(1), Fraction(0), Fraction(1)))
     inside = sorted({r for r in roots if a < r <= b})
     intervals = isolate_roots(p, a, b, width)
     assert len(intervals) == len(inside)
@@ -143,10 +146,7 @@ def test_roots_over_twenty_decades_are_isolated_from_a_loose_bound(sign):
     # roots at ±1e-9 ... ±1e11 (as ω² spreads over the thesis's 1e-3 ... 1e7 rad/s), some double,
     # from the interval (0, 2^200] (or its mirror): each interval, 1e-12 wide, holds its own root
     roots = [sign * Fraction(10) ** k for k in range(-9, 12, 2)] + [sign * Fraction(3, 7)]
-    p = (Fraction(1),)
-    for i, r in enumerate(roots):
-        for _ in range(1 + i % 2):
-            p = tuple((p[k - 1] if k else 0) - r * (p[k] if k < len(p) else 0) for k in range(len(p) + 1))
+    p = from_roots([r for i, r in enumerate(roots) for _ in range(1 + i % 2)])
     a, b = (Fraction(0), Fraction(2) ** 200) if sign > 0 else (-(Fraction(2) ** 200), Fraction(0))
     intervals = isolate_roots(p, a, b, Fraction(1, 10**12))
     assert len(intervals) == len(roots)
@@ -283,7 +283,7 @@ PRINTED_OPTIMA = [
 def test_the_printed_proof_line_rounds_each_bound_the_way_that_keeps_it_true(variant, named):
     """The enclosure printed holds the proven one (lo down, hi up) and the proven-outside interval
     printed lies inside the proven one (start up, end down), each within one unit of its last digit."""
-    import re
+    import re  # here: the module's Routh test names its loop variable `re`
 
     c = ej.from_thesis(variant, ej.thesis_vector(variant, named))
     proof = prove_point(variant, {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}, DEFAULT)
