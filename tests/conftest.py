@@ -194,6 +194,11 @@ def case_params(cases):
     return pytest.mark.parametrize("name,variant,params", cases, ids=[c[0] for c in cases])
 
 
+def central_differences(f, x0, h):
+    """``(f(x0 + h e_i) - f(x0 - h e_i)) / 2h`` for every coordinate i of the 1-D array x0."""
+    return np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(x0.size)])
+
+
 def assert_rel(actual, expected, rtol, reason):
     """|actual - expected| <= rtol |expected| elementwise; ``reason`` says why rtol."""
     actual = np.asarray(actual, dtype=complex)

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import central_differences
 
 import espijax as ej
 from espijax import certify_controller
@@ -42,7 +43,7 @@ def test_miso_surrogate_gradient_matches_finite_differences():
     g = np.asarray(_surrogate(prob, z0)[1])
     h = 1e-6
     f = lambda z: float(_surrogate(prob, z)[0])  # noqa: E731
-    fd = np.array([(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in range(2)])
+    fd = central_differences(f, z0, h)
     # central differences, h = 1e-6 in log space: truncation ~h² and rounding ~eps/h
     np.testing.assert_allclose(g, fd, rtol=2e-6, atol=1e-8)
     assert np.all(np.isfinite(g))

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import mpmath as mp
 import numpy as np
 import pytest
-from conftest import CASES, assert_rel, case_params, thesis_physical
+from conftest import CASES, assert_rel, case_params, central_differences, thesis_physical
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import mechanical, three_dof
@@ -182,9 +182,7 @@ def test_gradient_of_frequency_response_matches_finite_differences(key):
     value_and_grad = jax.jit(jax.value_and_grad(f))  # one program for both
     g = np.asarray(value_and_grad(x0)[1])
     h = 1e-6
-    fd = np.array(
-        [(value_and_grad(x0.at[i].add(h))[0] - value_and_grad(x0.at[i].add(-h))[0]) / (2 * h) for i in range(5)]
-    )
+    fd = central_differences(lambda x: value_and_grad(x)[0], x0, h)
     assert np.all(np.isfinite(g))
     # central differences with h = 1e-6 in log-parameters: truncation ~h², rounding ~eps/h
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import central_differences
 
 import espijax as ej
 from espijax import CONSTRAINT_GRID, OBJECTIVE_GRID, impedance_db
@@ -94,7 +95,7 @@ def test_surrogate_gradient_matches_finite_differences(variant, free):
     f = lambda z: _surrogate_value_and_grad(prob, z, free)[0]  # noqa: E731
     g = np.asarray(_surrogate_value_and_grad(prob, z0, free)[1])
     h = 1e-6
-    fd = np.array([(f(z0.at[i].add(h)) - f(z0.at[i].add(-h))) / (2 * h) for i in range(z0.size)])
+    fd = central_differences(f, z0, h)
     # central differences, h = 1e-6 in log space: truncation ~h² and rounding ~eps/h
     np.testing.assert_allclose(g, fd, rtol=2e-6, atol=1e-8)
 
@@ -111,9 +112,7 @@ def test_exact_objective_gradient_wrt_plant_reference_and_weight():
     value_and_grad = jax.jit(jax.value_and_grad(f))  # one program for both
     g = np.asarray(value_and_grad(x0)[1])
     h = 1e-6
-    fd = np.array(
-        [(value_and_grad(x0.at[i].add(h))[0] - value_and_grad(x0.at[i].add(-h))[0]) / (2 * h) for i in range(6)]
-    )
+    fd = central_differences(lambda x: value_and_grad(x)[0], x0, h)
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)
 
 

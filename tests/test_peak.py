@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import mpmath as mp
 import numpy as np
 import pytest
-from conftest import STABLE_CASES, case_params
+from conftest import STABLE_CASES, case_params, central_differences
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import objective_peak, peak, three_dof
@@ -165,6 +165,6 @@ def test_hinf_gradient_matches_finite_differences():
         v = jnp.asarray(variant)
         g = np.asarray(value_and_grad(x0, v)[1])
         h = 1e-5
-        fd = np.array([(f(x0.at[i].add(h), v) - f(x0.at[i].add(-h), v)) / (2 * h) for i in range(2)])
+        fd = central_differences(lambda x: f(x, v), x0, h)  # noqa: B023 (used in this iteration)
         # central differences of a max-function: O(h²) truncation away from ties
         np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-9)
