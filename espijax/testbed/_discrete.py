@@ -134,8 +134,16 @@ def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sens
             du1 = -direct * dq - Km * (dq - dqm)
             ddu1 = -direct * qdd - Km * (qdd - ddqm)
         u = u1 - Deta * (dth - du1 / K) + (B / K) * ddu1  # (2.16)-(2.19)
-        return jnp.stack([dx[k] for k in names]), u
+        return np.array([dx[k] for k in names], dtype=float), float(u)
 
-    x0, y0 = jnp.zeros(len(names)), jnp.zeros(4 if setpoint else 3)
-    (A, Bc), (C, D) = (jax.jacfwd(lambda x, y, i=i: law(x, y)[i], argnums=(0, 1))(x0, y0) for i in (0, 1))
-    return np.asarray(A), np.asarray(Bc), np.asarray(C)[None, :], np.asarray(D)[None, :]
+    # the law is linear with no constant term, so its Jacobians' columns are its values at unit
+    # vectors: the same float operations as forward-mode differentiation, in numpy (an eager
+    # jacfwd compiled a small program for each of its operations, ~0.15 s a call)
+    n, k = len(names), 4 if setpoint else 3
+    at_states = [law(e, np.zeros(k)) for e in np.eye(n)]
+    at_inputs = [law(np.zeros(n), e) for e in np.eye(k)]
+    A = np.column_stack([dx for dx, _ in at_states])
+    Bc = np.column_stack([dx for dx, _ in at_inputs])
+    C = np.array([[u for _, u in at_states]])
+    D = np.array([[u for _, u in at_inputs]])
+    return A, Bc, C, D
