@@ -23,19 +23,23 @@ _DEVICES = "--xla_force_host_platform_device_count=4"
 _SPEED = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 
 
-def _xla_flags() -> str:
-    given = os.environ.get("XLA_FLAGS", "")
-    fast = f"{given} {_DEVICES} {_SPEED}".strip()
-    probe = [sys.executable, "-c", "import jax; jax.devices()"]
-    ok = subprocess.run(probe, env=os.environ | {"XLA_FLAGS": fast}, capture_output=True).returncode == 0
-    return fast if ok else f"{given} {_DEVICES}".strip()
-
-
-os.environ["XLA_FLAGS"] = _xla_flags()
+_GIVEN = os.environ.get("XLA_FLAGS", "")
+_FAST = f"{_GIVEN} {_DEVICES} {_SPEED}".strip()
+# XLA reads XLA_FLAGS when the backend starts, not at `import jax`: the probe runs while
+# this process imports (about 1 s of the probe's 2-3 s), and nothing below starts the
+# backend before the flags are set
+_PROBE = subprocess.Popen(
+    [sys.executable, "-c", "import jax; jax.devices()"],
+    env=os.environ | {"XLA_FLAGS": _FAST},
+    stdout=subprocess.DEVNULL,
+    stderr=subprocess.DEVNULL,
+)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+
+os.environ["XLA_FLAGS"] = _FAST if _PROBE.wait() == 0 else f"{_GIVEN} {_DEVICES}".strip()
 
 # One fresh persistent compilation cache per test session, shared with the CLI
 # subprocesses (ESPIJAX_CACHE): every session starts cold, but a kernel is
