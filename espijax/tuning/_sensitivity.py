@@ -54,10 +54,13 @@ def sensitivity_problem(variant: int, p: dict) -> Problem:
     )
 
 
-def _active_set(problem: Problem, z: jax.Array, dims: tuple[int, ...]) -> np.ndarray:
-    """Indices (ascending) into `THESIS_GRID` of the active grid constraints, at most one per free dimension."""
-    _, idx, _, active = active_grid_points(problem, z, False)
-    return np.sort(np.asarray(idx)[np.asarray(active)][: len(dims)])
+@kernel(static_argnums=(0,))  # one program for the host's questions: run eagerly they were ~100 small compiles
+def _grid_state(variant: int, z0, lp0):
+    """At ``z0`` and log p0: the `active_grid_points` of the problem (grid indices, active mask) and the
+    grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID`, each (len(THESIS_GRID),) or (dim,)."""
+    prob = _problem_at(variant, lp0)
+    _, idx, _, active = active_grid_points(prob, z0, False)
+    return idx, active, impedance_db(prob, controller_from_z(prob, z0, False), jnp.asarray(THESIS_GRID))
 
 
 def _problem_at(variant: int, lp: jax.Array) -> Problem:
@@ -110,11 +113,10 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
     dims = (0, 1) if variant in (2, 4) else (0,)
     z0 = jnp.asarray(z_opt)
     lp0 = jnp.log(jnp.asarray([base[k] for k in SENSITIVITY_PARAMS]))
-    prob0 = _problem_at(variant, lp0)
-    active = _active_set(prob0, z0, dims)
-    r0 = np.asarray(impedance_db(prob0, controller_from_z(prob0, z0, False), jnp.asarray(THESIS_GRID)))
-    w_act = jnp.asarray(THESIS_GRID[active])
-    signs = jnp.asarray(np.sign(r0[active]))
+    idx, is_active, r0 = (np.asarray(a) for a in _grid_state(variant, z0, lp0))
+    active = np.sort(idx[is_active][: len(dims)])  # at most one active grid constraint per free dimension
+    w_act = THESIS_GRID[active]
+    signs = np.sign(r0[active])
     dlogJ, dz, lam = _kkt_solve(variant, dims, z0, lp0, w_act, signs)
     return {
         "dlogJ": np.asarray(dlogJ),
@@ -139,12 +141,14 @@ def reoptimised(variant: int, z_opt: np.ndarray, changes: list[dict]) -> list[tu
     for i in range(0, len(probs), n):
         # numpy leaves: strongly typed, so the avals equal `make_problems`' and its compilation is reused
         batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *probs[i : i + n])
-        z = jnp.broadcast_to(jnp.asarray(z_opt), (n, cfg.max_clusters, 2))
+        z = np.broadcast_to(np.asarray(z_opt, dtype=float), (n, cfg.max_clusters, 2))
         only_first = np.arange(cfg.max_clusters) == 0  # the batch's shape is the run driver's; one lane is used
         zp = polish_batch(False, cfg.polish_steps, batch, z, np.broadcast_to(only_first, (n, cfg.max_clusters)))
         cert = certify_batch(False, batch, zp)
+        # on the host: each indexing of a device array with new indices would be a compile of its own
+        zp, certified, hinf = np.asarray(zp), np.asarray(cert.certified), np.asarray(cert.hinf)
         for j in range(n):
-            if not bool(cert.certified[j, 0]):
+            if not bool(certified[j, 0]):
                 raise RuntimeError(f"re-optimisation for {changes[min(i + j, len(changes) - 1)]} not certified")
-            out.append((np.asarray(zp[j, 0]), float(cert.hinf[j, 0])))
+            out.append((zp[j, 0], float(hinf[j, 0])))
     return out[: len(changes)]
