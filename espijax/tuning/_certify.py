@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._aot import kernel
+from .._aot import kernel, outside_trace
 from ..model import Controller, Plant, Reference, Sensors, Weight, check_controller, check_problem, check_variant
 from ..response import hinf_norm, is_hurwitz
 from ._exact import loop_margin
@@ -57,8 +57,16 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
     """Certificate of log-parameters z (exact machinery only); worst case over a plant set.
 
     ``certified = stable & margin <= 0 & finite H∞`` on every plant; ``hinf`` and
-    ``peak_frequency`` are those of the worst plant.
+    ``peak_frequency`` are those of the worst plant. Called with concrete arrays it runs
+    as one compiled program (eagerly, each of its operations compiled its own: ~40 a call);
+    inside a trace it is inlined.
     """
+    if outside_trace(problem, z):
+        return _certify_compiled(problem, z, free)
+    return _certify_traced(problem, z, free)
+
+
+def _certify_traced(problem: Problem, z: Array, free: bool) -> Certificate:
     per = plant_certificates(problem, z, free)
     if problem.plants is None:
         return per
@@ -70,6 +78,9 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
         stable=jnp.all(per.stable),
         certified=jnp.all(per.certified),
     )
+
+
+_certify_compiled = jax.jit(_certify_traced, static_argnums=2)
 
 
 @jax.jit
@@ -127,6 +138,7 @@ def certify_batch(free: bool, problems: Problem, z) -> Certificate:
     z = np.asarray(z)
     n = z.shape[1]
     pad = -n % CERTIFY_CHUNK
-    zp = jnp.asarray(np.concatenate([z, np.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1))
+    # on the host: slicing a device array at a new offset would compile a program of its own
+    zp = np.concatenate([z, np.broadcast_to(z[:, :1], (z.shape[0], pad, z.shape[2]))], axis=1)
     parts = [certify_chunk(free, problems, zp[:, i : i + CERTIFY_CHUNK]) for i in range(0, n + pad, CERTIFY_CHUNK)]
     return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a], axis=1)[:, :n], *parts)
