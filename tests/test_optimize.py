@@ -178,6 +178,43 @@ def test_certificate_rejects_unstable_and_infeasible_points():
     assert not bool(nan.certified)
 
 
+def test_a_concrete_certify_is_one_program_and_equals_the_batched_certificate():
+    """Outside a trace `certify` runs as one compiled program: over a three-plant set (shapes that no
+    other test certifies concretely) its first call compiles one program and a second point none
+    (run eagerly, each of its operations compiled one of its own: ~70), and each certificate is
+    `certify_batch`'s at the same point (another, vmapped program: ulps of a differently fused
+    evaluation; the flags exactly)."""
+    from jax import monitoring
+
+    nominal = np.asarray(ej.Plant(), dtype=float)
+    plants = ej.Plant(*np.stack([nominal, nominal * 1.01, nominal * 0.99], axis=1))
+    problems = ej.make_problems([2], plants=plants)
+    one = jax.tree.map(lambda a: a[0], problems)
+    points = [z_thesis(2, ej.START[2]), z_thesis(2, {"X": 2.7273, "m": 0.3898})]
+    compiled = []
+
+    def listen(name, _seconds, **kw):
+        if name.endswith("backend_compile_duration"):
+            compiled.append(kw.get("fun_name"))
+
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        first = ej.certify(one, points[0], False)
+        after_first = len(compiled)
+        second = ej.certify(one, points[1], False)
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert (after_first, len(compiled)) == (1, 1), compiled
+    batch = ej.certify_batch(False, problems, np.stack(points)[None])
+    for i, cert in enumerate((first, second)):
+        for field in ("hinf", "peak_frequency"):
+            np.testing.assert_allclose(float(getattr(cert, field)), getattr(batch, field)[0, i], rtol=1e-12)
+        # a margin is a difference from the 6 dB band: its ulps are absolute, ~1e-15 dB
+        np.testing.assert_allclose(float(cert.margin_db), batch.margin_db[0, i], rtol=0, atol=1e-12)
+        assert (bool(cert.stable), bool(cert.certified)) == (bool(batch.stable[0, i]), bool(batch.certified[0, i]))
+    assert bool(first.certified) and float(second.hinf) != float(first.hinf)  # two points, not one twice
+
+
 @pytest.mark.parametrize("variant,key", [(1, "X"), (3, "Km")])
 def test_table_4_1_reproduced_for_one_parameter_variants(results, variant, key):
     r = results[variant - 1]

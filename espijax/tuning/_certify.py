@@ -58,7 +58,7 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
 
     ``certified = stable & margin <= 0 & finite H∞`` on every plant; ``hinf`` and
     ``peak_frequency`` are those of the worst plant. Called with concrete arrays it runs
-    as one compiled program (eagerly, each of its operations compiled its own: ~40 a call);
+    as one compiled program (eagerly, each of its operations compiled its own: ~70 at a first call);
     inside a trace it is inlined.
     """
     if outside_trace(problem, z):
