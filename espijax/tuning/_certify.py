@@ -83,11 +83,6 @@ def _certify_traced(problem: Problem, z: Array, free: bool) -> Certificate:
 _certify_compiled = jax.jit(_certify_traced, static_argnums=2)
 
 
-@jax.jit
-def _certify_one(problem: Problem, z: Array) -> Certificate:
-    return certify(problem, z, True)
-
-
 def certify_controller(
     variant: int,
     c: Controller,
@@ -111,7 +106,7 @@ def certify_controller(
     used = np.asarray(active_mask(variant, True)) > 0
     # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified
     z = [(math.log(x) if x > 0 else math.nan) if u else 0.0 for x, u in zip(map(float, c), used, strict=True)]
-    cert = _certify_one(problem, jnp.asarray(z))
+    cert = certify(problem, jnp.asarray(z), True)
     return Certificate(float(cert.hinf), float(cert.peak_frequency), float(cert.margin_db), *map(bool, cert[3:]))
 
 
