@@ -56,8 +56,8 @@ def sensitivity_problem(variant: int, p: dict) -> Problem:
 
 @kernel(static_argnums=(0,))  # one program for the host's questions: run eagerly they were ~100 small compiles
 def _grid_state(variant: int, z0, lp0):
-    """At ``z0`` and log p0: the `active_grid_points` of the problem (grid indices, active mask) and the
-    grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID`, each (len(THESIS_GRID),) or (dim,)."""
+    """At ``z0`` and log p0: the `active_grid_points` of the problem, grid indices and active mask (dim,),
+    and the grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID` (len(THESIS_GRID),)."""
     prob = _problem_at(variant, lp0)
     _, idx, _, active = active_grid_points(prob, z0, False)
     return idx, active, impedance_db(prob, controller_from_z(prob, z0, False), jnp.asarray(THESIS_GRID))
