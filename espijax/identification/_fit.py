@@ -48,7 +48,7 @@ from .._aot import kernel
 from .._errors import InputError
 from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._data import FRFData
-from ._lm import levenberg_marquardt
+from ._lm import RUN_DOMINATED, levenberg_marquardt
 from ._model import HOLDS, hold_flags, responses
 from ._model import physical as _physical
 from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
@@ -82,7 +82,7 @@ def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, h
     return r.reshape(-1)
 
 
-@kernel
+@kernel(cpu_options=RUN_DOMINATED)
 def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold):
     """Levenberg–Marquardt (`levenberg_marquardt`) from each start z0 (S, 6), for at most ``iterations``
     (traced: the screening and the polishing pass share this program).

@@ -20,6 +20,11 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
+#: XLA options of the kernels that run this solver (`Kernel` cpu_options): up to hundreds of iterations
+#: from every start, so the run outweighs the compile, and they take XLA's default level 2 whatever the
+#: environment sets (the test suite's XLA_FLAGS ask for level 0, which makes a warm `identify` of a 4 s
+#: record 2.5 times slower; RUN_DOMINATED is a no-op where no flag says otherwise)
+RUN_DOMINATED = {"xla_backend_optimization_level": 2}
 #: an accepted step that lowers the cost by less than this, relative, ends the iteration: the
 #: parameters are then within ~1e-5 standard errors of the optimum (MINPACK's ftol is 1.5e-8)
 COST_TOLERANCE = 1e-10

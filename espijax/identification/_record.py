@@ -37,7 +37,7 @@ import numpy as np
 
 from .._aot import kernel
 from ._data import OUTPUTS, TimeSeries
-from ._lm import levenberg_marquardt
+from ._lm import RUN_DOMINATED, levenberg_marquardt
 from ._model import hold_flags, physical, resolvent_rows, responses, sampled_terms
 
 #: the H1 fit's end points the record fit starts from, and its iterations per start
@@ -111,7 +111,7 @@ def _transient(p, omega, u, y, inv_sigma, present, period, hold):
     return jnp.linalg.lstsq(jnp.concatenate([a.real, a.imag]), jnp.concatenate([e.real, e.imag]))[0]
 
 
-@kernel
+@kernel(cpu_options=RUN_DOMINATED)
 def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold, model_omega):
     """`levenberg_marquardt` from each start (S, 6) in plant coordinates, with its Δx (`_transient`).
 
