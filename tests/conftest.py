@@ -187,11 +187,26 @@ STABLE_CASES = [c for c in CASES if not c[0].startswith("espi0")]
 @pytest.fixture(scope="session")
 def quick_study():
     """One quick `StudyContext` for the session: the optima of `espijax reproduce --quick`,
-    computed once and shared by the optimiser, robust, resonance and report tests."""
+    computed once and shared by the optimiser, robust, resonance and report tests. It writes no
+    figures: the shell's `reproduce --quick` renders every one (test_reproduce checks them), and
+    rendering them here again took 8-9 s of the 11 s the studies take in this process."""
     import espijax as ej
 
     shell_run("reproduce")  # its programs are then in the session's caches: none is built twice at once
-    return ej.StudyContext(quick=True)
+    return ej.StudyContext(quick=True, figures=False)
+
+
+@pytest.fixture(scope="session")
+def quick_report(tmp_path_factory, quick_study):
+    """``(folder, {name: Artifact})``: every study run once in this process on `quick_study`, its
+    table written to the folder (the report and resonance tests share them)."""
+    import espijax as ej
+
+    out = tmp_path_factory.mktemp("report")
+    artifacts = {name: study(quick_study, out) for name, study in ej.STUDIES.items()}
+    for a in artifacts.values():
+        ej.write_artifact(a, out)
+    return out, artifacts
 
 
 def case_params(cases):

@@ -18,50 +18,56 @@ import espijax as ej
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def report(tmp_path_factory, quick_study):
-    out = tmp_path_factory.mktemp("report")
-    artifacts = {}
-    for name, study in ej.STUDIES.items():
-        artifacts[name] = study(quick_study, out)
-        ej.write_artifact(artifacts[name], out)
-    # the report writer itself
-    return out, artifacts, ej.reproduce(out, True, names=["plant"], context=quick_study)
+def shell_report() -> Path:
+    """The folder of this session's background `espijax reproduce --quick` (conftest), once it has
+    exited 0 with nothing on stderr (``--progress never``)."""
+    code, _, err, folder = shell_run("reproduce")
+    assert (code, err) == (0, "")
+    return Path(folder)
 
 
-def test_every_study_writes_non_empty_pngs_and_finite_tables(report):
-    out, artifacts, _ = report
+def embedded_figures(report: Path) -> list[str]:
+    """The file names of the figures ``report.md`` embeds, in order."""
+    return re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report.read_text(), flags=re.MULTILINE)
+
+
+def test_every_study_writes_non_empty_pngs_and_finite_tables(quick_report):
+    """From the shell every figure is a real rendered PNG, each embedded in the report; here (no
+    figures: `quick_study`) every study writes its table, finite, and no figure file."""
+    shell = shell_report()
+    embedded = embedded_figures(shell / "report.md")
+    assert len(embedded) == 15 and sorted(embedded) == sorted(p.name for p in shell.glob("*.png"))
+    for name in embedded:
+        assert (shell / name).stat().st_size > 10_000, name  # a real rendered figure, not a blank
+    out, artifacts = quick_report
+    assert not list(out.glob("*.png"))
     for name, a in artifacts.items():
-        for f in a.figures:
-            assert f.exists() and f.stat().st_size > 10_000, f  # a real rendered figure, not a blank
+        assert a.figures == [], name
         numbers = re.findall(r"-?\d+\.?\d*(?:e[-+]?\d+)?|nan|inf", a.table)
         assert numbers, name
         assert not re.search(r"\bnan\b", a.table), name
         assert (out / f"{name}.md").exists()
-    assert len(list(out.glob("*.png"))) == sum(len(a.figures) for a in artifacts.values()) == 15
 
 
-def test_report_embeds_figures_and_tables(report):
-    out, _, report_path = report
-    text = report_path.read_text()
+def test_report_embeds_figures_and_tables(quick_report, quick_study, tmp_path):
+    text = (shell_report() / "report.md").read_text()
     assert "![fig3_1_plant_bode](fig3_1_plant_bode.png)" in text
     assert "| resonance of G, G_d [rad/s] |" in text
+    # the report writer in this process, on the session's optima: the same table, no figure
+    report = ej.reproduce(tmp_path, True, names=["table41"], context=quick_study).read_text()
+    assert quick_report[1]["table41"].table in report and "![" not in report
 
 
-def test_reproduce_quick_from_the_shell_writes_the_same_report(report):
-    """The background `espijax reproduce --quick` of this session (conftest) exits 0, says nothing on
-    stderr with ``--progress never``, and writes every figure and the same tables as the studies run here."""
-    code, _, err, shell_out = shell_run("reproduce")
-    assert (code, err) == (0, "")
-    out, artifacts, _ = report
-    assert (Path(shell_out) / "report.md").exists()
+def test_reproduce_quick_from_the_shell_writes_the_same_report(quick_report):
+    """The shell's `espijax reproduce --quick` writes the same tables as the studies run here."""
+    shell = shell_report()
+    out, artifacts = quick_report
     for name in artifacts:
-        assert (Path(shell_out) / f"{name}.md").read_text() == (out / f"{name}.md").read_text(), name
-    assert sorted(p.name for p in Path(shell_out).glob("*.png")) == sorted(p.name for p in out.glob("*.png"))
+        assert (shell / f"{name}.md").read_text() == (out / f"{name}.md").read_text(), name
 
 
-def test_table_4_1_side_by_side_has_all_variants(report):
-    table = report[1]["table41"].table
+def test_table_4_1_side_by_side_has_all_variants(quick_report):
+    table = quick_report[1]["table41"].table
     for v in ("ESπ1", "ESπ2", "ESπ3", "ESπ4"):
         assert v in table
 
@@ -78,8 +84,8 @@ def test_step_response_is_exact_for_the_reference_model():
     np.testing.assert_allclose(y, exact, atol=1e-11)
 
 
-def test_sensitivity_matches_finite_differences_of_reoptimisation(report):
-    data = report[1]["sensitivity"].data
+def test_sensitivity_matches_finite_differences_of_reoptimisation(quick_report):
+    data = quick_report[1]["sensitivity"].data
     assert set(data["fd"]) == {"M", "Kv"}
     for k, fd in data["fd"].items():
         # central differences (h = 1e-3 in log p) of exact re-optimisations: O(h²) = 1e-6

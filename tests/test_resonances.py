@@ -84,8 +84,8 @@ def test_fig41_extrema_brute_force():
         assert abs(math.log(e["omega"] / float(w))) < 4 * math.log(10) / (n - 1)  # one grid step
 
 
-def test_motor_antiresonance_is_near_sqrt_k_over_b_and_opposes_the_force(tmp_path, quick_study):
-    a = ej.STUDIES["resonances"](quick_study, tmp_path)
+def test_motor_antiresonance_is_near_sqrt_k_over_b_and_opposes_the_force(quick_report):
+    a = quick_report[1]["resonances"]
     # Section 4.1.1: B acts as an absorber at its resonance, √(K/B) = 8.65 rad/s for B = 5
     assert abs(a.data["motor_peak"] / math.sqrt(374 / 5.0) - 1) < 0.01
     assert abs(abs(a.data["motor_phase"]) - 180) < 20  # "180° out of phase" (ζ = 0.1 shifts it)

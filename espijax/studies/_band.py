@@ -7,7 +7,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import band_plot, db, new_figure, save
+from .._plot import band_plot, db, new_figure
 from ..model import (
     START,
 )
@@ -16,7 +16,7 @@ from ..response import (
     evaluate,
     frequency_responses,
 )
-from ._common import Artifact, StudyContext, controller, label, markdown
+from ._common import Artifact, StudyContext, controller, label, markdown, save
 
 
 def fig_band(ctx: StudyContext, out: Path) -> Artifact:
@@ -28,10 +28,10 @@ def fig_band(ctx: StudyContext, out: Path) -> Artifact:
     ax.semilogx(THESIS_GRID, db(fr["Z"]), label=label(2, START[2]))
     ax.legend(fontsize=8)
     ax.set_title("Fig 3.10: ESπ2 and ESπV in the impedance constraint area")
-    f = save(fig, out, "fig3_10_impedance_band")
+    f = save(ctx, fig, out, "fig3_10_impedance_band")
     ev = evaluate(2, c)
     table = markdown(
         ["point", "grid margin [dB]", "exact margin [dB]"],
         [["ESπ2 start", ev.impedance_margin_db, ev.impedance_margin_continuous_db]],
     )
-    return Artifact("band", "Impedance band (Fig 3.10)", [f], table)
+    return Artifact("band", "Impedance band (Fig 3.10)", f, table)

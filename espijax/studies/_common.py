@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._plot import save as _save_png
 from ..model import Controller, Variant, Weight, from_thesis, thesis_vector
 from ..tuning import VariantResult, optimize
 
@@ -19,7 +20,8 @@ FULL_STARTS = 256
 
 @dataclasses.dataclass
 class Artifact:
-    """What one study wrote: figure files, a markdown table, and a one-line summary."""
+    """What one study wrote: figure files (none where its context writes no figures), a markdown
+    table, and a one-line summary."""
 
     name: str
     title: str
@@ -31,9 +33,14 @@ class Artifact:
 
 @dataclasses.dataclass
 class StudyContext:
-    """One reproduction run: quick or full, and the certified optima of ESπ1–4, computed on first use."""
+    """One reproduction run: quick or full, and the certified optima of ESπ1–4, computed on first use.
+
+    ``figures=False``: the studies compute their tables and data but write no figure files
+    (rendering a PNG costs 0.2-1 s, most of a warm quick study's time).
+    """
 
     quick: bool = False
+    figures: bool = True
     _optima: dict[int, VariantResult] | None = dataclasses.field(default=None, repr=False)
 
     @property
@@ -53,6 +60,11 @@ class StudyContext:
     def optimum_named(self, variant: int) -> dict:
         """The named thesis parameters of ESπ``variant``'s certified optimum."""
         return self.optima()[variant].best.named
+
+
+def save(ctx: StudyContext, fig, out: Path, name: str) -> list[Path]:
+    """``[out/name.png]`` as written by `espijax._plot.save`, or ``[]`` where ``ctx.figures`` is False."""
+    return [_save_png(fig, out, name)] if ctx.figures else []
 
 
 def controller(variant: int, named: dict | None = None) -> Controller:

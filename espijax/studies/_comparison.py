@@ -8,7 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import db, new_figure, save
+from .._plot import db, new_figure
 from ..model import (
     Variant,
     transfer_functions,
@@ -18,7 +18,7 @@ from ..response import (
     frequency_responses,
     step_response,
 )
-from ._common import Artifact, StudyContext, controller, label, markdown, weighted_noise
+from ._common import Artifact, StudyContext, controller, label, markdown, save, weighted_noise
 
 
 def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
@@ -64,7 +64,7 @@ def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
     fig.suptitle("Fig 4.7: optimised ESπ1–4 against ESπ0 (K_q = K_V)")
     fig.tight_layout(rect=(0, 0.09, 1, 1))
-    f = save(fig, out, "fig4_7_comparison")
+    f = save(ctx, fig, out, "fig4_7_comparison")
     table = markdown(
         [
             "variant",
@@ -80,7 +80,7 @@ def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
     return Artifact(
         "comparison",
         "Comparison of the optimised models (Fig 4.7)",
-        [f],
+        f,
         table,
         summary="noise improvement of the weighted noise peak over ESπ0 per variant in the table",
     )

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel
-from .._plot import new_figure, no_minor_labels, save
+from .._plot import new_figure, no_minor_labels
 from ..model import (
     START,
     TABLE_4_1,
@@ -17,7 +17,7 @@ from ..model import (
     from_thesis,
 )
 from ..response import impedance_margin_grid, objective
-from ._common import Artifact, StudyContext, markdown
+from ._common import Artifact, StudyContext, markdown, save
 
 
 @kernel  # traced variant: ESπ2 and ESπ4 share one program, shared between processes
@@ -60,7 +60,7 @@ def fig_landscape(ctx: StudyContext, out: Path) -> Artifact:
         ax.set_ylabel("m/M [-]")
         ax.legend(fontsize=7, loc="lower left")
         ax.set_title(f"{Variant(v).label}: exact objective landscape")
-        figs.append(save(fig, out, f"landscape_espi{v}"))
+        figs += save(ctx, fig, out, f"landscape_espi{v}")
         feasible = g <= 0
         rows.append(
             [

@@ -7,12 +7,12 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import bode, db, new_figure, save
+from .._plot import bode, db, new_figure
 from ..response import (
     evaluate,
     frequency_responses,
 )
-from ._common import Artifact, StudyContext, controller, markdown
+from ._common import Artifact, StudyContext, controller, markdown, save
 
 
 def fig_loop(ctx: StudyContext, out: Path) -> Artifact:
@@ -31,6 +31,6 @@ def fig_loop(ctx: StudyContext, out: Path) -> Artifact:
     ax[2].grid(alpha=0.3, which="both")
     ax[2].legend(fontsize=8)
     ax[0].set_title("Fig 3.9: loop shape and peaks of S and T (ESπ2)")
-    f = save(fig, out, "fig3_9_loop_shaping")
+    f = save(ctx, fig, out, "fig3_9_loop_shaping")
     table = markdown(["", "dB", "rad/s"], [["M_S", ev.ms_db, ev.ms_frequency], ["M_T", ev.mt_db, ev.mt_frequency]])
-    return Artifact("loop", "Loop shaping of ESπ2 (Fig 3.9)", [f], table)
+    return Artifact("loop", "Loop shaping of ESπ2 (Fig 3.9)", f, table)

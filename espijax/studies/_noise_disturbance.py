@@ -7,7 +7,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import db, new_figure, save
+from .._plot import db, new_figure
 from ..model import (
     START,
 )
@@ -15,7 +15,7 @@ from ..response import (
     evaluate,
     frequency_responses,
 )
-from ._common import Artifact, StudyContext, controller, label, markdown, weighted_noise
+from ._common import Artifact, StudyContext, controller, label, markdown, save, weighted_noise
 
 
 def fig_noise_disturbance(ctx: StudyContext, out: Path) -> Artifact:
@@ -41,6 +41,6 @@ def fig_noise_disturbance(ctx: StudyContext, out: Path) -> Artifact:
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
     ax[0].set_title("Fig 3.11 / 4.5 / 4.6: noise and disturbance of ESπ2, start vs optimum")
-    f = save(fig, out, "fig4_5_4_6_noise_disturbance")
+    f = save(ctx, fig, out, "fig4_5_4_6_noise_disturbance")
     table = markdown(["ESπ2", "‖[w_N N, D]‖∞", "peak at [rad/s]"], rows)
-    return Artifact("noise_disturbance", "Noise and disturbance of ESπ2 (Fig 3.11, 4.5, 4.6)", [f], table)
+    return Artifact("noise_disturbance", "Noise and disturbance of ESπ2 (Fig 3.11, 4.5, 4.6)", f, table)

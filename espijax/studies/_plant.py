@@ -8,7 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import bode, new_figure, save
+from .._plot import bode, new_figure
 from ..model import (
     Plant,
     Rational,
@@ -18,7 +18,7 @@ from ..model import (
 from ..response import (
     freqresp,
 )
-from ._common import Artifact, StudyContext, controller, markdown
+from ._common import Artifact, StudyContext, controller, markdown, save
 
 
 def fig_plant(ctx: StudyContext, out: Path) -> Artifact:
@@ -49,7 +49,7 @@ def fig_plant(ctx: StudyContext, out: Path) -> Artifact:
     )
     ax[0].set_title("Fig 3.1: plant and disturbance model (M=1, B=0.598, K=374)")
     ax[0].legend()
-    f1 = save(fig, out, "fig3_1_plant_bode")
+    f1 = save(ctx, fig, out, "fig3_1_plant_bode")
 
     zeta = 0.01
     Dk = 2 * zeta * math.sqrt(p.K * p.B * p.M / (p.B + p.M))  # modal damping of the resonance
@@ -62,9 +62,9 @@ def fig_plant(ctx: StudyContext, out: Path) -> Artifact:
     bode(ax, w, np.asarray(freqresp(Gd, w)), "G_d, damped")
     ax[0].set_title(f"Fig 3.3: underdamped plant (spring damper, ζ = {zeta})")
     ax[0].legend()
-    f2 = save(fig, out, "fig3_3_underdamped_plant")
+    f2 = save(ctx, fig, out, "fig3_3_underdamped_plant")
     table = markdown(
         ["quantity", "espijax", "thesis (read off Fig 3.1)"],
         [["resonance of G, G_d [rad/s]", w_pole, 31.8], ["anti-resonance of G_d [rad/s]", w_zero, 24.9]],
     )
-    return Artifact("plant", "Plant (Fig 3.1, 3.3)", [f1, f2], table)
+    return Artifact("plant", "Plant (Fig 3.1, 3.3)", f1 + f2, table)

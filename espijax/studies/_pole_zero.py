@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plot import new_figure, save
+from .._plot import new_figure
 from ..model import (
     transfer_functions,
 )
-from ._common import Artifact, StudyContext, controller, markdown
+from ._common import Artifact, StudyContext, controller, markdown, save
 
 
 def fig_pole_zero(ctx: StudyContext, out: Path) -> Artifact:
@@ -33,7 +33,7 @@ def fig_pole_zero(ctx: StudyContext, out: Path) -> Artifact:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Fig 4.4: pole-zero cancellation of the plant's undamped poles (ESπ2)")
-    f = save(fig, out, "fig4_4_pole_zero")
+    f = save(ctx, fig, out, "fig4_4_pole_zero")
     dist = max(float(np.min(np.abs(zs - p))) for p in pg)
     table = markdown(["quantity", "value"], [["max distance plant pole ↔ zero of S [rad/s]", dist]])
-    return Artifact("pole_zero", "Pole-zero cancellation (Fig 4.4)", [f], table)
+    return Artifact("pole_zero", "Pole-zero cancellation (Fig 4.4)", f, table)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plot import bode, db, new_figure, save
+from .._plot import bode, db, new_figure
 from ..model import (
     transfer_functions,
 )
@@ -15,7 +15,7 @@ from ..response import (
     freqresp,
     step_response,
 )
-from ._common import Artifact, StudyContext, controller, markdown
+from ._common import Artifact, StudyContext, controller, markdown, save
 
 
 def fig_reference(ctx: StudyContext, out: Path) -> Artifact:
@@ -30,7 +30,7 @@ def fig_reference(ctx: StudyContext, out: Path) -> Artifact:
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Fig 3.5: step response of ESπV")
-    f1 = save(fig, out, "fig3_5_espiv_step")
+    f1 = save(ctx, fig, out, "fig3_5_espiv_step")
     w = np.logspace(0, 3, 800)
     zv, rv = np.asarray(freqresp(tfs["Z_V"], w)), np.asarray(freqresp(tfs["R_V"], w))
     w_min = math.sqrt(200.0 / 1.0)
@@ -46,7 +46,7 @@ def fig_reference(ctx: StudyContext, out: Path) -> Artifact:
     )
     ax[0].legend()
     ax[0].set_title("Fig 3.6: reference impedance and tracking of ESπV")
-    f2 = save(fig, out, "fig3_6_espiv_bode")
+    f2 = save(ctx, fig, out, "fig3_6_espiv_bode")
     overshoot = 100 * (y.max() - 1)
     table = markdown(["quantity", "value"], [["lowest |Z_V| at [rad/s]", w_min], ["step overshoot [%]", overshoot]])
-    return Artifact("reference", "ESπV reference (Fig 3.5, 3.6)", [f1, f2], table)
+    return Artifact("reference", "ESπV reference (Fig 3.5, 3.6)", f1 + f2, table)

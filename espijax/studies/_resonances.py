@@ -8,7 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import band_plot, db, new_figure, save
+from .._plot import band_plot, db, new_figure
 from ..model import (
     Controller,
     Plant,
@@ -25,7 +25,7 @@ from ..response import (
     resonance_modes,
     substitution_states,
 )
-from ._common import Artifact, StudyContext, markdown
+from ._common import Artifact, StudyContext, markdown, save
 
 
 def detuned_espi4(plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
@@ -53,7 +53,9 @@ def _phase_deg(a: complex, b: complex) -> float:
 _T_UNIT = np.linspace(0, 2, 400)  # two periods
 
 
-def _fig_modes(out: Path, c, plant: Plant, modes: list[dict], w: np.ndarray) -> tuple[Path, list[list]]:
+def _fig_modes(
+    ctx: StudyContext, out: Path, c, plant: Plant, modes: list[dict], w: np.ndarray
+) -> tuple[list[Path], list[list]]:
     """Fig 4.1: the impedance with the closed-loop modes, and q, q_m of the three lowest modes; their table rows."""
     fr = frequency_responses(4, c, jnp.asarray(w), plant)
     fig, axes = new_figure(2, 2, figsize=(11, 8))
@@ -83,10 +85,10 @@ def _fig_modes(out: Path, c, plant: Plant, modes: list[dict], w: np.ndarray) -> 
         rows.append([f"mode {k + 1}", md["omega_n"], md["zeta"], wd, abs(md["qm"] / md["q"]), ph, phase])
     fig.suptitle("Fig 4.1: resonances of ESπ4 and oscillations of q and q_m under τ_ext = sin(ω_d t)")
     fig.tight_layout()
-    return save(fig, out, "fig4_1_resonances_espi4"), rows
+    return save(ctx, fig, out, "fig4_1_resonances_espi4"), rows
 
 
-def _motor_case(out: Path, plant: Plant, w: np.ndarray) -> tuple[list[Path], dict]:
+def _motor_case(ctx: StudyContext, out: Path, plant: Plant, w: np.ndarray) -> tuple[list[Path], dict]:
     """Fig 4.2/4.3: a heavy motor with little motor damping, ESπ4 at its Table 3.4 start point."""
     heavy = HEAVY_MOTOR
     cs = from_thesis(4, thesis_vector(4, {}), heavy)._replace(
@@ -106,7 +108,7 @@ def _motor_case(out: Path, plant: Plant, w: np.ndarray) -> tuple[list[Path], dic
     ax.annotate(f"motor anti-resonance {anti['omega']:.2f} rad/s", (anti["omega"], anti["Z_db"]), fontsize=8)
     ax.legend(fontsize=7)
     ax.set_title("Fig 4.2: increased impedance at the resonance of the motor inertia B")
-    f2 = save(fig, out, "fig4_2_motor_antiresonance")
+    f2 = save(ctx, fig, out, "fig4_2_motor_antiresonance")
 
     wa = anti["omega"]
     st = substitution_states(4, cs, [wa], heavy)
@@ -122,7 +124,7 @@ def _motor_case(out: Path, plant: Plant, w: np.ndarray) -> tuple[list[Path], dic
     ax.legend(fontsize=7)
     ph_eta = _phase_deg(eta, 1.0)
     ax.set_title(f"Fig 4.3: τ_ext and motor position at {wa:.2f} rad/s: phase {ph_eta:.1f}°")
-    f3 = save(fig, out, "fig4_3_motor_absorber")
+    f3 = save(ctx, fig, out, "fig4_3_motor_absorber")
     zv_db = float(db(np.asarray(freqresp(transfer_functions(4, cs, heavy)["Z_V"], jnp.asarray([wa])))[0]))
     figures = {
         "w_motor": w_motor,
@@ -131,7 +133,7 @@ def _motor_case(out: Path, plant: Plant, w: np.ndarray) -> tuple[list[Path], dic
         "phase": ph_eta,
         "ratio": abs(eta / q),
     }
-    return [f2, f3], figures
+    return f2 + f3, figures
 
 
 def fig_resonances(ctx: StudyContext, out: Path) -> Artifact:
@@ -141,8 +143,8 @@ def fig_resonances(ctx: StudyContext, out: Path) -> Artifact:
     modes = resonance_modes(4, c, plant)
     ext = impedance_extrema(4, c, plant)
     w = np.logspace(-1, 3, 800 if ctx.quick else 4000)
-    f1, rows = _fig_modes(out, c, plant, modes, w)
-    (f2, f3), motor = _motor_case(out, plant, w)
+    f1, rows = _fig_modes(ctx, out, c, plant, modes, w)
+    f23, motor = _motor_case(ctx, out, plant, w)
     table = markdown(
         ["ESπ4 detuned", "ω_n [rad/s]", "ζ", "ω_d [rad/s]", "amplitude q_m/q", "phase q_m − q [°]", "M and m"], rows
     )
@@ -168,7 +170,7 @@ def fig_resonances(ctx: StudyContext, out: Path) -> Artifact:
     return Artifact(
         "resonances",
         "Resonances of ESπ4 and the motor anti-resonance (Fig 4.1–4.3)",
-        [f1, f2, f3],
+        f1 + f23,
         table,
         summary,
         data=data | {"w_motor": motor["w_motor"]},

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plot import new_figure, save
+from .._plot import new_figure
 from ..tuning import SENSITIVITY_BASE, SENSITIVITY_PARAMS, optimum_sensitivity, reoptimised
-from ._common import Artifact, StudyContext, markdown
+from ._common import Artifact, StudyContext, markdown, save
 
 
 def fig_sensitivity(ctx: StudyContext, out: Path) -> Artifact:
@@ -35,7 +35,7 @@ def fig_sensitivity(ctx: StudyContext, out: Path) -> Artifact:
         a.set_xlabel("(∂y/∂p)(p/y) [-]")
         a.grid(alpha=0.3, axis="x")
     fig.suptitle("Sensitivity of the certified ESπ2 optimum (implicit differentiation of the KKT system)")
-    f = save(fig, out, "sensitivity_espi2")
+    f = save(ctx, fig, out, "sensitivity_espi2")
     rows = []
     for i, k in enumerate(names):
         row = [k, sens["dlogJ"][i], sens["dz"][0][i], sens["dz"][1][i]]
@@ -52,7 +52,7 @@ def fig_sensitivity(ctx: StudyContext, out: Path) -> Artifact:
     return Artifact(
         "sensitivity",
         "Gradient sensitivity of the ESπ2 optimum",
-        [f],
+        f,
         table,
         data=data,
         summary=f"active grid constraints at {sens['active_frequencies']} rad/s, "
