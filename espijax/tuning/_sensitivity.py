@@ -88,13 +88,19 @@ def _kkt_solve(variant: int, dims: tuple[int, ...], z0, lp0, w_act, signs):
     idx = jnp.asarray(dims)
     x0 = jnp.concatenate([z0[idx], lp0])
     full_z = lambda y: z0.at[idx].set(y)  # noqa: E731
-    lj = lambda x: _log_j(variant, full_z(x[:d]), x[d:])  # noqa: E731
-    cn = lambda x: _constraints(variant, full_z(x[:d]), x[d:], w_act, signs)  # noqa: E731
-    g_full = jax.grad(lj)(x0)
-    C_full = jax.jacfwd(cn)(x0)  # (m, d + n_p)
+
+    def f(x):  # (1 + m,): log J and the active constraints
+        z = full_z(x[:d])
+        return jnp.concatenate([_log_j(variant, z, x[d:])[None], _constraints(variant, z, x[d:], w_act, signs)])
+
+    # one forward-over-reverse pass gives the first derivatives (its primal) and every Hessian (its
+    # tangents): a trace of f's derivatives once, where grad, jacfwd and hessian of L traced them thrice
+    basis = jnp.eye(x0.size)
+    jac, second = jax.vmap(lambda t: jax.jvp(jax.jacrev(f), (x0,), (t,)), out_axes=(None, 2))(basis)
+    g_full, C_full = jac[0], jac[1:]  # (d + n_p,), (m, d + n_p)
     gJ, A, cp = g_full[:d], C_full[:, :d], C_full[:, d:]
     lam = -jnp.linalg.lstsq(A.T, gJ)[0]  # ∇J + Aᵀλ = 0
-    H_full = jax.hessian(lambda x: lj(x) + jnp.dot(lam, cn(x)))(x0)
+    H_full = second[0] + jnp.einsum("i,ijk->jk", lam, second[1:])  # ∇²L, L = log J + λ·r
     H, Lzp = H_full[:d, :d], H_full[:d, d:]
     m = A.shape[0]
     kkt = jnp.block([[H, A.T], [A, jnp.zeros((m, m))]])
