@@ -10,14 +10,15 @@ plus the ω → ∞ limit) with the thesis-grid constraint, finite-difference
 gradients. Both best points are re-evaluated with the exact machinery.
 
 ``--whole-process`` also times a whole ``espijax optimize --variant all --starts N --json``
-process, start-up included, with a warm cache folder (a first process fills it), against
-the same scipy loop's starts per second.
+process, start-up included, with a warm cache folder (a first process fills it; the median of
+three), against the same scipy loop's starts per second.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -95,16 +96,19 @@ def cost_per_step(n: int) -> float:
     return (time.perf_counter() - t0) / 5 / (4 * n) * 1e6
 
 
-def whole_process(starts: int, seed: int) -> float:
-    """Wall time of a second ``espijax optimize --variant all --starts N --json`` process with the
-    cache folder the first one filled (kernel artefacts and XLA compilations)."""
+def whole_process(starts: int, seed: int, repeats: int = 3) -> list[float]:
+    """Wall times of ``repeats`` more ``espijax optimize --variant all --starts N --json`` processes
+    with the cache folder a first one filled (kernel artefacts and XLA compilations)."""
     env = os.environ | {"ESPIJAX_CACHE": tempfile.mkdtemp(prefix="espijax-bench-")}
     argv = [sys.executable, "-m", "espijax", "optimize", "--variant", "all", "--starts", str(starts)]
     argv += ["--seed", str(seed), "--json"]
     subprocess.run(argv, env=env, check=True, capture_output=True)
-    t0 = time.perf_counter()
-    subprocess.run(argv, env=env, check=True, capture_output=True)
-    return time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(argv, env=env, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    return times
 
 
 def main() -> None:
@@ -146,9 +150,11 @@ def main() -> None:
             f"   (scipy point's exact grid margin {s_margin:+.1e} dB)"
         )
     if process is not None:
-        rate = n_ej / process
+        median = statistics.median(process)
+        rate = n_ej / median
+        runs = ", ".join(f"{t:.2f}" for t in process)
         print(
-            f"{'whole CLI process [s]':<28}{process:>14.2f}{'':>16}   (warm cache; start-up included)"
+            f"{'whole CLI process [s]':<28}{median:>14.2f}{'':>16}   (warm cache, start-up included; median of {runs})"
             f"\n{'  starts per second':<28}{rate:>14.1f}{n_sp / sp_wall:>16.2f}{rate / (n_sp / sp_wall):>9.0f}x"
         )
     print(f"compile (first call minus second): {first - wall:.1f} s")

@@ -10,6 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import central_differences
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import espijax as ej
 from espijax import CONSTRAINT_GRID, OBJECTIVE_GRID, impedance_db
@@ -116,8 +118,9 @@ def test_exact_objective_gradient_wrt_plant_reference_and_weight():
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)
 
 
-def test_vmapped_solver_steps_equal_looped():
-    init, update = ej.make_solver(ej.OptimizeConfig(steps=3))
+def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
+    cfg = ej.OptimizeConfig(steps=3)
+    init, update = ej.make_solver(cfg)
     prob = problem(2)
     z0 = ej.sample_starts(jax.random.PRNGKey(3), [2], 4, False)[0]
 
@@ -132,6 +135,12 @@ def test_vmapped_solver_steps_equal_looped():
     looped = np.stack([np.asarray(jax.jit(run)(z)) for z in z0])
     # same arithmetic; batched mat-vecs may sum in another order: ulps of the O(1) entries
     np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
+    # from LARGE_BATCH_LANES lanes on, surrogate_stage is compiled with XLA's newer fusion
+    # emitters: per start the same computation (the 4 starts repeated on every lane)
+    starts = np.resize(np.asarray(z0), (ej.LARGE_BATCH_LANES, z0.shape[-1]))
+    large = ej.surrogate_stage(cfg, jax.tree.map(lambda a: a[None], prob), jnp.asarray(starts[None]))[0]
+    # fused otherwise, the soft-max sums round otherwise (8e-14 measured), through three steps
+    np.testing.assert_allclose(np.asarray(large), np.resize(looped, starts.shape), rtol=1e-12, atol=1e-12)
 
 
 def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
@@ -265,6 +274,36 @@ def test_every_reported_optimum_is_certified(results):
             assert o.stable and o.margin_db <= 0 and math.isfinite(o.hinf)
         values = [o.hinf for o in r.distinct_optima]
         assert values == sorted(values)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 40).flatmap(
+        lambda n: st.tuples(
+            st.lists(
+                st.lists(st.sampled_from([0.0, 0.01, 0.02, 0.03, 0.5, math.nan]), min_size=2, max_size=2),
+                min_size=n,
+                max_size=n,
+            ),
+            st.lists(st.sampled_from([0.0, 1.0, 2.0, 3.0, math.inf, math.nan]), min_size=n, max_size=n),
+        )
+    )
+)
+def test_cluster_is_the_greedy_cover_in_the_order_of_the_values(points):
+    # the greedy result is the one set R (in value order) whose members are pairwise farther than
+    # tol and that holds every finite point or a member before it within tol; grid values make
+    # distances equal to tol, ties and NaN coordinates likely
+    z, values = np.asarray(points[0]).reshape(-1, 2), np.asarray(points[1])
+    tol = 0.02
+    reps = ej.cluster(z, values, tol)
+    order = list(np.argsort(values))
+    far = lambda i, j: bool(np.max(np.abs(z[i] - z[j])) > tol)  # noqa: E731
+    assert reps == sorted(reps, key=order.index)
+    assert all(np.isfinite(values[r]) for r in reps)
+    assert all(far(a, b) for k, a in enumerate(reps) for b in reps[:k])
+    for i in order:
+        if np.isfinite(values[i]) and i not in reps:
+            assert any(not far(i, r) for r in reps if order.index(r) < order.index(i))
 
 
 def test_cli_infeasible_band_exits_1_with_the_least_infeasible_point(capsys):

@@ -17,6 +17,7 @@ from ._certify import (
 )
 from ._descent import (
     FREE_BOX,
+    LARGE_BATCH_LANES,
     THESIS_BOX,
     OptimizeConfig,
     SolverState,
@@ -50,7 +51,7 @@ from ._problem import (
     problem_loop,
     select,
 )
-from ._results import Optimum, VariantResult
+from ._results import Optimum, VariantResult, cluster
 from ._run import (
     BYTES_PER_START,
     MAX_BATCH_BYTES,
@@ -79,6 +80,7 @@ __all__ = [
     "CONSTRAINT_GRID",
     "FREE_BOX",
     "FREE_DIM",
+    "LARGE_BATCH_LANES",
     "MAX_BATCH_BYTES",
     "OBJECTIVE_GRID",
     "ROBUST_TAU",
@@ -104,6 +106,7 @@ __all__ = [
     "certify_controller",
     "check_memory",
     "check_variants",
+    "cluster",
     "controller_from_z",
     "exact_objective",
     "fast_grid_margin",

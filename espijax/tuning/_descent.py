@@ -128,9 +128,13 @@ def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
     return init, update
 
 
-@kernel(static_argnums=(0,))
-def surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
-    """The end points of ``cfg.steps`` solver steps from every start: z0 (V, n, dim) -> (V, n, dim)."""
+#: start lanes (variants × starts) from which the surrogate stage compiles with XLA's newer loop
+#: fusion emitters: its run then outweighs the compile (4 × 1024 starts warm, 5.2-5.5 s against
+#: 7.7-8.4 s; at 4 × 64 starts 0.05 s less run for 1.1 s more compile). README, Latency.
+LARGE_BATCH_LANES = 1024
+
+
+def _stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
     init, update = make_solver(cfg)
 
     def one(problem, z):
@@ -143,3 +147,22 @@ def surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
 
     per_variant = jax.vmap(one, in_axes=(None, 0))
     return jax.vmap(per_variant, in_axes=(0, 0))(problems, z0)
+
+
+_small_stage = kernel(_stage, static_argnums=(0,), name=f"{__name__}.surrogate_stage")
+_large_stage = kernel(
+    _stage,
+    static_argnums=(0,),
+    name=f"{__name__}.surrogate_stage_large",
+    cpu_options={"xla_cpu_use_fusion_emitters": True},
+)
+
+
+def surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
+    """The end points of ``cfg.steps`` solver steps from every start: z0 (V, n, dim) -> (V, n, dim).
+
+    One compiled program (a kernel); from `LARGE_BATCH_LANES` lanes V·n on it is compiled with
+    XLA's newer fusion emitters, the same computation. Inside a trace it is inlined.
+    """
+    V, n = np.shape(z0)[:2]
+    return (_large_stage if V * n >= LARGE_BATCH_LANES else _small_stage)(cfg, problems, z0)

@@ -16,13 +16,18 @@ from ._problem import Problem, controller_from_z
 
 
 def cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
-    """Greedy clustering by ∞-norm distance in log space; returns representative indices (best first)."""
-    order = np.argsort(values)
+    """Greedy clustering of points z (n, dim) by ∞-norm distance in log space: in the order of
+    ``values`` (n,), a point with a finite value is a new representative when
+    ``max_d |z_i,d - z_r,d| > tol`` for every representative r so far. Returns the
+    representatives' indices, best first.
+
+    One vectorised distance test per point against all representatives (at 4 × 1024 starts
+    the pairwise Python loop took 1.7 s of a 12 s run).
+    """
+    z = np.asarray(z)
     reps: list[int] = []
-    for i in order:
-        if not np.isfinite(values[i]):
-            continue
-        if all(np.max(np.abs(z[i] - z[j])) > tol for j in reps):
+    for i in np.argsort(values):
+        if np.isfinite(values[i]) and (not reps or np.all(np.max(np.abs(z[i] - z[reps]), axis=-1) > tol)):
             reps.append(int(i))
     return reps
 
