@@ -232,13 +232,19 @@ class Kernel:
         self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
         self._compiled: dict[tuple[Path | None, str], Callable] = {}  # (folder, digest) -> prefetched executable
         self._pending: dict = {}  # (folder, digest) -> the prefetch's future
+        self._loading: dict[tuple[Path, str], threading.Lock] = {}  # (folder, digest) -> held while loading
         self._lock = threading.Lock()
+        self._top: Callable | None = None  # `_jit`
         functools.update_wrapper(self, fun)
 
-    @functools.cached_property
+    @property
     def _jit(self) -> Callable:
-        """The top-level jit with the XLA options, made at the first call (the backend is known then)."""
-        return jax.jit(self.fun, static_argnums=self.static_argnums, **self._options())
+        """The top-level jit with the XLA options, made at the first call (the backend is known
+        then), once: threads calling at once share one jit, so its compile too."""
+        with self._lock:
+            if self._top is None:
+                self._top = jax.jit(self.fun, static_argnums=self.static_argnums, **self._options())
+            return self._top
 
     def _options(self) -> dict:
         """``jax.jit``'s keyword for the XLA options: none off the CPU, or where this jax or XLA
@@ -295,15 +301,24 @@ class Kernel:
         return statics, leaves, tree, text, hashlib.sha256(text.encode()).hexdigest()[:32]
 
     def _program(self, folder: Path, statics, leaves, tree, text: str, digest: str) -> Callable:
-        """The loaded program of this signature: from memory, from its artefact, or exported now."""
-        call = self._loaded.get((folder, digest))
+        """The loaded program of this signature: from memory, from its artefact, or exported now.
+
+        Threads that ask for one signature at once load or export it once: the others wait for it
+        (two exports would also be two programs, each compiled on its own)."""
+        slot = (folder, digest)
+        call = self._loaded.get(slot)
         if call is None:
-            path = folder / f"{self.name}-{digest}.jaxexport"
-            exported = read_artefact(path, text)
-            if exported is None:
-                exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
-                write_artefact(path, text, exported)
-            call = self._loaded[folder, digest] = self._load(exported)
+            with self._lock:
+                loading = self._loading.setdefault(slot, threading.Lock())
+            with loading:
+                call = self._loaded.get(slot)
+                if call is None:
+                    path = folder / f"{self.name}-{digest}.jaxexport"
+                    exported = read_artefact(path, text)
+                    if exported is None:
+                        exported = _export.export(jax.jit(self._bound(statics, tree)))(*leaves)
+                        write_artefact(path, text, exported)
+                    call = self._loaded[slot] = self._load(exported)
         return call
 
     def prefetch(self, *args, priority: int = 0) -> concurrent.futures.Future | None:

@@ -144,10 +144,10 @@ def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
 
 
 def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
-    """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, so the quick study's program):
+    """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, on the polish threads):
     a lane marked invalid comes back as it went in, every other lane is what it is in a run with
     every lane valid, bit for bit (each lane is its own while loop), and a lane's early stop is where
-    stepping on until the step length collapses would end."""
+    stepping on until the step length collapses would end, bit for bit (a program of its own)."""
     cfg = ej.OptimizeConfig()
     problems = ej.make_problems([1, 2, 3, 4])
     # each variant's certified optimum, lanes 1, 3, 5 moved off it by 1e-5 in log space
@@ -444,9 +444,8 @@ def test_the_run_prefetches_exactly_the_programs_its_stages_call(quick_study, tm
         # the stages as the run calls them, at the run's shapes (the quick study's 8 starts)
         z = np.stack([np.repeat(optima[v].best.z[None], STARTS, axis=0) for v in (1, 2, 3, 4)])
         cert = ej.certify_batch(cfg.free, problems, z)
-        ej.polish_batch(
-            cfg.free, cfg.polish_steps, problems, jnp.asarray(z[:, : cfg.max_clusters]), np.zeros((4, 6), bool)
-        )
+        one_lane = np.arange(4 * cfg.max_clusters).reshape(4, cfg.max_clusters) == 0  # ESπ1 from its optimum
+        ej.polish_batch(cfg.free, cfg.polish_steps, problems, jnp.asarray(z[:, : cfg.max_clusters]), one_lane)
         ej.local_check(
             ej.select(problems, 1), z[1, 0], cfg.free, jax.random.PRNGKey(0), objective=float(cert.hinf[1, 0])
         )

@@ -11,6 +11,8 @@ or a rejected trial repeats bit for bit (every later step would reject it again)
 
 from __future__ import annotations
 
+import concurrent.futures
+import os
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -18,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._aot import kernel
+from .._aot import kernel, outside_trace
 from ._exact import fast_grid_margin, fast_impedance_db, polish_log_objective
 from ._problem import Problem, active_mask
 
@@ -145,12 +147,26 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     return init, step
 
 
-def prefetch_polish(free: bool, steps: int, problems: Problem, lanes: int, dim: int):
-    """Compile `polish_batch`'s program for problems (V,) × ``lanes`` starts on the background
-    thread (`espijax.Kernel.prefetch`: its future, or None)."""
-    V = np.shape(problems.variant)[0]
-    z, valid = jax.ShapeDtypeStruct((V, lanes, dim), np.float64), jax.ShapeDtypeStruct((V, lanes), np.bool_)
-    return _polish_lanes.prefetch(free, steps, problems, z, valid)
+def polish_threads() -> int:
+    """Threads `polish_batch` runs its lanes on: the CPUs this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _one_lane(problems: Problem, v: int) -> tuple[Problem, np.ndarray]:
+    """Problem ``v`` of a host batch as a batch of one, and the validity of a lane with its idle twin.
+
+    A lane runs as the first of two, the second marked invalid (it takes no step): XLA inlines a
+    map of length one, and that program ran the same lanes 1.5x slower (3.0 s against 2.0 s).
+    """
+    return jax.tree.map(lambda a: a[v : v + 1], problems), np.array([[True, False]])
+
+
+def prefetch_polish(free: bool, steps: int, problems: Problem, dim: int):
+    """Compile `polish_batch`'s one-lane program for problems (V,) on the background thread
+    (`espijax.Kernel.prefetch`: its future, or None)."""
+    one = jax.tree.map(lambda a: jax.ShapeDtypeStruct((1, *np.shape(a)[1:]), np.asarray(a).dtype), problems)
+    z, valid = jax.ShapeDtypeStruct((1, 2, dim), np.float64), jax.ShapeDtypeStruct((1, 2), np.bool_)
+    return _polish_lanes.prefetch(free, steps, one, z, valid)
 
 
 def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Array | None = None) -> Array:
@@ -159,16 +175,39 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
 
     ``valid`` (V, K) bool, default all: a lane marked False is returned unchanged without a
     step (the run driver pads its cluster representatives to a fixed count with such lanes).
+
+    Called with concrete arrays, the valid lanes run one per call of one compiled program, on
+    `polish_threads` threads that each take the next lane (lanes need from ~25 to ~400 steps,
+    and each is a serial loop of small operations that keeps one core busy; on this 2-core
+    machine 24 lanes took 1.0-1.1 s against 1.9-2.2 s as one program); returns numpy. Each lane
+    is its own while loop, so its result is the same bits in any batch (tests/test_optimize.py
+    compares lanes with a plain while loop). Inside a trace: one program of all lanes.
     """
     valid = np.ones(np.shape(z)[:2], dtype=bool) if valid is None else valid
-    return _polish_lanes(free, steps, problems, z, valid)
+    if not outside_trace(problems, z, valid):
+        return _polish_lanes(free, steps, problems, z, valid)
+    z, valid = np.asarray(z, dtype=np.float64), np.asarray(valid, dtype=bool)
+    problems = jax.tree.map(np.asarray, problems)
+
+    def polish(lane):
+        v, k = lane
+        one, twin_valid = _one_lane(problems, v)
+        return np.asarray(_polish_lanes(free, steps, one, np.stack([z[v, k], z[v, k]])[None], twin_valid))[0, 0]
+
+    lanes = list(zip(*np.nonzero(valid), strict=True))
+    out = z.copy()
+    with concurrent.futures.ThreadPoolExecutor(max(1, min(polish_threads(), len(lanes)))) as pool:
+        for (v, k), point in zip(lanes, pool.map(polish, lanes), strict=True):
+            out[v, k] = point
+    return out
 
 
 @kernel(static_argnums=(0, 1))
 def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Array) -> Array:
-    """`polish_batch` as one program: the V·K lanes one after another (`lax.map`), each in its
-    own while loop. Lanes need from ~25 to ~400 steps; under `vmap` every lane would run as
-    long as the slowest (measured: 5.6 s against 13.7 s on the quick study's 4 × 6 lanes)."""
+    """The polish of problems (V,) × starts z (V, K, dim) as one program: the V·K lanes one after
+    another (`lax.map`), each in its own while loop. Lanes need from ~25 to ~400 steps; under
+    `vmap` every lane would run as long as the slowest (measured: 5.6 s against 13.7 s on the
+    quick study's 4 × 6 lanes)."""
     V, K, dim = z.shape
 
     def one(lane):

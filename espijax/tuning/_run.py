@@ -50,7 +50,7 @@ def prefetch_run(problems: Problem, config: OptimizeConfig, check_local: bool = 
     """
     futures = [
         prefetch_certify(config.free, problems, config.dim),
-        prefetch_polish(config.free, config.polish_steps, problems, config.max_clusters, config.dim),
+        prefetch_polish(config.free, config.polish_steps, problems, config.dim),
     ]
     if check_local:
         futures.append(prefetch_local_check(select(problems, 0), config.free))
