@@ -85,6 +85,43 @@ def test_a_new_signature_or_static_argument_is_a_new_artefact(cache):
     np.testing.assert_allclose(float(k(3.0, num, den)["value"]), 1.5 * float(k(2.0, num, den)["value"]), rtol=1e-12)
 
 
+@pytest.mark.parametrize("with_folder", [True, False], ids=["artefacts", "plain-jit"])
+def test_threads_that_call_a_new_kernel_at_once_build_its_program_once(cache, with_folder):
+    # `polish_batch` calls one kernel from several threads: they must share one export, one
+    # artefact and one compile, and every thread gets the single-thread numbers
+    import threading
+
+    if not with_folder:
+        ej.set_kernel_cache_dir(None)
+    num, den = _row()
+    expected = float(jax.jit(_gains, static_argnums=0)(2.0, num, den)["value"])
+    k = _fresh(_gains, "tests.gains_threads")
+    compiles = collections.Counter()
+
+    def listen(name, _d, **kw):
+        if name.endswith("backend_compile_duration") and kw.get("fun_name") in ("jit(gains_threads)", "jit(_gains)"):
+            compiles[kw.get("fun_name")] += 1  # the kernel's program: the loaded one, or the plain jit
+
+    monitoring.register_event_duration_secs_listener(listen)
+    start, values = threading.Barrier(4), []
+
+    def call():
+        start.wait()
+        values.append(float(k(2.0, num, den)["value"]))
+
+    traced = _TRACES["_gains"]
+    try:
+        threads = [threading.Thread(target=call) for _ in range(4)]
+        [t.start() for t in threads]
+        [t.join() for t in threads]
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert values == [expected] * 4
+    assert _TRACES["_gains"] == traced + 1, "one trace (the export, or the plain jit's) for four threads"
+    assert sum(compiles.values()) == 1, compiles
+    assert len(list(cache.glob("tests.gains_threads-*.jaxexport"))) == (1 if with_folder else 0)
+
+
 def test_a_stale_artefact_is_never_used(cache, monkeypatch):
     num, den = _row()
     _fresh()(2.0, num, den)
