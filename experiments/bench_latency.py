@@ -6,8 +6,8 @@
 - the floor: a fresh `python -c` that imports jax, enables x64 and runs one tiny jitted function
   (median of ``--repeats``), and a fresh `import espijax` beside it; the floor again at the end
   (the machine's speed may drift during the run);
-- cold (an empty compilation cache folder) and warm (the same folder again) wall times, each in a
-  fresh process, and their ratios to the floor;
+- cold (an empty compilation cache folder) and warm (the same folder again; the median of
+  ``--repeats`` runs) wall times, each in a fresh process, and their ratios to the floor;
 - the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
 
 A benchmark, not a test: it prints figures and checks nothing.
@@ -54,7 +54,7 @@ def wall(argv: list[str], env: dict) -> tuple[float, dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3, help="floor runs (median)")
+    ap.add_argument("--repeats", type=int, default=3, help="floor and warm runs (median)")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="espijax-latency-"))
     env = dict(os.environ)
@@ -78,7 +78,10 @@ def main() -> None:
         run_env = env | {"ESPIJAX_CACHE": str(cache)}
         cmd = [sys.executable, "-c", PROBE, *argv, *extra]
         cold, _ = wall(cmd, run_env)
-        warm, probe = wall(cmd, run_env)
+        # like the floor, the median of --repeats warm runs (with the compile fractions of that run)
+        warm, probe = sorted((wall(cmd, run_env) for _ in range(args.repeats)), key=lambda run: run[0])[
+            args.repeats // 2
+        ]
         parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
         print(f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}  {parts}")
     # the machine's speed may drift during the run: the floor again, after the verbs
