@@ -38,7 +38,7 @@ from ._exact import (
     polish_log_objective,
 )
 from ._local import LocalCheck, local_check
-from ._polish import PolishState, active_constraints, polish_batch, polish_step, restore
+from ._polish import PolishState, active_constraints, polish_batch, polish_step, polish_threads, restore
 from ._problem import (
     FREE_DIM,
     THESIS_DIM,
@@ -126,6 +126,7 @@ __all__ = [
     "polish_batch",
     "polish_log_objective",
     "polish_step",
+    "polish_threads",
     "problem_loop",
     "reoptimised",
     "restore",

@@ -152,20 +152,18 @@ def polish_threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _one_lane(problems: Problem, v: int) -> tuple[Problem, np.ndarray]:
-    """Problem ``v`` of a host batch as a batch of one, and the validity of a lane with its idle twin.
-
-    A lane runs as the first of two, the second marked invalid (it takes no step): XLA inlines a
-    map of length one, and that program ran the same lanes 1.5x slower (3.0 s against 2.0 s).
-    """
-    return jax.tree.map(lambda a: a[v : v + 1], problems), np.array([[True, False]])
+#: the validity of a lane and its idle twin: a lane runs as the first of two, the second marked
+#: invalid (no step), since XLA inlines a map of length one and that program ran the same lanes
+#: 1.5x slower (3.0 s against 2.0 s)
+_LANE_AND_IDLE_TWIN = np.array([[True, False]])
 
 
 def prefetch_polish(free: bool, steps: int, problems: Problem, dim: int):
     """Compile `polish_batch`'s one-lane program for problems (V,) on the background thread
     (`espijax.Kernel.prefetch`: its future, or None)."""
     one = jax.tree.map(lambda a: jax.ShapeDtypeStruct((1, *np.shape(a)[1:]), np.asarray(a).dtype), problems)
-    z, valid = jax.ShapeDtypeStruct((1, 2, dim), np.float64), jax.ShapeDtypeStruct((1, 2), np.bool_)
+    shape = _LANE_AND_IDLE_TWIN.shape
+    z, valid = jax.ShapeDtypeStruct((*shape, dim), np.float64), jax.ShapeDtypeStruct(shape, np.bool_)
     return _polish_lanes.prefetch(free, steps, one, z, valid)
 
 
@@ -191,8 +189,9 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
 
     def polish(lane):
         v, k = lane
-        one, twin_valid = _one_lane(problems, v)
-        return np.asarray(_polish_lanes(free, steps, one, np.stack([z[v, k], z[v, k]])[None], twin_valid))[0, 0]
+        one = jax.tree.map(lambda a: a[v : v + 1], problems)
+        pair = np.broadcast_to(z[v, k], (*_LANE_AND_IDLE_TWIN.shape, z.shape[-1]))
+        return np.asarray(_polish_lanes(free, steps, one, pair, _LANE_AND_IDLE_TWIN))[0, 0]
 
     lanes = list(zip(*np.nonzero(valid), strict=True))
     out = z.copy()
