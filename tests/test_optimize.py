@@ -118,6 +118,21 @@ def test_exact_objective_gradient_wrt_plant_reference_and_weight():
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)
 
 
+def test_starts_are_the_log_uniform_map_of_one_subkey_per_variant():
+    # the documented map, in jnp: numpy's products and sums are the same IEEE operations, same bits
+    key, box = jax.random.PRNGKey(7), {"m": (0.1, 0.5)}
+    z = ej.sample_starts(key, [1, 4], 5, True, box)
+    assert z.shape == (2, 5, ej.FREE_DIM)
+    for k, v, zv in zip(jax.random.split(key, 2), [1, 4], z, strict=True):
+        lo, hi = ej.start_box(v, True, box)
+        u = jax.random.uniform(k, (5, lo.size), dtype=jnp.float64)
+        np.testing.assert_array_equal(zv, np.asarray(lo + (hi - lo) * u))
+        used = np.asarray(ej.active_mask(v, True)) > 0
+        assert np.all((zv >= lo) & (zv <= hi)) and np.all(np.ptp(zv[:, used], axis=0) > 0)
+        assert np.all(zv[:, ~used] == 0.0)  # a frozen entry is log 1
+    assert np.all(np.exp(z[1, :, -1]) >= 0.1) and np.all(np.exp(z[1, :, -1]) <= 0.5)  # ESπ4's m in its box
+
+
 def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
     cfg = ej.OptimizeConfig(steps=3)
     init, update = ej.make_solver(cfg)

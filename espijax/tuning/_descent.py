@@ -84,15 +84,20 @@ def start_box(variant: int, free: bool, box: dict | None = None) -> tuple[np.nda
     return np.log(lo), np.log(hi)
 
 
-def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict | None = None) -> Array:
-    """Log-uniform starts, shape (len(variants), n, dim); one subkey per variant."""
-    keys = jax.random.split(key, len(variants))
+def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict | None = None) -> np.ndarray:
+    """Log-uniform starts ``lo + (hi - lo) u`` with ``u ~ U[0, 1)`` from one subkey per variant:
+    numpy, shape (len(variants), n, dim).
+
+    ``u`` is `jax.random.uniform`'s; the rest is numpy (the same IEEE operations, so the same
+    bits as jnp's), where eager jnp compiled a program per operation (unstack, mul, add, stack).
+    """
+    keys = np.asarray(jax.random.split(key, len(variants)))
     out = []
     for k, v in zip(keys, variants, strict=True):
         lo, hi = start_box(v, free, box)
-        u = jax.random.uniform(k, (n, lo.size), dtype=jnp.float64)
+        u = np.asarray(jax.random.uniform(k, (n, lo.size), dtype=jnp.float64))
         out.append(lo + (hi - lo) * u)
-    return jnp.stack(out)
+    return np.stack(out)
 
 
 class SolverState(NamedTuple):
