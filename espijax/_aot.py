@@ -368,9 +368,13 @@ class Kernel:
         statics, leaves, tree, text, digest = self._signature(args)
         slot = (folder, digest)
         with self._lock:
-            pending = self._pending.pop(slot, None)
-        if pending is not None and not pending.cancel():
-            pending.exception()  # the prefetch of this very call is under way: wait for it
+            pending = self._pending.get(slot)
+        if pending is not None:
+            if not pending.cancel():
+                pending.exception()  # the prefetch of this very call is under way: wait for it
+            with self._lock:  # only once it is done, so a thread arriving meanwhile waits too
+                if self._pending.get(slot) is pending:
+                    del self._pending[slot]
         compiled = self._compiled.get(slot)
         if compiled is not None:
             try:
