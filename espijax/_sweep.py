@@ -44,6 +44,7 @@ import numpy as np
 from ._config import config_number, config_table, read_toml
 from ._errors import ConfigError, InputError
 from ._json import dumps
+from ._random import fold_in, prng_key, split
 from ._robust import plant_rows, plant_set_from_table
 from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
 from .tuning import (
@@ -349,8 +350,7 @@ def run_sweep(
     resumed = len(records)
     variants = list(cfg.variants)
     problems = make_problems(variants, cfg.plant, cfg.ref, cfg.weight, cfg.band, cfg.plants)
-    key = jax.random.PRNGKey(cfg.seed)
-    k_start, k_probe = jax.random.split(key)
+    k_start, k_probe = split(prng_key(cfg.seed))
     todo = [b for b in range(cfg.batches) if b not in records]
     if resumed:
         say(f"resuming: {resumed} of {cfg.batches} batches on disk")
@@ -360,7 +360,7 @@ def run_sweep(
         prefetch_run(problems, cfg.optimizer)  # compiled beside the first batch's surrogate stage
     for b in todo:
         tb = time.perf_counter()
-        z0 = np.asarray(sample_starts(jax.random.fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
+        z0 = np.asarray(sample_starts(fold_in(k_start, b), variants, cfg.batch_starts, cfg.free, cfg.box))
         cand = run_batch(problems, z0, cfg.optimizer, devices)
         line = dumps({"batch": b, "candidates": _encode(cand)}) + "\n"
         if writer:

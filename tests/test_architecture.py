@@ -22,6 +22,7 @@ STAGES = {
     "_version": 0,
     "_plot": 0,
     "_config": 0,
+    "_random": 0,
     "model": 1,
     "response": 2,
     "tuning": 3,

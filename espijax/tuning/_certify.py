@@ -106,7 +106,7 @@ def certify_controller(
     used = np.asarray(active_mask(variant, True)) > 0
     # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified
     z = [(math.log(x) if x > 0 else math.nan) if u else 0.0 for x, u in zip(map(float, c), used, strict=True)]
-    cert = certify(problem, jnp.asarray(z), True)
+    cert = certify(problem, np.asarray(z), True)
     return Certificate(float(cert.hinf), float(cert.peak_frequency), float(cert.margin_db), *map(bool, cert[3:]))
 
 

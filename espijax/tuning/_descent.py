@@ -1,6 +1,6 @@
 """The surrogate stage: log-uniform starts, then annealed optax descent on `surrogate`.
 
-Starts ``z0 ~ U(box)`` in log space (`jax.random`); ``steps`` optax steps on
+Starts ``z0 ~ U(box)`` in log space (`jax.random`'s stream, `espijax._random`); ``steps`` optax steps on
 `surrogate` with the temperatures annealed geometrically (``τ: 0.05 → 0.002``,
 ``τ_c: 0.3 → 0.01 dB``). The solver is optax-shaped: ``init(problem, z) -> state``
 and a pure step ``update(problem, z, state) -> (z, state)``; the whole stage is
@@ -20,6 +20,7 @@ import optax
 
 from .._aot import kernel
 from .._errors import InputError
+from .._random import split, uniform
 from ._problem import FREE_DIM, THESIS_DIM, Problem, active_mask
 from ._surrogate import SurrogateConfig, surrogate
 
@@ -88,14 +89,14 @@ def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict
     """Log-uniform starts ``lo + (hi - lo) u`` with ``u ~ U[0, 1)`` from one subkey per variant:
     numpy, shape (len(variants), n, dim).
 
-    ``u`` is `jax.random.uniform`'s; the rest is numpy (the same IEEE operations, so the same
-    bits as jnp's), where eager jnp compiled a program per operation (unstack, mul, add, stack).
+    ``u`` and the subkeys are `jax.random.uniform`'s and `jax.random.split`'s bits, computed in numpy
+    (`espijax._random`), like the map: eager jax compiled a program per operation and shape.
     """
-    keys = np.asarray(jax.random.split(key, len(variants)))
+    keys = split(key, len(variants))
     out = []
     for k, v in zip(keys, variants, strict=True):
         lo, hi = start_box(v, free, box)
-        u = np.asarray(jax.random.uniform(k, (n, lo.size), dtype=jnp.float64))
+        u = uniform(k, (n, lo.size))
         out.append(lo + (hi - lo) * u)
     return np.stack(out)
 

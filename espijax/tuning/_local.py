@@ -12,10 +12,10 @@ import dataclasses
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel
+from .._random import normal
 from ._exact import ROBUST_TAU, exact_objective, grid_margin
 from ._polish import restore
 from ._problem import Problem, active_mask, plant_count
@@ -89,12 +89,12 @@ def local_check(
     dims = np.flatnonzero(mask)
     eye = np.eye(mask.size)[dims]
     # as many random directions as frozen unit ones: one probe count (one compilation) for all variants
-    rnd = np.asarray(jax.random.normal(key, (n_random + 2 * (mask.size - dims.size), mask.size))) * mask
+    rnd = normal(key, (n_random + 2 * (mask.size - dims.size), mask.size)) * mask
     rnd /= np.linalg.norm(rnd, axis=1, keepdims=True) + 1e-300
     dirs = np.concatenate([eye, -eye, rnd])
     pts = np.concatenate([z + r * dirs for r in radii])
-    J, g = probe_batch(free, problem, jnp.asarray(pts))
-    J0 = float(objective if objective is not None else _exact_objective(problem, jnp.asarray(z), free))
+    J, g = probe_batch(free, problem, pts)
+    J0 = float(objective if objective is not None else _exact_objective(problem, np.asarray(z), free))
     J, g = np.asarray(J), np.asarray(g)
     feasible = (g <= 0) & np.isfinite(J)
     best = float(np.min(J[feasible])) if feasible.any() else math.inf

@@ -19,10 +19,10 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._random import fold_in, prng_key, split
 from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem, check_seed
 from ._certify import Certificate, certify_batch, prefetch_certify
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
@@ -99,7 +99,7 @@ def run_batch(
     if len(devices) > 1:
         z_sur = sharded_surrogate_end_points(config, problems, z0, devices)
     else:
-        z_sur = np.asarray(surrogate_stage(config, problems, jnp.asarray(z0)))
+        z_sur = np.asarray(surrogate_stage(config, problems, z0))
     cert = certify_batch(config.free, problems, z_sur)
     ok = cert.certified
     hinf = np.where(ok, cert.hinf, np.inf)
@@ -117,7 +117,7 @@ def run_batch(
             reps[i, k] = z_sur[i, idx[k] if k < len(idx) else (idx[0] if idx else least[i])]
             rep_valid[i, k] = k < len(idx)
     say(f"exact polish of {int(rep_valid.sum())} cluster representative(s)")
-    z_pol = np.asarray(polish_batch(config.free, config.polish_steps, problems, jnp.asarray(reps), rep_valid))
+    z_pol = np.asarray(polish_batch(config.free, config.polish_steps, problems, reps, rep_valid))
     cert_pol = certify_batch(config.free, problems, z_pol)
     rows = np.arange(V)
     return Candidates(
@@ -160,10 +160,7 @@ def summarise(
         elif check_local:
             # the best certified point is always reported (with its check); another point only
             # counts as a distinct local optimum if the probe finds no feasible descent from it
-            checks = [
-                local_check(prob_i, o.z, config.free, jax.random.fold_in(probe_key, i), objective=o.hinf)
-                for o in optima
-            ]
+            checks = [local_check(prob_i, o.z, config.free, fold_in(probe_key, i), objective=o.hinf) for o in optima]
             check = checks[0]
             unverified = sum(not c.verified for c in checks[1:])
             optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
@@ -270,8 +267,7 @@ def optimize(
         check_sensors(sensors)
     t0 = time.perf_counter()
     problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
-    key = jax.random.PRNGKey(seed)
-    k_start, k_probe = jax.random.split(key)
+    k_start, k_probe = split(prng_key(seed))
     prefetch_run(problems, config, check_local)
     for job in prefetch:
         job()
