@@ -53,6 +53,7 @@ __all__ = [
     "kernel_cache_dir",
     "environment_key",
     "CPU_COMPILER_OPTIONS",
+    "PREFETCH_THREADS",
     "spec",
     "strong_jit",
     "outside_trace",
@@ -162,24 +163,28 @@ def _leaf_spec(x) -> list:
 
 
 class _Prefetcher:
-    """One background thread that runs prefetch jobs by (priority, order of asking).
+    """`PREFETCH_THREADS` background threads that run prefetch jobs by (priority, order of asking).
 
-    One thread: XLA's compile already uses both cores of a small machine, and the calls want
-    their programs in the order they come. The thread ends when the queue is empty, and takes
-    no new job once the main thread has ended (an exit does not wait for unneeded compiles).
+    Two threads: XLA's compile of one program already keeps both cores of a small machine
+    busy, but tracing and lowering are Python, on one core under the GIL, so a second thread
+    traces the next program while XLA compiles the one before (a cold ``optimize --variant
+    all``: 1.0 s sooner on average over six alternating rounds, README Latency). A thread
+    ends when the queue is empty, and takes no new job once the main thread has ended (an
+    exit does not wait for unneeded compiles).
     """
 
-    def __init__(self):
+    def __init__(self, workers: int = 2):
         self._queue: list = []
         self._lock = threading.Lock()
         self._order = itertools.count()
         self._threads = 0
+        self._workers = workers
 
     def submit(self, priority: int, job: Callable) -> concurrent.futures.Future:
         future: concurrent.futures.Future = concurrent.futures.Future()
         with self._lock:
             heapq.heappush(self._queue, (priority, next(self._order), job, future))
-            if self._threads == 0:
+            if self._threads < self._workers:  # one that finds the queue empty ends at once
                 self._threads += 1
                 threading.Thread(target=self._work, name="espijax-prefetch").start()
         return future
@@ -201,7 +206,9 @@ class _Prefetcher:
                     future.set_exception(exc)
 
 
-_PREFETCHER = _Prefetcher()
+#: threads that run `Kernel.prefetch` jobs (`_Prefetcher`)
+PREFETCH_THREADS = 2
+_PREFETCHER = _Prefetcher(PREFETCH_THREADS)
 
 
 def _trace_state_clean() -> bool:
@@ -209,15 +216,34 @@ def _trace_state_clean() -> bool:
     return _jax_core.trace_state_clean()
 
 
-@functools.cache
+#: every kernel's XLA options (name -> one of its values), probed together by `_options_supported`
+_OPTION_NAMES: dict[str, object] = dict(CPU_COMPILER_OPTIONS)
+_PROBE_LOCK = threading.Lock()
+
+
 def _options_supported(items: tuple) -> bool:
     """Whether this jax and XLA take these compile options: another version may not know one
-    (XLA refuses an unknown option), and then the kernels compile without any."""
-    try:
-        jax.jit(lambda x: x + 1, compiler_options=dict(items))(np.float64(0.0))
-    except Exception:  # TypeError (no compiler_options in this jax) or XLA's INVALID_ARGUMENT
-        return False
-    return True
+    (XLA refuses an unknown option), and then the kernels compile without any. One probe
+    compile for the names of every kernel's options, made once (by the first thread that asks;
+    the others wait for it rather than compiling it again beside a kernel's compile)."""
+    with _PROBE_LOCK:
+        return dict(items).keys() <= _supported_names(tuple(sorted(_OPTION_NAMES.items())))
+
+
+@functools.cache
+def _supported_names(items: tuple) -> frozenset:
+    """The option names XLA takes: all of ``items`` in one probe, else those it takes one by one."""
+
+    def takes(options: dict) -> bool:
+        try:
+            jax.jit(lambda x: x + 1, compiler_options=options)(np.float64(0.0))
+        except Exception:  # TypeError (no compiler_options in this jax) or XLA's INVALID_ARGUMENT
+            return False
+        return True
+
+    if takes(dict(items)):
+        return frozenset(dict(items))
+    return frozenset(name for name, value in items if takes({name: value}))
 
 
 class Kernel:
@@ -228,6 +254,8 @@ class Kernel:
         self.static_argnums = tuple(static_argnums)
         self.name = name
         self.cpu_options = {**CPU_COMPILER_OPTIONS, **(cpu_options or {})}
+        for option, value in self.cpu_options.items():
+            _OPTION_NAMES.setdefault(option, value)
         self._inline = jax.jit(fun, static_argnums=self.static_argnums)  # inside a trace: no options allowed
         self._loaded: dict[tuple[Path, str], Callable] = {}  # (folder, digest) -> the loaded program
         self._compiled: dict[tuple[Path | None, str], Callable] = {}  # (folder, digest) -> prefetched executable

@@ -6,6 +6,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -89,7 +90,6 @@ def test_a_new_signature_or_static_argument_is_a_new_artefact(cache):
 def test_threads_that_call_a_new_kernel_at_once_build_its_program_once(cache, with_folder):
     # `polish_batch` calls one kernel from several threads: they must share one export, one
     # artefact and one compile, and every thread gets the single-thread numbers
-    import threading
 
     if not with_folder:
         ej.set_kernel_cache_dir(None)
@@ -190,7 +190,6 @@ def test_an_xla_option_this_version_does_not_know_is_dropped(cache):
 
 def test_evaluate_through_its_artefact_equals_evaluate_without_one(cache):
     """... and through the program `prefetch_evaluate` made: the call itself lowers nothing."""
-    import threading
 
     c = ej.controller(2)
     ej.set_kernel_cache_dir(None)
@@ -273,16 +272,20 @@ def test_a_prefetched_call_gives_the_numbers_of_the_call_and_does_not_trace_agai
 
 
 def test_a_call_before_its_prefetch_started_cancels_it_and_works_alone(cache):
-    import threading
-
-    release = threading.Event()
+    release, started = threading.Event(), threading.Semaphore(0)
 
     def blocking(scale, x):
-        release.wait(60)  # holds the prefetch thread while it traces
+        started.release()
+        release.wait(60)  # holds a prefetch thread while it traces
         return scale * x
 
     num, den = _row()
-    first = ej.kernel(blocking, static_argnums=(0,), name="tests.blocking").prefetch(2.0, ej.spec(num))
+    blockers = [
+        ej.kernel(blocking, static_argnums=(0,), name=f"tests.blocking{i}").prefetch(2.0, ej.spec(num))
+        for i in range(ej.PREFETCH_THREADS)
+    ]
+    for _ in blockers:  # every prefetch thread is held: the next job waits in the queue
+        assert started.acquire(timeout=60)
     k = _fresh()
     queued = k.prefetch(2.0, ej.spec(num), ej.spec(den))
     try:
@@ -290,8 +293,37 @@ def test_a_call_before_its_prefetch_started_cancels_it_and_works_alone(cache):
         assert queued.cancelled()
     finally:
         release.set()
-    first.result(timeout=120)
+    for blocker in blockers:
+        blocker.result(timeout=120)
     np.testing.assert_allclose(float(out["value"]), float(_fresh()(2.0, num, den)["value"]), rtol=0, atol=0)
+
+
+def test_the_prefetch_threads_trace_as_many_programs_at_once(cache):
+    # each trace waits for the others at a barrier: with fewer threads the barrier breaks (20 s)
+    barrier = threading.Barrier(ej.PREFETCH_THREADS, timeout=20)
+    met = []
+
+    def meeting(scale, x):
+        met.append(barrier.wait())
+        return scale * x
+
+    num, _ = _row()
+    futures = [
+        ej.kernel(meeting, static_argnums=(0,), name=f"tests.meeting{i}").prefetch(2.0, ej.spec(num))
+        for i in range(ej.PREFETCH_THREADS)
+    ]
+    for future in futures:
+        future.result(timeout=120)
+    assert sorted(met) == list(range(ej.PREFETCH_THREADS))
+
+
+def test_the_option_probe_keeps_the_options_this_version_knows():
+    from espijax._aot import _supported_names
+
+    known = ("xla_backend_optimization_level", 0), ("xla_cpu_use_fusion_emitters", False)
+    assert _supported_names(known) == {"xla_backend_optimization_level", "xla_cpu_use_fusion_emitters"}
+    # one unknown name: the probe of all fails, and the names are probed one by one
+    assert _supported_names((*known, ("xla_no_such_option", True))) == {name for name, _ in known}
 
 
 def test_a_prefetch_that_fails_leaves_the_call_to_report_the_error(cache):
