@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import mpmath as mp
 import numpy as np
 import pytest
-from conftest import STABLE_CASES, case_params, central_differences
+from conftest import CASES, STABLE_CASES, case_params, central_differences
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import objective_peak, peak, three_dof
@@ -114,6 +114,39 @@ def test_continuous_impedance_margin_matches_mpmath(name, variant, params):
     assert float(margin) == pytest.approx(20 * float(ref) - 6.0, abs=1e-9)
     # the continuous margin can only be worse than the thesis-grid margin
     assert float(margin) >= float(ej.impedance_margin_grid(variant, c)) - 1e-12
+
+
+def _same_figure(got: float, want) -> bool:
+    want = float(want)
+    return (
+        got == pytest.approx(want, rel=1e-12)
+        if math.isfinite(want)
+        else got == want or (math.isnan(got) and math.isnan(want))
+    )
+
+
+@case_params(CASES)
+def test_evaluate_figures_are_those_of_the_separate_exact_functions(name, variant, params):
+    # evaluate's program runs its five peaks (row, S, T on [0, ∞]; Z/Z_V and Z_V/Z on the band's
+    # interval) as one loop with shared padding, bounds and guards: each figure must be the one of
+    # its own function (checked against mpmath above); 1e-12, as the two programs' fusions may
+    # round differently in the last bits (ESπ0's continuous margin: 1e-14)
+    c = controller(params)
+    ev = ej.evaluate(variant, c)
+    obj, peaks = ej.objective(variant, c), ej.sensitivity_peaks(variant, c)
+    margin, margin_frequency = ej.impedance_margin_continuous(variant, c)
+    pairs = {
+        "hinf": (ev.hinf, obj.value),
+        "peak frequency": (ev.peak_frequency, obj.frequency),
+        "M_S": (ev.ms_db, 20 * np.log10(float(peaks["S"].value))),
+        "M_S frequency": (ev.ms_frequency, peaks["S"].frequency),
+        "M_T": (ev.mt_db, 20 * np.log10(float(peaks["T"].value))),
+        "M_T frequency": (ev.mt_frequency, peaks["T"].frequency),
+        "continuous margin": (ev.impedance_margin_continuous_db, margin),
+        "continuous margin frequency": (ev.impedance_margin_frequency, margin_frequency),
+    }
+    for figure, (got, want) in pairs.items():
+        assert _same_figure(got, want), (figure, got, float(want))
 
 
 def test_routh_hurwitz_agrees_with_numpy_roots():

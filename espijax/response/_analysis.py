@@ -66,8 +66,14 @@ def continuous_margin(
     # both directions as one loop: one copy of the peak search in the compiled program
     num, den = z_over_zv.num, z_over_zv.den
     pk = jax.lax.map(lambda nd: peak_gain(nd[0], nd[1], lo, hi), (jnp.stack([num, den]), jnp.stack([den, num])))
-    worst = jnp.maximum(pk.value[0], pk.value[1])
-    freq = jnp.where(pk.value[0] >= pk.value[1], pk.frequency[0], pk.frequency[1])
+    return band_excess(Peak(pk.value[0], pk.frequency[0]), Peak(pk.value[1], pk.frequency[1]), band)
+
+
+def band_excess(up: Peak, down: Peak, band: float | Array) -> tuple[Array, Array]:
+    """``(20 log10 max(up, down) - band, its frequency)`` [dB] from the peaks of ``Z/Z_V`` (up) and
+    ``Z_V/Z`` (down) over one interval: `continuous_margin`'s figure from its two peaks."""
+    worst = jnp.maximum(up.value, down.value)
+    freq = jnp.where(up.value >= down.value, up.frequency, down.frequency)
     return 20.0 * jnp.log10(worst) - band, freq
 
 

@@ -23,11 +23,12 @@ from ..model import (
     merged_params,
     objective_row,
     physical_dict,
+    poly,
     transfer_functions,
 )
-from ._analysis import continuous_margin, impedance_margin_grid, poles_from_roots, poles_kernel
-from ._freq import float64_fields
-from ._peak import hinf_norm, is_hurwitz
+from ._analysis import band_excess, impedance_margin_grid, poles_from_roots, poles_kernel
+from ._freq import CONSTRAINT_INTERVAL, float64_fields
+from ._peak import Peak, guarded_peak, is_hurwitz, peak_gain
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,13 +103,21 @@ def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weigh
     row = objective_row(variant, c, plant, weight)
     S, T, zr = tfs["S"], tfs["T"], tfs["Z_over_ZV"]
     polys = (row.num, row.den, S.num, S.den, T.num, zr.num, zr.den)
-    # the three peaks as one loop over (row, S, T), S and T as rows with a zero second entry: one copy
-    # of the peak search in the compiled program, whose size (not its run time) is a cold start's cost
-    zero = jnp.zeros_like(S.num)
-    nums = jnp.stack([row.num, jnp.stack([S.num, zero]), jnp.stack([T.num, zero])])
-    peaks = jax.lax.map(lambda nd: hinf_norm(*nd), (nums, jnp.stack([row.den, S.den, T.den])))
-    obj, ms, mt = (jax.tree.map(lambda x, i=i: x[i], peaks) for i in range(3))
-    cont, cont_f = continuous_margin(zr, band)
+    # the five peaks as one loop over (row, S, T on [0, ∞]; Z/Z_V, Z_V/Z on the constraint interval),
+    # the SISO ones as rows with a zero second entry (which adds exact zeros): one copy of the peak
+    # search in the compiled program, whose size is the cost of a cold start (its compile) and of a
+    # warm one (its load), not its run time
+    L = max(p.shape[-1] for p in polys)
+    zero = jnp.zeros(L)
+    siso = lambda p: jnp.stack([poly.pad(p, L), zero])  # noqa: E731
+    nums = jnp.stack([poly.pad(row.num, L), siso(S.num), siso(T.num), siso(zr.num), siso(zr.den)])
+    dens = jnp.stack([poly.pad(p, L) for p in (row.den, S.den, T.den, zr.den, zr.num)])
+    lo, hi = CONSTRAINT_INTERVAL
+    bounds = jnp.array([[0.0, jnp.inf]] * 3 + [[lo, hi]] * 2)
+    peaks = jax.lax.map(lambda a: peak_gain(a[0], a[1], a[2][0], a[2][1]), (nums, dens, bounds))
+    obj, ms, mt, up, down = (Peak(peaks.value[i], peaks.frequency[i]) for i in range(5))
+    obj, ms, mt = (guarded_peak(nums[i], dens[i], pk) for i, pk in enumerate((obj, ms, mt)))
+    cont, cont_f = band_excess(up, down, band)
     P, roots, valid, w_ref = poles_kernel(variant, c, plant)
     return {
         "finite": jnp.all(jnp.stack([jnp.all(jnp.isfinite(p)) for p in polys])),

@@ -220,10 +220,16 @@ def hinf_norm(num: Array, den: Array, newton_steps: int = 4) -> Peak:
     has a higher degree than ``den`` (improper). Otherwise the exact peak over
     ``[0, ∞]`` (`peak_gain`).
     """
+    return guarded_peak(num, den, peak_gain(num, den, newton_steps=newton_steps))
+
+
+def guarded_peak(num: Array, den: Array, pk: Peak) -> Peak:
+    """`hinf_norm` from `peak_gain`'s peak ``pk`` over ``[0, ∞]`` of ``num/den``: ``inf``
+    (frequency nan) where ``den`` is not Hurwitz, ``inf`` (frequency inf) where some numerator
+    has a higher degree than ``den``, else ``pk``."""
     nums = num[None, :] if num.ndim == 1 else num
     stable = is_hurwitz(den)
     proper = jnp.all(poly.degree(nums) <= poly.degree(den))
-    pk = peak_gain(nums, den, newton_steps=newton_steps)
     value = jnp.where(stable, jnp.where(proper, pk.value, jnp.inf), jnp.inf)
     freq = jnp.where(stable, jnp.where(proper, pk.frequency, jnp.inf), jnp.nan)
     return Peak(value=value, frequency=freq)
