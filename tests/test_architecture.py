@@ -1,6 +1,6 @@
 """The one-way dependency rule of ARCHITECTURE.md, read off the source: no module imports a
-higher stage, and no function imports anything but matplotlib or the optional python-control
-(so `import espijax` stays light)."""
+higher stage, and no function imports anything but matplotlib, optax or the optional
+python-control (so `import espijax` stays light)."""
 
 from __future__ import annotations
 
@@ -63,8 +63,9 @@ def _imported_units(path: Path, root: Path = PACKAGE) -> set[str]:
 
 
 MODULES = sorted(PACKAGE.rglob("*.py"))
-#: what a function may import: matplotlib (only where a plot is drawn) and python-control (never a dependency)
-OPTIONAL_LOCAL = ("matplotlib", "control")
+#: what a function may import: matplotlib (only where a plot is drawn), optax (only where an optimiser
+#: is made) and python-control (never a dependency)
+OPTIONAL_LOCAL = ("matplotlib", "optax", "control")
 
 
 @pytest.mark.parametrize("path", MODULES, ids=[str(p.relative_to(PACKAGE)) for p in MODULES])
@@ -94,8 +95,8 @@ def test_the_rule_catches_an_upward_import(tmp_path):
     assert _imported_units(fake, root) == {"tuning", "cli"}
 
 
-def test_import_espijax_loads_neither_matplotlib_nor_scipy():
-    code = "import sys, espijax; print(sorted(m for m in ('matplotlib', 'scipy') if m in sys.modules))"
+def test_import_espijax_loads_neither_matplotlib_nor_scipy_nor_optax():
+    code = "import sys, espijax; print(sorted(m for m in ('matplotlib', 'scipy', 'optax') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

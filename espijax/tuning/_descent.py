@@ -11,18 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from .._aot import kernel
 from .._errors import InputError
 from .._random import split, uniform
 from ._problem import FREE_DIM, THESIS_DIM, Problem, active_mask
 from ._surrogate import SurrogateConfig, surrogate
+
+if TYPE_CHECKING:  # annotations only: optax itself is imported where an optimiser is made
+    import optax
 
 Array = jax.Array
 
@@ -59,6 +61,11 @@ class OptimizeConfig:
 
 
 def make_optimizer(cfg: OptimizeConfig) -> optax.GradientTransformationExtraArgs:
+    """The optax transformation of ``cfg.optimizer``. optax is imported here, when an optimiser is
+    made (a warm process loads the surrogate stage's program and never does): a verb that does
+    not optimise, and ``import espijax``, do without it (measured: 42 ms after jax)."""
+    import optax
+
     if cfg.optimizer == "adam":
         return optax.adam(cfg.learning_rate)
     if cfg.optimizer == "lbfgs":
@@ -115,6 +122,8 @@ def _anneal(pair: tuple[float, float], frac: Array) -> Array:
 
 def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
     """``init(problem, z) -> state`` and ``update(problem, z, state) -> (z, state)``."""
+    import optax  # make_optimizer's reason
+
     opt = make_optimizer(cfg)
 
     def init(problem: Problem, z: Array) -> SolverState:
