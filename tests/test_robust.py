@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -182,3 +184,26 @@ def test_duplicated_nominal_plant_certifies_like_the_nominal_problem(results_nom
 def results_nominal(quick_study):
     opt = quick_study.optima()
     return [opt[v] for v in (1, 2, 3, 4)]
+
+
+#: a plant-set polish in a fresh process: a plant set's program batches LAPACK's eigenvalue kernel,
+#: and two such programs on two polish threads deadlocked (jaxlib's batched eig waits on XLA's
+#: intra-op pool); this polished in 9.3 s, and with two threads did not end in 200 s
+_PLANT_SET_POLISH = """
+import jax, numpy as np, espijax as ej
+plants = ej.plant_grid(ej.Plant(), {"K": [350.0, 400.0], "M": [0.76, 1.0], "B": [0.5382, 0.6578]})
+problems = ej.make_problems([2, 4], plants=plants)
+z = ej.sample_starts(jax.random.PRNGKey(0), [2, 4], 4, True)
+out = ej.polish_batch(True, 200, problems, z)
+print(bool(np.isfinite(out).all()))
+"""
+
+
+@pytest.mark.slow
+def test_a_plant_set_polish_of_many_lanes_ends():
+    try:
+        run = subprocess.run([sys.executable, "-c", _PLANT_SET_POLISH], capture_output=True, text=True, timeout=240)
+    except subprocess.TimeoutExpired:
+        pytest.fail("a plant-set polish of 8 lanes did not end in 240 s (deadlock)")
+    assert run.returncode == 0, run.stderr[-500:]
+    assert run.stdout.strip() == "True"

@@ -177,7 +177,9 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     Called with concrete arrays, the valid lanes run one per call of one compiled program, on
     `polish_threads` threads that each take the next lane (lanes need from ~25 to ~400 steps,
     and each is a serial loop of small operations that keeps one core busy; on this 2-core
-    machine 24 lanes took 1.0-1.1 s against 1.9-2.2 s as one program); returns numpy. Each lane
+    machine 24 lanes took 1.0-1.1 s against 1.9-2.2 s as one program), on one thread for a
+    plant set (two of its programs at once deadlock in jaxlib's batched eigenvalue kernel);
+    returns numpy. Each lane
     is its own while loop, so its result is the same bits in any batch (tests/test_optimize.py
     compares lanes with a plain while loop). Inside a trace: one program of all lanes.
     """
@@ -195,7 +197,11 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
 
     lanes = list(zip(*np.nonzero(valid), strict=True))
     out = z.copy()
-    with concurrent.futures.ThreadPoolExecutor(max(1, min(polish_threads(), len(lanes)))) as pool:
+    # a plant set's program batches LAPACK's eigenvalue kernel over the plants, which jaxlib splits
+    # over XLA's intra-op thread pool and then waits for: two such programs at once took every pool
+    # thread waiting and deadlocked (jax 0.10.2), so a plant set's lanes run one after another
+    threads = 1 if problems.plants is not None else polish_threads()
+    with concurrent.futures.ThreadPoolExecutor(max(1, min(threads, len(lanes)))) as pool:
         for (v, k), point in zip(lanes, pool.map(polish, lanes), strict=True):
             out[v, k] = point
     return out
