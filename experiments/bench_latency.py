@@ -8,6 +8,8 @@
   (the machine's speed may drift during the run);
 - cold (an empty compilation cache folder) and warm (the same folder again; the median of
   ``--repeats`` runs) wall times, each in a fresh process, and their ratios to the floor;
+- the same ratios "beside": each run against a floor measured right before it (for warm, the
+  median of the per-run ratios), since this machine's speed drifts within minutes;
 - the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
 
 A benchmark, not a test: it prints figures and checks nothing.
@@ -69,21 +71,29 @@ def main() -> None:
     print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s (median of {args.repeats})")
     print(f"import espijax: {imported:.2f} s (median of {args.repeats}), {imported / floor:.2f}x the floor")
     print(
-        f"{'command':<32} {'cold s':>7} {'warm s':>7} {'cold/floor':>10} {'warm/floor':>10}  warm: trace/lower/compile"
+        f"{'command':<32} {'cold s':>7} {'warm s':>7} {'cold/floor':>10} {'warm/floor':>10}"
+        f" {'cold/beside':>11} {'warm/beside':>11}  warm: trace/lower/compile"
     )
+    floor_once = lambda: wall([sys.executable, "-c", FLOOR], env)[0]  # noqa: E731
     for i, (name, argv) in enumerate(verbs.items()):
         cache = work / f"cache{i}"
         out = work / f"out{i}"
         extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce") else []
         run_env = env | {"ESPIJAX_CACHE": str(cache)}
         cmd = [sys.executable, "-c", PROBE, *argv, *extra]
+        # "beside": each run against a floor measured right before it, so a drift of the machine's
+        # speed during the bench moves both (the ratio's median over the warm runs)
+        cold_floor = floor_once()
         cold, _ = wall(cmd, run_env)
+        runs = [(floor_once(), *wall(cmd, run_env)) for _ in range(args.repeats)]
         # like the floor, the median of --repeats warm runs (with the compile fractions of that run)
-        warm, probe = sorted((wall(cmd, run_env) for _ in range(args.repeats)), key=lambda run: run[0])[
-            args.repeats // 2
-        ]
+        _, warm, probe = sorted(runs, key=lambda run: run[1])[args.repeats // 2]
+        beside = statistics.median(w / f for f, w, _ in runs)
         parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
-        print(f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}  {parts}")
+        print(
+            f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}"
+            f" {cold / cold_floor:11.1f} {beside:11.2f}  {parts}"
+        )
     # the machine's speed may drift during the run: the floor again, after the verbs
     after = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
     print(f"floor again, after the commands: {after:.2f} s (median of {args.repeats})")
