@@ -179,9 +179,9 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     and each is a serial loop of small operations that keeps one core busy; on this 2-core
     machine 24 lanes took 1.0-1.1 s against 1.9-2.2 s as one program), on one thread for a
     plant set (two of its programs at once deadlock in jaxlib's batched eigenvalue kernel);
-    returns numpy. Each lane
-    is its own while loop, so its result is the same bits in any batch (tests/test_optimize.py
-    compares lanes with a plain while loop). Inside a trace: one program of all lanes.
+    returns numpy. Each lane is its own while loop, so its result is the same bits in any batch
+    (tests/test_optimize.py compares lanes with a plain while loop). Inside a trace: one program
+    of all lanes.
     """
     valid = np.ones(np.shape(z)[:2], dtype=bool) if valid is None else valid
     if not outside_trace(problems, z, valid):
