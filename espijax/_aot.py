@@ -44,6 +44,7 @@ from jax import export as _export
 from jax._src import core as _jax_core  # trace_state_clean has no public spelling; jit asks the same
 
 from ._artefact import read_artefact, write_artefact
+from ._lapack import load_scipy_lapack
 from ._version import __version__
 
 __all__ = [
@@ -341,6 +342,8 @@ class Kernel:
             with loading:
                 call = self._loaded.get(slot)
                 if call is None:
+                    if jax.default_backend() == "cpu":
+                        load_scipy_lapack()  # before jax lowers the program: see _lapack
                     path = folder / f"{self.name}-{digest}.jaxexport"
                     exported = read_artefact(path, text)
                     if exported is None:
