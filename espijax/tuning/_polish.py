@@ -21,22 +21,25 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel, outside_trace
-from ._exact import fast_grid_margin, fast_impedance_db, polish_log_objective
+from ._exact import fast_impedance_db, polish_log_objective
 from ._problem import Problem, active_mask
 
 Array = jax.Array
 
 
 class PolishState(NamedTuple):
-    """The polish carry: the accepted point with its ``log J`` and ``∇ log J`` and whether it
-    violates the band, the step-length factor, the trial point the next step evaluates, whether
-    that trial is the one just rejected, bit for bit (then every later step would reject it
-    again: converged), and the step count (-1 before the start point has been evaluated)."""
+    """The polish carry: the accepted point with its ``log J`` and ``∇ log J``, its grid values
+    ``r_k`` (Vandermonde, dB) and their Jacobian (n, dim), and whether it violates the band, the
+    step-length factor, the trial point the next step evaluates, whether that trial is the one
+    just rejected, bit for bit (then every later step would reject it again: converged), and the
+    step count (-1 before the start point has been evaluated)."""
 
     z: Array
     step_scale: Array
     log_j: Array
     grad: Array
+    impedance_db: Array
+    impedance_jac: Array
     infeasible: Array
     trial: Array
     stalled: Array
@@ -58,9 +61,18 @@ def active_grid_points(problem: Problem, z: Array, free: bool, tol: float = ACTI
     ``tol`` dB of the worst. On the thesis grid an optimum is often a vertex of two
     neighbouring grid constraints (ESπ2: 40 and 41 rad/s)."""
     r = fast_impedance_db(problem, z, free)
-    vals, idx = jax.lax.top_k(jnp.abs(r), z.shape[-1])
+    return _top_grid_points(r, z.shape[-1], tol)
+
+
+def _top_grid_points(r: Array, dim: int, tol: float):
+    vals, idx = jax.lax.top_k(jnp.abs(r), dim)
     idx = jax.lax.stop_gradient(idx)
     return vals, idx, jnp.sign(r[idx]), vals >= vals[0] - tol
+
+
+def _with_value(f: Callable) -> Callable:
+    """``z -> (∂f/∂z, f(z))`` from one forward-mode pass (`jax.jacfwd` with the value as aux)."""
+    return jax.jacfwd(lambda z: (lambda v: (v, v))(f(z)), has_aux=True)
 
 
 def active_constraints(problem: Problem, z: Array, free: bool, tol: float = ACTIVE_TOL_DB):
@@ -70,13 +82,25 @@ def active_constraints(problem: Problem, z: Array, free: bool, tol: float = ACTI
     first), their Jacobian ``A`` (dim, dim) w.r.t. z with frozen entries and
     inactive rows zeroed, the mask of active rows, and ``con(z) = g(z)``.
     """
+    # the grid values and their Jacobian in one forward pass; the rows of the top points are picked after
+    dr, r = impedance_with_jacobian(problem, z, free)
+    return constraints_at(problem, z, free, r, dr, tol)
+
+
+def impedance_with_jacobian(problem: Problem, z: Array, free: bool) -> tuple[Array, Array]:
+    """``(∂r/∂z, r)`` of the grid values ``r = fast_impedance_db(z)`` (n,), in one forward-mode pass."""
+    return _with_value(lambda zz: fast_impedance_db(problem, zz, free))(z)
+
+
+def constraints_at(problem: Problem, z: Array, free: bool, r: Array, dr: Array, tol: float = ACTIVE_TOL_DB):
+    """`active_constraints` from the grid values ``r`` at z and their Jacobian ``dr``."""
     mask_z = active_mask(problem.variant, free)
-    vals, idx, sign, active = active_grid_points(problem, z, free, tol)
+    vals, idx, sign, active = _top_grid_points(r, z.shape[-1], tol)
 
     def con(zz):
         return sign * fast_impedance_db(problem, zz, free)[idx] - problem.band
 
-    A = jnp.nan_to_num(jax.jacfwd(con)(z)) * mask_z[None, :] * active[:, None]
+    A = jnp.nan_to_num(sign[:, None] * dr[idx]) * mask_z[None, :] * active[:, None]
     return vals - problem.band, A, active, con
 
 
@@ -107,8 +131,8 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     mask = active_mask(problem.variant, free)
     value_and_grad = jax.value_and_grad(lambda z: polish_log_objective(problem, z, free))
 
-    def next_trial(z: Array, t: Array, gJ: Array) -> tuple[Array, Array]:
-        g, A, active, con = active_constraints(problem, z, free)
+    def next_trial(z: Array, t: Array, gJ: Array, r: Array, dr: Array) -> tuple[Array, Array]:
+        g, A, active, con = constraints_at(problem, z, free, r, dr)
         near = g[0] > -1e-3
         lam = -jnp.linalg.pinv(A.T, rtol=1e-10) @ gJ
         keep = active & (lam > 0) & near
@@ -120,8 +144,9 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
         # Newton onto the kept constraints from either side: they bind (λ > 0), so moving
         # onto them lowers J; this is what follows a vertex when the problem changes
         def onto(_, y):
-            Ay = jnp.nan_to_num(jax.jacfwd(con)(y)) * mask[None, :] * keep[:, None]
-            step = -jnp.linalg.pinv(Ay, rtol=1e-10) @ jnp.where(keep, con(y) + 1e-8, 0.0)
+            Ay, cy = _with_value(con)(y)
+            Ay = jnp.nan_to_num(Ay) * mask[None, :] * keep[:, None]
+            step = -jnp.linalg.pinv(Ay, rtol=1e-10) @ jnp.where(keep, cy + 1e-8, 0.0)
             return y + jnp.clip(jnp.nan_to_num(step), -0.1, 0.1)
 
         return restore(problem, jax.lax.fori_loop(0, 2, onto, trial), free), g[0] > 0
@@ -129,20 +154,26 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     def step(state: PolishState) -> PolishState:
         z, t, J, gJ = state.z, state.step_scale, state.log_j, state.grad
         J_t, gJ_t = value_and_grad(state.trial)
-        g_t = fast_grid_margin(problem, state.trial, free)
+        dr_t, r_t = impedance_with_jacobian(problem, state.trial, free)
+        g_t = jnp.max(jnp.abs(r_t)) - problem.band  # `fast_grid_margin` at the trial, from its values
         first = state.steps < 0
         ok = first | ((g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | state.infeasible))
         pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
         t = jnp.where(first, t, jnp.where(ok, jnp.minimum(t * 1.5, MAX_STEP_SCALE), t * 0.5))
         z, J, gJ = pick(state.trial, z), pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ)
-        trial, infeasible = next_trial(z, t, gJ)
+        r, dr = pick(r_t, state.impedance_db), pick(dr_t, state.impedance_jac)
+        trial, infeasible = next_trial(z, t, gJ, r, dr)
         stalled = ~ok & jnp.all(trial == state.trial)
-        return PolishState(z, t, J, gJ, infeasible, trial, stalled, state.steps + 1)
+        return PolishState(z, t, J, gJ, r, dr, infeasible, trial, stalled, state.steps + 1)
 
     def init(z: Array) -> PolishState:
         inf = jnp.asarray(jnp.inf, z.dtype)
         no = jnp.asarray(False)
-        return PolishState(z, jnp.asarray(1.0), inf, jnp.zeros_like(z), jnp.asarray(True), z, no, jnp.asarray(-1))
+        # the grid values are placeholders until the first step (which accepts the start point)
+        r = jnp.zeros(jax.eval_shape(lambda: fast_impedance_db(problem, z, free)).shape, z.dtype)
+        dr = jnp.zeros(r.shape + z.shape, z.dtype)
+        yes, start = jnp.asarray(True), jnp.asarray(-1)
+        return PolishState(z, jnp.asarray(1.0), inf, jnp.zeros_like(z), r, dr, yes, z, no, start)
 
     return init, step
 
@@ -207,7 +238,9 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     return out
 
 
-@kernel(static_argnums=(0, 1))
+# XLA's level 0 (measured alone: compile 2.8 s of CPU against 7.2 s, a cold optimize 2-3 s sooner;
+# the warm polish of 24 lanes 1.2 s against 0.8 s; the same bits out)
+@kernel(static_argnums=(0, 1), cpu_options={"xla_backend_optimization_level": 0})
 def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Array) -> Array:
     """The polish of problems (V,) × starts z (V, K, dim) as one program: the V·K lanes one after
     another (`lax.map`), each in its own while loop. Lanes need from ~25 to ~400 steps; under
