@@ -471,3 +471,17 @@ def test_the_run_prefetches_exactly_the_programs_its_stages_call(quick_study, tm
     assert {thread for _, thread in prefetched} == {"espijax-prefetch"}
     assert lowered == prefetched, "a stage lowered its own program: its prefetch had another signature"
     assert np.all(cert.certified)  # and the prefetched certificate certifies the quick study's optima
+
+
+_VALUES = st.sampled_from([0.0, 0.5, 1.0, 2.0, 3.0, math.inf, math.nan])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_VALUES, min_size=5, max_size=40), st.integers(1, 5))
+def test_the_polish_picks_the_grid_points_top_k_picks(values, k):
+    # |r| values with ties, inf and NaN: the same indices in the same order as jax.lax.top_k
+    # (NaN first, ties by the lower index), which the polish used before its argmax passes
+    from espijax.tuning._polish import largest_indices
+
+    a = jnp.asarray(values)
+    np.testing.assert_array_equal(np.asarray(largest_indices(a, k)), np.asarray(jax.lax.top_k(a, k)[1]))

@@ -65,9 +65,22 @@ def active_grid_points(problem: Problem, z: Array, free: bool, tol: float = ACTI
 
 
 def _top_grid_points(r: Array, dim: int, tol: float):
-    vals, idx = jax.lax.top_k(jnp.abs(r), dim)
-    idx = jax.lax.stop_gradient(idx)
+    a = jnp.abs(r)
+    idx = jax.lax.stop_gradient(largest_indices(a, dim))
+    vals = a[idx]
     return vals, idx, jnp.sign(r[idx]), vals >= vals[0] - tol
+
+
+def largest_indices(a: Array, k: int) -> Array:
+    """The indices of `jax.lax.top_k` ``(a, k)`` for a small static k: k passes of ``argmax``, each
+    masking the one found (NaN first, ties by the lower index, as top_k). XLA:CPU's top_k sorted the
+    whole thesis grid: 60 µs a call of the polish's ~1 ms step (measured)."""
+    found = []
+    for _ in range(k):
+        i = jnp.argmax(a)
+        found.append(i)
+        a = a.at[i].set(-jnp.inf)
+    return jnp.stack(found)
 
 
 def _with_value(f: Callable) -> Callable:
