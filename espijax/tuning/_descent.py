@@ -151,17 +151,17 @@ LARGE_BATCH_LANES = 1024
 
 def _stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
     init, update = make_solver(cfg)
-    # the loop outside, the lanes inside: one scan of the batched step (vmap of a scan traces its
-    # body again to batch it, until the carry's batching settles)
-    lanes_init = jax.vmap(jax.vmap(init, in_axes=(None, 0)), in_axes=(0, 0))
-    lanes_update = jax.vmap(jax.vmap(update, in_axes=(None, 0, 0)), in_axes=(0, 0, 0))
 
-    def body(carry, _):
-        z, state = carry
-        return lanes_update(problems, z, state), None
+    def one(problem, z):
+        def body(carry, _):
+            z, state = carry
+            return update(problem, z, state), None
 
-    (z, _), _ = jax.lax.scan(body, (z0, lanes_init(problems, z0)), None, length=cfg.steps)
-    return z
+        (z, _), _ = jax.lax.scan(body, (z, init(problem, z)), None, length=cfg.steps)
+        return z
+
+    per_variant = jax.vmap(one, in_axes=(None, 0))
+    return jax.vmap(per_variant, in_axes=(0, 0))(problems, z0)
 
 
 _small_stage = kernel(_stage, static_argnums=(0,), name=f"{__name__}.surrogate_stage")
