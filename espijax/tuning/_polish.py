@@ -251,9 +251,9 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     return out
 
 
-# XLA's level 0 (measured alone: compile 2.8 s of CPU against 7.2 s, a cold optimize 2-3 s sooner;
-# the warm polish of 24 lanes 1.2 s against 0.8 s; the same bits out)
-@kernel(static_argnums=(0, 1), cpu_options={"xla_backend_optimization_level": 0})
+# XLA's level 2, the default: level 0 compiled in 2.2 s of CPU against 5.1 s, but its lanes ran
+# 1.3x as long and its points differed from level 2's in the 15th digit (measured)
+@kernel(static_argnums=(0, 1))
 def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Array) -> Array:
     """The polish of problems (V,) × starts z (V, K, dim) as one program: the V·K lanes one after
     another (`lax.map`), each in its own while loop. Lanes need from ~25 to ~400 steps; under
