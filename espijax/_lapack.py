@@ -19,6 +19,7 @@ from __future__ import annotations
 import importlib.abc
 import importlib.machinery
 import importlib.util
+import os
 import sys
 import threading
 
@@ -67,7 +68,7 @@ def load_scipy_lapack() -> None:
         scipy = importlib.util.find_spec("scipy")
         if scipy is None or not scipy.submodule_search_locations:
             return
-        folders = [f"{root}/linalg" for root in scipy.submodule_search_locations]
+        folders = [os.path.join(root, "linalg") for root in scipy.submodule_search_locations]
         specs = [importlib.machinery.PathFinder.find_spec(f"scipy.linalg.{name}", folders) for name in _NAMES]
         if any(s is None or not isinstance(s.loader, importlib.machinery.ExtensionFileLoader) for s in specs):
             return  # found before anything is loaded: a partial preload would load a module twice

@@ -68,13 +68,18 @@ def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
 
     Used inside the polish loop; every reported margin comes from `grid_margin`.
     """
-    return jnp.max(jnp.abs(fast_impedance_db(problem, z, free))) - problem.band
+    return grid_band_excess(fast_impedance_db(problem, z, free), problem.band)
+
+
+def grid_band_excess(r_db: Array, band: Array) -> Array:
+    """``max_k |r_k| - band`` [dB] of grid values ``r_k = 20 log10|Z/Z_V|(ω_k)``: ≤ 0 inside the band."""
+    return jnp.max(jnp.abs(r_db)) - band
 
 
 def loop_margin(z_over_zv, band: Array) -> Array:
     """Exact thesis-grid impedance margin ``max_k |20 log10|Z/Z_V|(ω_k)| - band`` [dB] of one loop."""
     r = 20.0 * jnp.log10(jnp.abs(freqresp(z_over_zv, jnp.asarray(THESIS_GRID))))
-    return jnp.max(jnp.abs(r)) - band
+    return grid_band_excess(r, band)
 
 
 def plant_margins(problem: Problem, z: Array, free: bool) -> Array:

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel, outside_trace
-from ._exact import fast_impedance_db, polish_log_objective
+from ._exact import fast_impedance_db, grid_band_excess, polish_log_objective
 from ._problem import Problem, active_mask
 
 Array = jax.Array
@@ -168,7 +168,7 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
         z, t, J, gJ = state.z, state.step_scale, state.log_j, state.grad
         J_t, gJ_t = value_and_grad(state.trial)
         dr_t, r_t = impedance_with_jacobian(problem, state.trial, free)
-        g_t = jnp.max(jnp.abs(r_t)) - problem.band  # `fast_grid_margin` at the trial, from its values
+        g_t = grid_band_excess(r_t, problem.band)  # `fast_grid_margin` at the trial, from its values
         first = state.steps < 0
         ok = first | ((g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | state.infeasible))
         pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
