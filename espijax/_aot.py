@@ -277,8 +277,13 @@ class Kernel:
 
     def _options(self) -> dict:
         """``jax.jit``'s keyword for the XLA options: none off the CPU, or where this jax or XLA
-        does not take them (an older jax has no ``compiler_options`` keyword at all)."""
-        if jax.default_backend() != "cpu" or not _options_supported(tuple(sorted(self.cpu_options.items()))):
+        does not take them (an older jax has no ``compiler_options`` keyword at all). Every jit
+        of a kernel's program is made with these, so on the CPU LAPACK is made ready here too,
+        before the program is lowered (`load_scipy_lapack`; an export does it before exporting)."""
+        if jax.default_backend() != "cpu":
+            return {}
+        load_scipy_lapack()
+        if not _options_supported(tuple(sorted(self.cpu_options.items()))):
             return {}
         return {"compiler_options": dict(self.cpu_options)}
 
@@ -343,7 +348,7 @@ class Kernel:
                 call = self._loaded.get(slot)
                 if call is None:
                     if jax.default_backend() == "cpu":
-                        load_scipy_lapack()  # before jax lowers the program: see _lapack
+                        load_scipy_lapack()  # before an export lowers the program: see _lapack
                     path = folder / f"{self.name}-{digest}.jaxexport"
                     exported = read_artefact(path, text)
                     if exported is None:

@@ -1,7 +1,8 @@
 """LAPACK without `scipy.linalg`'s package (`espijax._lapack`): a kernel with an eigenvalue call,
-exported (cold) or loaded from its artefact (warm), runs in a fresh process that never imports
-`scipy.linalg`, gives LAPACK's numbers, and a later ``import scipy.linalg`` is whole. Each case is
-a fresh process: what the preload changes is a process's first LAPACK call."""
+exported (cold), loaded from its artefact (warm) or without a cache folder (plain), runs in a
+fresh process that never imports `scipy.linalg`, gives LAPACK's numbers, and a later
+``import scipy.linalg`` is whole. Each case is a fresh process: what the preload changes is a
+process's first LAPACK call."""
 
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ if sys.argv[2] == "missing":  # a scipy without one of the two modules: nothing 
     before = set(sys.modules), list(sys.meta_path)
     lapack.load_scipy_lapack()
     assert (set(sys.modules), list(sys.meta_path)) == before
-ej.set_kernel_cache_dir(sys.argv[1])
+# plain: no cache folder (not even the test session's ESPIJAX_CACHE), the kernel is a plain jit
+ej.set_kernel_cache_dir(None if sys.argv[2] == "plain" else sys.argv[1])
 eig = ej.kernel(lambda a: jnp.sort_complex(jnp.linalg.eigvals(a)), name="tests.eig")
 values = np.asarray(eig(np.array([[0.0, 0.0, -10.0], [1.0, 0.0, -17.0], [0.0, 1.0, -8.0]])))
 package_imported = "scipy.linalg" in sys.modules
@@ -48,10 +50,15 @@ def runs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("lapack")
     cold = _run(folder, "preload")
     assert list((folder / "aot").glob("tests.eig-*.jaxexport")), "the cold run wrote no artefact"
-    return {"cold": cold, "warm": _run(folder, "preload"), "missing": _run(tmp_path_factory.mktemp("l2"), "missing")}
+    return {
+        "cold": cold,
+        "warm": _run(folder, "preload"),
+        "plain": _run(tmp_path_factory.mktemp("l3"), "plain"),
+        "missing": _run(tmp_path_factory.mktemp("l2"), "missing"),
+    }
 
 
-@pytest.mark.parametrize("case", ["cold", "warm", "missing"])
+@pytest.mark.parametrize("case", ["cold", "warm", "plain", "missing"])
 def test_a_kernel_with_eig_gives_lapacks_numbers_and_scipy_linalg_imports_whole(runs, case):
     r = runs[case]
     # LAPACK's balanced QR on a 3x3 companion matrix with well separated roots: a few ulps
@@ -60,7 +67,7 @@ def test_a_kernel_with_eig_gives_lapacks_numbers_and_scipy_linalg_imports_whole(
     assert r["bound"] and r["scipy_eig"] == [1.0, 3.0]
 
 
-@pytest.mark.parametrize("case", ["cold", "warm"])
+@pytest.mark.parametrize("case", ["cold", "warm", "plain"])
 def test_the_first_lapack_call_does_not_import_the_scipy_linalg_package(runs, case):
     assert runs[case]["package_imported"] is False
 
