@@ -18,6 +18,7 @@ from . import (
     _json,
     _robust,
     _sweep,
+    design,
     identification,
     model,
     proof,
@@ -33,6 +34,7 @@ from ._json import *
 from ._robust import *
 from ._sweep import *
 from ._version import __version__
+from .design import *
 from .identification import *
 from .model import *
 from .proof import *
@@ -49,6 +51,7 @@ __all__ = [
     *model.__all__,
     *response.__all__,
     *tuning.__all__,
+    *design.__all__,
     *proof.__all__,
     *_robust.__all__,
     *_sweep.__all__,

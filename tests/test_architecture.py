@@ -27,6 +27,7 @@ STAGES = {
     "response": 2,
     "tuning": 3,
     "proof": 3,
+    "design": 3,
     "_robust": 4,
     "_sweep": 4,
     "testbed": 4,

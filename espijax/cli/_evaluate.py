@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from .._errors import InputError
 from ..model import Variant
 from ..proof import attach_proofs, proof_line
 from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
+from . import _problem
 from ._render import echo_lines, fmt, objective_label, print_json, print_table, problem_echo, versioned
 
 UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
@@ -14,7 +16,8 @@ UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s
 
 def add_parser(sub) -> None:
     ev = sub.add_parser("evaluate", help="exact figures of one controller")
-    ev.add_argument("--variant", required=True, help="0..4")
+    ev.add_argument("--variant", help="0..4 (required unless --problem)")
+    ev.add_argument("--problem", metavar="FILE", help="a design problem file: --param gives its parameters by name")
     ev.add_argument(
         "--param",
         action="append",
@@ -33,6 +36,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    if args.problem is not None:
+        return _problem.run_evaluate(args)
+    if args.variant is None:
+        raise InputError("--variant is required (0..4), or --problem FILE")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.noise_model_sensors(args)
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)

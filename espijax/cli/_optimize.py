@@ -13,6 +13,7 @@ from ..proof import attach_proofs
 from ..response import evaluate, prefetch_evaluate
 from ..tuning import OptimizeConfig, VariantResult, check_memory, optimize
 from . import _options as opt
+from . import _problem
 from ._render import (
     echo_lines,
     objective_label,
@@ -29,11 +30,17 @@ from ._render import (
 
 def add_parser(sub) -> None:
     op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
-    op.add_argument("--variant", required=True, help="1, 2, 3, 4 or all")
-    op.add_argument("--starts", type=int, default=64, help="random starts per variant (default 64)")
-    op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    op.add_argument("--variant", help="1, 2, 3, 4 or all (required unless --problem)")
+    op.add_argument(
+        "--problem",
+        metavar="FILE",
+        help="a design problem file (TOML: plant, controller blocks, parameters, goals; see the README) "
+        "in place of the thesis problem",
+    )
+    op.add_argument("--starts", type=int, help="random starts per variant (default 64; with --problem, its [tune])")
+    op.add_argument("--seed", type=int, help="seed of the random starts (default 0)")
     op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam", help="surrogate stage (default adam)")
-    op.add_argument("--params", choices=("thesis", "free"), default="thesis", help="parameter set (default thesis)")
+    op.add_argument("--params", choices=("thesis", "free"), help="parameter set (default thesis)")
     op.add_argument("--out", help="also write the JSON to this file")
     op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
     op.add_argument(
@@ -86,6 +93,13 @@ def plant_set(args, nominal: Plant) -> Plant | None:
 
 
 def run(args) -> int:
+    if args.problem is not None:
+        return _problem.run_optimize(args)
+    if args.variant is None:
+        raise InputError("--variant is required (1, 2, 3, 4 or all), or --problem FILE")
+    args.starts = 64 if args.starts is None else args.starts
+    args.seed = 0 if args.seed is None else args.seed
+    args.params = "thesis" if args.params is None else args.params
     free = args.params == "free"
     variants = opt.optimize_variants(args.variant)
     plant, ref, weight, band = opt.physics(args)

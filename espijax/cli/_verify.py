@@ -6,7 +6,9 @@ a file that is not an espijax result.
 
 from __future__ import annotations
 
+from .._errors import InputError
 from ..proof import read_points, verify_points
+from . import _problem
 from ._render import print_json, versioned
 
 
@@ -18,6 +20,9 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    doc = _problem.design_document(args.file)
+    if doc is not None:
+        return _verify_design(args, doc)
     points = read_points(args.file)
     verdicts = verify_points(points)
     failed = [v for v in verdicts if v.status != "proven"]
@@ -39,4 +44,22 @@ def run(args) -> int:
             mark = {"proven": "proven   ", "refuted": "REFUTED  ", "undecided": "UNDECIDED"}[v.status]
             print(f"{mark} {v.point}: {v.claim}: {v.detail}")
         print(f"{args.file}: {len(verdicts) - len(failed)} of {len(verdicts)} claims proven on {labels} point(s)")
+    return 1 if failed else 0
+
+
+def _verify_design(args, doc: dict) -> int:
+    """A design problem's result: every claim re-proven from the problem tables in the file."""
+    verdicts = _problem.verify_design(args.file, doc)
+    failed = [v for v in verdicts if v[1] not in ("proven", "unproven")]
+    proven = sum(v[1] == "proven" for v in verdicts)
+    if not proven:
+        raise InputError(f"{args.file}: no claim to prove (a result states stable, certified, values and goals)")
+    if args.json:
+        rows = [{"claim": c, "status": s, "detail": d} for c, s, d in verdicts]
+        print_json(versioned("verify", {"file": args.file}, claims=len(verdicts), proven=proven, verdicts=rows))
+    else:
+        print(f"verifying {args.file}: the point re-proven from its parameters and the problem tables in the file")
+        for c, s, d in verdicts:
+            print(f"{s.upper() if s not in ('proven', 'unproven') else s:<9} {c}: {d}")
+        print(f"{args.file}: {proven} of {len(verdicts)} claims proven" + (f", {len(failed)} not" if failed else ""))
     return 1 if failed else 0

@@ -20,6 +20,7 @@ from ._bounds import (
     prove_stability,
 )
 from ._claims import CLAIM_RTOL, Verdict, check_point, proof_json, proof_line, prove_points, verify_points
+from ._design import DesignProof, GoalProof, exact_design_loop, plant_polynomials, prove_design
 from ._files import ResultPoint, attach_proofs, points_of, read_points
 from ._loops import ExactLoop, exact_miso_loop, exact_siso_loop
 from ._prove import ExactProblem, LoopProof, PointProof, exact_controller, prove_point
@@ -37,9 +38,11 @@ __all__ = [
     "ENCLOSURE_WIDTH",
     "EXACT_GRID",
     "ContinuousBandProof",
+    "DesignProof",
     "Enclosure",
     "ExactLoop",
     "ExactProblem",
+    "GoalProof",
     "GridBandProof",
     "LoopProof",
     "ResultPoint",
@@ -51,13 +54,16 @@ __all__ = [
     "count_roots",
     "isolate_roots",
     "exact_controller",
+    "exact_design_loop",
     "exact_miso_loop",
     "exact_siso_loop",
     "is_hurwitz_exact",
+    "plant_polynomials",
     "points_of",
     "proof_json",
     "proof_line",
     "prove_continuous_band",
+    "prove_design",
     "prove_grid_band",
     "prove_hinf",
     "prove_point",

@@ -1,0 +1,217 @@
+"""``--problem FILE``: a general design problem (`espijax.design`) through optimize, evaluate and verify.
+
+The result document echoes the problem file's tables, so `verify` rebuilds the problem from the
+document alone and proves the printed point again in exact arithmetic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from .._errors import InputError
+from ..design import DesignProblem, certify_design, problem_from_dict, read_problem, tune, tune_options
+from ..proof import prove_design
+from . import _options as opt
+from ._render import print_json, versioned, write_json
+
+#: the flags of the thesis problem that a problem file states itself
+ESPI_FLAGS = {
+    "variant": "--variant",
+    "plant": "--plant",
+    "plant_file": "--plant-file",
+    "reference": "--reference",
+    "weight": "--weight",
+    "params": "--params",
+    "plant_set": "--plant-set",
+    "robust_sigma": "--robust-sigma",
+    "plant_range": "--plant-range",
+    "observer_gain": "--observer-gain",
+    "derivative_corner": "--derivative-corner",
+    "velocity_corner": "--velocity-corner",
+}
+
+
+def refuse_espi_flags(args) -> None:
+    """`InputError` naming a thesis-problem flag given beside ``--problem``."""
+    defaults = {"band": 6.0, "noise_model": "siso", "optimizer": "adam"}
+    given = [flag for key, flag in ESPI_FLAGS.items() if getattr(args, key, None) not in (None, [])]
+    given += [f"--{k.replace('_', '-')}" for k, v in defaults.items() if getattr(args, k, v) != v]
+    if given:
+        raise InputError(
+            f"--problem: {given[0]} does not apply: the problem file states the plant, controller and goals"
+        )
+
+
+def _proof_json(proof) -> dict:
+    goals = [
+        {"name": g.name, "met": g.met, "provable": g.provable, "detail": g.detail}
+        | ({} if g.enclosure is None else {"enclosure": list(g.enclosure)})
+        for g in proof.goals
+    ]
+    return {"stable": proof.stable, "proven": proof.proven, "unproven": list(proof.unproven), "goals": goals}
+
+
+def _result_json(cert: dict) -> dict:
+    return {k: cert[k] for k in ("certified", "stable", "objective", "values", "goals")}
+
+
+def _lines(path: str, cert: dict, proof, head: str) -> list[str]:
+    out = [f"problem: {path} (a design problem file)", head]
+    out.append("    " + "  ".join(f"{k} = {v!r}" for k, v in cert["values"].items()))
+    for name, fig in cert["goals"].items():
+        parts = [f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}" for k, v in fig.items() if v is not None]
+        out.append(f"    {name}: " + ", ".join(parts))
+    out.append(
+        f"    stable: {'yes' if cert['stable'] else 'no'}, objective (largest soft peak) {cert['objective']:.9g}"
+    )
+    words = []
+    for g in proof.goals:
+        enc = "" if g.enclosure is None else f" ∈ [{g.enclosure[0]:.12g}, {g.enclosure[1]:.12g}]"
+        state = {True: "proven", False: "REFUTED", None: "undecided"}[g.met] if g.provable else "unproven"
+        words.append(f"{g.name} {state}{enc} ({g.detail})")
+    out.append("proof (exact rational arithmetic; `espijax verify` re-checks a JSON file):")
+    out.append(f"    {'stable' if proof.stable else 'NOT stable'}; " + "; ".join(words))
+    return out
+
+
+def _emit(args, verb: str, path: str, tables: dict, body: dict, lines: list[str]) -> None:
+    payload = versioned(verb, {"file": path, "tables": tables}, kind="design", **body)
+    out = None if getattr(args, "out", None) is None else opt.output_file("--out", args.out)
+    if out is not None:
+        write_json(out, payload)
+    if args.json:
+        print_json(payload)
+    else:
+        print("\n".join(lines))
+
+
+def run_optimize(args) -> int:
+    """``optimize --problem FILE``: tune, certify and prove; exit 1 where no start is certified."""
+    refuse_espi_flags(args)
+    problem, tables = read_problem(args.problem)
+    options = tune_options(tables, args.problem)
+    if args.starts is not None:
+        options["starts"] = args.starts
+    if args.seed is not None:
+        options["seed"] = opt.seed(args.seed)
+    result = tune(problem, **options)
+    proof = prove_design(problem.description(), result.values)
+    cert = result.certificate
+    head = (
+        f"certified point of {result.certified_starts} certified start(s) of {result.starts}"
+        if result.certified
+        else f"INFEASIBLE: none of {result.starts} starts met every hard goal; the closest end point"
+    )
+    body = {"result": _result_json(cert) | {"starts": result.starts, "certified_starts": result.certified_starts},
+            "options": options, "proof": _proof_json(proof)}  # fmt: skip
+    _emit(args, "optimize", args.problem, tables, body, _lines(args.problem, cert, proof, head))
+    if not result.certified:
+        print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
+        return 1
+    return 0
+
+
+def parse_values(problem: DesignProblem, items: list[str] | None) -> dict:
+    """``--param NAME=VALUE`` (repeatable) as parameter values of ``problem`` (`InputError` naming the flag)."""
+    values = {}
+    for item in items or []:
+        for part in item.split(","):
+            if "=" not in part:
+                raise InputError(f"--param: expected NAME=VALUE, got {part!r}")
+            k, v = (t.strip() for t in part.split("=", 1))
+            if k in values:
+                raise InputError(f"--param: {k} given twice")
+            values[k] = opt.number(f"--param {k}", v)
+    try:
+        problem.theta(values)
+    except InputError as e:
+        raise InputError(f"--param: {e}") from None
+    return values
+
+
+def run_evaluate(args) -> int:
+    """``evaluate --problem FILE --param NAME=VALUE ...``: a point's exact figures and its proof."""
+    refuse_espi_flags(args)
+    problem, tables = read_problem(args.problem)
+    cert = certify_design(problem, parse_values(problem, args.param))
+    proof = prove_design(problem.description(), cert["values"])
+    head = "certified point" if cert["certified"] else "NOT certified: unstable or a hard goal missed"
+    body = {"result": _result_json(cert), "proof": _proof_json(proof)}
+    _emit(args, "evaluate", args.problem, tables, body, _lines(args.problem, cert, proof, head))
+    return 0
+
+
+def design_document(path: str) -> dict | None:
+    """The JSON document at ``path`` if it is a design problem's result, else None (read it as the thesis's)."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError, RecursionError):
+        return None  # the thesis reader says what is wrong with the file
+    return doc if isinstance(doc, dict) and doc.get("kind") == "design" else None
+
+
+def _claim(doc: dict, where: str, key: str, kind):
+    v = doc.get(key) if isinstance(doc, dict) else None
+    ok = isinstance(v, bool) if kind is bool else (isinstance(v, int | float) and not isinstance(v, bool))
+    if not ok or (kind is float and not (math.isfinite(v) or v == math.inf)):
+        raise InputError(f"{where}.{key}: {'true or false' if kind is bool else 'a number'} is needed, got {v!r}")
+    return v
+
+
+def verify_design(path: str, doc: dict) -> list[tuple[str, str, str]]:
+    """``(claim, status, detail)`` of a design result document, re-proven from its problem tables.
+
+    Every claim the document makes (stable, certified, the objective, each goal's ``met``) is
+    checked against the exact proof; a claim of the wrong type is bad input (`InputError`).
+    """
+    problem_tables = doc.get("problem", {}).get("tables") if isinstance(doc.get("problem"), dict) else None
+    if not isinstance(problem_tables, dict):
+        raise InputError(f"{path}: problem.tables: the problem file's tables are needed")
+    problem = problem_from_dict(problem_tables, f"{path}: problem.tables")
+    result = doc.get("result")
+    if not isinstance(result, dict):
+        raise InputError(f"{path}: result: a table is needed")
+    values = result.get("values")
+    if not isinstance(values, dict):
+        raise InputError(f"{path}: result.values: a table of parameter values is needed")
+    for k in values:
+        _claim(values, f"{path}: result.values", k, float)
+    stable, certified = (
+        _claim(result, f"{path}: result", "stable", bool),
+        _claim(result, f"{path}: result", "certified", bool),
+    )
+    objective = _claim(result, f"{path}: result", "objective", float)
+    try:
+        problem.theta(values)
+    except InputError as e:
+        raise InputError(f"{path}: result.values: {e}") from None
+    proof = prove_design(problem.description(), values)
+    out = [("stable", "proven" if proof.stable == stable else "refuted", f"claimed {stable}, proof {proof.stable}")]
+    goals = result.get("goals") if isinstance(result.get("goals"), dict) else {}
+    for g in proof.goals:
+        claimed = goals.get(g.name, {}).get("met") if isinstance(goals.get(g.name), dict) else None
+        if g.enclosure is not None and g.name in goals and isinstance(goals[g.name].get("value"), int | float):
+            v = goals[g.name]["value"]
+            inside = g.enclosure[0] * (1 - 1e-9) <= v <= g.enclosure[1] * (1 + 1e-9)
+            out.append(
+                (f"{g.name} value", "proven" if inside else "refuted", f"claimed {v!r}, proven ∈ {list(g.enclosure)}")
+            )
+        if not g.provable:
+            out.append((f"{g.name} met", "unproven", g.detail))
+        elif claimed is not None:
+            status = "proven" if g.met is claimed else "undecided" if g.met is None else "refuted"
+            out.append((f"{g.name} met", status, f"claimed {claimed}, proof: {g.detail}"))
+    soft = [g.enclosure for g in proof.goals if g.enclosure is not None and goals.get(g.name, {}).get("bound") is None]
+    if soft and stable:
+        lo, hi = max(e[0] for e in soft), max(e[1] for e in soft)
+        inside = lo * (1 - 1e-9) <= objective <= hi * (1 + 1e-9)
+        out.append(
+            ("objective", "proven" if inside else "refuted", f"claimed {objective!r}, proven ∈ [{lo!r}, {hi!r}]")
+        )
+    if certified:
+        ok = proof.proven
+        out.append(("certified", "proven" if ok else "refuted", "stability and every provable hard goal proven"))
+    return out

@@ -1,0 +1,76 @@
+"""Stage 3b, design: any fixed-structure controller on any LTI plant, with goals, tuned and certified.
+
+A `DesignProblem` holds a plant (`LTI`: `flexible_joint`, `rigid_joint`, `mass_chain`,
+`state_space`, `transfer_function`, or a python-control/scipy object through `as_lti`), a
+controller of tunable blocks (`Gain`, `PID`, `LeadLag`, `TransferFunctionBlock`,
+`RationalBlock`, each read through a `Feedback`), its `Param`s and goals (`PeakGain`, `Band`,
+`SensitivityPeak`, `ComplementaryPeak`, `DecayRate`, `PoleDamping`). `interconnect` forms every
+channel over the full characteristic polynomial; `certify_design` gives a point's exact
+figures; `tune` minimises the soft goals under the hard ones from many starts and certifies the
+result; `espijax.prove_design` proves it in exact rational arithmetic.
+"""
+
+from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
+from ._file import TUNE_KEYS, problem_from_dict, read_problem, tune_options
+from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
+from ._loop import (
+    DesignLoop,
+    LoopStructure,
+    PlantPolynomials,
+    controller_polynomials,
+    interconnect,
+    loop_structure,
+    plant_data,
+)
+from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
+from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
+from ._tune import DESIGN_GRID, DesignResult, design_surrogate, taylor_shift, tune
+
+__all__ = [
+    "DESIGN_GRID",
+    "LTI",
+    "MAX_PLANT_ORDER",
+    "PID",
+    "TUNE_KEYS",
+    "Band",
+    "Block",
+    "DesignLoop",
+    "ComplementaryPeak",
+    "DecayRate",
+    "DesignCertificate",
+    "DesignProblem",
+    "DesignResult",
+    "Feedback",
+    "Gain",
+    "LeadLag",
+    "LoopStructure",
+    "Param",
+    "PeakGain",
+    "PlantPolynomials",
+    "PoleDamping",
+    "RationalBlock",
+    "SensitivityPeak",
+    "TransferFunctionBlock",
+    "Weighting",
+    "as_lti",
+    "band_ratio",
+    "canonical",
+    "certify_design",
+    "interconnect",
+    "design_loop",
+    "design_surrogate",
+    "controller_polynomials",
+    "flexible_joint",
+    "goal_row",
+    "loop_structure",
+    "mass_chain",
+    "plant_data",
+    "problem_from_dict",
+    "read_problem",
+    "rigid_joint",
+    "state_space",
+    "taylor_shift",
+    "transfer_function",
+    "tune",
+    "tune_options",
+]

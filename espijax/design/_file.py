@@ -1,0 +1,302 @@
+"""The problem file: a design problem as TOML (or the same tables as a JSON object).
+
+One table per part, keys named as the control engineering they describe::
+
+    [plant]                       # kind = flexible_joint | rigid_joint | mass_chain | state_space | transfer_function
+    kind = "flexible_joint"
+    M = 1.0
+    dK = 0.8
+
+    [[controller]]                # a table per block: gain | pid | pd | lead_lag | transfer_function | rational
+    block = "pid"
+    measure = "theta"             # the plant output it reads (omit for a feedforward of r)
+    reference = true              # reads r - y (true) or -y (false)
+
+    [params.kp]                   # one table per parameter: box, scale = "log" | "linear", fixed
+    box = [20, 2000]
+
+    [[goal]]                      # kind = peak | band | sensitivity | complementary | decay | damping
+    kind = "peak"
+    channels = [["n_theta", "u"], ["tau_ext", "u"]]
+    weights = [{num = [150], den = [1, 300, 3e4, 1e6]}, "none"]
+
+    [tune]                        # optional: starts, seed, steps, learning_rate
+    starts = 16
+
+A block's parameters are named after its arguments (``kp``, ``ki``, ``kd``, ``tf`` for a PID;
+``k``, ``z``, ``p`` for a lead–lag; ``{prefix}b0..`` and ``{prefix}a0..`` for a fixed-order
+transfer function), renamed with ``names = {kp = "kp_motor"}``. A ``rational`` block gives its
+coefficients as expressions in its parameters (``num = ["2*w*z", "w*w"]``, ``den = ["w/50", "1"]``):
+numbers, names, ``+ - * /``, parentheses and integer powers only, so the same expression runs in
+float64 for the optimiser and in exact rationals for the proof. A band's ``grid`` is a list of
+frequencies [rad/s], ``"thesis"`` (0.1:0.1:10 ∪ 11:1:1000 rad/s), or ``{from, to, points}``
+(log-spaced). Every error names the file and the key.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+
+import numpy as np
+
+from .._config import config_number, config_table, read_toml
+from .._errors import ConfigError
+from ..response import THESIS_GRID
+from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
+from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
+from ._lti import flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
+from ._problem import DesignProblem
+
+__all__ = ["TUNE_KEYS", "problem_from_dict", "read_problem", "tune_options"]
+
+TUNE_KEYS = ("starts", "seed", "steps", "learning_rate")
+_PLANTS = {
+    "flexible_joint": ("M", "B", "K", "dK", "dtheta", "dq"),
+    "rigid_joint": ("J", "d"),
+    "mass_chain": ("masses", "springs", "dampers"),
+    "state_space": ("A", "B", "C", "D", "inputs", "outputs"),
+    "transfer_function": ("num", "den", "inputs", "outputs"),
+}
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+
+
+def expression(text: str, names: tuple[str, ...], where: str):
+    """A rational expression in ``names`` as a function of a parameter mapping (module docstring)."""
+    try:
+        tree = ast.parse(str(text), mode="eval").body
+    except SyntaxError:
+        raise ConfigError(f"{where}: {text!r} is not an expression") from None
+
+    def check(node):
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+            check(node.left), check(node.right)
+        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            if not (
+                isinstance(node.right, ast.Constant) and type(node.right.value) is int and 0 <= node.right.value <= 8
+            ):
+                raise ConfigError(f"{where}: {text!r}: only integer powers 0..8 are allowed")
+            check(node.left)
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
+            check(node.operand)
+        elif isinstance(node, ast.Constant) and type(node.value) in (int, float) and math.isfinite(node.value):
+            pass
+        elif isinstance(node, ast.Name) and node.id in names:
+            pass
+        else:
+            raise ConfigError(f"{where}: {text!r}: only numbers, the block's parameters ({', '.join(names)}), "
+                              "+ - * /, parentheses and integer powers are allowed")  # fmt: skip
+
+    check(tree)
+
+    def run(node, p):
+        if isinstance(node, ast.BinOp):
+            left = run(node.left, p)
+            if isinstance(node.op, ast.Pow):
+                out = 1
+                for _ in range(node.right.value):
+                    out = out * left
+                return out
+            return _OPS[type(node.op)](left, run(node.right, p))
+        if isinstance(node, ast.UnaryOp):
+            v = run(node.operand, p)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.Constant):
+            return node.value
+        return p[node.id]
+
+    return lambda p: run(tree, p)
+
+
+def _numbers(where: str, value, positive=False) -> list[float]:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{where}: expected a non-empty list of numbers")
+    return [config_number(f"{where}[{i}]", x, positive=positive) if positive else _real(f"{where}[{i}]", x)
+            for i, x in enumerate(value)]  # fmt: skip
+
+
+def _real(where: str, x) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+        raise ConfigError(f"{where}: expected a finite number, got {x!r}")
+    return float(x)
+
+
+def _names(where: str, value) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+        raise ConfigError(f"{where}: expected a list of names")
+    return tuple(value)
+
+
+def _plant(doc: dict, where: str):
+    kind = doc.get("kind")
+    if kind not in _PLANTS:
+        raise ConfigError(f"{where}.kind: expected one of {', '.join(_PLANTS)}, got {kind!r}")
+    t = config_table(where, doc, ("kind",) + _PLANTS[kind])
+    args = {k: v for k, v in t.items() if k != "kind"}
+    if kind in ("flexible_joint", "rigid_joint"):
+        nonneg = ("dK", "dtheta", "dq", "d")
+        vals = {k: config_number(f"{where}.{k}", v, positive=k not in nonneg) for k, v in args.items()}
+        return (flexible_joint if kind == "flexible_joint" else rigid_joint)(**vals)
+    if kind == "mass_chain":
+        return mass_chain(*(
+            _numbers(f"{where}.{k}", args[k], positive=k != "dampers") if k in args else None
+            for k in ("masses", "springs", "dampers")
+        ))  # fmt: skip
+    if kind == "state_space":
+        mats = [args.get(k, []) for k in "ABCD"]
+        return state_space(
+            *mats, _names(f"{where}.inputs", args.get("inputs")), _names(f"{where}.outputs", args.get("outputs"))
+        )
+    return transfer_function(_numbers(f"{where}.num", args.get("num")), _numbers(f"{where}.den", args.get("den")),
+                             _names(f"{where}.inputs", args.get("inputs", ["u"])),
+                             _names(f"{where}.outputs", args.get("outputs", ["y"])))  # fmt: skip
+
+
+_BLOCK_KEYS = ("block", "measure", "reference", "names", "order", "prefix", "params", "num", "den")
+
+
+def _block(doc: dict, where: str):
+    t = config_table(where, doc, _BLOCK_KEYS)
+    kind = t.get("block")
+    names = t.get("names", {})
+    if not isinstance(names, dict) or not all(isinstance(v, str) for v in names.values()):
+        raise ConfigError(f"{where}.names: expected a table of parameter names")
+    n = lambda k: names.get(k, k)  # noqa: E731
+    if kind == "gain":
+        block = Gain(n("k"))
+    elif kind in ("pid", "pd"):
+        block = PID(n("kp"), None if kind == "pd" else n("ki"), n("kd"), n("tf"))
+    elif kind == "lead_lag":
+        block = LeadLag(n("k"), n("z"), n("p"))
+    elif kind == "transfer_function":
+        block = TransferFunctionBlock(int(config_number(f"{where}.order", t.get("order"), kind=int, positive=False)),
+                                      str(t.get("prefix", "")))  # fmt: skip
+    elif kind == "rational":
+        params = _names(f"{where}.params", t.get("params"))
+        num = [expression(e, params, f"{where}.num[{i}]") for i, e in enumerate(t.get("num") or [])]
+        den = [expression(e, params, f"{where}.den[{i}]") for i, e in enumerate(t.get("den") or [])]
+        if not den:
+            raise ConfigError(f"{where}.den: expected a list of expressions")
+        block = RationalBlock(params, len(den) - 1, lambda p: ([f(p) for f in num], [f(p) for f in den]))
+    else:
+        raise ConfigError(
+            f"{where}.block: expected gain, pid, pd, lead_lag, transfer_function or rational, got {kind!r}"
+        )
+    measure = t.get("measure")
+    if measure is not None and not isinstance(measure, str):
+        raise ConfigError(f"{where}.measure: expected a plant output's name")
+    reference = t.get("reference", True)
+    if not isinstance(reference, bool):
+        raise ConfigError(f"{where}.reference: expected true or false")
+    return Feedback(block, measure, reference)
+
+
+def _param(name: str, doc: dict, where: str) -> Param:
+    t = config_table(where, doc, ("box", "scale", "fixed"))
+    scale = t.get("scale", "log")
+    if scale not in ("log", "linear"):
+        raise ConfigError(f'{where}.scale: expected "log" or "linear", got {scale!r}')
+    box = _numbers(f"{where}.box", t.get("box", [1e-2, 1e2]))
+    fixed = None if "fixed" not in t else _real(f"{where}.fixed", t["fixed"])
+    if len(box) != 2:
+        raise ConfigError(f"{where}.box: expected [lo, hi]")
+    return Param(name, tuple(box), scale == "log", fixed)
+
+
+def _weight(value, where: str):
+    if value == "none":
+        return None
+    t = config_table(where, value, ("num", "den"))
+    return Weighting(tuple(_numbers(f"{where}.num", t.get("num"))), tuple(_numbers(f"{where}.den", t.get("den"))))
+
+
+def _grid(value, where: str) -> np.ndarray:
+    if value == "thesis":
+        return THESIS_GRID
+    if isinstance(value, dict):
+        t = config_table(where, value, ("from", "to", "points"))
+        a, b = (config_number(f"{where}.{k}", t.get(k)) for k in ("from", "to"))
+        k = config_number(f"{where}.points", t.get("points"), kind=int)
+        if not (a < b and 2 <= k <= 100_000):
+            raise ConfigError(f"{where}: expected from < to and 2..100000 points")
+        return np.logspace(math.log10(a), math.log10(b), k)
+    return np.asarray(_numbers(where, value, positive=True))
+
+
+_GOAL_KEYS = {
+    "peak": ("kind", "name", "channels", "weights", "bound"),
+    "band": ("kind", "name", "channel", "reference", "grid", "lower", "upper", "interval", "inverse"),
+    "sensitivity": ("kind", "name", "max_db"),
+    "complementary": ("kind", "name", "max_db"),
+    "decay": ("kind", "name", "min_rate"),
+    "damping": ("kind", "name", "min_zeta"),
+}
+
+
+def _goal(doc: dict, where: str):
+    kind = doc.get("kind") if isinstance(doc, dict) else None
+    if kind not in _GOAL_KEYS:
+        raise ConfigError(f"{where}.kind: expected one of {', '.join(_GOAL_KEYS)}, got {kind!r}")
+    t = config_table(where, doc, _GOAL_KEYS[kind])
+    named = {"name": str(t["name"])} if "name" in t else {}
+    if kind == "peak":
+        chans = t.get("channels")
+        if not isinstance(chans, list) or not chans:
+            raise ConfigError(f"{where}.channels: expected a list of [input, signal] pairs")
+        weights = [_weight(w, f"{where}.weights[{i}]") for i, w in enumerate(t.get("weights", []))]
+        bound = None if "bound" not in t else config_number(f"{where}.bound", t["bound"])
+        return PeakGain(tuple(tuple(c) for c in chans), tuple(weights), bound, **named)
+    if kind == "band":
+        bounds = {k: (_numbers(f"{where}.{k}", t[k]) if isinstance(t[k], list) else _real(f"{where}.{k}", t[k]))
+                  for k in ("lower", "upper") if k in t}  # fmt: skip
+        interval = None if "interval" not in t else tuple(_numbers(f"{where}.interval", t["interval"], positive=True))
+        ref = config_table(f"{where}.reference", t.get("reference"), ("num", "den"))
+        reference = Weighting(tuple(_numbers(f"{where}.reference.num", ref.get("num"))),
+                              tuple(_numbers(f"{where}.reference.den", ref.get("den"))))  # fmt: skip
+        inverse = t.get("inverse", False)
+        if not isinstance(inverse, bool):
+            raise ConfigError(f"{where}.inverse: expected true or false")
+        return Band(tuple(t.get("channel") or ()), reference, _grid(t.get("grid", "thesis"), f"{where}.grid"),
+                    interval=interval, inverse=inverse, **bounds, **named)  # fmt: skip
+    value = {"sensitivity": "max_db", "complementary": "max_db", "decay": "min_rate", "damping": "min_zeta"}[kind]
+    x = config_number(f"{where}.{value}", t.get(value))
+    cls = {"sensitivity": SensitivityPeak, "complementary": ComplementaryPeak, "decay": DecayRate,
+           "damping": PoleDamping}[kind]  # fmt: skip
+    return cls(x, **named)
+
+
+def problem_from_dict(doc: dict, where: str = "problem") -> DesignProblem:
+    """A `DesignProblem` from the problem file's tables (module docstring); `ConfigError` names the key."""
+    t = config_table(where, doc, ("plant", "controller", "params", "goal", "tune", "actuator"))
+    if not isinstance(t.get("controller"), list) or not isinstance(t.get("goal"), list):
+        raise ConfigError(f"{where}: expected [[controller]] and [[goal]] tables")
+    params = t.get("params", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{where}.params: expected a table of parameter tables")
+    return DesignProblem(
+        _plant(t.get("plant"), f"{where}.plant") if isinstance(t.get("plant"), dict) else _missing(where, "plant"),
+        tuple(_block(b, f"{where}.controller[{i}]") for i, b in enumerate(t["controller"])),
+        tuple(_param(k, v, f"{where}.params.{k}") for k, v in params.items()),
+        tuple(_goal(g, f"{where}.goal[{i}]") for i, g in enumerate(t["goal"])),
+        str(t.get("actuator", "u")),
+    )
+
+
+def _missing(where: str, key: str):
+    raise ConfigError(f"{where}.{key}: missing table")
+
+
+def tune_options(doc: dict, where: str = "problem") -> dict:
+    """The ``[tune]`` table's options for `espijax.tune` (defaults where absent)."""
+    t = config_table(f"{where}.tune", doc.get("tune", {}), TUNE_KEYS)
+    out = {k: config_number(f"{where}.tune.{k}", t[k], kind=int, positive=k != "seed") for k in TUNE_KEYS[:3] if k in t}
+    if "learning_rate" in t:
+        out["learning_rate"] = config_number(f"{where}.tune.learning_rate", t["learning_rate"])
+    return out
+
+
+def read_problem(path: str) -> tuple[DesignProblem, dict]:
+    """``(problem, tables)`` of a problem file (TOML); the tables are what a result echoes."""
+    doc = read_toml(path)
+    return problem_from_dict(doc, path), doc

@@ -1,0 +1,203 @@
+"""Goals of a design problem: what is minimised (soft) and what must hold (hard).
+
+Every goal reads the channels of one `DesignLoop` (`espijax.design` module docstring):
+
+- `PeakGain`: ``‖[W_1 T_1, ..., W_k T_k]‖∞`` of a stack of weighted channels (``T_i`` from
+  input to signal, ``W_i`` any proper stable transfer function); soft (``bound=None``: its
+  value is minimised, the largest of several soft goals) or hard (``≤ bound``);
+- `Band`: ``lower(ω) ≤ 20 log10 |T/T_ref|(ω) ≤ upper(ω)`` [dB] on a user grid (bounds per grid
+  point or constant, decimals of at most 3 places, as the exact proof reads them), and with
+  constant bounds on a continuous interval too; ``inverse=True`` bounds ``T_ref/T`` instead (an
+  impedance against a compliance channel);
+- `SensitivityPeak`, `ComplementaryPeak`: ``M_S = ‖S‖∞ ≤ max_db``, ``M_T = ‖T‖∞ ≤ max_db``, the loop
+  broken at the actuator;
+- `DecayRate`: every closed-loop pole has ``Re p ≤ -min_rate`` [1/s];
+- `PoleDamping`: every complex closed-loop pole has damping ratio ``ζ = -Re p/|p| ≥ min_zeta``.
+
+Stability of the whole characteristic polynomial is always required.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from .._errors import InputError
+
+__all__ = ["Band", "ComplementaryPeak", "DecayRate", "PeakGain", "PoleDamping", "SensitivityPeak", "Weighting"]
+
+
+def _descending(c, what: str) -> tuple[float, ...]:
+    c = np.atleast_1d(np.asarray(c, dtype=np.float64))
+    if c.ndim != 1 or not c.size or not np.all(np.isfinite(c)):
+        raise InputError(f"{what}: a non-empty finite coefficient vector is needed")
+    nz = np.flatnonzero(c)
+    if not nz.size:
+        raise InputError(f"{what}: the zero polynomial")
+    return tuple(float(x) for x in c[nz[0] :])
+
+
+@dataclass(frozen=True)
+class Weighting:
+    """A proper transfer function ``num(s)/den(s)``, descending coefficients (numpy's form)."""
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "num", _descending(self.num, "weight num"))
+        object.__setattr__(self, "den", _descending(self.den, "weight den"))
+        if len(self.num) > len(self.den):
+            raise InputError("weight: improper (numerator degree above the denominator's)")
+        if np.any(np.real(np.roots(self.den)) >= 0) if len(self.den) > 1 else False:
+            raise InputError("weight: its poles must be in the open left half plane (a stable weight)")
+
+    @property
+    def ascending(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.num[::-1]), np.asarray(self.den[::-1])
+
+
+def _weighting(w, what: str) -> Weighting | None:
+    if w is None or isinstance(w, Weighting):
+        return w
+    try:
+        num, den = w
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: a weight is (num, den) or None") from None
+    return Weighting(tuple(np.atleast_1d(num)), tuple(np.atleast_1d(den)))
+
+
+def _channel(c, what: str) -> tuple[str, str]:
+    try:
+        inp, sig = c
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: a channel is (input, signal), e.g. ('tau_ext', 'q')") from None
+    return str(inp), str(sig)
+
+
+def _number(x, what: str, positive: bool = False) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: a number is needed, got {x!r}") from None
+    if not np.isfinite(v) or (positive and v <= 0):
+        raise InputError(f"{what}: a {'positive ' if positive else ''}finite number is needed, got {x!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class PeakGain:
+    """``‖[W_1 T_1, ..., W_k T_k]‖∞``: soft (``bound=None``) or hard (``≤ bound``, absolute gain)."""
+
+    channels: tuple[tuple[str, str], ...]
+    weights: tuple[Weighting | None, ...] = ()
+    bound: float | None = None
+    name: str = "peak"
+
+    def __post_init__(self):
+        chans = tuple(_channel(c, f"PeakGain {self.name} channel") for c in self.channels)
+        if not chans:
+            raise InputError(f"PeakGain {self.name}: at least one channel is needed")
+        weights = tuple(self.weights) or (None,) * len(chans)
+        if len(weights) != len(chans):
+            raise InputError(f"PeakGain {self.name}: one weight (or None) per channel")
+        object.__setattr__(self, "channels", chans)
+        object.__setattr__(self, "weights", tuple(_weighting(w, f"PeakGain {self.name}") for w in weights))
+        if self.bound is not None:
+            object.__setattr__(self, "bound", _number(self.bound, f"PeakGain {self.name} bound", True))
+
+    @property
+    def hard(self) -> bool:
+        return self.bound is not None
+
+
+@dataclass(frozen=True)
+class Band:
+    """``lower ≤ 20 log10|T/T_ref| ≤ upper`` [dB] on ``grid`` [rad/s] (and on ``interval``)."""
+
+    channel: tuple[str, str]
+    reference: Weighting
+    grid: np.ndarray = field(compare=False)
+    lower: object = -6.0
+    upper: object = 6.0
+    interval: tuple[float, float] | None = None
+    inverse: bool = False
+    name: str = "band"
+
+    def __post_init__(self):
+        object.__setattr__(self, "channel", _channel(self.channel, f"Band {self.name}"))
+        object.__setattr__(self, "reference", _weighting(self.reference, f"Band {self.name} reference"))
+        grid = np.atleast_1d(np.asarray(self.grid, dtype=np.float64))
+        if grid.ndim != 1 or not grid.size or not np.all(np.isfinite(grid) & (grid > 0)):
+            raise InputError(f"Band {self.name} grid: positive finite frequencies [rad/s] are needed")
+        object.__setattr__(self, "grid", grid)
+        lo, hi = (np.broadcast_to(np.asarray(b, dtype=np.float64), grid.shape).copy() for b in (self.lower, self.upper))
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
+            raise InputError(f"Band {self.name}: finite bounds with lower < upper at every grid point are needed")
+        for b in np.concatenate([lo, hi]):
+            if Fraction(repr(float(b))).denominator > 1000:
+                raise InputError(
+                    f"Band {self.name}: bound {float(b)!r} dB has more than 3 decimals (the exact proof reads each "
+                    "bound as the decimal it prints: round it, e.g. np.round(bounds, 3))"
+                )
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        if self.interval is not None:
+            a, b = (_number(x, f"Band {self.name} interval", True) for x in self.interval)
+            if not a < b or np.ptp(lo) or np.ptp(hi):
+                raise InputError(f"Band {self.name}: an interval needs a < b and constant bounds")
+            object.__setattr__(self, "interval", (a, b))
+
+
+@dataclass(frozen=True)
+class SensitivityPeak:
+    """``M_S = ‖S‖∞ ≤ max_db`` [dB], S = u_plant/d_u (the loop broken at the actuator)."""
+
+    max_db: float
+    name: str = "M_S"
+
+
+@dataclass(frozen=True)
+class ComplementaryPeak:
+    """``M_T = ‖T‖∞ ≤ max_db`` [dB], T = -u/d_u."""
+
+    max_db: float
+    name: str = "M_T"
+
+
+@dataclass(frozen=True)
+class DecayRate:
+    """Every closed-loop pole with ``Re p ≤ -min_rate`` [1/s]."""
+
+    min_rate: float
+    name: str = "decay"
+
+    def __post_init__(self):
+        object.__setattr__(self, "min_rate", _number(self.min_rate, "DecayRate min_rate", True))
+
+
+@dataclass(frozen=True)
+class PoleDamping:
+    """Every closed-loop pole with damping ratio ``-Re p/|p| ≥ min_zeta`` (0 < min_zeta < 1)."""
+
+    min_zeta: float
+    name: str = "damping"
+
+    def __post_init__(self):
+        z = _number(self.min_zeta, "PoleDamping min_zeta", True)
+        if z >= 1:
+            raise InputError(f"PoleDamping min_zeta: below 1 is needed, got {z}")
+        object.__setattr__(self, "min_zeta", z)
+
+
+def peak_goal(goal) -> PeakGain | None:
+    """The `PeakGain` a sensitivity goal means (M_S, M_T as hard peaks), the goal itself, or None."""
+    if isinstance(goal, PeakGain):
+        return goal
+    if isinstance(goal, SensitivityPeak):
+        return PeakGain((("d_u", "u_plant"),), bound=10 ** (goal.max_db / 20), name=goal.name)
+    if isinstance(goal, ComplementaryPeak):
+        return PeakGain((("d_u", "u"),), bound=10 ** (goal.max_db / 20), name=goal.name)
+    return None

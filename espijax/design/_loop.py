@@ -1,0 +1,194 @@
+"""The closed loop of a plant and a controller of blocks, as transfer functions over one polynomial.
+
+Exogenous inputs ``w``: the plant's inputs other than the actuator (by their names), the
+reference ``r``, measurement noise ``n_<y>`` on each measured output y, and the input
+disturbance ``d_u`` (added to u before the plant). Signals: every plant output, the
+controller's output ``u``, and ``u_plant = u + d_u``. Broken at the actuator, the input
+sensitivity is ``S = u_plant/d_u`` and the complementary sensitivity ``T = -u/d_u`` (S + T = 1).
+
+Polynomial form (no factor is ever cancelled numerically). The plant is ``G = N/d_P`` with
+``d_P = det(sI - A)`` and ``N = C adj(sI - A) B + D d_P``, computed once in exact arithmetic
+(`espijax.plant_polynomials`), with the exact quotients ``Δ_zjw = (N_zw N_ju - N_zu N_jw)/d_P``
+(2×2 minors of N are divisible by d_P). Block b is ``n_b/d_b``; with ``d_K = Π_b d_b``, the
+controller is ``u = (k_r r - Σ_j k_j (y_j + n_j)) / d_K`` with ``k_j = Σ_{b reads j} n_b Π_{c≠b} d_c``
+and ``k_r`` the same sum over the blocks that read r. Then, over
+``χ = d_K d_P + Σ_j k_j N_ju`` (every mode of the plant and of each block)::
+
+    y_z/w = (d_K N_zw + Σ_j k_j Δ_zjw)/χ    y_z/r = N_zu k_r/χ    y_z/n_j = -N_zu k_j/χ    y_z/d_u = N_zu d_K/χ
+    u/w   = -Σ_j k_j N_jw/χ                u/r   = k_r d_P/χ     u/n_j   = -k_j d_P/χ     u/d_u   = -Σ_j k_j N_ju/χ
+
+and ``u_plant`` is u but for ``u_plant/d_u = d_K d_P/χ``. χ is ``det(sI - A_cl)`` of the stacked
+state space times ``1 + Σ D_K D_ju`` (the well-posedness factor; `DesignProblem` refuses 0).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Rational, poly
+from ..proof import plant_polynomials
+from ..proof._poly import divmod_poly, mul, sub
+from ._blocks import Feedback
+from ._lti import LTI
+
+Array = jax.Array
+
+__all__ = ["DesignLoop", "LoopStructure", "PlantPolynomials", "interconnect", "loop_structure", "plant_data"]
+
+
+class LoopStructure(NamedTuple):
+    """The static structure of a loop: the names of its exogenous inputs and signals, the plant's
+    actuator and the measured outputs, in the order of `DesignLoop`'s channels."""
+
+    inputs: tuple[str, ...]
+    signals: tuple[str, ...]
+    actuator: str
+    measured: tuple[str, ...]
+    order: int
+
+
+def loop_structure(plant: LTI, controller: tuple[Feedback, ...], actuator: str = "u") -> LoopStructure:
+    """The names of a loop's channels (module docstring); `InputError` for an unknown signal name."""
+    plant.input_index(actuator)
+    measured = []
+    for f in controller:
+        if f.measure is not None:
+            plant.output_index(f.measure)
+            if f.measure not in measured:
+                measured.append(f.measure)
+    disturbances = tuple(x for x in plant.inputs if x != actuator)
+    inputs = disturbances + ("r",) + tuple(f"n_{y}" for y in measured) + ("d_u",)
+    signals = plant.outputs + ("u", "u_plant")
+    clash = set(inputs) & set(signals)
+    if clash or len(set(inputs)) != len(inputs) or len(set(signals)) != len(signals):
+        raise InputError(f"loop: signal names must be unique; {', '.join(sorted(clash)) or 'a name'} is used twice")
+    order = plant.order + sum(f.block.order for f in controller)
+    return LoopStructure(inputs, signals, actuator, tuple(measured), order)
+
+
+class PlantPolynomials(NamedTuple):
+    """The plant's polynomials (float64, ascending, length n + 1): ``d_P``, ``N_zw`` (outputs,
+    disturbances), ``N_zu`` (outputs,), ``N_jw`` and ``N_ju`` of the measured outputs, and
+    ``Δ`` (outputs, measured, disturbances), each rounded once from its exact value."""
+
+    d: np.ndarray
+    N_w: np.ndarray
+    N_u: np.ndarray
+    M_w: np.ndarray
+    M_u: np.ndarray
+    minors: np.ndarray
+
+
+def _floats(p, length: int) -> np.ndarray:
+    out = np.zeros(length)
+    out[: len(p)] = [float(c) for c in p]
+    return out
+
+
+def plant_data(plant: LTI, structure: LoopStructure) -> PlantPolynomials:
+    """`PlantPolynomials` of a plant for a loop structure, from the exact polynomials."""
+    d, N = plant_polynomials(plant.A.tolist(), plant.B.tolist(), plant.C.tolist(), plant.D.tolist())
+    L = plant.order + 1
+    iu = plant.input_index(structure.actuator)
+    dist = [plant.input_index(x) for x in plant.inputs if x != structure.actuator]
+    meas = [plant.output_index(y) for y in structure.measured]
+    p = len(plant.outputs)
+    minors = np.zeros((p, len(meas), len(dist), L))
+    for z in range(p):
+        for a, j in enumerate(meas):
+            for b, w in enumerate(dist):
+                q, r = divmod_poly(sub(mul(N[z][w], N[j][iu]), mul(N[z][iu], N[j][w])), d)
+                if r:  # an identity of the adjugate: a remainder would be a bug, never rounding
+                    raise ArithmeticError("plant minor not divisible by det(sI - A)")
+                minors[z, a, b] = _floats(q, L)
+    return PlantPolynomials(
+        d=_floats(d, L),
+        N_w=np.array([[_floats(N[z][w], L) for w in dist] for z in range(p)]).reshape(p, len(dist), L),
+        N_u=np.array([_floats(N[z][iu], L) for z in range(p)]).reshape(p, L),
+        M_w=np.array([[_floats(N[j][w], L) for w in dist] for j in meas]).reshape(len(meas), len(dist), L),
+        M_u=np.array([_floats(N[j][iu], L) for j in meas]).reshape(len(meas), L),
+        minors=minors,
+    )
+
+
+class DesignLoop(NamedTuple):
+    """All channels of one closed loop: ``numerators`` (signals, inputs, L) and the characteristic
+    polynomial ``chi`` (L,), ascending in s, L = the loop's order + 1."""
+
+    numerators: Array
+    chi: Array
+
+    def channel(self, structure: LoopStructure, inp: str, sig: str) -> Rational:
+        """The transfer function from exogenous input ``inp`` to signal ``sig``."""
+        if inp not in structure.inputs:
+            raise InputError(f"channel: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
+        if sig not in structure.signals:
+            raise InputError(f"channel: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
+        i, j = structure.signals.index(sig), structure.inputs.index(inp)
+        return Rational(self.numerators[i, j], self.chi)
+
+
+def _ascending(coeffs, length: int) -> Array:
+    """A block's descending coefficients (scalars, traced or not) as an ascending padded array."""
+    c = jnp.stack([jnp.asarray(x, dtype=jnp.float64) for x in reversed(list(coeffs))])
+    return poly.pad(c, length)
+
+
+def controller_polynomials(controller: tuple[Feedback, ...], params: dict, measured: tuple[str, ...], length: int):
+    """``(d_K, k (measured, L), k_r)``: the controller over its common denominator (module docstring)."""
+    parts = [f.block.coefficients(params) for f in controller]
+    nums = [_ascending(n, length) for n, _ in parts]
+    dens = [_ascending(d, length) for _, d in parts]
+    d_K = poly.mul_all(*dens, length=length) if dens else poly.pad(jnp.ones(1), length)
+    zero = jnp.zeros(length)
+    k = [zero] * len(measured)
+    k_r = zero
+    for b, f in enumerate(controller):
+        term = poly.mul_all(nums[b], *(d for c, d in enumerate(dens) if c != b), length=length)
+        if f.measure is not None:
+            j = measured.index(f.measure)
+            k[j] = k[j] + term
+        if f.reference:
+            k_r = k_r + term
+    return d_K, jnp.stack(k) if k else jnp.zeros((0, length)), k_r
+
+
+def interconnect(plant: PlantPolynomials, controller: tuple[Feedback, ...], params: dict, structure: LoopStructure):
+    """Every channel of the closed loop over χ (module docstring); params may be traced."""
+    L = structure.order + 1
+    pad = lambda x: poly.pad(jnp.asarray(x), L)  # noqa: E731
+    mul = lambda a, b: poly.mul(a, b, L)  # noqa: E731
+    d_P, N_w, N_u, M_w, M_u, minors = (pad(x) for x in plant)
+    d_K, k, k_r = controller_polynomials(controller, params, structure.measured, L)
+    fb_u = jnp.sum(jax.vmap(mul)(k, M_u), axis=0) if k.shape[0] else jnp.zeros(L)  # Σ_j k_j N_ju
+    chi = mul(d_K, d_P) + fb_u
+    nd, nm = N_w.shape[1], k.shape[0]
+    # u's numerators, inputs in structure order: disturbances, r, n_j, d_u
+    u_w = -jnp.einsum("wjl->wl", jax.vmap(jax.vmap(mul), in_axes=(None, 0))(k, jnp.swapaxes(M_w, 0, 1))) if nm else (
+        jnp.zeros((nd, L)))  # fmt: skip
+    u_row = jnp.concatenate([u_w, mul(k_r, d_P)[None], -jax.vmap(mul, in_axes=(0, None))(k, d_P), -fb_u[None]])
+    up_row = u_row.at[-1].set(mul(d_K, d_P))
+    # plant outputs: y_z = N_zu (u + d_u)/d_P + N_zw w/d_P, with the d_P cancelled exactly through Δ
+    dist = mul_grid(d_K, N_w) + (jnp.einsum("zjwl->zwl", mul_k(k, minors)) if nm else 0.0)
+    y_r = jax.vmap(mul, in_axes=(0, None))(N_u, k_r)
+    y_n = -jax.vmap(lambda nu: jax.vmap(mul, in_axes=(None, 0))(nu, k))(N_u)
+    y_d = jax.vmap(mul, in_axes=(0, None))(N_u, d_K)
+    y_rows = jnp.concatenate([dist, y_r[:, None], y_n.reshape(-1, nm, L), y_d[:, None]], axis=1)
+    return DesignLoop(jnp.concatenate([y_rows, u_row[None], up_row[None]], axis=0), chi)
+
+
+def mul_grid(a: Array, B: Array) -> Array:
+    """``a * B[z, w]`` for every entry of a (z, w, L) stack of polynomials."""
+    L = a.shape[-1]
+    return jax.vmap(jax.vmap(lambda b: poly.mul(a, b, L)))(B)
+
+
+def mul_k(k: Array, minors: Array) -> Array:
+    """``k_j * Δ[z, j, w]``: (z, j, w, L)."""
+    L = k.shape[-1]
+    return jax.vmap(lambda m: jax.vmap(lambda kj, mj: jax.vmap(lambda x: poly.mul(kj, x, L))(mj))(k, m))(minors)

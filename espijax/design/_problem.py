@@ -1,0 +1,284 @@
+"""A design problem (plant, controller of blocks, parameters, goals) and its exact certificate.
+
+The decision vector z holds the free parameters, ``θ = exp(z)`` for log-scaled ones and
+``θ = z`` for linear ones; fixed parameters keep their value. The certificate of a point is
+computed by the exact machinery only: Routh–Hurwitz on the full characteristic polynomial,
+the exact peak search (`espijax.hinf_norm`, `espijax.peak_gain`) for every peak and for the
+continuous band, exact evaluation (`espijax.freqresp`) on the band's grid, and the roots of χ
+for the pole goals. ``certified = stable & every hard goal met & the objective finite``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import Rational, poly
+from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
+from ._blocks import Feedback, Param
+from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, peak_goal
+from ._loop import DesignLoop, LoopStructure, interconnect, loop_structure, plant_data
+from ._lti import LTI, as_lti
+
+Array = jax.Array
+
+__all__ = ["DesignCertificate", "DesignProblem", "certify_design", "design_loop", "goal_row"]
+
+
+@dataclass(frozen=True, eq=False)
+class DesignProblem:
+    """Plant, controller (a tuple of `Feedback`), parameters (`Param`, one per block parameter)
+    and goals; ``actuator`` names the plant input the controller drives."""
+
+    plant: LTI
+    controller: tuple[Feedback, ...]
+    params: tuple[Param, ...]
+    goals: tuple
+    actuator: str = "u"
+
+    def __post_init__(self):
+        object.__setattr__(self, "plant", as_lti(self.plant))
+        object.__setattr__(self, "controller", tuple(self.controller))
+        object.__setattr__(self, "params", tuple(self.params))
+        object.__setattr__(self, "goals", tuple(self.goals))
+        for f in self.controller:
+            if not isinstance(f, Feedback):
+                raise InputError(f"design: the controller is a tuple of Feedback(block, measure, reference), got {f!r}")
+        structure = loop_structure(self.plant, self.controller, self.actuator)
+        object.__setattr__(self, "structure", structure)
+        used = [x for f in self.controller for x in f.block.params]
+        names = [p.name for p in self.params]
+        if len(set(names)) != len(names):
+            raise InputError(f"design: parameter names must be unique, got {', '.join(names)}")
+        missing, unused = sorted(set(used) - set(names)), sorted(set(names) - set(used))
+        if missing or unused:
+            raise InputError(f"design: parameters {missing or unused} are {'not declared' if missing else 'not used'}")
+        for g in self.goals:
+            pk = peak_goal(g)
+            for inp, sig in pk.channels if pk else (g.channel,) if isinstance(g, Band) else ():
+                _check_channel(structure, inp, sig)
+        if not any(isinstance(g, PeakGain) and not g.hard for g in self.goals):
+            raise InputError("design: at least one soft PeakGain goal (the objective) is needed")
+        if len({g.name for g in self.goals}) != len(self.goals):
+            raise InputError("design: goal names must be unique (give each goal its own name=...)")
+        object.__setattr__(self, "plant_polynomials", plant_data(self.plant, structure))
+
+    @property
+    def free(self) -> tuple[Param, ...]:
+        """The tuned parameters, in the order of z."""
+        return tuple(p for p in self.params if p.fixed is None)
+
+    def values(self, z) -> dict:
+        """Parameter values θ (a dict name → scalar, traced or not) of the decision vector z."""
+        out, k = {}, 0
+        for p in self.params:
+            if p.fixed is not None:
+                out[p.name] = float(p.fixed)
+            else:
+                out[p.name] = jnp.exp(z[k]) if p.log else z[k]
+                k += 1
+        return out
+
+    def theta(self, values: Mapping[str, float]) -> dict:
+        """Checked parameter values (floats) by name, the fixed ones included (`InputError` for a
+        missing, unknown, non-finite, or non-positive log-scaled value)."""
+        self.decision(values)
+        return {p.name: float(p.fixed) if p.fixed is not None else float(values[p.name]) for p in self.params}
+
+    def description(self) -> dict:
+        """The problem as plain data (floats, names, and each block's operator-only ``realise``):
+        what the exact proof (`espijax.prove_design`) reads, never the float arithmetic."""
+        s = self.structure
+        return {
+            "plant": {k: getattr(self.plant, k).tolist() for k in "ABCD"}
+            | {"inputs": list(self.plant.inputs), "outputs": list(self.plant.outputs)},
+            "actuator": self.actuator,
+            "measured": list(s.measured),
+            "inputs": list(s.inputs),
+            "signals": list(s.signals),
+            "controller": [
+                {"realise": f.block.realise, "measure": f.measure, "reference": f.reference} for f in self.controller
+            ],
+            "goals": [_goal_description(g) for g in self.goals],
+        }
+
+    def decision(self, values: Mapping[str, float]) -> np.ndarray:
+        """z of parameter values (`InputError` for a missing, unknown or non-positive log-scaled one)."""
+        unknown = sorted(set(values) - {p.name for p in self.params})
+        if unknown:
+            raise InputError(f"design: unknown parameter(s) {', '.join(unknown)}")
+        z = []
+        for p in self.free:
+            if p.name not in values:
+                raise InputError(f"design: parameter {p.name} is missing")
+            v = float(values[p.name])
+            if not np.isfinite(v) or (p.log and v <= 0):
+                raise InputError(f"design: parameter {p.name} must be {'positive and ' if p.log else ''}finite")
+            z.append(np.log(v) if p.log else v)
+        return np.asarray(z, dtype=np.float64)
+
+
+def _goal_description(g) -> dict:
+    if isinstance(g, PeakGain):
+        weights = [None if w is None else [list(w.num), list(w.den)] for w in g.weights]
+        return {"kind": "peak", "name": g.name, "channels": [list(c) for c in g.channels], "weights": weights,
+                "bound": g.bound}  # fmt: skip
+    if isinstance(g, SensitivityPeak | ComplementaryPeak):
+        sig = "u_plant" if isinstance(g, SensitivityPeak) else "u"
+        return {"kind": "peak", "name": g.name, "channels": [["d_u", sig]], "weights": None, "bound_db": g.max_db}
+    if isinstance(g, Band):
+        reference = [list(g.reference.num), list(g.reference.den)]
+        return {"kind": "band", "name": g.name, "channel": list(g.channel), "reference": reference,
+                "grid": g.grid.tolist(), "lower": g.lower.tolist(), "upper": g.upper.tolist(),
+                "interval": g.interval, "inverse": g.inverse}  # fmt: skip
+    if isinstance(g, DecayRate):
+        return {"kind": "decay", "name": g.name, "min_rate": g.min_rate}
+    if isinstance(g, PoleDamping):
+        return {"kind": "damping", "name": g.name, "min_zeta": g.min_zeta}
+    raise InputError(f"design: unknown goal {g!r}")
+
+
+def _check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
+    if inp not in structure.inputs:
+        raise InputError(f"design: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
+    if sig not in structure.signals:
+        raise InputError(f"design: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
+
+
+def design_loop(problem: DesignProblem, z: Array | Mapping) -> DesignLoop:
+    """The closed loop at decision vector z (traced or not), or at parameter values by name."""
+    theta = problem.theta(z) if isinstance(z, Mapping) else problem.values(z)
+    return interconnect(problem.plant_polynomials, problem.controller, theta, problem.structure)
+
+
+def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Rational:
+    """The weighted stack ``[W_1 T_1, ...]`` over one denominator ``χ Π den(W_i)``: num (k, L), den (L,)."""
+    chans = [loop.channel(problem.structure, i, s) for i, s in goal.channels]
+    dens = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[1]) for w in goal.weights]
+    nums = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[0]) for w in goal.weights]
+    length = loop.chi.shape[-1] + sum(d.shape[0] - 1 for d in dens)
+    den = poly.mul_all(loop.chi, *dens, length=length)
+    rows = []
+    for k, ch in enumerate(chans):
+        others = [d for j, d in enumerate(dens) if j != k]
+        rows.append(poly.mul_all(ch.num, nums[k], *others, length=length))
+    return Rational(jnp.stack(rows), den)
+
+
+def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational:
+    """``T/T_ref`` (or ``T_ref/T`` with ``inverse``) as one ratio of polynomials."""
+    ch = loop.channel(problem.structure, *goal.channel)
+    rn, rd = (jnp.asarray(x) for x in goal.reference.ascending)
+    L = ch.num.shape[-1] + max(rn.shape[0], rd.shape[0]) - 1
+    num, den = poly.mul(ch.num, rd, L), poly.mul(ch.den, rn, L)
+    return Rational(den, num) if goal.inverse else Rational(num, den)
+
+
+class DesignCertificate(dict):
+    """Exact figures of one point (a dict): ``stable``, ``objective`` (largest soft peak),
+    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ)."""
+
+
+def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
+    """Every exact figure's arrays at θ (params order), traced: one compiled program per problem."""
+    named = dict(zip((p.name for p in problem.params), theta, strict=True))
+    loop = interconnect(problem.plant_polynomials, problem.controller, named, problem.structure)
+    out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
+    for g in problem.goals:
+        pk = peak_goal(g)
+        if pk is not None:
+            row = goal_row(problem, loop, pk)
+            out[g.name] = hinf_norm(row.num, row.den)
+        elif isinstance(g, Band):
+            ratio = band_ratio(problem, loop, g)
+            fig = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
+            if g.interval is not None:
+                fig["up"] = peak_gain(ratio.num, ratio.den, *g.interval).value
+                fig["down"] = peak_gain(ratio.den, ratio.num, *g.interval).value
+            out[g.name] = fig
+        elif isinstance(g, DecayRate | PoleDamping):
+            out[g.name] = poly.roots(loop.chi)
+        else:
+            raise InputError(f"design: unknown goal {g!r}")
+    return out
+
+
+def _compiled_figures(problem: DesignProblem):
+    fn = problem.__dict__.get("_figures")
+    if fn is None:
+        fn = jax.jit(lambda theta: _raw_figures(problem, theta))
+        object.__setattr__(problem, "_figures", fn)
+    return fn
+
+
+def _peak_figure(goal: PeakGain, pk) -> dict:
+    value = float(pk.value)
+    met = None if goal.bound is None else bool(value <= goal.bound)
+    return {"value": value, "frequency": float(pk.frequency), "bound": goal.bound, "met": met}
+
+
+def _band_figure(goal: Band, raw: dict) -> dict:
+    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))
+    excess = float(np.max(np.maximum(r - goal.upper, goal.lower - r)))
+    out = {"grid_excess_db": excess, "met": bool(excess <= 0)}
+    if goal.interval is not None:
+        up, down = float(raw["up"]), float(raw["down"])
+        cont = max(20 * np.log10(up) - goal.upper[0], goal.lower[0] + 20 * np.log10(down))
+        out["interval_excess_db"] = float(cont)
+        out["met"] = out["met"] and bool(cont <= 0)
+    return out
+
+
+def _pole_figure(goal, roots) -> dict:
+    r, valid = roots
+    p = np.asarray(r)[np.asarray(valid)]
+    if isinstance(goal, DecayRate):
+        value = float(-np.max(p.real)) if p.size else np.inf
+        return {"value": value, "bound": goal.min_rate, "met": bool(value >= goal.min_rate)}
+    cplx = p[np.abs(p.imag) > 0]
+    value = float(np.min(-cplx.real / np.abs(cplx))) if cplx.size else 1.0
+    return {"value": value, "bound": goal.min_zeta, "met": bool(value >= goal.min_zeta)}
+
+
+def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequence[float]) -> DesignCertificate:
+    """The exact figures of a point (module docstring): parameter values by name, or z.
+
+    Returns a `DesignCertificate`; ``certified`` is True only where the loop is stable, every
+    hard goal is met, and the objective is finite. One compiled program per problem computes
+    every figure. `InputError` for unknown, missing or out-of-domain names and values.
+    """
+    if isinstance(values, Mapping):
+        theta = problem.theta(values)
+    else:
+        theta = {k: float(v) for k, v in problem.values(np.asarray(values, dtype=np.float64)).items()}
+    raw = _compiled_figures(problem)(np.array([theta[p.name] for p in problem.params], dtype=np.float64))
+    chi = np.asarray(raw["chi"])
+    # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
+    stable = bool(raw["hurwitz"]) and bool(np.all(np.isfinite(chi))) and chi[-1] != 0
+    goals, objective, hard_ok = {}, 0.0, True
+    for g in problem.goals:
+        pk = peak_goal(g)
+        if pk is not None:
+            fig = _peak_figure(pk, raw[g.name])
+            if isinstance(g, PeakGain) and not g.hard:
+                objective = max(objective, fig["value"])
+        elif isinstance(g, Band):
+            fig = _band_figure(g, raw[g.name])
+        else:
+            fig = _pole_figure(g, raw[g.name])
+        goals[g.name] = fig
+        hard_ok &= fig["met"] is not False
+    if not stable:
+        objective = np.inf
+    return DesignCertificate(
+        stable=stable,
+        objective=float(objective),
+        goals=goals,
+        certified=bool(stable and hard_ok and np.isfinite(objective)),
+        values=theta,
+    )

@@ -1,0 +1,183 @@
+"""Tuning a design problem: a smooth surrogate minimised by optax from many starts, then certified.
+
+Surrogate of z (temperatures τ in log-gain units, τ_c in dB)::
+
+    J(z) = τ log Σ exp(log σ̄_soft(ω_k)/τ)                         (soft peaks on the grid and at ω → ∞)
+         + ρ Σ_hard max(0, C_τc(excess) + δ)²                       (hard peaks, bands, M_S, M_T [dB])
+         - β Σ log(Routh first column of χ(s - σ))                  (stability; decay rate σ)
+         + ρ max(0, min_zeta - ζ_min)² ...                           (pole damping, from the roots)
+
+The grid proposes; the exact machinery decides: every end point is certified
+(`certify_design`), and the result is the certified point with the least objective, or,
+where none is certified, reported as infeasible with the point closest to feasibility.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from ..model import poly
+from ..response import freqresp, routh_first_column
+from ._goals import Band, DecayRate, PoleDamping, peak_goal
+from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
+
+Array = jax.Array
+
+__all__ = ["DesignResult", "design_surrogate", "tune"]
+
+#: default surrogate grid [rad/s]: the certificate's exact peak search covers every frequency
+DESIGN_GRID = np.logspace(-1, 4, 240)
+_DB = 20.0 / math.log(10.0)
+
+
+def _log_gains(row, omega: Array) -> Array:
+    """``log σ̄`` of a row on the grid and at ω → ∞: (n + 1,)."""
+    h = freqresp(row, omega)  # inside the trace: the scaled, overflow-free evaluation
+    g2 = jnp.sum(jnp.abs(h) ** 2, axis=0)
+    lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
+    return 0.5 * jnp.log(jnp.concatenate([g2, jnp.sum(lim**2)[None]]))
+
+
+def taylor_shift(c: Array, a: float) -> Array:
+    """Ascending coefficients of ``p(s + a)``: ``Σ_k c_k (s + a)^k`` through the binomial matrix."""
+    n = c.shape[-1]
+    k = np.arange(n)
+    binom = np.array([[math.comb(int(i), int(j)) if j <= i else 0 for i in k] for j in k], dtype=np.float64)
+    powers = np.where(k[None, :] >= k[:, None], float(a) ** np.maximum(k[None, :] - k[:, None], 0), 0.0)
+    return (binom * powers) @ c
+
+
+def _soft_max(x: Array, tau) -> Array:
+    return tau * jax.nn.logsumexp(x.reshape(-1) / tau)
+
+
+def _barrier(chi: Array, omega_ref: float, shift: float = 0.0) -> Array:
+    """``-Σ log`` of χ(s - shift)'s normalised Routh first column; 1e3 (flat) outside the region.
+    ``omega_ref`` is a fixed frequency scale [rad/s], so the gradient is the barrier's own."""
+    if shift:
+        chi = taylor_shift(chi, -shift)
+    first, valid = routh_first_column(chi, omega_ref)
+    inside = jnp.all(jnp.where(valid, first > 0, True))
+    logs = jnp.where(valid, jnp.log(jnp.where(valid & (first > 0), first, 1.0)), 0.0)
+    return jnp.where(inside, -jnp.sum(logs), 1e3)
+
+
+def design_surrogate(
+    problem: DesignProblem, z: Array, grid=DESIGN_GRID, tau=0.02, tau_c=0.2, rho=10.0, delta=0.02, beta=1e-4
+) -> Array:
+    """The penalised smooth surrogate of z (module docstring); scalar, differentiable."""
+    loop = design_loop(problem, z)
+    omega = jnp.asarray(grid)
+    soft, penalty = [], 0.0
+    shift = max([g.min_rate for g in problem.goals if isinstance(g, DecayRate)], default=0.0)
+    for g in problem.goals:
+        pk = peak_goal(g)
+        if pk is not None:
+            lg = _log_gains(goal_row(problem, loop, pk), omega)
+            if not pk.hard:
+                soft.append(lg)
+                continue
+            excess = _DB * (lg - math.log(pk.bound))
+        elif isinstance(g, Band):
+            r = _DB * jnp.log(jnp.abs(freqresp(band_ratio(problem, loop, g), jnp.asarray(g.grid))))
+            excess = jnp.concatenate([r - g.upper, g.lower - r])
+        elif isinstance(g, PoleDamping):
+            roots, valid = poly.roots(loop.chi)
+            zeta = jnp.where(valid & (jnp.abs(roots.imag) > 0), -roots.real / jnp.abs(roots), 1.0)
+            excess = 10.0 * (g.min_zeta - zeta)
+        else:
+            continue
+        penalty = penalty + rho * jnp.maximum(_soft_max(excess, tau_c) + delta, 0.0) ** 2
+    objective = _soft_max(jnp.concatenate(soft), tau)
+    omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
+    return objective + penalty + beta * _barrier(loop.chi, omega_ref, shift)
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """The outcome of `tune`: ``certified`` (the point met every hard goal, exactly), ``values``
+    (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``."""
+
+    certified: bool
+    values: dict
+    certificate: DesignCertificate
+    starts: int
+    certified_starts: int
+
+    @property
+    def objective(self) -> float:
+        return self.certificate["objective"]
+
+
+def _starts(problem: DesignProblem, starts: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    cols = []
+    for p in problem.free:
+        lo, hi = (math.log(x) for x in p.box) if p.log else p.box
+        cols.append(rng.uniform(lo, hi, starts))
+    return np.stack(cols, axis=-1) if cols else np.zeros((starts, 0))
+
+
+def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: float, grid) -> np.ndarray:
+    import optax  # imported where an optimiser is made (ARCHITECTURE.md)
+
+    opt = optax.adam(learning_rate)
+    loss = lambda z: design_surrogate(problem, z, grid)  # noqa: E731
+
+    def run(z):
+        def step(carry, _):
+            z, state = carry
+            value, g = jax.value_and_grad(loss)(z)
+            g = jnp.where(jnp.isfinite(g), g, 0.0)
+            updates, state = opt.update(g, state, z)
+            return (optax.apply_updates(z, updates), state), value
+
+        (z, _), _ = jax.lax.scan(step, (z, opt.init(z)), None, length=steps)
+        return z
+
+    return np.asarray(jax.jit(jax.vmap(run))(jnp.asarray(z0)))
+
+
+def tune(
+    problem: DesignProblem,
+    starts: int = 16,
+    seed: int = 0,
+    steps: int = 300,
+    learning_rate: float = 0.05,
+    grid: Sequence[float] | None = None,
+) -> DesignResult:
+    """Minimise the problem's soft goals subject to its hard goals (module docstring).
+
+    ``starts`` random points in the parameters' boxes (log-uniform for log-scaled ones),
+    ``steps`` Adam steps each (all starts in one vmapped program), then every end point is
+    certified exactly. Returns the best certified point, or ``certified=False`` with the
+    end point of least hard-goal violation (infeasible: never an optimum).
+    """
+    if not (isinstance(starts, int) and 1 <= starts <= 4096):
+        raise InputError(f"tune: starts must be an integer in 1..4096, got {starts!r}")
+    if not (isinstance(steps, int) and 1 <= steps <= 100_000):
+        raise InputError(f"tune: steps must be an integer in 1..100000, got {steps!r}")
+    if not (isinstance(learning_rate, int | float) and 0 < learning_rate < 10):
+        raise InputError(f"tune: learning_rate must be in (0, 10), got {learning_rate!r}")
+    grid = DESIGN_GRID if grid is None else np.asarray(grid, dtype=np.float64)
+    z = _descend(problem, _starts(problem, starts, seed), steps, float(learning_rate), grid)
+    certs = [certify_design(problem, zi) for zi in z]
+    ok = [i for i, c in enumerate(certs) if c["certified"]]
+    if ok:
+        best = min(ok, key=lambda i: certs[i]["objective"])
+    else:
+
+        def violation(c):
+            ex = [max(v.get("grid_excess_db", 0), v.get("interval_excess_db", 0)) for v in c["goals"].values()]
+            return (not c["stable"], max(ex, default=0.0))
+
+        best = min(range(len(certs)), key=lambda i: violation(certs[i]))
+    c = certs[best]
+    return DesignResult(bool(ok), c["values"], c, starts, len(ok))

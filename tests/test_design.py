@@ -1,0 +1,438 @@
+"""General design problems (espijax.design): channels, goals, certificate, proof and tuning.
+
+The reference for every channel is an independent 50-digit evaluation: the plant's
+``C (sI - A)^-1 B + D`` by mpmath's LU at s = jω (no polynomials), each block's transfer
+function from its own coefficients at s, and the loop's signal equations solved as a linear
+system. Nothing of espijax's polynomial algebra, Faddeev–LeVerrier or interconnection is used.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mpmath as mp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import espijax as ej
+
+mp.mp.dps = 50
+OMEGAS = (0.05, 1.0, 7.3, 31.6, 250.0, 4000.0)
+W_N = ([150.0], [1.0, 300.0, 3e4, 1e6])  # 150/(s + 100)^3, the thesis's noise weight (3.32)
+
+
+def _ref_band(M=1.0, Kv=200.0, zeta=0.7):
+    return ([1.0], [M, 2 * zeta * math.sqrt(Kv * M), Kv])  # compliance 1/(M s² + D_V s + K_V)
+
+
+def _three_mass():
+    return ej.mass_chain([0.6, 0.3, 1.0], [374.0, 800.0], [0.5, 0.2])
+
+
+#: (name, problem, parameter values): one registry for the channel, certificate and proof tests
+def _registry():
+    grid = np.logspace(-1, 3, 25)
+    joint = ej.flexible_joint(dK=0.8, dtheta=0.3, dq=0.05)
+    pid = (
+        ej.Param("kp", (20, 2000)),
+        ej.Param("ki", (1, 2000)),
+        ej.Param("kd", (1, 100)),
+        ej.Param("tf", (1e-4, 1e-2)),
+    )
+    cases = [
+        (
+            "motor PID, damped joint",
+            ej.DesignProblem(
+                joint,
+                (ej.Feedback(ej.PID(), measure="theta"),),
+                pid,
+                (
+                    ej.PeakGain((("n_theta", "u"), ("tau_ext", "u")), weights=(W_N, None)),
+                    ej.Band(("tau_ext", "q"), _ref_band(), grid=grid, interval=(0.1, 1000.0)),
+                    ej.SensitivityPeak(2.0),
+                    ej.DecayRate(0.01),
+                ),
+            ),
+            {"kp": 154.1, "ki": 3.68, "kd": 26.05, "tf": 0.00268},
+        ),
+        (
+            "link PD + motor gain + torque sensor (3 measurements)",
+            ej.DesignProblem(
+                joint,
+                (
+                    ej.Feedback(ej.PID(ki=None), measure="q"),
+                    ej.Feedback(ej.Gain("kth"), measure="dtheta_dt", reference=False),
+                    ej.Feedback(ej.Gain("ktau"), measure="tau", reference=False),
+                ),
+                (ej.Param("kp"), ej.Param("kd"), ej.Param("tf"), ej.Param("kth"), ej.Param("ktau", fixed=0.5)),
+                (ej.PeakGain((("n_q", "u"), ("n_tau", "u"), ("tau_ext", "u")), weights=(W_N, W_N, None)),),
+            ),
+            {"kp": 60.0, "kd": 8.0, "tf": 0.002, "kth": 5.0},
+        ),
+        (
+            "accelerometer feedback (feedthrough from tau_ext)",
+            ej.DesignProblem(
+                joint,
+                (
+                    ej.Feedback(ej.LeadLag(), measure="theta"),
+                    ej.Feedback(ej.Gain("ka"), measure="ddq", reference=False),
+                ),
+                (ej.Param("k"), ej.Param("z"), ej.Param("p"), ej.Param("ka", box=(-1, 1), log=False)),
+                (ej.PeakGain((("n_ddq", "u"), ("tau_ext", "u"))), ej.ComplementaryPeak(6.0)),
+            ),
+            {"k": 80.0, "z": 5.0, "p": 60.0, "ka": -0.2},
+        ),
+        (
+            "three-mass chain, fixed-order controller",
+            ej.DesignProblem(
+                _three_mass(),
+                (ej.Feedback(ej.TransferFunctionBlock(2), measure="q1"),),
+                tuple(ej.Param(n) for n in ("b0", "b1", "b2", "a0", "a1")),
+                (
+                    ej.PeakGain((("tau_ext", "q3"),)),
+                    ej.Band(("tau_ext", "q3"), _ref_band(1.9), grid=grid, lower=-20.0, upper=np.round(np.linspace(20, 10, 25), 1)),
+                ),
+            ),
+            {"b0": 20.0, "b1": 30.0, "b2": 4.0, "a0": 500.0, "a1": 40.0},
+        ),
+        (
+            "rigid joint, user rational block",
+            ej.DesignProblem(
+                ej.rigid_joint(1.598, 0.1),
+                (
+                    ej.Feedback(
+                        ej.RationalBlock(
+                            ("w", "z"), 1, lambda p: ([2 * p["w"] * p["z"], p["w"] * p["w"]], [p["w"] / 50, 1])
+                        ),
+                        measure="q",
+                    ),
+                ),  # noqa: E501
+                (ej.Param("w", (1, 100)), ej.Param("z", (0.1, 2))),
+                (ej.PeakGain((("tau_ext", "u"),)), ej.PoleDamping(0.3)),
+            ),
+            {"w": 12.0, "z": 0.7},
+        ),
+    ]
+    return cases
+
+
+REGISTRY = _registry()
+IDS = [c[0] for c in REGISTRY]
+
+
+def _mp_matrix(a):
+    return mp.matrix([[mp.mpf(float(x)) for x in row] for row in np.atleast_2d(a)]) if np.size(a) else None
+
+
+def reference_channels(problem: ej.DesignProblem, values: dict, omega: float) -> dict:
+    """{(input, signal): complex} at s = jω, 50 digits, from the loop's equations (module docstring)."""
+    s = mp.mpc(0, omega)
+    plant, st_ = problem.plant, problem.structure
+    n, m = plant.order, len(plant.inputs)
+    A, B, C, D = (_mp_matrix(getattr(plant, k)) for k in "ABCD")
+    G = mp.matrix(len(plant.outputs), m)
+    if n:
+        for j in range(m):  # mpmath's LU solves one right-hand side at a time
+            x = mp.lu_solve(s * mp.eye(n) - A, B.column(j))
+            for i in range(len(plant.outputs)):
+                G[i, j] = sum(C[i, k] * x[k] for k in range(n))
+    G = G + D
+    theta = {k: mp.mpf(v) for k, v in problem.theta(values).items()}
+    blocks = []
+    for f in problem.controller:
+        num, den = f.block.coefficients(theta)
+        K = mp.polyval([mp.mpf(x) for x in num], s) / mp.polyval([mp.mpf(x) for x in den], s)
+        blocks.append((K, f.measure, f.reference))
+    iu = plant.inputs.index(st_.actuator)
+    out = {}
+    for inp in st_.inputs:
+        # unknowns: y (all outputs) and u; y = G_w w + G_u (u + d_u); u = Σ K_b (ρ_b r - y_b - n_b)
+        p = len(plant.outputs)
+        Msys = mp.zeros(p + 1, p + 1)
+        rhs = mp.zeros(p + 1, 1)
+        for i in range(p):
+            Msys[i, i] = 1
+            Msys[i, p] = -G[i, iu]
+            if inp in plant.inputs:
+                rhs[i] = G[i, plant.inputs.index(inp)]
+            if inp == "d_u":
+                rhs[i] = G[i, iu]
+        Msys[p, p] = 1
+        for K, meas, ref in blocks:
+            if meas is not None:
+                Msys[p, plant.outputs.index(meas)] += K
+                if inp == f"n_{meas}":
+                    rhs[p] -= K
+            if ref and inp == "r":
+                rhs[p] += K
+        x = mp.lu_solve(Msys, rhs)
+        for i, name in enumerate(plant.outputs):
+            out[(inp, name)] = complex(x[i])
+        out[(inp, "u")] = complex(x[p])
+        out[(inp, "u_plant")] = complex(x[p] + (1 if inp == "d_u" else 0))
+    return out
+
+
+@pytest.mark.parametrize("case", REGISTRY, ids=IDS)
+def test_channels_equal_the_50_digit_loop_equations(case):
+    name, problem, values = case
+    loop = ej.design_loop(problem, values)
+    st_ = problem.structure
+    for omega in OMEGAS:
+        ref = reference_channels(problem, values, omega)
+        for (inp, sig), h in ref.items():
+            got = complex(ej.freqresp(loop.channel(st_, inp, sig), np.array([omega]))[0])
+            # 1e-9 relative to the channel's scale: the float polynomials are each rounded once from exact
+            # ones, then multiplied (a few ulps a product) and evaluated in the scaled variable
+            scale = max(abs(h), 1e-300)
+            assert abs(got - h) <= 1e-9 * scale + 1e-14 * max(abs(v) for v in ref.values()), (name, inp, sig, omega)
+
+
+@pytest.mark.parametrize("case", REGISTRY, ids=IDS)
+def test_exact_loop_is_the_float_loop(case):
+    """The proof's state-space loop over Q (Faddeev–LeVerrier) and the float polynomial loop are two
+    constructions; they agree channel by channel up to χ's scale (the float χ is not monic)."""
+    name, problem, values = case
+    loop = ej.design_loop(problem, values)
+    exact = ej.exact_design_loop(problem.description(), problem.theta(values))
+    chi_f = np.asarray(loop.chi)
+    chi_e = np.array([float(c) for c in exact.chi] + [0.0] * (chi_f.size - len(exact.chi)))
+    scale = chi_f[len(exact.chi) - 1]
+    np.testing.assert_allclose(chi_f / scale, chi_e, rtol=1e-12, atol=1e-12 * np.max(np.abs(chi_e)), err_msg=name)
+    for i, sig in enumerate(problem.structure.signals):
+        for j, inp in enumerate(problem.structure.inputs):
+            ne = np.array([float(c) for c in exact.channel(inp, sig)] + [0.0] * chi_f.size)[: chi_f.size]
+            nf = np.asarray(loop.numerators[i, j]) / scale
+            np.testing.assert_allclose(
+                nf, ne, rtol=1e-10, atol=1e-10 * (np.max(np.abs(ne)) + 1e-300), err_msg=f"{name} {inp}->{sig}"
+            )
+
+
+@pytest.mark.parametrize("case", REGISTRY, ids=IDS)
+def test_certificate_against_proof_and_dense_samples(case):
+    """Every certified figure agrees with the exact proof, and no 50-digit sample exceeds a peak."""
+    name, problem, values = case
+    cert = ej.certify_design(problem, values)
+    proof = ej.prove_design(problem.description(), cert["values"])
+    assert proof.stable == cert["stable"], name
+    by_name = {g.name: g for g in proof.goals}
+    for goal in problem.goals:
+        fig, pg = cert["goals"][goal.name], by_name[goal.name]
+        if pg.enclosure is not None and cert["stable"]:
+            lo, hi = pg.enclosure
+            assert lo * (1 - 1e-12) <= fig["value"] <= hi * (1 + 1e-12), (name, goal.name, fig, pg)
+        if pg.provable and pg.met is not None and fig["met"] is not None:
+            assert pg.met == fig["met"], (name, goal.name, fig, pg)
+    # sampled peaks from the independent reference never exceed the certified ‖·‖∞
+    soft = [g for g in problem.goals if isinstance(g, ej.PeakGain) and not g.hard]
+    if cert["stable"]:
+        for g in soft:
+            for omega in np.logspace(-2, 4, 13):
+                ref = reference_channels(problem, values, omega)
+                gain2 = 0.0
+                for (inp, sig), w in zip(g.channels, g.weights, strict=True):
+                    h = ref[(inp, sig)]
+                    if w is not None:
+                        s = 1j * omega
+                        h *= np.polyval(w.num, s) / np.polyval(w.den, s)
+                    gain2 += abs(h) ** 2
+                assert math.sqrt(gain2) <= cert["goals"][g.name]["value"] * (1 + 1e-9), (name, omega)
+
+
+def test_a_hidden_unstable_mode_fails_stability():
+    """An unstable plant mode that no channel shows (uncontrollable and unobservable) is in χ."""
+    joint = ej.flexible_joint()
+    A = np.zeros((5, 5))
+    A[:4, :4] = joint.A
+    A[4, 4] = 0.5  # x5' = 0.5 x5: reaches no output, driven by no input
+    plant = ej.state_space(A, np.vstack([joint.B, [[0, 0]]]), np.hstack([joint.C, np.zeros((6, 1))]), joint.D,
+                           joint.inputs, joint.outputs)  # fmt: skip
+    ctrl = (ej.Feedback(ej.PID(), measure="theta"),)
+    pid = tuple(ej.Param(n) for n in ("kp", "ki", "kd", "tf"))
+    goals = (ej.PeakGain((("tau_ext", "u"),)),)
+    values = {"kp": 154.1, "ki": 3.68, "kd": 26.05, "tf": 0.00268}
+    hidden = ej.DesignProblem(plant, ctrl, pid, goals)
+    clean = ej.DesignProblem(joint, ctrl, pid, goals)
+    assert ej.certify_design(clean, values)["certified"]
+    cert = ej.certify_design(hidden, values)
+    assert not cert["stable"] and not cert["certified"]
+    assert not ej.prove_design(hidden.description(), values).stable
+    # the channel itself is the clean loop's: the mode cancels in every transfer function
+    h1 = ej.freqresp(ej.design_loop(hidden, values).channel(hidden.structure, "tau_ext", "u"), np.array([3.0]))
+    h0 = ej.freqresp(ej.design_loop(clean, values).channel(clean.structure, "tau_ext", "u"), np.array([3.0]))
+    np.testing.assert_allclose(h1, h0, rtol=1e-10)
+
+
+def test_proof_refutes_tampered_descriptions():
+    name, problem, values = REGISTRY[0]
+    desc = problem.description()
+    cert = ej.certify_design(problem, values)
+    assert cert["certified"] and ej.prove_design(desc, cert["values"]).proven
+    # a band whose upper bound sits below the loop's level at one grid point
+    level = cert["goals"]["band"]["grid_excess_db"] + 6.0  # the largest |dB| on the grid
+    tight = dict(desc, goals=[dict(g, upper=[round(level - 0.01, 3)] * len(g["upper"]), lower=[-40.0] * len(g["lower"]),
+                                   interval=None) if g["kind"] == "band" else g for g in desc["goals"]])  # fmt: skip
+    band = {g.name: g for g in ej.prove_design(tight, cert["values"]).goals}["band"]
+    # the worst point may be on the lower side; then the upper bound at level - 0.01 still holds there
+    assert band.met is False or cert["goals"]["band"]["grid_excess_db"] < 0
+    # a destabilised plant: the spring's sign flipped in A
+    plant = dict(desc["plant"], A=[list(r) for r in desc["plant"]["A"]])
+    plant["A"][1][0] = -plant["A"][1][0]
+    assert not ej.prove_design(dict(desc, plant=plant), cert["values"]).stable
+    # an M_S bound below the loop's peak
+    ms = cert["goals"]["M_S"]["value"]
+    low = dict(desc, goals=[dict(g, bound_db=round(20 * math.log10(ms) - 0.01, 3)) if g["name"] == "M_S" else g
+                            for g in desc["goals"]])  # fmt: skip
+    assert {g.name: g for g in ej.prove_design(low, cert["values"]).goals}["M_S"].met is False
+
+
+def test_surrogate_vmapped_equals_looped_and_gradient_matches_differences():
+    name, problem, values = REGISTRY[0]
+    z0 = problem.decision(values)
+    zs = z0 + np.linspace(-0.05, 0.05, 3)[:, None] * np.array([1.0, -0.5, 0.3, 0.2])
+    f = jax.jit(lambda z: ej.design_surrogate(problem, z))
+    batched = np.asarray(jax.jit(jax.vmap(lambda z: ej.design_surrogate(problem, z)))(jnp.asarray(zs)))
+    looped = np.array([float(f(jnp.asarray(z))) for z in zs])
+    np.testing.assert_allclose(batched, looped, rtol=1e-12)  # one program batched: the same operations
+    g = np.asarray(jax.jit(jax.grad(lambda z: ej.design_surrogate(problem, z)))(jnp.asarray(z0)))
+    h = 1e-5
+    fd = np.array(
+        [(float(f(jnp.asarray(z0 + h * e))) - float(f(jnp.asarray(z0 - h * e)))) / (2 * h) for e in np.eye(4)]
+    )
+    # central differences: O(h²) truncation and ~1e-16/h rounding on a surrogate of order 1
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_tune_returns_a_proven_certified_point():
+    """A small problem end to end: the tuned point is certified, and the exact proof agrees."""
+    plant = ej.rigid_joint(1.598, 0.1)
+    problem = ej.DesignProblem(
+        plant,
+        (ej.Feedback(ej.PID(ki=None), measure="q"),),
+        (ej.Param("kp", (10, 1000)), ej.Param("kd", (1, 100)), ej.Param("tf", fixed=0.002)),
+        (
+            ej.PeakGain((("n_q", "u"), ("tau_ext", "u")), weights=(W_N, None)),
+            ej.Band(("tau_ext", "q"), _ref_band(1.598), grid=np.logspace(-1, 2, 30)),
+            ej.SensitivityPeak(3.0),
+        ),
+    )
+    res = ej.tune(problem, starts=8, steps=150)
+    assert res.certified and res.certified_starts >= 1
+    again = ej.certify_design(problem, res.values)  # the printed values give the same certified point
+    assert again == res.certificate
+    proof = ej.prove_design(problem.description(), res.values)
+    assert proof.proven
+    assert proof.goals[0].enclosure[0] <= res.objective * (1 + 1e-12)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    masses=st.lists(st.floats(0.2, 3.0), min_size=1, max_size=3),
+    kp=st.floats(5.0, 300.0),
+    kd=st.floats(1.0, 40.0),
+    data=st.data(),
+)
+def test_random_chains_certified_goals_hold_at_60_digits(masses, kp, kd, data):
+    """Random chains under a motor-side PD: where the certificate says a goal holds, 60-digit
+    evaluation at every band grid point and the exact proof agree."""
+    springs = [data.draw(st.floats(50.0, 800.0)) for _ in masses[1:]]
+    plant = ej.mass_chain(masses, springs, [1.0] * len(springs))
+    last = f"q{len(masses)}"
+    grid = np.logspace(-1, 2, 12)
+    problem = ej.DesignProblem(
+        plant,
+        (ej.Feedback(ej.PID(ki=None), measure="q1"),),
+        (ej.Param("kp"), ej.Param("kd"), ej.Param("tf", fixed=0.005)),
+        (
+            ej.PeakGain((("tau_ext", "u"),)),
+            ej.Band(("tau_ext", last), _ref_band(sum(masses)), grid=grid, lower=-30, upper=30),
+        ),
+    )
+    values = {"kp": kp, "kd": kd}
+    cert = ej.certify_design(problem, values)
+    proof = ej.prove_design(problem.description(), problem.theta(values))
+    assert proof.stable == cert["stable"]
+    if not cert["certified"]:
+        return
+    with mp.workdps(60):
+        for omega in grid:
+            h = reference_channels(problem, values, float(omega))[("tau_ext", last)]
+            s = 1j * omega
+            rv = 1 / abs(np.polyval([sum(masses), 2 * 0.7 * math.sqrt(200 * sum(masses)), 200.0], s))
+            level = 20 * math.log10(abs(h) / rv)
+            assert -30 <= level <= 30
+    assert {g.name: g for g in proof.goals}["band"].met is True
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (
+            lambda: ej.DesignProblem(ej.rigid_joint(), (ej.Feedback(ej.Gain(), measure="x"),), (ej.Param("k"),), ()),
+            "output 'x'",
+        ),
+        (
+            lambda: ej.DesignProblem(
+                ej.rigid_joint(), (ej.Feedback(ej.Gain(), measure="q"),), (), (ej.PeakGain((("r", "u"),)),)
+            ),
+            "not declared",
+        ),
+        (
+            lambda: ej.DesignProblem(ej.rigid_joint(), (ej.Feedback(ej.Gain(), measure="q"),), (ej.Param("k"),), ()),
+            "soft PeakGain",
+        ),
+        (
+            lambda: ej.DesignProblem(
+                ej.rigid_joint(),
+                (ej.Feedback(ej.Gain(), measure="q"),),
+                (ej.Param("k"),),
+                (ej.PeakGain((("w", "u"),)),),
+            ),
+            "input 'w'",
+        ),
+        (lambda: ej.PeakGain((("r", "u"),), weights=(([1, 0, 0], [1, 1]),)), "improper"),
+        (lambda: ej.PeakGain((("r", "u"),), weights=(([1], [1, -1]),)), "stable weight"),
+        (lambda: ej.Band(("r", "u"), ([1], [1]), grid=[1.0, -2.0]), "grid"),
+        (lambda: ej.Band(("r", "u"), ([1], [1]), grid=[1.0, 2.0], lower=3, upper=1), "lower < upper"),
+        (lambda: ej.Band(("r", "u"), ([1], [1]), grid=[1.0, 2.0], upper=[1 / 3, 1]), "more than 3 decimals"),
+        (lambda: ej.Param("k", (0, 1)), "positive"),
+        (lambda: ej.mass_chain([1, 2], []), "N - 1 springs"),
+        (lambda: ej.flexible_joint(M=-1), "plant M"),
+        (lambda: ej.state_space(np.eye(13), np.zeros((13, 1)), np.zeros((1, 13)), [[0]], ["u"], ["y"]), "at most 12"),
+        (lambda: ej.transfer_function([1, 0, 0], [1, 1]), "improper"),
+    ],
+)
+def test_bad_input_is_refused_with_its_name(make, match):
+    with pytest.raises(ej.InputError, match=match):
+        make()
+
+
+def test_values_are_checked():
+    name, problem, values = REGISTRY[0]
+    with pytest.raises(ej.InputError, match="unknown parameter"):
+        ej.certify_design(problem, values | {"zeta": 0.9})
+    with pytest.raises(ej.InputError, match="kp is missing"):
+        ej.certify_design(problem, {k: v for k, v in values.items() if k != "kp"})
+    with pytest.raises(ej.InputError, match="positive"):
+        ej.certify_design(problem, values | {"kp": -1.0})
+
+
+def test_as_lti_takes_duck_typed_systems():
+    class SS:  # python-control's and scipy's state spaces expose A, B, C, D
+        A, B, C, D = ej.flexible_joint().A, ej.flexible_joint().B, ej.flexible_joint().C, ej.flexible_joint().D
+
+    class TF:  # python-control's SISO TransferFunction: num/den as [[array]]
+        num, den = [[np.array([374.0])]], [[np.array([0.598, 0.0, 374 * 1.598, 0.0, 0.0])]]
+
+    lti = ej.as_lti(SS(), inputs=("u", "tau_ext"), outputs=ej.flexible_joint().outputs)
+    np.testing.assert_array_equal(lti.A, ej.flexible_joint().A)
+    tf = ej.as_lti(TF())
+    assert tf.order == 4 and tf.inputs == ("u",) and tf.outputs == ("y",)
+    # G(jω) of the realisation equals the polynomial ratio
+    s = 2.0j
+    g = (tf.C @ np.linalg.solve(s * np.eye(4) - tf.A, tf.B) + tf.D)[0, 0]
+    np.testing.assert_allclose(g, 374.0 / np.polyval([0.598, 0.0, 374 * 1.598, 0.0, 0.0], s), rtol=1e-12)
