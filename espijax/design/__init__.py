@@ -24,7 +24,7 @@ from ._loop import (
 )
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
 from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
-from ._tune import DESIGN_GRID, DesignResult, design_surrogate, taylor_shift, tune
+from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
 
 __all__ = [
     "DESIGN_GRID",
@@ -69,7 +69,6 @@ __all__ = [
     "read_problem",
     "rigid_joint",
     "state_space",
-    "taylor_shift",
     "transfer_function",
     "tune",
     "tune_options",

@@ -4,8 +4,8 @@ Surrogate of z (temperatures τ in log-gain units, τ_c in dB)::
 
     J(z) = τ log Σ exp(log σ̄_soft(ω_k)/τ)                         (soft peaks on the grid and at ω → ∞)
          + ρ Σ_hard max(0, C_τc(excess) + δ)²                       (hard peaks, bands, M_S, M_T [dB])
-         - β Σ log(Routh first column of χ(s - σ))                  (stability; decay rate σ)
-         + ρ max(0, min_zeta - ζ_min)² ...                           (pole damping, from the roots)
+         - β Σ log(Routh first column of χ)                          (stability)
+         + ρ max(0, C_τc(Re p + σ) ...)², ρ max(0, C_τc(ζ_min - ζ) ...)²  (decay rate, damping: roots of χ)
 
 The grid proposes; the exact machinery decides: every end point is certified
 (`certify_design`), and the result is the certified point with the least objective, or,
@@ -35,6 +35,8 @@ __all__ = ["DesignResult", "design_surrogate", "tune"]
 #: default surrogate grid [rad/s]: the certificate's exact peak search covers every frequency
 DESIGN_GRID = np.logspace(-1, 4, 240)
 _DB = 20.0 / math.log(10.0)
+#: the factor by which the surrogate's temperatures fall over a run
+ANNEAL = 10.0
 
 
 def _log_gains(row, omega: Array) -> Array:
@@ -45,24 +47,13 @@ def _log_gains(row, omega: Array) -> Array:
     return 0.5 * jnp.log(jnp.concatenate([g2, jnp.sum(lim**2)[None]]))
 
 
-def taylor_shift(c: Array, a: float) -> Array:
-    """Ascending coefficients of ``p(s + a)``: ``Σ_k c_k (s + a)^k`` through the binomial matrix."""
-    n = c.shape[-1]
-    k = np.arange(n)
-    binom = np.array([[math.comb(int(i), int(j)) if j <= i else 0 for i in k] for j in k], dtype=np.float64)
-    powers = np.where(k[None, :] >= k[:, None], float(a) ** np.maximum(k[None, :] - k[:, None], 0), 0.0)
-    return (binom * powers) @ c
-
-
 def _soft_max(x: Array, tau) -> Array:
     return tau * jax.nn.logsumexp(x.reshape(-1) / tau)
 
 
-def _barrier(chi: Array, omega_ref: float, shift: float = 0.0) -> Array:
-    """``-Σ log`` of χ(s - shift)'s normalised Routh first column; 1e3 (flat) outside the region.
+def _barrier(chi: Array, omega_ref: float) -> Array:
+    """``-Σ log`` of χ's normalised Routh first column; 1e3 (flat) outside the stable region.
     ``omega_ref`` is a fixed frequency scale [rad/s], so the gradient is the barrier's own."""
-    if shift:
-        chi = taylor_shift(chi, -shift)
     first, valid = routh_first_column(chi, omega_ref)
     inside = jnp.all(jnp.where(valid, first > 0, True))
     logs = jnp.where(valid, jnp.log(jnp.where(valid & (first > 0), first, 1.0)), 0.0)
@@ -76,7 +67,6 @@ def design_surrogate(
     loop = design_loop(problem, z)
     omega = jnp.asarray(grid)
     soft, penalty = [], 0.0
-    shift = max([g.min_rate for g in problem.goals if isinstance(g, DecayRate)], default=0.0)
     for g in problem.goals:
         pk = peak_goal(g)
         if pk is not None:
@@ -92,12 +82,15 @@ def design_surrogate(
             roots, valid = poly.roots(loop.chi)
             zeta = jnp.where(valid & (jnp.abs(roots.imag) > 0), -roots.real / jnp.abs(roots), 1.0)
             excess = 10.0 * (g.min_zeta - zeta)
+        elif isinstance(g, DecayRate):
+            roots, valid = poly.roots(loop.chi)
+            excess = jnp.where(valid, (roots.real + g.min_rate) / g.min_rate, -1.0)
         else:
             continue
         penalty = penalty + rho * jnp.maximum(_soft_max(excess, tau_c) + delta, 0.0) ** 2
     objective = _soft_max(jnp.concatenate(soft), tau)
     omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
-    return objective + penalty + beta * _barrier(loop.chi, omega_ref, shift)
+    return objective + penalty + beta * _barrier(loop.chi, omega_ref)
 
 
 @dataclass(frozen=True)
@@ -128,18 +121,21 @@ def _starts(problem: DesignProblem, starts: int, seed: int) -> np.ndarray:
 def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: float, grid) -> np.ndarray:
     import optax  # imported where an optimiser is made (ARCHITECTURE.md)
 
+    # the temperatures fall geometrically by ANNEAL over the run: broad early (the soft-max sees
+    # many peaks), close to the true max late (its bias ~ τ log n)
     opt = optax.adam(learning_rate)
-    loss = lambda z: design_surrogate(problem, z, grid)  # noqa: E731
+    decay = ANNEAL ** (-jnp.arange(steps) / max(steps - 1, 1))
 
     def run(z):
-        def step(carry, _):
+        def step(carry, factor):
             z, state = carry
+            loss = lambda z: design_surrogate(problem, z, grid, tau=0.02 * factor, tau_c=0.2 * factor)  # noqa: E731
             value, g = jax.value_and_grad(loss)(z)
             g = jnp.where(jnp.isfinite(g), g, 0.0)
             updates, state = opt.update(g, state, z)
             return (optax.apply_updates(z, updates), state), value
 
-        (z, _), _ = jax.lax.scan(step, (z, opt.init(z)), None, length=steps)
+        (z, _), _ = jax.lax.scan(step, (z, opt.init(z)), decay)
         return z
 
     return np.asarray(jax.jit(jax.vmap(run))(jnp.asarray(z0)))
