@@ -94,7 +94,13 @@ def _registry():
                 tuple(ej.Param(n) for n in ("b0", "b1", "b2", "a0", "a1")),
                 (
                     ej.PeakGain((("tau_ext", "q3"),)),
-                    ej.Band(("tau_ext", "q3"), _ref_band(1.9), grid=grid, lower=-20.0, upper=np.round(np.linspace(20, 10, 25), 1)),
+                    ej.Band(
+                        ("tau_ext", "q3"),
+                        _ref_band(1.9),
+                        grid=grid,
+                        lower=-20.0,
+                        upper=np.round(np.linspace(20, 10, 25), 1),
+                    ),
                 ),
             ),
             {"b0": 20.0, "b1": 30.0, "b2": 4.0, "a0": 500.0, "a1": 40.0},
