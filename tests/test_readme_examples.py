@@ -1,0 +1,169 @@
+"""The README's tour, run as written on the sample data of ``experiments/data/``.
+
+Each case is a ``$ espijax ...`` line of the README (checked to be there, word for word, so the
+README and this test cannot drift apart). It runs from the shell in a scratch folder that sees
+the repository's ``experiments/`` folder, as a reader in the repository root would, and must
+exit 0 and print the README's key line. Where the key figures could move in their last digits
+with the CPU, the check is against the physics instead (the identified plant against the plant
+that made the data). The cheap cases run in the default suite; the optimisations, fits and
+long simulations are marked slow.
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "experiments" / "data"
+TRUE_PLANT = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
+
+
+def readme_commands() -> list[str]:
+    """Every ``$ ...`` command of the README's code blocks, continuation lines joined."""
+    lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+    commands, i = [], 0
+    while i < len(lines):
+        if lines[i].startswith("$ "):
+            cmd = lines[i][2:]
+            while cmd.endswith("\\") and i + 1 < len(lines):
+                i += 1
+                cmd = cmd[:-1].rstrip() + " " + lines[i].strip()
+            commands.append(" ".join(cmd.split()))
+        i += 1
+    return commands
+
+
+def sh(command: str, cwd: Path) -> subprocess.CompletedProcess:
+    """``command`` as the README gives it, with ``espijax`` run by this interpreter (so the tree
+    under test is the one run), from ``cwd``; asserts that the README holds it."""
+    assert command in readme_commands(), f"not a command of README.md: {command}"
+    line = re.sub(r"(^|&& |; )espijax ", rf"\1{sys.executable} -m espijax ", command)
+    return subprocess.run(
+        ["bash", "-c", line], cwd=cwd, capture_output=True, text=True, timeout=600, env=os.environ.copy()
+    )
+
+
+def ok(proc: subprocess.CompletedProcess, *lines: str) -> None:
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for line in lines:
+        assert line in proc.stdout, f"missing {line!r} in:\n{proc.stdout}"
+
+
+@pytest.fixture
+def repo_dir(tmp_path):
+    """A scratch folder that looks like the repository root: ``experiments`` links to the real one."""
+    (tmp_path / "experiments").symlink_to(ROOT / "experiments")
+    return tmp_path
+
+
+def test_readme_commands_are_found():
+    cmds = readme_commands()
+    assert "espijax evaluate --variant 2" in cmds
+    assert any(c.startswith("espijax export --variant 2 ") and "--format c" in c for c in cmds)
+
+
+def test_evaluate(repo_dir):
+    ok(
+        sh("espijax evaluate --variant 2", repo_dir),
+        "‖[w_N N, D]‖∞                    6.3932",
+        "proof                            stable, ‖·‖∞ ∈ [6.39319678022, 6.39319678084], grid band inside",
+    )
+
+
+def test_evaluate_then_verify(repo_dir):
+    ok(sh("espijax evaluate --variant 4 --param Km=1000.6 --param m=0.0754 --json > t41.json", repo_dir))
+    ok(sh("espijax verify t41.json", repo_dir), "t41.json: 9 of 9 claims proven on 1 point(s)")
+
+
+def test_plant_test_writes_the_sample_series(repo_dir):
+    """The README's testbed command makes ``experiments/data/plant_test.csv`` again."""
+    cmd = "espijax testbed --signal plant --plant dK=0.8,dtheta=0.3,dq=0.05 --seconds 8 --rate 500 --out lab"
+    ok(sh(cmd, repo_dir), "plant test: 8 s at 500 Hz")
+    new = np.loadtxt(repo_dir / "lab" / "plant_test.csv", delimiter=",", skiprows=1)
+    sample = np.loadtxt(DATA / "plant_test.csv", delimiter=",", skiprows=1)
+    assert new.shape == sample.shape == (4000, 4)
+    assert (repo_dir / "lab" / "plant_test.csv").read_text().splitlines()[0] == "time_s,u,q,theta"
+    assert np.all(np.abs(new - sample) <= 1e-9 * (np.abs(sample) + np.abs(sample).max(axis=0)))
+
+
+def _fitted(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+@pytest.mark.slow
+def test_identify_time_series(repo_dir):
+    cmd = "espijax identify experiments/data/plant_test.csv --segment-seconds 2 --out lab/id"
+    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, Hann, 7 segments)")
+    fit = _fitted(repo_dir / "lab" / "id" / "plant.json")
+    for name, true in TRUE_PLANT.items():  # the plant that made the data, within 3 standard errors
+        assert abs(fit[name] - true) <= 3 * fit[f"{name}_stderr"], (name, fit[name])
+    sample = _fitted(DATA / "plant.json")  # the sample plant.json is this command's output
+    for name in TRUE_PLANT:
+        assert fit[name] == pytest.approx(sample[name], rel=1e-6)
+    header = (repo_dir / "lab" / "id" / "frf.csv").read_text().splitlines()[0]
+    assert header == (DATA / "frf.csv").read_text().splitlines()[0]  # one CSV vocabulary, read back by identify
+
+
+@pytest.mark.slow
+def test_identify_frequency_response(repo_dir):
+    cmd = "espijax identify experiments/data/frf.csv --out lab/frf-fit"
+    ok(sh(cmd, repo_dir), "identify: frequency-response CSV experiments/data/frf.csv; fit: H1; 936 complex points")
+    fit = _fitted(repo_dir / "lab" / "frf-fit" / "plant.json")
+    assert fit["M"] == pytest.approx(1.0, rel=0.02)
+    assert fit["B"] == pytest.approx(0.598, rel=0.01)
+    assert fit["K"] == pytest.approx(374.0, rel=0.01)
+
+
+@pytest.mark.slow
+def test_robust_plant_set(repo_dir):
+    cmd = "espijax optimize --variant 2 --plant-set experiments/data/plants.toml --starts 8"
+    ok(
+        sh(cmd, repo_dir),
+        "robust over 2 plants",
+        "‖[w_N N, D]‖∞ = 4.063975 (peak at ∞)",
+        "price of robustness: +7.222 % in ‖·‖∞ over the nominal",
+    )
+
+
+@pytest.mark.slow
+def test_tune_verify_export_testbed(repo_dir):
+    """Step 5 of the tour: tune for the sample plant.json, prove, export (C99), testbed on the true plant."""
+    (repo_dir / "lab").mkdir()
+    opt = sh("espijax optimize --variant 2 --plant-file experiments/data/plant.json --out lab/opt.json", repo_dir)
+    # the objective to the README's 7 digits; the point itself is not pinned: its local check does not verify
+    # (a probe ~5e-8 lower), and under the suite's XLA flags the polish stops at m/M 6e-4 from the README's
+    ok(opt, "‖[w_N N, D]‖∞ = 3.586434 (peak at ∞)", "ESπ2: certified optimum  X = 1.772")
+    ok(sh("espijax verify lab/opt.json", repo_dir), "lab/opt.json: 15 of 15 claims proven on 2 point(s)")
+    point = "--variant 2 --param X=1.7720686159395873 --param m=0.4213316341310196"
+    export = f"espijax export {point} --plant-file experiments/data/plant.json --format c --out lab/export"
+    ok(sh(export, repo_dir), "spectral radius 0.99767", "(< 1: stable)")
+    assert {p.name for p in (repo_dir / "lab" / "export").iterdir()} >= {
+        "controller.json",
+        "espi_controller.h",
+        "espi_controller.c",
+    }
+    testbed = (
+        f"espijax testbed {point} --plant M=1,B=0.598,K=374,dK=0.8,dtheta=0.3,dq=0.05 --signal noise --out lab/check"
+    )
+    proc = sh(testbed, repo_dir)
+    ok(proc, "ESπ2 noise test at 3000 Hz for 32 s", "saturated samples 0")
+    summary = json.loads((repo_dir / "lab" / "check" / "summary.json").read_text())
+    assert summary["p95_deviation_from_miso_db"] < 0.1  # the testbed's stated tolerance
+
+
+@pytest.mark.slow
+def test_sweep(repo_dir):
+    ok(
+        sh("espijax sweep experiments/data/sweep.toml --out runs/demo", repo_dir),
+        "sweep: 2 batches of 32 starts × 4 variant(s) (0 found on disk, 2 run now",
+        "‖[w_N N, D]‖∞ = 4.139741",
+        "‖[w_N N, D]‖∞ = 3.790251",
+        "‖[w_N N, D]‖∞ = 4.200334",
+        "‖[w_N N, D]‖∞ = 3.939084",
+    )
