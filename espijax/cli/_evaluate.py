@@ -13,19 +13,30 @@ UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s
 
 
 def add_parser(sub) -> None:
-    ev = sub.add_parser("evaluate", help="exact figures of one controller")
-    ev.add_argument("--variant", required=True, help="0..4")
+    ev = sub.add_parser(
+        "evaluate",
+        help="exact figures of one controller",
+        epilog="example: espijax evaluate --variant 2 --param X=2.72 --param m=0.39",
+    )
+    ev.add_argument(
+        "--variant",
+        required=True,
+        help="ESπ variant 0..4: 0 the ESπ controller, 1-4 the enhanced variants with virtual springs and "
+        "mass (Table 3.3)",
+    )
     ev.add_argument(
         "--param",
         action="append",
         metavar="NAME=VALUE",
-        help="thesis names: X, m (=m/M) for ESπ1/2; Km, m for ESπ3/4; free set: Kq, Km, Dq, Deta, m (kg m²)",
+        help="a controller parameter (repeatable; default: the Table 3.4 start point). Thesis set: X, m (= m/M) for "
+        "ESπ1/2, Km, m for ESπ3/4; free set: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²]",
     )
     ev.add_argument(
         "--params",
         choices=("thesis", "free"),
         default=None,
-        help="parameter set (default: thesis, or free if Kq, Dq or Deta is given)",
+        help="thesis: X or Km and m/M, the rest by the thesis's rules (3.26), (3.27); free: Kq, Km, Dq, Deta, m "
+        "directly (default: thesis, or free if Kq, Dq or Deta is given)",
     )
     opt.add_problem_options(ev)
     opt.add_noise_options(ev)

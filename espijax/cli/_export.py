@@ -13,12 +13,30 @@ from ._render import echo_lines, fmt, print_json, problem_echo, versioned, write
 
 
 def add_parser(sub) -> None:
-    ex = sub.add_parser("export", help="the discrete controller (JSON, C99) for a real-time system")
-    ex.add_argument("--variant", required=True, help="0..4")
-    ex.add_argument("--param", action="append", metavar="NAME=VALUE", help="as for evaluate")
-    ex.add_argument("--params", choices=("thesis", "free"), default=None, help="parameter set (as for evaluate)")
+    ex = sub.add_parser(
+        "export",
+        help="the discrete controller (JSON, C99) for a real-time system",
+        epilog="example: espijax export --variant 2 --format c --out ctl",
+    )
+    ex.add_argument(
+        "--variant",
+        required=True,
+        help="ESπ variant 0..4: 0 the ESπ controller, 1-4 the enhanced variants with virtual springs and "
+        "mass (Table 3.3)",
+    )
+    ex.add_argument(
+        "--param", action="append", metavar="NAME=VALUE", help="as for evaluate (default: the Table 3.4 start point)"
+    )
+    ex.add_argument(
+        "--params", choices=("thesis", "free"), default=None, help="thesis or free parameter set (as for evaluate)"
+    )
     ex.add_argument("--rate", type=float, default=RATE, help="controller rate [Hz] (default 3000)")
-    ex.add_argument("--format", choices=("json", "c"), default="json", help="json, or c (JSON and C99)")
+    ex.add_argument(
+        "--format",
+        choices=("json", "c"),
+        default="json",
+        help="json: controller.json; c: also espi_controller.h and .c (C99) (default json)",
+    )
     ex.add_argument("--out", required=True, help="output folder (files replaced)")
     ex.add_argument(
         "--noise-model", choices=("miso",), default="miso", help="the export is the implementation's loop (miso)"

@@ -27,7 +27,11 @@ from ._render import print_json, versioned, write_json
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("identify", help="fit the plant (M, B, K and dampers) to measured responses")
+    p = sub.add_parser(
+        "identify",
+        help="fit the plant (M, B, K and dampers) to measured responses",
+        epilog="example: espijax identify experiments/data/frf.csv --out lab/fit",
+    )
     p.add_argument(
         "data",
         help="frequency-response CSV (frequency_rad_s, y_mag_db, y_phase_deg[, y_coherence]) "

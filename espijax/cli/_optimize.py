@@ -28,13 +28,28 @@ from ._render import (
 
 
 def add_parser(sub) -> None:
-    op = sub.add_parser("optimize", help="certified multi-start optimisation (Table 4.1)")
-    op.add_argument("--variant", required=True, help="1, 2, 3, 4 or all")
+    op = sub.add_parser(
+        "optimize",
+        help="certified multi-start optimisation (Table 4.1)",
+        epilog="example: espijax optimize --variant all --out result.json",
+    )
+    op.add_argument("--variant", required=True, help="ESπ variant 1, 2, 3, 4 or all (ESπ0 has nothing to tune)")
     op.add_argument("--starts", type=int, default=64, help="random starts per variant (default 64)")
     op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
-    op.add_argument("--optimizer", choices=("adam", "lbfgs"), default="adam", help="surrogate stage (default adam)")
-    op.add_argument("--params", choices=("thesis", "free"), default="thesis", help="parameter set (default thesis)")
-    op.add_argument("--out", help="also write the JSON to this file")
+    op.add_argument(
+        "--optimizer",
+        choices=("adam", "lbfgs"),
+        default="adam",
+        help="optax optimiser of the surrogate stage (default adam)",
+    )
+    op.add_argument(
+        "--params",
+        choices=("thesis", "free"),
+        default="thesis",
+        help="thesis: tune X or Km and m/M (the rest by the thesis's rules); free: tune Kq, Km, Dq, Deta, m (default "
+        "thesis)",
+    )
+    op.add_argument("--out", help="also write the JSON to this file (default: none)")
     op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
     op.add_argument(
         "--robust-sigma",

@@ -219,13 +219,26 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     """``--plant``, ``--reference``, ``--weight``, ``--band``, ``--json``."""
     p.add_argument(
         "--plant",
-        help="M=..,B=..,K=.. (kg m², kg m², N m/rad) and dampers dK=..,dtheta=..,dq=.. (N m s/rad, default 0)",
+        help="the plant M=..,B=..,K=.. [kg m², kg m², N m/rad] (default M=1,B=0.598,K=374, the thesis's) and its "
+        "dampers dK=.. (parallel to the spring), dtheta=.. (motor), dq=.. (link) [N m s/rad] (default 0); keys not "
+        "given keep their defaults",
     )
-    p.add_argument("--plant-file", help="the plant from a plant.json that `espijax identify` wrote")
-    p.add_argument("--reference", help="Kv=..,zeta=.. of ESπV")
-    p.add_argument("--weight", help="KN=..,wc=.. of w_N = KN/(s+wc)³")
-    p.add_argument("--band", type=float, default=6.0, help="impedance band [dB] (default 6)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--plant-file", help="the plant from a plant.json that `espijax identify` wrote (instead of --plant)"
+    )
+    p.add_argument(
+        "--reference",
+        help="the ESπV reference, the spring-mass-damper impedance Z_V that the band is about: Kv=.. [N m/rad], "
+        "zeta=.. (damping ratio) (default Kv=200,zeta=0.7)",
+    )
+    p.add_argument("--weight", help="the noise weight w_N = KN/(s+wc)³: KN=..,wc=.. [rad/s] (default KN=150,wc=100)")
+    p.add_argument(
+        "--band",
+        type=float,
+        default=6.0,
+        help="the impedance band: |20 log10 |Z/Z_V|| <= BAND [dB] on the thesis grid (default 6)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
 
 def add_noise_options(p: argparse.ArgumentParser) -> None:
@@ -234,11 +247,21 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
         "--noise-model",
         choices=("siso", "miso"),
         default="siso",
-        help="siso: the thesis model (3.19); miso: q and θ measured separately (Section 3.4)",
+        help="siso (the default): the thesis model (3.19), u from q and its derivatives; miso: the implementation's "
+        "loop, q and θ measured separately (Section 3.4)",
     )
-    p.add_argument("--observer-gain", type=float, help="miso: momentum observer gain K_O [1/s] (default: sensor)")
-    p.add_argument("--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal)")
-    p.add_argument("--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal)")
+    p.add_argument(
+        "--observer-gain",
+        type=float,
+        help="miso: gain K_O [1/s] of the momentum observer that estimates τ_ext (default: a torque sensor "
+        "measures it)",
+    )
+    p.add_argument(
+        "--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal derivative)"
+    )
+    p.add_argument(
+        "--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal derivative)"
+    )
 
 
 def output_file(option: str, path: str) -> Path:

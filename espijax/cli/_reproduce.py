@@ -8,9 +8,15 @@ from ._render import progress_printer
 
 
 def add_parser(sub) -> None:
-    rp = sub.add_parser("reproduce", help="the thesis's figures and tables, and new studies -> report.md")
+    rp = sub.add_parser(
+        "reproduce",
+        help="the thesis's figures and tables, and new studies -> report.md",
+        epilog="example: espijax reproduce --out out --quick",
+    )
     rp.add_argument("--out", default="out", help="output folder (default ./out)")
-    rp.add_argument("--quick", action="store_true", help="few starts, coarse grids")
+    rp.add_argument(
+        "--quick", action="store_true", help="8 starts per variant and coarse grids (default: 256 starts, fine grids)"
+    )
     opt.add_progress_option(rp)
     rp.set_defaults(func=run)
 

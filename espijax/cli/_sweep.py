@@ -15,7 +15,11 @@ from ._render import echo_lines, print_json, problem_echo, progress_printer, swe
 
 
 def add_parser(sub) -> None:
-    sw = sub.add_parser("sweep", help="resumable, device-sharded sweep from a TOML config")
+    sw = sub.add_parser(
+        "sweep",
+        help="resumable, device-sharded sweep from a TOML config",
+        epilog="example: espijax sweep experiments/data/sweep.toml --out runs/demo",
+    )
     sw.add_argument("config", help="sweep config (TOML)")
     sw.add_argument("--out", required=True, help="output folder: manifest.json, records.jsonl, results.json")
     sw.add_argument("--devices", type=int, help="use the first N JAX devices (default: all)")

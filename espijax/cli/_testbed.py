@@ -22,10 +22,20 @@ from ._render import echo_lines, print_json, problem_echo, progress_printer, tes
 
 
 def add_parser(sub) -> None:
-    tb = sub.add_parser("testbed", help="virtual testbed: sampled loop, noise or impact test, H1 estimate")
-    tb.add_argument("--variant", help="0..4 (not for --signal plant)")
-    tb.add_argument("--param", action="append", metavar="NAME=VALUE", help="as for evaluate")
-    tb.add_argument("--params", choices=("thesis", "free"), default=None, help="parameter set (as for evaluate)")
+    tb = sub.add_parser(
+        "testbed",
+        help="virtual testbed: sampled loop, noise or impact test, H1 estimate",
+        description="The sampled closed loop (or the plant alone) simulated; H1 is the frequency-response estimate "
+        "cross-spectrum / auto-spectrum (2.23), γ² its coherence (2.24).",
+        epilog="example: espijax testbed --variant 2 --signal noise --seconds 4 --out tb",
+    )
+    tb.add_argument("--variant", help="ESπ variant 0..4 (not for --signal plant)")
+    tb.add_argument(
+        "--param", action="append", metavar="NAME=VALUE", help="as for evaluate (default: the Table 3.4 start point)"
+    )
+    tb.add_argument(
+        "--params", choices=("thesis", "free"), default=None, help="thesis or free parameter set (as for evaluate)"
+    )
     tb.add_argument(
         "--signal",
         required=True,
@@ -33,7 +43,7 @@ def add_parser(sub) -> None:
         help="noise on q or impacts at the link (closed loop), or plant: torque noise on the plant alone "
         "(a weak PD holds it) for identification, written as time_s,u,q,theta",
     )
-    tb.add_argument("--seconds", type=float, help="simulated time [s] (default 32)")
+    tb.add_argument("--seconds", type=float, help="simulated time [s] (default 32; 30 for --signal plant)")
     tb.add_argument("--rate", type=float, help="controller rate [Hz] (default 3000)")
     tb.add_argument("--psd", type=float, help="noise on q [W/Hz] (default 1e-9 noise test, 1e-14 impact test)")
     tb.add_argument("--impact-peak", type=float, default=10.0, help="impact torque peak [N m] (default 10)")

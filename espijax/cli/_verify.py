@@ -11,7 +11,11 @@ from ._render import print_json, versioned
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("verify", help="re-prove a result file (optimize, evaluate, sweep JSON) in exact arithmetic")
+    p = sub.add_parser(
+        "verify",
+        help="re-prove a result file (optimize, evaluate, sweep JSON) in exact arithmetic",
+        epilog="example: espijax verify result.json",
+    )
     p.add_argument("file", help="a JSON file that espijax wrote (optimize/evaluate --json or --out, a sweep's results)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
