@@ -9,6 +9,7 @@ system. Nothing of espijax's polynomial algebra, Faddeev–LeVerrier or intercon
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import jax
 import jax.numpy as jnp
@@ -106,6 +107,20 @@ def _registry():
             {"b0": 20.0, "b1": 30.0, "b2": 4.0, "a0": 500.0, "a1": 40.0},
         ),
         (
+            "ESπ2 as implemented: observer, velocity filter (a block of two inputs)",
+            ej.DesignProblem(
+                joint,
+                (
+                    ej.Feedback(
+                        ej.EspiBlock(2, velocity_corner=500.0, observer_gain=100.0), ("q", "theta"), (False, False)
+                    ),
+                ),
+                tuple(ej.Param(k) for k in ("Kq", "Km", "Dq", "Deta", "m")),
+                (ej.PeakGain((("n_q", "u"), ("n_theta", "u"), ("tau_ext", "u")), weights=(W_N, W_N, None)),),
+            ),
+            {"Kq": 220.0, "Km": 2200.0, "Dq": 30.0, "Deta": 8.9, "m": 0.1},
+        ),
+        (
             "rigid joint, user rational block",
             ej.DesignProblem(
                 ej.rigid_joint(1.598, 0.1),
@@ -147,12 +162,15 @@ def reference_channels(problem: ej.DesignProblem, values: dict, omega: float) ->
             for i in range(len(plant.outputs)):
                 G[i, j] = sum(C[i, k] * x[k] for k in range(n))
     G = G + D
-    theta = {k: mp.mpf(v) for k, v in problem.theta(values).items()}
+    # each block's coefficients in exact arithmetic (ESπ's law by the proof stage's equations), then 50 digits
+    theta = {k: Fraction(v) for k, v in problem.theta(values).items()}
+    big = lambda x: mp.mpf(Fraction(x).numerator) / Fraction(x).denominator  # noqa: E731
     blocks = []
     for f in problem.controller:
-        num, den = f.block.coefficients(theta)
-        K = mp.polyval([mp.mpf(x) for x in num], s) / mp.polyval([mp.mpf(x) for x in den], s)
-        blocks.append((K, f.measure, f.reference))
+        nums, den = f.block.row(theta, exact=True)
+        d = mp.polyval([big(x) for x in den], s)
+        for num, (meas, ref) in zip(nums, f.reads, strict=True):
+            blocks.append((mp.polyval([big(x) for x in num], s) / d, meas, ref))
     iu = plant.inputs.index(st_.actuator)
     out = {}
     for inp in st_.inputs:
@@ -255,7 +273,7 @@ def test_a_hidden_unstable_mode_fails_stability():
     A = np.zeros((5, 5))
     A[:4, :4] = joint.A
     A[4, 4] = 0.5  # x5' = 0.5 x5: reaches no output, driven by no input
-    plant = ej.state_space(A, np.vstack([joint.B, [[0, 0]]]), np.hstack([joint.C, np.zeros((6, 1))]), joint.D,
+    plant = ej.state_space(A, np.vstack([joint.B, [[0, 0]]]), np.hstack([joint.C, np.zeros((joint.C.shape[0], 1))]), joint.D,
                            joint.inputs, joint.outputs)  # fmt: skip
     ctrl = (ej.Feedback(ej.PID(), measure="theta"),)
     pid = tuple(ej.Param(n) for n in ("kp", "ki", "kd", "tf"))
@@ -442,3 +460,63 @@ def test_as_lti_takes_duck_typed_systems():
     s = 2.0j
     g = (tf.C @ np.linalg.solve(s * np.eye(4) - tf.A, tf.B) + tf.D)[0, 0]
     np.testing.assert_allclose(g, 374.0 / np.polyval([0.598, 0.0, 374 * 1.598, 0.0, 0.0], s), rtol=1e-12)
+
+
+ESPI_SENSORS = {
+    "torque sensor": {"velocity_corner": 500.0, "derivative_corner": 400.0},
+    "observer": {"velocity_corner": 500.0, "derivative_corner": 400.0, "observer_gain": 100.0},
+}
+
+
+@pytest.mark.parametrize("variant", range(5))
+@pytest.mark.parametrize("sensing", ESPI_SENSORS)
+def test_espi_block_is_the_miso_loop(variant, sensing):
+    """ESπ as a design block gives the MISO noise model's channels (`espijax.miso_loop`, tested against
+    an independent 5×5 solve), and its exact realisation the same loop as its float one."""
+    sens = ESPI_SENSORS[sensing]
+    block = ej.EspiBlock(variant, **sens)
+    reads = ("q", "theta") if block.inputs == 2 else ("q", "theta", "tau_ext_measured")
+    problem = ej.DesignProblem(
+        ej.flexible_joint(dK=0.8, dtheta=0.3, dq=0.05),
+        (ej.Feedback(block, reads, (False,) * block.inputs),),
+        tuple(ej.Param(k) for k in block.params),
+        (ej.PeakGain((("tau_ext", "u"),)),),
+    )
+    c = {"Kq": 220.0, "Km": 2200.0, "Dq": 30.0, "Deta": 8.9, "m": 0.1}
+    values = {k: c[k] for k in block.params}
+    loop = ej.design_loop(problem, values)
+    used = ej.Controller(c["Kq"], c["Km"] if variant else 0.0, c["Dq"], c["Deta"], c["m"] if variant in (2, 4) else 0.0)
+    sensors = ej.Sensors(sens.get("observer_gain"), sens["derivative_corner"], sens["velocity_corner"])
+    ml = ej.miso_loop(variant, used, ej.Plant(1.0, 0.598, 374.0, 0.8, 0.3, 0.05), sensors)
+    w = np.array([0.3, 3.0, 30.0, 300.0, 3000.0])
+    pairs = {
+        ("n_q", "u"): ml.u_nq,
+        ("n_theta", "u"): ml.u_ntheta,
+        ("tau_ext", "u"): ml.u_tau,
+        ("tau_ext", "q"): ml.q_tau,
+    }
+    for (inp, sig), num in pairs.items():
+        got = ej.freqresp(loop.channel(problem.structure, inp, sig), w)
+        want = ej.freqresp(ej.Rational(num, ml.chi), w)
+        # two polynomial constructions of one loop, each rounded a few times: 1e-12 of the value
+        np.testing.assert_allclose(got, want, rtol=1e-12, err_msg=f"{inp}->{sig}")
+    exact = ej.exact_design_loop(problem.description(), problem.theta(values))
+    chi_f = np.asarray(loop.chi)
+    chi_e = np.array([float(x) for x in exact.chi])
+    np.testing.assert_allclose(
+        chi_f[: chi_e.size] / chi_f[chi_e.size - 1], chi_e, rtol=1e-11, atol=1e-11 * np.abs(chi_e).max()
+    )
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"variant": 2, "velocity_corner": None}, "velocity_corner"),
+        ({"variant": 0, "velocity_corner": 500.0}, "derivative_corner"),
+        ({"variant": 5, "velocity_corner": 500.0}, "0..4"),
+        ({"variant": 2, "velocity_corner": -1.0}, "velocity_corner"),
+    ],
+)
+def test_espi_block_refuses_an_improper_or_bad_law(kwargs, match):
+    with pytest.raises(ej.InputError, match=match):
+        ej.EspiBlock(**kwargs)

@@ -11,6 +11,7 @@ result; `espijax.prove_design` proves it in exact rational arithmetic.
 """
 
 from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
+from ._espi import EspiBlock
 from ._file import TUNE_KEYS, problem_from_dict, read_problem, tune_options
 from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
 from ._loop import (
@@ -40,6 +41,7 @@ __all__ = [
     "DesignCertificate",
     "DesignProblem",
     "DesignResult",
+    "EspiBlock",
     "Feedback",
     "Gain",
     "LeadLag",

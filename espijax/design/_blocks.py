@@ -6,13 +6,13 @@ four arithmetic operators only, so one description serves both arithmetics: JAX 
 (traced, vmapped, differentiated) for the optimiser and the certificate, and
 `fractions.Fraction` for the exact proof (which never runs the float code).
 
-A controller is a sum of blocks, each reading one signal (`Feedback`)::
+A controller is a sum of blocks, each reading one signal or several (`Feedback`)::
 
-    u = Σ_b K_b(s) e_b,   e_b = r - y_b (reference=True) or e_b = -y_b (reference=False)
+    u = Σ_b Σ_i K_bi(s) e_bi,   e_bi = r - y_bi (reference=True) or e_bi = -y_bi (reference=False)
 
-with y_b the measured output the block reads (measurement noise ``n_<y>`` added), or
-``e_b = r`` for a pure feedforward block (measure=None). A 3-DoF or MISO controller is
-several blocks on several measurements.
+with y_bi the measured output input i of block b reads (measurement noise ``n_<y>`` added), or
+``e = r`` for a pure feedforward (measure=None). A 3-DoF or MISO controller is several blocks
+on several measurements, or one block of several inputs over one denominator (`EspiBlock`).
 """
 
 from __future__ import annotations
@@ -56,40 +56,51 @@ class Param:
             raise InputError(f"Param {self.name}: fixed must be finite, got {self.fixed}")
 
 
-def canonical(num: Sequence, den: Sequence):
-    """Controllable canonical ``(A, B, C, D)`` of ``num(s)/den(s)`` (descending coefficients,
-    len(num) ≤ len(den)), in operator-only arithmetic: floats, JAX arrays or Fractions."""
+def canonical(nums: Sequence[Sequence], den: Sequence):
+    """Observable canonical ``(A, B, C, D)`` of the row ``[num_1, ..., num_k]/den`` (descending
+    coefficients, each numerator no longer than den), in operator-only arithmetic: floats, JAX
+    arrays or Fractions. ``A`` (n, n), ``B`` (n, k), ``C`` (1, n), ``D`` (1, k), n = len(den) - 1."""
     n = len(den) - 1
-    num = [0] * (n + 1 - len(num)) + list(num)
     a0 = den[0]
-    b = [x / a0 for x in num]
     a = [x / a0 for x in den]
-    A = [[(1 if j == i + 1 else 0) for j in range(n)] for i in range(n - 1)]
-    if n:
-        A.append([-a[n - j] for j in range(n)])
-    B = [[1 if i == n - 1 else 0] for i in range(n)]
-    C = [[b[n - j] - b[0] * a[n - j] for j in range(n)]]
-    return A, B, C, [[b[0]]]
+    D, B = [], []
+    for num in nums:
+        b = [0] * (n + 1 - len(num)) + [x / a0 for x in num]
+        D.append(b[0])
+        B.append([b[i + 1] - b[0] * a[i + 1] for i in range(n)])  # the strictly proper part, s^(n-1) first
+    A = [[-a[i + 1] if j == 0 else (1 if j == i + 1 else 0) for j in range(n)] for i in range(n)]
+    return A, [[B[k][i] for k in range(len(nums))] for i in range(n)], [[1 if j == 0 else 0 for j in range(n)]], [D]
 
 
 @dataclass(frozen=True)
 class Block:
-    """A proper SISO transfer function ``num(s)/den(s)`` in the parameters ``params``.
+    """A proper transfer function from ``inputs`` signals to u, ``[num_1, ..., num_k](s)/den(s)``,
+    in the parameters ``params``; ``order`` = deg den.
 
-    ``coefficients(p)`` returns ``(num, den)`` in descending powers from a mapping of
-    parameter values, with the arithmetic operators only. Subclasses fix the form.
+    ``coefficients(p)`` returns ``(num, den)`` (one input) or ``([num_1, ...], den)`` in
+    descending powers from a mapping of parameter values; ``exact_coefficients`` is the same in
+    `Fraction`s (by default the same operator-only code). Subclasses fix the form.
     """
 
     params: tuple[str, ...]
     order: int
+    inputs: int = 1
 
     def coefficients(self, p: Mapping):
         raise NotImplementedError
 
+    def exact_coefficients(self, p: Mapping):
+        return self.coefficients(p)
+
+    def row(self, p: Mapping, exact: bool = False):
+        """``([num_1, ...], den)`` whatever the number of inputs."""
+        nums, den = self.exact_coefficients(p) if exact else self.coefficients(p)
+        return (list(nums) if self.inputs > 1 else [nums]), den
+
     def realise(self, p: Mapping):
-        """``(A, B, C, D)`` nested lists (order × order, order × 1, 1 × order, 1 × 1)."""
-        num, den = self.coefficients(p)
-        return canonical(num, den)
+        """``(A, B, C, D)`` nested lists (order × order, order × inputs, 1 × order, 1 × inputs) in
+        exact arithmetic (`exact_coefficients`): what the proof reads."""
+        return canonical(*self.row(p, exact=True))
 
 
 class Gain(Block):
@@ -159,6 +170,7 @@ class RationalBlock(Block):
     def __init__(self, params: Sequence[str], order: int, coefficients: Callable):
         object.__setattr__(self, "params", tuple(params))
         object.__setattr__(self, "order", int(order))
+        object.__setattr__(self, "inputs", 1)
         object.__setattr__(self, "function", coefficients)
 
     def coefficients(self, p):
@@ -174,16 +186,34 @@ class RationalBlock(Block):
 
 @dataclass(frozen=True)
 class Feedback:
-    """One block of the controller and the signal it reads (module docstring).
+    """One block of the controller and the signals it reads (module docstring).
 
-    ``measure``: the plant output the block reads (None: a feedforward of r alone);
-    ``reference``: the block reads ``r - y`` (True) or ``-y`` (False).
+    ``measure``: the plant output the block reads (None: a feedforward of r alone), or one per
+    input of a block with several; ``reference``: the block reads ``r - y`` (True) or ``-y``
+    (False), one flag for all inputs or one per input.
     """
 
     block: Block
-    measure: str | None = None
-    reference: bool = True
+    measure: str | None | tuple = None
+    reference: bool | tuple = True
 
     def __post_init__(self):
-        if self.measure is None and not self.reference:
-            raise InputError("Feedback: a block must read a measurement, the reference, or both")
+        k = self.block.inputs
+        meas = self.measure if isinstance(self.measure, tuple | list) else (self.measure,) * (1 if k == 1 else 0)
+        refs = self.reference if isinstance(self.reference, tuple | list) else (self.reference,) * k
+        if len(meas) != k or len(refs) != k:
+            raise InputError(f"Feedback: the block reads {k} signals: give {k} measurements and reference flags")
+        for m, r in zip(meas, refs, strict=True):
+            if m is None and not r:
+                raise InputError("Feedback: a block input must read a measurement, the reference, or both")
+            if not isinstance(r, bool):
+                raise InputError(f"Feedback: reference must be true or false, got {r!r}")
+        object.__setattr__(self, "measure", tuple(meas) if k > 1 else meas[0])
+        object.__setattr__(self, "reference", tuple(refs) if k > 1 else refs[0])
+
+    @property
+    def reads(self) -> tuple[tuple[str | None, bool], ...]:
+        """``(measurement, reads r)`` of each input of the block."""
+        if self.block.inputs == 1:
+            return ((self.measure, self.reference),)
+        return tuple(zip(self.measure, self.reference, strict=True))

@@ -57,10 +57,11 @@ def loop_structure(plant: LTI, controller: tuple[Feedback, ...], actuator: str =
     plant.input_index(actuator)
     measured = []
     for f in controller:
-        if f.measure is not None:
-            plant.output_index(f.measure)
-            if f.measure not in measured:
-                measured.append(f.measure)
+        for y, _ in f.reads:
+            if y is not None:
+                plant.output_index(y)
+                if y not in measured:
+                    measured.append(y)
     disturbances = tuple(x for x in plant.inputs if x != actuator)
     inputs = disturbances + ("r",) + tuple(f"n_{y}" for y in measured) + ("d_u",)
     signals = plant.outputs + ("u", "u_plant")
@@ -141,20 +142,21 @@ def _ascending(coeffs, length: int) -> Array:
 
 def controller_polynomials(controller: tuple[Feedback, ...], params: dict, measured: tuple[str, ...], length: int):
     """``(d_K, k (measured, L), k_r)``: the controller over its common denominator (module docstring)."""
-    parts = [f.block.coefficients(params) for f in controller]
-    nums = [_ascending(n, length) for n, _ in parts]
-    dens = [_ascending(d, length) for _, d in parts]
+    rows = [f.block.row(params) for f in controller]
+    dens = [_ascending(d, length) for _, d in rows]
     d_K = poly.mul_all(*dens, length=length) if dens else poly.pad(jnp.ones(1), length)
     zero = jnp.zeros(length)
     k = [zero] * len(measured)
     k_r = zero
-    for b, f in enumerate(controller):
-        term = poly.mul_all(nums[b], *(d for c, d in enumerate(dens) if c != b), length=length)
-        if f.measure is not None:
-            j = measured.index(f.measure)
-            k[j] = k[j] + term
-        if f.reference:
-            k_r = k_r + term
+    for b, (f, (nums, _)) in enumerate(zip(controller, rows, strict=True)):
+        others = [d for c, d in enumerate(dens) if c != b]
+        for num, (y, ref) in zip(nums, f.reads, strict=True):
+            term = poly.mul_all(_ascending(num, length), *others, length=length)
+            if y is not None:
+                j = measured.index(y)
+                k[j] = k[j] + term
+            if ref:
+                k_r = k_r + term
     return d_K, jnp.stack(k) if k else jnp.zeros((0, length)), k_r
 
 

@@ -130,7 +130,8 @@ def flexible_joint(
     Inputs ``u`` (motor torque [N m]) and ``tau_ext`` (external torque on the link [N m]).
     Outputs ``q``, ``theta`` [rad], ``dq_dt``, ``dtheta_dt`` [rad/s], ``tau`` (the spring torque
     ``K (θ - q) + dK (θ' - q')`` a torque sensor reads [N m]) and ``ddq`` (the link acceleration an
-    accelerometer reads [rad/s²], which has a feedthrough from ``tau_ext``).
+    accelerometer reads [rad/s²], which has a feedthrough from ``tau_ext``) and ``tau_ext_measured``
+    (τ_ext itself, as the thesis's torque-sensor model of the MISO law reads it).
     """
     M, B, K = _positive("M", M), _positive("B", B), _positive("K", K)
     dK, dtheta, dq = _nonnegative("dK", dK), _nonnegative("dtheta", dtheta), _nonnegative("dq", dq)
@@ -141,9 +142,10 @@ def flexible_joint(
         [K / B, dK / B, -K / B, -(dK + dtheta) / B],
     ]
     Bm = [[0, 0], [0, 1 / M], [0, 0], [1 / B, 0]]
-    C = [[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1], [-K, -dK, K, dK], A[1]]
-    D = [[0, 0]] * 5 + [[0, 1 / M]]
-    return state_space(A, Bm, C, D, ("u", "tau_ext"), ("q", "theta", "dq_dt", "dtheta_dt", "tau", "ddq"))
+    C = [[1, 0, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 0, 1], [-K, -dK, K, dK], A[1], [0, 0, 0, 0]]
+    D = [[0, 0]] * 5 + [[0, 1 / M], [0, 1]]
+    outputs = ("q", "theta", "dq_dt", "dtheta_dt", "tau", "ddq", "tau_ext_measured")
+    return state_space(A, Bm, C, D, ("u", "tau_ext"), outputs)
 
 
 def rigid_joint(J: float = 1.598, d: float = 0.0) -> LTI:

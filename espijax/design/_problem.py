@@ -101,9 +101,7 @@ class DesignProblem:
             "measured": list(s.measured),
             "inputs": list(s.inputs),
             "signals": list(s.signals),
-            "controller": [
-                {"realise": f.block.realise, "measure": f.measure, "reference": f.reference} for f in self.controller
-            ],
+            "controller": [{"realise": f.block.realise, "reads": [list(r) for r in f.reads]} for f in self.controller],
             "goals": [_goal_description(g) for g in self.goals],
         }
 

@@ -63,22 +63,28 @@ def _assemble(desc: dict, params: dict):
     meas = [outs.index(y) for y in measured]
     n, nd, nm = len(A), len(dist), len(meas)
     ni = nd + 1 + nm + 1
-    blocks = [(b["realise"](params), b["measure"], b["reference"]) for b in desc["controller"]]
-    nk = sum(len(r[0]) for r, _, _ in blocks)
+    # every block input is one entry of e: its block's B column and D entry, what it reads
+    realised = [(b["realise"](params), b["reads"]) for b in desc["controller"]]
+    nk = sum(len(r[0]) for r, _ in realised)
+    reads = [(m, ref) for _, rd in realised for m, ref in rd]
+    ne = len(reads)
     AK = [[Fraction(0)] * nk for _ in range(nk)]
-    BK = [[Fraction(0)] * len(blocks) for _ in range(nk)]
-    CK, DK = [Fraction(0)] * nk, [Fraction(0)] * len(blocks)
-    at = 0
-    for b, ((Ab, Bb, Cb, Db), _, _) in enumerate(blocks):
+    BK = [[Fraction(0)] * ne for _ in range(nk)]
+    CK, DK = [Fraction(0)] * nk, [Fraction(0)] * ne
+    at, col = 0, 0
+    for (Ab, Bb, Cb, Db), rd in realised:
         for i in range(len(Ab)):
             for j in range(len(Ab)):
                 AK[at + i][at + j] = _exact(Ab[i][j], "block A")
-            BK[at + i][b] = _exact(Bb[i][0], "block B")
+            for c in range(len(rd)):
+                BK[at + i][col + c] = _exact(Bb[i][c], "block B")
             CK[at + i] = _exact(Cb[0][i], "block C")
-        DK[b] = _exact(Db[0][0], "block D")
-        at += len(Ab)
-    R = [Fraction(1 if ref else 0) for _, _, ref in blocks]
-    S = [[Fraction(1 if m == y else 0) for y in measured] for _, m, _ in blocks]
+        for c in range(len(rd)):
+            DK[col + c] = _exact(Db[0][c], "block D")
+        at, col = at + len(Ab), col + len(rd)
+    R = [Fraction(1 if ref else 0) for _, ref in reads]
+    S = [[Fraction(1 if m == y else 0) for y in measured] for m, _ in reads]
+    blocks = reads
     # u = (1/g) (C_K x_K + D_K R r - D_K S (C_m x + D_mw w + d_mu d_u + n))
     DS = [sum((DK[b] * S[b][j] for b in range(len(blocks))), Fraction(0)) for j in range(nm)]
     dmu = [D[k][iu] for k in meas]
