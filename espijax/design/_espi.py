@@ -1,8 +1,8 @@
 """The ESπ controller family as a built-in block of a design problem: the implementation law.
 
 `EspiBlock` is the law (2.16)–(2.19) of ESπ0–4 as implemented (Section 3.4, `espijax.miso_loop`):
-it reads the link and motor encoders q and θ and an external-torque measurement (a torque sensor)
-or estimates τ_ext with a momentum observer of gain K_O, differentiates through first-order
+it reads the link and motor encoders q and θ and an external-torque measurement (a torque sensor),
+or estimates τ_ext with a momentum observer of gain K_O or from a link accelerometer, differentiates through first-order
 filters ``ω_v s/(s + ω_v)`` (and ``ω_f s/(s + ω_f)`` for τ̇̂), and has the virtual spring, damper
 and mass of its variant. Cleared of its internal signals (q_m, τ̂) it is one row over one
 denominator, ``u = (r_q q_n + r_θ θ_n + c τ_meas)/d`` with ``d = L g o`` (filters, virtual
@@ -27,6 +27,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..model import Controller, Plant, Sensors, sensor_arrays
+from ..model import poly as fpoly
 from ..model._miso import _miso_law
 from ..proof._loops import _filter, _law
 from ..proof._poly import RationalFunction as RF
@@ -40,8 +41,10 @@ _USES = {0: ("Kq", "Dq", "Deta"), 1: ("Kq", "Km", "Dq", "Deta"), 3: ("Kq", "Km",
 
 class EspiBlock(Block):
     """ESπ``variant`` (0..4) as implemented: reads (q, θ, τ_meas) with a torque sensor, (q, θ)
-    with an observer (``observer_gain``); ``velocity_corner`` ω_v and ``derivative_corner`` ω_f
-    [rad/s]; ``model`` (M, B, K) the controller's joint model [kg m², kg m², N m/rad]."""
+    with an observer (``observer_gain`` K_O [1/s]), or (q, θ, q̈_meas) with an accelerometer
+    (``accelerometer=True``: ``τ̂ = M q̈_meas - K (θ_n - q_n)``, the estimate Chapter 5 proposes);
+    ``velocity_corner`` ω_v and ``derivative_corner`` ω_f [rad/s]; ``model`` (M, B, K) the
+    controller's joint model [kg m², kg m², N m/rad]."""
 
     def __init__(
         self,
@@ -50,6 +53,7 @@ class EspiBlock(Block):
         derivative_corner: float | None = None,
         observer_gain: float | None = None,
         model: tuple[float, float, float] = (1.0, 0.598, 374.0),
+        accelerometer: bool = False,
     ):
         if variant not in range(5) or isinstance(variant, bool):
             raise InputError(f"EspiBlock: variant must be 0..4, got {variant!r}")
@@ -57,6 +61,8 @@ class EspiBlock(Block):
                         ("observer_gain", observer_gain), *zip(("M", "B", "K"), model, strict=True)):  # fmt: skip
             if x is not None and not (isinstance(x, int | float) and np.isfinite(x) and x > 0):
                 raise InputError(f"EspiBlock {name}: a positive finite number is needed, got {x!r}")
+        if accelerometer and observer_gain is not None:
+            raise InputError("EspiBlock: the torque estimate comes from an observer or an accelerometer, not both")
         if velocity_corner is None:
             raise InputError("EspiBlock: an ideal derivative makes the law improper: give velocity_corner")
         jerk = derivative_corner is not None
@@ -69,6 +75,7 @@ class EspiBlock(Block):
         object.__setattr__(self, "variant", int(variant))
         object.__setattr__(self, "sensors", Sensors(observer_gain, derivative_corner, velocity_corner))
         object.__setattr__(self, "model", tuple(float(x) for x in model))
+        object.__setattr__(self, "accelerometer", bool(accelerometer))
         self._check_proper()
 
     def _controller(self, p, zero):
@@ -81,6 +88,9 @@ class EspiBlock(Block):
         n = self.order
         desc = lambda x: [x[k] for k in range(n, -1, -1)]  # noqa: E731 - ascending padded -> descending
         nums = [r_q, r_th] if self.inputs == 2 else [r_q, r_th, c_tau]
+        if self.accelerometer:  # τ̂ = M a - K (θ - q): the torque row recombined
+            M, _, K = self.model
+            nums = [fpoly.add(r_q, K * c_tau), fpoly.add(r_th, -K * c_tau), M * c_tau]
         return [desc(-x) for x in nums], desc(d)  # each input reads -y: u = Σ r_i y_i / d
 
     def exact_coefficients(self, p):
@@ -97,7 +107,10 @@ class EspiBlock(Block):
         if self.variant:
             a_q = a_q + form.get("qm", zero) * RF.of(poly(c["Km"]), g)  # g q_m = K_m q_n
         tau = form.get("tauhat", zero)
-        if obs is None:
+        if self.accelerometer:  # τ̂ = M a - K (θ - q)
+            row = [a_q + tau * RF.of(poly(K)), a_th + tau * RF.of(poly(-K)), tau * RF.of(poly(M))]
+            o = poly(1)
+        elif obs is None:
             row = [a_q, a_th, tau]
             o = poly(1)
         else:  # (s + K_O) τ̂ = K_O (M s V q_n + K q_n - K θ_n)

@@ -7,7 +7,7 @@ One table per part, keys named as the control engineering they describe::
     M = 1.0
     dK = 0.8
 
-    [[controller]]                # a table per block: gain | pid | pd | lead_lag | transfer_function | rational
+    [[controller]]                # a table per block: gain | pid | pd | lead_lag | transfer_function | rational | espi
     block = "pid"
     measure = "theta"             # the plant output it reads (omit for a feedforward of r)
     reference = true              # reads r - y (true) or -y (false)
@@ -28,7 +28,11 @@ A block's parameters are named after its arguments (``kp``, ``ki``, ``kd``, ``tf
 transfer function), renamed with ``names = {kp = "kp_motor"}``. A ``rational`` block gives its
 coefficients as expressions in its parameters (``num = ["2*w*z", "w*w"]``, ``den = ["w/50", "1"]``):
 numbers, names, ``+ - * /``, parentheses and integer powers only, so the same expression runs in
-float64 for the optimiser and in exact rationals for the proof. A band's ``grid`` is a list of
+float64 for the optimiser and in exact rationals for the proof. An ``espi`` block is ESπ's
+implemented law (`EspiBlock`: ``variant``, ``velocity_corner``, ``derivative_corner``,
+``observer_gain`` or ``accelerometer = true``, ``model = [M, B, K]``), reading
+``measure = ["q", "theta", "tau_ext_measured"]`` (``"ddq"`` for the accelerometer; two names with
+an observer), its parameters ``Kq, Km, Dq, Deta, m``. A band's ``grid`` is a list of
 frequencies [rad/s], ``"thesis"`` (0.1:0.1:10 ∪ 11:1:1000 rad/s), or ``{from, to, points}``
 (log-spaced). Every error names the file and the key.
 """
@@ -42,9 +46,10 @@ import operator
 import numpy as np
 
 from .._config import config_number, config_table, read_toml
-from .._errors import ConfigError
+from .._errors import ConfigError, InputError
 from ..response import THESIS_GRID
 from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
+from ._espi import EspiBlock
 from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
 from ._lti import flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
 from ._problem import DesignProblem
@@ -154,11 +159,12 @@ def _plant(doc: dict, where: str):
 
 
 _BLOCK_KEYS = ("block", "measure", "reference", "names", "order", "prefix", "params", "num", "den")
+_ESPI_KEYS = ("variant", "velocity_corner", "derivative_corner", "observer_gain", "accelerometer", "model")
 
 
 def _block(doc: dict, where: str):
-    t = config_table(where, doc, _BLOCK_KEYS)
-    kind = t.get("block")
+    kind = doc.get("block") if isinstance(doc, dict) else None
+    t = config_table(where, doc, _BLOCK_KEYS + (_ESPI_KEYS if kind == "espi" else ()))
     names = t.get("names", {})
     if not isinstance(names, dict) or not all(isinstance(v, str) for v in names.values()):
         raise ConfigError(f"{where}.names: expected a table of parameter names")
@@ -179,17 +185,43 @@ def _block(doc: dict, where: str):
         if not den:
             raise ConfigError(f"{where}.den: expected a list of expressions")
         block = RationalBlock(params, len(den) - 1, lambda p: ([f(p) for f in num], [f(p) for f in den]))
+    elif kind == "espi":
+        block = _espi(t, where)
     else:
         raise ConfigError(
-            f"{where}.block: expected gain, pid, pd, lead_lag, transfer_function or rational, got {kind!r}"
+            f"{where}.block: expected gain, pid, pd, lead_lag, transfer_function, rational or espi, got {kind!r}"
         )
     measure = t.get("measure")
-    if measure is not None and not isinstance(measure, str):
-        raise ConfigError(f"{where}.measure: expected a plant output's name")
-    reference = t.get("reference", True)
-    if not isinstance(reference, bool):
-        raise ConfigError(f"{where}.reference: expected true or false")
-    return Feedback(block, measure, reference)
+    if isinstance(measure, list) and all(isinstance(m, str) for m in measure):
+        measure = tuple(measure)
+    elif measure is not None and not isinstance(measure, str):
+        raise ConfigError(f"{where}.measure: expected a plant output's name (a list for a block of several inputs)")
+    reference = t.get("reference", block.inputs == 1)
+    if isinstance(reference, list) and all(isinstance(r, bool) for r in reference):
+        reference = tuple(reference)
+    elif not isinstance(reference, bool):
+        raise ConfigError(f"{where}.reference: expected true or false (or a list of them)")
+    try:
+        return Feedback(block, measure, reference)
+    except InputError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def _espi(t: dict, where: str) -> EspiBlock:
+    variant = config_number(f"{where}.variant", t.get("variant"), kind=int, positive=False)
+    corners = {k: config_number(f"{where}.{k}", t[k]) for k in ("velocity_corner", "derivative_corner", "observer_gain")
+               if k in t}  # fmt: skip
+    model = _numbers(f"{where}.model", t.get("model", [1.0, 0.598, 374.0]), positive=True)
+    if len(model) != 3:
+        raise ConfigError(f"{where}.model: expected [M, B, K]")
+    accelerometer = t.get("accelerometer", False)
+    if not isinstance(accelerometer, bool):
+        raise ConfigError(f"{where}.accelerometer: expected true or false")
+    try:
+        return EspiBlock(variant, corners.pop("velocity_corner", None), model=tuple(model),
+                         accelerometer=accelerometer, **corners)  # fmt: skip
+    except InputError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def _param(name: str, doc: dict, where: str) -> Param:
@@ -224,6 +256,24 @@ def _grid(value, where: str) -> np.ndarray:
     return np.asarray(_numbers(where, value, positive=True))
 
 
+def _bound(value, grid: np.ndarray, where: str):
+    """A band bound [dB]: a number, one number per grid point, or ``{steps = [[ω_0, b_0], [ω_1, b_1], ...]}``
+    (b_i from ω_i on; ω_0 at or below the grid's first frequency)."""
+    if isinstance(value, list):
+        return _numbers(where, value)
+    if isinstance(value, dict):
+        t = config_table(where, value, ("steps",))
+        steps = t.get("steps")
+        if not isinstance(steps, list) or not steps or not all(isinstance(x, list) and len(x) == 2 for x in steps):
+            raise ConfigError(f"{where}.steps: expected [[frequency, dB], ...]")
+        w = [config_number(f"{where}.steps[{i}][0]", x[0]) for i, x in enumerate(steps)]
+        b = [_real(f"{where}.steps[{i}][1]", x[1]) for i, x in enumerate(steps)]
+        if any(a >= c for a, c in zip(w, w[1:], strict=False)) or w[0] > grid[0]:
+            raise ConfigError(f"{where}.steps: frequencies must rise, the first at or below {grid[0]:g} rad/s")
+        return np.asarray(b)[np.searchsorted(w, grid, side="right") - 1]
+    return _real(where, value)
+
+
 _GOAL_KEYS = {
     "peak": ("kind", "name", "channels", "weights", "bound"),
     "band": ("kind", "name", "channel", "reference", "grid", "lower", "upper", "interval", "inverse"),
@@ -248,8 +298,8 @@ def _goal(doc: dict, where: str):
         bound = None if "bound" not in t else config_number(f"{where}.bound", t["bound"])
         return PeakGain(tuple(tuple(c) for c in chans), tuple(weights), bound, **named)
     if kind == "band":
-        bounds = {k: (_numbers(f"{where}.{k}", t[k]) if isinstance(t[k], list) else _real(f"{where}.{k}", t[k]))
-                  for k in ("lower", "upper") if k in t}  # fmt: skip
+        grid = _grid(t.get("grid", "thesis"), f"{where}.grid")
+        bounds = {k: _bound(t[k], grid, f"{where}.{k}") for k in ("lower", "upper") if k in t}
         interval = None if "interval" not in t else tuple(_numbers(f"{where}.interval", t["interval"], positive=True))
         ref = config_table(f"{where}.reference", t.get("reference"), ("num", "den"))
         reference = Weighting(tuple(_numbers(f"{where}.reference.num", ref.get("num"))),
@@ -257,8 +307,8 @@ def _goal(doc: dict, where: str):
         inverse = t.get("inverse", False)
         if not isinstance(inverse, bool):
             raise ConfigError(f"{where}.inverse: expected true or false")
-        return Band(tuple(t.get("channel") or ()), reference, _grid(t.get("grid", "thesis"), f"{where}.grid"),
-                    interval=interval, inverse=inverse, **bounds, **named)  # fmt: skip
+        return Band(tuple(t.get("channel") or ()), reference, grid, interval=interval, inverse=inverse, **bounds,
+                    **named)  # fmt: skip
     value = {"sensitivity": "max_db", "complementary": "max_db", "decay": "min_rate", "damping": "min_zeta"}[kind]
     x = config_number(f"{where}.{value}", t.get(value))
     cls = {"sensitivity": SensitivityPeak, "complementary": ComplementaryPeak, "decay": DecayRate,
