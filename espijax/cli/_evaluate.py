@@ -9,7 +9,7 @@ from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
 from . import _problem
-from ._render import echo_lines, fmt, objective_label, print_json, print_table, problem_echo, versioned
+from ._render import echo_lines, fmt, objective_label, print_json, print_table, problem_echo, versioned, write_json
 
 UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
 
@@ -45,6 +45,7 @@ def add_parser(sub) -> None:
         help="thesis: X or Km and m/M, the rest by the thesis's rules (3.26), (3.27); free: Kq, Km, Dq, Deta, m "
         "directly (default: thesis, or free if Kq, Dq or Deta is given)",
     )
+    ev.add_argument("--out", help="also write the JSON to this file (default: none)")
     opt.add_problem_options(ev)
     opt.add_noise_options(ev)
     ev.set_defaults(func=run)
@@ -72,6 +73,8 @@ def run(args) -> int:
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso}))
     proofs = [proof for _, proof in attach_proofs(payload)]
+    if args.out is not None:
+        write_json(opt.output_file("--out", args.out), payload)
     if args.json:
         print_json(payload)
         return 0

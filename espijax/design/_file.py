@@ -319,22 +319,32 @@ def _goal(doc: dict, where: str):
 def problem_from_dict(doc: dict, where: str = "problem") -> DesignProblem:
     """A `DesignProblem` from the problem file's tables (module docstring); `ConfigError` names the key."""
     t = config_table(where, doc, ("plant", "controller", "params", "goal", "tune", "actuator"))
-    if not isinstance(t.get("controller"), list) or not isinstance(t.get("goal"), list):
-        raise ConfigError(f"{where}: expected [[controller]] and [[goal]] tables")
+    if not isinstance(t.get("plant"), dict):
+        raise ConfigError(f"{where}.plant: a [plant] table is needed")
+    plant = _plant(t["plant"], f"{where}.plant")
+    for key, what in (("controller", "[[controller]]"), ("goal", "[[goal]]")):
+        if not isinstance(t.get(key), list) or not t[key]:
+            raise ConfigError(f"{where}.{key}: at least one {what} table is needed")
     params = t.get("params", {})
     if not isinstance(params, dict):
         raise ConfigError(f"{where}.params: expected a table of parameter tables")
-    return DesignProblem(
-        _plant(t.get("plant"), f"{where}.plant") if isinstance(t.get("plant"), dict) else _missing(where, "plant"),
-        tuple(_block(b, f"{where}.controller[{i}]") for i, b in enumerate(t["controller"])),
-        tuple(_param(k, v, f"{where}.params.{k}") for k, v in params.items()),
-        tuple(_goal(g, f"{where}.goal[{i}]") for i, g in enumerate(t["goal"])),
-        str(t.get("actuator", "u")),
-    )
+    controller = tuple(_named(_block, b, f"{where}.controller[{i}]") for i, b in enumerate(t["controller"]))
+    params = tuple(_named(lambda v, w, k=k: _param(k, v, w), v, f"{where}.params.{k}") for k, v in params.items())
+    goals = tuple(_named(_goal, g, f"{where}.goal[{i}]") for i, g in enumerate(t["goal"]))
+    try:
+        return DesignProblem(plant, controller, params, goals, str(t.get("actuator", "u")))
+    except InputError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
-def _missing(where: str, key: str):
-    raise ConfigError(f"{where}.{key}: missing table")
+def _named(parse, value, where: str):
+    """``parse(value, where)``, an `InputError` of the objects it builds named by the table's key."""
+    try:
+        return parse(value, where)
+    except ConfigError:
+        raise
+    except InputError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def tune_options(doc: dict, where: str = "problem") -> dict:

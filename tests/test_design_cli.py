@@ -1,0 +1,145 @@
+"""The design problem file through the command line: evaluate, optimize, verify (in process).
+
+The worked examples (experiments/design_*.py, each with its problem file) run end to end in the
+slow set.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import espijax as ej
+from espijax.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+PID = ROOT / "experiments" / "problems" / "pid_joint.toml"
+POINT = "kp=147.371,ki=3.68447,kd=25.416,tf=0.00290182"
+
+
+def cli(capsys, *args):
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    """``evaluate --problem pid_joint.toml --param ... --out`` once for the module."""
+    path = tmp_path_factory.mktemp("design") / "point.json"
+    assert main(["evaluate", "--problem", str(PID), "--param", POINT, "--json", "--out", str(path)]) == 0
+    return path
+
+
+def test_evaluate_echoes_the_problem_and_its_proof(evaluated):
+    doc = json.loads(evaluated.read_text())
+    assert doc["verb"] == "evaluate" and doc["kind"] == "design"
+    assert doc["problem"]["tables"] == ej.read_problem(str(PID))[1]  # the file's tables, echoed whole
+    assert doc["result"]["certified"] and doc["proof"]["proven"]
+    assert doc["result"]["values"] == {"kp": 147.371, "ki": 3.68447, "kd": 25.416, "tf": 0.00290182}
+    lo, hi = next(g["enclosure"] for g in doc["proof"]["goals"] if g["name"] == "noise_disturbance")
+    # the float figure is the peak search's float64 value: a few ulps either side of the exact enclosure
+    assert lo * (1 - 1e-12) <= doc["result"]["objective"] <= hi * (1 + 1e-12)
+
+
+def test_verify_proves_the_document_and_refutes_a_tampered_one(evaluated, tmp_path, capsys):
+    code, out, _ = cli(capsys, "verify", str(evaluated))
+    assert code == 0 and "claims proven" in out and "REFUTED" not in out
+    doc = json.loads(evaluated.read_text())
+    # a claimed objective 1 % below the proven enclosure
+    bad = dict(doc, result=dict(doc["result"], objective=doc["result"]["objective"] * 0.99))
+    path = tmp_path / "tampered.json"
+    path.write_text(json.dumps(bad))
+    code, out, _ = cli(capsys, "verify", str(path))
+    assert code == 1 and "REFUTED   objective" in out
+    # a band claimed met on a problem whose band the point misses: the file's band tightened to ±0.1 dB
+    tables = json.loads(json.dumps(doc["problem"]["tables"]))
+    band = next(g for g in tables["goal"] if g["kind"] == "band")
+    band["lower"], band["upper"] = -0.1, 0.1
+    path.write_text(json.dumps(dict(doc, problem=dict(doc["problem"], tables=tables))))
+    code, out, _ = cli(capsys, "verify", str(path))
+    assert code == 1 and "REFUTED   impedance_band met" in out and "REFUTED   certified" in out
+
+
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda d: d["result"].update(stable="yes"), "result.stable: true or false"),
+        (lambda d: d["result"]["values"].update(kp="147"), "result.values.kp: a number"),
+        (lambda d: d["result"]["values"].update(zeta=0.7), "unknown parameter"),
+        (lambda d: d["problem"]["tables"]["plant"].update(kind="chain"), "plant.kind"),
+        (lambda d: d["problem"].pop("tables"), "problem.tables"),
+    ],
+)
+def test_verify_refuses_a_document_it_cannot_read(evaluated, tmp_path, capsys, mutate, match):
+    doc = json.loads(evaluated.read_text())
+    mutate(doc)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    code, _, err = cli(capsys, "verify", str(path))
+    assert code == 2 and match in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["optimize", "--problem", str(PID), "--variant", "2"], "--variant does not apply"),
+        (["optimize", "--problem", str(PID), "--band", "3"], "--band does not apply"),
+        (["evaluate", "--problem", str(PID), "--param", "kp=1,ki=1,kd=1"], "tf is missing"),
+        (["evaluate", "--problem", str(PID), "--param", "kp=1,kp=2"], "kp given twice"),
+        (["evaluate", "--problem", str(PID), "--param", "kq=1"], "unknown parameter"),
+        (["optimize", "--problem", "/nonexistent.toml"], "/nonexistent.toml"),
+        (["optimize"], "--variant is required"),
+    ],
+)
+def test_bad_problem_input_is_one_line_exit_2(capsys, args, match):
+    code, _, err = cli(capsys, *args)
+    assert code == 2 and match in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[plant]\nkind = 'flexible_joint'\nM = -1\n", "plant.M"),
+        ("[plant]\nkind = 'flexible_joint'\n[[controller]]\nblock = 'pidd'\n[[goal]]\nkind = 'peak'\n", "block"),
+        (
+            "[plant]\nkind = 'rigid_joint'\n[[controller]]\nblock = 'rational'\nparams = ['w']\nnum = ['__import__']\n"
+            "den = ['1']\nmeasure = 'q'\n[params.w]\n[[goal]]\nkind = 'peak'\nchannels = [['r', 'u']]\n",
+            "only numbers",
+        ),
+        (
+            "[plant]\nkind = 'rigid_joint'\n[[controller]]\nblock = 'gain'\nmeasure = 'q'\n[params.k]\n"
+            "[[goal]]\nkind = 'band'\nchannel = ['tau_ext', 'q']\nreference = {num = [1], den = [1, 1]}\n"
+            "lower = {steps = [[1.0, -3.0]]}\n",
+            "steps",
+        ),
+    ],
+)
+def test_bad_problem_files_name_the_key(tmp_path, capsys, text, match):
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    code, _, err = cli(capsys, "optimize", "--problem", str(path))
+    assert code == 2 and match in err and str(path) in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", ["design_pid_joint.py", "design_espi2.py", "design_chain.py"])
+def test_worked_examples_run_end_to_end(script):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / script)], capture_output=True, text=True, timeout=900
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "True" in proc.stdout or "yes" in proc.stdout
+
+
+@pytest.mark.slow
+def test_optimize_problem_file_then_verify(tmp_path, capsys):
+    out = tmp_path / "pid.json"
+    code, text, _ = cli(capsys, "optimize", "--problem", str(PID), "--starts", "4", "--out", str(out))
+    assert code == 0 and "certified point" in text
+    code, text, _ = cli(capsys, "verify", str(out))
+    assert code == 0
