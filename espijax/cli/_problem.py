@@ -11,7 +11,17 @@ import math
 import sys
 
 from .._errors import InputError
-from ..design import DesignProblem, certify_design, problem_from_dict, read_problem, tune, tune_options
+from ..design import (
+    Band,
+    ComplementaryPeak,
+    DesignProblem,
+    SensitivityPeak,
+    certify_design,
+    problem_from_dict,
+    read_problem,
+    tune,
+    tune_options,
+)
 from ..proof import prove_design
 from . import _options as opt
 from ._render import print_json, versioned, write_json
@@ -57,22 +67,34 @@ def _result_json(cert: dict) -> dict:
     return {k: cert[k] for k in ("certified", "stable", "objective", "values", "goals")}
 
 
-def _lines(path: str, cert: dict, proof, head: str) -> list[str]:
+def _figure_line(goal, fig: dict) -> str:
+    met = "" if fig.get("met") is None else (": met" if fig["met"] else ": NOT met")
+    if isinstance(goal, Band):
+        where = f", interval excess {fig['interval_excess_db']:+.6g} dB" if "interval_excess_db" in fig else ""
+        return f"{goal.name}: grid excess {fig['grid_excess_db']:+.6g} dB (≤ 0 inside){where}{met}"
+    if "frequency" in fig:
+        value = f"‖·‖∞ = {fig['value']:.6g} at {fig['frequency']:.6g} rad/s"
+        if isinstance(goal, SensitivityPeak | ComplementaryPeak):
+            return f"{goal.name}: {value} ({20 * math.log10(fig['value']):.4g} dB), bound {goal.max_db:g} dB{met}"
+        return f"{goal.name}: {value}" + (" (soft)" if fig["bound"] is None else f", bound {fig['bound']:g}{met}")
+    return f"{goal.name}: {fig['value']:.6g}, bound {fig['bound']:g}{met}"
+
+
+def _lines(path: str, problem: DesignProblem, cert: dict, proof, head: str) -> list[str]:
     out = [f"problem: {path} (a design problem file)", head]
     out.append("    " + "  ".join(f"{k} = {v!r}" for k, v in cert["values"].items()))
-    for name, fig in cert["goals"].items():
-        parts = [f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}" for k, v in fig.items() if v is not None]
-        out.append(f"    {name}: " + ", ".join(parts))
+    out += [f"    {_figure_line(g, cert['goals'][g.name])}" for g in problem.goals]
     out.append(
-        f"    stable: {'yes' if cert['stable'] else 'no'}, objective (largest soft peak) {cert['objective']:.9g}"
+        f"    stable: {'yes' if cert['stable'] else 'no'}; objective (the largest soft peak) {cert['objective']:.9g}"
     )
-    words = []
+    out.append(
+        "proof (exact rational arithmetic; `espijax verify` re-checks a JSON file): "
+        + ("stable" if proof.stable else "NOT stable")
+    )
     for g in proof.goals:
-        enc = "" if g.enclosure is None else f" ∈ [{g.enclosure[0]:.12g}, {g.enclosure[1]:.12g}]"
+        enc = "" if g.enclosure is None else f", ‖·‖∞ ∈ [{g.enclosure[0]:.12g}, {g.enclosure[1]:.12g}]"
         state = {True: "proven", False: "REFUTED", None: "undecided"}[g.met] if g.provable else "unproven"
-        words.append(f"{g.name} {state}{enc} ({g.detail})")
-    out.append("proof (exact rational arithmetic; `espijax verify` re-checks a JSON file):")
-    out.append(f"    {'stable' if proof.stable else 'NOT stable'}; " + "; ".join(words))
+        out.append(f"    {g.name}: {state}{enc} ({g.detail})")
     return out
 
 
@@ -106,7 +128,7 @@ def run_optimize(args) -> int:
     )
     body = {"result": _result_json(cert) | {"starts": result.starts, "certified_starts": result.certified_starts},
             "options": options, "proof": _proof_json(proof)}  # fmt: skip
-    _emit(args, "optimize", args.problem, tables, body, _lines(args.problem, cert, proof, head))
+    _emit(args, "optimize", args.problem, tables, body, _lines(args.problem, problem, cert, proof, head))
     if not result.certified:
         print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
         return 1
@@ -139,7 +161,7 @@ def run_evaluate(args) -> int:
     proof = prove_design(problem.description(), cert["values"])
     head = "certified point" if cert["certified"] else "NOT certified: unstable or a hard goal missed"
     body = {"result": _result_json(cert), "proof": _proof_json(proof)}
-    _emit(args, "evaluate", args.problem, tables, body, _lines(args.problem, cert, proof, head))
+    _emit(args, "evaluate", args.problem, tables, body, _lines(args.problem, problem, cert, proof, head))
     return 0
 
 
