@@ -331,6 +331,7 @@ def test_surrogate_vmapped_equals_looped_and_gradient_matches_differences():
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_tune_returns_a_proven_certified_point():
     """A small problem end to end: the tuned point is certified, and the exact proof agrees."""
     plant = ej.rigid_joint(1.598, 0.1)
@@ -353,6 +354,7 @@ def test_tune_returns_a_proven_certified_point():
     assert proof.goals[0].enclosure[0] <= res.objective * (1 + 1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     masses=st.lists(st.floats(0.2, 3.0), min_size=1, max_size=3),
