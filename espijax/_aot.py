@@ -8,7 +8,8 @@ exported program; a later process with the same signature deserialises it
 instead, and the persistent compilation cache then skips the XLA compile too.
 
 The artefact key is the signature plus everything the program depends on:
-the espijax version and a digest of its source files, the jax and jaxlib
+the espijax version, a digest of its source files and one of the values of its
+module-level constants (a constant patched at run time is a new key), the jax and jaxlib
 versions, the backend and ``jax_enable_x64``. The key is hashed into the file
 name and repeated in the file's first line, so a stale artefact (any part of
 the key differs) is never used; a corrupt one is ignored with a one-line
@@ -33,6 +34,7 @@ import inspect
 import itertools
 import json
 import os
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -87,11 +89,49 @@ def _source_digest() -> str:
     return h.hexdigest()
 
 
+_CONSTANT_NAMES: dict = {"modules": -1, "names": ()}
+
+
+def _constant_names() -> tuple[tuple[object, str, str], ...]:
+    """(module, name, qualified name) of every module-level constant (an UPPER_CASE name bound to a
+    number, string, tuple or numpy array) of the loaded espijax modules; found again when the module
+    table grows (a lazily imported stage)."""
+    if _CONSTANT_NAMES["modules"] != len(sys.modules):
+        names = []
+        for mod in sorted(m for m in list(sys.modules) if m == "espijax" or m.startswith("espijax.")):
+            module = sys.modules[mod]
+            for key, value in sorted(vars(module).items()):
+                if key.isupper() and isinstance(value, int | float | str | tuple | np.ndarray):
+                    names.append((module, key, f"{mod}.{key}"))
+        _CONSTANT_NAMES.update(modules=len(sys.modules), names=tuple(names))
+    return _CONSTANT_NAMES["names"]
+
+
+_CONSTANTS_MEMO: dict = {}
+
+
+def _constants_digest() -> str:
+    """sha256 of every constant's value (`_constant_names`): what a program may have read at trace time,
+    so a constant patched at run time (a grid, a bound) is a new key and a warm cache never serves a
+    program traced with the old value. Memoised on the values' identities: rebinding a name recomputes it."""
+    items = [(q, getattr(m, k, None)) for m, k, q in _constant_names()]
+    ids = tuple(id(v) for _, v in items)
+    digest = _CONSTANTS_MEMO.get(ids)
+    if digest is None:
+        h = hashlib.sha256()
+        for q, v in items:
+            h.update(q.encode())
+            h.update(np.ascontiguousarray(v).tobytes() if isinstance(v, np.ndarray) else repr(v).encode())
+        digest = _CONSTANTS_MEMO.setdefault(ids, h.hexdigest())
+    return digest
+
+
 def environment_key() -> dict:
     """What every artefact depends on beyond its own signature."""
     return {
         "espijax": __version__,
         "source": _source_digest(),
+        "constants": _constants_digest(),
         "jax": jax.__version__,
         "jaxlib": jaxlib.__version__,
         "backend": jax.default_backend(),

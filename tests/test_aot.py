@@ -15,6 +15,7 @@ import pytest
 from jax import monitoring
 
 import espijax as ej
+import espijax.response._freq as _freq_module  # the module whose constant a test patches
 
 _TRACES = collections.Counter()
 monitoring.register_event_duration_secs_listener(
@@ -141,6 +142,25 @@ def test_a_stale_artefact_is_never_used(cache, monkeypatch):
     assert _TRACES["_gains"] == traced + 2  # rebuilt, not loaded
     assert path.read_bytes().split(b"\n", 1)[0] == header  # and rewritten under its own key
     np.testing.assert_allclose(float(out["value"]), float(jax.jit(_gains, static_argnums=0)(2.0, num, den)["value"]))
+
+
+def _grid_top(scale, x):
+    """A kernel that reads an espijax module constant at trace time, as the certificate reads its grid."""
+    return scale * x * jnp.max(jnp.asarray(_freq_module.THESIS_GRID))
+
+
+def test_a_constant_patched_at_run_time_is_a_new_artefact(cache, monkeypatch):
+    """A warm cache never serves a program traced with a module constant's old value: the artefact key
+    holds a digest of every espijax constant (a grid patched by a user was silently ignored)."""
+    one = np.float64(1.0)
+    assert float(_fresh(_grid_top, "tests.grid")(1.0, one)) == 1000.0
+    monkeypatch.setattr("espijax.response._freq.THESIS_GRID", np.arange(1.0, 11.0))
+    traced = _TRACES["_grid_top"]
+    assert float(_fresh(_grid_top, "tests.grid")(1.0, one)) == 10.0  # a new process: traced again, not loaded
+    assert _TRACES["_grid_top"] == traced + 1 and len(list(cache.glob("tests.grid-*.jaxexport"))) == 2
+    monkeypatch.undo()
+    assert float(_fresh(_grid_top, "tests.grid")(1.0, one)) == 1000.0  # the first artefact, loaded again
+    assert _TRACES["_grid_top"] == traced + 1
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage", "no-header"])
