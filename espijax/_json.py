@@ -4,7 +4,9 @@
 - ±∞ are the strings ``"inf"`` and ``"-inf"`` (an unstable loop's H∞, an
   infeasible point's improvement);
 - ``null`` only where the quantity does not exist: a parameter the variant has
-  no element for, a peak frequency of an infinite norm (NaN inside espijax);
+  no element for, a peak frequency of an infinite norm (NaN inside espijax), or
+  where float64 cannot compute it (an evaluate document names such figures and
+  the reason in its ``float64`` block; never a made-up ±∞);
 - NaN is never written (`dumps` refuses it).
 """
 

@@ -24,6 +24,7 @@ KEYS = {
     "impedance_margin_frequency",
     "feasible",
     "stable",
+    "float64",
     "certified",
     "max_pole_real",
     "min_pole_damping",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..model import Variant
-from ..proof import attach_proofs, proof_line
+from ..proof import attach_proofs, exact_stands, proof_line
 from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
@@ -50,6 +50,8 @@ def run(args) -> int:
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso}))
     proofs = [proof for _, proof in attach_proofs(payload)]
+    # one verdict: where float64 cannot compute a figure or the proof contradicts it, the exact result stands
+    payload.update(exact_stands("evaluate", payload, proofs[0]))
     if args.json:
         print_json(payload)
         return 0
@@ -60,21 +62,7 @@ def run(args) -> int:
     rows += [
         (k, f"{val!r}{UNITS[k]}") for k, val in ev.physical.items() if val is not None and k not in named.keys() - {"m"}
     ]
-    rows += [
-        ("‖[w_N N, D]‖∞", fmt(ev.hinf)),
-        ("peak frequency", fmt(ev.peak_frequency, " rad/s")),
-        ("band excess, grid (≤ 0 inside)", fmt(ev.impedance_margin_db, " dB")),
-        (
-            "band excess, exact (≤ 0 inside)",
-            f"{fmt(ev.impedance_margin_continuous_db, ' dB')} at {fmt(ev.impedance_margin_frequency, ' rad/s')}",
-        ),
-        (f"feasible (±{band:g} dB)", fmt(ev.feasible)),
-        ("stable", fmt(ev.stable)),
-        ("max pole real part", fmt(ev.max_pole_real, " 1/s")),
-        ("min pole damping", fmt(ev.min_damping)),
-        ("M_S", f"{fmt(ev.ms_db, ' dB')} at {fmt(ev.ms_frequency, ' rad/s')}"),
-        ("M_T", f"{fmt(ev.mt_db, ' dB')} at {fmt(ev.mt_frequency, ' rad/s')}"),
-    ]
+    rows += _figure_rows(payload, band)
     if miso is not None:
         rows += [
             ("MISO " + objective_label(sensors), fmt(miso["hinf"])),
@@ -88,3 +76,38 @@ def run(args) -> int:
     ]
     print_table(rows)
     return 0
+
+
+#: how a figure float64 cannot compute at this point is shown
+UNRESOLVED = "not computable in float64"
+
+
+def _figure_rows(payload: dict, band: float) -> list[tuple[str, str]]:
+    """The float figures of an evaluated point (after `exact_stands`), the verdicts, and the float64 note."""
+    f64 = payload["float64"]
+    gone = set(f64["unresolved"])
+    show = lambda key, unit="": UNRESOLVED if key in gone else fmt(payload[key], unit)  # noqa: E731
+    exact = "" if f64["resolved"] else " (exact proof)"
+    rows = [
+        ("‖[w_N N, D]‖∞", show("hinf")),
+        ("peak frequency", show("peak_frequency", " rad/s")),
+        ("band excess, grid (≤ 0 inside)", show("impedance_margin_db", " dB")),
+        (
+            "band excess, exact (≤ 0 inside)",
+            show("impedance_margin_continuous_db", " dB")
+            if "impedance_margin_continuous_db" in gone
+            else f"{show('impedance_margin_continuous_db', ' dB')} at {show('impedance_margin_frequency', ' rad/s')}",
+        ),
+        (f"feasible (±{band:g} dB)", fmt(payload["feasible"]) + exact),
+        ("stable", fmt(payload["stable"]) + exact),
+        ("max pole real part", show("max_pole_real", " 1/s")),
+        ("min pole damping", show("min_pole_damping")),
+    ]
+    for label, key in (("M_S", "ms"), ("M_T", "mt")):
+        gone_here = f"{key}_db" in gone
+        rows.append(
+            (label, UNRESOLVED if gone_here else f"{show(key + '_db', ' dB')} at {show(key + '_frequency', ' rad/s')}")
+        )
+    if not f64["resolved"]:
+        rows.append(("float64", f"cannot resolve this point: {f64['reason']}; the exact proof's verdicts stand"))
+    return rows

@@ -19,7 +19,16 @@ from ._bounds import (
     prove_hinf,
     prove_stability,
 )
-from ._claims import CLAIM_RTOL, Verdict, check_point, proof_json, proof_line, prove_points, verify_points
+from ._claims import (
+    CLAIM_RTOL,
+    Verdict,
+    check_point,
+    exact_stands,
+    proof_json,
+    proof_line,
+    prove_points,
+    verify_points,
+)
 from ._files import ResultPoint, attach_proofs, points_of, read_points
 from ._loops import ExactLoop, exact_miso_loop, exact_siso_loop
 from ._prove import ExactProblem, LoopProof, PointProof, exact_controller, prove_point
@@ -52,6 +61,7 @@ __all__ = [
     "isolate_roots",
     "exact_controller",
     "exact_miso_loop",
+    "exact_stands",
     "exact_siso_loop",
     "is_hurwitz_exact",
     "points_of",

@@ -191,24 +191,42 @@ def _hints_from_roots(h: Poly, ratio: _FloatRatio) -> list[float]:
     for a, b in zip(edges[0::2], edges[1::2], strict=False):
         mid = (a + b) / 2
         if mid > 0 and sign_at(ints, mid) < 0:
-            lo, hi = math.sqrt(float(a)) or 1e-300, math.sqrt(float(b))
-            hints += [math.sqrt(float(mid)), _golden_max(ratio, lo, hi) if lo < hi else math.sqrt(float(mid))]
+            # hints are floats: sqrt by logs, which holds where a root lies beyond float64's range
+            root = lambda x: min(_sqrt_guess(x), _FMAX)  # noqa: E731
+            lo, hi = root(a) or 1e-300, root(b)
+            hints += [root(mid), _golden_max(ratio, lo, hi) if lo < hi else root(mid)]
     return hints
 
 
+#: the largest finite float64
+_FMAX = float.fromhex("0x1.fffffffffffffp+1023")
+_MAX = Fraction(_FMAX)
+
+
+def _sqrt_guess(r: Fraction) -> float:
+    """≈ sqrt(r) for any r ≥ 0, also where r itself is beyond float64 (logs of the integers)."""
+    if r <= 0:
+        return 0.0
+    return math.exp((math.log(r.numerator) - math.log(r.denominator)) / 2)
+
+
 def _sqrt_down(r: Fraction) -> float:
-    """The largest float y ≥ 0 with y² ≤ r."""
-    y = math.sqrt(float(r))
+    """The largest float y ≥ 0 with y² ≤ r (the largest finite float where sqrt(r) is beyond it)."""
+    if r >= _MAX**2:
+        return _FMAX
+    y = min(_sqrt_guess(r), _FMAX)
     while y > 0 and Fraction(y) ** 2 > r:
         y = math.nextafter(y, 0.0)
-    while Fraction(math.nextafter(y, math.inf)) ** 2 <= r:
+    while y < _FMAX and Fraction(math.nextafter(y, math.inf)) ** 2 <= r:
         y = math.nextafter(y, math.inf)
     return y
 
 
 def _sqrt_up(r: Fraction) -> float:
-    """The smallest float y with y² ≥ r."""
-    y = math.sqrt(float(r))
+    """The smallest float y with y² ≥ r (inf where sqrt(r) is beyond the largest finite float)."""
+    if r > _MAX**2:
+        return math.inf
+    y = min(_sqrt_guess(r), _FMAX)
     while Fraction(y) ** 2 < r:
         y = math.nextafter(y, math.inf)
     while y > 0 and Fraction(math.nextafter(y, 0.0)) ** 2 >= r:

@@ -105,6 +105,59 @@ def check_point(label: str, fields: dict, proof: PointProof) -> list[Verdict]:
     return out
 
 
+#: the figures of a point (JSON keys) that rest on each claim the proof decides
+_CLAIM_FIGURES = {
+    "stable": (
+        "stable",
+        "hinf",
+        "peak_frequency",
+        "max_pole_real",
+        "min_pole_damping",
+        "ms_db",
+        "ms_frequency",
+        "mt_db",
+        "mt_frequency",
+    ),
+    "hinf": ("hinf", "peak_frequency"),
+    "grid band": ("impedance_margin_db",),
+    "continuous band": ("impedance_margin_continuous_db", "impedance_margin_frequency"),
+    "certified": (),
+}
+
+
+def exact_stands(label: str, fields: dict, proof: PointProof) -> dict:
+    """``fields`` (an evaluated point, JSON) with one verdict: the exact result stands.
+
+    Where float64 could not compute a figure (``fields["float64"]["unresolved"]``, the reason
+    beside it) or a float figure contradicts the proof (a refuted claim of `check_point`), the
+    figure is ``null`` and named in ``float64.unresolved`` with the reason, and the verdicts
+    ``stable``, ``feasible`` (the grid band) and ``certified`` are the proof's. A point float64
+    resolves, and the proof confirms, comes back unchanged.
+    """
+    f64 = fields.get("float64") or {}
+    unresolved = list(f64.get("unresolved") or [])
+    reasons = [f64["reason"]] if f64.get("reason") else []
+    refuted = [v for v in check_point(label, fields, proof) if v.status == "refuted" and v.claim in _CLAIM_FIGURES]
+    for v in refuted:
+        unresolved += [k for k in _CLAIM_FIGURES[v.claim] if k not in unresolved]
+    if refuted:
+        claims = ", ".join(v.claim for v in refuted)
+        reasons.append(f"float64's {claims} contradicted by the exact proof ({refuted[0].detail})")
+    if not unresolved and not refuted:
+        return fields
+    out = {**fields, **{k: None for k in unresolved}}
+    out["stable"] = proof.stable
+    out["feasible"] = proof.grid_band_inside
+    out["certified"] = proof.certified
+    out["float64"] = {
+        "resolved": False,
+        "unresolved": unresolved,
+        "reason": "; ".join(reasons),
+        "verdicts": "exact proof",
+    }
+    return out
+
+
 def _check_proof_block(label: str, block: dict, proof: PointProof) -> list[Verdict]:
     """A written proof block must say what the proof says now."""
     fresh = proof_json(proof)

@@ -103,7 +103,8 @@ def poles_from_roots(roots, valid, w_ref, hurwitz: bool) -> Poles:
     r = np.asarray(roots)[np.asarray(valid)] * float(w_ref)
     r = r[np.argsort(-r.real)]
     max_real = float(np.max(r.real)) if r.size else -np.inf
-    damping = -r.real / np.abs(r)
+    with np.errstate(invalid="ignore", divide="ignore"):  # a root at 0 (float64 lost it): NaN damping
+        damping = -r.real / np.abs(r)
     return Poles(poles=r, max_real=max_real, damping=damping, stable=bool(hurwitz) and max_real < 0)
 
 

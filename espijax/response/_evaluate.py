@@ -28,7 +28,28 @@ from ..model import (
 )
 from ._analysis import band_excess, impedance_margin_grid, poles_from_roots, poles_kernel
 from ._freq import CONSTRAINT_INTERVAL, float64_fields
-from ._peak import Peak, guarded_peak, is_hurwitz, peak_gain
+from ._peak import Peak, guarded_peak, is_hurwitz, peak_gain, routh_first_column
+
+#: a Routh first-column entry smaller than this, relative to the largest one (the variable scaled by
+#: the roots' geometric mean), means a closed-loop pole within about this distance of the imaginary
+#: axis relative to the coefficient scale, or roots spread beyond what float64 separates: the float
+#: test cannot decide stability there (Km = 1e-300 on ESπ3: an entry 1e-243 of the largest)
+AXIS_RESOLUTION = 1e-12
+
+#: the figures whose value depends on the float stability decision (JSON keys)
+STABILITY_FIGURES = (
+    "stable",
+    "hinf",
+    "peak_frequency",
+    "max_pole_real",
+    "min_pole_damping",
+    "ms_db",
+    "ms_frequency",
+    "mt_db",
+    "mt_frequency",
+)
+#: the figures of the exact band search on [0.1, 1000] rad/s
+CONTINUOUS_FIGURES = ("impedance_margin_continuous_db", "impedance_margin_frequency")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +57,10 @@ class Evaluation:
     """Exact figures of one controller. ``hinf`` is inf for unstable or improper loops.
 
     Margins in dB (<= 0 feasible); ``ms_db``/``mt_db`` are 20 log10 of ‖S‖∞, ‖T‖∞.
+
+    ``unresolved`` names the figures (JSON keys) that float64 cannot compute at this point and
+    ``float64_reason`` says why; those figures are NaN (``null`` in JSON, never ``inf``) and
+    ``stable`` is None there: the exact proof (`espijax.prove_point`) decides such a point.
     """
 
     variant: int
@@ -55,6 +80,8 @@ class Evaluation:
     mt_db: float
     mt_frequency: float
     band: float
+    unresolved: tuple[str, ...] = ()
+    float64_reason: str | None = None
 
     @property
     def feasible(self) -> bool:
@@ -68,7 +95,7 @@ class Evaluation:
     @property
     def certified(self) -> bool:
         """Stable, grid constraint met and a finite exact H∞."""
-        return self.stable and self.feasible and math.isfinite(self.hinf)
+        return bool(self.stable) and self.feasible and math.isfinite(self.hinf)
 
     def to_json(self) -> dict:
         num = number
@@ -90,6 +117,11 @@ class Evaluation:
             "ms_frequency": num(self.ms_frequency),
             "mt_db": num(self.mt_db),
             "mt_frequency": num(self.mt_frequency),
+            "float64": {
+                "resolved": not self.unresolved,
+                "unresolved": list(self.unresolved),
+                "reason": self.float64_reason,
+            },
         }
 
 
@@ -134,7 +166,46 @@ def _evaluate_kernel(variant, c: Controller, plant: Plant, ref: Reference, weigh
         "roots_valid": valid,
         "roots_scale": w_ref,
         "hurwitz": is_hurwitz(P),
+        "routh_ratio": _routh_ratio(P),
     }
+
+
+def _routh_ratio(P) -> jax.Array:
+    """``min |first column| / max |first column|`` of P's Routh array (0 for an exact zero entry)."""
+    first, valid = routh_first_column(P)
+    a = jnp.where(valid, jnp.abs(first), jnp.nan)
+    return jnp.nanmin(a) / jnp.nanmax(a)
+
+
+def float64_limits(k: dict, grid_margin: float, continuous_margin: float) -> tuple[tuple[str, ...], str | None]:
+    """The figures float64 cannot compute at this point, and why (``((), None)`` where it can).
+
+    - a Routh first-column entry below `AXIS_RESOLUTION` of the largest (NaN: non-finite): a pole
+      within about 1e-12 of the axis relative to the coefficient scale; the stability decision and
+      every figure that rests on it (`STABILITY_FIGURES`) are out of reach;
+    - a NaN grid margin: the grid band;
+    - a NaN continuous margin, or one below the grid's (the grid points lie in [0.1, 1000] rad/s, so
+      the exact maximum over the interval is at least theirs): the continuous band search.
+    """
+    figures, why = [], []
+    ratio = float(k["routh_ratio"])
+    if not ratio >= AXIS_RESOLUTION:
+        figures += STABILITY_FIGURES
+        why.append(
+            f"the smallest Routh first-column entry is {ratio:.3g} × the largest (below {AXIS_RESOLUTION:g}): "
+            f"a closed-loop pole within about {AXIS_RESOLUTION:g} of the imaginary axis relative to the "
+            "coefficient scale, or poles spread further than float64 separates, so float64 cannot decide stability"
+        )
+    if math.isnan(grid_margin):
+        figures += ("impedance_margin_db",)
+        why.append("the impedance ratio on the thesis grid is not a float64 number (0/0 or ∞/∞)")
+    if math.isnan(continuous_margin) or continuous_margin < grid_margin - 1e-9:
+        figures += CONTINUOUS_FIGURES
+        why.append(
+            "float64's band search on [0.1, 1000] rad/s "
+            + ("failed" if math.isnan(continuous_margin) else "found less than the grid points inside it")
+        )
+    return tuple(figures), ("; ".join(why) or None)
 
 
 def prefetch_evaluate(priority: int = 0):
@@ -175,7 +246,8 @@ def evaluate(
             "these parameters cannot be evaluated in double precision"
         )
     poles = poles_from_roots(k["roots"], k["roots_valid"], k["roots_scale"], bool(k["hurwitz"]))
-    return Evaluation(
+    unresolved, reason = float64_limits(k, float(k["grid_margin"]), float(k["continuous_margin"]))
+    ev = Evaluation(
         variant=variant,
         named=dict(named or {}),
         physical=physical_dict(variant, c),
@@ -194,3 +266,27 @@ def evaluate(
         mt_frequency=float(k["mt_frequency"]),
         band=float(band),
     )
+    return _blank(ev, unresolved, reason) if unresolved else ev
+
+
+_FIELDS = {  # JSON key -> Evaluation field, where they differ
+    "max_pole_real": "max_pole_real",
+    "min_pole_damping": "damping",
+    "impedance_margin_db": "impedance_margin_db",
+    "impedance_margin_continuous_db": "impedance_margin_continuous_db",
+    "impedance_margin_frequency": "impedance_margin_frequency",
+}
+
+
+def _blank(ev: Evaluation, unresolved: tuple[str, ...], reason: str) -> Evaluation:
+    """``ev`` with the ``unresolved`` figures NaN (``stable``: None), never a made-up inf."""
+    out = {"unresolved": unresolved, "float64_reason": reason}
+    for key in unresolved:
+        field = _FIELDS.get(key, key)
+        if field == "stable":
+            out[field] = None
+        elif field == "damping":
+            out[field] = np.full_like(ev.damping, np.nan)
+        else:
+            out[field] = math.nan
+    return dataclasses.replace(ev, **out)
