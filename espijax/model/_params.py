@@ -22,7 +22,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._types import Controller, Plant, Reference, Variant
-from ._validate import check_positive, check_problem, check_variant
+from ._validate import check_number, check_positive, check_problem, check_variant
 
 Array = jax.Array
 
@@ -77,7 +77,7 @@ def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = 
     variant = check_variant(variant)
     check_problem(plant, ref)
     if isinstance(variant, int) and not isinstance(theta, jax.core.Tracer):
-        th = np.asarray(theta, dtype=np.float64)
+        th = np.asarray([check_number(f"theta[{i}]", x) for i, x in enumerate(_entries(theta))])
         if variant != 0:
             check_positive("theta[0] (X or Km)", th[0])
         if variant in (2, 4):
@@ -86,6 +86,17 @@ def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = 
             # concrete input: the same formulas in numpy (IEEE, so the same numbers) cost no compilation
             return _thesis_controller(np, variant, th, plant, ref)
     return thesis_controller(variant, theta, plant, ref)
+
+
+def _entries(theta) -> list:
+    """The two entries of a concrete ``theta`` (p1, p2), else `InputError` naming ``theta``."""
+    try:
+        entries = list(theta)
+    except TypeError:
+        entries = None
+    if isinstance(theta, str | bytes) or entries is None or len(entries) != 2:
+        raise InputError(f"theta must be 2 numbers (p1, p2), got {theta!r}")
+    return entries
 
 
 def thesis_controller(
@@ -122,7 +133,7 @@ def thesis_vector(variant: int, named: dict[str, float]) -> np.ndarray:
             f" (thesis set: {', '.join(names) or 'none'})"
         )
     for k, v in named.items():
-        check_positive(k, v)
+        check_positive(k, v, scalar=True)
     full = dict(START[int(variant)])
     full.update(named)
     p1 = full.get("X", full.get("Km", 1.0))
@@ -145,7 +156,7 @@ def free_controller(
     if unknown:
         raise InputError(f"unknown free parameter(s) {', '.join(sorted(unknown))}; free set: {', '.join(FREE_NAMES)}")
     for k, v in named.items():
-        check_positive(k, v)
+        check_positive(k, v, scalar=True)
     base = from_thesis(variant, thesis_vector(variant, {}), plant, ref)
     values = {k: named.get(k, getattr(base, k)) for k in ("Kq", "Km", "m")}
     values["Dq"] = named.get("Dq", default_dq(jnp.asarray(values["Kq"]), plant))

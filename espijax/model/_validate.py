@@ -19,19 +19,37 @@ from ._types import Controller, Plant, Reference, Variant, Weight
 DAMPERS = ("dK", "dtheta", "dq")
 
 
-def _concrete(x) -> np.ndarray | None:
-    """``x`` as a float array, or None for a traced value (not checked)."""
+def _concrete(name: str, x, scalar: bool = False) -> np.ndarray | None:
+    """``x`` as a float array, or None for a traced value (not checked); ``scalar``: one real number.
+
+    A string, a bool, a complex number or a nested sequence is not a number: `InputError` naming ``name``.
+    """
     if isinstance(x, jax.core.Tracer):
         return None
-    try:
-        return np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"expected a number, got {x!r}") from None
+    arr = None
+    if not isinstance(x, str | bytes | bool | np.bool_):
+        try:
+            arr = np.asarray(x)
+        except (TypeError, ValueError):
+            arr = None
+    if arr is None or arr.dtype.kind not in "iuf" or (scalar and arr.ndim != 0):
+        what = "a real number (a float)" if scalar else "real numbers"
+        shown = f"an array of shape {arr.shape}" if arr is not None and arr.ndim else repr(x)
+        raise InputError(f"{name} must be {what}, got {shown}")
+    return arr.astype(np.float64)
 
 
-def check_positive(name: str, value) -> None:
-    """`InputError` naming ``name`` unless every entry of a concrete ``value`` is positive and finite."""
-    arr = _concrete(value)
+def check_number(name: str, value) -> float:
+    """A concrete real scalar (an int or float, a numpy scalar or 0-d array) as a float, else
+    `InputError` naming ``name`` (a list, an array, a str or a bool is refused); traced: unchanged."""
+    arr = _concrete(name, value, scalar=True)
+    return value if arr is None else float(arr)
+
+
+def check_positive(name: str, value, scalar: bool = False) -> None:
+    """`InputError` naming ``name`` unless every entry of a concrete ``value`` is positive and finite
+    (``scalar``: and ``value`` is one real number, `check_number`)."""
+    arr = _concrete(name, value, scalar)
     if arr is not None and not np.all(np.isfinite(arr) & (arr > 0)):
         shown = value if arr.ndim == 0 else arr.tolist()
         raise InputError(f"{name} must be positive and finite, got {shown!r}")
@@ -41,9 +59,9 @@ def check_positive(name: str, value) -> None:
 MAX_SEED = 2**63 - 1
 
 
-def check_nonnegative(name: str, value) -> None:
+def check_nonnegative(name: str, value, scalar: bool = False) -> None:
     """`InputError` naming ``name`` unless every entry of a concrete ``value`` is non-negative and finite."""
-    arr = _concrete(value)
+    arr = _concrete(name, value, scalar)
     if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):
         shown = value if arr.ndim == 0 else arr.tolist()
         raise InputError(f"{name} must be non-negative and finite, got {shown!r}")
@@ -56,23 +74,24 @@ def check_seed(seed, name: str = "seed") -> int:
     return int(seed)
 
 
-def check_fields(owner: str, values, names: tuple[str, ...]) -> None:
+def check_fields(owner: str, values, names: tuple[str, ...], scalar: bool = False) -> None:
     """`check_positive` of the named fields of a NamedTuple, named ``owner.field``."""
     for name in names:
-        check_positive(f"{owner}.{name}", getattr(values, name))
+        check_positive(f"{owner}.{name}", getattr(values, name), scalar)
 
 
 def check_problem(plant: Plant, ref: Reference | None = None, weight: Weight | None = None, band=None) -> None:
-    """The plant, and the reference, weight and band where given."""
-    check_fields("plant", plant, ("M", "B", "K"))
+    """The plant, and the reference, weight and band where given: each one real number (a plant
+    set is a `Plant` of arrays, passed as ``plants`` and checked by `check_fields`)."""
+    check_fields("plant", plant, ("M", "B", "K"), scalar=True)
     for name in DAMPERS:
-        check_nonnegative(f"plant.{name}", getattr(plant, name))
+        check_nonnegative(f"plant.{name}", getattr(plant, name), scalar=True)
     if ref is not None:
-        check_fields("ref", ref, ("Kv", "zeta"))
+        check_fields("ref", ref, ("Kv", "zeta"), scalar=True)
     if weight is not None:
-        check_fields("weight", weight, ("KN", "wc"))
+        check_fields("weight", weight, ("KN", "wc"), scalar=True)
     if band is not None:
-        check_positive("band", band)
+        check_positive("band", band, scalar=True)
 
 
 def check_variant(variant) -> int:
@@ -88,8 +107,8 @@ def check_variant(variant) -> int:
 def check_controller(variant, c: Controller) -> None:
     """The controller's elements that ESπ``variant`` uses (K_m not for ESπ0, m only for ESπ2/4)."""
     if isinstance(variant, jax.core.Tracer):
-        check_fields("controller", c, ("Kq", "Dq", "Deta"))
+        check_fields("controller", c, ("Kq", "Dq", "Deta"), scalar=True)
         return
     v = Variant(int(variant))
     names = ("Kq", "Dq", "Deta") + (("Km",) if v.has_km else ()) + (("m",) if v.has_virtual_mass else ())
-    check_fields("controller", c, names)
+    check_fields("controller", c, names, scalar=True)

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._aot import kernel
 from .._errors import InputError
-from ..model import Controller, Plant, Sensors, check_problem, check_seed, transfer_functions
+from ..model import Controller, Plant, Sensors, check_number, check_problem, check_seed, transfer_functions
 from ..response import freqresp, miso_responses
 from ._discrete import plant_matrices, zoh
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
@@ -71,13 +71,14 @@ def _check_run(signal: str, seconds: float, rate: float, psd, impact_peak: float
         raise InputError(f"signal must be 'noise' or 'impact', got {signal!r}")
     _check_duration(seconds, rate)
     for name, value in (("psd", psd), ("impact_peak", impact_peak)):
-        if value is not None and not (np.isfinite(value) and value > 0):
+        if value is not None and not (np.isfinite(check_number(name, value)) and value > 0):
             raise InputError(f"{name} must be a positive finite number, got {value!r}")
     check_seed(seed)
 
 
 def _check_duration(seconds: float, rate: float) -> None:
-    """A positive duration and rate, and at most `MAX_SAMPLES` samples."""
+    """A positive duration and rate (real numbers), and at most `MAX_SAMPLES` samples."""
+    seconds, rate = check_number("seconds", seconds), check_number("rate", rate)
     if not (np.isfinite(seconds) and seconds > 0):
         raise InputError(f"seconds must be positive, got {seconds!r}")
     if not (np.isfinite(rate) and rate > 0):
@@ -206,7 +207,7 @@ def plant_test(
     check_problem(plant)
     _check_duration(seconds, rate)
     for name, value in (("torque", torque), ("sensor_psd", sensor_psd)):
-        if not (np.isfinite(value) and value >= 0):
+        if not (np.isfinite(check_number(name, value)) and value >= 0):
             raise InputError(f"{name} must be a non-negative finite number, got {value!r}")
     check_seed(seed)
     n = int(round(seconds * rate))

@@ -17,7 +17,7 @@ import numpy as np
 
 from .._aot import kernel
 from .._errors import InputError, NumericalError
-from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
+from ..model import Controller, Plant, Sensors, check_controller, check_number, check_problem, check_variant
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
 
 Array = jax.Array
@@ -52,8 +52,10 @@ def make_testbed(
     variant = check_variant(variant)
     check_controller(variant, c)
     check_problem(plant)
-    if not (np.isfinite(rate) and rate > 0):
+    if not (np.isfinite(check_number("rate", rate)) and rate > 0):
         raise InputError(f"rate must be a positive number of Hz, got {rate!r}")
+    if not check_number("saturation", saturation) > 0:
+        raise InputError(f"saturation must be a positive torque [N m] (inf: none), got {saturation!r}")
     T = 1.0 / rate
     with np.errstate(all="ignore"):  # an overflow is reported below, as what it is
         phi, gamma = zoh(*plant_matrices(plant), T)
