@@ -1,7 +1,12 @@
 """Sensitivity of a certified optimum to the problem's data, by implicit differentiation.
 
-At a certified optimum with the peak of the objective at ω → ∞ (smooth there)
-and active grid constraints at fixed frequencies ω_i, the KKT system
+At a certified optimum the objective J = max_ω g(ω, z, p), g = |[w_N N, D](jω)|, peaks
+either at ω → ∞ (the exact limit, smooth in z and p) or at one finite ω*, a stationary
+point of g in ω. There the envelope theorem gives the derivatives of J at fixed ω*,
+``∂J/∂x = ∂g/∂x (ω*)``, and the second ones with the peak's move,
+``∇²J = g_xx - g_xu g_uu⁻¹ g_ux`` (u = log ω). Two peaks of (nearly) the same height
+make J non-differentiable: refused, with the frequencies. With active grid constraints
+at fixed frequencies ω_i, the KKT system
 
     ∇_z log J + Σ λ_i ∇_z r_i(z, p) = 0,   r_i(z, p) = |20 log10|Z/Z_V|(ω_i)| - band = 0
 
@@ -14,13 +19,16 @@ re-optimisation (`reoptimised`) of perturbed problems.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel
-from ..model import Plant, Reference, Weight, objective_row, poly
-from ..response import THESIS_GRID
+from .._errors import InputError
+from ..model import Plant, Reference, Weight, check_positive, objective_row, poly
+from ..response import THESIS_GRID, peak_gain, stationary_points
 from ._certify import certify_batch
 from ._descent import OptimizeConfig
 from ._exact import impedance_db
@@ -41,6 +49,22 @@ SENSITIVITY_BASE = {
 }
 #: problems per compiled polish call of `reoptimised` (one shape for every batch of changes)
 REOPTIMISE_BATCH = 4
+#: two peaks of the objective closer than this (relative) are both active: J is not smooth there
+PEAK_TIE_RTOL = 1e-6
+
+
+def checked_data(name: str, p: dict | None) -> dict:
+    """`SENSITIVITY_BASE` updated by ``p``; an unknown key or a value that is not a positive finite
+    number is an `InputError` naming ``name`` and the key."""
+    p = {} if p is None else p
+    if not isinstance(p, dict):
+        raise InputError(f"{name} must be a dict of {', '.join(SENSITIVITY_PARAMS)}, got {p!r}")
+    unknown = sorted(set(p) - set(SENSITIVITY_PARAMS), key=str)
+    if unknown:
+        raise InputError(f"{name}: unknown key {unknown[0]!r} (known: {', '.join(SENSITIVITY_PARAMS)})")
+    for k, v in p.items():
+        check_positive(f"{name}[{k!r}]", v, scalar=True)
+    return SENSITIVITY_BASE | {k: float(v) for k, v in p.items()}
 
 
 def sensitivity_problem(variant: int, p: dict) -> Problem:
@@ -57,10 +81,19 @@ def sensitivity_problem(variant: int, p: dict) -> Problem:
 @kernel(static_argnums=(0,))  # one program for the host's questions: run eagerly they were ~100 small compiles
 def _grid_state(variant: int, z0, lp0):
     """At ``z0`` and log p0: the `active_grid_points` of the problem, grid indices and active mask (dim,),
-    and the grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID` (len(THESIS_GRID),)."""
+    the grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID` (len(THESIS_GRID),), and the
+    objective's peaks: the global one (value, frequency; inf: the limit), the limit at ω → ∞, and
+    the interior local maxima (frequencies, values, valid)."""
     prob = _problem_at(variant, lp0)
     _, idx, _, active = active_grid_points(prob, z0, False)
-    return idx, active, impedance_db(prob, controller_from_z(prob, z0, False), jnp.asarray(THESIS_GRID))
+    c = controller_from_z(prob, z0, False)
+    row = objective_row(prob.variant, c, prob.plant, prob.weight)
+    pk = peak_gain(row.num, row.den)
+    lim = jnp.sqrt(jnp.sum(jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num) ** 2))
+    st = stationary_points(row.num, row.den)
+    maxima = st.valid & (st.curvature < 0)
+    r = impedance_db(prob, c, jnp.asarray(THESIS_GRID))
+    return idx, active, r, pk.value, pk.frequency, lim, st.frequency, st.value, maxima
 
 
 def _problem_at(variant: int, lp: jax.Array) -> Problem:
@@ -75,28 +108,46 @@ def _log_j(variant: int, z: jax.Array, lp: jax.Array) -> jax.Array:
     return 0.5 * jnp.log(jnp.sum(lim**2))
 
 
+def _log_g(variant: int, z: jax.Array, lp: jax.Array, u: jax.Array) -> jax.Array:
+    """``log |[w_N N, D](jω)|`` at ω = e^u, as a function of z, log p and u."""
+    prob = _problem_at(variant, lp)
+    row = objective_row(prob.variant, controller_from_z(prob, z, False), prob.plant, prob.weight)
+    vals = poly.ratios(row.num, row.den, 1j * jnp.exp(u))
+    return 0.5 * jnp.log(jnp.sum(jnp.abs(vals) ** 2))
+
+
 def _constraints(variant: int, z: jax.Array, lp: jax.Array, w_act: jax.Array, signs: jax.Array) -> jax.Array:
     """The active constraints ``r_i(z, p) = |20 log10|Z/Z_V|(ω_i)| - band``."""
     prob = _problem_at(variant, lp)
     return signs * impedance_db(prob, controller_from_z(prob, z, False), w_act) - prob.band
 
 
-@kernel(static_argnums=(0, 1))  # shared between processes: its trace alone takes about 2 s
-def _kkt_solve(variant: int, dims: tuple[int, ...], z0, lp0, w_act, signs):
-    """``(d log J*/dp, dz/dp, λ)`` of the KKT system (module docstring), derivatives in x = (y, log p) at once."""
+@kernel(static_argnums=(0, 1, 2))  # shared between processes: its trace alone takes about 2 s
+def _kkt_solve(variant: int, dims: tuple[int, ...], finite_peak: bool, z0, lp0, w_act, signs, u_peak):
+    """``(d log J*/dp, dz/dp, λ)`` of the KKT system (module docstring), derivatives in x = (y, log p) at once.
+
+    ``finite_peak``: J peaks at ω* = e^``u_peak``; u joins x as the last variable and is eliminated
+    by the envelope theorem (module docstring). Else the peak is the limit ω → ∞."""
     d = len(dims)
     idx = jnp.asarray(dims)
-    x0 = jnp.concatenate([z0[idx], lp0])
+    x0 = jnp.concatenate([z0[idx], lp0] + ([u_peak[None]] if finite_peak else []))
     full_z = lambda y: z0.at[idx].set(y)  # noqa: E731
+    n = d + lp0.size  # x without u
 
     def f(x):  # (1 + m,): log J and the active constraints
-        z = full_z(x[:d])
-        return jnp.concatenate([_log_j(variant, z, x[d:])[None], _constraints(variant, z, x[d:], w_act, signs)])
+        z, lp = full_z(x[:d]), x[d:n]
+        log_j = _log_g(variant, z, lp, x[n]) if finite_peak else _log_j(variant, z, lp)
+        return jnp.concatenate([log_j[None], _constraints(variant, z, lp, w_act, signs)])
 
     # one forward-over-reverse pass gives the first derivatives (its primal) and every Hessian (its
     # tangents): a trace of f's derivatives once, where grad, jacfwd and hessian of L traced them thrice
     basis = jnp.eye(x0.size)
     jac, second = jax.vmap(lambda t: jax.jvp(jax.jacrev(f), (x0,), (t,)), out_axes=(None, 2))(basis)
+    if finite_peak:  # the envelope: ∂J/∂x at fixed ω*, ∇²J = g_xx - g_xu g_uu⁻¹ g_ux; r does not see u
+        g2 = second[0]
+        envelope = g2[:n, :n] - jnp.outer(g2[:n, n], g2[n, :n]) / g2[n, n]
+        jac = jac[:, :n]
+        second = jnp.concatenate([envelope[None], second[1:, :n, :n]])
     g_full, C_full = jac[0], jac[1:]  # (d + n_p,), (m, d + n_p)
     gJ, A, cp = g_full[:d], C_full[:, :d], C_full[:, d:]
     lam = -jnp.linalg.lstsq(A.T, gJ)[0]  # ∇J + Aᵀλ = 0
@@ -112,33 +163,69 @@ def _kkt_solve(variant: int, dims: tuple[int, ...], z0, lp0, w_act, signs):
 def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = None) -> dict[str, np.ndarray]:
     """Derivatives of the optimal value and parameters (module docstring).
 
-    Returns ``dlogJ`` (n_p,), ``dz`` (d, n_p) with d the active dimension, the
-    multipliers ``lambda`` and the ``active_frequencies``, for p in `SENSITIVITY_PARAMS`.
+    ``base`` changes the default problem (`SENSITIVITY_BASE`; keys `SENSITIVITY_PARAMS`, an unknown
+    one is an `InputError`). The objective's peak is located first: at ω → ∞ or at one finite ω*
+    (the envelope term); two peaks within `PEAK_TIE_RTOL` of each other are an `InputError` that
+    names them (J is not differentiable there).
+
+    Returns ``dlogJ`` (n_p,), ``dz`` (d, n_p) with d the active dimension, the multipliers
+    ``lambda``, the ``active_frequencies`` and the ``peak_frequency`` (inf: the limit), for p in
+    `SENSITIVITY_PARAMS`.
     """
-    base = base or SENSITIVITY_BASE
+    base = checked_data("base", base)
     dims = (0, 1) if variant in (2, 4) else (0,)
     z0 = jnp.asarray(z_opt)
     lp0 = jnp.log(jnp.asarray([base[k] for k in SENSITIVITY_PARAMS]))
-    idx, is_active, r0 = (np.asarray(a) for a in _grid_state(variant, z0, lp0))
+    idx, is_active, r0, peak, w_peak, lim, w_st, v_st, maxima = (np.asarray(a) for a in _grid_state(variant, z0, lp0))
+    w_peak = _the_peak(float(peak), float(w_peak), float(lim), w_st[maxima], v_st[maxima])
     active = np.sort(idx[is_active][: len(dims)])  # at most one active grid constraint per free dimension
     w_act = THESIS_GRID[active]
     signs = np.sign(r0[active])
-    dlogJ, dz, lam = _kkt_solve(variant, dims, z0, lp0, w_act, signs)
+    finite = bool(np.isfinite(w_peak))
+    u_peak = np.float64(np.log(w_peak) if finite else 0.0)
+    dlogJ, dz, lam = _kkt_solve(variant, dims, finite, z0, lp0, w_act, signs, u_peak)
     return {
         "dlogJ": np.asarray(dlogJ),
         "dz": np.asarray(dz),
         "lambda": np.asarray(lam),
         "active_frequencies": np.asarray(w_act),
+        "peak_frequency": w_peak,
     }
 
 
-def reoptimised(variant: int, z_opt: np.ndarray, changes: list[dict]) -> list[tuple[np.ndarray, float]]:
-    """Exact re-optimisation (`polish_batch` from z_opt, then `certify_batch`) of the default
-    problem changed by each dict of ``changes``; returns ``(z, J)`` per change.
+def _the_peak(peak: float, w_peak: float, lim: float, w_max: np.ndarray, v_max: np.ndarray) -> float:
+    """The one active peak's frequency (inf: the limit ω → ∞), or `InputError` where several peaks
+    of the objective are within `PEAK_TIE_RTOL` of the maximum (J is not smooth there)."""
+    if not (np.isfinite(peak) and peak > 0):
+        raise InputError(f"z_opt: the objective is {peak!r} there (no finite peak to differentiate)")
+    top = peak * (1 - PEAK_TIE_RTOL)
+    tied = [float(w) for w, v in zip(w_max, v_max, strict=True) if v >= top]
+    if lim >= top:
+        tied.append(math.inf)
+    tied = sorted({round(w, 6) if math.isfinite(w) else w for w in tied})
+    if len(tied) > 1:
+        at = ", ".join("∞" if math.isinf(w) else f"{w:.6g}" for w in tied)
+        raise InputError(
+            f"z_opt: the objective has {len(tied)} active peaks (ω = {at} rad/s, within {PEAK_TIE_RTOL:g}); "
+            "the optimal value is not differentiable there (an epigraph form is not implemented)"
+        )
+    return tied[0] if tied else w_peak
 
-    An uncertified re-optimum is a `RuntimeError`: the finite-difference check has no point there.
+
+def reoptimised(
+    variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None
+) -> list[tuple[np.ndarray, float]]:
+    """Exact re-optimisation (`polish_batch` from z_opt, then `certify_batch`) of the default
+    problem (changed by ``base``) changed by each dict of ``changes``; returns ``(z, J)`` per change.
+
+    An unknown key (of `SENSITIVITY_PARAMS`) or a bad value in ``base`` or a change is an
+    `InputError` naming it. An uncertified re-optimum is a `RuntimeError`: the finite-difference
+    check has no point there.
     """
-    probs = [sensitivity_problem(variant, SENSITIVITY_BASE | ch) for ch in changes]
+    base = checked_data("base", base)
+    probs = [sensitivity_problem(variant, base | checked_data(f"changes[{i}]", ch)) for i, ch in enumerate(changes)]
+    if not probs:
+        return []
     while len(probs) % REOPTIMISE_BATCH:
         probs.append(probs[0])
     out = []

@@ -1,0 +1,99 @@
+"""`optimum_sensitivity` and `reoptimised` (issue 33, item 3): unknown keys refused, the peak located.
+
+With w_N = 150/(s+20)³ the ESπ2 optimum's objective peaks at 73.835 rad/s, not at ω → ∞ as the
+sensitivity used to assume (it returned d log J*/d log K_N = +0.736). The references here do not come
+from the code under test: by the envelope theorem of the constrained problem,
+d log J*/dp = ∂ log J/∂p + λ·∂r/∂p, and the band constraints r do not depend on the weight, so
+d log J*/d log K_N and d log J*/d log ω_c are the partial derivatives of the exact objective at the
+fixed controller: central differences of `ej.objective`. The slow test re-optimises the whole problem.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import espijax as ej
+
+# the certified ESπ2 optimum of the problem with w_N = 150/(s+20)³ (`ej.optimize(variants=[2],
+# weight=ej.Weight(150.0, 20.0))`: ‖·‖∞ = 5.454274876), an input here, not an expectation
+Z20 = np.array([1.5019366467269413, -2.821027004403359])
+# the default problem's optimum (ESπ2, ‖·‖∞ = 3.79025107; its peak is the limit ω → ∞)
+Z0 = np.array([1.000394069066709, -0.9392691255318311])
+
+
+def _log_objective(z, weight):
+    c = ej.from_thesis(2, np.exp(z))
+    return math.log(float(ej.objective(2, c, ej.Plant(), weight).value))
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: ej.reoptimised(2, Z0, [{"zeta": 0.9}]),
+        lambda: ej.reoptimised(2, Z0, [{"K": 374.0}], base={"zeta": 0.9}),
+        lambda: ej.optimum_sensitivity(2, Z0, {"zeta": 0.9}),
+    ],
+    ids=["change", "reoptimised-base", "sensitivity-base"],
+)
+def test_an_unknown_key_is_refused_by_name(call):
+    """`reoptimised(2, z, [{"zeta": 0.9}])` ignored the key and returned the unchanged optimum."""
+    with pytest.raises(ej.InputError, match="unknown key 'zeta'"):
+        call()
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, "374", [374.0]])
+def test_a_bad_value_is_refused_by_name(bad):
+    with pytest.raises(ej.InputError, match=r"changes\[0\]\['K'\] must be"):
+        ej.reoptimised(2, Z0, [{"K": bad}])
+
+
+def test_a_finite_frequency_peak_takes_the_envelope_term():
+    weight = ej.Weight(150.0, 20.0)
+    s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
+    peak = ej.objective(2, ej.from_thesis(2, np.exp(Z20)), ej.Plant(), weight)
+    assert s["peak_frequency"] == pytest.approx(float(peak.frequency), rel=1e-6)  # 73.835 rad/s
+    h = 1e-4
+    names = list(ej.SENSITIVITY_PARAMS)
+    for key in ("KN", "wc"):
+        up = weight._replace(**{key: getattr(weight, key) * math.exp(h)})
+        down = weight._replace(**{key: getattr(weight, key) * math.exp(-h)})
+        fd = (_log_objective(Z20, up) - _log_objective(Z20, down)) / (2 * h)
+        # 2e-4 apart: z is certified, not exactly stationary (the ω → ∞ formula was 0.17 off)
+        assert s["dlogJ"][names.index(key)] == pytest.approx(fd, abs=1e-3), key
+
+
+def test_the_peak_at_infinity_keeps_its_limit():
+    """The default problem: the limit ω → ∞ is the one peak; d log J*/d log K_N there is ∂ log J/∂ log K_N."""
+    s = ej.optimum_sensitivity(2, Z0)
+    assert math.isinf(s["peak_frequency"])
+    h = 1e-4
+    w = ej.Weight()
+    fd = _log_objective(Z0, w._replace(KN=w.KN * math.exp(h))) - _log_objective(Z0, w._replace(KN=w.KN * math.exp(-h)))
+    assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index("KN")] == pytest.approx(fd / (2 * h), abs=1e-5)
+
+
+def test_two_peaks_of_one_height_are_refused_with_their_frequencies():
+    from espijax.tuning._sensitivity import _the_peak
+
+    with pytest.raises(ej.InputError, match=r"2 active peaks \(ω = 50, ∞ rad/s"):
+        _the_peak(2.0, math.inf, 2.0, np.array([50.0]), np.array([2.0 * (1 - 1e-9)]))
+    with pytest.raises(ej.InputError, match=r"2 active peaks \(ω = 10, 50 rad/s"):
+        _the_peak(2.0, 50.0, 1.0, np.array([10.0, 50.0]), np.array([2.0, 2.0]))
+    assert _the_peak(2.0, 50.0, 1.0, np.array([10.0, 50.0]), np.array([1.5, 2.0])) == 50.0
+
+
+@pytest.mark.slow
+def test_the_elasticity_to_k_matches_exact_reoptimisation():
+    """Central differences of four full optimisations (K·e^(±0.01)): -0.68768 (the ω → ∞ formula: -0.533)."""
+    h = 1e-2
+    J = []
+    for sign in (1, -1):
+        plant = ej.Plant(K=ej.Plant().K * math.exp(sign * h))
+        r = ej.optimize(variants=[2], plant=plant, weight=ej.Weight(150.0, 20.0), check_local=False)[0]
+        J.append(r.best.hinf)
+    fd = (math.log(J[0]) - math.log(J[1])) / (2 * h)
+    s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
+    assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index("K")] == pytest.approx(fd, abs=5e-3)
