@@ -48,6 +48,7 @@ __all__ = [
     "plant_rows",
     "plant_set_from_table",
     "price_of_robustness",
+    "robustness_price",
 ]
 
 
@@ -195,3 +196,36 @@ def price_of_robustness(
             row[label] = {"hinf": ct.hinf, "margin_db": ct.margin_db, "ok": ct.certified}
         rows.append(row)
     return rows
+
+
+def robustness_price(
+    variant: int,
+    robust: Optimum,
+    nominal: Optimum,
+    plant: Plant,
+    table: list[dict],
+    ref: Reference,
+    weight: Weight,
+    band: float,
+    sensors: Sensors | None = None,
+) -> dict:
+    """The price of robustness as defined: the design (nominal) plant's objective at the robust
+    optimum against the nominal optimum, ``J_nom(c_rob) / J_nom(c_nom) - 1``; beside it the worst
+    case over the set at both, ``max_P J_P(c_rob)`` and ``max_P J_P(c_nom)`` (from ``table``, the rows
+    of `price_of_robustness`), and how many plants the nominal optimum leaves outside the band.
+
+    A robust controller equal to the nominal one costs exactly 0 on the design plant. Returns
+    ``{"design_plant": {"robust", "nominal", "relative"}, "worst_case": {"robust", "nominal",
+    "relative"}, "nominal_outside_band_on": n}`` (objectives absolute, ``relative`` a fraction).
+    """
+    # both through one path (`certify_controller` on the design plant): the same controller costs exactly 0
+    j_rob, j_nom = (
+        certify_controller(variant, o.controller, plant, ref, weight, band, sensors).hinf for o in (robust, nominal)
+    )
+    w_rob = max(row["robust"]["hinf"] for row in table)
+    w_nom = max(row["nominal"]["hinf"] for row in table)
+    return {
+        "design_plant": {"robust": j_rob, "nominal": j_nom, "relative": j_rob / j_nom - 1},
+        "worst_case": {"robust": w_rob, "nominal": w_nom, "relative": w_rob / w_nom - 1},
+        "nominal_outside_band_on": sum(not row["nominal"]["ok"] for row in table),
+    }

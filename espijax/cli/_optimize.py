@@ -6,7 +6,14 @@ import math
 import sys
 
 from .._errors import InputError
-from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
+from .._robust import (
+    load_plant_set,
+    parse_plant_range,
+    plant_grid,
+    plant_rows,
+    price_of_robustness,
+    robustness_price,
+)
 from ..identification import read_plant_file, sigma_box
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
 from ..proof import attach_proofs
@@ -154,9 +161,18 @@ def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
     tables = []
     for r, n in zip(robust, nominal, strict=True):
         table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors)
-        tables.append(table)
+        price = None
+        if r.best is not None and n.best is not None:
+            price = robustness_price(r.variant, r.best, n.best, plant, table, ref, weight, band, sensors)
+        tables.append((table, price))
         payload["variants"].append(
-            {"variant": r.variant, "robust": r.to_json(), "nominal": n.to_json(), "per_plant": table}
+            {
+                "variant": r.variant,
+                "robust": r.to_json(),
+                "nominal": n.to_json(),
+                "per_plant": table,
+                "price_of_robustness": price,
+            }
         )
     label = objective_label(sensors)
     _emit(args, out, payload, lambda: echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, label))

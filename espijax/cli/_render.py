@@ -221,11 +221,16 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
 
 
 def robust_lines(
-    plant, robust: list[VariantResult], nominal: list[VariantResult], tables: list[list[dict]], band: float, label: str
+    plant, robust: list[VariantResult], nominal: list[VariantResult], tables: list[tuple], band: float, label: str
 ) -> list[str]:
-    """The text of a robust run: per variant the robust result, the nominal one on the set, the price, the table."""
-    lines = [f"robust tuning over {len(tables[0])} plants (design plant M={plant.M:g}, B={plant.B:g}, K={plant.K:g})"]
-    for r, n, table in zip(robust, nominal, tables, strict=True):
+    """The text of a robust run: per variant the robust result, the nominal one on the set, the price, the table.
+
+    ``tables``: per variant the rows of `price_of_robustness` and the `robustness_price` (None without both optima).
+    """
+    lines = [
+        f"robust tuning over {len(tables[0][0])} plants (design plant M={plant.M:g}, B={plant.B:g}, K={plant.K:g})"
+    ]
+    for r, n, (table, price) in zip(robust, nominal, tables, strict=True):
         lines += result_lines(r, band, False, label)
         if r.best is None:
             lines.append(f"    {Variant(r.variant).label}: no controller meets the band on every plant")
@@ -236,16 +241,26 @@ def robust_lines(
                 f"    nominal optimum ‖·‖∞ = {n.best.hinf:.7g} on the design plant; on the set: worst {worst_nom:.7g}, "
                 f"inside the band on {ok_nom} of {len(table)} plants"
             )
-        if r.best is not None and n.best is not None:
-            lines.append(
-                f"    price of robustness: {100 * (r.best.hinf / n.best.hinf - 1):+.3f} % in ‖·‖∞ over the nominal"
-            )
+        if price is not None:
+            lines += price_lines(price)
         damped = any(row["plant"].get(k) for row in table for k in ("dK", "dtheta", "dq"))
         keys = "M, B, K, dK, dθ, dq" if damped else "M, B, K"
         width = 49 if damped else 29
         lines.append(f"    plant ({keys})".ljust(width) + "robust ‖·‖∞ / margin dB     nominal ‖·‖∞ / margin dB")
         lines += [_plant_row(row, damped, width) for row in table]
     return lines
+
+
+def price_lines(price: dict) -> list[str]:
+    """The price of robustness (`espijax.robustness_price`) in words: which objective is which."""
+    d, w = price["design_plant"], price["worst_case"]
+    return [
+        f"    price of robustness: {100 * d['relative']:+.3f} % in ‖·‖∞ on the design plant "
+        f"(robust optimum {d['robust']:.7g} against the nominal optimum {d['nominal']:.7g})",
+        f"    worst case over the set: robust optimum {w['robust']:.7g}, nominal optimum {w['nominal']:.7g} "
+        f"({100 * w['relative']:+.3f} %; the nominal optimum is outside the band on "
+        f"{price['nominal_outside_band_on']} plant(s))",
+    ]
 
 
 def _plant_row(row: dict, damped: bool = False, width: int = 29) -> str:
