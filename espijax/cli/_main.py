@@ -16,11 +16,11 @@ import jax
 from .._aot import set_kernel_cache_dir
 from .._errors import InputError, NumericalError
 from .._version import __version__
-from . import _evaluate, _export, _identify, _optimize, _reproduce, _sweep, _testbed, _verify
+from . import _evaluate, _export, _identify, _optimize, _reproduce, _sensitivity, _sweep, _testbed, _verify
 from ._options import Parser
 
-_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify, _identify, _export)
-_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify", "identify", "export")
+_VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify, _identify, _export, _sensitivity)
+_COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify", "identify", "export", "sensitivity")
 
 
 def build_parser() -> Parser:

@@ -1,0 +1,127 @@
+"""``espijax sensitivity``: elasticities of a certified optimum to the problem's data, in one command.
+
+The optimum of ESπ``--variant`` (thesis parameter set, nominal SISO problem) is found and certified as
+`espijax optimize` finds it, then differentiated (`espijax.optimum_sensitivity`: the KKT system, the
+envelope term where the objective peaks at a finite frequency). ``--check`` re-optimises the problem
+at p·e^(±1e-3) for every p (`espijax.reoptimised`) and prints the central differences beside.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from .._errors import InputError
+from ..model import THESIS_NAMES, Reference
+from ..tuning import SENSITIVITY_PARAMS, optimize, optimum_sensitivity, reoptimised
+from . import _options as opt
+from ._render import echo_lines, print_json, print_table, problem_echo, versioned
+
+#: the relative step of ``--check``'s central differences (in log p)
+CHECK_STEP = 1e-3
+
+
+def add_parser(sub) -> None:
+    se = sub.add_parser("sensitivity", help="elasticities of the certified optimum to the problem's data")
+    se.add_argument("--variant", required=True, help="1..4")
+    se.add_argument("--starts", type=int, default=64, help="random starts of the optimisation (default 64)")
+    se.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    se.add_argument(
+        "--check",
+        action="store_true",
+        help="compare with exact re-optimisation at p·e^(±1e-3) by central differences",
+    )
+    opt.add_problem_options(se)
+    se.set_defaults(func=run)
+
+
+def _problem(args):
+    """The problem of the flags, refused (naming the flag) where the sensitivity has no parameter for it."""
+    v = opt.variant(args.variant)
+    if v == 0:
+        raise InputError("--variant 0: ESπ0 has no parameter to differentiate (choose 1, 2, 3 or 4)")
+    plant, ref, weight, band = opt.physics(args)
+    if any(getattr(plant, k) for k in ("dK", "dtheta", "dq")):
+        raise InputError("--plant: the sensitivity is taken in M, B, K only; the dampers dK, dtheta, dq must be 0")
+    if ref.zeta != Reference().zeta:
+        raise InputError(f"--reference: the sensitivity is taken in Kv only; zeta must be {Reference().zeta:g}")
+    if args.starts < 1:
+        raise InputError("--starts must be at least 1")
+    return v, plant, ref, weight, band
+
+
+def run(args) -> int:
+    v, plant, ref, weight, band = _problem(args)
+    seed = opt.seed(args.seed)
+    base = {"M": plant.M, "B": plant.B, "K": plant.K, "Kv": ref.Kv, "band": band, "KN": weight.KN, "wc": weight.wc}
+    r = optimize([v], starts=args.starts, seed=seed, plant=plant, ref=ref, weight=weight, band=band)[0]
+    if r.best is None:
+        print(f"espijax: infeasible: no start of ESπ{v} reached the ±{band:g} dB band", file=sys.stderr)
+        return 1
+    try:
+        s = optimum_sensitivity(v, r.best.z, base)
+    except InputError as e:  # the optimum is not smooth there (tied peaks): a failed result, not bad input
+        print(f"espijax: not differentiable: {e}", file=sys.stderr)
+        return 1
+    names = THESIS_NAMES[v]
+    implicit = {
+        p: {"hinf": float(s["dlogJ"][i]), **{n: float(s["dz"][j][i]) for j, n in enumerate(names)}}
+        for i, p in enumerate(SENSITIVITY_PARAMS)
+    }
+    check = _check(v, r.best.z, base, names) if args.check else None
+    echo = problem_echo(plant, ref, weight, band, "thesis")
+    payload = versioned(
+        "sensitivity",
+        echo,
+        variant=v,
+        optimum={"params": dict(r.best.named), "hinf": r.best.hinf},
+        peak_frequency=s["peak_frequency"],
+        active_frequencies=[float(w) for w in s["active_frequencies"]],
+        multipliers=[float(x) for x in s["lambda"]],
+        elasticities=implicit,
+        check=check,
+    )
+    if args.json:
+        print_json(payload)
+        return 0
+    print(echo_lines(echo)[0])
+    peak = "∞" if math.isinf(s["peak_frequency"]) else f"{s['peak_frequency']:.6g} rad/s"
+    print(
+        f"ESπ{v} optimum ‖·‖∞ = {r.best.hinf:.7g} (peak at {peak}), active grid constraints at "
+        f"{', '.join(f'{w:g}' for w in s['active_frequencies']) or 'none'} rad/s; "
+        "elasticities (∂ log y/∂ log p)" + (", beside them re-optimisation at p·e^(±1e-3)" if check else "")
+    )
+    print_table([(p, _row(implicit[p], None if check is None else check[p], names)) for p in SENSITIVITY_PARAMS])
+    if check is not None and all(check[p]["hinf"] is not None for p in SENSITIVITY_PARAMS):
+        worst = max(SENSITIVITY_PARAMS, key=lambda p: abs(implicit[p]["hinf"] - check[p]["hinf"]))
+        print(
+            f"largest difference in the elasticity of ‖·‖∞*: {abs(implicit[worst]['hinf'] - check[worst]['hinf']):.2g} "
+            f"({worst}); a large one means the re-optimisation (an exact polish from the optimum) stopped short "
+            "or the optimum is not smooth in that parameter"
+        )
+    return 0
+
+
+def _row(imp: dict, fd: dict | None, names) -> str:
+    cells = "  ".join(f"{k} {imp[k]:+.4f}" for k in ("hinf", *names))
+    if fd is None:
+        return cells
+    if fd.get("hinf") is None:
+        return cells + f"   | re-optimisation: {fd['error']}"
+    return cells + "   | " + "  ".join(f"{k} {fd[k]:+.4f}" for k in ("hinf", *names))
+
+
+def _check(v: int, z, base: dict, names) -> dict:
+    """Central differences of exact re-optimisation (`reoptimised`) for every p."""
+    h = CHECK_STEP
+    changes = [{p: base[p] * math.exp(sign * h)} for p in SENSITIVITY_PARAMS for sign in (1, -1)]
+    try:
+        res = reoptimised(v, z, changes, base)
+    except RuntimeError as e:  # an uncertified re-optimum: no difference to take
+        return {p: {"hinf": None, "error": str(e)} for p in SENSITIVITY_PARAMS}
+    out = {}
+    for i, p in enumerate(SENSITIVITY_PARAMS):
+        (zp, jp), (zm, jm) = res[2 * i], res[2 * i + 1]
+        out[p] = {"hinf": (math.log(jp) - math.log(jm)) / (2 * h)}
+        out[p].update({n: float((zp[j] - zm[j]) / (2 * h)) for j, n in enumerate(names)})
+    return out
