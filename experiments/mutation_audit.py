@@ -1,6 +1,6 @@
 """A mutation audit anyone can rerun (outside CI): bugs of the kind a real bug looks like, each applied
 to a scratch copy of the package, the tests that cover its stage run against it; a mutant is killed
-when some test fails (or the run errors or times out).
+when some test fails (or the run errors).
 
     python experiments/mutation_audit.py                 # every mutant (CPU heavy: ~1-3 min a mutant)
     python experiments/mutation_audit.py --list          # the mutants, no run
@@ -11,7 +11,7 @@ Each mutant is (name, stage, file, old text, new text, test files). The old text
 file (the first occurrence is replaced): a mutant whose text is gone (the code moved on) is reported
 as "stale", not counted. The scratch copy holds espijax/, tests/ and pyproject.toml; the tests run
 there with ``PYTHONPATH`` on the copy, so the installed espijax is never touched. The score is
-killed / (killed + survived).
+killed / (killed + survived); a mutant whose tests time out is not scored.
 """
 
 from __future__ import annotations
@@ -174,7 +174,7 @@ def _scratch() -> Path:
 
 
 def run_mutant(m: Mutant, timeout: float) -> tuple[str, float, str]:
-    """``(verdict, seconds, detail)``: killed, survived or stale."""
+    """``(verdict, seconds, detail)``: killed, survived, stale or timeout (neither: not scored)."""
     text = (ROOT / m.file).read_text()
     if m.old not in text:
         return "stale", 0.0, "the mutated text is not in the file"
@@ -186,8 +186,8 @@ def run_mutant(m: Mutant, timeout: float) -> tuple[str, float, str]:
         t0 = time.perf_counter()
         try:
             out = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return "killed", time.perf_counter() - t0, f"timed out after {timeout:g} s"
+        except subprocess.TimeoutExpired:  # not a kill: the tests did not finish
+            return "timeout", time.perf_counter() - t0, f"timed out after {timeout:g} s"
         seconds = time.perf_counter() - t0
         lines = out.stdout.strip().splitlines() or [""]
         detail = next((ln for ln in lines if ln.startswith(("FAILED", "ERROR"))), lines[-1])
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
         for m in chosen:
             print(f"{m.name:26s} {m.stage:15s} {m.file}")
         return 0
-    counts = {"killed": 0, "survived": 0, "stale": 0}
+    counts = {"killed": 0, "survived": 0, "stale": 0, "timeout": 0}
     for m in chosen:
         verdict, seconds, detail = run_mutant(m, args.timeout)
         counts[verdict] += 1
@@ -223,7 +223,7 @@ def main(argv=None) -> int:
     score = 100.0 * counts["killed"] / scored if scored else float("nan")
     print(
         f"score: {counts['killed']} of {scored} mutants killed ({score:.1f} %); "
-        f"{counts['stale']} stale; {len(MUTANTS)} mutants in all"
+        f"{counts['stale']} stale, {counts['timeout']} timed out (not scored); {len(chosen)} run of {len(MUTANTS)}"
     )
     return 0
 
