@@ -19,7 +19,16 @@ from ._bounds import (
     prove_hinf,
     prove_stability,
 )
-from ._claims import CLAIM_RTOL, Verdict, check_point, proof_json, proof_line, prove_points, verify_points
+from ._claims import (
+    CLAIM_RTOL,
+    Verdict,
+    check_point,
+    exact_stands,
+    proof_json,
+    proof_line,
+    prove_points,
+    verify_points,
+)
 from ._design import DesignProof, GoalProof, exact_design_loop, plant_polynomials, prove_design
 from ._files import ResultPoint, attach_proofs, points_of, read_points
 from ._loops import ExactLoop, exact_miso_loop, exact_siso_loop
@@ -56,6 +65,7 @@ __all__ = [
     "exact_controller",
     "exact_design_loop",
     "exact_miso_loop",
+    "exact_stands",
     "exact_siso_loop",
     "is_hurwitz_exact",
     "plant_polynomials",
