@@ -1,7 +1,14 @@
 """``espijax verify FILE.json``: re-prove every point of a result file from the file alone.
 
 Exit 0 when every claim is proven, 1 when any is refuted or undecided (each named), 2 for
-a file that is not an espijax result.
+a file that is not an espijax result: unreadable, or not of its verb's schema (a field of the
+wrong type, NaN, a claim a point always carries missing; `espijax.proof._schema`), named by
+its path (``variants[1].hinf: a number is needed, got a string``) before any proof work.
+
+A document with nothing to check is never "proven": a file with no reported point is exit 2
+(it is not a result verify can read), and a point whose claims are all null (quantities that
+do not exist) gets an "undecided" verdict, so exit 1 (the file is well formed, but nothing in
+it was proven). Exit 0 needs at least one claim, and every claim, proven.
 """
 
 from __future__ import annotations
@@ -39,4 +46,4 @@ def run(args) -> int:
             mark = {"proven": "proven   ", "refuted": "REFUTED  ", "undecided": "UNDECIDED"}[v.status]
             print(f"{mark} {v.point}: {v.claim}: {v.detail}")
         print(f"{args.file}: {len(verdicts) - len(failed)} of {len(verdicts)} claims proven on {labels} point(s)")
-    return 1 if failed else 0
+    return 1 if failed or not verdicts else 0

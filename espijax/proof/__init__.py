@@ -4,7 +4,7 @@ Pure Python (the standard library's `fractions`), independent of the JAX code pa
 the loops are rebuilt from the thesis's equations (`exact_siso_loop`, `exact_miso_loop`),
 stability by an exact Routh array, ‖·‖∞ enclosed by Sturm sequences, the band decided by
 integer comparisons (`prove_point`); result files are re-proven claim by claim
-(`verify_file`).
+(`verify_file`), each document first held to its verb's schema (`check_result`).
 """
 
 from ._bounds import (
@@ -23,6 +23,7 @@ from ._claims import CLAIM_RTOL, Verdict, check_point, proof_json, proof_line, p
 from ._files import ResultPoint, attach_proofs, points_of, read_points
 from ._loops import ExactLoop, exact_miso_loop, exact_siso_loop
 from ._prove import ExactProblem, LoopProof, PointProof, exact_controller, prove_point
+from ._schema import MAX_PROOF_PLANTS, check_result
 from ._sturm import count_roots, isolate_roots, right_half_plane_roots, sturm_sequence
 from ._sturm import is_hurwitz as is_hurwitz_exact  # espijax.is_hurwitz is the float test
 
@@ -35,6 +36,7 @@ def verify_file(path: str) -> list[Verdict]:
 __all__ = [
     "CLAIM_RTOL",
     "ENCLOSURE_WIDTH",
+    "MAX_PROOF_PLANTS",
     "EXACT_GRID",
     "ContinuousBandProof",
     "Enclosure",
@@ -48,6 +50,7 @@ __all__ = [
     "Verdict",
     "attach_proofs",
     "check_point",
+    "check_result",
     "count_roots",
     "isolate_roots",
     "exact_controller",

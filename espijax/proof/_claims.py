@@ -236,8 +236,13 @@ def prove_points(points) -> list[PointProof]:
 
 
 def verify_points(points) -> list[Verdict]:
-    """Re-prove each `ResultPoint` and check its claims (its fields and the claims its place implies)."""
+    """Re-prove each `ResultPoint` and check its claims (its fields and the claims its place implies).
+
+    A point with no claim to check gets an "undecided" verdict (claim ``claims``): a point, or a
+    document, with nothing checked is never reported as proven.
+    """
     out = []
     for pt, proof in zip(points, prove_points(points), strict=True):
-        out += check_point(pt.label, {**pt.implied, **pt.fields}, proof)
+        verdicts = check_point(pt.label, {**pt.implied, **pt.fields}, proof)
+        out += verdicts or [Verdict(pt.label, "claims", "undecided", "the point makes no claim to check: not proven")]
     return out

@@ -13,6 +13,7 @@ from typing import NamedTuple
 from .._errors import InputError
 from ._claims import proof_json, prove_points
 from ._prove import ExactProblem, PointProof
+from ._schema import check_result
 
 
 class ResultPoint(NamedTuple):
@@ -100,12 +101,32 @@ def _nominal_siso(problem: ExactProblem) -> ExactProblem:
     return ExactProblem(problem.plants[:1], problem.ref, problem.weight, problem.band_db, None)
 
 
-def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
-    """Every reported point of a result document (see the module docstring)."""
+def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None, dict]:
+    """The document's verb and the document to traverse (a sweep's results with its manifest's config)."""
     verb = doc.get("verb") if isinstance(doc, dict) else None
     if verb is None and isinstance(doc, dict) and "results" in doc and sibling_manifest is not None:
+        if not isinstance(sibling_manifest, dict):
+            raise InputError(f"{where}: its manifest.json is not an object")
         cfg = _get(sibling_manifest, "config", where)
         verb, doc = "sweep", {"config": cfg, "results": doc["results"], "problem": cfg}
+    if verb not in ("evaluate", "optimize", "sweep"):
+        raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})"[:300])
+    return verb, doc
+
+
+def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
+    """Every reported point of a result document (see the module docstring), after the document
+    is held to its verb's schema (`check_result`): `InputError` names ``where`` and the field."""
+    verb, doc = _verb_of(doc, sibling_manifest, where)
+    try:
+        check_result(doc, verb)
+    except InputError as e:
+        raise InputError(f"{where}: {e}") from None
+    return _points(doc, verb, where)
+
+
+def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
+    """The points of a document of ``verb`` (its shape checked, or espijax's own output)."""
     if verb == "evaluate":
         echo = _get(doc, "problem", where)
         v = _variant(doc, where)
@@ -129,14 +150,12 @@ def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> li
         for r in _get(doc, "variants", where):
             pts += _result_points(f"ESπ{_variant(r, where)}", r, nominal, where)
         return pts
-    if verb == "sweep":
-        cfg = _get(doc, "config", where)
-        prob = _problem(cfg, where, plants=cfg.get("plants"))
-        pts = []
-        for r in _get(doc, "results", where):
-            pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
-        return pts
-    raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})")
+    cfg = _get(doc, "config", where)
+    prob = _problem(cfg, where, plants=cfg.get("plants"))
+    pts = []
+    for r in _get(doc, "results", where):
+        pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
+    return pts
 
 
 def read_points(path: str) -> list[ResultPoint]:
@@ -163,7 +182,8 @@ def read_points(path: str) -> list[ResultPoint]:
 def attach_proofs(doc: dict) -> list[tuple[ResultPoint, PointProof]]:
     """Prove every reported point of a document a verb is about to write, and write each
     point's ``proof`` block into it (the same traversal `espijax verify` reads back)."""
-    points = points_of(doc, "output")
+    verb, doc = _verb_of(doc, None, "output")
+    points = _points(doc, verb, "output")
     proofs = prove_points(points)
     for pt, proof in zip(points, proofs, strict=True):
         pt.fields["proof"] = proof_json(proof)
