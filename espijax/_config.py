@@ -7,22 +7,33 @@ one-line `ConfigError` (an `InputError`).
 from __future__ import annotations
 
 import math
-import tomllib
 
-from ._errors import ConfigError
+from ._errors import ConfigError, InputError
+from ._read import read_toml_text
 
 __all__ = [
     "read_toml",
 ]
 
 
+def shown(value, width: int = 40) -> str:
+    """``repr(value)`` cut to ``width`` characters (a 400-digit integer, a long string in a message)."""
+    text = repr(value)
+    return text if len(text) <= width else f"{text[: width - 12]}... ({len(text)} characters)"
+
+
 def config_number(where: str, value, kind=float, positive=True):
     """A TOML number checked for type (bool is not a number; ``kind=int`` wants an integer) and
     for being finite and positive (non-negative with ``positive=False``); `ConfigError` names ``where``."""
     if isinstance(value, bool) or not isinstance(value, int | float) or (kind is int and not isinstance(value, int)):
-        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {value!r}")
-    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
-        raise ConfigError(f"{where}: must be {'positive' if positive else 'non-negative'} and finite, got {value!r}")
+        raise ConfigError(f"{where}: expected {'an integer' if kind is int else 'a number'}, got {shown(value)}")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer past float64
+        finite = False
+    if not finite or (positive and value <= 0) or (not positive and value < 0):
+        sign = "positive" if positive else "non-negative"
+        raise ConfigError(f"{where}: must be {sign} and finite, got {shown(value)}")
     return kind(value)
 
 
@@ -37,13 +48,9 @@ def config_table(where: str, value, keys) -> dict:
 
 
 def read_toml(path: str) -> dict:
-    """A TOML file as a dict; an unreadable, undecodable or malformed file is a one-line `ConfigError`."""
+    """A TOML file as a dict (`espijax._read`: a regular file, capped, shallow); an unreadable, undecodable or
+    malformed file is a one-line `ConfigError`."""
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as e:
-        raise ConfigError(f"{path}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        return read_toml_text(path)
+    except InputError as e:
+        raise ConfigError(str(e)) from None

@@ -45,6 +45,7 @@ from ._config import config_number, config_table, read_toml
 from ._errors import ConfigError, InputError
 from ._json import dumps
 from ._random import fold_in, prng_key, split
+from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
 from ._robust import plant_rows, plant_set_from_table
 from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
 from .tuning import (
@@ -224,8 +225,12 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
 
 
 def load_config(path: str) -> SweepConfig:
-    """`parse_config` of a TOML file."""
-    return parse_config(read_toml(path))
+    """`parse_config` of a TOML file; `ConfigError` names the file and the key."""
+    data = read_toml(path)
+    try:
+        return parse_config(data)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
 
 
 def _encode(c: Candidates) -> dict:
@@ -257,7 +262,7 @@ def _decode(d: dict) -> Candidates:
             certified=np.asarray(x["certified"], dtype=bool),
         )
 
-    return Candidates(
+    c = Candidates(
         z=_floats(d["z"]),
         cert=cert(d["cert"]),
         valid=np.asarray(d["valid"], dtype=bool),
@@ -265,6 +270,18 @@ def _decode(d: dict) -> Candidates:
         least_z=_floats(d["least_z"]),
         least_cert=cert(d["least_cert"]),
     )
+    _check_shapes(c)
+    return c
+
+
+def _check_shapes(c: Candidates) -> None:
+    """`ValueError` unless a decoded record's arrays agree: z (V, K, D), least_z (V, D), the rest (V, K) or (V,)."""
+    if c.z.ndim != 3 or c.least_z.shape != (c.z.shape[0], c.z.shape[2]):
+        raise ValueError("a record of another shape")
+    per_cluster = [c.valid, *c.cert]
+    per_variant = [c.feasible_starts, *c.least_cert]
+    if any(a.shape != c.z.shape[:2] for a in per_cluster) or any(a.shape != c.z.shape[:1] for a in per_variant):
+        raise ValueError("a record of another shape")
 
 
 def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
@@ -277,15 +294,15 @@ def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
     good = 0
     if not path.exists():
         return records, 0
-    data = path.read_bytes()
+    data = read_bytes(path, MAX_RECORDS_BYTES)  # a regular file, capped
     for line in data.splitlines(keepends=True):
         if not line.endswith(b"\n"):
             break
         try:
             rec = json.loads(line)
             records[int(rec["batch"])] = _decode(rec["candidates"])
-        except (ValueError, KeyError, TypeError):
-            break
+        except (ValueError, KeyError, TypeError, IndexError, AttributeError, OverflowError, RecursionError):
+            break  # not a record of this format: not complete
         good += len(line)
     return records, good
 
@@ -308,10 +325,10 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
     # first batch (a bad config found late, an interrupt) does not keep its folder from another config
     records, good = read_records(records_path)
     if manifest_path.exists() and records:
-        try:
-            old = json.loads(manifest_path.read_text())["config_hash"]
-        except (ValueError, KeyError):
-            raise ConfigError(f"{manifest_path}: unreadable manifest; use another --out") from None
+        manifest = read_json(manifest_path)
+        old = manifest.get("config_hash") if isinstance(manifest, dict) else None
+        if not isinstance(old, str):
+            raise ConfigError(f"{manifest_path}: not a sweep manifest (no config_hash string); use another --out")
         if old != digest:
             raise ConfigError(
                 f"{out} holds a sweep of another config (hash {old[:12]}, this config {digest[:12]}); "

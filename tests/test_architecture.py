@@ -23,6 +23,7 @@ STAGES = {
     "_plot": 0,
     "_config": 0,
     "_random": 0,
+    "_read": 0,
     "model": 1,
     "response": 2,
     "tuning": 3,
@@ -105,6 +106,22 @@ def test_import_espijax_loads_neither_matplotlib_nor_scipy_nor_optax():
 PROOF_ALLOWED = {"__future__", "dataclasses", "decimal", "fractions", "functools", "json", "math", "pathlib", "typing"}
 
 
+#: the base modules the proof stage may import; each imports the standard library and `_errors` only
+PROOF_BASE = {"_errors", "_read"}
+STDLIB_ALLOWED = PROOF_ALLOWED | {"csv", "io", "os", "stat", "tomllib"}
+
+
+@pytest.mark.parametrize("name", sorted(PROOF_BASE))
+def test_the_base_modules_the_proof_stage_reads_import_the_standard_library_only(name):
+    tree = ast.parse((PACKAGE / f"{name}.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            assert node.module == "_errors", f"{name}.py:{node.lineno} imports .{node.module}"
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+            assert all(m.split(".")[0] in STDLIB_ALLOWED for m in mods), f"{name}.py:{node.lineno} imports {mods}"
+
+
 @pytest.mark.parametrize("path", sorted((PACKAGE / "proof").glob("*.py")), ids=lambda p: p.name)
 def test_the_proof_stage_is_independent_of_jax_and_the_float_pipeline(path):
     tree = ast.parse(path.read_text())
@@ -114,8 +131,8 @@ def test_the_proof_stage_is_independent_of_jax_and_the_float_pipeline(path):
         elif isinstance(node, ast.ImportFrom):
             if node.level == 1:  # within the proof package
                 continue
-            if node.level == 2:  # espijax's base: errors only
-                assert node.module == "_errors", f"{path.name}:{node.lineno} imports ..{node.module}"
+            if node.level == 2:  # espijax's base: errors and the safe reader only
+                assert node.module in PROOF_BASE, f"{path.name}:{node.lineno} imports ..{node.module}"
                 continue
             mods = [node.module]
         else:

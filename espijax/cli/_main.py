@@ -51,6 +51,11 @@ def _enable_compilation_cache() -> None:
         set_kernel_cache_dir(None)  # read-only home: run without the caches
 
 
+def _one_line(e: Exception) -> str:
+    """The message in one line: a newline or other control character (in a file name) is escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(e))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one verb; returns its exit code (module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -63,10 +68,10 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError("choose a command: " + ", ".join(_COMMANDS))
         return args.func(args)
     except InputError as e:
-        print(f"espijax: error: {e}", file=sys.stderr)
+        print(f"espijax: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except NumericalError as e:
-        print(f"espijax: numerical failure: {e}", file=sys.stderr)
+        print(f"espijax: numerical failure: {_one_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("espijax: interrupted", file=sys.stderr)

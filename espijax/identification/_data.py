@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._errors import InputError
+from .._read import read_csv_rows
 from ..testbed import h1_estimate, hann
 from ._model import HOLDS
 
@@ -70,13 +71,7 @@ class FRFData(NamedTuple):
 
 
 def _rows(path: str) -> tuple[list[str], list[list[str]]]:
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read it as UTF-8 text ({type(e).__name__})") from None
+    rows = [r for _, r in read_csv_rows(path)]  # a regular file, size capped, a byte-order mark dropped
     if not rows:
         raise InputError(f"{path}: empty file (expected a header row)")
     return [h.strip() for h in rows[0]], rows[1:]

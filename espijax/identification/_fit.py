@@ -35,10 +35,8 @@ parameters and standard errors; the residual figures stay those against the H1 e
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +44,7 @@ import numpy as np
 
 from .._aot import kernel
 from .._errors import InputError
+from .._read import read_json
 from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
@@ -326,12 +325,7 @@ def read_plant_file(path: str) -> tuple[Plant, dict]:
     M, B, K are required and positive; the dampers default to 0 and must be non-negative;
     ``<name>_stderr`` entries are optional and non-negative. Other keys are refused.
     """
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"--plant-file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(f"--plant-file {path}: not a readable JSON file ({type(e).__name__})") from None
+    doc = read_json(path, label=f"--plant-file {path}")  # a regular file, capped, shallow, no key twice
     if not isinstance(doc, dict):
         raise InputError(f"--plant-file {path}: expected a JSON object with M, B, K, dK, dtheta, dq")
     allowed = set(PLANT_KEYS) | {f"{k}_stderr" for k in PLANT_KEYS}
@@ -350,8 +344,15 @@ def read_plant_file(path: str) -> tuple[Plant, dict]:
     return Plant(**values), stderr
 
 
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer past float64
+        return False
+
+
 def _file_number(path: str, key: str, value, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         raise InputError(f"--plant-file {path}: {key} must be a finite number, got {value!r}")
     if value < 0 or (positive and value == 0):
         raise InputError(f"--plant-file {path}: {key} must be {'positive' if positive else 'non-negative'}")

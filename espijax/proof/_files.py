@@ -6,11 +6,11 @@ sweep's config), the controller from the physical parameters the point prints.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
+from .._read import read_json
 from ._claims import proof_json, prove_points
 from ._prove import ExactProblem, PointProof
 from ._schema import check_result
@@ -161,18 +161,10 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
 def read_points(path: str) -> list[ResultPoint]:
     """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(f"{path}: not a readable JSON file ({type(e).__name__})") from None
+    doc = read_json(p, label=path)  # a regular file, capped, shallow, no key twice
     manifest = None
     if isinstance(doc, dict) and "verb" not in doc and (p.parent / "manifest.json").exists():
-        try:
-            manifest = json.loads((p.parent / "manifest.json").read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError):
-            raise InputError(f"{p.parent / 'manifest.json'}: not a readable JSON file") from None
+        manifest = read_json(p.parent / "manifest.json")
     pts = points_of(doc, path, manifest)
     if not pts:
         raise InputError(f"{path}: no reported point to verify")
