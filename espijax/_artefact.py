@@ -2,12 +2,14 @@
 
 `read_artefact` returns the `jax.export.Exported` of a file whose key line is the caller's key
 (None for a missing or stale one; a corrupt one gives one warning line on stderr, then None, and
-is rebuilt); `write_artefact` writes one atomically. The pytree definitions of the arguments and
+is rebuilt); `write_artefact` writes one atomically (`write_atomic`, the
+one atomic writer of every file espijax writes). The pytree definitions of the arguments and
 results are kept as JSON (`_encode_tree`), so only espijax's own NamedTuples are ever looked up.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
@@ -19,7 +21,7 @@ import jax
 import numpy as np
 from jax import export as _export
 
-__all__ = ["read_artefact", "write_artefact"]
+__all__ = ["read_artefact", "write_artefact", "write_atomic"]
 
 
 def _encode_tree(t) -> object:
@@ -157,6 +159,24 @@ def read_artefact(path: Path, key_text: str):
         return None
 
 
+def write_atomic(path, data: bytes | str) -> None:
+    """Write ``data`` (text as UTF-8) to ``path`` atomically: into a temporary file beside it, flushed
+    and fsynced, then renamed over ``path``, so a reader (or a failure: a full disk, a quota) sees the
+    old file or the new one, never half of one. `OSError` on failure, the temporary file removed."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:100]}.tmp-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
 def write_artefact(path: Path, key_text: str, exported: _export.Exported) -> None:
     """Atomically write the artefact (a concurrent reader sees the old file or the new one, never half)."""
     body = _encode(exported)
@@ -164,9 +184,6 @@ def write_artefact(path: Path, key_text: str, exported: _export.Exported) -> Non
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
-        with os.fdopen(fd, "wb") as f:
-            f.write(key_text.encode() + b"\n" + body)
-        os.replace(tmp, path)
+        write_atomic(path, key_text.encode() + b"\n" + body)
     except OSError as exc:  # a read-only cache costs speed, not correctness
         print(f"espijax: warning: cannot write kernel artefact {path} ({exc})", file=sys.stderr)

@@ -41,6 +41,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from ._artefact import write_atomic
 from ._config import config_number, config_table, read_toml
 from ._errors import ConfigError, InputError
 from ._json import dumps
@@ -336,9 +337,7 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
             )
     elif writer:
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "manifest.json.tmp"
-        tmp.write_text(dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
-        os.replace(tmp, manifest_path)
+        write_atomic(manifest_path, dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
     if writer and records_path.exists() and records_path.stat().st_size != good:
         with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
             fh.truncate(good)
@@ -394,9 +393,7 @@ def run_sweep(
     results = summarise(problems, variants, batches, cfg.starts, cfg.optimizer, k_probe, time.perf_counter() - t0)
     if writer:
         payload = {"config_hash": digest, "results": [r.to_json() for r in results]}
-        tmp = out / "results.json.tmp"
-        tmp.write_text(dumps(payload, indent=2))
-        os.replace(tmp, out / "results.json")
+        write_atomic(out / "results.json", dumps(payload, indent=2))
     return SweepOutcome(results, ran, resumed, time.perf_counter() - t0)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from ..model import merged_params
 from ..testbed import RATE, TESTBED_SENSORS, c_header, c_source, export_controller
 from . import _options as opt
-from ._render import echo_lines, fmt, print_json, problem_echo, versioned, write_json
+from ._render import echo_lines, fmt, print_json, problem_echo, versioned, write_file, write_json
 
 
 def add_parser(sub) -> None:
@@ -34,7 +34,9 @@ def run(args) -> int:
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.positive("--rate", args.rate)
-    out = opt.output_folder("--out", args.out)
+    out = opt.output_folder("--out", args.out, create=False)  # made by the first write, after the work
+    names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
+    opt.not_an_input("--out", [out / n for n in names], args)
     exported = export_controller(variant, c, plant, sensors, rate)
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
@@ -43,8 +45,8 @@ def run(args) -> int:
     write_json(files[0], payload)
     if args.format == "c":
         files += [out / "espi_controller.h", out / "espi_controller.c"]
-        files[1].write_text(c_header(exported))
-        files[2].write_text(c_source(exported))
+        write_file(files[1], c_header(exported))
+        write_file(files[2], c_source(exported))
     if args.json:
         print_json(payload | {"files": [str(f) for f in files]})
         return 0

@@ -76,17 +76,21 @@ def run(args) -> int:
         if again:
             raise InputError(f"--fix: {sorted(again)[0]} given twice")
         fixed |= values
-    out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
+    # nothing is made before the input is accepted: the folder is tried here, made by the first write
+    out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out, create=False)
+    opt.not_an_input("--out", [out / n for n in ("plant.json", "frf.csv", "identify.png")], args)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
     result = identify(data, fit, fixed, method=args.method)
-    out.mkdir(parents=True, exist_ok=True)
     write_json(out / "plant.json", result.plant_json())
     files = [out / "plant.json"]
-    if info is not None:
-        files.append(write_frf_csv(out / "frf.csv", data))
-    files.append(_figure(data, result, out))
+    try:
+        if info is not None:
+            files.append(write_frf_csv(out / "frf.csv", data))
+        files.append(_figure(data, result, out))
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot write it ({e.strerror or type(e).__name__})") from None
     payload = versioned(
         "identify",
         {

@@ -100,6 +100,8 @@ def run(args) -> int:
     except InputError as e:
         raise InputError(f"--starts {args.starts}: {e}") from None
     out = None if args.out is None else opt.output_file("--out", args.out)
+    if out is not None:
+        opt.not_an_input("--out", [out], args)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
     common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
     echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)

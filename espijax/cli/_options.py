@@ -241,14 +241,33 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal)")
 
 
+#: the longest output path, and the longest name in it (Linux's PATH_MAX and NAME_MAX)
+MAX_PATH, MAX_NAME = 4096, 255
+
+
+def _output_path(option: str, path: str) -> Path:
+    """``path`` within `MAX_PATH` and `MAX_NAME` (a 100,000-character ``--out`` is refused, not an OSError)."""
+    size = len(os.fsencode(path))
+    if size > MAX_PATH:
+        raise InputError(f"{option}: a path of {size} bytes, longer than the limit of {MAX_PATH}")
+    longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
+    if longest > MAX_NAME:
+        raise InputError(f"{option}: a name of {longest} bytes in the path, longer than the limit of {MAX_NAME}")
+    return Path(path)
+
+
 def output_file(option: str, path: str) -> Path:
     """``path`` as a file this process can write, tried by writing before any work (an existing file is replaced).
 
     Trying is the only sure test: permission bits do not bind root, and folders such as /proc refuse files.
+    An existing ``path`` must be a regular file (``/dev/full`` or a FIFO is refused: the result is written
+    to a temporary file and renamed over it, which would replace the device).
     """
-    p = Path(path)
+    p = _output_path(option, path)
     if p.is_dir():
         raise InputError(f"{option} {path}: is a folder, not a file")
+    if p.exists() and not p.is_file():
+        raise InputError(f"{option} {path}: exists and is not a regular file")
     existed = p.exists()
     try:
         with open(p, "a"):
@@ -260,14 +279,23 @@ def output_file(option: str, path: str) -> Path:
     return p
 
 
-def output_folder(option: str, path: str) -> Path:
-    """``path`` as a folder this process can write into: created if missing, tried by writing before any work."""
-    p = Path(path)
+def output_folder(option: str, path: str, create: bool = True) -> Path:
+    """``path`` as a folder this process can write into, tried by writing before any work; a missing one is
+    created, or with ``create=False`` left to the writer (its nearest existing ancestor is tried instead,
+    so nothing is made before the input is accepted)."""
+    p = _output_path(option, path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{option} {path}: exists and is not a folder")
+    probe_in = p
+    if not create:
+        while not probe_in.exists():
+            probe_in = probe_in.parent
+        if not probe_in.is_dir():
+            raise InputError(f"{option} {path}: {probe_in} is not a folder")
     try:
-        p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=p, prefix=".espijax-write-test-")
+        if create:
+            p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=probe_in, prefix=".espijax-write-test-")
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
@@ -283,11 +311,21 @@ def new_folder(base: str) -> Path:
     p, k = Path(base), 2
     while p.exists():
         p, k = Path(f"{base}-{k}"), k + 1
-    ancestor = p.parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    output_folder("--out", str(ancestor))
-    return p
+    return output_folder("--out", str(p), create=False)
+
+
+#: the arguments of a verb that name a file it reads
+INPUT_ARGS = ("data", "config", "file", "plant_file", "plant_set")
+
+
+def not_an_input(option: str, outputs, args) -> None:
+    """`InputError` if an output path is one of the files ``args`` reads (``optimize --plant-file p.json
+    --out p.json``; a time series named frf.csv in identify's ``--out``): an input is never overwritten."""
+    inputs = [getattr(args, name, None) for name in INPUT_ARGS]
+    inputs = [os.path.realpath(x) for x in inputs if isinstance(x, str)]
+    for out in outputs:
+        if os.path.realpath(out) in inputs:
+            raise InputError(f"{option}: {out} is an input of this command; it would be overwritten")
 
 
 def add_progress_option(p: argparse.ArgumentParser) -> None:

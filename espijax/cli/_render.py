@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._artefact import write_atomic
+from .._errors import InputError
 from .._json import dumps
 from .._plot import db, new_figure
 from ..model import PLANT_KEYS, TABLE_4_1, Variant, merged_params
@@ -101,9 +103,22 @@ def print_json(payload) -> None:
     print(dumps(payload))
 
 
+def write_file(path: str | Path, text: str) -> Path:
+    """``text`` in ``path``, atomically (`write_atomic`: a failed write leaves the earlier file as it was);
+    a failure is an `InputError` naming the path (exit 2), the folder made first where missing."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, text)
+    except OSError as e:
+        why = e.strerror or type(e).__name__
+        raise InputError(f"{path}: cannot write it ({why}); an earlier file is kept") from None
+    return path
+
+
 def write_json(path: str | Path, payload) -> None:
-    """``payload`` as indented JSON in ``path``."""
-    Path(path).write_text(dumps(payload, indent=2))
+    """``payload`` as indented JSON in ``path`` (`write_file`)."""
+    write_file(path, dumps(payload, indent=2))
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:
@@ -216,7 +231,7 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
     png = out / "frf.png"
     fig.savefig(png, dpi=110)
     js = out / "summary.json"
-    js.write_text(dumps(summary, indent=2))
+    write_json(js, summary)
     return [csv, png, js]
 
 

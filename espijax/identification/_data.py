@@ -20,12 +20,14 @@ column.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from .._artefact import write_atomic
 from .._errors import InputError
 from .._read import read_csv_rows
 from ..testbed import h1_estimate, hann
@@ -215,14 +217,15 @@ def write_frf_csv(path: Path, data: FRFData) -> Path:
     cols = ["frequency_rad_s"]
     for y in data.responses:
         cols += [f"{y}_mag_db", f"{y}_phase_deg"] + ([f"{y}_coherence"] if data.coherence.get(y) is not None else [])
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        for k, omega in enumerate(data.omega):
-            row = [repr(float(omega))]
-            for y, h in data.responses.items():
-                row += [repr(float(20 * np.log10(abs(h[k])))), repr(float(np.degrees(np.angle(h[k]))))]
-                if data.coherence.get(y) is not None:
-                    row.append(repr(float(data.coherence[y][k])))
-            w.writerow(row)
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(cols)
+    for k, omega in enumerate(data.omega):
+        row = [repr(float(omega))]
+        for y, h in data.responses.items():
+            row += [repr(float(20 * np.log10(abs(h[k])))), repr(float(np.degrees(np.angle(h[k]))))]
+            if data.coherence.get(y) is not None:
+                row.append(repr(float(data.coherence[y][k])))
+        w.writerow(row)
+    write_atomic(path, fh.getvalue())
     return path
