@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 from ._errors import ConfigError, InputError
+from ._limits import check_range
 from ._read import read_toml_text
 
 __all__ = [
@@ -35,6 +36,17 @@ def config_number(where: str, value, kind=float, positive=True):
         sign = "positive" if positive else "non-negative"
         raise ConfigError(f"{where}: must be {sign} and finite, got {shown(value)}")
     return kind(value)
+
+
+def config_range(where: str, value, name: str, kind=float):
+    """A config number in the range of quantity or option ``name`` (`espijax._limits.RANGES`; ``kind=int``
+    wants an integer), else a `ConfigError` naming ``where`` and the range."""
+    if kind is int:
+        config_number(where, value, int, positive=False)
+    try:
+        return kind(check_range(name, value, where))
+    except InputError as e:
+        raise ConfigError(str(e)) from None
 
 
 def config_table(where: str, value, keys) -> dict:

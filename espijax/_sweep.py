@@ -42,9 +42,10 @@ import jax
 import numpy as np
 
 from ._artefact import write_atomic
-from ._config import config_number, config_table, read_toml
+from ._config import config_number, config_range, config_table, read_toml, shown
 from ._errors import ConfigError, InputError
 from ._json import dumps
+from ._limits import MAX_SEED
 from ._random import fold_in, prng_key, split
 from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
 from ._robust import plant_rows, plant_set_from_table
@@ -170,7 +171,7 @@ def _optimizer(table, free: bool) -> OptimizeConfig:
                 raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
             settings["optimizer"] = v
         else:
-            settings[k] = config_number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
+            settings[k] = config_range(f"optimizer.{k}", v, k, _OPTIMIZER_KEYS[k])  # `_limits.RANGES`
     return OptimizeConfig(free=free, **settings)
 
 
@@ -188,17 +189,19 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     if starts // batch > MAX_BATCHES:
         raise ConfigError(f"starts: {starts // batch} batches of {batch}, more than {MAX_BATCHES}; raise batch_starts")
     seed = config_number("seed", data.get("seed", 0), int, positive=False)
+    if seed > MAX_SEED:
+        raise ConfigError(f"seed: must be at most {MAX_SEED} (2⁶³ - 1), got {shown(seed)}")
     param_set = data.get("param_set", "thesis")
     if param_set not in ("thesis", "free"):
         raise ConfigError(f"param_set: expected 'thesis' or 'free', got {param_set!r}")
     free = param_set == "free"
-    band = config_number("band", data.get("band", 6.0))
+    band = config_range("band", data.get("band", 6.0), "band")
 
-    def physics(key, cls, names, nonnegative=()):
+    def physics(key, cls, names):
         table = config_table(key, data.get(key, {}), names)
-        return cls(**{k: config_number(f"{key}.{k}", v, positive=k not in nonnegative) for k, v in table.items()})
+        return cls(**{k: config_range(f"{key}.{k}", v, k) for k, v in table.items()})  # `_limits.RANGES`
 
-    plant = physics("plant", Plant, PLANT_KEYS, DAMPERS)
+    plant = physics("plant", Plant, PLANT_KEYS)
     ref = physics("reference", Reference, ("Kv", "zeta"))
     weight = physics("weight", Weight, ("KN", "wc"))
 

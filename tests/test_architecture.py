@@ -24,6 +24,7 @@ STAGES = {
     "_config": 0,
     "_random": 0,
     "_read": 0,
+    "_limits": 0,
     "model": 1,
     "response": 2,
     "tuning": 3,
@@ -107,8 +108,8 @@ PROOF_ALLOWED = {"__future__", "dataclasses", "decimal", "fractions", "functools
 
 
 #: the base modules the proof stage may import; each imports the standard library and `_errors` only
-PROOF_BASE = {"_errors", "_read"}
-STDLIB_ALLOWED = PROOF_ALLOWED | {"csv", "io", "os", "stat", "tomllib"}
+PROOF_BASE = {"_errors", "_limits", "_read"}
+STDLIB_ALLOWED = PROOF_ALLOWED | {"csv", "io", "os", "stat", "tomllib", "typing"}
 
 
 @pytest.mark.parametrize("name", sorted(PROOF_BASE))

@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
-    rate = opt.positive("--rate", args.rate)
+    rate = opt.ranged("rate", "--rate", args.rate)
     out = opt.output_folder("--out", args.out, create=False)  # made by the first write, after the work
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)

@@ -64,7 +64,8 @@ def plant_set(args, nominal: Plant) -> Plant | None:
         if args.plant_file is None:
             raise InputError("--robust-sigma needs --plant-file (the standard errors of an identified plant)")
         plant, stderr = read_plant_file(args.plant_file)
-        return plant_grid(nominal, sigma_box(plant, stderr, opt.positive("--robust-sigma", args.robust_sigma)))
+        sigma = opt.ranged("robust_sigma", "--robust-sigma", args.robust_sigma)
+        return plant_grid(nominal, sigma_box(plant, stderr, sigma))
     if args.plant_set:
         plants = load_plant_set(args.plant_set, nominal)
         if len(plants.K) < 2:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
+from .._limits import RANGES, check_range
 from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
@@ -78,7 +79,9 @@ def keyvals(
         if k in out:
             raise InputError(f"{option}: {k} given twice")
         value = number(f"{option} {k}", v)
-        if k in nonnegative:
+        if k in RANGES:  # the one table of ranges (`espijax._limits`)
+            out[k] = check_range(k, value, f"{option} {k}")
+        elif k in nonnegative:
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"{option} {k} must be non-negative and finite, got {v}")
             out[k] = value
@@ -87,9 +90,9 @@ def keyvals(
     return out
 
 
-#: the widest impedance band accepted [dB]: ±60 dB is a factor of 1000 in |Z/Z_V|, past which
-#: the constraint no longer shapes the loop
-MAX_BAND_DB = 60.0
+#: the widest impedance band accepted [dB] (`espijax._limits.RANGES`): ±60 dB is a factor of 1000 in
+#: |Z/Z_V|, past which the constraint no longer shapes the loop
+MAX_BAND_DB = RANGES["band"].hi
 
 
 def band(value: float) -> float:
@@ -98,6 +101,11 @@ def band(value: float) -> float:
     if value > MAX_BAND_DB:
         raise InputError(f"--band {value:g} dB is beyond ±{MAX_BAND_DB:g} dB, where the band no longer constrains Z")
     return value
+
+
+def ranged(name: str, option: str, value: float) -> float:
+    """``value`` of ``option`` in the range of quantity ``name`` (`espijax._limits.RANGES`), else `InputError`."""
+    return check_range(name, value, option)
 
 
 def seed(value: int) -> int:
@@ -129,7 +137,7 @@ def sensor_options(args, defaults: Sensors) -> Sensors:
     """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``
     (``defaults`` where one is not given), every value checked positive and finite."""
     values = {k: getattr(defaults, k) if getattr(args, k) is None else getattr(args, k) for k in SENSOR_FLAGS}
-    return Sensors(**{k: None if v is None else positive(SENSOR_FLAGS[k], v) for k, v in values.items()})
+    return Sensors(**{k: None if v is None else check_range(k, v, SENSOR_FLAGS[k]) for k, v in values.items()})
 
 
 def noise_model_sensors(args) -> Sensors | None:
@@ -174,6 +182,7 @@ def controller_from_args(
         k, v = (t.strip() for t in item.split("=", 1))
         if k in named:
             raise InputError(f"--param {k} given twice")
+        # no range: a controller past float64 (X=1e300) is a numerical failure of that point, exit 1
         named[k] = positive(f"--param {k}", number(f"--param {k}", v))
     free_only = {"Kq", "Dq", "Deta"}
     if param_set is None:

@@ -56,7 +56,7 @@ def run(args) -> int:
         raise InputError("--variant is required for the noise and impact tests")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
-    rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
+    rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 32.0)
     extra = {} if args.psd is None else {"psd": opt.positive("--psd", args.psd)}
     if args.signal == "impact":
@@ -86,7 +86,7 @@ def _plant_test(args) -> int:
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
     plant, ref, weight, band = opt.physics(args)
-    rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
+    rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 30.0)
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))

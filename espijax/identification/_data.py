@@ -29,6 +29,7 @@ import numpy as np
 
 from .._artefact import write_atomic
 from .._errors import InputError
+from .._limits import check_range
 from .._read import read_csv_rows
 from ..testbed import h1_estimate, hann
 from ._model import HOLDS
@@ -79,6 +80,15 @@ def _rows(path: str) -> tuple[list[str], list[list[str]]]:
     return [h.strip() for h in rows[0]], rows[1:]
 
 
+def _range_of(column: str) -> str | None:
+    """The quantity of `espijax._limits.RANGES` a column is held to (coherence is checked in [0, 1] apart)."""
+    if column in ("frequency_rad_s", "time_s"):
+        return column
+    if column in ("u", "q", "theta"):
+        return "signal"
+    return next((q for q in ("mag_db", "phase_deg") if column.endswith(q)), None)
+
+
 def _columns(path: str, header: list[str], rows: list[list[str]], names: list[str]) -> dict[str, np.ndarray]:
     """The named columns as floats; a bad cell names its row (1 = the header) and column."""
     if len(set(header)) < len(header):
@@ -86,6 +96,7 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
         raise InputError(f"{path}: column {dup!r} appears twice in the header")
     index = {h: i for i, h in enumerate(header)}
     out = {n: np.empty(len(rows)) for n in names}
+    ranges = {n: _range_of(n) for n in names}
     for r, row in enumerate(rows, start=2):
         if len(row) != len(header):
             raise InputError(f"{path}: row {r} has {len(row)} fields, the header has {len(header)}")
@@ -97,6 +108,8 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
                 raise InputError(f"{path}: row {r}, column {n!r}: not a number ({cell!r})") from None
             if not math.isfinite(value):
                 raise InputError(f"{path}: row {r}, column {n!r}: {cell} is not a finite number")
+            if ranges[n] is not None:  # `espijax._limits.RANGES`
+                check_range(ranges[n], value, f"{path}: row {r}, column {n!r}")
             out[n][r - 2] = value
     return out
 
@@ -165,13 +178,16 @@ def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -
         raise InputError(f"{path}: {t.size} samples, too few for a frequency response")
     dt = np.diff(t)
     step = (t[-1] - t[0]) / (t.size - 1)
-    if not step > 0:
+    typical = float(np.median(dt))  # a glitch in one time stamp (the last one too) is blamed on its own row
+    if not (step > 0 and typical > 0):
         raise InputError(f"{path}: column 'time_s' must increase")
-    bad = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
+    bad = np.flatnonzero(np.abs(dt - typical) > 1e-6 * typical)
+    if bad.size == 0:
+        bad = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
     if bad.size:
         raise InputError(
             f"{path}: row {bad[0] + 3}, column 'time_s': the time step {dt[bad[0]]:.9g} s differs from "
-            f"{step:.9g} s (a constant rate is needed)"
+            f"{typical:.9g} s (a constant rate is needed)"
         )
     rate = 1.0 / step
     segment = int(round(segment_seconds * rate))

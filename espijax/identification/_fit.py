@@ -44,6 +44,7 @@ import numpy as np
 
 from .._aot import kernel
 from .._errors import InputError
+from .._limits import RANGES, Range, check_range
 from .._read import read_json
 from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._data import FRFData
@@ -338,25 +339,15 @@ def read_plant_file(path: str) -> tuple[Plant, dict]:
             if k in DAMPERS:
                 continue
             raise InputError(f"--plant-file {path}: missing key {k!r}")
-        values[k] = _file_number(path, k, doc[k], positive=k not in DAMPERS)
+        values[k] = check_range(k, doc[k], f"--plant-file {path}: {k}")  # `espijax._limits.RANGES`
         if f"{k}_stderr" in doc:
-            stderr[k] = _file_number(path, f"{k}_stderr", doc[f"{k}_stderr"], positive=False)
+            where = f"--plant-file {path}: {k}_stderr"
+            stderr[k] = check_range(k, doc[f"{k}_stderr"], where, STDERR_RANGES[k])
     return Plant(**values), stderr
 
 
-def _finite(value) -> bool:
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an integer past float64
-        return False
-
-
-def _file_number(path: str, key: str, value, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
-        raise InputError(f"--plant-file {path}: {key} must be a finite number, got {value!r}")
-    if value < 0 or (positive and value == 0):
-        raise InputError(f"--plant-file {path}: {key} must be {'positive' if positive else 'non-negative'}")
-    return float(value)
+#: a standard error: 0 up to its quantity's largest value
+STDERR_RANGES = {k: Range(0.0, RANGES[k].hi, RANGES[k].unit) for k in PLANT_KEYS}
 
 
 def sigma_box(plant: Plant, stderr: dict, sigma: float) -> dict[str, list[float]]:

@@ -10,8 +10,9 @@ What the schema holds:
 
 - every float anywhere in the document is finite (the JSON number policy, `espijax._json`,
   never writes NaN or ±Infinity; ±∞ are the strings ``"inf"``, ``"-inf"``);
-- the problem (plant, reference, weight, band, sensors) as positive finite numbers, dampers
-  non-negative, no unknown key (a misspelt ``dk`` would prove another plant), plant sets of
+- the problem (plant, reference, weight, band, sensors) in the ranges of `espijax._limits.RANGES`
+  (the command line's and the configs'), every parameter 0 or of size in `CONTROLLER_MAGNITUDE`
+  (past it one exact proof takes minutes), no unknown key (a misspelt ``dk`` would prove another plant), plant sets of
   at most `MAX_PROOF_PLANTS` plants;
 - every reported point's parameters (numbers or null) and claims: ``stable`` and
   ``certified`` booleans, ``hinf`` and the margins numbers or ``"inf"``/``"-inf"`` (null:
@@ -26,9 +27,10 @@ from __future__ import annotations
 import math
 
 from .._errors import InputError
+from .._limits import CONTROLLER_MAGNITUDE, MAX_PLANTS, check_range
 
 #: the most plants a document's plant set may hold (optimize's `MAX_PLANTS`)
-MAX_PROOF_PLANTS = 4096
+MAX_PROOF_PLANTS = MAX_PLANTS
 _PLANT = ("M", "B", "K")
 _DAMPERS = ("dK", "dtheta", "dq")
 _SENSORS = ("observer_gain", "derivative_corner", "velocity_corner")
@@ -99,9 +101,8 @@ def _list(x, path: str, max_len: int | None = None) -> list:
     return x
 
 
-def _num(x, path: str, *, inf=False, null=False, lower=None, strict=True) -> None:
-    """A finite JSON number (``inf``: or "inf"/"-inf"; ``null``: or null), at least ``lower``
-    (above it when ``strict``)."""
+def _num(x, path: str, *, inf=False, null=False) -> None:
+    """A finite JSON number (``inf``: or "inf"/"-inf"; ``null``: or null)."""
     if x is None and null:
         return
     if inf and x in ("inf", "-inf"):
@@ -114,8 +115,6 @@ def _num(x, path: str, *, inf=False, null=False, lower=None, strict=True) -> Non
         ok = False
     if not ok:
         _fail(path, f"a finite number is needed, got {_kind(x) if isinstance(x, float) else 'an integer past float64'}")
-    if lower is not None and (x <= lower if strict else x < lower):
-        _fail(path, f"{'positive' if strict else 'non-negative'} number needed, got {x!r}")
 
 
 def _bool(x, path: str, null=False) -> None:
@@ -134,13 +133,19 @@ def _int(x, path: str, lo: int, hi: int) -> int:
     return x
 
 
+def _quantity(x, path: str, name: str, rng=None) -> None:
+    """A number in the range of quantity ``name`` (`espijax._limits.RANGES`, the CLI's and config's)."""
+    _num(x, path)
+    check_range(name, x, path, rng)
+
+
 def _plant(p, path: str) -> None:
     _obj(p, path, _PLANT + _DAMPERS)
     for k in _PLANT:
-        _num(_need(p, k, path), _join(path, k), lower=0)
+        _quantity(_need(p, k, path), _join(path, k), k)
     for k in _DAMPERS:
         if k in p:
-            _num(p[k], _join(path, k), lower=0, strict=False)
+            _quantity(p[k], _join(path, k), k)
 
 
 def _sensors(s, path: str, null=True) -> None:
@@ -148,7 +153,8 @@ def _sensors(s, path: str, null=True) -> None:
         return
     _obj(s, path, _SENSORS)
     for k, v in s.items():
-        _num(v, _join(path, k), null=True, lower=0)
+        if v is not None:
+            _quantity(v, _join(path, k), k)
 
 
 def _problem(echo, path: str, band_key: str) -> None:
@@ -159,8 +165,8 @@ def _problem(echo, path: str, band_key: str) -> None:
     weight = _obj(_need(echo, "weight", path), _join(path, "weight"), ("KN", "wc"))
     for d, keys, where in ((ref, ("Kv", "zeta"), "reference"), (weight, ("KN", "wc"), "weight")):
         for k in keys:
-            _num(_need(d, k, _join(path, where)), _join(_join(path, where), k), lower=0)
-    _num(_need(echo, band_key, path), _join(path, band_key), lower=0)
+            _quantity(_need(d, k, _join(path, where)), _join(_join(path, where), k), k)
+    _quantity(_need(echo, band_key, path), _join(path, band_key), "band")
     if "sensors" in echo:
         _sensors(echo["sensors"], _join(path, "sensors"))
 
@@ -175,7 +181,8 @@ def _plants(plants, path: str) -> None:
 def _params(d: dict, path: str) -> None:
     params = _obj(_need(d, "params", path), _join(path, "params"))
     for k, v in params.items():
-        _num(v, _join(_join(path, "params"), k), null=True)
+        if v is not None:  # any sign (a non-physical point is proven unstable), but a bounded size
+            _quantity(v, _join(_join(path, "params"), k), k, CONTROLLER_MAGNITUDE)
 
 
 def _proof_block(b, path: str) -> None:
