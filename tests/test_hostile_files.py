@@ -147,3 +147,74 @@ def test_a_byte_order_mark_is_read_and_other_readers_refuse_each_case(tmp_path):
     doc.write_text('{"a": 1, "b": {"a": 1, "a": 2}}')
     with pytest.raises(InputError, match="'a' appears twice"):
         read_json(doc)
+
+
+def _record_line(batch: int = 0, clusters: int = 2) -> str:
+    """One complete record of `records.jsonl` (the sweep's own encoder) for one variant."""
+    import numpy as np
+
+    from espijax._json import dumps
+    from espijax._sweep import _encode
+    from espijax.tuning import Candidates, Certificate
+
+    def cert(shape):
+        return Certificate(*(np.ones(shape) for _ in range(3)), np.ones(shape, bool), np.ones(shape, bool))
+
+    cand = Candidates(
+        z=np.zeros((1, clusters, 2)),
+        cert=cert((1, clusters)),
+        valid=np.ones((1, clusters), bool),
+        feasible_starts=np.ones(1, np.int64),
+        least_z=np.zeros((1, 2)),
+        least_cert=cert((1,)),
+    )
+    return dumps({"batch": batch, "candidates": _encode(cand)}) + "\n"
+
+
+@pytest.mark.parametrize("manifest", ["[]", '{"config_hash": 12345}', '{"config_hash": ["a"]}', "{"])
+def test_a_resume_over_a_manifest_that_is_not_one_is_refused(manifest, tmp_path, capsys):
+    config = tmp_path / "c.toml"
+    config.write_text("variants = [1]\nstarts = 8\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "manifest.json").write_text(manifest)
+    (out / "records.jsonl").write_text(_record_line())
+    refused(capsys, ["sweep", config, "--out", out], "manifest.json")
+
+
+def test_a_record_of_the_wrong_shape_is_not_complete(tmp_path):
+    from pathlib import Path
+
+    from espijax._sweep import read_records
+
+    good = _record_line()
+    path = Path(tmp_path / "records.jsonl")
+    path.write_text(good)
+    records, size = read_records(path)
+    assert list(records) == [0] and size == len(good)  # the sweep's own record is read back
+    doc = json.loads(good)
+    for change in (
+        lambda d: d["candidates"].__setitem__("valid", [[True]]),  # (1, 1) against z's (1, 2)
+        lambda d: d["candidates"].__setitem__("z", [1.0, 2.0]),
+        lambda d: d["candidates"]["cert"].__setitem__("hinf", "x"),
+        lambda d: d.__setitem__("batch", 1e400),
+        lambda d: d.__setitem__("candidates", []),
+    ):
+        bad = json.loads(json.dumps(doc))
+        change(bad)
+        path.write_text(good + json.dumps(bad) + "\n")
+        records, size = read_records(path)
+        assert list(records) == [0] and size == len(good)  # the bad line and what follows are dropped
+
+
+def test_verify_refuses_a_sweeps_results_beside_another_sweeps_manifest(tmp_path, capsys):
+    (tmp_path / "manifest.json").write_text(json.dumps({"config_hash": "a" * 64, "config": {}}))
+    (tmp_path / "results.json").write_text(json.dumps({"config_hash": "b" * 64, "results": []}))
+    refused(capsys, ["verify", tmp_path / "results.json"], "another sweep")
+
+
+def test_a_glitch_in_the_last_time_stamp_is_blamed_on_its_own_row(tmp_path, capsys):
+    rows = [f"{k / 1000!r},0,0,0" for k in range(99)] + ["0.0995,0,0,0"]  # the 100th sample half a step early
+    path = tmp_path / "series.csv"
+    path.write_text("time_s,u,q,theta\n" + "\n".join(rows) + "\n")
+    refused(capsys, ["identify", path], "row 101", "time_s")

@@ -11,6 +11,7 @@ import jax
 from .._errors import InputError
 from .._sweep import init_distributed, load_config, run_sweep
 from . import _options as opt
+from ._optimize import _infeasible
 from ._render import echo_lines, print_json, problem_echo, progress_printer, sweep_lines, versioned
 
 
@@ -48,7 +49,7 @@ def _stdout_to_stderr(enabled: bool):
 def run(args) -> int:
     multi_host = args.coordinator is not None
     cfg = load_config(args.config)
-    out = opt.output_folder("--out", args.out)
+    out = opt.output_folder("--out", args.out, create=False)  # made by the sweep, after the config is accepted
     with _stdout_to_stderr(multi_host):  # gloo logs its connections on the C-level stdout
         init_distributed(args.coordinator, args.num_processes, args.process_id)
         devices = jax.devices()
@@ -74,4 +75,4 @@ def run(args) -> int:
         )
     else:
         print("\n".join(echo_lines(echo) + sweep_lines(cfg, outcome, len(devices), out)))
-    return 0 if all(r.best is not None for r in outcome.results) else 1
+    return _infeasible(outcome.results, cfg.band, robust=cfg.plants is not None)  # exit 1 with its one line

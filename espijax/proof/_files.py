@@ -108,6 +108,8 @@ def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None
         if not isinstance(sibling_manifest, dict):
             raise InputError(f"{where}: its manifest.json is not an object")
         cfg = _get(sibling_manifest, "config", where)
+        if doc.get("config_hash") != sibling_manifest.get("config_hash"):
+            raise InputError(f"{where}: its config_hash is not its manifest.json's: the results of another sweep")
         verb, doc = "sweep", {"config": cfg, "results": doc["results"], "problem": cfg}
     if verb not in ("evaluate", "optimize", "sweep"):
         raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})"[:300])
