@@ -8,7 +8,7 @@ one `InputError` naming the path of the first offending field, e.g.
 
 What the schema holds:
 
-- every float anywhere in the document is finite (the JSON number policy, `espijax._json`,
+- every number anywhere in the document is a finite float64 (the JSON number policy, `espijax._json`,
   never writes NaN or ±Infinity; ±∞ are the strings ``"inf"``, ``"-inf"``);
 - the problem (plant, reference, weight, band, sensors) in the ranges of `espijax._limits.RANGES`
   (the command line's and the configs'), every parameter 0 or of size in `CONTROLLER_MAGNITUDE`
@@ -65,9 +65,11 @@ def _join(path: str, key) -> str:
 
 
 def _finite_everywhere(x, path: str, depth: int = 0) -> None:
-    """Every float in ``x`` finite (NaN and ±Infinity are not JSON numbers)."""
+    """Every number in ``x`` a finite float64 (NaN, ±Infinity and integers past 2¹⁰²⁴ are not)."""
     if isinstance(x, float) and not math.isfinite(x):
         _fail(path or "document", f"a finite number is needed, got {_kind(x)}")
+    if isinstance(x, int) and not isinstance(x, bool) and abs(x) >= 2**1024:
+        _fail(path or "document", "a finite number is needed, got an integer past float64")
     if isinstance(x, dict):
         for k, v in x.items():
             _finite_everywhere(v, _join(path, k), depth + 1)
