@@ -6,6 +6,7 @@ numbers with `fmt`.
 
 from __future__ import annotations
 
+import io
 import math
 import sys
 import time
@@ -210,7 +211,9 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
         )
     csv = out / "frf.csv"
     header = "omega_rad_s,h1_db,h1_phase_deg,coherence,sampled_db,miso_db,siso_db"
-    np.savetxt(csv, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
+    text = io.StringIO()
+    np.savetxt(text, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
+    write_file(csv, text.getvalue())
     name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
     fig, (ax, axc) = new_figure(2, 1, figsize=(7.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     w = est.omega[1:]

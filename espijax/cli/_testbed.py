@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 
 from .._errors import InputError
 from ..model import merged_params
@@ -18,7 +19,16 @@ from ..testbed import (
     summarise_experiment,
 )
 from . import _options as opt
-from ._render import echo_lines, print_json, problem_echo, progress_printer, testbed_lines, versioned, write_experiment
+from ._render import (
+    echo_lines,
+    print_json,
+    problem_echo,
+    progress_printer,
+    testbed_lines,
+    versioned,
+    write_experiment,
+    write_file,
+)
 
 
 def add_parser(sub) -> None:
@@ -93,12 +103,11 @@ def _plant_test(args) -> int:
     psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.positive("--psd", args.psd)
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
     test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "plant_test.csv"
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time_s", "u", "q", "theta"])
-        w.writerows([repr(float(v)) for v in row] for row in zip(test.time, test.u, test.q, test.theta, strict=True))
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(["time_s", "u", "q", "theta"])
+    w.writerows([repr(float(v)) for v in row] for row in zip(test.time, test.u, test.q, test.theta, strict=True))
+    path = write_file(out / "plant_test.csv", fh.getvalue())  # atomically; the folder made here
     echo = problem_echo(plant, ref, weight, band, None)
     summary = {
         "signal": "plant",
