@@ -269,3 +269,14 @@ def test_a_two_process_sweep_equals_the_single_device_sweep(whole, tmp_path):
         assert m["hinf"] == pytest.approx(s["hinf"], rel=1e-9)
         for k, v in s["params"].items():
             assert (m["params"][k] is None) if v is None else m["params"][k] == pytest.approx(v, rel=1e-8)
+
+
+@pytest.mark.slow
+def test_an_infeasible_sweep_says_so_in_one_line_with_exit_1(tmp_path, capsys):
+    from espijax.cli import main
+
+    config = tmp_path / "tight.toml"
+    config.write_text("variants = [1]\nstarts = 8\nbatch_starts = 8\nband = 0.001\n")  # no ESπ1 meets ±0.001 dB
+    code = main(["sweep", str(config), "--out", str(tmp_path / "o"), "--progress", "never"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and err[0].startswith("espijax: ") and "ESπ1" in err[0], err
