@@ -164,3 +164,16 @@ def test_the_range_table_is_what_the_entry_points_share():
         check_range("M", "1", "here")
     with pytest.raises(InputError, match="past float64"):
         check_range("M", 10**400, "here")
+
+
+@pytest.mark.slow
+def test_identify_writes_no_plant_file_outside_the_ranges_it_would_be_read_with(tmp_path, capsys):
+    """Data no joint makes (±400 dB, ±1e6 degrees alternating) fits to M = 0: a plant.json every other
+    verb would refuse is a failed fit (exit 1, one line), and nothing is written."""
+    rows = [f"{10 ** (k / 4)!r},{-400 if k % 2 else 400},{1e6 if k % 3 else -1e6}" for k in range(30)]
+    data = tmp_path / "wild.csv"
+    data.write_text("frequency_rad_s,q_mag_db,q_phase_deg\n" + "\n".join(rows) + "\n")
+    code = main(["identify", str(data), "--out", str(tmp_path / "id")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "outside the physical ranges" in err[0], err
+    assert not (tmp_path / "id").exists()

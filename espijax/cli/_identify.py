@@ -7,9 +7,12 @@ a time series, ``frf.csv`` (its H1 estimate, in the frequency-response format).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .._errors import InputError
+from .._limits import check_range
 from .._plot import bode, new_figure, save
 from ..identification import (
     HOLDS,
@@ -83,6 +86,14 @@ def run(args) -> int:
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
     result = identify(data, fit, fixed, method=args.method)
+    unphysical = _outside_ranges(result.plant_json())
+    if unphysical:  # a plant.json every other verb would refuse is a failed fit, not a result
+        print(
+            f"espijax: identify: the fitted plant is outside the physical ranges ({unphysical}); "
+            "nothing written: check the data's units and columns",
+            file=sys.stderr,
+        )
+        return 1
     write_json(out / "plant.json", result.plant_json())
     files = [out / "plant.json"]
     try:
@@ -132,6 +143,16 @@ def run(args) -> int:
     lines.append("files: " + ", ".join(str(f) for f in files))
     print("\n".join(lines))
     return 0
+
+
+def _outside_ranges(plant: dict) -> str | None:
+    """The first fitted value outside `espijax._limits.RANGES` (the ranges a plant file is read with), or None."""
+    for k in PLANT_KEYS:
+        try:
+            check_range(k, plant[k], k)
+        except InputError as e:
+            return str(e)
+    return None
 
 
 def _figure(data, result, out):
