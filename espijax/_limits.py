@@ -22,6 +22,7 @@ __all__ = [
     "MAX_SEED",
     "RANGES",
     "Range",
+    "check_plants",
     "check_range",
 ]
 
@@ -88,6 +89,14 @@ CONTROLLER_MAGNITUDE = Range(1e-12, 1e12, "", zero=True)
 MAX_PLANTS = 4096
 #: the largest seed (`jax.random.PRNGKey` and numpy's generator take 64-bit integers)
 MAX_SEED = 2**63 - 1
+
+
+def check_plants(rows, where: str) -> None:
+    """Every plant of a set (dicts of M, B, K and the dampers, as `plant_rows` gives them) in `RANGES`;
+    `InputError` names ``where``, the plant (1 = the first) and the quantity."""
+    for i, row in enumerate(rows, start=1):
+        for k, v in row.items():
+            check_range(k, v, f"{where}: plant {i} {k}")
 
 
 def _shown(x) -> str:

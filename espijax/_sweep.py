@@ -45,7 +45,7 @@ from ._artefact import write_atomic
 from ._config import config_number, config_range, config_table, read_toml, shown
 from ._errors import ConfigError, InputError
 from ._json import dumps
-from ._limits import MAX_SEED
+from ._limits import MAX_SEED, check_plants
 from ._random import fold_in, prng_key, split
 from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
 from ._robust import plant_rows, plant_set_from_table
@@ -208,6 +208,11 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     box = _box(data.get("box", {}), FREE_BOX if free else THESIS_BOX)
     optimizer = _optimizer(data.get("optimizer", {}), free)
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
+    if plants is not None:
+        try:
+            check_plants(plant_rows(plants), "plants")
+        except InputError as e:
+            raise ConfigError(str(e)) from None
     try:
         check_memory(len(variants), batch, 1 if plants is None else len(plants.K))
     except InputError as e:

@@ -45,6 +45,12 @@ def _plant_file(tmp_path, **values):
     return path
 
 
+def _plant_set(tmp_path):
+    path = tmp_path / "set.toml"
+    path.write_text("grid = {M = {min = 1e-30, max = 2.0, count = 2}}\n")
+    return path
+
+
 def _frf(tmp_path, mag="-40", freq="10"):
     path = tmp_path / "frf.csv"
     rows = [f"{w},{m},-90" for w, m in (("1", "-20"), (freq, mag), ("100", "-60"), ("1000", "-80"))]
@@ -72,6 +78,14 @@ CLI_CASES = {
     "export --rate 1e12": (lambda t: ["export", *POINT, "--rate", "1e12", "--out", t / "x"], ["--rate", "1e+06] Hz"]),
     "export --rate 1e300": (lambda t: ["export", *POINT, "--rate", "1e300", "--out", t / "x"], ["outside the range"]),
     "evaluate --reference zeta=1e9": (lambda t: ["evaluate", *POINT, "--reference", "zeta=1e9"], ["--reference zeta"]),
+    "--plant-range K=1e-300:400": (
+        lambda t: ["optimize", "--variant", "1", "--plant-range", "K=1e-300:400:2"],
+        ["--plant-range: plant 1 K"],
+    ),
+    "--plant-set with M = 1e-30": (
+        lambda t: ["optimize", "--variant", "1", "--plant-set", _plant_set(t)],
+        ["--plant-set: plant 1 M"],
+    ),
     "--robust-sigma 1e308": (
         lambda t: [
             "optimize",
@@ -102,6 +116,7 @@ SWEEP_CASES = {
     "band = 1000": ("band = 1000.0", "band"),
     "plant M = 1e308": ("plant = {M = 1e308}", "plant.M"),
     "weight wc = 1e-30": ("weight = {wc = 1e-30}", "weight.wc"),
+    "a plant set with M = 1e-30": ("[plants]\ngrid = {M = {min = 1e-30, max = 2.0, count = 2}}", "plants"),
 }
 
 

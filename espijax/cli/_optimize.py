@@ -6,6 +6,7 @@ import math
 import sys
 
 from .._errors import InputError
+from .._limits import check_plants
 from .._robust import load_plant_set, parse_plant_range, plant_grid, plant_rows, price_of_robustness
 from ..identification import read_plant_file, sigma_box
 from ..model import TABLE_4_1, Plant, Reference, Variant, Weight, from_thesis, thesis_vector
@@ -96,6 +97,9 @@ def run(args) -> int:
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
     sensors = opt.noise_model_sensors(args)
     plants = plant_set(args, plant)
+    if plants is not None:  # every plant in the ranges of one plant (a ±σ box past M = 0 included)
+        flag = "--plant-set" if args.plant_set else "--plant-range" if args.plant_range else "--robust-sigma"
+        check_plants(plant_rows(plants), flag)
     try:
         check_memory(len(variants), args.starts, 1 if plants is None else len(plants.K))
     except InputError as e:
