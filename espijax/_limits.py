@@ -67,6 +67,8 @@ RANGES: dict[str, Range] = {
     # the sampled controller and the testbed
     "rate": Range(1.0, 1e6, "Hz"),
     "seconds": Range(1e-3, 1e5, "s"),
+    "psd": Range(1e-30, 1e3, "W/Hz"),
+    "impact_peak": Range(1e-6, 1e6, "N m"),
     # the ±σ box of an identified plant
     "robust_sigma": Range(0.0, 100.0, "", open_lo=True),
     # the optimiser (a sweep config's optimizer table)

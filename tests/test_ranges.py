@@ -78,6 +78,18 @@ CLI_CASES = {
     "export --rate 1e12": (lambda t: ["export", *POINT, "--rate", "1e12", "--out", t / "x"], ["--rate", "1e+06] Hz"]),
     "export --rate 1e300": (lambda t: ["export", *POINT, "--rate", "1e300", "--out", t / "x"], ["outside the range"]),
     "evaluate --reference zeta=1e9": (lambda t: ["evaluate", *POINT, "--reference", "zeta=1e9"], ["--reference zeta"]),
+    "testbed --psd 1e308": (
+        lambda t: ["testbed", *POINT, "--signal", "noise", "--psd", "1e308", "--out", t / "x"],
+        ["--psd", "W/Hz"],
+    ),
+    "testbed --impact-peak 1e308": (
+        lambda t: ["testbed", *POINT, "--signal", "impact", "--impact-peak", "1e308", "--out", t / "x"],
+        ["--impact-peak", "N m"],
+    ),
+    "testbed --signal plant --seconds 1e-300": (
+        lambda t: ["testbed", "--signal", "plant", "--seconds", "1e-300", "--out", t / "x"],
+        ["--seconds"],
+    ),
     "--plant-range K=1e-300:400": (
         lambda t: ["optimize", "--variant", "1", "--plant-range", "K=1e-300:400:2"],
         ["--plant-range: plant 1 K"],

@@ -67,10 +67,10 @@ def run(args) -> int:
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
-    seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 32.0)
-    extra = {} if args.psd is None else {"psd": opt.positive("--psd", args.psd)}
+    seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 32.0)
+    extra = {} if args.psd is None else {"psd": opt.ranged("psd", "--psd", args.psd)}
     if args.signal == "impact":
-        extra |= {"impact_peak": opt.positive("--impact-peak", args.impact_peak)}
+        extra |= {"impact_peak": opt.ranged("impact_peak", "--impact-peak", args.impact_peak)}
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
@@ -97,10 +97,10 @@ def _plant_test(args) -> int:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
     plant, ref, weight, band = opt.physics(args)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
-    seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 30.0)
+    seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 30.0)
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
-    psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.positive("--psd", args.psd)
+    psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.ranged("psd", "--psd", args.psd)
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
     test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
     fh = io.StringIO(newline="")
