@@ -120,6 +120,11 @@ HOSTILE = {
         _set(("variants", 0, "distinct_optima", 0, "hinf"), "4"),
         "variants[0].distinct_optima[0].hinf",
     ),
+    "a distinct optimum claiming certified false": (
+        "optimize",
+        _set(("variants", 0, "distinct_optima", 0, "certified"), False),
+        "variants[0].distinct_optima[0].certified",
+    ),
     "band a string": ("evaluate", _set(("problem", "band_db"), "6"), "problem.band_db"),
     "5000 plants (optimize takes at most 4096)": (
         "robust",

@@ -243,6 +243,6 @@ def verify_points(points) -> list[Verdict]:
     """
     out = []
     for pt, proof in zip(points, prove_points(points), strict=True):
-        verdicts = check_point(pt.label, {**pt.implied, **pt.fields}, proof)
+        verdicts = check_point(pt.label, {**pt.fields, **pt.implied}, proof)  # a point's place is not overridden
         out += verdicts or [Verdict(pt.label, "claims", "undecided", "the point makes no claim to check: not proven")]
     return out

@@ -245,7 +245,12 @@ def _variant_result(r, path: str) -> None:
     if certified:
         _point(r, path, "optimum")
         for i, o in enumerate(_list(r.get("distinct_optima", []), _join(path, "distinct_optima"))):
-            _point(o, _join(_join(path, "distinct_optima"), i), "distinct optimum")
+            where = _join(_join(path, "distinct_optima"), i)
+            _point(o, where, "distinct optimum")
+            if o.get("certified", True) is not True:
+                _fail(
+                    _join(where, "certified"), "a distinct optimum is certified by its place in the result, got false"
+                )
     elif "params" in r:
         _fail(_join(path, "params"), "a result with certified false reports no optimum")
     li = r.get("least_infeasible")
