@@ -48,7 +48,7 @@ def docs(evaluate_doc):
     robust = {
         "schema_version": 2,
         "verb": "optimize",
-        "problem": ev["problem"],
+        "problem": ev["problem"] | {"plant_set_size": 1},
         "plants": [dict(plant)],
         "variants": [{"variant": 4, "robust": res, "nominal": res}],
     }
@@ -131,6 +131,11 @@ HOSTILE = {
         lambda d: d.__setitem__("plants", d["plants"] * 5000),
         "plants",
     ),
+    "a plant dropped from a robust document": (
+        "robust",
+        lambda d: d["plants"].append(dict(d["plants"][0])),  # 2 plants listed, plant_set_size 1
+        "problem.plant_set_size",
+    ),
     "a robust plant's K a list": ("robust", _set(("plants", 0, "K"), [374.0]), "plants[0].K"),
 }
 
@@ -174,3 +179,21 @@ def test_the_python_api_holds_a_document_to_its_schema(docs):
     with pytest.raises(InputError, match=r"^mine: variants\[0\]\.hinf: a number is needed, got a string$"):
         points_of(doc, "mine")
     assert len(points_of(docs["optimize"], "mine")) == 4  # two optima, each with its distinct optimum
+
+
+def test_a_sweeps_manifest_whose_config_was_edited_is_refused(tmp_path, capsys):
+    """A sweep's results are proven on its manifest's config: one edited behind its hash is refused."""
+    import tomllib
+
+    from espijax._sweep import parse_config
+
+    cfg = parse_config(tomllib.loads("variants = [1]\nstarts = 8\n"))
+    manifest = {"config_hash": cfg.digest(), "config": cfg.canonical()}
+    (tmp_path / "results.json").write_text(json.dumps({"config_hash": cfg.digest(), "results": []}))
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    code, out = verify(capsys, tmp_path / "results.json")
+    assert code == 2 and "no reported point" in out.err, out.err  # the genuine pair is read
+    manifest["config"]["band"] = 12.0
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    code, out = verify(capsys, tmp_path / "results.json")
+    assert code == 2 and "does not hash to its config_hash" in out.err, out.err

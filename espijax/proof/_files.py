@@ -6,6 +6,8 @@ sweep's config), the controller from the physical parameters the point prints.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import NamedTuple
 
@@ -101,6 +103,11 @@ def _nominal_siso(problem: ExactProblem) -> ExactProblem:
     return ExactProblem(problem.plants[:1], problem.ref, problem.weight, problem.band_db, None)
 
 
+def _digest(config: dict) -> str:
+    """A sweep config's hash, as the sweep computes it (`SweepConfig.digest`)."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
+
+
 def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None, dict]:
     """The document's verb and the document to traverse (a sweep's results with its manifest's config)."""
     verb = doc.get("verb") if isinstance(doc, dict) else None
@@ -110,6 +117,8 @@ def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None
         cfg = _get(sibling_manifest, "config", where)
         if doc.get("config_hash") != sibling_manifest.get("config_hash"):
             raise InputError(f"{where}: its config_hash is not its manifest.json's: the results of another sweep")
+        if not isinstance(cfg, dict) or _digest(cfg) != sibling_manifest.get("config_hash"):
+            raise InputError(f"{where}: its manifest.json's config does not hash to its config_hash (edited)")
         verb, doc = "sweep", {"config": cfg, "results": doc["results"], "problem": cfg}
     if verb not in ("evaluate", "optimize", "sweep"):
         raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})"[:300])

@@ -277,6 +277,12 @@ def check_result(doc, verb: str) -> None:
         robust = doc.get("plants") is not None
         if robust:
             _plants(doc["plants"], "plants")
+        expected = len(doc["plants"]) if robust else None
+        if "plant_set_size" in doc["problem"] and doc["problem"]["plant_set_size"] != expected:
+            size = doc["problem"]["plant_set_size"]
+            _fail(
+                "problem.plant_set_size", f"{size!r} is not the number of plants the document lists ({expected})"[:200]
+            )
         for i, entry in enumerate(variants):
             where = _join("variants", i)
             if robust:
