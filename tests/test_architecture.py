@@ -104,7 +104,18 @@ def test_import_espijax_loads_neither_matplotlib_nor_scipy_nor_optax():
 
 
 #: what the proof stage may import: the standard library and espijax's base modules, nothing of JAX
-PROOF_ALLOWED = {"__future__", "dataclasses", "decimal", "fractions", "functools", "json", "math", "pathlib", "typing"}
+PROOF_ALLOWED = {
+    "__future__",
+    "dataclasses",
+    "decimal",
+    "fractions",
+    "functools",
+    "hashlib",
+    "json",
+    "math",
+    "pathlib",
+    "typing",
+}
 
 
 #: the base modules the proof stage may import; each imports the standard library and `_errors` only
