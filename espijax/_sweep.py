@@ -41,10 +41,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ._config import config_number, config_table, read_toml
+from ._artefact import write_atomic
+from ._config import config_number, config_range, config_table, read_toml, shown
 from ._errors import ConfigError, InputError
 from ._json import dumps
+from ._limits import MAX_SEED, check_plants
 from ._random import fold_in, prng_key, split
+from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
 from ._robust import plant_rows, plant_set_from_table
 from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
 from .tuning import (
@@ -168,7 +171,7 @@ def _optimizer(table, free: bool) -> OptimizeConfig:
                 raise ConfigError(f"optimizer.name: expected 'adam' or 'lbfgs', got {v!r}")
             settings["optimizer"] = v
         else:
-            settings[k] = config_number(f"optimizer.{k}", v, _OPTIMIZER_KEYS[k])
+            settings[k] = config_range(f"optimizer.{k}", v, k, _OPTIMIZER_KEYS[k])  # `_limits.RANGES`
     return OptimizeConfig(free=free, **settings)
 
 
@@ -186,23 +189,30 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
     if starts // batch > MAX_BATCHES:
         raise ConfigError(f"starts: {starts // batch} batches of {batch}, more than {MAX_BATCHES}; raise batch_starts")
     seed = config_number("seed", data.get("seed", 0), int, positive=False)
+    if seed > MAX_SEED:
+        raise ConfigError(f"seed: must be at most {MAX_SEED} (2⁶³ - 1), got {shown(seed)}")
     param_set = data.get("param_set", "thesis")
     if param_set not in ("thesis", "free"):
         raise ConfigError(f"param_set: expected 'thesis' or 'free', got {param_set!r}")
     free = param_set == "free"
-    band = config_number("band", data.get("band", 6.0))
+    band = config_range("band", data.get("band", 6.0), "band")
 
-    def physics(key, cls, names, nonnegative=()):
+    def physics(key, cls, names):
         table = config_table(key, data.get(key, {}), names)
-        return cls(**{k: config_number(f"{key}.{k}", v, positive=k not in nonnegative) for k, v in table.items()})
+        return cls(**{k: config_range(f"{key}.{k}", v, k) for k, v in table.items()})  # `_limits.RANGES`
 
-    plant = physics("plant", Plant, PLANT_KEYS, DAMPERS)
+    plant = physics("plant", Plant, PLANT_KEYS)
     ref = physics("reference", Reference, ("Kv", "zeta"))
     weight = physics("weight", Weight, ("KN", "wc"))
 
     box = _box(data.get("box", {}), FREE_BOX if free else THESIS_BOX)
     optimizer = _optimizer(data.get("optimizer", {}), free)
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
+    if plants is not None:
+        try:
+            check_plants(plant_rows(plants), "plants")
+        except InputError as e:
+            raise ConfigError(str(e)) from None
     try:
         check_memory(len(variants), batch, 1 if plants is None else len(plants.K))
     except InputError as e:
@@ -224,8 +234,12 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
 
 
 def load_config(path: str) -> SweepConfig:
-    """`parse_config` of a TOML file."""
-    return parse_config(read_toml(path))
+    """`parse_config` of a TOML file; `ConfigError` names the file and the key."""
+    data = read_toml(path)
+    try:
+        return parse_config(data)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
 
 
 def _encode(c: Candidates) -> dict:
@@ -257,7 +271,7 @@ def _decode(d: dict) -> Candidates:
             certified=np.asarray(x["certified"], dtype=bool),
         )
 
-    return Candidates(
+    c = Candidates(
         z=_floats(d["z"]),
         cert=cert(d["cert"]),
         valid=np.asarray(d["valid"], dtype=bool),
@@ -265,6 +279,18 @@ def _decode(d: dict) -> Candidates:
         least_z=_floats(d["least_z"]),
         least_cert=cert(d["least_cert"]),
     )
+    _check_shapes(c)
+    return c
+
+
+def _check_shapes(c: Candidates) -> None:
+    """`ValueError` unless a decoded record's arrays agree: z (V, K, D), least_z (V, D), the rest (V, K) or (V,)."""
+    if c.z.ndim != 3 or c.least_z.shape != (c.z.shape[0], c.z.shape[2]):
+        raise ValueError("a record of another shape")
+    per_cluster = [c.valid, *c.cert]
+    per_variant = [c.feasible_starts, *c.least_cert]
+    if any(a.shape != c.z.shape[:2] for a in per_cluster) or any(a.shape != c.z.shape[:1] for a in per_variant):
+        raise ValueError("a record of another shape")
 
 
 def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
@@ -277,15 +303,15 @@ def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
     good = 0
     if not path.exists():
         return records, 0
-    data = path.read_bytes()
+    data = read_bytes(path, MAX_RECORDS_BYTES)  # a regular file, capped
     for line in data.splitlines(keepends=True):
         if not line.endswith(b"\n"):
             break
         try:
             rec = json.loads(line)
             records[int(rec["batch"])] = _decode(rec["candidates"])
-        except (ValueError, KeyError, TypeError):
-            break
+        except (ValueError, KeyError, TypeError, IndexError, AttributeError, OverflowError, RecursionError):
+            break  # not a record of this format: not complete
         good += len(line)
     return records, good
 
@@ -308,10 +334,10 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
     # first batch (a bad config found late, an interrupt) does not keep its folder from another config
     records, good = read_records(records_path)
     if manifest_path.exists() and records:
-        try:
-            old = json.loads(manifest_path.read_text())["config_hash"]
-        except (ValueError, KeyError):
-            raise ConfigError(f"{manifest_path}: unreadable manifest; use another --out") from None
+        manifest = read_json(manifest_path)
+        old = manifest.get("config_hash") if isinstance(manifest, dict) else None
+        if not isinstance(old, str):
+            raise ConfigError(f"{manifest_path}: not a sweep manifest (no config_hash string); use another --out")
         if old != digest:
             raise ConfigError(
                 f"{out} holds a sweep of another config (hash {old[:12]}, this config {digest[:12]}); "
@@ -319,9 +345,7 @@ def _open_folder(cfg: SweepConfig, out: Path, digest: str, writer: bool) -> dict
             )
     elif writer:
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "manifest.json.tmp"
-        tmp.write_text(dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
-        os.replace(tmp, manifest_path)
+        write_atomic(manifest_path, dumps({"config_hash": digest, "config": cfg.canonical()}, indent=2))
     if writer and records_path.exists() and records_path.stat().st_size != good:
         with open(records_path, "r+b") as fh:  # drop the partial line of a killed run
             fh.truncate(good)
@@ -377,9 +401,7 @@ def run_sweep(
     results = summarise(problems, variants, batches, cfg.starts, cfg.optimizer, k_probe, time.perf_counter() - t0)
     if writer:
         payload = {"config_hash": digest, "results": [r.to_json() for r in results]}
-        tmp = out / "results.json.tmp"
-        tmp.write_text(dumps(payload, indent=2))
-        os.replace(tmp, out / "results.json")
+        write_atomic(out / "results.json", dumps(payload, indent=2))
     return SweepOutcome(results, ran, resumed, time.perf_counter() - t0)
 
 

@@ -7,9 +7,12 @@ a time series, ``frf.csv`` (its H1 estimate, in the frequency-response format).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .._errors import InputError
+from .._limits import check_range
 from .._plot import bode, new_figure, save
 from ..identification import (
     HOLDS,
@@ -80,17 +83,29 @@ def run(args) -> int:
         if again:
             raise InputError(f"--fix: {sorted(again)[0]} given twice")
         fixed |= values
-    out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out)
+    # nothing is made before the input is accepted: the folder is tried here, made by the first write
+    out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out, create=False)
+    opt.not_an_input("--out", [out / n for n in ("plant.json", "frf.csv", "identify.png")], args)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
     result = identify(data, fit, fixed, method=args.method)
-    out.mkdir(parents=True, exist_ok=True)
+    unphysical = _outside_ranges(result.plant_json())
+    if unphysical:  # a plant.json every other verb would refuse is a failed fit, not a result
+        print(
+            f"espijax: identify: the fitted plant is outside the physical ranges ({unphysical}); "
+            "nothing written: check the data's units and columns",
+            file=sys.stderr,
+        )
+        return 1
     write_json(out / "plant.json", result.plant_json())
     files = [out / "plant.json"]
-    if info is not None:
-        files.append(write_frf_csv(out / "frf.csv", data))
-    files.append(_figure(data, result, out))
+    try:
+        if info is not None:
+            files.append(write_frf_csv(out / "frf.csv", data))
+        files.append(_figure(data, result, out))
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot write it ({e.strerror or type(e).__name__})") from None
     payload = versioned(
         "identify",
         {
@@ -132,6 +147,16 @@ def run(args) -> int:
     lines.append("files: " + ", ".join(str(f) for f in files))
     print("\n".join(lines))
     return 0
+
+
+def _outside_ranges(plant: dict) -> str | None:
+    """The first fitted value outside `espijax._limits.RANGES` (the ranges a plant file is read with), or None."""
+    for k in PLANT_KEYS:
+        try:
+            check_range(k, plant[k], k)
+        except InputError as e:
+            return str(e)
+    return None
 
 
 def _figure(data, result, out):

@@ -6,6 +6,7 @@ import math
 import sys
 
 from .._errors import InputError
+from .._limits import check_plants
 from .._robust import (
     load_plant_set,
     parse_plant_range,
@@ -95,7 +96,8 @@ def plant_set(args, nominal: Plant) -> Plant | None:
         if args.plant_file is None:
             raise InputError("--robust-sigma needs --plant-file (the standard errors of an identified plant)")
         plant, stderr = read_plant_file(args.plant_file)
-        return plant_grid(nominal, sigma_box(plant, stderr, opt.positive("--robust-sigma", args.robust_sigma)))
+        sigma = opt.ranged("robust_sigma", "--robust-sigma", args.robust_sigma)
+        return plant_grid(nominal, sigma_box(plant, stderr, sigma))
     if args.plant_set:
         plants = load_plant_set(args.plant_set, nominal)
         if len(plants.K) < 2:
@@ -133,11 +135,16 @@ def run(args) -> int:
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
     sensors = opt.noise_model_sensors(args)
     plants = plant_set(args, plant)
+    if plants is not None:  # every plant in the ranges of one plant (a ±σ box past M = 0 included)
+        flag = "--plant-set" if args.plant_set else "--plant-range" if args.plant_range else "--robust-sigma"
+        check_plants(plant_rows(plants), flag)
     try:
         check_memory(len(variants), args.starts, 1 if plants is None else len(plants.K))
     except InputError as e:
         raise InputError(f"--starts {args.starts}: {e}") from None
     out = None if args.out is None else opt.output_file("--out", args.out)
+    if out is not None:
+        opt.not_an_input("--out", [out], args)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
     common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
     echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)

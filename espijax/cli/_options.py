@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
+from .._limits import RANGES, check_range
 from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
@@ -78,7 +79,9 @@ def keyvals(
         if k in out:
             raise InputError(f"{option}: {k} given twice")
         value = number(f"{option} {k}", v)
-        if k in nonnegative:
+        if k in RANGES:  # the one table of ranges (`espijax._limits`)
+            out[k] = check_range(k, value, f"{option} {k}")
+        elif k in nonnegative:
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"{option} {k} must be non-negative and finite, got {v}")
             out[k] = value
@@ -87,9 +90,9 @@ def keyvals(
     return out
 
 
-#: the widest impedance band accepted [dB]: ±60 dB is a factor of 1000 in |Z/Z_V|, past which
-#: the constraint no longer shapes the loop
-MAX_BAND_DB = 60.0
+#: the widest impedance band accepted [dB] (`espijax._limits.RANGES`): ±60 dB is a factor of 1000 in
+#: |Z/Z_V|, past which the constraint no longer shapes the loop
+MAX_BAND_DB = RANGES["band"].hi
 
 
 def band(value: float) -> float:
@@ -98,6 +101,11 @@ def band(value: float) -> float:
     if value > MAX_BAND_DB:
         raise InputError(f"--band {value:g} dB is beyond ±{MAX_BAND_DB:g} dB, where the band no longer constrains Z")
     return value
+
+
+def ranged(name: str, option: str, value: float) -> float:
+    """``value`` of ``option`` in the range of quantity ``name`` (`espijax._limits.RANGES`), else `InputError`."""
+    return check_range(name, value, option)
 
 
 def seed(value: int) -> int:
@@ -129,7 +137,7 @@ def sensor_options(args, defaults: Sensors) -> Sensors:
     """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``
     (``defaults`` where one is not given), every value checked positive and finite."""
     values = {k: getattr(defaults, k) if getattr(args, k) is None else getattr(args, k) for k in SENSOR_FLAGS}
-    return Sensors(**{k: None if v is None else positive(SENSOR_FLAGS[k], v) for k, v in values.items()})
+    return Sensors(**{k: None if v is None else check_range(k, v, SENSOR_FLAGS[k]) for k, v in values.items()})
 
 
 def noise_model_sensors(args) -> Sensors | None:
@@ -174,6 +182,7 @@ def controller_from_args(
         k, v = (t.strip() for t in item.split("=", 1))
         if k in named:
             raise InputError(f"--param {k} given twice")
+        # no range: a controller past float64 (X=1e300) is a numerical failure of that point, exit 1
         named[k] = positive(f"--param {k}", number(f"--param {k}", v))
     free_only = {"Kq", "Dq", "Deta"}
     if param_set is None:
@@ -264,14 +273,33 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: the longest output path, and the longest name in it (Linux's PATH_MAX and NAME_MAX)
+MAX_PATH, MAX_NAME = 4096, 255
+
+
+def _output_path(option: str, path: str) -> Path:
+    """``path`` within `MAX_PATH` and `MAX_NAME` (a 100,000-character ``--out`` is refused, not an OSError)."""
+    size = len(os.fsencode(path))
+    if size > MAX_PATH:
+        raise InputError(f"{option}: a path of {size} bytes, longer than the limit of {MAX_PATH}")
+    longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
+    if longest > MAX_NAME:
+        raise InputError(f"{option}: a name of {longest} bytes in the path, longer than the limit of {MAX_NAME}")
+    return Path(path)
+
+
 def output_file(option: str, path: str) -> Path:
     """``path`` as a file this process can write, tried by writing before any work (an existing file is replaced).
 
     Trying is the only sure test: permission bits do not bind root, and folders such as /proc refuse files.
+    An existing ``path`` must be a regular file (``/dev/full`` or a FIFO is refused: the result is written
+    to a temporary file and renamed over it, which would replace the device).
     """
-    p = Path(path)
+    p = _output_path(option, path)
     if p.is_dir():
         raise InputError(f"{option} {path}: is a folder, not a file")
+    if p.exists() and not p.is_file():
+        raise InputError(f"{option} {path}: exists and is not a regular file")
     existed = p.exists()
     try:
         with open(p, "a"):
@@ -283,14 +311,23 @@ def output_file(option: str, path: str) -> Path:
     return p
 
 
-def output_folder(option: str, path: str) -> Path:
-    """``path`` as a folder this process can write into: created if missing, tried by writing before any work."""
-    p = Path(path)
+def output_folder(option: str, path: str, create: bool = True) -> Path:
+    """``path`` as a folder this process can write into, tried by writing before any work; a missing one is
+    created, or with ``create=False`` left to the writer (its nearest existing ancestor is tried instead,
+    so nothing is made before the input is accepted)."""
+    p = _output_path(option, path)
     if p.exists() and not p.is_dir():
         raise InputError(f"{option} {path}: exists and is not a folder")
+    probe_in = p
+    if not create:
+        while not probe_in.exists():
+            probe_in = probe_in.parent
+        if not probe_in.is_dir():
+            raise InputError(f"{option} {path}: {probe_in} is not a folder")
     try:
-        p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=p, prefix=".espijax-write-test-")
+        if create:
+            p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=probe_in, prefix=".espijax-write-test-")
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
@@ -306,11 +343,21 @@ def new_folder(base: str) -> Path:
     p, k = Path(base), 2
     while p.exists():
         p, k = Path(f"{base}-{k}"), k + 1
-    ancestor = p.parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    output_folder("--out", str(ancestor))
-    return p
+    return output_folder("--out", str(p), create=False)
+
+
+#: the arguments of a verb that name a file it reads
+INPUT_ARGS = ("data", "config", "file", "plant_file", "plant_set")
+
+
+def not_an_input(option: str, outputs, args) -> None:
+    """`InputError` if an output path is one of the files ``args`` reads (``optimize --plant-file p.json
+    --out p.json``; a time series named frf.csv in identify's ``--out``): an input is never overwritten."""
+    inputs = [getattr(args, name, None) for name in INPUT_ARGS]
+    inputs = [os.path.realpath(x) for x in inputs if isinstance(x, str)]
+    for out in outputs:
+        if os.path.realpath(out) in inputs:
+            raise InputError(f"{option}: {out} is an input of this command; it would be overwritten")
 
 
 def add_progress_option(p: argparse.ArgumentParser) -> None:

@@ -6,11 +6,12 @@ document alone and proves the printed point again in exact arithmetic.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 from .._errors import InputError
+from .._limits import CONTROLLER_MAGNITUDE, check_range
+from .._read import read_json
 from ..design import (
     Band,
     ComplementaryPeak,
@@ -145,7 +146,7 @@ def parse_values(problem: DesignProblem, items: list[str] | None) -> dict:
             k, v = (t.strip() for t in part.split("=", 1))
             if k in values:
                 raise InputError(f"--param: {k} given twice")
-            values[k] = opt.number(f"--param {k}", v)
+            values[k] = check_range(k, opt.number(f"--param {k}", v), f"--param {k}", CONTROLLER_MAGNITUDE)
     try:
         problem.theta(values)
     except InputError as e:
@@ -166,12 +167,9 @@ def run_evaluate(args) -> int:
 
 
 def design_document(path: str) -> dict | None:
-    """The JSON document at ``path`` if it is a design problem's result, else None (read it as the thesis's)."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError, RecursionError):
-        return None  # the thesis reader says what is wrong with the file
+    """The JSON document at ``path`` (`espijax._read`: a regular file, capped, shallow, no key twice) if
+    it is a design problem's result, else None (read it as the thesis's)."""
+    doc = read_json(path, label=path)
     return doc if isinstance(doc, dict) and doc.get("kind") == "design" else None
 
 
@@ -200,7 +198,8 @@ def verify_design(path: str, doc: dict) -> list[tuple[str, str, str]]:
     if not isinstance(values, dict):
         raise InputError(f"{path}: result.values: a table of parameter values is needed")
     for k in values:
-        _claim(values, f"{path}: result.values", k, float)
+        check_range(k, _claim(values, f"{path}: result.values", k, float), f"{path}: result.values.{k}",
+                    CONTROLLER_MAGNITUDE)  # fmt: skip
     stable, certified = (
         _claim(result, f"{path}: result", "stable", bool),
         _claim(result, f"{path}: result", "certified", bool),

@@ -6,6 +6,7 @@ numbers with `fmt`.
 
 from __future__ import annotations
 
+import io
 import math
 import sys
 import time
@@ -14,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._artefact import write_atomic
+from .._errors import InputError
 from .._json import dumps
 from .._plot import db, new_figure
 from ..model import PLANT_KEYS, TABLE_4_1, Variant, merged_params
@@ -101,9 +104,22 @@ def print_json(payload) -> None:
     print(dumps(payload))
 
 
+def write_file(path: str | Path, text: str) -> Path:
+    """``text`` in ``path``, atomically (`write_atomic`: a failed write leaves the earlier file as it was);
+    a failure is an `InputError` naming the path (exit 2), the folder made first where missing."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, text)
+    except OSError as e:
+        why = e.strerror or type(e).__name__
+        raise InputError(f"{path}: cannot write it ({why}); an earlier file is kept") from None
+    return path
+
+
 def write_json(path: str | Path, payload) -> None:
-    """``payload`` as indented JSON in ``path``."""
-    Path(path).write_text(dumps(payload, indent=2))
+    """``payload`` as indented JSON in ``path`` (`write_file`)."""
+    write_file(path, dumps(payload, indent=2))
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:
@@ -195,7 +211,9 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
         )
     csv = out / "frf.csv"
     header = "omega_rad_s,h1_db,h1_phase_deg,coherence,sampled_db,miso_db,siso_db"
-    np.savetxt(csv, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
+    text = io.StringIO()
+    np.savetxt(text, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
+    write_file(csv, text.getvalue())
     name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
     fig, (ax, axc) = new_figure(2, 1, figsize=(7.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     w = est.omega[1:]
@@ -216,7 +234,7 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
     png = out / "frf.png"
     fig.savefig(png, dpi=110)
     js = out / "summary.json"
-    js.write_text(dumps(summary, indent=2))
+    write_json(js, summary)
     return [csv, png, js]
 
 

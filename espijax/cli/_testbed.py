@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 
 from .._errors import InputError
 from ..model import merged_params
@@ -18,7 +19,16 @@ from ..testbed import (
     summarise_experiment,
 )
 from . import _options as opt
-from ._render import echo_lines, print_json, problem_echo, progress_printer, testbed_lines, versioned, write_experiment
+from ._render import (
+    echo_lines,
+    print_json,
+    problem_echo,
+    progress_printer,
+    testbed_lines,
+    versioned,
+    write_experiment,
+    write_file,
+)
 
 
 def add_parser(sub) -> None:
@@ -66,11 +76,11 @@ def run(args) -> int:
         raise InputError("--variant is required for the noise and impact tests")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
-    rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
-    seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 32.0)
-    extra = {} if args.psd is None else {"psd": opt.positive("--psd", args.psd)}
+    rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
+    seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 32.0)
+    extra = {} if args.psd is None else {"psd": opt.ranged("psd", "--psd", args.psd)}
     if args.signal == "impact":
-        extra |= {"impact_peak": opt.positive("--impact-peak", args.impact_peak)}
+        extra |= {"impact_peak": opt.ranged("impact_peak", "--impact-peak", args.impact_peak)}
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
@@ -96,19 +106,18 @@ def _plant_test(args) -> int:
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
     plant, ref, weight, band = opt.physics(args)
-    rate = opt.positive("--rate", args.rate if args.rate is not None else RATE)
-    seconds = opt.positive("--seconds", args.seconds if args.seconds is not None else 30.0)
+    rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
+    seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 30.0)
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
-    psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.positive("--psd", args.psd)
+    psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.ranged("psd", "--psd", args.psd)
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
     test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "plant_test.csv"
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time_s", "u", "q", "theta"])
-        w.writerows([repr(float(v)) for v in row] for row in zip(test.time, test.u, test.q, test.theta, strict=True))
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(["time_s", "u", "q", "theta"])
+    w.writerows([repr(float(v)) for v in row] for row in zip(test.time, test.u, test.q, test.theta, strict=True))
+    path = write_file(out / "plant_test.csv", fh.getvalue())  # atomically; the folder made here
     echo = problem_echo(plant, ref, weight, band, None)
     summary = {
         "signal": "plant",

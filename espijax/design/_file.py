@@ -47,6 +47,7 @@ import numpy as np
 
 from .._config import config_number, config_table, read_toml
 from .._errors import ConfigError, InputError
+from .._limits import check_range
 from ..response import THESIS_GRID
 from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
 from ._espi import EspiBlock
@@ -121,6 +122,13 @@ def _numbers(where: str, value, positive=False) -> list[float]:
             for i, x in enumerate(value)]  # fmt: skip
 
 
+def _ranged(name: str, value, where: str) -> float:
+    try:
+        return check_range(name, value, where)
+    except InputError as e:
+        raise ConfigError(str(e)) from None
+
+
 def _real(where: str, x) -> float:
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
         raise ConfigError(f"{where}: expected a finite number, got {x!r}")
@@ -140,8 +148,9 @@ def _plant(doc: dict, where: str):
     t = config_table(where, doc, ("kind",) + _PLANTS[kind])
     args = {k: v for k, v in t.items() if k != "kind"}
     if kind in ("flexible_joint", "rigid_joint"):
-        nonneg = ("dK", "dtheta", "dq", "d")
-        vals = {k: config_number(f"{where}.{k}", v, positive=k not in nonneg) for k, v in args.items()}
+        # the joint's quantities in the range table's ranges (J as an inertia, d as a damper)
+        same = {"J": "M", "d": "dq"}
+        vals = {k: _ranged(same.get(k, k), v, f"{where}.{k}") for k, v in args.items()}
         return (flexible_joint if kind == "flexible_joint" else rigid_joint)(**vals)
     if kind == "mass_chain":
         return mass_chain(*(

@@ -6,13 +6,16 @@ sweep's config), the controller from the physical parameters the point prints.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
+from .._read import read_json
 from ._claims import proof_json, prove_points
 from ._prove import ExactProblem, PointProof
+from ._schema import check_result
 
 
 class ResultPoint(NamedTuple):
@@ -100,12 +103,41 @@ def _nominal_siso(problem: ExactProblem) -> ExactProblem:
     return ExactProblem(problem.plants[:1], problem.ref, problem.weight, problem.band_db, None)
 
 
-def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
-    """Every reported point of a result document (see the module docstring)."""
+def _digest(config: dict) -> str:
+    """A sweep config's hash, as the sweep computes it (`SweepConfig.digest`)."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
+
+
+def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None, dict]:
+    """The document's verb and the document to traverse (a sweep's results with its manifest's config)."""
     verb = doc.get("verb") if isinstance(doc, dict) else None
     if verb is None and isinstance(doc, dict) and "results" in doc and sibling_manifest is not None:
+        if not isinstance(sibling_manifest, dict):
+            raise InputError(f"{where}: its manifest.json is not an object")
         cfg = _get(sibling_manifest, "config", where)
+        if doc.get("config_hash") != sibling_manifest.get("config_hash"):
+            raise InputError(f"{where}: its config_hash is not its manifest.json's: the results of another sweep")
+        if not isinstance(cfg, dict) or _digest(cfg) != sibling_manifest.get("config_hash"):
+            raise InputError(f"{where}: its manifest.json's config does not hash to its config_hash (edited)")
         verb, doc = "sweep", {"config": cfg, "results": doc["results"], "problem": cfg}
+    if verb not in ("evaluate", "optimize", "sweep"):
+        raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})"[:300])
+    return verb, doc
+
+
+def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
+    """Every reported point of a result document (see the module docstring), after the document
+    is held to its verb's schema (`check_result`): `InputError` names ``where`` and the field."""
+    verb, doc = _verb_of(doc, sibling_manifest, where)
+    try:
+        check_result(doc, verb)
+    except InputError as e:
+        raise InputError(f"{where}: {e}") from None
+    return _points(doc, verb, where)
+
+
+def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
+    """The points of a document of ``verb`` (its shape checked, or espijax's own output)."""
     if verb == "evaluate":
         echo = _get(doc, "problem", where)
         v = _variant(doc, where)
@@ -129,31 +161,21 @@ def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> li
         for r in _get(doc, "variants", where):
             pts += _result_points(f"ESπ{_variant(r, where)}", r, nominal, where)
         return pts
-    if verb == "sweep":
-        cfg = _get(doc, "config", where)
-        prob = _problem(cfg, where, plants=cfg.get("plants"))
-        pts = []
-        for r in _get(doc, "results", where):
-            pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
-        return pts
-    raise InputError(f"{where}: not an optimize, evaluate or sweep result (verb {verb!r})")
+    cfg = _get(doc, "config", where)
+    prob = _problem(cfg, where, plants=cfg.get("plants"))
+    pts = []
+    for r in _get(doc, "results", where):
+        pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
+    return pts
 
 
 def read_points(path: str) -> list[ResultPoint]:
     """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(f"{path}: not a readable JSON file ({type(e).__name__})") from None
+    doc = read_json(p, label=path)  # a regular file, capped, shallow, no key twice
     manifest = None
     if isinstance(doc, dict) and "verb" not in doc and (p.parent / "manifest.json").exists():
-        try:
-            manifest = json.loads((p.parent / "manifest.json").read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError):
-            raise InputError(f"{p.parent / 'manifest.json'}: not a readable JSON file") from None
+        manifest = read_json(p.parent / "manifest.json")
     pts = points_of(doc, path, manifest)
     if not pts:
         raise InputError(f"{path}: no reported point to verify")
@@ -163,7 +185,8 @@ def read_points(path: str) -> list[ResultPoint]:
 def attach_proofs(doc: dict) -> list[tuple[ResultPoint, PointProof]]:
     """Prove every reported point of a document a verb is about to write, and write each
     point's ``proof`` block into it (the same traversal `espijax verify` reads back)."""
-    points = points_of(doc, "output")
+    verb, doc = _verb_of(doc, None, "output")
+    points = _points(doc, verb, "output")
     proofs = prove_points(points)
     for pt, proof in zip(points, proofs, strict=True):
         pt.fields["proof"] = proof_json(proof)
