@@ -84,9 +84,10 @@ RANGES: dict[str, Range] = {
     "signal": Range(-1e12, 1e12, ""),
 }
 
-#: a controller parameter of a result `verify` reads: 0 or |x| in this range (past it one exact proof takes
-#: minutes: Kq = 1e300 with Dq = 1e-300 took 48 s)
-CONTROLLER_MAGNITUDE = Range(1e-12, 1e12, "", zero=True)
+#: a controller parameter of a result `verify` reads: 0 or |x| in this range. Past it one exact proof
+#: takes tens of seconds to minutes (Kq = 1e300 with Dq = 1e-300: 48 s; 1e150 with 1e-150: 19 s); within
+#: it evaluate's documents of extreme points (m/M = 1e100, whose figures float64 cannot compute) still verify
+CONTROLLER_MAGNITUDE = Range(1e-100, 1e100, "", zero=True)
 #: the most plants of a plant set (optimize, sweep, verify)
 MAX_PLANTS = 4096
 #: the largest seed (`jax.random.PRNGKey` and numpy's generator take 64-bit integers)

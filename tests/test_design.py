@@ -522,3 +522,61 @@ def test_espi_block_is_the_miso_loop(variant, sensing):
 def test_espi_block_refuses_an_improper_or_bad_law(kwargs, match):
     with pytest.raises(ej.InputError, match=match):
         ej.EspiBlock(**kwargs)
+
+
+def _robust(springs, band_db=6.0):
+    joint = dict(dK=0.8, dtheta=0.3, dq=0.05)
+    plants = [ej.flexible_joint(K=k, **joint) for k in springs]
+    goals = (
+        ej.PeakGain((("n_theta", "u"), ("tau_ext", "u")), weights=(W_N, None)),
+        ej.Band(("tau_ext", "q"), _ref_band(), grid=np.logspace(-1, 3, 25), lower=-band_db, upper=band_db),
+        ej.SensitivityPeak(2.0),
+    )
+    ctrl = (ej.Feedback(ej.PID(), measure="theta"),)
+    pid = tuple(ej.Param(n) for n in ("kp", "ki", "kd", "tf"))
+    return ej.DesignProblem(plants[0], ctrl, pid, goals, plants=tuple(plants[1:])), [
+        ej.DesignProblem(p, ctrl, pid, goals) for p in plants
+    ]
+
+
+def test_a_plant_set_is_its_worst_plant_certified_and_proven():
+    """Robust goals on a plant set equal the worst of the single-plant problems at the same point, in
+    the certificate and in the proof; a goal missed on one plant is missed by the set."""
+    values = {"kp": 147.371, "ki": 3.68447, "kd": 25.416, "tf": 0.00290182}
+    robust, singles = _robust([374.0, 300.0, 450.0])
+    cert = ej.certify_design(robust, values)
+    each = [ej.certify_design(p, values) for p in singles]
+    # the set's program batches the plants (one vmapped evaluation): a plant's figures may round in another
+    # order than alone, a few ulps
+    for name in ("peak", "M_S"):
+        np.testing.assert_allclose(
+            cert["goals"][name]["value"], max(c["goals"][name]["value"] for c in each), rtol=1e-14
+        )
+        np.testing.assert_allclose(
+            cert["goals"][name]["per_plant"], [c["goals"][name]["value"] for c in each], rtol=1e-14
+        )
+    worst_band = max(c["goals"]["band"]["grid_excess_db"] for c in each)
+    np.testing.assert_allclose(cert["goals"]["band"]["grid_excess_db"], worst_band, rtol=1e-12)
+    assert cert["certified"] == all(c["certified"] for c in each)
+    proof = ej.prove_design(robust.description(), values)
+    singles_proof = [ej.prove_design(p.description(), values) for p in singles]
+    lo = max(p.goals[0].enclosure[0] for p in singles_proof)  # exact: the worst plant's bound, bit for bit
+    assert proof.goals[0].enclosure[0] == lo and proof.stable
+    # a ±1 dB band: met on some plants of the set, not on all
+    tight, tight_singles = _robust([374.0, 300.0, 450.0], band_db=1.0)
+    met = [ej.certify_design(p, values)["goals"]["band"]["met"] for p in tight_singles]
+    assert any(met) != all(met) or not any(met)
+    assert ej.certify_design(tight, values)["goals"]["band"]["met"] is False
+    band = {g.name: g for g in ej.prove_design(tight.description(), values).goals}["band"]
+    assert band.met is False and band.detail.startswith("plant ")
+
+
+def test_a_plant_set_must_share_the_plant_s_signals():
+    with pytest.raises(ej.InputError, match="inputs and outputs"):
+        ej.DesignProblem(
+            ej.flexible_joint(),
+            (ej.Feedback(ej.Gain(), measure="q"),),
+            (ej.Param("k"),),
+            (ej.PeakGain((("tau_ext", "u"),)),),
+            plants=(ej.rigid_joint(),),
+        )

@@ -20,6 +20,9 @@ One table per part, keys named as the control engineering they describe::
     channels = [["n_theta", "u"], ["tau_ext", "u"]]
     weights = [{num = [150], den = [1, 300, 3e4, 1e6]}, "none"]
 
+    [[plant_set]]                 # optional, robust tuning: each table changes keys of [plant]
+    K = 350.0
+
     [tune]                        # optional: starts, seed, steps, learning_rate
     starts = 16
 
@@ -47,7 +50,7 @@ import numpy as np
 
 from .._config import config_number, config_table, read_toml
 from .._errors import ConfigError, InputError
-from .._limits import check_range
+from .._limits import MAX_PLANTS, check_range
 from ..response import THESIS_GRID
 from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
 from ._espi import EspiBlock
@@ -327,10 +330,16 @@ def _goal(doc: dict, where: str):
 
 def problem_from_dict(doc: dict, where: str = "problem") -> DesignProblem:
     """A `DesignProblem` from the problem file's tables (module docstring); `ConfigError` names the key."""
-    t = config_table(where, doc, ("plant", "controller", "params", "goal", "tune", "actuator"))
+    t = config_table(where, doc, ("plant", "plant_set", "controller", "params", "goal", "tune", "actuator"))
     if not isinstance(t.get("plant"), dict):
         raise ConfigError(f"{where}.plant: a [plant] table is needed")
     plant = _plant(t["plant"], f"{where}.plant")
+    others = t.get("plant_set", [])
+    if not isinstance(others, list) or not all(isinstance(x, dict) for x in others):
+        raise ConfigError(f"{where}.plant_set: expected [[plant_set]] tables (each changes keys of [plant])")
+    if len(others) + 1 > MAX_PLANTS:
+        raise ConfigError(f"{where}.plant_set: at most {MAX_PLANTS - 1} further plants, got {len(others)}")
+    plants = tuple(_plant(t["plant"] | x, f"{where}.plant_set[{i}]") for i, x in enumerate(others))
     for key, what in (("controller", "[[controller]]"), ("goal", "[[goal]]")):
         if not isinstance(t.get(key), list) or not t[key]:
             raise ConfigError(f"{where}.{key}: at least one {what} table is needed")
@@ -341,7 +350,7 @@ def problem_from_dict(doc: dict, where: str = "problem") -> DesignProblem:
     params = tuple(_named(lambda v, w, k=k: _param(k, v, w), v, f"{where}.params.{k}") for k, v in params.items())
     goals = tuple(_named(_goal, g, f"{where}.goal[{i}]") for i, g in enumerate(t["goal"]))
     try:
-        return DesignProblem(plant, controller, params, goals, str(t.get("actuator", "u")))
+        return DesignProblem(plant, controller, params, goals, str(t.get("actuator", "u")), plants)
     except InputError as e:
         raise ConfigError(f"{where}: {e}") from None
 

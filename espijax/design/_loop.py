@@ -52,8 +52,11 @@ class LoopStructure(NamedTuple):
     order: int
 
 
-def loop_structure(plant: LTI, controller: tuple[Feedback, ...], actuator: str = "u") -> LoopStructure:
-    """The names of a loop's channels (module docstring); `InputError` for an unknown signal name."""
+def loop_structure(
+    plant: LTI, controller: tuple[Feedback, ...], actuator: str = "u", plant_order: int | None = None
+) -> LoopStructure:
+    """The names of a loop's channels (module docstring); `InputError` for an unknown signal name.
+    ``plant_order``: the largest order of a plant set (default the plant's)."""
     plant.input_index(actuator)
     measured = []
     for f in controller:
@@ -68,7 +71,7 @@ def loop_structure(plant: LTI, controller: tuple[Feedback, ...], actuator: str =
     clash = set(inputs) & set(signals)
     if clash or len(set(inputs)) != len(inputs) or len(set(signals)) != len(signals):
         raise InputError(f"loop: signal names must be unique; {', '.join(sorted(clash)) or 'a name'} is used twice")
-    order = plant.order + sum(f.block.order for f in controller)
+    order = (plant.order if plant_order is None else plant_order) + sum(f.block.order for f in controller)
     return LoopStructure(inputs, signals, actuator, tuple(measured), order)
 
 
@@ -91,10 +94,11 @@ def _floats(p, length: int) -> np.ndarray:
     return out
 
 
-def plant_data(plant: LTI, structure: LoopStructure) -> PlantPolynomials:
-    """`PlantPolynomials` of a plant for a loop structure, from the exact polynomials."""
+def plant_data(plant: LTI, structure: LoopStructure, length: int | None = None) -> PlantPolynomials:
+    """`PlantPolynomials` of a plant for a loop structure, from the exact polynomials, padded to
+    ``length`` (default the plant's order + 1; a plant set pads to its largest)."""
     d, N = plant_polynomials(plant.A.tolist(), plant.B.tolist(), plant.C.tolist(), plant.D.tolist())
-    L = plant.order + 1
+    L = plant.order + 1 if length is None else length
     iu = plant.input_index(structure.actuator)
     dist = [plant.input_index(x) for x in plant.inputs if x != structure.actuator]
     meas = [plant.output_index(y) for y in structure.measured]
@@ -125,13 +129,14 @@ class DesignLoop(NamedTuple):
     chi: Array
 
     def channel(self, structure: LoopStructure, inp: str, sig: str) -> Rational:
-        """The transfer function from exogenous input ``inp`` to signal ``sig``."""
+        """The transfer function from exogenous input ``inp`` to signal ``sig`` (of each plant of a
+        loop stacked over a plant set)."""
         if inp not in structure.inputs:
             raise InputError(f"channel: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
         if sig not in structure.signals:
             raise InputError(f"channel: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
         i, j = structure.signals.index(sig), structure.inputs.index(inp)
-        return Rational(self.numerators[i, j], self.chi)
+        return Rational(self.numerators[..., i, j, :], self.chi)
 
 
 def _ascending(coeffs, length: int) -> Array:

@@ -18,11 +18,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._limits import MAX_PLANTS
 from ..model import Rational, poly
 from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
 from ._blocks import Feedback, Param
 from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, peak_goal
-from ._loop import DesignLoop, LoopStructure, interconnect, loop_structure, plant_data
+from ._loop import DesignLoop, LoopStructure, PlantPolynomials, interconnect, loop_structure, plant_data
 from ._lti import LTI, as_lti
 
 Array = jax.Array
@@ -33,13 +34,18 @@ __all__ = ["DesignCertificate", "DesignProblem", "certify_design", "design_loop"
 @dataclass(frozen=True, eq=False)
 class DesignProblem:
     """Plant, controller (a tuple of `Feedback`), parameters (`Param`, one per block parameter)
-    and goals; ``actuator`` names the plant input the controller drives."""
+    and goals; ``actuator`` names the plant input the controller drives.
+
+    ``plants``: further plants of the same signals (robust tuning): every goal is then evaluated on
+    the plant and each of them, a soft goal by its worst case, a hard goal on every plant.
+    """
 
     plant: LTI
     controller: tuple[Feedback, ...]
     params: tuple[Param, ...]
     goals: tuple
     actuator: str = "u"
+    plants: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "plant", as_lti(self.plant))
@@ -49,7 +55,15 @@ class DesignProblem:
         for f in self.controller:
             if not isinstance(f, Feedback):
                 raise InputError(f"design: the controller is a tuple of Feedback(block, measure, reference), got {f!r}")
-        structure = loop_structure(self.plant, self.controller, self.actuator)
+        plants = tuple(as_lti(p) for p in self.plants)
+        if len(plants) + 1 > MAX_PLANTS:
+            raise InputError(f"design: a plant set of at most {MAX_PLANTS} plants, got {len(plants) + 1}")
+        for i, p in enumerate(plants):
+            if (p.inputs, p.outputs) != (self.plant.inputs, self.plant.outputs):
+                raise InputError(f"design: plants[{i}] must have the plant's inputs and outputs, in its order")
+        object.__setattr__(self, "plants", plants)
+        every = (self.plant, *plants)
+        structure = loop_structure(self.plant, self.controller, self.actuator, max(p.order for p in every))
         object.__setattr__(self, "structure", structure)
         used = [x for f in self.controller for x in f.block.params]
         names = [p.name for p in self.params]
@@ -66,7 +80,9 @@ class DesignProblem:
             raise InputError("design: at least one soft PeakGain goal (the objective) is needed")
         if len({g.name for g in self.goals}) != len(self.goals):
             raise InputError("design: goal names must be unique (give each goal its own name=...)")
-        object.__setattr__(self, "plant_polynomials", plant_data(self.plant, structure))
+        length = max(p.order for p in every) + 1
+        data = [plant_data(p, structure, length) for p in every]
+        object.__setattr__(self, "plant_polynomials", PlantPolynomials(*(np.stack(x) for x in zip(*data, strict=True))))
 
     @property
     def free(self) -> tuple[Param, ...]:
@@ -94,9 +110,16 @@ class DesignProblem:
         """The problem as plain data (floats, names, and each block's operator-only ``realise``):
         what the exact proof (`espijax.prove_design`) reads, never the float arithmetic."""
         s = self.structure
+        plain = lambda p: (
+            {k: getattr(p, k).tolist() for k in "ABCD"}
+            | {  # noqa: E731
+                "inputs": list(p.inputs),
+                "outputs": list(p.outputs),
+            }
+        )
         return {
-            "plant": {k: getattr(self.plant, k).tolist() for k in "ABCD"}
-            | {"inputs": list(self.plant.inputs), "outputs": list(self.plant.outputs)},
+            "plant": plain(self.plant),
+            "plants": [plain(p) for p in self.plants],
             "actuator": self.actuator,
             "measured": list(s.measured),
             "inputs": list(s.inputs),
@@ -148,10 +171,18 @@ def _check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
         raise InputError(f"design: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
 
 
-def design_loop(problem: DesignProblem, z: Array | Mapping) -> DesignLoop:
-    """The closed loop at decision vector z (traced or not), or at parameter values by name."""
+def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = False) -> DesignLoop:
+    """The closed loop at decision vector z (traced or not), or at parameter values by name: on the
+    plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P)."""
     theta = problem.theta(z) if isinstance(z, Mapping) else problem.values(z)
-    return interconnect(problem.plant_polynomials, problem.controller, theta, problem.structure)
+    loops = plant_loops(problem, theta)
+    return loops if every_plant else jax.tree.map(lambda x: x[0], loops)
+
+
+def plant_loops(problem: DesignProblem, theta: dict) -> DesignLoop:
+    """The loop on every plant (leading axis P) at parameter values θ (traced or not)."""
+    one = lambda pp: interconnect(pp, problem.controller, theta, problem.structure)  # noqa: E731
+    return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
 
 
 def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Rational:
@@ -183,27 +214,32 @@ class DesignCertificate(dict):
 
 
 def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
-    """Every exact figure's arrays at θ (params order), traced: one compiled program per problem."""
+    """Every exact figure's arrays at θ (params order) on every plant (leading axis P), traced: one
+    compiled program per problem."""
     named = dict(zip((p.name for p in problem.params), theta, strict=True))
-    loop = interconnect(problem.plant_polynomials, problem.controller, named, problem.structure)
-    out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
-    for g in problem.goals:
-        pk = peak_goal(g)
-        if pk is not None:
-            row = goal_row(problem, loop, pk)
-            out[g.name] = hinf_norm(row.num, row.den)
-        elif isinstance(g, Band):
-            ratio = band_ratio(problem, loop, g)
-            fig = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
-            if g.interval is not None:
-                fig["up"] = peak_gain(ratio.num, ratio.den, *g.interval).value
-                fig["down"] = peak_gain(ratio.den, ratio.num, *g.interval).value
-            out[g.name] = fig
-        elif isinstance(g, DecayRate | PoleDamping):
-            out[g.name] = poly.roots(loop.chi)
-        else:
-            raise InputError(f"design: unknown goal {g!r}")
-    return out
+
+    def one(pp):
+        loop = interconnect(pp, problem.controller, named, problem.structure)
+        out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
+        for g in problem.goals:
+            pk = peak_goal(g)
+            if pk is not None:
+                row = goal_row(problem, loop, pk)
+                out[g.name] = hinf_norm(row.num, row.den)
+            elif isinstance(g, Band):
+                ratio = band_ratio(problem, loop, g)
+                fig = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
+                if g.interval is not None:
+                    fig["up"] = peak_gain(ratio.num, ratio.den, *g.interval).value
+                    fig["down"] = peak_gain(ratio.den, ratio.num, *g.interval).value
+                out[g.name] = fig
+            elif isinstance(g, DecayRate | PoleDamping):
+                out[g.name] = poly.roots(loop.chi)
+            else:
+                raise InputError(f"design: unknown goal {g!r}")
+        return out
+
+    return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
 
 
 def _compiled_figures(problem: DesignProblem):
@@ -215,17 +251,20 @@ def _compiled_figures(problem: DesignProblem):
 
 
 def _peak_figure(goal: PeakGain, pk) -> dict:
-    value = float(pk.value)
+    values = np.asarray(pk.value).reshape(-1)
+    worst = int(np.argmax(np.where(np.isnan(values), np.inf, values)))  # the worst plant (NaN: never better)
+    value = float(values[worst])
     met = None if goal.bound is None else bool(value <= goal.bound)
-    return {"value": value, "frequency": float(pk.frequency), "bound": goal.bound, "met": met}
+    out = {"value": value, "frequency": float(np.asarray(pk.frequency).reshape(-1)[worst]), "bound": goal.bound}
+    return out | {"met": met} | ({"per_plant": values.tolist()} if values.size > 1 else {})
 
 
 def _band_figure(goal: Band, raw: dict) -> dict:
-    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))
+    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))  # (P, n)
     excess = float(np.max(np.maximum(r - goal.upper, goal.lower - r)))
     out = {"grid_excess_db": excess, "met": bool(excess <= 0)}
     if goal.interval is not None:
-        up, down = float(raw["up"]), float(raw["down"])
+        up, down = float(np.max(raw["up"])), float(np.max(raw["down"]))
         cont = max(20 * np.log10(up) - goal.upper[0], goal.lower[0] + 20 * np.log10(down))
         out["interval_excess_db"] = float(cont)
         out["met"] = out["met"] and bool(cont <= 0)
@@ -257,7 +296,7 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
     raw = _compiled_figures(problem)(np.array([theta[p.name] for p in problem.params], dtype=np.float64))
     chi = np.asarray(raw["chi"])
     # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
-    stable = bool(raw["hurwitz"]) and bool(np.all(np.isfinite(chi))) and chi[-1] != 0
+    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
     goals, objective, hard_ok = {}, 0.0, True
     for g in problem.goals:
         pk = peak_goal(g)

@@ -60,13 +60,9 @@ def _barrier(chi: Array, omega_ref: float) -> Array:
     return jnp.where(inside, -jnp.sum(logs), 1e3)
 
 
-def design_surrogate(
-    problem: DesignProblem, z: Array, grid=DESIGN_GRID, tau=0.02, tau_c=0.2, rho=10.0, delta=0.02, beta=1e-4
-) -> Array:
-    """The penalised smooth surrogate of z (module docstring); scalar, differentiable."""
-    loop = design_loop(problem, z)
-    omega = jnp.asarray(grid)
-    soft, penalty = [], 0.0
+def _plant_terms(problem: DesignProblem, loop, omega: Array, omega_ref: float) -> tuple[Array, list, Array]:
+    """One plant's surrogate terms: the soft goals' log gains, each hard goal's excesses, the barrier."""
+    soft, excesses = [], []
     for g in problem.goals:
         pk = peak_goal(g)
         if pk is not None:
@@ -74,23 +70,31 @@ def design_surrogate(
             if not pk.hard:
                 soft.append(lg)
                 continue
-            excess = _DB * (lg - math.log(pk.bound))
+            excesses.append(_DB * (lg - math.log(pk.bound)))
         elif isinstance(g, Band):
             r = _DB * jnp.log(jnp.abs(freqresp(band_ratio(problem, loop, g), jnp.asarray(g.grid))))
-            excess = jnp.concatenate([r - g.upper, g.lower - r])
+            excesses.append(jnp.concatenate([r - g.upper, g.lower - r]))
         elif isinstance(g, PoleDamping):
             roots, valid = poly.roots(loop.chi)
             zeta = jnp.where(valid & (jnp.abs(roots.imag) > 0), -roots.real / jnp.abs(roots), 1.0)
-            excess = 10.0 * (g.min_zeta - zeta)
+            excesses.append(10.0 * (g.min_zeta - zeta))
         elif isinstance(g, DecayRate):
             roots, valid = poly.roots(loop.chi)
-            excess = jnp.where(valid, (roots.real + g.min_rate) / g.min_rate, -1.0)
-        else:
-            continue
-        penalty = penalty + rho * jnp.maximum(_soft_max(excess, tau_c) + delta, 0.0) ** 2
-    objective = _soft_max(jnp.concatenate(soft), tau)
+            excesses.append(jnp.where(valid, (roots.real + g.min_rate) / g.min_rate, -1.0))
+    return jnp.concatenate(soft), excesses, _barrier(loop.chi, omega_ref)
+
+
+def design_surrogate(
+    problem: DesignProblem, z: Array, grid=DESIGN_GRID, tau=0.02, tau_c=0.2, rho=10.0, delta=0.02, beta=1e-4
+) -> Array:
+    """The penalised smooth surrogate of z (module docstring); scalar, differentiable. With a plant
+    set every soft-max runs over all (plant, ω) pairs and the barrier is summed over the plants."""
+    loops = design_loop(problem, z, every_plant=True)
+    omega = jnp.asarray(grid)
     omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
-    return objective + penalty + beta * _barrier(loop.chi, omega_ref)
+    soft, excesses, barrier = jax.vmap(lambda lp: _plant_terms(problem, lp, omega, omega_ref))(loops)
+    penalty = sum(rho * jnp.maximum(_soft_max(e, tau_c) + delta, 0.0) ** 2 for e in excesses)
+    return _soft_max(soft, tau) + penalty + beta * jnp.sum(barrier)
 
 
 @dataclass(frozen=True)

@@ -285,7 +285,29 @@ def _shifted(p: Poly, a: Fraction) -> Poly:
 
 
 def prove_design(desc: dict, values: dict) -> DesignProof:
-    """Prove one point of a design description (module docstring); values: parameter → float."""
+    """Prove one point of a design description (module docstring); values: parameter → float.
+
+    With a plant set (``desc["plants"]``) every plant is proven and each goal stands for all of
+    them: met where it is proven on every plant, refuted where it is refuted on one (the detail
+    names it), a peak's enclosure that of the worst plant, ``[max_p lo_p, max_p hi_p]``.
+    """
+    plants = [desc["plant"], *desc.get("plants", [])]
+    proofs = [_prove_plant(dict(desc, plant=p), values) for p in plants]
+    if len(proofs) == 1:
+        return proofs[0]
+    goals = []
+    for k, first in enumerate(proofs[0].goals):
+        each = [p.goals[k] for p in proofs]
+        refuted = [i for i, g in enumerate(each) if g.met is False]
+        met = False if refuted else (True if all(g.met is True for g in each) else None)
+        detail = f"plant {refuted[0]}: {each[refuted[0]].detail}" if refuted else f"on all {len(each)} plants"
+        encs = [g.enclosure for g in each]
+        enclosure = (max(e[0] for e in encs), max(e[1] for e in encs)) if all(encs) else None
+        goals.append(GoalProof(first.name, met, detail if first.provable else first.detail, enclosure, first.provable))
+    return DesignProof(all(p.stable for p in proofs), tuple(goals))
+
+
+def _prove_plant(desc: dict, values: dict) -> DesignProof:
     loop = exact_design_loop(desc, values)
     stable = prove_stability(loop.chi).stable
     goals = []
