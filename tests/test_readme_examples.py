@@ -127,7 +127,8 @@ def test_robust_plant_set(repo_dir):
         sh(cmd, repo_dir),
         "robust over 2 plants",
         "‖[w_N N, D]‖∞ = 4.063975 (peak at ∞)",
-        "price of robustness: +7.222 % in ‖·‖∞ over the nominal",
+        "price of robustness: +0.341 % in ‖·‖∞ on the design plant (robust optimum 3.803185 against the nominal "
+        "optimum 3.790251)",
     )
 
 
