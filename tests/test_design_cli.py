@@ -7,10 +7,12 @@ slow set.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import espijax as ej
@@ -143,3 +145,19 @@ def test_optimize_problem_file_then_verify(tmp_path, capsys):
     assert code == 0 and "certified point" in text
     code, text, _ = cli(capsys, "verify", str(out))
     assert code == 0
+
+
+@pytest.mark.slow
+def test_the_readme_python_example_runs_and_prints_what_the_readme_says():
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("## Python API\n", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    proc = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.strip().splitlines()
+    assert first.startswith("{'X': 2.71935323033152") and "3.790251072" in first and first.endswith("True")
+    # the design result as the README prints it: certified, its values and objective, proven. The suite's
+    # XLA flags (optimisation level 0) move the descent's last bits: the values to 1e-6, not to the digit
+    printed = readme.split("`True {'kp': ", 1)[1].split("`", 1)[0]
+    numbers = lambda text: [float(x) for x in re.findall(r"\d+\.\d+(?:e[-+]?\d+)?", text)]  # noqa: E731
+    assert second.startswith("True {") and second.endswith(" True")
+    np.testing.assert_allclose(numbers(second), numbers(printed), rtol=1e-6)

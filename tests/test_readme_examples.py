@@ -25,7 +25,8 @@ TRUE_PLANT = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 
 
 
 def readme_commands() -> list[str]:
-    """Every ``$ ...`` command of the README's code blocks, continuation lines joined."""
+    """Every ``$ ...`` command of the README's code blocks (continuation lines joined) and every inline
+    ```espijax ...``` span of its prose."""
     lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
     commands, i = [], 0
     while i < len(lines):
@@ -36,6 +37,9 @@ def readme_commands() -> list[str]:
                 cmd = cmd[:-1].rstrip() + " " + lines[i].strip()
             commands.append(" ".join(cmd.split()))
         i += 1
+    # and the commands the prose shows inline, as `espijax ...` (a span may wrap over a line end)
+    text = " ".join(lines)
+    commands += [" ".join(c.split()) for c in re.findall(r"`(espijax [^`]+)`", text)]
     return commands
 
 
@@ -167,4 +171,19 @@ def test_sweep(repo_dir):
         "‖[w_N N, D]‖∞ = 3.790251",
         "‖[w_N N, D]‖∞ = 4.200334",
         "‖[w_N N, D]‖∞ = 3.939084",
+    )
+
+
+@pytest.mark.slow
+def test_design_problem_file(repo_dir):
+    """Step 9 of the tour: a point of the PID problem file, certified and proven."""
+    cmd = (
+        "espijax evaluate --problem experiments/problems/pid_joint.toml "
+        "--param kp=147.371,ki=3.68447,kd=25.416,tf=0.00290182"
+    )
+    ok(
+        sh(cmd, repo_dir),
+        "    noise_disturbance: ‖·‖∞ = 1.58067 at 12.1952 rad/s (soft)",
+        "    M_S: ‖·‖∞ = 1.0924 at 182.595 rad/s (0.7676 dB), bound 2 dB: met",
+        "    noise_disturbance: proven, ‖·‖∞ ∈ [1.58067136913, 1.58067136928] (soft goal: enclosure only)",
     )
