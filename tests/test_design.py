@@ -206,14 +206,18 @@ def test_channels_equal_the_50_digit_loop_equations(case):
     name, problem, values = case
     loop = ej.design_loop(problem, values)
     st_ = problem.structure
-    for omega in OMEGAS:
-        ref = reference_channels(problem, values, omega)
-        for (inp, sig), h in ref.items():
-            got = complex(ej.freqresp(loop.channel(st_, inp, sig), np.array([omega]))[0])
+    refs = [reference_channels(problem, values, omega) for omega in OMEGAS]
+    # every channel at every frequency in one evaluation (numerators stacked as a row over χ)
+    pairs = list(refs[0])
+    rows = np.stack([np.asarray(loop.channel(st_, inp, sig).num) for inp, sig in pairs])
+    got = ej.freqresp(ej.Rational(rows, loop.chi), np.asarray(OMEGAS))  # (channels, ω)
+    for k, ref in enumerate(refs):
+        big = max(abs(v) for v in ref.values())
+        for c, pair in enumerate(pairs):
+            h = ref[pair]
             # 1e-9 relative to the channel's scale: the float polynomials are each rounded once from exact
             # ones, then multiplied (a few ulps a product) and evaluated in the scaled variable
-            scale = max(abs(h), 1e-300)
-            assert abs(got - h) <= 1e-9 * scale + 1e-14 * max(abs(v) for v in ref.values()), (name, inp, sig, omega)
+            assert abs(got[c, k] - h) <= 1e-9 * abs(h) + 1e-14 * big, (name, pair, OMEGAS[k])
 
 
 @pytest.mark.parametrize("case", REGISTRY, ids=IDS)
@@ -524,12 +528,17 @@ def test_espi_block_refuses_an_improper_or_bad_law(kwargs, match):
         ej.EspiBlock(**kwargs)
 
 
-def _robust(springs, band_db=6.0):
+def _robust(springs):
+    """A PID problem on a set of springs (the first the design plant), with a ±7 dB and a ±5.3 dB band,
+    and the same problem on each plant alone (at the test's point the levels are 5.56, 6.22 and 5.13 dB
+    for K = 374, 300, 450: the tight band holds on the last plant only)."""
     joint = dict(dK=0.8, dtheta=0.3, dq=0.05)
     plants = [ej.flexible_joint(K=k, **joint) for k in springs]
+    grid = np.logspace(-1, 3, 25)
     goals = (
         ej.PeakGain((("n_theta", "u"), ("tau_ext", "u")), weights=(W_N, None)),
-        ej.Band(("tau_ext", "q"), _ref_band(), grid=np.logspace(-1, 3, 25), lower=-band_db, upper=band_db),
+        ej.Band(("tau_ext", "q"), _ref_band(), grid=grid, lower=-7.0, upper=7.0),
+        ej.Band(("tau_ext", "q"), _ref_band(), grid=grid, lower=-5.3, upper=5.3, name="tight"),
         ej.SensitivityPeak(2.0),
     )
     ctrl = (ej.Feedback(ej.PID(), measure="theta"),)
@@ -555,20 +564,20 @@ def test_a_plant_set_is_its_worst_plant_certified_and_proven():
         np.testing.assert_allclose(
             cert["goals"][name]["per_plant"], [c["goals"][name]["value"] for c in each], rtol=1e-14
         )
-    worst_band = max(c["goals"]["band"]["grid_excess_db"] for c in each)
-    np.testing.assert_allclose(cert["goals"]["band"]["grid_excess_db"], worst_band, rtol=1e-12)
-    assert cert["certified"] == all(c["certified"] for c in each)
+    for band in ("band", "tight"):
+        worst_band = max(c["goals"][band]["grid_excess_db"] for c in each)
+        np.testing.assert_allclose(cert["goals"][band]["grid_excess_db"], worst_band, rtol=1e-12)
+    # the ±5.3 dB band holds on some plants of the set, not on all: the set misses it
+    met = [c["goals"]["tight"]["met"] for c in each]
+    assert any(met) and not all(met) and cert["goals"]["tight"]["met"] is False
+    assert cert["goals"]["band"]["met"] and not cert["certified"]
     proof = ej.prove_design(robust.description(), values)
     singles_proof = [ej.prove_design(p.description(), values) for p in singles]
     lo = max(p.goals[0].enclosure[0] for p in singles_proof)  # exact: the worst plant's bound, bit for bit
-    assert proof.goals[0].enclosure[0] == lo and proof.stable
-    # a ±1 dB band: met on some plants of the set, not on all
-    tight, tight_singles = _robust([374.0, 300.0, 450.0], band_db=1.0)
-    met = [ej.certify_design(p, values)["goals"]["band"]["met"] for p in tight_singles]
-    assert any(met) != all(met) or not any(met)
-    assert ej.certify_design(tight, values)["goals"]["band"]["met"] is False
-    band = {g.name: g for g in ej.prove_design(tight.description(), values).goals}["band"]
-    assert band.met is False and band.detail.startswith("plant ")
+    by_name = {g.name: g for g in proof.goals}
+    assert proof.goals[0].enclosure[0] == lo and proof.stable and by_name["band"].met is True
+    refuted = [i for i, p in enumerate(singles_proof) if {g.name: g for g in p.goals}["tight"].met is False]
+    assert by_name["tight"].met is False and by_name["tight"].detail.startswith(f"plant {refuted[0]}: ")
 
 
 def test_a_plant_set_must_share_the_plant_s_signals():
