@@ -589,3 +589,57 @@ def test_a_plant_set_must_share_the_plant_s_signals():
             (ej.PeakGain((("tau_ext", "u"),)),),
             plants=(ej.rigid_joint(),),
         )
+
+
+def _loop_gain(problem, values, omega):
+    """L(jω) at the actuator from the 50-digit loop equations: S = u_plant/d_u = 1/(1 + L)."""
+    ref = reference_channels(problem, values, omega)
+    return -ref[("d_u", "u")] / ref[("d_u", "u_plant")]
+
+
+def _bisect(f, a, b, steps=60):
+    fa = f(a)
+    for _ in range(steps):
+        m = math.sqrt(a * b)
+        fm = f(m)
+        if (fm > 0) == (fa > 0):
+            a, fa = m, fm
+        else:
+            b = m
+    return math.sqrt(a * b)
+
+
+@pytest.mark.parametrize("case", [REGISTRY[0], REGISTRY[2]], ids=[IDS[0], IDS[2]])
+def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
+    """The certificate's margins (roots of the crossover polynomials) against crossovers found by scanning
+    and bisecting the 50-digit loop gain; the proof lists them as unproven."""
+    name, base, values = case
+    problem = ej.DesignProblem(
+        base.plant, base.controller, base.params, (*base.goals, ej.GainMargin(6.0), ej.PhaseMargin(30.0))
+    )
+    cert = ej.certify_design(problem, values)
+    grid = np.logspace(-2, 4.5, 600)
+    L = np.array([_loop_gain(problem, values, w) for w in grid])
+    gms, pms = [], []
+    for k in range(grid.size - 1):
+        if np.sign(L[k].imag) != np.sign(L[k + 1].imag):
+            w = _bisect(lambda x: _loop_gain(problem, values, x).imag, grid[k], grid[k + 1])
+            lw = _loop_gain(problem, values, w)
+            if lw.real < 0:
+                gms.append(-20 * math.log10(abs(lw)))
+        if np.sign(abs(L[k]) - 1) != np.sign(abs(L[k + 1]) - 1):
+            w = _bisect(lambda x: abs(_loop_gain(problem, values, x)) - 1, grid[k], grid[k + 1])
+            # the angle from -1 to L on the unit circle: |arg(L / -1)|
+            pms.append(abs(math.degrees(np.angle(-_loop_gain(problem, values, w)))))
+    # the crossovers are roots found by an eigenvalue solver, the margin values then exact evaluations:
+    # 1e-6 of a margin is far below what a root's float64 error moves it
+    want_gm = min(gms) if gms else math.inf
+    assert cert["goals"]["GM"]["value"] == pytest.approx(want_gm, rel=1e-6), name
+    assert pms and cert["goals"]["PM"]["value"] == pytest.approx(min(pms), rel=1e-6), name
+    assert cert["goals"]["GM"]["met"] == (want_gm >= 6.0) and cert["goals"]["PM"]["met"] == (min(pms) >= 30.0)
+    # and the classical bounds by M_S (a different route): PM ≥ 2 arcsin(1/(2 M_S)), GM ≥ M_S/(M_S - 1)
+    ms = max(abs(_loop_gain(problem, values, w) + 1) ** -1 for w in grid)
+    assert cert["goals"]["PM"]["value"] >= math.degrees(2 * math.asin(1 / (2 * ms))) - 1e-9
+    assert ms <= 1 or cert["goals"]["GM"]["value"] >= 20 * math.log10(ms / (ms - 1)) - 1e-9
+    proof = {g.name: g for g in ej.prove_design(problem.description(), values).goals}
+    assert not proof["GM"].provable and not proof["PM"].provable and "not proven" in proof["GM"].detail

@@ -16,6 +16,8 @@ from ..design import (
     Band,
     ComplementaryPeak,
     DesignProblem,
+    GainMargin,
+    PhaseMargin,
     SensitivityPeak,
     certify_design,
     problem_from_dict,
@@ -73,6 +75,10 @@ def _figure_line(goal, fig: dict) -> str:
     if isinstance(goal, Band):
         where = f", interval excess {fig['interval_excess_db']:+.6g} dB" if "interval_excess_db" in fig else ""
         return f"{goal.name}: grid excess {fig['grid_excess_db']:+.6g} dB (≤ 0 inside){where}{met}"
+    if isinstance(goal, GainMargin | PhaseMargin):
+        unit = "dB" if isinstance(goal, GainMargin) else "°"
+        at = "no crossover" if fig["frequency"] is None else f"at {fig['frequency']:.6g} rad/s"
+        return f"{goal.name}: {fig['value']:.6g} {unit} {at}, bound {fig['bound']:g} {unit}{met}"
     if "frequency" in fig:
         value = f"‖·‖∞ = {fig['value']:.6g} at {fig['frequency']:.6g} rad/s"
         if isinstance(goal, SensitivityPeak | ComplementaryPeak):

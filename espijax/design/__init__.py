@@ -13,7 +13,17 @@ result; `espijax.prove_design` proves it in exact rational arithmetic.
 from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
 from ._espi import EspiBlock
 from ._file import TUNE_KEYS, problem_from_dict, read_problem, tune_options
-from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
+from ._goals import (
+    Band,
+    ComplementaryPeak,
+    DecayRate,
+    GainMargin,
+    PeakGain,
+    PhaseMargin,
+    PoleDamping,
+    SensitivityPeak,
+    Weighting,
+)
 from ._loop import (
     DesignLoop,
     LoopStructure,
@@ -43,11 +53,13 @@ __all__ = [
     "DesignResult",
     "EspiBlock",
     "Feedback",
+    "GainMargin",
     "Gain",
     "LeadLag",
     "LoopStructure",
     "Param",
     "PeakGain",
+    "PhaseMargin",
     "PlantPolynomials",
     "PoleDamping",
     "RationalBlock",

@@ -54,7 +54,17 @@ from .._limits import MAX_PLANTS, check_range
 from ..response import THESIS_GRID
 from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
 from ._espi import EspiBlock
-from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, Weighting
+from ._goals import (
+    Band,
+    ComplementaryPeak,
+    DecayRate,
+    GainMargin,
+    PeakGain,
+    PhaseMargin,
+    PoleDamping,
+    SensitivityPeak,
+    Weighting,
+)
 from ._lti import flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
 from ._problem import DesignProblem
 
@@ -293,6 +303,8 @@ _GOAL_KEYS = {
     "complementary": ("kind", "name", "max_db"),
     "decay": ("kind", "name", "min_rate"),
     "damping": ("kind", "name", "min_zeta"),
+    "gain_margin": ("kind", "name", "min_db"),
+    "phase_margin": ("kind", "name", "min_deg"),
 }
 
 
@@ -321,10 +333,11 @@ def _goal(doc: dict, where: str):
             raise ConfigError(f"{where}.inverse: expected true or false")
         return Band(tuple(t.get("channel") or ()), reference, grid, interval=interval, inverse=inverse, **bounds,
                     **named)  # fmt: skip
-    value = {"sensitivity": "max_db", "complementary": "max_db", "decay": "min_rate", "damping": "min_zeta"}[kind]
+    value = {"sensitivity": "max_db", "complementary": "max_db", "decay": "min_rate", "damping": "min_zeta",
+             "gain_margin": "min_db", "phase_margin": "min_deg"}[kind]  # fmt: skip
     x = config_number(f"{where}.{value}", t.get(value))
     cls = {"sensitivity": SensitivityPeak, "complementary": ComplementaryPeak, "decay": DecayRate,
-           "damping": PoleDamping}[kind]  # fmt: skip
+           "damping": PoleDamping, "gain_margin": GainMargin, "phase_margin": PhaseMargin}[kind]  # fmt: skip
     return cls(x, **named)
 
 

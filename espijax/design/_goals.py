@@ -11,6 +11,10 @@ Every goal reads the channels of one `DesignLoop` (`espijax.design` module docst
   impedance against a compliance channel);
 - `SensitivityPeak`, `ComplementaryPeak`: ``M_S = ‖S‖∞ ≤ max_db``, ``M_T = ‖T‖∞ ≤ max_db``, the loop
   broken at the actuator;
+- `GainMargin`, `PhaseMargin`: the classical margins of the loop broken at the actuator,
+  ``L = -u/u_plant`` from d_u (S = 1/(1 + L)): ``GM = -20 log10 |L(jω_180)| ≥ min_db`` at every
+  phase crossover (L real and negative), ``PM = 180° - |∠L(jω_c)| ≥ min_deg`` (the angle from -1 to
+  L on the unit circle, ∠L in (-180°, 180°]) at every gain crossover;
 - `DecayRate`: every closed-loop pole has ``Re p ≤ -min_rate`` [1/s];
 - `PoleDamping`: every complex closed-loop pole has damping ratio ``ζ = -Re p/|p| ≥ min_zeta``.
 
@@ -26,7 +30,17 @@ import numpy as np
 
 from .._errors import InputError
 
-__all__ = ["Band", "ComplementaryPeak", "DecayRate", "PeakGain", "PoleDamping", "SensitivityPeak", "Weighting"]
+__all__ = [
+    "Band",
+    "ComplementaryPeak",
+    "DecayRate",
+    "GainMargin",
+    "PeakGain",
+    "PhaseMargin",
+    "PoleDamping",
+    "SensitivityPeak",
+    "Weighting",
+]
 
 
 def _descending(c, what: str) -> tuple[float, ...]:
@@ -165,6 +179,43 @@ class ComplementaryPeak:
 
     max_db: float
     name: str = "M_T"
+
+
+@dataclass(frozen=True)
+class GainMargin:
+    """The gain margin at the actuator ``≥ min_db`` [dB] at every phase crossover (module docstring).
+    The surrogate enforces it through the M_S bound that guarantees it, ``M_S ≤ g/(g - 1)``
+    (g = 10^(min_db/20)); the certificate checks the margin itself."""
+
+    min_db: float
+    name: str = "GM"
+
+    def __post_init__(self):
+        object.__setattr__(self, "min_db", _number(self.min_db, "GainMargin min_db", True))
+
+    @property
+    def sensitivity_bound(self) -> float:
+        g = 10 ** (self.min_db / 20)
+        return g / (g - 1)
+
+
+@dataclass(frozen=True)
+class PhaseMargin:
+    """The phase margin at the actuator ``≥ min_deg`` [degrees] at every gain crossover. The surrogate
+    enforces it through ``M_S ≤ 1/(2 sin(min_deg/2))``, which guarantees it; the certificate checks it."""
+
+    min_deg: float
+    name: str = "PM"
+
+    def __post_init__(self):
+        v = _number(self.min_deg, "PhaseMargin min_deg", True)
+        if v >= 180:
+            raise InputError(f"PhaseMargin min_deg: below 180 is needed, got {v}")
+        object.__setattr__(self, "min_deg", v)
+
+    @property
+    def sensitivity_bound(self) -> float:
+        return 1 / (2 * np.sin(np.radians(self.min_deg) / 2))
 
 
 @dataclass(frozen=True)

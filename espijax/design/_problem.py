@@ -22,7 +22,17 @@ from .._limits import MAX_PLANTS
 from ..model import Rational, poly
 from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
 from ._blocks import Feedback, Param
-from ._goals import Band, ComplementaryPeak, DecayRate, PeakGain, PoleDamping, SensitivityPeak, peak_goal
+from ._goals import (
+    Band,
+    ComplementaryPeak,
+    DecayRate,
+    GainMargin,
+    PeakGain,
+    PhaseMargin,
+    PoleDamping,
+    SensitivityPeak,
+    peak_goal,
+)
 from ._loop import DesignLoop, LoopStructure, PlantPolynomials, interconnect, loop_structure, plant_data
 from ._lti import LTI, as_lti
 
@@ -161,6 +171,9 @@ def _goal_description(g) -> dict:
         return {"kind": "decay", "name": g.name, "min_rate": g.min_rate}
     if isinstance(g, PoleDamping):
         return {"kind": "damping", "name": g.name, "min_zeta": g.min_zeta}
+    if isinstance(g, GainMargin | PhaseMargin):
+        bound = ("gain", g.min_db) if isinstance(g, GainMargin) else ("phase", g.min_deg)
+        return {"kind": "margin", "name": g.name, "margin": bound[0], "min": bound[1]}
     raise InputError(f"design: unknown goal {g!r}")
 
 
@@ -235,11 +248,53 @@ def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
                 out[g.name] = fig
             elif isinstance(g, DecayRate | PoleDamping):
                 out[g.name] = poly.roots(loop.chi)
+            elif isinstance(g, GainMargin | PhaseMargin):
+                out[g.name] = _crossovers(problem, loop, isinstance(g, GainMargin))
             else:
                 raise InputError(f"design: unknown goal {g!r}")
         return out
 
     return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
+
+
+def _crossovers(problem: DesignProblem, loop: DesignLoop, phase: bool) -> dict:
+    """The loop gain at the actuator ``L = N_L/D_L`` (``N_L = -num(u/d_u)``, ``D_L = num(u_plant/d_u)``) at
+    its phase crossovers (``Im N_L D_L* = 0``) or gain crossovers (``|N_L|² = |D_L|²``): the positive
+    real roots x = ω² of that polynomial (`poly.roots`), their ω and L(jω)."""
+    n_l = -loop.channel(problem.structure, "d_u", "u").num
+    d_l = loop.channel(problem.structure, "d_u", "u_plant").num
+    en, on = poly.even_odd_parts(n_l)
+    ed, od = poly.even_odd_parts(d_l)
+    h = en.shape[-1]
+    x = poly.pad(jnp.array([0.0, 1.0]), 2 * h)
+    if phase:  # Im(N D*) = ω (O_N E_D - E_N O_D)
+        p = poly.add(poly.mul(on, ed, 2 * h), -poly.mul(en, od, 2 * h))
+    else:  # |N|² - |D|² = E_N² + x O_N² - E_D² - x O_D²
+        sq = lambda e, o: poly.add(poly.mul(e, e, 2 * h), poly.mul(x, poly.mul(o, o, 2 * h), 2 * h))  # noqa: E731
+        p = poly.add(sq(en, on), -sq(ed, od))
+    r, valid = poly.roots(p)
+    real = valid & (r.real > 0) & (jnp.abs(r.imag) <= 1e-9 * jnp.abs(r))
+    w = jnp.sqrt(jnp.where(real, r.real, 1.0))
+    return {"omega": w, "ok": real, "L": freqresp(Rational(n_l, d_l), w)}
+
+
+def _margin_figure(goal, raw: dict) -> dict:
+    ok = np.asarray(raw["ok"]).reshape(-1)
+    L = np.asarray(raw["L"]).reshape(-1)[ok]
+    w = np.asarray(raw["omega"]).reshape(-1)[ok]
+    if isinstance(goal, GainMargin):
+        neg = L.real < 0
+        values = -20 * np.log10(np.abs(L[neg])) if neg.any() else np.array([np.inf])
+        where = w[neg] if neg.any() else np.array([np.nan])
+        bound = goal.min_db
+    else:
+        # the angle from -1 to L(jω_c) on the unit circle, either way round: 180° - |∠L|, ∠L in (-180°, 180°]
+        values = 180.0 - np.abs(np.degrees(np.angle(L))) if L.size else np.array([np.inf])
+        where = w if L.size else np.array([np.nan])
+        bound = goal.min_deg
+    k = int(np.argmin(values))
+    at = float(where[k]) if np.isfinite(where[k]) else None  # None: no crossover (the margin is infinite)
+    return {"value": float(values[k]), "frequency": at, "bound": bound, "met": bool(values[k] >= bound)}
 
 
 def _compiled_figures(problem: DesignProblem):
@@ -306,6 +361,8 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
                 objective = max(objective, fig["value"])
         elif isinstance(g, Band):
             fig = _band_figure(g, raw[g.name])
+        elif isinstance(g, GainMargin | PhaseMargin):
+            fig = _margin_figure(g, raw[g.name])
         else:
             fig = _pole_figure(g, raw[g.name])
         goals[g.name] = fig

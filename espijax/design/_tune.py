@@ -25,7 +25,7 @@ import numpy as np
 from .._errors import InputError
 from ..model import poly
 from ..response import freqresp, routh_first_column
-from ._goals import Band, DecayRate, PoleDamping, peak_goal
+from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
 
 Array = jax.Array
@@ -71,6 +71,9 @@ def _plant_terms(problem: DesignProblem, loop, omega: Array, omega_ref: float) -
                 soft.append(lg)
                 continue
             excesses.append(_DB * (lg - math.log(pk.bound)))
+        elif isinstance(g, GainMargin | PhaseMargin):  # through the M_S bound that guarantees the margin
+            s = goal_row(problem, loop, PeakGain((("d_u", "u_plant"),), bound=g.sensitivity_bound))
+            excesses.append(_DB * (_log_gains(s, omega) - math.log(g.sensitivity_bound)))
         elif isinstance(g, Band):
             r = _DB * jnp.log(jnp.abs(freqresp(band_ratio(problem, loop, g), jnp.asarray(g.grid))))
             excesses.append(jnp.concatenate([r - g.upper, g.lower - r]))

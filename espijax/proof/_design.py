@@ -13,7 +13,8 @@ from the Faddeev–LeVerrier recursion over Q (exact: it divides by integers onl
 - a band: ``lower_k ≤ 20 log10 |r(ω_k)| ≤ upper_k`` at every grid point exactly, and on the
   interval by Sturm counts (`_below_on`, as the thesis band);
 - a decay rate σ: the Routh array of ``χ(s - σ)``;
-- pole damping: not proven (the sector test needs complex arithmetic); listed with that reason.
+- pole damping and the gain and phase margins: not proven (the sector test needs complex arithmetic,
+  the margins values at algebraic frequencies); listed with that reason.
 """
 
 from __future__ import annotations
@@ -324,6 +325,9 @@ def _prove_plant(desc: dict, values: dict) -> DesignProof:
             ok = right_half_plane_roots(_shifted(loop.chi, -rate)) == 0
             word = f"every pole with Re p < -{float(rate):g}" if ok else f"a pole with Re p ≥ -{float(rate):g}"
             goals.append(GoalProof(g["name"], ok, word))
+        elif kind == "margin":
+            reason = "not proven: margins are values at roots of polynomials (algebraic numbers); certified in float64"
+            goals.append(GoalProof(g["name"], None, reason, provable=False))
         elif kind == "damping":
             reason = "not proven: the damping sector test needs complex arithmetic"
             goals.append(GoalProof(g["name"], None, reason, provable=False))
