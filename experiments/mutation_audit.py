@@ -31,12 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # the covering tests of each stage
 PROOF = ("tests/test_proof.py", "tests/test_mutation_kills.py", "tests/test_float64_limits.py")
 MODEL = ("tests/test_model.py", "tests/test_validation.py", "tests/test_api_types.py")
-RESPONSE = ("tests/test_peak.py", "tests/test_model.py", "tests/test_float64_limits.py")
+RESPONSE = ("tests/test_peak.py", "tests/test_model.py", "tests/test_float64_limits.py", "tests/test_mutation_kills.py")
 TUNING = ("tests/test_optimize.py", "tests/test_mutation_kills.py", "tests/test_sensitivity.py")
 ROBUST = ("tests/test_robust.py", "tests/test_price.py", "tests/test_mutation_kills.py")
 TESTBED = ("tests/test_testbed.py", "tests/test_export.py", "tests/test_mutation_kills.py")
 IDENT = ("tests/test_identify.py", "tests/test_frf.py")
-CLI = ("tests/test_cli.py", "tests/test_json.py")
+CLI = ("tests/test_cli.py", "tests/test_json.py", "tests/test_mutation_kills.py")
 
 
 class Mutant(NamedTuple):
@@ -83,7 +83,7 @@ MUTANTS = [
       'side = "upper" if upper is False else "lower"', 'side = "lower" if upper is False else "upper"', PROOF),
     # ---- the grid ----
     M("grid-1000", "response", "espijax/response/_freq.py",
-      "np.arange(11.0, 1001.0)", "np.arange(11.0, 1000.0)", RESPONSE + ("tests/test_mutation_kills.py",)),
+      "np.arange(11.0, 1001.0)", "np.arange(11.0, 1000.0)", RESPONSE),
     M("exact-grid-1000", "proof", "espijax/proof/_bounds.py",
       "tuple(Fraction(k) for k in range(11, 1001))", "tuple(Fraction(k) for k in range(11, 1000))", PROOF),
     # ---- model ----
@@ -96,8 +96,8 @@ MUTANTS = [
     M("validate-band-zero", "model", "espijax/model/_validate.py",
       "if arr is not None and not np.all(np.isfinite(arr) & (arr > 0)):",
       "if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):", MODEL),
-    M("validate-str", "model", "espijax/model/_validate.py",
-      "if not isinstance(x, str | bytes | bool | np.bool_):", "if True:", MODEL),
+    M("validate-scalar", "model", "espijax/model/_validate.py",
+      "(scalar and arr.ndim != 0)", "(scalar and arr.ndim > 1)", MODEL),
     # ---- response ----
     M("float-routh-zero", "response", "espijax/response/_peak.py",
       "ok = (first > 0) & jnp.isfinite(first)", "ok = (first >= 0) & jnp.isfinite(first)", RESPONSE),

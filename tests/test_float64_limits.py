@@ -107,6 +107,11 @@ def test_the_api_names_what_float64_cannot_compute():
     assert math.isnan(ev.hinf) and {"stable", "hinf", "ms_db", "mt_db"} <= set(ev.unresolved)
     assert "imaginary axis" in ev.float64_reason
     assert json.loads(ej.dumps(ev.to_json()))["hinf"] is None
+    # Km = 1e-100: a first-column entry 8.8e-83 of the largest; ESπ2 X = 1e-100: the band search
+    # found less than the grid points (a continuous excess of -5.995 dB below a grid excess of +3.35 dB)
+    assert ej.evaluate(3, ej.from_thesis(3, ej.thesis_vector(3, {"Km": 1e-100}))).stable is None
+    lost = ej.evaluate(2, ej.from_thesis(2, ej.thesis_vector(2, {"X": 1e-100})))
+    assert "impedance_margin_continuous_db" in lost.unresolved and math.isnan(lost.impedance_margin_continuous_db)
     # a well-posed point (Table 4.1's ESπ3) is resolved and untouched
     ok = ej.evaluate(3, ej.from_thesis(3, ej.thesis_vector(3, ej.TABLE_4_1[3])))
     assert ok.unresolved == () and ok.float64_reason is None and ok.stable is True and math.isfinite(ok.hinf)

@@ -147,6 +147,34 @@ def test_a_plant_set_is_certified_only_when_every_plant_passes():
     assert not ej.certify_controller(2, c, plants=plants).certified
 
 
+def test_the_grid_margin_sees_a_violation_on_the_lower_side():
+    """Mutant: ``max |20 log10 r|`` without the abs (only the upper side). ESπ3 with K_m = 10 leaves the
+    band on the lower side at 33 rad/s (proven): the float margin must equal the proof's excess there."""
+    c = ej.from_thesis(3, ej.thesis_vector(3, {"Km": 10.0}))
+    worst = ej.prove_point(3, ej.physical_dict(3, c), NOMINAL).loops[0].grid_band.worst_outside
+    assert worst[2] == "lower"
+    assert float(ej.impedance_margin_grid(3, c)) == pytest.approx(worst[1], abs=1e-9)
+
+
+def test_a_point_a_hair_outside_the_band_is_not_certified():
+    """Mutant: the certificate's margin test loosened (margin ≤ 1e-3 dB taken as inside). Table 4.1's
+    ESπ1 X·(1 - 1e-4) is 3e-4 dB outside the band on the grid (proven)."""
+    named = {"X": ej.TABLE_4_1[1]["X"] * (1 - 1e-4)}
+    c = ej.from_thesis(1, ej.thesis_vector(1, named))
+    assert ej.prove_point(1, ej.physical_dict(1, c), NOMINAL).grid_band_inside is False
+    ct = ej.certify_controller(1, c)
+    assert 0 < ct.margin_db < 1e-3 and not ct.certified
+
+
+def test_a_zero_sensor_setting_is_refused(capsys):
+    """Mutant: `--observer-gain 0` accepted (the positive check reading ≥ 0)."""
+    from espijax.cli import main
+
+    code = main(["evaluate", "--variant", "2", "--noise-model", "miso", "--observer-gain", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--observer-gain" in err
+
+
 # ---- the grid ----
 
 
