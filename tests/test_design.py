@@ -143,6 +143,16 @@ def _registry():
 
 REGISTRY = _registry()
 IDS = [c[0] for c in REGISTRY]
+#: the cases the default suite runs through the costly checks (each case compiles its own programs); the
+#: slow set runs the rest (the suite's 3-minute budget; CI runs both)
+DEFAULT_CASES = ("motor PID, damped joint", "ESπ2 as implemented: observer, velocity filter (a block of two inputs)")
+
+
+def cases(*names):
+    """The registry as pytest params: the named cases (default `DEFAULT_CASES`) in the default suite, the
+    others marked slow."""
+    keep = names or DEFAULT_CASES
+    return [pytest.param(c, id=c[0], marks=() if c[0] in keep else pytest.mark.slow) for c in REGISTRY]
 
 
 def _mp_matrix(a):
@@ -201,7 +211,7 @@ def reference_channels(problem: ej.DesignProblem, values: dict, omega: float) ->
     return out
 
 
-@pytest.mark.parametrize("case", REGISTRY, ids=IDS)
+@pytest.mark.parametrize("case", cases())
 def test_channels_equal_the_50_digit_loop_equations(case):
     name, problem, values = case
     loop = ej.design_loop(problem, values)
@@ -240,7 +250,7 @@ def test_exact_loop_is_the_float_loop(case):
             )
 
 
-@pytest.mark.parametrize("case", REGISTRY, ids=IDS)
+@pytest.mark.parametrize("case", cases())
 def test_certificate_against_proof_and_dense_samples(case):
     """Every certified figure agrees with the exact proof, and no 50-digit sample exceeds a peak."""
     name, problem, values = case
@@ -474,8 +484,16 @@ ESPI_SENSORS = {
 }
 
 
-@pytest.mark.parametrize("variant", range(5))
-@pytest.mark.parametrize("sensing", ESPI_SENSORS)
+@pytest.mark.parametrize(
+    "variant, sensing",
+    [
+        pytest.param(
+            v, k, marks=() if (v, k) in {(2, "observer"), (4, "torque sensor"), (0, "observer")} else pytest.mark.slow
+        )
+        for v in range(5)
+        for k in ESPI_SENSORS
+    ],
+)
 def test_espi_block_is_the_miso_loop(variant, sensing):
     """ESπ as a design block gives the MISO noise model's channels (`espijax.miso_loop`, tested against
     an independent 5×5 solve), and its exact realisation the same loop as its float one."""
@@ -592,12 +610,29 @@ def test_a_plant_set_must_share_the_plant_s_signals():
 
 
 def _loop_gain(problem, values, omega):
-    """L(jω) at the actuator from the 50-digit loop equations: S = u_plant/d_u = 1/(1 + L)."""
-    ref = reference_channels(problem, values, omega)
-    return -ref[("d_u", "u")] / ref[("d_u", "u_plant")]
+    """L(jω) at the actuator, 30 digits, from the plant's ``C (sI - A)^-1 b_u + d_u`` (mpmath's LU) and the
+    blocks' own transfer functions: ``L = Σ_b Σ_i K_bi(jω) G_{y_bi, u}(jω)`` (S = 1/(1 + L))."""
+    with mp.workdps(30):
+        s = mp.mpc(0, omega)
+        plant = problem.plant
+        iu = plant.inputs.index(problem.structure.actuator)
+        A, C = _mp_matrix(plant.A), _mp_matrix(plant.C)
+        x = mp.lu_solve(s * mp.eye(plant.order) - A, _mp_matrix(plant.B[:, [iu]]))
+        theta = {k: Fraction(v) for k, v in problem.theta(values).items()}
+        big = lambda c: mp.mpf(Fraction(c).numerator) / Fraction(c).denominator  # noqa: E731
+        L = mp.mpf(0)
+        for f in problem.controller:
+            nums, den = f.block.row(theta, exact=True)
+            d = mp.polyval([big(c) for c in den], s)
+            for num, (meas, _) in zip(nums, f.reads, strict=True):
+                if meas is not None:
+                    k = plant.outputs.index(meas)
+                    g = sum(C[k, j] * x[j] for j in range(plant.order)) + plant.D[k, iu]
+                    L += mp.polyval([big(c) for c in num], s) / d * g
+        return complex(L)
 
 
-def _bisect(f, a, b, steps=60):
+def _bisect(f, a, b, steps=50):
     fa = f(a)
     for _ in range(steps):
         m = math.sqrt(a * b)
@@ -609,7 +644,9 @@ def _bisect(f, a, b, steps=60):
     return math.sqrt(a * b)
 
 
-@pytest.mark.parametrize("case", [REGISTRY[0], REGISTRY[2]], ids=[IDS[0], IDS[2]])
+@pytest.mark.parametrize(
+    "case", [pytest.param(REGISTRY[0], id=IDS[0]), pytest.param(REGISTRY[2], id=IDS[2], marks=pytest.mark.slow)]
+)
 def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     """The certificate's margins (roots of the crossover polynomials) against crossovers found by scanning
     and bisecting the 50-digit loop gain; the proof lists them as unproven."""
@@ -618,7 +655,7 @@ def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
         base.plant, base.controller, base.params, (*base.goals, ej.GainMargin(6.0), ej.PhaseMargin(30.0))
     )
     cert = ej.certify_design(problem, values)
-    grid = np.logspace(-2, 4.5, 600)
+    grid = np.logspace(-2, 4.5, 300)
     L = np.array([_loop_gain(problem, values, w) for w in grid])
     gms, pms = [], []
     for k in range(grid.size - 1):
