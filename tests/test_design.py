@@ -566,6 +566,7 @@ def _robust(springs):
     ]
 
 
+@pytest.mark.slow  # 4 problems, each its own programs: 13 s
 def test_a_plant_set_is_its_worst_plant_certified_and_proven():
     """Robust goals on a plant set equal the worst of the single-plant problems at the same point, in
     the certificate and in the proof; a goal missed on one plant is missed by the set."""

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import outside_trace
 from .._errors import InputError
 from .._limits import MAX_PLANTS
 from ..model import Rational, poly
@@ -187,9 +188,26 @@ def _check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
 def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = False) -> DesignLoop:
     """The closed loop at decision vector z (traced or not), or at parameter values by name: on the
     plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P)."""
-    theta = problem.theta(z) if isinstance(z, Mapping) else problem.values(z)
-    loops = plant_loops(problem, theta)
+    if isinstance(z, Mapping) or outside_trace(z):  # concrete: one compiled program per problem
+        theta = problem.theta(z) if isinstance(z, Mapping) else {k: float(v) for k, v in problem.values(z).items()}
+        vec = np.array([theta[p.name] for p in problem.params], dtype=np.float64)
+        loops = _compiled(problem, "_loops", lambda t: plant_loops(problem, _named(problem, t)))(vec)
+    else:
+        loops = plant_loops(problem, problem.values(z))
     return loops if every_plant else jax.tree.map(lambda x: x[0], loops)
+
+
+def _named(problem: DesignProblem, theta: Array) -> dict:
+    return dict(zip((p.name for p in problem.params), theta, strict=True))
+
+
+def _compiled(problem: DesignProblem, slot: str, fun):
+    """``jax.jit(fun)``, made once per problem and kept on it (a problem is static structure)."""
+    fn = problem.__dict__.get(slot)
+    if fn is None:
+        fn = jax.jit(fun)
+        object.__setattr__(problem, slot, fn)
+    return fn
 
 
 def plant_loops(problem: DesignProblem, theta: dict) -> DesignLoop:
@@ -229,7 +247,7 @@ class DesignCertificate(dict):
 def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
     """Every exact figure's arrays at θ (params order) on every plant (leading axis P), traced: one
     compiled program per problem."""
-    named = dict(zip((p.name for p in problem.params), theta, strict=True))
+    named = _named(problem, theta)
 
     def one(pp):
         loop = interconnect(pp, problem.controller, named, problem.structure)
@@ -297,14 +315,6 @@ def _margin_figure(goal, raw: dict) -> dict:
     return {"value": float(values[k]), "frequency": at, "bound": bound, "met": bool(values[k] >= bound)}
 
 
-def _compiled_figures(problem: DesignProblem):
-    fn = problem.__dict__.get("_figures")
-    if fn is None:
-        fn = jax.jit(lambda theta: _raw_figures(problem, theta))
-        object.__setattr__(problem, "_figures", fn)
-    return fn
-
-
 def _peak_figure(goal: PeakGain, pk) -> dict:
     values = np.asarray(pk.value).reshape(-1)
     worst = int(np.argmax(np.where(np.isnan(values), np.inf, values)))  # the worst plant (NaN: never better)
@@ -348,7 +358,8 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
         theta = problem.theta(values)
     else:
         theta = {k: float(v) for k, v in problem.values(np.asarray(values, dtype=np.float64)).items()}
-    raw = _compiled_figures(problem)(np.array([theta[p.name] for p in problem.params], dtype=np.float64))
+    fig = _compiled(problem, "_figures", lambda t: _raw_figures(problem, t))
+    raw = fig(np.array([theta[p.name] for p in problem.params], dtype=np.float64))
     chi = np.asarray(raw["chi"])
     # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
     stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
