@@ -154,10 +154,12 @@ def test_the_readme_python_example_runs_and_prints_what_the_readme_says():
     proc = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     first, second = proc.stdout.strip().splitlines()
-    assert first.startswith("{'X': 2.71935323033152") and "3.790251072" in first and first.endswith("True")
+    numbers = lambda text: [float(x) for x in re.findall(r"\d+\.\d+(?:e[-+]?\d+)?", text)]  # noqa: E731
+    # the thesis optimum as the README prints it (to its shown digits: the last bits move with XLA's flags)
+    np.testing.assert_allclose(numbers(first), [2.71935323033152, 0.39091343962765, 3.790251072523], rtol=1e-12)
+    assert first.endswith("True")
     # the design result as the README prints it: certified, its values and objective, proven. The suite's
     # XLA flags (optimisation level 0) move the descent's last bits: the values to 1e-6, not to the digit
     printed = readme.split("`True {'kp': ", 1)[1].split("`", 1)[0]
-    numbers = lambda text: [float(x) for x in re.findall(r"\d+\.\d+(?:e[-+]?\d+)?", text)]  # noqa: E731
     assert second.startswith("True {") and second.endswith(" True")
     np.testing.assert_allclose(numbers(second), numbers(printed), rtol=1e-6)
