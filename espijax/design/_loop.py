@@ -121,6 +121,14 @@ def plant_data(plant: LTI, structure: LoopStructure, length: int | None = None) 
     )
 
 
+def check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
+    """`InputError` naming an input or signal that the loop does not have, and the ones it has."""
+    if inp not in structure.inputs:
+        raise InputError(f"channel: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
+    if sig not in structure.signals:
+        raise InputError(f"channel: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
+
+
 class DesignLoop(NamedTuple):
     """All channels of one closed loop: ``numerators`` (signals, inputs, L) and the characteristic
     polynomial ``chi`` (L,), ascending in s, L = the loop's order + 1."""
@@ -131,10 +139,7 @@ class DesignLoop(NamedTuple):
     def channel(self, structure: LoopStructure, inp: str, sig: str) -> Rational:
         """The transfer function from exogenous input ``inp`` to signal ``sig`` (of each plant of a
         loop stacked over a plant set)."""
-        if inp not in structure.inputs:
-            raise InputError(f"channel: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
-        if sig not in structure.signals:
-            raise InputError(f"channel: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
+        check_channel(structure, inp, sig)
         i, j = structure.signals.index(sig), structure.inputs.index(inp)
         return Rational(self.numerators[..., i, j, :], self.chi)
 

@@ -34,7 +34,14 @@ from ._goals import (
     SensitivityPeak,
     peak_goal,
 )
-from ._loop import DesignLoop, LoopStructure, PlantPolynomials, interconnect, loop_structure, plant_data
+from ._loop import (
+    DesignLoop,
+    PlantPolynomials,
+    check_channel,
+    interconnect,
+    loop_structure,
+    plant_data,
+)
 from ._lti import LTI, as_lti
 
 Array = jax.Array
@@ -86,7 +93,7 @@ class DesignProblem:
         for g in self.goals:
             pk = peak_goal(g)
             for inp, sig in pk.channels if pk else (g.channel,) if isinstance(g, Band) else ():
-                _check_channel(structure, inp, sig)
+                check_channel(structure, inp, sig)
         if not any(isinstance(g, PeakGain) and not g.hard for g in self.goals):
             raise InputError("design: at least one soft PeakGain goal (the objective) is needed")
         if len({g.name for g in self.goals}) != len(self.goals):
@@ -176,13 +183,6 @@ def _goal_description(g) -> dict:
         bound = ("gain", g.min_db) if isinstance(g, GainMargin) else ("phase", g.min_deg)
         return {"kind": "margin", "name": g.name, "margin": bound[0], "min": bound[1]}
     raise InputError(f"design: unknown goal {g!r}")
-
-
-def _check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
-    if inp not in structure.inputs:
-        raise InputError(f"design: input {inp!r} unknown; the loop's inputs are {', '.join(structure.inputs)}")
-    if sig not in structure.signals:
-        raise InputError(f"design: signal {sig!r} unknown; the signals are {', '.join(structure.signals)}")
 
 
 def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = False) -> DesignLoop:
