@@ -11,7 +11,6 @@ import sys
 
 from .._errors import InputError
 from .._limits import CONTROLLER_MAGNITUDE, check_range
-from .._read import read_json
 from ..design import (
     Band,
     ComplementaryPeak,
@@ -170,13 +169,6 @@ def run_evaluate(args) -> int:
     body = {"result": _result_json(cert), "proof": _proof_json(proof)}
     _emit(args, "evaluate", args.problem, tables, body, _lines(args.problem, problem, cert, proof, head))
     return 0
-
-
-def design_document(path: str) -> dict | None:
-    """The JSON document at ``path`` (`espijax._read`: a regular file, capped, shallow, no key twice) if
-    it is a design problem's result, else None (read it as the thesis's)."""
-    doc = read_json(path, label=path)
-    return doc if isinstance(doc, dict) and doc.get("kind") == "design" else None
 
 
 def _claim(doc: dict, where: str, key: str, kind):

@@ -14,6 +14,7 @@ it was proven). Exit 0 needs at least one claim, and every claim, proven.
 from __future__ import annotations
 
 from .._errors import InputError
+from .._read import read_json
 from ..proof import read_points, verify_points
 from . import _problem
 from ._render import print_json, versioned
@@ -31,10 +32,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    doc = _problem.design_document(args.file)
-    if doc is not None:
+    doc = read_json(args.file, label=args.file)  # read once: a design result or the thesis's
+    if isinstance(doc, dict) and doc.get("kind") == "design":
         return _verify_design(args, doc)
-    points = read_points(args.file)
+    points = read_points(args.file, doc)
     verdicts = verify_points(points)
     failed = [v for v in verdicts if v.status != "proven"]
     labels = len({p.label for p in points})

@@ -169,10 +169,12 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
     return pts
 
 
-def read_points(path: str) -> list[ResultPoint]:
-    """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``."""
+def read_points(path: str, doc=None) -> list[ResultPoint]:
+    """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``.
+    ``doc``: the file's document where the caller has read it already (`espijax._read.read_json`)."""
     p = Path(path)
-    doc = read_json(p, label=path)  # a regular file, capped, shallow, no key twice
+    if doc is None:
+        doc = read_json(p, label=path)  # a regular file, capped, shallow, no key twice
     manifest = None
     if isinstance(doc, dict) and "verb" not in doc and (p.parent / "manifest.json").exists():
         manifest = read_json(p.parent / "manifest.json")
