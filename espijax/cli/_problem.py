@@ -66,7 +66,24 @@ def _proof_json(proof) -> dict:
 
 
 def _result_json(cert: dict) -> dict:
-    return {k: cert[k] for k in ("certified", "stable", "objective", "values", "goals")}
+    return {k: cert[k] for k in ("certified", "stable", "objective", "values", "goals", "outside_bounds")}
+
+
+def _polish_lines(result) -> list[str]:
+    """The polish and the local check of a tuned point, in words."""
+    if result.local_check is None:
+        return []
+    lc = result.local_check
+    check = (
+        f"verified: no certified probe of {lc.probes} improves by more than {lc.tol:g} (relative)"
+        if lc.verified
+        else f"NOT verified: a certified probe improves by {lc.best_relative_improvement:.3g} (relative)"
+    )
+    return [
+        f"    exact polish: objective {result.descent_objective:.9g} (best descent end point) → "
+        f"{result.objective:.9g} in {result.polish_polls} polls",
+        f"    local check (radii {', '.join(f'{r:g}' for r in lc.radii)}): {check}",
+    ]
 
 
 def _figure_line(goal, fig: dict) -> str:
@@ -132,9 +149,13 @@ def run_optimize(args) -> int:
         if result.certified
         else f"INFEASIBLE: none of {result.starts} starts met every hard goal; the closest end point"
     )
-    body = {"result": _result_json(cert) | {"starts": result.starts, "certified_starts": result.certified_starts},
-            "options": options, "proof": _proof_json(proof)}  # fmt: skip
-    _emit(args, "optimize", args.problem, tables, body, _lines(args.problem, problem, cert, proof, head))
+    tuned = {"starts": result.starts, "certified_starts": result.certified_starts,
+             "descent_objective": result.descent_objective, "polish_polls": result.polish_polls,
+             "local_check": None if result.local_check is None else result.local_check.as_json()}  # fmt: skip
+    body = {"result": _result_json(cert) | tuned, "options": options, "proof": _proof_json(proof)}
+    lines = _lines(args.problem, problem, cert, proof, head)
+    lines[4 + len(problem.goals) : 4 + len(problem.goals)] = _polish_lines(result)  # after the stable line
+    _emit(args, "optimize", args.problem, tables, body, lines)
     if not result.certified:
         print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
         return 1

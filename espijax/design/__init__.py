@@ -34,11 +34,21 @@ from ._loop import (
     plant_data,
 )
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
-from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
+from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_design
+from ._problem import (
+    DesignCertificate,
+    DesignProblem,
+    band_ratio,
+    certify_design,
+    certify_design_batch,
+    design_loop,
+    goal_row,
+)
 from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
 
 __all__ = [
     "DESIGN_GRID",
+    "LOCAL_TOL",
     "LTI",
     "MAX_PLANT_ORDER",
     "PID",
@@ -49,6 +59,7 @@ __all__ = [
     "ComplementaryPeak",
     "DecayRate",
     "DesignCertificate",
+    "DesignLocalCheck",
     "DesignProblem",
     "DesignResult",
     "EspiBlock",
@@ -70,15 +81,18 @@ __all__ = [
     "band_ratio",
     "canonical",
     "certify_design",
+    "certify_design_batch",
     "interconnect",
     "design_loop",
     "design_surrogate",
     "controller_polynomials",
     "flexible_joint",
     "goal_row",
+    "local_check_design",
     "loop_structure",
     "mass_chain",
     "plant_data",
+    "polish_design",
     "problem_from_dict",
     "read_problem",
     "rigid_joint",

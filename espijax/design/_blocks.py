@@ -17,6 +17,7 @@ on several measurements, or one block of several inputs over one denominator (`E
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -36,13 +37,17 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Param:
-    """A tunable parameter: its start box ``(lo, hi)``, a log scale (positive quantities, the
-    default) or a linear one, and ``fixed`` (a value: the parameter is not tuned)."""
+    """A tunable parameter: its start box ``(lo, hi)`` (where the random starts are drawn; the
+    descent may leave it), a log scale (positive quantities, the default) or a linear one,
+    ``fixed`` (a value: the parameter is not tuned) and ``bounds`` (``(lo, hi)``, hard limits the
+    descent, the polish and the certificate keep: a point outside them is never certified; either
+    end may be ±inf; None: unbounded)."""
 
     name: str
     box: tuple[float, float] = (1e-2, 1e2)
     log: bool = True
     fixed: float | None = None
+    bounds: tuple[float, float] | None = None
 
     def __post_init__(self):
         lo, hi = (float(x) for x in self.box)
@@ -54,6 +59,28 @@ class Param:
             raise InputError(f"Param {self.name}: a log-scaled box must be positive, got {self.box}")
         if self.fixed is not None and not abs(float(self.fixed)) < float("inf"):
             raise InputError(f"Param {self.name}: fixed must be finite, got {self.fixed}")
+        if self.bounds is not None:
+            b = tuple(float(x) for x in self.bounds)
+            if len(b) != 2 or not b[0] < b[1] or b[0] != b[0] or b[1] != b[1]:
+                raise InputError(f"Param {self.name}: bounds must be (lo, hi) with lo < hi, got {self.bounds}")
+            if self.log and b[0] < 0:
+                raise InputError(f"Param {self.name}: a log-scaled parameter's bounds must be ≥ 0, got {self.bounds}")
+            if not max(lo, b[0]) < min(hi, b[1]):
+                raise InputError(f"Param {self.name}: the box {self.box} must overlap the bounds {self.bounds}")
+            if self.fixed is not None and not b[0] <= float(self.fixed) <= b[1]:
+                raise InputError(f"Param {self.name}: fixed {self.fixed} lies outside the bounds {self.bounds}")
+            object.__setattr__(self, "bounds", b)
+
+    def within(self, value: float) -> bool:
+        """Whether a value lies in the bounds (closed; True without bounds)."""
+        return self.bounds is None or self.bounds[0] <= value <= self.bounds[1]
+
+    def z_limits(self) -> tuple[float, float]:
+        """The bounds in decision units (log or linear): ``(-inf, inf)`` without bounds."""
+        lo, hi = self.bounds if self.bounds is not None else (-float("inf"), float("inf"))
+        if self.log:
+            return (math.log(lo) if lo > 0 else -float("inf"), math.log(hi) if hi < float("inf") else float("inf"))
+        return lo, hi
 
 
 def canonical(nums: Sequence[Sequence], den: Sequence):

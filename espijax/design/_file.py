@@ -12,8 +12,8 @@ One table per part, keys named as the control engineering they describe::
     measure = "theta"             # the plant output it reads (omit for a feedforward of r)
     reference = true              # reads r - y (true) or -y (false)
 
-    [params.kp]                   # one table per parameter: box, scale = "log" | "linear", fixed
-    box = [20, 2000]
+    [params.kp]                   # one table per parameter: box, scale = "log" | "linear", fixed, bounds
+    box = [20, 2000]              # the start box; bounds = [lo, hi] are hard limits (ends may be "inf")
 
     [[goal]]                      # kind = peak | band | sensitivity | complementary | decay | damping
     kind = "peak"
@@ -247,7 +247,7 @@ def _espi(t: dict, where: str) -> EspiBlock:
 
 
 def _param(name: str, doc: dict, where: str) -> Param:
-    t = config_table(where, doc, ("box", "scale", "fixed"))
+    t = config_table(where, doc, ("box", "scale", "fixed", "bounds"))
     scale = t.get("scale", "log")
     if scale not in ("log", "linear"):
         raise ConfigError(f'{where}.scale: expected "log" or "linear", got {scale!r}')
@@ -255,7 +255,19 @@ def _param(name: str, doc: dict, where: str) -> Param:
     fixed = None if "fixed" not in t else _real(f"{where}.fixed", t["fixed"])
     if len(box) != 2:
         raise ConfigError(f"{where}.box: expected [lo, hi]")
-    return Param(name, tuple(box), scale == "log", fixed)
+    bounds = None if "bounds" not in t else _bounds(f"{where}.bounds", t["bounds"])
+    try:
+        return Param(name, tuple(box), scale == "log", fixed, bounds)
+    except InputError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def _bounds(where: str, value) -> tuple[float, float]:
+    """``[lo, hi]``, either end a number or the string "inf" / "-inf"."""
+    if not isinstance(value, list) or len(value) != 2:
+        raise ConfigError(f'{where}: expected [lo, hi] (numbers, or "-inf" / "inf")')
+    ends = {"-inf": -float("inf"), "inf": float("inf")}
+    return tuple(ends[v] if isinstance(v, str) and v in ends else _real(where, v) for v in value)
 
 
 def _weight(value, where: str):

@@ -46,7 +46,7 @@ from ._lti import LTI, as_lti
 
 Array = jax.Array
 
-__all__ = ["DesignCertificate", "DesignProblem", "certify_design", "design_loop", "goal_row"]
+__all__ = ["DesignCertificate", "DesignProblem", "certify_design", "certify_design_batch", "design_loop", "goal_row"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,6 +107,11 @@ class DesignProblem:
         """The tuned parameters, in the order of z."""
         return tuple(p for p in self.params if p.fixed is None)
 
+    def z_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The free parameters' bounds in decision units: ``(lower, upper)``, each (free,), ±inf where unbounded."""
+        lim = np.array([p.z_limits() for p in self.free], dtype=np.float64).reshape(-1, 2)
+        return lim[:, 0], lim[:, 1]
+
     def values(self, z) -> dict:
         """Parameter values θ (a dict name → scalar, traced or not) of the decision vector z."""
         out, k = {}, 0
@@ -144,6 +149,7 @@ class DesignProblem:
             "signals": list(s.signals),
             "controller": [{"realise": f.block.realise, "reads": [list(r) for r in f.reads]} for f in self.controller],
             "goals": [_goal_description(g) for g in self.goals],
+            "bounds": {p.name: list(p.bounds) for p in self.params if p.bounds is not None},
         }
 
     def decision(self, values: Mapping[str, float]) -> np.ndarray:
@@ -241,7 +247,8 @@ def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational
 
 class DesignCertificate(dict):
     """Exact figures of one point (a dict): ``stable``, ``objective`` (largest soft peak),
-    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ)."""
+    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ),
+    ``outside_bounds`` (names of parameters outside their `Param.bounds`: never certified)."""
 
 
 def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
@@ -351,19 +358,36 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
     """The exact figures of a point (module docstring): parameter values by name, or z.
 
     Returns a `DesignCertificate`; ``certified`` is True only where the loop is stable, every
-    hard goal is met, and the objective is finite. One compiled program per problem computes
-    every figure. `InputError` for unknown, missing or out-of-domain names and values.
+    hard goal is met, every parameter lies in its bounds, and the objective is finite. One
+    compiled program per problem computes every figure. `InputError` for unknown, missing or
+    out-of-domain names and values.
     """
     if isinstance(values, Mapping):
         theta = problem.theta(values)
     else:
         theta = {k: float(v) for k, v in problem.values(np.asarray(values, dtype=np.float64)).items()}
     fig = _compiled(problem, "_figures", lambda t: _raw_figures(problem, t))
-    raw = fig(np.array([theta[p.name] for p in problem.params], dtype=np.float64))
+    return _certificate(problem, theta, fig(np.array([theta[p.name] for p in problem.params], dtype=np.float64)))
+
+
+def certify_design_batch(problem: DesignProblem, z: np.ndarray) -> list[DesignCertificate]:
+    """`certify_design` of every row of z (n, free): one compiled program per (problem, n), every
+    point's figures in one call (the polish's and the local check's probes)."""
+    z = np.asarray(z, dtype=np.float64)
+    thetas = [{k: float(v) for k, v in problem.values(zi).items()} for zi in z]
+    vec = np.array([[t[p.name] for p in problem.params] for t in thetas], dtype=np.float64)
+    raw = _compiled(problem, "_figures_batch", jax.vmap(lambda t: _raw_figures(problem, t)))(vec)
+    raw = jax.tree.map(np.asarray, raw)
+    return [_certificate(problem, t, jax.tree.map(lambda x, i=i: x[i], raw)) for i, t in enumerate(thetas)]
+
+
+def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertificate:
+    """The certificate of one point from its raw exact figures (`_raw_figures`)."""
     chi = np.asarray(raw["chi"])
     # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
     stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
-    goals, objective, hard_ok = {}, 0.0, True
+    outside = [p.name for p in problem.params if not p.within(theta[p.name])]
+    goals, objective, hard_ok = {}, 0.0, not outside
     for g in problem.goals:
         pk = peak_goal(g)
         if pk is not None:
@@ -386,4 +410,5 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
         goals=goals,
         certified=bool(stable and hard_ok and np.isfinite(objective)),
         values=theta,
+        outside_bounds=outside,
     )

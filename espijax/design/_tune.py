@@ -8,8 +8,10 @@ Surrogate of z (temperatures τ in log-gain units, τ_c in dB)::
          + ρ max(0, C_τc(Re p + σ) ...)², ρ max(0, C_τc(ζ_min - ζ) ...)²  (decay rate, damping: roots of χ)
 
 The grid proposes; the exact machinery decides: every end point is certified
-(`certify_design`), and the result is the certified point with the least objective, or,
-where none is certified, reported as infeasible with the point closest to feasibility.
+(`certify_design`); the certified point with the least objective is polished on the exact
+certificate alone and then checked for local optimality (`polish_design`, `local_check_design`).
+Where none is certified, the result is reported as infeasible with the point closest to
+feasibility, never polished.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from .._errors import InputError
 from ..model import poly
 from ..response import freqresp, routh_first_column
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
+from ._polish import DesignLocalCheck, local_check_design, polish_design
 from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
 
 Array = jax.Array
@@ -103,13 +106,19 @@ def design_surrogate(
 @dataclass(frozen=True)
 class DesignResult:
     """The outcome of `tune`: ``certified`` (the point met every hard goal, exactly), ``values``
-    (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``."""
+    (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``,
+    ``descent_objective`` (the best certified end point's objective before the polish),
+    ``polish_polls`` (batched polls the exact polish made), ``local_check`` (`DesignLocalCheck`,
+    None where nothing was certified or ``polish=False``)."""
 
     certified: bool
     values: dict
     certificate: DesignCertificate
     starts: int
     certified_starts: int
+    descent_objective: float = float("nan")
+    polish_polls: int = 0
+    local_check: DesignLocalCheck | None = None
 
     @property
     def objective(self) -> float:
@@ -121,7 +130,7 @@ def _starts(problem: DesignProblem, starts: int, seed: int) -> np.ndarray:
     cols = []
     for p in problem.free:
         lo, hi = (math.log(x) for x in p.box) if p.log else p.box
-        cols.append(rng.uniform(lo, hi, starts))
+        cols.append(np.clip(rng.uniform(lo, hi, starts), *p.z_limits()))
     return np.stack(cols, axis=-1) if cols else np.zeros((starts, 0))
 
 
@@ -132,6 +141,7 @@ def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: 
     # many peaks), close to the true max late (its bias ~ τ log n)
     opt = optax.adam(learning_rate)
     decay = ANNEAL ** (-jnp.arange(steps) / max(steps - 1, 1))
+    lo, hi = (jnp.asarray(x) for x in problem.z_limits())
 
     def run(z):
         def step(carry, factor):
@@ -140,7 +150,7 @@ def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: 
             value, g = jax.value_and_grad(loss)(z)
             g = jnp.where(jnp.isfinite(g), g, 0.0)
             updates, state = opt.update(g, state, z)
-            return (optax.apply_updates(z, updates), state), value
+            return (jnp.clip(optax.apply_updates(z, updates), lo, hi), state), value  # projected onto the bounds
 
         (z, _), _ = jax.lax.scan(step, (z, opt.init(z)), decay)
         return z
@@ -155,13 +165,15 @@ def tune(
     steps: int = 300,
     learning_rate: float = 0.05,
     grid: Sequence[float] | None = None,
+    polish: bool = True,
 ) -> DesignResult:
     """Minimise the problem's soft goals subject to its hard goals (module docstring).
 
     ``starts`` random points in the parameters' boxes (log-uniform for log-scaled ones),
     ``steps`` Adam steps each (all starts in one vmapped program), then every end point is
-    certified exactly. Returns the best certified point, or ``certified=False`` with the
-    end point of least hard-goal violation (infeasible: never an optimum).
+    certified exactly. Returns the best certified point, polished on the exact certificate and
+    locally checked (``polish=True``), or ``certified=False`` with the end point of least hard-goal
+    violation (infeasible: never an optimum, never polished).
     """
     if not (isinstance(starts, int) and 1 <= starts <= 4096):
         raise InputError(f"tune: starts must be an integer in 1..4096, got {starts!r}")
@@ -183,4 +195,8 @@ def tune(
 
         best = min(range(len(certs)), key=lambda i: violation(certs[i]))
     c = certs[best]
-    return DesignResult(bool(ok), c["values"], c, starts, len(ok))
+    if not ok or not polish:
+        return DesignResult(bool(ok), c["values"], c, starts, len(ok), c["objective"])
+    zp, cp, polls = polish_design(problem, z[best], c, seed=seed)
+    check = local_check_design(problem, zp, cp, seed=seed + 1)
+    return DesignResult(True, cp["values"], cp, starts, len(ok), c["objective"], polls, check)

@@ -294,8 +294,9 @@ def prove_design(desc: dict, values: dict) -> DesignProof:
     """
     plants = [desc["plant"], *desc.get("plants", [])]
     proofs = [_prove_plant(dict(desc, plant=p), values) for p in plants]
+    bounds = _bounds(desc.get("bounds", {}), values)
     if len(proofs) == 1:
-        return proofs[0]
+        return DesignProof(proofs[0].stable, proofs[0].goals + bounds)
     goals = []
     for k, first in enumerate(proofs[0].goals):
         each = [p.goals[k] for p in proofs]
@@ -305,7 +306,20 @@ def prove_design(desc: dict, values: dict) -> DesignProof:
         encs = [g.enclosure for g in each]
         enclosure = (max(e[0] for e in encs), max(e[1] for e in encs)) if all(encs) else None
         goals.append(GoalProof(first.name, met, detail if first.provable else first.detail, enclosure, first.provable))
-    return DesignProof(all(p.stable for p in proofs), tuple(goals))
+    return DesignProof(all(p.stable for p in proofs), tuple(goals) + bounds)
+
+
+def _bounds(bounds: dict, values: dict) -> tuple[GoalProof, ...]:
+    """The parameters' bounds (name → [lo, hi], ends ±inf allowed), compared exactly: () without bounds."""
+    if not bounds:
+        return ()
+    outside = []
+    for name, (lo, hi) in sorted(bounds.items()):
+        v = _exact(values[name], name)
+        if (lo != -math.inf and v < _exact(lo, name)) or (hi != math.inf and v > _exact(hi, name)):
+            outside.append(name)
+    detail = f"outside: {', '.join(outside)}" if outside else f"{len(bounds)} parameter(s) within their bounds"
+    return (GoalProof("parameter_bounds", not outside, detail),)
 
 
 def _prove_plant(desc: dict, values: dict) -> DesignProof:

@@ -1,0 +1,118 @@
+"""The exact polish and the local check of a design problem's certified point.
+
+Both read only the exact certificate (`certify_design_batch`), never the surrogate, so every point
+they accept is certified and every figure they report is exact.
+
+Polish: a mesh-adaptive direct search (MADS-like) on the certified objective. Each poll evaluates
+``z ± h e_i`` and ``z ± h d_j`` (``d_j`` fresh random unit directions, so a peak-max objective's kink
+is crossed diagonally, where unit directions alone may stall) in one batched certificate. The best
+certified improvement is taken and the step kept; where no poll point improves, ``h`` halves,
+down to ``min_step``. ``z`` is scaled per coordinate: log-scaled parameters in log units, linear ones
+by their box's width; poll points and probes are projected onto the parameters' bounds.
+
+Local check: a fresh set of probes at radii ``(1e-3, 1e-5)``, ``± e_i`` and random unit
+directions; ``verified`` where no certified probe improves the objective by more than ``tol``
+(relative). A "NOT verified" check names the best improvement found: a direction the polish missed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._random import fold_in, normal, prng_key
+from ._problem import DesignCertificate, DesignProblem, certify_design_batch
+
+__all__ = ["DesignLocalCheck", "local_check_design", "polish_design"]
+
+#: relative improvement the local check ignores (the certificate's peak search agrees to ~1e-12)
+LOCAL_TOL = 1e-9
+
+
+def _scales(problem: DesignProblem) -> np.ndarray:
+    return np.array([1.0 if p.log else p.box[1] - p.box[0] for p in problem.free], dtype=np.float64)
+
+
+def _directions(n: int, count: int, key) -> np.ndarray:
+    """± the n unit vectors and ± ``count`` random unit vectors: (2n + 2 count, n)."""
+    eye = np.eye(n)
+    r = normal(key, (count, n)) if count else np.zeros((0, n))
+    r = r / np.maximum(np.linalg.norm(r, axis=1, keepdims=True), 1e-300)
+    d = np.concatenate([eye, r])
+    return np.concatenate([d, -d])
+
+
+def _best(certs: list[DesignCertificate], reference: float) -> tuple[int | None, float]:
+    """Index and objective of the best certified certificate below ``reference`` (None: none)."""
+    best, value = None, reference
+    for i, c in enumerate(certs):
+        if c["certified"] and c["objective"] < value:
+            best, value = i, c["objective"]
+    return best, value
+
+
+def polish_design(
+    problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, step: float = 0.05, min_step: float = 1e-7,
+    max_polls: int = 200, seed: int = 0,
+) -> tuple[np.ndarray, DesignCertificate, int]:  # fmt: skip
+    """Polish a certified point (module docstring): returns ``(z, its certificate, polls made)``.
+    ``z`` (free,) in the problem's decision units; ``cert`` its certificate (certified)."""
+    n = len(problem.free)
+    if n == 0 or not cert["certified"]:
+        return np.asarray(z, dtype=np.float64), cert, 0
+    z, scale, h, polls = np.asarray(z, dtype=np.float64), _scales(problem), float(step), 0
+    key = prng_key(seed)
+    while h >= min_step and polls < max_polls:
+        d = _directions(n, n, fold_in(key, polls))
+        trial = np.clip(z + h * d * scale, *problem.z_limits())  # a poll along an active bound
+        certs = certify_design_batch(problem, trial)
+        polls += 1
+        i, value = _best(certs, cert["objective"])
+        if i is None:
+            h *= 0.5
+        else:
+            z, cert = trial[i], certs[i]
+    return z, cert, polls
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignLocalCheck:
+    """Probes around a certified point: ``verified`` when none that is certified improves the
+    objective by more than ``tol`` (relative); ``best_relative_improvement`` = (J* − min J_probe)/J*."""
+
+    probes: int
+    certified_probes: int
+    best_relative_improvement: float
+    radii: tuple[float, ...]
+    tol: float
+
+    @property
+    def verified(self) -> bool:
+        return self.best_relative_improvement <= self.tol
+
+    def as_json(self) -> dict:
+        return dataclasses.asdict(self) | {"verified": self.verified}
+
+
+def local_check_design(
+    problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, radii=(1e-3, 1e-5), seed: int = 1,
+    tol: float = LOCAL_TOL,
+) -> DesignLocalCheck:  # fmt: skip
+    """The local check of a certified point (module docstring): ``± e_i`` and ``2n`` random unit
+    directions per radius, in the polish's scaled units (so one compiled batch of the polish's size)."""
+    n = len(problem.free)
+    z, scale = np.asarray(z, dtype=np.float64), _scales(problem)
+    probes = certified = 0
+    best = 0.0
+    for k, r in enumerate(radii):
+        if n == 0:
+            break
+        probe = np.clip(z + r * _directions(n, n, fold_in(prng_key(seed), k)) * scale, *problem.z_limits())
+        certs = certify_design_batch(problem, probe)
+        probes += len(certs)
+        ok = [c["objective"] for c in certs if c["certified"]]
+        certified += len(ok)
+        if ok:
+            best = max(best, (cert["objective"] - min(ok)) / cert["objective"])
+    return DesignLocalCheck(probes, certified, float(best), tuple(float(r) for r in radii), float(tol))
