@@ -107,3 +107,40 @@ channels = [["d_u", "y"]]
     path.write_text(text.replace('[0.1, "inf"]', '[0.1, "big"]'))
     with pytest.raises(ej.InputError, match=r"params\.k\.bounds"):
         ej.read_problem(str(path))
+
+
+_FILE = {
+    "plant": {"kind": "transfer_function", "num": [1.0], "den": [1.0, A]},
+    "controller": [{"block": "gain", "measure": "y"}],
+    "params": {"k": {"box": [0.5, 3.0]}},
+    "goal": [
+        {"kind": "peak", "name": "disturbance", "channels": [["d_u", "y"]]},
+        {"kind": "peak", "name": "noise", "channels": [["n_y", "u"]], "bound": K_MAX},
+    ],
+}
+
+
+@pytest.mark.slow  # five problems, each its own compiled certificate (about 20 s)
+def test_sensitivity_by_re_optimisation_is_the_closed_form():
+    """J* = 1/(a + k_max), k* = k_max: ∂log J*/∂log k_max = −k_max/(a + k_max), ∂log J*/∂log a = −a/(a + k_max),
+    ∂log k*/∂log k_max = 1, ∂log k*/∂log a = 0. The tightened problem starts infeasible (k = k_max > k_max e^−h):
+    the polish restores it first."""
+    s = ej.design_sensitivity(_FILE, {"k": K_MAX}, ["goal.noise.bound", "plant.den.1"])
+    # rtol 1e-5: central differences at h = 1e-3 of a smooth J* (error O(h²) ≈ 1e-7) and polish steps to 1e-10
+    np.testing.assert_allclose(s["goal.noise.bound"]["objective"], -K_MAX / (A + K_MAX), rtol=1e-5)
+    np.testing.assert_allclose(s["goal.noise.bound"]["params"]["k"], 1.0, rtol=1e-5)
+    np.testing.assert_allclose(s["plant.den.1"]["objective"], -A / (A + K_MAX), rtol=1e-5)
+    assert abs(s["plant.den.1"]["params"]["k"]) < 1e-4
+
+
+@pytest.mark.parametrize(
+    "path, match",
+    [
+        ("plant.mass", "no key 'mass'"),
+        ("goal.nothing.bound", "no element 'nothing'"),
+        ("plant.kind", "positive finite"),
+    ],
+)
+def test_sensitivity_refuses_a_bad_path_before_any_work(path, match):
+    with pytest.raises(ej.InputError, match=match):
+        ej.design_sensitivity(_FILE, {"k": K_MAX}, [path])

@@ -12,6 +12,7 @@ import sys
 from .._errors import InputError
 from .._limits import CONTROLLER_MAGNITUDE, check_range
 from ..design import (
+    SENSITIVITY_STEP,
     Band,
     ComplementaryPeak,
     DesignProblem,
@@ -19,6 +20,8 @@ from ..design import (
     PhaseMargin,
     SensitivityPeak,
     certify_design,
+    data_path,
+    design_sensitivity,
     problem_from_dict,
     read_problem,
     tune,
@@ -255,3 +258,54 @@ def verify_design(path: str, doc: dict) -> list[tuple[str, str, str]]:
         ok = proof.proven
         out.append(("certified", "proven" if ok else "refuted", "stability and every provable hard goal proven"))
     return out
+
+
+def run_sensitivity(args) -> int:
+    """``sensitivity --problem FILE --of PATH,...``: the optimum (tuned, or ``--param``), then its elasticities."""
+    refuse_espi_flags(args)
+    if args.check:
+        raise InputError("--check: with --problem the elasticities are exact re-optimisations already")
+    if not args.of:
+        raise InputError("--of: name the data to differentiate by (e.g. --of plant.K,goal.impedance_band.upper)")
+    paths = [p.strip() for p in args.of.split(",") if p.strip()]
+    problem, tables = read_problem(args.problem)
+    try:
+        for p in paths:
+            data_path(tables, p)
+    except InputError as e:
+        raise InputError(f"--of: {e}") from None
+    if args.param:
+        values = parse_values(problem, args.param)
+        cert = certify_design(problem, values)
+        if not cert["certified"]:
+            print(f"espijax: not certified: the --param point of {args.problem} misses a hard goal", file=sys.stderr)
+            return 1
+    else:
+        options = tune_options(tables, args.problem)
+        options |= {k: v for k, v in (("starts", args.starts), ("seed", args.seed)) if v is not None}
+        result = tune(problem, **options)
+        if not result.certified:
+            print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
+            return 1
+        cert = result.certificate
+    s = design_sensitivity(tables, cert["values"], paths)
+    payload = versioned("sensitivity", {"file": args.problem, "tables": tables}, kind="design",
+                        optimum=_result_json(cert), step=SENSITIVITY_STEP, elasticities=s)  # fmt: skip
+    if args.json:
+        print_json(payload)
+        return 0
+    print(f"problem: {args.problem} (a design problem file)")
+    print(
+        f"optimum: objective {cert['objective']:.9g} at " + "  ".join(f"{k} = {v!r}" for k, v in cert["values"].items())
+    )
+    print(
+        f"elasticities ∂ log y/∂ log p by exact re-optimisation at p·e^(±{SENSITIVITY_STEP:g}) (polished, certified):"
+    )
+    for p in paths:
+        e = s[p]
+        if e["objective"] is None:
+            print(f"    {p}: {e['error']}")
+            continue
+        cells = "  ".join(f"{k} {v:+.5f}" for k, v in e["params"].items())
+        print(f"    {p}: objective {e['objective']:+.5f}   {cells}")
+    return 0

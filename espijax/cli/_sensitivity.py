@@ -4,6 +4,8 @@ The optimum of ESπ``--variant`` (thesis parameter set, nominal SISO problem) is
 `espijax optimize` finds it, then differentiated (`espijax.optimum_sensitivity`: the KKT system, the
 envelope term where the objective peaks at a finite frequency). ``--check`` re-optimises the problem
 at p·e^(±1e-3) for every p (`espijax.reoptimised`) and prints the central differences beside.
+With ``--problem FILE`` the elasticities of a design problem's optimum to the file's numbers named by
+``--of`` (`espijax.design_sensitivity`: exact re-optimisation by central differences).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from .._errors import InputError
 from ..model import THESIS_NAMES, Reference
 from ..tuning import SENSITIVITY_PARAMS, optimize, optimum_sensitivity, reoptimised
 from . import _options as opt
+from . import _problem as _design
 from ._render import echo_lines, print_json, print_table, problem_echo, versioned
 
 #: the relative step of ``--check``'s central differences (in log p)
@@ -23,9 +26,29 @@ CHECK_STEP = 1e-3
 
 def add_parser(sub) -> None:
     se = sub.add_parser("sensitivity", help="elasticities of the certified optimum to the problem's data")
-    se.add_argument("--variant", required=True, help="1..4")
-    se.add_argument("--starts", type=int, default=64, help="random starts of the optimisation (default 64)")
-    se.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    se.add_argument("--variant", help="ESπ variant 1..4; required unless --problem")
+    se.add_argument(
+        "--problem",
+        metavar="FILE",
+        help="a design problem file: its optimum's elasticities to the file's numbers named by --of, each by "
+        "exact re-optimisation (the polish from the optimum, certified) at p·e^(±1e-3)",
+    )
+    se.add_argument(
+        "--of",
+        metavar="PATH[,PATH...]",
+        help="with --problem: the data, as dotted paths of the file (plant.K, goal.impedance_band.upper, "
+        "goal.noise_disturbance.weights.0.num.0; a goal by its name, a list item by its index)",
+    )
+    se.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE[,...]",
+        help="with --problem: the certified point to differentiate at (default: tune it, as optimize does)",
+    )
+    se.add_argument(
+        "--starts", type=int, help="random starts of the optimisation (default 64; with --problem, its [tune])"
+    )
+    se.add_argument("--seed", type=int, help="seed of the random starts (default 0; with --problem, its [tune])")
     se.add_argument(
         "--check",
         action="store_true",
@@ -37,6 +60,11 @@ def add_parser(sub) -> None:
 
 def _problem(args):
     """The problem of the flags, refused (naming the flag) where the sensitivity has no parameter for it."""
+    if args.variant is None:
+        raise InputError("--variant is required (or --problem FILE)")
+    for flag, key in (("--of", "of"), ("--param", "param")):
+        if getattr(args, key) is not None:
+            raise InputError(f"{flag} applies with --problem only")
     v = opt.variant(args.variant)
     if v == 0:
         raise InputError("--variant 0: ESπ0 has no parameter to differentiate (choose 1, 2, 3 or 4)")
@@ -45,14 +73,17 @@ def _problem(args):
         raise InputError("--plant: the sensitivity is taken in M, B, K only; the dampers dK, dtheta, dq must be 0")
     if ref.zeta != Reference().zeta:
         raise InputError(f"--reference: the sensitivity is taken in Kv only; zeta must be {Reference().zeta:g}")
-    if args.starts < 1:
+    if args.starts is not None and args.starts < 1:
         raise InputError("--starts must be at least 1")
     return v, plant, ref, weight, band
 
 
 def run(args) -> int:
+    if args.problem is not None:
+        return _design.run_sensitivity(args)
     v, plant, ref, weight, band = _problem(args)
-    seed = opt.seed(args.seed)
+    seed = opt.seed(0 if args.seed is None else args.seed)
+    args.starts = 64 if args.starts is None else args.starts
     base = {"M": plant.M, "B": plant.B, "K": plant.K, "Kv": ref.Kv, "band": band, "KN": weight.KN, "wc": weight.wc}
     r = optimize([v], starts=args.starts, seed=seed, plant=plant, ref=ref, weight=weight, band=band)[0]
     if r.best is None:

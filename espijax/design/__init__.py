@@ -34,7 +34,7 @@ from ._loop import (
     plant_data,
 )
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
-from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_design
+from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_design, violation
 from ._problem import (
     DesignCertificate,
     DesignProblem,
@@ -44,11 +44,13 @@ from ._problem import (
     design_loop,
     goal_row,
 )
+from ._sensitivity import SENSITIVITY_STEP, data_path, design_sensitivity
 from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
 
 __all__ = [
     "DESIGN_GRID",
     "LOCAL_TOL",
+    "SENSITIVITY_STEP",
     "LTI",
     "MAX_PLANT_ORDER",
     "PID",
@@ -86,6 +88,8 @@ __all__ = [
     "design_loop",
     "design_surrogate",
     "controller_polynomials",
+    "data_path",
+    "design_sensitivity",
     "flexible_joint",
     "goal_row",
     "local_check_design",
@@ -100,4 +104,5 @@ __all__ = [
     "transfer_function",
     "tune",
     "tune_options",
+    "violation",
 ]

@@ -18,13 +18,15 @@ directions; ``verified`` where no certified probe improves the objective by more
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from .._random import fold_in, normal, prng_key
+from ._goals import Band, peak_goal
 from ._problem import DesignCertificate, DesignProblem, certify_design_batch
 
-__all__ = ["DesignLocalCheck", "local_check_design", "polish_design"]
+__all__ = ["DesignLocalCheck", "local_check_design", "polish_design", "violation"]
 
 #: relative improvement the local check ignores (the certificate's peak search agrees to ~1e-12)
 LOCAL_TOL = 1e-9
@@ -43,23 +45,52 @@ def _directions(n: int, count: int, key) -> np.ndarray:
     return np.concatenate([d, -d])
 
 
-def _best(certs: list[DesignCertificate], reference: float) -> tuple[int | None, float]:
-    """Index and objective of the best certified certificate below ``reference`` (None: none)."""
+def violation(problem: DesignProblem, cert: DesignCertificate) -> float:
+    """How far a point is from certified: 0 where certified, ∞ where the loop is unstable or outside
+    the bounds, else the largest hard-goal excess: a peak's ``value/bound − 1``, a band's excess in dB,
+    a lower-bounded goal's (margins, decay, damping) ``(bound − value)/max(1, |bound|)``."""
+    if cert["certified"]:
+        return 0.0
+    if not cert["stable"] or cert["outside_bounds"]:
+        return math.inf
+    worst = 0.0
+    for g in problem.goals:
+        fig = cert["goals"][g.name]
+        if fig.get("met") is not False:
+            continue
+        if isinstance(g, Band):
+            worst = max(worst, fig["grid_excess_db"], fig.get("interval_excess_db", -math.inf))
+        elif peak_goal(g) is not None:
+            worst = max(worst, fig["value"] / fig["bound"] - 1.0)
+        else:
+            worst = max(worst, (fig["bound"] - fig["value"]) / max(1.0, abs(fig["bound"])))
+    return float(worst) if worst > 0 else math.inf  # a failed goal of no measurable excess: not restorable
+
+
+def _rank(problem: DesignProblem, cert: DesignCertificate) -> tuple[float, float]:
+    """Certified points first, by objective; the others by their violation."""
+    return (0.0, cert["objective"]) if cert["certified"] else (1.0, violation(problem, cert))
+
+
+def _best(problem: DesignProblem, certs: list[DesignCertificate], reference: tuple) -> int | None:
+    """Index of the best certificate ranked below ``reference`` (None: none)."""
     best, value = None, reference
     for i, c in enumerate(certs):
-        if c["certified"] and c["objective"] < value:
-            best, value = i, c["objective"]
-    return best, value
+        if _rank(problem, c) < value:
+            best, value = i, _rank(problem, c)
+    return best
 
 
 def polish_design(
     problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, step: float = 0.05, min_step: float = 1e-7,
     max_polls: int = 200, seed: int = 0,
 ) -> tuple[np.ndarray, DesignCertificate, int]:  # fmt: skip
-    """Polish a certified point (module docstring): returns ``(z, its certificate, polls made)``.
-    ``z`` (free,) in the problem's decision units; ``cert`` its certificate (certified)."""
+    """Polish a point (module docstring): returns ``(z, its certificate, polls made)``. ``z`` (free,) in
+    the problem's decision units; ``cert`` its certificate. An uncertified but stable point is first
+    restored: the same poll lowers its `violation` until it is certified (the re-optimisation of a
+    changed problem starts where a hard goal just fails); an unstable one is returned as it is."""
     n = len(problem.free)
-    if n == 0 or not cert["certified"]:
+    if n == 0 or not math.isfinite(violation(problem, cert)):
         return np.asarray(z, dtype=np.float64), cert, 0
     z, scale, h, polls = np.asarray(z, dtype=np.float64), _scales(problem), float(step), 0
     key = prng_key(seed)
@@ -68,7 +99,7 @@ def polish_design(
         trial = np.clip(z + h * d * scale, *problem.z_limits())  # a poll along an active bound
         certs = certify_design_batch(problem, trial)
         polls += 1
-        i, value = _best(certs, cert["objective"])
+        i = _best(problem, certs, _rank(problem, cert))
         if i is None:
             h *= 0.5
         else:
