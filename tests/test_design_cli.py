@@ -163,3 +163,27 @@ def test_the_readme_python_example_runs_and_prints_what_the_readme_says():
     printed = readme.split("`True {'kp': ", 1)[1].split("`", 1)[0]
     assert second.startswith("True {") and second.endswith(" True")
     np.testing.assert_allclose(numbers(second), numbers(printed), rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_the_thesis_miso_problem_file_is_the_thesis_miso_problem():
+    """experiments/problems/thesis_miso_espi2.toml poses `optimize --variant 2 --noise-model miso
+    --velocity-corner 500 --derivative-corner 500 --params free` from the design parts: at random points
+    of its boxes its exact objective and band excess are the thesis pipeline's (`certify_controller`).
+    rtol 1e-10: the two build the same loop from different polynomial algebra (3e-15 measured on χ)."""
+    problem, _ = ej.read_problem(str(ROOT / "experiments" / "problems" / "thesis_miso_espi2.toml"))
+    rng = np.random.default_rng(7)
+    sensors = ej.Sensors(velocity_corner=500.0, derivative_corner=500.0)
+    compared = 0
+    for _ in range(4):
+        values = {p.name: float(np.exp(rng.uniform(*np.log(p.box)))) for p in problem.params}
+        design = ej.certify_design(problem, values)
+        thesis = ej.certify_controller(2, ej.Controller(**values), sensors=sensors)
+        assert design["stable"] == thesis.stable
+        if not thesis.stable:
+            continue
+        compared += 1
+        np.testing.assert_allclose(design["objective"], thesis.hinf, rtol=1e-10)
+        # the grid band's excess in dB: the same ratio, inverted (q/τ_ext against 1/(s Z_V) is 1/(Z/Z_V))
+        np.testing.assert_allclose(design["goals"]["impedance_band"]["grid_excess_db"], thesis.margin_db, atol=1e-9)
+    assert compared >= 2
