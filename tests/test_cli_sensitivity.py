@@ -32,22 +32,17 @@ def test_bad_input_is_refused_before_any_work(capsys, args, flag):
     assert err.startswith("espijax: error:") and flag in err and err.count("\n") == 1
 
 
-def test_the_json_carries_the_elasticities_of_every_parameter(capsys):
-    code, out, err = cli(capsys, "sensitivity", "--variant", "1", "--starts", "4", "--json")
-    assert code == 0, err
-    doc = json.loads(out)
-    assert doc["verb"] == "sensitivity" and doc["variant"] == 1 and doc["check"] is None
-    assert set(doc["elasticities"]) == {"M", "B", "K", "Kv", "band", "KN", "wc"}
-    assert all(set(e) == {"hinf", "X"} for e in doc["elasticities"].values())
-    assert doc["peak_frequency"] == "inf" and doc["multipliers"][0] > 0
-
-
 @pytest.mark.slow
 def test_check_agrees_with_re_optimisation_on_the_thesis_problem(capsys):
     """ESπ1: implicit differentiation against central differences of exact re-optimisation (1e-3)."""
     code, out, err = cli(capsys, "sensitivity", "--variant", "1", "--starts", "8", "--check", "--json")
     assert code == 0, err
     doc = json.loads(out)
+    # the JSON carries the elasticities of every parameter (one optimisation: the slow set's)
+    assert doc["verb"] == "sensitivity" and doc["variant"] == 1
+    assert set(doc["elasticities"]) == set(doc["check"]) == {"M", "B", "K", "Kv", "band", "KN", "wc"}
+    assert all(set(e) == {"hinf", "X"} for e in doc["elasticities"].values())
+    assert doc["peak_frequency"] == "inf" and doc["multipliers"][0] > 0
     for p, e in doc["elasticities"].items():
         fd = doc["check"][p]
         assert abs(e["hinf"] - fd["hinf"]) < 1e-3 and abs(e["X"] - fd["X"]) < 1e-3, (p, e, fd)

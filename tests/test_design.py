@@ -145,7 +145,8 @@ REGISTRY = _registry()
 IDS = [c[0] for c in REGISTRY]
 #: the cases the default suite runs through the costly checks (each case compiles its own programs); the
 #: slow set runs the rest (the suite's 3-minute budget; CI runs both)
-DEFAULT_CASES = ("motor PID, damped joint", "ESπ2 as implemented: observer, velocity filter (a block of two inputs)")
+#: (the motor PID runs through the margins test in the default suite)
+DEFAULT_CASES = ("ESπ2 as implemented: observer, velocity filter (a block of two inputs)",)
 
 
 def cases(*names):
@@ -328,6 +329,7 @@ def test_proof_refutes_tampered_descriptions():
     assert {g.name: g for g in ej.prove_design(low, cert["values"]).goals}["M_S"].met is False
 
 
+@pytest.mark.slow  # three compiled programs of the surrogate (about 10 s)
 def test_surrogate_vmapped_equals_looped_and_gradient_matches_differences():
     name, problem, values = REGISTRY[0]
     z0 = problem.decision(values)

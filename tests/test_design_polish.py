@@ -62,12 +62,18 @@ def test_bounds_are_hard_limits_certified_and_proven():
     inside, outside = ej.certify_design(problem, {"k": K_MAX}), ej.certify_design(problem, {"k": K_MAX * 1.001})
     assert inside["certified"] and inside["outside_bounds"] == []
     assert not outside["certified"] and outside["outside_bounds"] == ["k"]
-    z, cert, _ = ej.polish_design(problem, np.log([2.0]), ej.certify_design(problem, np.log([2.0])))
-    np.testing.assert_allclose(cert["values"]["k"], K_MAX, rtol=1e-12)  # projected onto the bound exactly
     desc = problem.description()
     proven = {g.name: g.met for g in ej.prove_design(desc, {"k": K_MAX}).goals}
     refuted = {g.name: g.met for g in ej.prove_design(desc, {"k": K_MAX * (1 + 1e-15)}).goals}
     assert proven["parameter_bounds"] is True and refuted["parameter_bounds"] is False
+
+
+@pytest.mark.slow  # the bounded problem's batched certificate: its own compiled program
+def test_the_polish_is_projected_onto_an_active_bound():
+    problem = _problem(hard_goal=False, bounds=(0.1, K_MAX))
+    z, cert, _ = ej.polish_design(problem, np.log([2.0]), ej.certify_design(problem, np.log([2.0])))
+    np.testing.assert_allclose(cert["values"]["k"], K_MAX, rtol=1e-12)  # projected onto the bound exactly
+    assert ej.local_check_design(problem, z, cert).verified
 
 
 @pytest.mark.parametrize(

@@ -50,6 +50,7 @@ def test_a_bad_value_is_refused_by_name(bad):
         ej.reoptimised(2, Z0, [{"K": bad}])
 
 
+@pytest.mark.slow  # an optimisation and its re-optimisations (about 12 s)
 def test_a_finite_frequency_peak_takes_the_envelope_term():
     weight = ej.Weight(150.0, 20.0)
     s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
