@@ -1,8 +1,9 @@
 """The virtual testbed: discretisation, the sampled loop, experiments, and the H1 estimator.
 
 `_discrete` discretises the joint (ZOH) and the implemented controller
-(Tustin); `_sampled` runs the sampled loop (`lax.scan`, saturation) and gives
-its exact frequency response; `_experiment` runs a noise or impact test and
+(Tustin); `_sampled` runs the sampled loop (`lax.scan`: saturation, computational delay, quantised
+sensors, a set-point step limiter) and gives its exact frequency response and the white-noise
+model of its quantisers; `_experiment` runs a noise or impact test and
 compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses.
 """
 
@@ -28,16 +29,20 @@ from ._export import INPUTS as EXPORT_INPUTS
 from ._export import ExportedController, c_header, c_source, export_controller
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
 from ._sampled import (
+    MAX_DELAY,
     RATE,
     SATURATION,
     TESTBED_SENSORS,
+    Quantisation,
     Run,
     Testbed,
     closed_loop_matrices,
     is_stable,
     make_testbed,
+    quantisation_noise,
     sampled_response,
     simulate,
+    time_at_limit,
 )
 
 __all__ = [
@@ -53,6 +58,7 @@ __all__ = [
     "export_controller",
     "BYTES_PER_SAMPLE",
     "IMPACT_BACKGROUND_PSD",
+    "MAX_DELAY",
     "MAX_SAMPLES",
     "NOISE_PSD",
     "RATE",
@@ -61,6 +67,7 @@ __all__ = [
     "Discrete",
     "Experiment",
     "FRFEstimate",
+    "Quantisation",
     "Run",
     "Testbed",
     "band_limited_noise",
@@ -74,10 +81,12 @@ __all__ = [
     "is_stable",
     "make_testbed",
     "plant_matrices",
+    "quantisation_noise",
     "run_experiment",
     "sampled_response",
     "simulate",
     "summarise_experiment",
+    "time_at_limit",
     "tustin",
     "zoh",
 ]

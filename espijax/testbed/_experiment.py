@@ -20,7 +20,20 @@ from ..model import Controller, Plant, Sensors, check_number, check_problem, che
 from ..response import freqresp, miso_responses
 from ._discrete import plant_matrices, zoh
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
-from ._sampled import RATE, TESTBED_SENSORS, Run, is_stable, make_testbed, sampled_response, simulate
+from ._sampled import (
+    RATE,
+    SATURATION,
+    TESTBED_SENSORS,
+    Quantisation,
+    Run,
+    Testbed,
+    is_stable,
+    make_testbed,
+    quantisation_noise,
+    sampled_response,
+    simulate,
+    time_at_limit,
+)
 
 #: noise power spectral density used on the testbed [W/Hz]
 NOISE_PSD = 1e-9
@@ -47,7 +60,10 @@ class Experiment(NamedTuple):
     (n_q for noise, τ_ext for impact); ``sampled``, ``miso`` and ``siso`` are the
     exact sampled-loop, continuous MISO and continuous SISO responses on
     ``estimate.omega`` (the SISO N for noise, D for impact). ``run`` holds the
-    signals, ``excitation`` the injected one.
+    signals, ``excitation`` the injected one, ``testbed`` the loop that ran.
+    ``quantisation`` (where the sensors are quantised): the RMS of u's quantisation
+    share [N m], measured (the run minus the same run with exact sensors) and
+    predicted by the white-noise model (`quantisation_noise`), and their ratio in dB.
     """
 
     signal: str
@@ -57,12 +73,14 @@ class Experiment(NamedTuple):
     siso: np.ndarray
     run: Run
     excitation: np.ndarray
+    testbed: Testbed | None = None
+    quantisation: dict | None = None
 
 
 #: the longest run [samples]: about 0.8 GiB of signals at `BYTES_PER_SAMPLE`
 MAX_SAMPLES = 1e7
-#: memory per sample of a run: excitations, noise, u, applied u, q and the estimator's copies [bytes]
-BYTES_PER_SAMPLE = 80
+#: memory per sample of a run: excitations, noise, the run's eight signals and the estimator's copies [bytes]
+BYTES_PER_SAMPLE = 120
 
 
 def _check_run(signal: str, seconds: float, rate: float, psd, impact_peak: float, seed) -> None:
@@ -125,6 +143,9 @@ def run_experiment(
     impact_window: float = 0.25,
     segment_seconds: float = 2.0,
     seed: int = 0,
+    torque_limit: float = SATURATION,
+    delay: int = 0,
+    quantisation: Quantisation = Quantisation(),
 ) -> Experiment:
     """Noise (Hann windows, 50 % overlap) or impact (exponential windows, one per impact) test.
 
@@ -132,11 +153,12 @@ def run_experiment(
     `NOISE_PSD`) and a background sensor noise in the impact test (default
     `IMPACT_BACKGROUND_PSD`), so that the impact's coherence falls where the pulse
     has no energy, as on the testbed (Fig 4.16). The exponential window's time
-    constant is ``impact_window`` of the impact period.
+    constant is ``impact_window`` of the impact period. ``torque_limit`` [N m] saturates u,
+    ``delay`` [samples] delays it, ``quantisation`` rounds the sensors (`make_testbed`).
     """
     _check_run(signal, seconds, rate, psd, impact_peak, seed)
     _check_segments(signal, seconds, segment_seconds, impact_period)
-    tb = make_testbed(variant, c, plant, sensors, rate)
+    tb = make_testbed(variant, c, plant, sensors, rate, torque_limit, delay, quantisation)
     if not is_stable(tb):
         raise InputError(f"the sampled loop is unstable at {rate:g} Hz: nothing to measure")
     if psd is None:
@@ -148,9 +170,9 @@ def run_experiment(
         segment = int(round(segment_seconds * rate))
         if not 2 <= segment <= n:
             raise InputError(f"the run of {seconds:g} s is shorter than one {segment_seconds:g} s segment")
+        excitation, tau = noise, None
         run = simulate(tb, noise)
         est = h1_estimate(noise, run.u, rate, segment, hann(segment), overlap=0.5)
-        excitation = noise
     else:
         segment = int(round(impact_period * rate))
         if not 2 <= segment <= n:
@@ -159,13 +181,20 @@ def run_experiment(
         run = simulate(tb, noise, tau_ext=tau)
         est = h1_estimate(tau, run.u, rate, segment, exponential(segment, impact_window), overlap=0.0)
         excitation = tau
+    quant = None
+    if np.any(tb.quantisation.levels() > 0):  # the same run with exact sensors: the difference is the quantisers'
+        exact = simulate(tb._replace(quantisation=Quantisation()), noise, tau_ext=tau)
+        measured = float(np.sqrt(np.mean((run.u - exact.u) ** 2)))
+        predicted = quantisation_noise(tb)["total"]
+        ratio = 20 * np.log10(measured / predicted) if measured > 0 else -np.inf
+        quant = {"measured_rms_nm": measured, "predicted_rms_nm": predicted, "measured_vs_predicted_db": ratio}
     w = est.omega
     key, siso_key = ("u_nq", "N") if signal == "noise" else ("u_tau", "D")
     sampled = sampled_response(tb, w)[key]
     w_pos = np.where(w > 0, w, 1e-3)  # the DC bin: evaluated just above 0
     miso = miso_responses(variant, c, plant, w_pos, sensors)[key]
     siso = np.asarray(freqresp(transfer_functions(int(variant), c, plant)[siso_key], jnp.asarray(w_pos)))
-    return Experiment(signal, est, sampled, miso, siso, run, excitation)
+    return Experiment(signal, est, sampled, miso, siso, run, excitation, tb, quant)
 
 
 #: the weak PD that keeps the rigid-body mode of an open-loop plant test in place: ω0 [rad/s], ζ
@@ -261,9 +290,27 @@ def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:
         "peak_gain": None if peak is None else float(gain[peak]),
         "peak_gain_frequency_rad_s": None if peak is None else float(est.omega[peak]),
         "peak_control_effort_nm": float(np.max(np.abs(exp.run.u))),
-        "saturated_samples": int(np.sum(exp.run.u != exp.run.u_applied)),
+        **_limit_figures(exp),
         "max_deviation_from_sampled_db": deviation(exp.sampled),
         "max_deviation_from_miso_db": deviation(exp.miso),
         "p95_deviation_from_miso_db": deviation(exp.miso, lambda d: np.percentile(d, 95)),
         "min_coherence": min_coherence,
+        "quantisation": exp.quantisation,
+    }
+
+
+def _limit_figures(exp: Experiment) -> dict:
+    """The torque limit, the delay and the samples (and time) whose command passed the limit."""
+    tb = exp.testbed
+    if tb is None:  # an experiment made by hand: the default testbed's limit, no rate known
+        over = int(np.sum(np.abs(exp.run.u) > SATURATION))
+        at = {"samples": over, "fraction": over / max(exp.run.u.size, 1), "seconds": None}
+    else:
+        at = time_at_limit(exp.run, tb)
+    return {
+        "torque_limit_nm": SATURATION if tb is None else tb.saturation,
+        "delay_samples": 0 if tb is None else tb.delay,
+        "saturated_samples": at["samples"],
+        "time_at_limit_fraction": at["fraction"],
+        "time_at_limit_s": at["seconds"],
     }
