@@ -112,6 +112,47 @@ def test_compiled_c_step_reproduces_the_testbed_run(tmp_path, observer):
     assert np.max(np.abs(u - run.u)) <= 1e-12 * np.max(np.abs(run.u))
 
 
+def compile_c(tmp_path, ex):
+    """The exported controller and DRIVER built with the strict C99 flags: the program's path."""
+    (tmp_path / "espi_controller.h").write_text(c_header(ex))
+    (tmp_path / "espi_controller.c").write_text(c_source(ex))
+    (tmp_path / "driver.c").write_text(DRIVER)
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O0"]
+    sources = [str(tmp_path / "driver.c"), str(tmp_path / "espi_controller.c")]
+    build = subprocess.run([CC, *flags, "-o", str(tmp_path / "run"), *sources], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    return str(tmp_path / "run")
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
+def test_saturating_c_export_reproduces_the_saturating_testbed(tmp_path):
+    # the testbed with its ±100 N m limit and a set-point step limiter, driven past the limit
+    # by a violent impact; the C step clamps u and keeps its state: the same run, sample by sample
+    name, variant, params = next(c for c in CASES if c[0] == "espi2-table41")
+    c = controller(params)
+    sensors = TESTBED_SENSORS._replace(observer_gain=120.0)
+    step = 1.0 / 3000  # 1 rad/s
+    ex = export_controller(variant, c, ej.Plant(), sensors, 3000.0, torque_limit=100.0, setpoint_step=step)
+    assert "clamping" in ex.metadata()["saturation"] and ex.metadata()["setpoint_step_rad"] == step
+    program = compile_c(tmp_path, ex)
+    tb = make_testbed(variant, c, ej.Plant(), sensors, 3000.0, saturation=100.0)
+    n = 3000
+    k = np.arange(n)
+    rng = np.random.default_rng(5)
+    nq, nth = rng.standard_normal(n) * 1e-5, rng.standard_normal(n) * 1e-5
+    tau = np.where((k > 1500) & (k < 1530), 400.0, 0.0)
+    q_d = np.where(k >= 20, 0.3, 0.0)  # a 0.3 rad step: 250 N m at once without the limiter
+    run = simulate(tb, nq, nth, tau, q_d=q_d, setpoint_step=step)
+    assert np.sum(np.abs(run.u) > 100.0) >= 10  # the impact saturates the motor for a while
+    assert np.max(np.abs(run.u[:1500])) < 100.0 and run.q_d[1499] == pytest.approx(0.3)  # the limited step did not
+    y = np.column_stack([q_d, run.q_read, run.theta_read, run.tau_read])
+    feed = "\n".join(" ".join(f"{v:.17g}" for v in row) for row in y)
+    out = subprocess.run([program], input=feed, capture_output=True, text=True, check=True)
+    u = np.array([float(v) for v in out.stdout.split()])
+    assert np.max(np.abs(u - run.u_applied)) <= 1e-12 * np.max(np.abs(run.u_applied))
+    assert np.max(np.abs(u)) == 100.0
+
+
 def test_cli_export_writes_json_and_c_and_refuses_an_unstable_rate(tmp_path, capsys):
     from espijax.cli import main
 

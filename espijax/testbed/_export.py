@@ -9,7 +9,20 @@ q_d the desired link position [rad], q_n and θ_n the measured link and motor an
 τ_meas the measured external torque [N m] (its column is 0 with a momentum observer,
 which estimates τ_ext from q_n and θ_n). u is the motor torque [N m] to apply over the
 next sample period (the testbed applies it with no computational delay and saturates
-it at ±100 N m; the export does not saturate).
+it at ±100 N m; the export saturates only where given a torque limit).
+
+Saturation: with ``torque_limit`` the exported step returns ``clamp(u, ±limit)`` and
+updates its state as without the limit. This is clamping, and it is the consistent state:
+the controller's states are the velocity (and jerk) filters, the momentum observer and the
+virtual coordinate q_m, each driven by the measurements and q_d only (``x' = A x + B y``,
+no column of u), so none integrates the torque or an error that the limit could wind up;
+they track the joint whatever torque it got. Back-calculation would feed the clipped
+excess into those states and bias the filtered velocities and the observer's estimate.
+
+Set point: with ``setpoint_step`` [rad a sample] q_d passes a step limiter before the law,
+``r_k = r_{k-1} + clamp(q_d,k - r_{k-1}, ±step)`` (r one more state, 0 at rest), so a step
+becomes a ramp: the law's q_d feedthrough (862 N m/rad for ESπ2 of Table 4.1) no longer
+passes the torque limit at once.
 
 An export is refused where the sampled closed loop on the given plant is unstable
 (spectral radius ≥ 1); the spectral radius at the rate is always reported.
@@ -22,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import InputError, NumericalError
-from ..model import Controller, Plant, Sensors, check_controller, check_problem, check_variant
+from ..model import Controller, Plant, Sensors, check_controller, check_number, check_problem, check_variant
 from ._discrete import controller_matrices, tustin
 from ._sampled import closed_loop_matrices, make_testbed
 
@@ -42,6 +55,8 @@ class ExportedController:
     spectral_radius: float
     variant: int
     sensors: Sensors
+    torque_limit: float | None = None
+    setpoint_step: float | None = None
 
     @property
     def states(self) -> int:
@@ -63,6 +78,12 @@ class ExportedController:
             if s.observer_gain is None
             else f"momentum observer, gain {s.observer_gain:g} 1/s (tau_meas unused)",
             "closed_loop_spectral_radius": self.spectral_radius,
+            "torque_limit_nm": self.torque_limit,
+            "saturation": None
+            if self.torque_limit is None
+            else "clamping: u = clamp(C x + D y, ±torque_limit); the state is updated as without the limit "
+            "(it is driven by the measurements only, so nothing winds up)",
+            "setpoint_step_rad": self.setpoint_step,
         }
 
     def to_json(self) -> dict:
@@ -71,8 +92,17 @@ class ExportedController:
         return {"A": rows(self.A), "B": rows(self.B), "C": rows(self.C), "D": rows(self.D), **self.metadata()}
 
 
-def export_controller(variant: int, c: Controller, plant: Plant, sensors: Sensors, rate: float) -> ExportedController:
-    """The discrete controller of ESπ``variant`` at ``rate`` [Hz] (module docstring).
+def export_controller(
+    variant: int,
+    c: Controller,
+    plant: Plant,
+    sensors: Sensors,
+    rate: float,
+    torque_limit: float | None = None,
+    setpoint_step: float | None = None,
+) -> ExportedController:
+    """The discrete controller of ESπ``variant`` at ``rate`` [Hz] (module docstring), saturated at
+    ``torque_limit`` [N m] and its set point limited to ``setpoint_step`` [rad a sample] where given.
 
     `InputError` for bad concrete input or a rate at which the sampled loop on ``plant``
     is unstable; `NumericalError` where the matrices overflow float64.
@@ -80,6 +110,9 @@ def export_controller(variant: int, c: Controller, plant: Plant, sensors: Sensor
     variant = check_variant(variant)
     check_controller(variant, c)
     check_problem(plant)
+    for name, value in (("torque_limit", torque_limit), ("setpoint_step", setpoint_step)):
+        if value is not None and not (np.isfinite(check_number(name, value)) and value > 0):
+            raise InputError(f"{name} must be a positive finite number, got {value!r}")
     tb = make_testbed(variant, c, plant, sensors, rate)  # checks the rate and the sensors
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))))
     if not radius < 1.0:
@@ -91,7 +124,9 @@ def export_controller(variant: int, c: Controller, plant: Plant, sensors: Sensor
         ctrl = tustin(*controller_matrices(variant, c, plant, sensors, setpoint=True), 1.0 / rate)
     if not all(np.all(np.isfinite(m)) for m in ctrl):
         raise NumericalError(f"ESπ{variant}: the controller's matrices overflow float64 at {rate:g} Hz")
-    return ExportedController(*(np.asarray(m, dtype=np.float64) for m in ctrl), float(rate), radius, variant, sensors)
+    matrices = (np.asarray(m, dtype=np.float64) for m in ctrl)
+    limits = (None if v is None else float(v) for v in (torque_limit, setpoint_step))
+    return ExportedController(*matrices, float(rate), radius, variant, sensors, *limits)
 
 
 def _literal(x: float) -> str:
@@ -106,21 +141,61 @@ def _matrix(name: str, m: np.ndarray) -> str:
     return f"static const double {name}[{n}][{k}] = {{\n{rows}\n}};\n"
 
 
+def _c_limits(ex: ExportedController, name: str) -> tuple[str, str, str, str]:
+    """The C fragments of the limits: header defines and state member, the set-point and the torque code."""
+    up = name.upper()
+    defines, member, setpoint, clamp = "", "", "", ""
+    if ex.torque_limit is not None:
+        defines += f"#define {up}_TORQUE_LIMIT {_literal(ex.torque_limit)}\n"
+        clamp = f"""    if (u > {up}_TORQUE_LIMIT) {{
+        u = {up}_TORQUE_LIMIT;
+    }} else if (u < -{up}_TORQUE_LIMIT) {{
+        u = -{up}_TORQUE_LIMIT;
+    }}
+"""
+    if ex.setpoint_step is not None:
+        defines += f"#define {up}_SETPOINT_STEP {_literal(ex.setpoint_step)}\n"
+        member = "    double q_d; /* the limited set point [rad] */\n"
+        setpoint = f"""    double e = q_d - state->q_d;
+    if (e > {up}_SETPOINT_STEP) {{
+        e = {up}_SETPOINT_STEP;
+    }} else if (e < -{up}_SETPOINT_STEP) {{
+        e = -{up}_SETPOINT_STEP;
+    }}
+    state->q_d += e;
+    q_d = state->q_d;
+"""
+    return defines, member, setpoint, clamp
+
+
 def c_header(ex: ExportedController, name: str = "espi_controller") -> str:
     """The C99 header: the state type and the two functions."""
     guard = name.upper() + "_H"
+    defines, member, _, _ = _c_limits(ex, name)
+    saturation = (
+        ""
+        if ex.torque_limit is None
+        else f"\n * u is clamped to +-{_literal(ex.torque_limit)} N m; the state is updated as without the limit "
+        "(it is driven by the measurements only: nothing winds up)."
+    )
+    setpoint = (
+        ""
+        if ex.setpoint_step is None
+        else f"\n * q_d passes a step limiter first: at most {_literal(ex.setpoint_step)} rad of change a sample."
+    )
+    limits = saturation + setpoint
     return f"""/* {name}.h: ESπ{ex.variant} controller exported by espijax ({ex.rate_hz:g} Hz, Tustin, no pre-warping).
- * x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k], y = (q_d, q, theta, tau) [rad, rad, rad, N m].
+ * x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k], y = (q_d, q, theta, tau) [rad, rad, rad, N m].{limits}
  * Closed-loop spectral radius on the export's plant: {ex.spectral_radius:.17g}. */
 #ifndef {guard}
 #define {guard}
 
 #define {name.upper()}_STATES {ex.states}
 #define {name.upper()}_RATE_HZ {_literal(ex.rate_hz)}
-
+{defines}
 typedef struct {{
     double x[{name.upper()}_STATES];
-}} {name}_state;
+{member}}} {name}_state;
 
 /* x = 0 (the controller at rest). */
 void {name}_init({name}_state *state);
@@ -133,8 +208,10 @@ double {name}_step({name}_state *state, double q_d, double q, double theta, doub
 
 
 def c_source(ex: ExportedController, name: str = "espi_controller") -> str:
-    """The C99 source: the matrices as literals that round-trip exactly, init and step."""
+    """The C99 source: the matrices as literals that round-trip exactly, init and step (with the limits)."""
     n = ex.states
+    _, _, setpoint, clamp = _c_limits(ex, name)
+    init_setpoint = "" if ex.setpoint_step is None else "    state->q_d = 0.0;\n"
     return f"""/* {name}.c: generated by espijax; see {name}.h. No dependencies beyond C99. */
 #include "{name}.h"
 
@@ -148,11 +225,11 @@ void {name}_init({name}_state *state)
     for (i = 0; i < {n}; ++i) {{
         state->x[i] = 0.0;
     }}
-}}
+{init_setpoint}}}
 
 double {name}_step({name}_state *state, double q_d, double q, double theta, double tau)
 {{
-    const double y[4] = {{q_d, q, theta, tau}};
+{setpoint}    const double y[4] = {{q_d, q, theta, tau}};
     double next[{n}];
     double u = 0.0;
     int i, j;
@@ -175,6 +252,6 @@ double {name}_step({name}_state *state, double q_d, double q, double theta, doub
     for (i = 0; i < {n}; ++i) {{
         state->x[i] = next[i];
     }}
-    return u;
+{clamp}    return u;
 }}
 """
