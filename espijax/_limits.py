@@ -69,6 +69,12 @@ RANGES: dict[str, Range] = {
     "seconds": Range(1e-3, 1e5, "s"),
     "psd": Range(1e-30, 1e3, "W/Hz"),
     "impact_peak": Range(1e-6, 1e6, "N m"),
+    # the testbed's torque limit, sensor resolution, computational delay and set-point rate limit
+    "torque_limit": Range(1e-6, 1e6, "N m"),
+    "encoder_counts": Range(1, 2**53, "counts/rev"),
+    "torque_resolution": Range(1e-12, 1e6, "N m"),
+    "delay_samples": Range(0, 1000, "samples"),
+    "setpoint_rate": Range(1e-9, 1e9, "rad/s"),
     # the ±σ box of an identified plant
     "robust_sigma": Range(0.0, 100.0, "", open_lo=True),
     # the optimiser (a sweep config's optimizer table)

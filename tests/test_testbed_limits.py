@@ -155,3 +155,58 @@ def test_the_sampled_loop_refuses_bad_settings():
     ):
         with pytest.raises(ej.InputError, match=word):
             make_testbed(2, ESPI2, sensors=TESTBED_SENSORS, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["testbed", "--variant", "2", "--signal", "noise", "--delay", "-1"], "--delay"),
+        (["testbed", "--variant", "2", "--signal", "noise", "--delay", "1001"], "--delay"),
+        (["testbed", "--variant", "2", "--signal", "noise", "--torque-limit", "0"], "--torque-limit"),
+        (["testbed", "--variant", "2", "--signal", "noise", "--encoder-counts", "0"], "--encoder-counts"),
+        (["testbed", "--variant", "2", "--signal", "noise", "--torque-resolution", "-1"], "--torque-resolution"),
+        (["testbed", "--signal", "plant", "--torque-limit", "50"], "--torque-limit"),
+        (["export", "--variant", "2", "--torque-limit", "-5"], "--torque-limit"),
+        (["export", "--variant", "2", "--setpoint-rate", "0"], "--setpoint-rate"),
+    ],
+)
+def test_the_new_flags_are_refused_in_one_line(tmp_path, capsys, argv, flag):
+    from espijax.cli import main
+
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("espijax: error: ") and flag in err
+    assert not (tmp_path / "o").exists()  # refused before any work
+
+
+def test_cli_export_emits_the_limits(tmp_path, capsys):
+    import json
+
+    from espijax.cli import main
+
+    argv = ["export", "--variant", "2", "--format", "c", "--out", str(tmp_path), "--json"]
+    assert main([*argv, "--torque-limit", "80", "--setpoint-rate", "1.5"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["torque_limit_nm"] == 80.0 and doc["setpoint_step_rad"] == 1.5 / 3000.0
+    assert doc["saturation"].startswith("clamping")
+    header = (tmp_path / "espi_controller.h").read_text()
+    assert "#define ESPI_CONTROLLER_TORQUE_LIMIT 80.0" in header and "double q_d;" in header
+
+
+@pytest.mark.slow
+def test_cli_testbed_reports_the_time_at_the_limit_and_the_quantisation(tmp_path, capsys):
+    import json
+
+    from espijax.cli import main
+
+    argv = ["testbed", "--variant", "2", "--param", "X=2.7273", "--param", "m=0.3898", "--signal", "noise"]
+    argv += ["--seconds", "4", "--delay", "1", "--encoder-counts", str(2**22), "--torque-limit", "30"]
+    assert main([*argv, "--out", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["delay_samples"] == 1 and doc["torque_limit_nm"] == 30.0
+    n = 4 * 3000
+    assert 0 < doc["saturated_samples"] < n  # 30 N m crops this noise test
+    assert doc["time_at_limit_fraction"] == doc["saturated_samples"] / n
+    assert doc["time_at_limit_s"] == doc["saturated_samples"] / 3000.0
+    q = doc["quantisation"]
+    assert q["measured_vs_predicted_db"] == pytest.approx(20 * math.log10(q["measured_rms_nm"] / q["predicted_rms_nm"]))

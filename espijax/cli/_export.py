@@ -37,6 +37,19 @@ def add_parser(sub) -> None:
         default="json",
         help="json: controller.json; c: also espi_controller.h and .c (C99) (default json)",
     )
+    ex.add_argument(
+        "--torque-limit",
+        type=float,
+        help="emit a saturating controller: u clamped to ±this [N m]. Clamping, not back-calculation: the "
+        "controller's states (filters, observer, q_m) are driven by the measurements only, so they stay "
+        "consistent under saturation and nothing winds up (default: not saturated)",
+    )
+    ex.add_argument(
+        "--setpoint-rate",
+        type=float,
+        help="limit the set point's rate [rad/s]: q_d moves at most this/rate a sample, so a step becomes a "
+        "ramp and does not pass the torque limit at once (default: not limited)",
+    )
     ex.add_argument("--out", required=True, help="output folder (files replaced)")
     ex.add_argument(
         "--noise-model", choices=("miso",), default="miso", help="the export is the implementation's loop (miso)"
@@ -52,10 +65,12 @@ def run(args) -> int:
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, TESTBED_SENSORS)
     rate = opt.ranged("rate", "--rate", args.rate)
+    limit = None if args.torque_limit is None else opt.ranged("torque_limit", "--torque-limit", args.torque_limit)
+    ramp = None if args.setpoint_rate is None else opt.ranged("setpoint_rate", "--setpoint-rate", args.setpoint_rate)
     out = opt.output_folder("--out", args.out, create=False)  # made by the first write, after the work
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)
-    exported = export_controller(variant, c, plant, sensors, rate)
+    exported = export_controller(variant, c, plant, sensors, rate, limit, None if ramp is None else ramp / rate)
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
     payload = versioned("export", echo, variant=variant, params=merged_params(named, physical), **exported.to_json())
@@ -76,6 +91,12 @@ def run(args) -> int:
         f"external torque {meta['external_torque']}"
         + (f"; jerk filter {fmt(meta['jerk_filter_corner_rad_s'])} rad/s" if variant == 0 else ""),
         f"    sampled closed loop on this plant: spectral radius {exported.spectral_radius:.9g} (< 1: stable)",
+        *(
+            []
+            if limit is None
+            else [f"    u clamped to ±{fmt(limit)} N m (the state updated as without the limit: nothing winds up)"]
+        ),
+        *([] if ramp is None else [f"    set point limited to {fmt(ramp)} rad/s ({fmt(ramp / rate)} rad a sample)"]),
         "files: " + ", ".join(str(f) for f in files),
     ]
     print("\n".join(lines))

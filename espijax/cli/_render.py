@@ -311,8 +311,22 @@ def testbed_lines(variant: int, signal: str, summary: dict, files: list[Path]) -
         f"{summary['segments']} segments, γ² >= 0.9 on {summary['coherent_bins']} of {summary['bins']} bins",
         f"    peak |H1| {fmt(summary['peak_gain'])} at {fmt(summary['peak_gain_frequency_rad_s'], ' rad/s')}, "
         f"peak |u| {summary['peak_control_effort_nm']:.4g} N m, saturated samples {summary['saturated_samples']}",
+        f"    torque limit ±{summary['torque_limit_nm']:g} N m: the command past it "
+        f"{100 * summary['time_at_limit_fraction']:.3g} % of the time ({fmt(summary['time_at_limit_s'], ' s')}); "
+        f"computational delay {summary['delay_samples']} samples",
         f"    deviation where γ² >= 0.9: max {fmt(dev, ' dB')} from the continuous MISO response, "
         f"{fmt(summary['max_deviation_from_sampled_db'], ' dB')} from the exact sampled loop; "
         f"95 % of bins within {fmt(summary['p95_deviation_from_miso_db'], ' dB')}",
+        *_quantisation_lines(summary.get("quantisation")),
         "    " + ", ".join(str(f) for f in files),
+    ]
+
+
+def _quantisation_lines(q: dict | None) -> list[str]:
+    """The quantisers' share of u, measured and by the white-noise model (none without quantisation)."""
+    if q is None:
+        return []
+    return [
+        f"    quantisation: RMS of u's share {q['measured_rms_nm']:.4g} N m measured, {q['predicted_rms_nm']:.4g} N m "
+        f"by the white-noise model (Δ²/12 a sample): {q['measured_vs_predicted_db']:+.2f} dB"
     ]

@@ -12,7 +12,9 @@ from ..testbed import (
     PLANT_TEST_SENSOR_PSD,
     PLANT_TEST_TORQUE,
     RATE,
+    SATURATION,
     TESTBED_SENSORS,
+    Quantisation,
     check_samples,
     plant_test,
     run_experiment,
@@ -57,6 +59,29 @@ def add_parser(sub) -> None:
     tb.add_argument("--rate", type=float, help="controller rate [Hz] (default 3000)")
     tb.add_argument("--psd", type=float, help="noise on q [W/Hz] (default 1e-9 noise test, 1e-14 impact test)")
     tb.add_argument("--impact-peak", type=float, default=10.0, help="impact torque peak [N m] (default 10)")
+    tb.add_argument(
+        "--torque-limit",
+        type=float,
+        help="motor torque limit [N m]: u is saturated at ±this; the report gives the time the command "
+        "spent past it (default 100)",
+    )
+    tb.add_argument(
+        "--delay",
+        type=int,
+        help="computational delay [whole samples]: u_k is applied d samples late (default 0)",
+    )
+    tb.add_argument(
+        "--encoder-counts",
+        type=int,
+        help="encoder resolution of q and θ [counts per link-side revolution]: the sensors round to the "
+        "nearest count; the report compares u's quantisation share with the white-noise model "
+        "(variance Δ²/12 a sample) (default: exact sensors)",
+    )
+    tb.add_argument(
+        "--torque-resolution",
+        type=float,
+        help="torque sensor resolution [N m] (τ_meas rounded to it; read only without an observer) (default: exact)",
+    )
     tb.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     tb.add_argument(
         "--out", help="output folder, files replaced (default: a new folder out/testbed, out/testbed-2, ...)"
@@ -81,6 +106,7 @@ def run(args) -> int:
     extra = {} if args.psd is None else {"psd": opt.ranged("psd", "--psd", args.psd)}
     if args.signal == "impact":
         extra |= {"impact_peak": opt.ranged("impact_peak", "--impact-peak", args.impact_peak)}
+    extra |= _loop_options(args)
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
@@ -90,6 +116,10 @@ def run(args) -> int:
     say("H1 estimate done; writing files")
     summary = summarise_experiment(exp)
     summary |= {"variant": variant, "params": merged_params(named, {}), "rate_hz": rate, "seconds": seconds}
+    summary["sensor_resolution"] = {
+        "encoder_counts": args.encoder_counts,
+        "torque_resolution_nm": extra["quantisation"].torque_resolution,
+    }
     summary["sensors"] = sensors._asdict()
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("testbed", echo, **summary, out=str(out))
@@ -101,10 +131,26 @@ def run(args) -> int:
     return 0
 
 
+def _loop_options(args) -> dict:
+    """``--torque-limit``, ``--delay``, ``--encoder-counts``, ``--torque-resolution``, each range-checked."""
+    limit = SATURATION if args.torque_limit is None else opt.ranged("torque_limit", "--torque-limit", args.torque_limit)
+    delay = 0 if args.delay is None else int(opt.ranged("delay_samples", "--delay", args.delay))
+    counts = (
+        None if args.encoder_counts is None else opt.ranged("encoder_counts", "--encoder-counts", args.encoder_counts)
+    )
+    res = args.torque_resolution
+    res = None if res is None else opt.ranged("torque_resolution", "--torque-resolution", res)
+    counts = None if counts is None else int(counts)
+    return {"torque_limit": limit, "delay": delay, "quantisation": Quantisation(counts, counts, res)}
+
+
 def _plant_test(args) -> int:
     """``--signal plant``: the open-loop plant test, written as a time-series CSV for `espijax identify`."""
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
+    for flag in ("torque_limit", "delay", "encoder_counts", "torque_resolution"):
+        if getattr(args, flag) is not None:
+            raise InputError(f"--{flag.replace('_', '-')} is a setting of the closed loop: not for --signal plant")
     plant, ref, weight, band = opt.physics(args)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 30.0)
