@@ -10,6 +10,7 @@ from ..model import Plant, Reference, Weight
 from ._band import fig_band
 from ._common import Artifact, StudyContext
 from ._comparison import fig_comparison
+from ._gap import fig_gap
 from ._landscape import fig_landscape
 from ._loop_shaping import fig_loop
 from ._noise_disturbance import fig_noise_disturbance
@@ -33,6 +34,7 @@ STUDIES: dict[str, Callable[[StudyContext, Path], Artifact]] = {
     "table41": fig_table41,
     "landscape": fig_landscape,
     "sensitivity": fig_sensitivity,
+    "gap": fig_gap,
 }
 
 

@@ -154,7 +154,8 @@ def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
     A, B, C, D = closed_loop_matrices(tb)
     z = np.exp(1j * np.asarray(omega, dtype=float) / tb.rate)
     n = A.shape[0]
-    H = np.stack([C @ np.linalg.solve(zk * np.eye(n) - A, B) + D for zk in z])[:, 0, :]
+    resolvent = z[:, None, None] * np.eye(n) - A  # (k, n, n): one batched solve
+    H = (C @ np.linalg.solve(resolvent, np.broadcast_to(B, (z.size, *B.shape))) + D)[:, 0, :]
     return {"u_nq": H[:, 0], "u_ntheta": H[:, 1], "u_tau": H[:, 2]}
 
 
