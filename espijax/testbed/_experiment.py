@@ -181,13 +181,7 @@ def run_experiment(
         run = simulate(tb, noise, tau_ext=tau)
         est = h1_estimate(tau, run.u, rate, segment, exponential(segment, impact_window), overlap=0.0)
         excitation = tau
-    quant = None
-    if np.any(tb.quantisation.levels() > 0):  # the same run with exact sensors: the difference is the quantisers'
-        exact = simulate(tb._replace(quantisation=Quantisation()), noise, tau_ext=tau)
-        measured = float(np.sqrt(np.mean((run.u - exact.u) ** 2)))
-        predicted = quantisation_noise(tb)["total"]
-        ratio = 20 * np.log10(measured / predicted) if measured > 0 else -np.inf
-        quant = {"measured_rms_nm": measured, "predicted_rms_nm": predicted, "measured_vs_predicted_db": ratio}
+    quant = _quantisation_share(tb, run, noise, tau) if np.any(tb.quantisation.levels() > 0) else None
     w = est.omega
     key, siso_key = ("u_nq", "N") if signal == "noise" else ("u_tau", "D")
     sampled = sampled_response(tb, w)[key]
@@ -195,6 +189,16 @@ def run_experiment(
     miso = miso_responses(variant, c, plant, w_pos, sensors)[key]
     siso = np.asarray(freqresp(transfer_functions(int(variant), c, plant)[siso_key], jnp.asarray(w_pos)))
     return Experiment(signal, est, sampled, miso, siso, run, excitation, tb, quant)
+
+
+def _quantisation_share(tb: Testbed, run: Run, noise: np.ndarray, tau: np.ndarray | None) -> dict:
+    """The RMS of u's quantisation share [N m]: the run minus the same run with exact sensors (measured),
+    and by the white-noise model (`quantisation_noise`), their ratio in dB."""
+    exact = simulate(tb._replace(quantisation=Quantisation()), noise, tau_ext=tau)
+    measured = float(np.sqrt(np.mean((run.u - exact.u) ** 2)))
+    predicted = quantisation_noise(tb)["total"]
+    ratio = float(20 * np.log10(measured / predicted)) if measured > 0 else -np.inf
+    return {"measured_rms_nm": measured, "predicted_rms_nm": predicted, "measured_vs_predicted_db": ratio}
 
 
 #: the weak PD that keeps the rigid-body mode of an open-loop plant test in place: ω0 [rad/s], ζ
