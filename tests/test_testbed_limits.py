@@ -188,7 +188,7 @@ def test_cli_export_emits_the_limits(tmp_path, capsys):
     assert main([*argv, "--torque-limit", "80", "--setpoint-rate", "1.5"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["torque_limit_nm"] == 80.0 and doc["setpoint_step_rad"] == 1.5 / 3000.0
-    assert doc["saturation"].startswith("clamping")
+    assert doc["saturation"].startswith("clamping") and doc["output"].endswith("clamped to ±80 N m")
     header = (tmp_path / "espi_controller.h").read_text()
     assert "#define ESPI_CONTROLLER_TORQUE_LIMIT 80.0" in header and "double q_d;" in header
 

@@ -70,7 +70,8 @@ class ExportedController:
             "sample_period_s": 1.0 / self.rate_hz,
             "discretisation": "Tustin (bilinear) s = (2/T)(z-1)/(z+1), no pre-warping",
             "inputs": list(INPUTS),
-            "output": "u: motor torque [N m], applied over the next sample period, not saturated",
+            "output": "u: motor torque [N m], applied over the next sample period, "
+            + ("not saturated" if self.torque_limit is None else f"clamped to ±{self.torque_limit:g} N m"),
             "states": self.states,
             "velocity_filter_corner_rad_s": s.velocity_corner,
             "jerk_filter_corner_rad_s": s.derivative_corner if self.variant == 0 else None,
