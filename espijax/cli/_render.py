@@ -311,12 +311,12 @@ def testbed_lines(variant: int, signal: str, summary: dict, files: list[Path]) -
         f"{summary['segments']} segments, γ² >= 0.9 on {summary['coherent_bins']} of {summary['bins']} bins",
         f"    peak |H1| {fmt(summary['peak_gain'])} at {fmt(summary['peak_gain_frequency_rad_s'], ' rad/s')}, "
         f"peak |u| {summary['peak_control_effort_nm']:.4g} N m, saturated samples {summary['saturated_samples']}",
-        f"    torque limit ±{summary['torque_limit_nm']:g} N m: the command past it "
-        f"{100 * summary['time_at_limit_fraction']:.3g} % of the time ({fmt(summary['time_at_limit_s'], ' s')}); "
-        f"computational delay {summary['delay_samples']} sample{'' if summary['delay_samples'] == 1 else 's'}",
         f"    deviation where γ² >= 0.9: max {fmt(dev, ' dB')} from the continuous MISO response, "
         f"{fmt(summary['max_deviation_from_sampled_db'], ' dB')} from the exact sampled loop; "
         f"95 % of bins within {fmt(summary['p95_deviation_from_miso_db'], ' dB')}",
+        f"    torque limit ±{summary['torque_limit_nm']:g} N m: the command past it "
+        f"{100 * summary['time_at_limit_fraction']:.3g} % of the time ({fmt(summary['time_at_limit_s'], ' s')}); "
+        f"computational delay {summary['delay_samples']} sample{'' if summary['delay_samples'] == 1 else 's'}",
         *_quantisation_lines(summary.get("quantisation")),
         "    " + ", ".join(str(f) for f in files),
     ]
