@@ -155,6 +155,11 @@ def test_the_sampled_loop_refuses_bad_settings():
     ):
         with pytest.raises(ej.InputError, match=word):
             make_testbed(2, ESPI2, sensors=TESTBED_SENSORS, **kwargs)
+    tb = make_testbed(2, ESPI2)
+    with pytest.raises(ej.InputError, match="q_d must be a 1-D array"):
+        simulate(tb, np.zeros(10), q_d=np.zeros(9))
+    with pytest.raises(ej.InputError, match="setpoint_step"):
+        simulate(tb, np.zeros(10), setpoint_step=0.0)
 
 
 @pytest.mark.parametrize(

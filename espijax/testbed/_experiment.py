@@ -77,7 +77,7 @@ class Experiment(NamedTuple):
     quantisation: dict | None = None
 
 
-#: the longest run [samples]: about 0.8 GiB of signals at `BYTES_PER_SAMPLE`
+#: the longest run [samples]: about 1.1 GiB of signals at `BYTES_PER_SAMPLE` (twice that with quantised sensors)
 MAX_SAMPLES = 1e7
 #: memory per sample of a run: excitations, noise, the run's eight signals and the estimator's copies [bytes]
 BYTES_PER_SAMPLE = 120

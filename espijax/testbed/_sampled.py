@@ -251,6 +251,10 @@ def simulate(
     zeros = np.zeros_like(n_q)
     signals = [zeros if s is None else np.asarray(s, dtype=float) for s in (q_d, None, n_theta, tau_ext)]
     signals[1] = n_q
+    names = ("q_d", "n_q", "n_theta", "tau_ext")
+    for name, sig in zip(names, signals, strict=True):
+        if sig.ndim != 1 or sig.shape != n_q.shape:
+            raise InputError(f"{name} must be a 1-D array of n_q's {n_q.size} samples, got shape {sig.shape}")
     if not check_number("setpoint_step", setpoint_step) > 0:
         raise InputError(f"setpoint_step must be a positive angle [rad] (inf: none), got {setpoint_step!r}")
     ctrl = Discrete(*(np.asarray(x) for x in tb.controller))
