@@ -139,8 +139,9 @@ def test_evaluate_table(capsys):
         ("optimize", "--variant", "2", "--seed", "-1"),
         ("optimize", "--variant", "2", "--starts", "1000000000"),
         ("optimize", "--variant", "2", "--out", "/proc/x"),
-        ("optimize", "--variant", "2", "--out", "/nonexistent-folder/x.json"),
-        ("optimize", "--variant", "2", "--out", "/"),
+        ("optimize", "--variant", "2", "--out", "/nonexistent-folder/x.json"),  # --out is a folder, never a file
+        ("evaluate", "--variant", "2", "--out", "result.json"),
+        ("optimize", "--variant", "0"),  # ESπ0: its D is improper
         ("testbed", "--variant", "2", "--signal", "noise", "--seconds", "1e9"),
         ("testbed", "--variant", "2", "--signal", "noise", "--rate", "1e12"),
         ("testbed", "--variant", "2", "--signal", "noise", "--seed", "-1"),
@@ -195,7 +196,11 @@ def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
     assert summary["segments"] == 7 and summary["saturated_samples"] == 0
     assert summary["max_deviation_from_miso_db"] < 1.5  # fewer segments than the 32 s test: more leakage noise
     header = (tmp_path / "frf.csv").read_text().splitlines()[0].split(",")
-    assert header == ["omega_rad_s", "h1_db", "h1_phase_deg", "coherence", "sampled_db", "miso_db", "siso_db"]
+    # identify's vocabulary (frequency_rad_s, <signal>_mag_db, _phase_deg, _coherence), one for every CSV
+    assert header == [
+        *("frequency_rad_s", "h1_mag_db", "h1_phase_deg", "h1_coherence"),
+        *("sampled_mag_db", "miso_mag_db", "siso_mag_db"),
+    ]
     phase = np.loadtxt(tmp_path / "frf.csv", delimiter=",", skiprows=1)[:, 2]
     assert np.all(np.abs(phase) <= 180.0) and np.max(np.abs(phase)) > np.pi  # degrees, not radians
     assert (tmp_path / "frf.png").stat().st_size > 10_000

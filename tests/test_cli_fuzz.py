@@ -157,7 +157,7 @@ FILE_VERBS = {
     "plant-file": (".json", lambda p, d: ["evaluate", "--variant", "1", "--plant-file", p]),
     "verify": (".json", lambda p, d: ["verify", p]),
     "sweep": (".toml", lambda p, d: ["sweep", p, "--out", d / "out"]),
-    "plant-set": (".toml", lambda p, d: ["optimize", "--variant", "1", "--plant-set", p, "--out", d / "o.json"]),
+    "plant-set": (".toml", lambda p, d: ["optimize", "--variant", "1", "--plant-set", p, "--out", d / "o"]),
 }
 FILE_KINDS = [
     "fifo",

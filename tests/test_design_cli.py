@@ -32,9 +32,9 @@ def cli(capsys, *args):
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory):
     """``evaluate --problem pid_joint.toml --param ... --out`` once for the module."""
-    path = tmp_path_factory.mktemp("design") / "point.json"
-    assert main(["evaluate", "--problem", str(PID), "--param", POINT, "--json", "--out", str(path)]) == 0
-    return path
+    folder = tmp_path_factory.mktemp("design")
+    assert main(["evaluate", "--problem", str(PID), "--param", POINT, "--json", "--out", str(folder)]) == 0
+    return folder / "result.json"
 
 
 def test_evaluate_echoes_the_problem_and_its_proof(evaluated):
@@ -140,10 +140,10 @@ def test_worked_examples_run_end_to_end(script):
 
 @pytest.mark.slow
 def test_optimize_problem_file_then_verify(tmp_path, capsys):
-    out = tmp_path / "pid.json"
+    out = tmp_path / "pid"
     code, text, _ = cli(capsys, "optimize", "--problem", str(PID), "--starts", "4", "--out", str(out))
     assert code == 0 and "certified point" in text
-    code, text, _ = cli(capsys, "verify", str(out))
+    code, text, _ = cli(capsys, "verify", str(out / "result.json"))
     assert code == 0
 
 

@@ -339,10 +339,11 @@ def cli_run(results, tmp_path_factory):
 
     from espijax.cli import main
 
-    path = tmp_path_factory.mktemp("cli") / "optimize.json"
+    folder = tmp_path_factory.mktemp("cli")
+    path = folder / "result.json"  # --out names a folder; the result is its result.json
     text = io.StringIO()
     with contextlib.redirect_stdout(text):
-        code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--out", str(path)])
+        code = main(["optimize", "--variant", "all", "--starts", str(STARTS), "--seed", "0", "--out", str(folder)])
     return code, text.getvalue(), json.loads(path.read_text()), path
 
 

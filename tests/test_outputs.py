@@ -40,10 +40,10 @@ def test_identify_makes_no_folder_for_input_it_refuses(tmp_path, capsys):
 
 
 def test_an_input_is_never_an_output(tmp_path, capsys):
-    plant = tmp_path / "p.json"
+    plant = tmp_path / "result.json"  # optimize --out DIR writes DIR/result.json
     text = '{"M": 1.0, "B": 0.598, "K": 374.0}'
     plant.write_text(text)
-    refused(capsys, ["optimize", "--variant", "1", "--plant-file", plant, "--out", plant], "is an input")
+    refused(capsys, ["optimize", "--variant", "1", "--plant-file", plant, "--out", tmp_path], "is an input")
     assert plant.read_text() == text
     # a time series named frf.csv in identify's --out would be replaced by its own estimate
     series = tmp_path / "frf.csv"
@@ -69,9 +69,12 @@ def test_a_100000_character_out_is_refused_in_one_line(verb, tmp_path, capsys):
     refused(capsys, argv, "--out", "longer than the limit of 4096")
 
 
-def test_a_device_is_not_an_output_file(capsys):
-    refused(capsys, ["optimize", "--variant", "1", "--out", "/dev/full"], "/dev/full", "not a regular file")
+def test_a_device_is_not_an_output_file(capsys, tmp_path):
+    refused(capsys, ["optimize", "--variant", "1", "--out", "/dev/full"], "/dev/full", "not a folder")
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)  # never replaced by a renamed temporary file
+    os.mkfifo(tmp_path / "result.json")  # the file optimize --out DIR writes, not a regular file
+    refused(capsys, ["optimize", "--variant", "1", "--out", tmp_path], "result.json", "not a regular file")
+    assert stat.S_ISFIFO(os.stat(tmp_path / "result.json").st_mode)
 
 
 def test_write_atomic_keeps_the_earlier_file_when_a_write_fails(tmp_path, monkeypatch):

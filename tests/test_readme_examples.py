@@ -101,20 +101,6 @@ def _fitted(path: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_identify_time_series(repo_dir):
-    cmd = "espijax identify experiments/data/plant_test.csv --segment-seconds 2 --out lab/id"
-    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, Hann, 7 segments)")
-    fit = _fitted(repo_dir / "lab" / "id" / "plant.json")
-    for name, true in TRUE_PLANT.items():  # the plant that made the data, within 3 standard errors
-        assert abs(fit[name] - true) <= 3 * fit[f"{name}_stderr"], (name, fit[name])
-    sample = _fitted(DATA / "plant.json")  # the sample plant.json is this command's output
-    for name in TRUE_PLANT:
-        assert fit[name] == pytest.approx(sample[name], rel=1e-6)
-    header = (repo_dir / "lab" / "id" / "frf.csv").read_text().splitlines()[0]
-    assert header == (DATA / "frf.csv").read_text().splitlines()[0]  # one CSV vocabulary, read back by identify
-
-
-@pytest.mark.slow
 def test_identify_frequency_response(repo_dir):
     cmd = "espijax identify experiments/data/frf.csv --out lab/frf-fit"
     ok(sh(cmd, repo_dir), "identify: frequency-response CSV experiments/data/frf.csv; fit: H1; 936 complex points")
@@ -137,29 +123,42 @@ def test_robust_plant_set(repo_dir):
 
 
 @pytest.mark.slow
-def test_tune_verify_export_testbed(repo_dir):
-    """Step 5 of the tour: tune for the sample plant.json, prove, export (C99), testbed on the true plant."""
-    (repo_dir / "lab").mkdir()
-    opt = sh("espijax optimize --variant 2 --plant-file experiments/data/plant.json --out lab/opt.json", repo_dir)
+def test_identify_optimize_export_testbed_verify(repo_dir):
+    """Steps 4 and 5 of the tour, chained with no number typed by hand: identify the sample time series,
+    tune for the plant.json it wrote, export and testbed the optimum through ``--from``, verify it."""
+    cmd = "espijax identify experiments/data/plant_test.csv --segment-seconds 2 --out lab/id"
+    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, Hann, 7 segments)")
+    fit = _fitted(repo_dir / "lab" / "id" / "plant.json")
+    for name, true in TRUE_PLANT.items():  # the plant that made the data, within 3 standard errors
+        assert abs(fit[name] - true) <= 3 * fit[f"{name}_stderr"], (name, fit[name])
+    sample = _fitted(DATA / "plant.json")  # the sample plant.json is this command's output
+    for name in TRUE_PLANT:
+        assert fit[name] == pytest.approx(sample[name], rel=1e-6)
+    header = (repo_dir / "lab" / "id" / "frf.csv").read_text().splitlines()[0]
+    assert header == (DATA / "frf.csv").read_text().splitlines()[0]  # one CSV vocabulary, read back by identify
+
+    opt = sh("espijax optimize --variant 2 --plant-file lab/id/plant.json --out lab/opt", repo_dir)
     # the objective to the README's 7 digits; the point itself is not pinned: its local check does not verify
     # (a probe ~5e-8 lower), and under the suite's XLA flags the polish stops at m/M 6e-4 from the README's
     ok(opt, "‖[w_N N, D]‖∞ = 3.586434 (peak at ∞)", "ESπ2: certified optimum  X = 1.772")
-    ok(sh("espijax verify lab/opt.json", repo_dir), "lab/opt.json: 15 of 15 claims proven on 2 point(s)")
-    point = "--variant 2 --param X=1.7720686159395873 --param m=0.4213316341310196"
-    export = f"espijax export {point} --plant-file experiments/data/plant.json --format c --out lab/export"
-    ok(sh(export, repo_dir), "spectral radius 0.99767", "(< 1: stable)")
+    best = json.loads((repo_dir / "lab" / "opt" / "result.json").read_text())["variants"][0]
+    export = sh("espijax export --from lab/opt --format c --out lab/export", repo_dir)
+    ok(export, "spectral radius 0.99767", "(< 1: stable)")
     assert {p.name for p in (repo_dir / "lab" / "export").iterdir()} >= {
         "controller.json",
         "espi_controller.h",
         "espi_controller.c",
     }
-    testbed = (
-        f"espijax testbed {point} --plant M=1,B=0.598,K=374,dK=0.8,dtheta=0.3,dq=0.05 --signal noise --out lab/check"
-    )
-    proc = sh(testbed, repo_dir)
+    exported = json.loads((repo_dir / "lab" / "export" / "controller.json").read_text())
+    # the optimum and its plant, bit for bit: what --from took is what optimize wrote
+    assert {k: exported["params"][k] for k in ("X", "m/M")} == {k: best["params"][k] for k in ("X", "m/M")}
+    assert exported["problem"]["plant"] == {k: fit[k] for k in TRUE_PLANT}
+    proc = sh("espijax testbed --from lab/opt --signal noise --out lab/check", repo_dir)
     ok(proc, "ESπ2 noise test at 3000 Hz for 32 s", "saturated samples 0")
     summary = json.loads((repo_dir / "lab" / "check" / "summary.json").read_text())
+    assert {k: summary["params"][k] for k in ("X", "m/M")} == {k: best["params"][k] for k in ("X", "m/M")}
     assert summary["p95_deviation_from_miso_db"] < 0.1  # the testbed's stated tolerance
+    ok(sh("espijax verify lab/opt", repo_dir), "lab/opt/result.json: 15 of 15 claims proven on 2 point(s)")
 
 
 @pytest.mark.slow

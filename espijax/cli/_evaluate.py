@@ -9,6 +9,7 @@ from ..response import evaluate
 from ..tuning import certify_controller
 from . import _options as opt
 from . import _problem
+from ._from import add_from_option, apply_from
 from ._render import echo_lines, fmt, objective_label, print_json, print_table, problem_echo, versioned, write_json
 
 UNITS = {"Kq": " N m/rad", "Km": " N m/rad", "Dq": " N m s/rad", "Deta": " N m s/rad", "m": " kg m²"}
@@ -19,33 +20,19 @@ def add_parser(sub) -> None:
         "evaluate",
         help="exact figures of one controller",
         epilog="examples: `espijax evaluate --variant 2 --param X=2.72 --param m=0.39`; "
+        "`espijax evaluate --from lab/opt --variant 2` (the optimum that `optimize --out lab/opt` wrote); "
         "`espijax evaluate --problem experiments/problems/pid_joint.toml --param kp=150,ki=4,kd=25,tf=0.003`",
     )
-    ev.add_argument(
-        "--variant",
-        help="ESπ variant 0..4: 0 the ESπ controller, 1-4 the enhanced variants with virtual springs and "
-        "mass (Table 3.3); required unless --problem",
-    )
+    opt.add_variant_option(ev, several=False, zero=True, note="required unless --problem or --from")
     ev.add_argument(
         "--problem",
         metavar="FILE",
-        help="a design problem file (TOML) in place of the thesis problem: --param gives its parameters by name",
+        help="a design problem file (TOML) in place of the thesis problem: --param gives its parameters by name "
+        "(default: none, the thesis problem)",
     )
-    ev.add_argument(
-        "--param",
-        action="append",
-        metavar="NAME=VALUE",
-        help="a controller parameter (repeatable; default: the Table 3.4 start point). Thesis set: X, m (= m/M) for "
-        "ESπ1/2, Km, m for ESπ3/4; free set: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²]",
-    )
-    ev.add_argument(
-        "--params",
-        choices=("thesis", "free"),
-        default=None,
-        help="thesis: X or Km and m/M, the rest by the thesis's rules (3.26), (3.27); free: Kq, Km, Dq, Deta, m "
-        "directly (default: thesis, or free if Kq, Dq or Deta is given)",
-    )
-    ev.add_argument("--out", help="also write the JSON to this file (default: none)")
+    opt.add_param_options(ev)
+    ev.add_argument("--out", metavar="DIR", help=f"{opt.OUT_HELP}: the JSON as DIR/{opt.RESULT_FILE} (default: none)")
+    add_from_option(ev)
     opt.add_problem_options(ev)
     opt.add_noise_options(ev)
     ev.set_defaults(func=run)
@@ -53,11 +40,15 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     if args.problem is not None:
+        if args.source is not None:
+            raise InputError("give --problem or --from, not both")
         return _problem.run_evaluate(args)
+    apply_from(args)
     if args.variant is None:
-        raise InputError("--variant is required (0..4), or --problem FILE")
+        raise InputError("--variant is required (0..4), or --problem FILE, or --from RESULT")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.noise_model_sensors(args)
+    out = opt.result_path(args)
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)
     miso = None
     if sensors is not None:
@@ -75,8 +66,8 @@ def run(args) -> int:
     proofs = [proof for _, proof in attach_proofs(payload)]
     # one verdict: where float64 cannot compute a figure or the proof contradicts it, the exact result stands
     payload.update(exact_stands("evaluate", payload, proofs[0]))
-    if args.out is not None:
-        write_json(opt.output_file("--out", args.out), payload)
+    if out is not None:
+        write_json(out, payload)
     if args.json:
         print_json(payload)
         return 0

@@ -6,9 +6,11 @@ Writes ``controller.json`` (A, B, C, D and the metadata), and with ``--format c`
 
 from __future__ import annotations
 
+from .._errors import InputError
 from ..model import merged_params
-from ..testbed import RATE, TESTBED_SENSORS, c_header, c_source, export_controller
+from ..testbed import RATE, c_header, c_source, export_controller
 from . import _options as opt
+from ._from import add_from_option, apply_from
 from ._render import echo_lines, fmt, print_json, problem_echo, versioned, write_file, write_json
 
 
@@ -16,43 +18,40 @@ def add_parser(sub) -> None:
     ex = sub.add_parser(
         "export",
         help="the discrete controller (JSON, C99) for a real-time system",
-        epilog="example: espijax export --variant 2 --format c --out ctl",
+        epilog="examples: `espijax export --from lab/opt --format c --out lab/export` (the optimum that "
+        "`optimize --out lab/opt` wrote); `espijax export --variant 2 --format c --out ctl`",
     )
-    ex.add_argument(
-        "--variant",
-        required=True,
-        help="ESπ variant 0..4: 0 the ESπ controller, 1-4 the enhanced variants with virtual springs and "
-        "mass (Table 3.3)",
-    )
-    ex.add_argument(
-        "--param", action="append", metavar="NAME=VALUE", help="as for evaluate (default: the Table 3.4 start point)"
-    )
-    ex.add_argument(
-        "--params", choices=("thesis", "free"), default=None, help="thesis or free parameter set (as for evaluate)"
-    )
-    ex.add_argument("--rate", type=float, default=RATE, help="controller rate [Hz] (default 3000)")
+    opt.add_variant_option(ex, several=False, zero=True, note="required unless --from")
+    add_from_option(ex)
+    opt.add_param_options(ex)
+    ex.add_argument("--rate", type=float, default=RATE, help=f"controller rate [Hz] (default {RATE:g})")
     ex.add_argument(
         "--format",
         choices=("json", "c"),
         default="json",
         help="json: controller.json; c: also espi_controller.h and .c (C99) (default json)",
     )
-    ex.add_argument("--out", required=True, help="output folder (files replaced)")
     ex.add_argument(
-        "--noise-model", choices=("miso",), default="miso", help="the export is the implementation's loop (miso)"
+        "--out", metavar="DIR", help=f"{opt.OUT_HELP} (default: a new folder out/export, out/export-2, ...)"
     )
-    ex.add_argument("--observer-gain", type=float, help="momentum observer gain K_O [1/s] (default: torque sensor)")
-    ex.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
-    ex.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
+    ex.add_argument(
+        "--noise-model",
+        choices=("miso",),
+        help="the export is always the implementation's loop, miso (the default and only choice)",
+    )
+    opt.add_noise_options(ex, sampled=True)
     opt.add_problem_options(ex)
     ex.set_defaults(func=run)
 
 
 def run(args) -> int:
+    apply_from(args, sampled=True)
+    if args.variant is None:
+        raise InputError("--variant is required (0..4), or --from RESULT")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
-    sensors = opt.sensor_options(args, TESTBED_SENSORS)
+    sensors = opt.sensor_options(args, sampled=True)
     rate = opt.ranged("rate", "--rate", args.rate)
-    out = opt.output_folder("--out", args.out, create=False)  # made by the first write, after the work
+    out = opt.out_folder(args, "export")  # made by the first write, after the work
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)
     exported = export_controller(variant, c, plant, sensors, rate)

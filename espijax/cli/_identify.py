@@ -40,8 +40,12 @@ def add_parser(sub) -> None:
         help="frequency-response CSV (frequency_rad_s, y_mag_db, y_phase_deg[, y_coherence]) "
         "or time series (time_s,u,q,theta)",
     )
-    p.add_argument("--fit", default=",".join(PLANT_KEYS), help="parameters to fit (default: all six)")
-    p.add_argument("--fix", action="append", metavar="NAME=VALUE", help="a parameter held fixed (repeatable)")
+    p.add_argument(
+        "--fit", default=",".join(PLANT_KEYS), help=f"parameters to fit (default: all six, {','.join(PLANT_KEYS)})"
+    )
+    p.add_argument(
+        "--fix", action="append", metavar="NAME=VALUE", help="a parameter held fixed (repeatable; default: none)"
+    )
     p.add_argument("--segment-seconds", type=float, default=10.0, help="time series: H1 segment [s] (default 10)")
     p.add_argument("--overlap", type=float, default=0.5, help="time series: segment overlap in [0, 1) (default 0.5)")
     p.add_argument("--max-frequency", type=float, help="time series: highest bin [rad/s] (default 2π·rate/20)")
@@ -59,8 +63,10 @@ def add_parser(sub) -> None:
         help="time series: record (the default: the whole record's DFT with its transient, started from the H1 "
         "fit) or h1 (the H1 estimate only); a frequency-response CSV is always fitted as it is (h1)",
     )
-    p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--out", metavar="DIR", help=f"{opt.OUT_HELP} (default: a new folder out/identify, out/identify-2, ...)"
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
 

@@ -7,6 +7,7 @@ Exit codes: 0 done; 1 an infeasible or failed result; 2 bad input (an
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import traceback
@@ -23,8 +24,43 @@ _VERBS = (_evaluate, _optimize, _sweep, _testbed, _reproduce, _verify, _identify
 _COMMANDS = ("evaluate", "optimize", "sweep", "testbed", "reproduce", "verify", "identify", "export", "sensitivity")
 
 
+#: the terms of the help texts, in words (``espijax --help``)
+GLOSSARY = """\
+terms:
+  ESπ0-4     Elastic Structure Preserving impedance controllers of a flexible joint (motor
+             inertia B, spring K, link inertia M): ESπ0 the ESπ controller, ESπ1-4 its enhanced
+             variants with a virtual spring K_m (and, ESπ2/4, a virtual mass m) (Table 3.3)
+  ESπV       the reference impedance Z_V: a spring-mass-damper (stiffness Kv, damping ratio zeta)
+             that the link impedance Z must follow within the band, ±BAND dB on the thesis grid
+  w_N        the noise weight KN/(s+wc)³ on the sensor noise N; the objective is ‖[w_N N, D]‖∞,
+             the peak over ω of weighted noise and disturbance D to the motor torque
+  thesis/free parameter set
+             thesis: tune X (ESπ1/2) or K_m (ESπ3/4) and m/M, the dampings and K_q by the thesis's
+             rules (3.26), (3.27); free: tune K_q, K_m, D_q, D_η, m directly
+  siso/miso  noise models: the thesis's SISO loop (3.19), or the implementation's MISO loop with
+             q and θ measured separately, filtered derivatives and a torque sensor or observer
+  K_O        the gain [1/s] of the momentum observer that estimates τ_ext (default: a torque sensor)
+  H1         the frequency-response estimate cross-spectrum / auto-spectrum (2.23); γ² its coherence
+  zoh/foh    the hold of the input between samples: zero order (a digital drive, constant) or first
+             order (linear); none: the continuous plant
+conventions:
+  --out DIR  a folder in every verb, created if missing, its files replaced (optimize and evaluate
+             write DIR/result.json); without it optimize and evaluate write no file, sweep needs it,
+             and every other verb writes a new folder out/VERB, out/VERB-2, ...
+  --from F   evaluate, export, testbed and verify take the optimum, plant and problem of an optimize
+             or evaluate result F (or its --out folder), or the plant of an identify plant.json
+example:
+  espijax optimize --variant 2 --out lab/opt && espijax export --from lab/opt --format c --out lab/export
+"""
+
+
 def build_parser() -> Parser:
-    parser = Parser(prog="espijax", description="Tune ESπ impedance controllers (H∞, JAX).")
+    parser = Parser(
+        prog="espijax",
+        description="Tune ESπ impedance controllers (H∞, JAX); `espijax VERB --help` for each verb.",
+        epilog=GLOSSARY,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"espijax {__version__}")
     parser.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)

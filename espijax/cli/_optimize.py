@@ -40,17 +40,16 @@ def add_parser(sub) -> None:
     op = sub.add_parser(
         "optimize",
         help="certified multi-start optimisation (Table 4.1, or a design problem file)",
-        epilog="examples: `espijax optimize --variant all --out result.json`; "
+        epilog="examples: `espijax optimize --variant all --out lab/opt` (writes lab/opt/result.json, which "
+        "`--from lab/opt` of evaluate, export, testbed and verify reads); "
         "`espijax optimize --problem experiments/problems/pid_joint.toml`",
     )
-    op.add_argument(
-        "--variant", help="ESπ variant 1, 2, 3, 4 or all (ESπ0 has nothing to tune); required unless --problem"
-    )
+    opt.add_variant_option(op, several=True, zero=False, note="required unless --problem")
     op.add_argument(
         "--problem",
         metavar="FILE",
         help="a design problem file (TOML: plant, controller blocks, parameters, goals; see the README) "
-        "in place of the thesis problem",
+        "in place of the thesis problem (default: none, the thesis problem)",
     )
     op.add_argument("--starts", type=int, help="random starts per variant (default 64; with --problem, its [tune])")
     op.add_argument("--seed", type=int, help="seed of the random starts (default 0; with --problem, its [tune])")
@@ -66,18 +65,24 @@ def add_parser(sub) -> None:
         help="thesis: tune X or Km and m/M (the rest by the thesis's rules); free: tune Kq, Km, Dq, Deta, m (default "
         "thesis)",
     )
-    op.add_argument("--out", help="also write the JSON to this file (default: none)")
-    op.add_argument("--plant-set", help="robust tuning over the plant set in this TOML file (grid or samples)")
+    op.add_argument("--out", metavar="DIR", help=f"{opt.OUT_HELP}: the JSON as DIR/{opt.RESULT_FILE} (default: none)")
+    op.add_argument(
+        "--plant-set",
+        metavar="FILE",
+        help="robust tuning over the plant set in this TOML file (a [grid] or samples) (default: none, nominal)",
+    )
     op.add_argument(
         "--robust-sigma",
         type=float,
-        help="with --plant-file: robust tuning over the corners of the ±SIGMA·stderr box of the fitted parameters",
+        metavar="SIGMA",
+        help="with --plant-file: robust tuning over the corners of the ±SIGMA·stderr box of the fitted parameters "
+        "(default: none, nominal)",
     )
     op.add_argument(
         "--plant-range",
         action="append",
         metavar="NAME=LO:HI[:COUNT]",
-        help="robust tuning over a grid of M, B or K (repeatable; COUNT default 3)",
+        help="robust tuning over a grid of M, B or K (repeatable; COUNT default 3) (default: none, nominal)",
     )
     opt.add_problem_options(op)
     opt.add_noise_options(op)
@@ -142,9 +147,7 @@ def run(args) -> int:
         check_memory(len(variants), args.starts, 1 if plants is None else len(plants.K))
     except InputError as e:
         raise InputError(f"--starts {args.starts}: {e}") from None
-    out = None if args.out is None else opt.output_file("--out", args.out)
-    if out is not None:
-        opt.not_an_input("--out", [out], args)
+    out = opt.result_path(args)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
     common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
     echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)

@@ -7,10 +7,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
-from pathlib import Path
 from typing import NamedTuple
 
 from .._errors import InputError
@@ -31,6 +28,17 @@ from ..model import (
     from_thesis,
     thesis_named,
     thesis_vector,
+)
+from ..testbed import TESTBED_SENSORS
+from ._outputs import (  # noqa: F401 - the verbs reach the output paths through this module
+    OUT_HELP,
+    RESULT_FILE,
+    new_folder,
+    not_an_input,
+    out_folder,
+    output_file,
+    output_folder,
+    result_path,
 )
 
 
@@ -90,6 +98,9 @@ def keyvals(
     return out
 
 
+#: ``--band``'s default [dB]: the thesis's ±6 dB
+DEFAULT_BAND = 6.0
+
 #: the widest impedance band accepted [dB] (`espijax._limits.RANGES`): ±60 dB is a factor of 1000 in
 #: |Z/Z_V|, past which the constraint no longer shapes the loop
 MAX_BAND_DB = RANGES["band"].hi
@@ -123,7 +134,7 @@ def physics(args) -> tuple[Plant, Reference, Weight, float]:
         plant = Plant(**keyvals("--plant", args.plant, PLANT_KEYS, DAMPERS))
     ref = Reference(**keyvals("--reference", args.reference, ("Kv", "zeta")))
     weight = Weight(**keyvals("--weight", args.weight, ("KN", "wc")))
-    return plant, ref, weight, band(args.band)
+    return plant, ref, weight, band(DEFAULT_BAND if args.band is None else args.band)
 
 
 SENSOR_FLAGS = {
@@ -132,32 +143,73 @@ SENSOR_FLAGS = {
     "velocity_corner": "--velocity-corner",
 }
 
+#: the filter corners of the implemented loop [rad/s], the same default in every verb (evaluate and optimize
+#: with ``--noise-model miso``, testbed, export): the testbed's (`espijax.TESTBED_SENSORS`, 500 rad/s)
+DEFAULT_CORNER = float(TESTBED_SENSORS.velocity_corner)
+assert TESTBED_SENSORS.derivative_corner == DEFAULT_CORNER
 
-def sensor_options(args, defaults: Sensors) -> Sensors:
-    """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``
-    (``defaults`` where one is not given), every value checked positive and finite."""
-    values = {k: getattr(defaults, k) if getattr(args, k) is None else getattr(args, k) for k in SENSOR_FLAGS}
-    return Sensors(**{k: None if v is None else check_range(k, v, SENSOR_FLAGS[k]) for k, v in values.items()})
+#: the value of ``--velocity-corner``/``--derivative-corner`` for an ideal derivative (continuous loop only)
+IDEAL = "ideal"
+
+
+def corner(text: str) -> float | str:
+    """A filter corner [rad/s] of ``--velocity-corner``/``--derivative-corner``: a number, or ``ideal``."""
+    if text == IDEAL:
+        return IDEAL
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"invalid corner {text!r} (a number of rad/s, or ideal)") from None
+
+
+def sensor_options(args, sampled: bool = False) -> Sensors:
+    """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``: a torque sensor
+    where no observer gain is given, `DEFAULT_CORNER` where no corner is, ``ideal`` an ideal derivative
+    (refused where the loop is ``sampled``: an ideal derivative cannot be sampled); values checked."""
+    values = {}
+    for k, flag in SENSOR_FLAGS.items():
+        v = getattr(args, k)
+        if v is None:
+            v = None if k == "observer_gain" else DEFAULT_CORNER
+        if v == IDEAL:
+            if sampled:
+                raise InputError(f"{flag} ideal: the sampled controller needs a filter (give a corner in rad/s)")
+            v = None
+        values[k] = None if v is None else check_range(k, v, flag)
+    return Sensors(**values)
 
 
 def noise_model_sensors(args) -> Sensors | None:
-    """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model)."""
+    """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model, the default,
+    which ``args.noise_model`` is then set to)."""
+    if args.noise_model is None:
+        args.noise_model = "siso"
     if args.noise_model == "siso":
         given = [flag for k, flag in SENSOR_FLAGS.items() if getattr(args, k) is not None]
         if given:
             raise InputError(f"{given[0]} needs --noise-model miso (the SISO model has no sensors)")
         return None
-    return sensor_options(args, Sensors())
+    return sensor_options(args)
 
 
-def variant(text: str) -> int:
-    """A variant 0..4 from ``--variant``."""
+#: the variants in words, for every verb's ``--variant`` help (Table 3.3)
+VARIANT_WORDS = (
+    "ESπ0 the ESπ controller, ESπ1-4 its enhanced variants (Table 3.3): a virtual spring K_m "
+    "to a virtual coordinate q_m (ESπ1, ESπ3), with a virtual mass m (ESπ2, ESπ4)"
+)
+
+
+def variant(text: str, zero: bool = True) -> int:
+    """A variant 0..4 of ``--variant`` (1..4 with ``zero=False``: ESπ0 has no parameter to tune)."""
+    choices = "0, 1, 2, 3 or 4" if zero else "1, 2, 3 or 4"
     try:
         v = int(text)
     except ValueError:
-        raise InputError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)") from None
+        raise InputError(f"--variant: unknown variant {text!r} (choose {choices})") from None
     if v not in range(5):
-        raise InputError(f"unknown variant {text!r} (choose 0, 1, 2, 3 or 4)")
+        raise InputError(f"--variant: unknown variant {text!r} (choose {choices})")
+    if v == 0 and not zero:
+        raise InputError("--variant 0: ESπ0 has no virtual parameter (choose 1, 2, 3 or 4)")
     return v
 
 
@@ -167,8 +219,18 @@ def optimize_variants(text: str) -> list[int]:
         return [1, 2, 3, 4]
     v = variant(text)
     if v == 0:
-        raise InputError("ESπ0 cannot be optimised: its D is improper, so its objective is infinite")
+        raise InputError(
+            "--variant 0: ESπ0 cannot be optimised: its disturbance response D is improper, so its objective "
+            "‖[w_N N, D]‖∞ is infinite for every parameter"
+        )
     return [v]
+
+
+def add_variant_option(p: argparse.ArgumentParser, several: bool, zero: bool, note: str = "") -> None:
+    """``--variant``, spelled the same in every verb: 0..4 where ESπ0 makes sense, ``all`` where several do."""
+    choices = ("0, 1, 2, 3 or 4" if zero else "1, 2, 3 or 4") if not several else "1, 2, 3, 4 or all (1-4)"
+    why = "" if zero else "; not 0: ESπ0's D is improper, its objective infinite"
+    p.add_argument("--variant", help=f"ESπ variant {choices}{why}: {VARIANT_WORDS}" + (f"; {note}" if note else ""))
 
 
 def controller_from_args(
@@ -224,6 +286,26 @@ def one_controller(args) -> OneController:
     return OneController(v, plant, ref, weight, band_db, c, named, param_set)
 
 
+def add_param_options(p: argparse.ArgumentParser) -> None:
+    """``--param NAME=VALUE`` (repeatable) and ``--params thesis|free``."""
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a controller parameter (repeatable; default: the Table 3.4 start point X = 10, K_m = 10 K_q, "
+        "m = 0.1 M). Thesis set: X, m (= m/M) for ESπ1/2, Km, m for ESπ3/4; free set: Kq, Km [N m/rad], "
+        "Dq, Deta [N m s/rad], m [kg m²]",
+    )
+    p.add_argument(
+        "--params",
+        choices=("thesis", "free"),
+        help="the parameter set. thesis: X (ESπ1/2) or Km (ESπ3/4) and m/M, the rest by the thesis's rules "
+        "D_η = 0.3·2√(KB) (3.26), D_q = 0.7·2√(K_q M) (3.27), K_q = K_V(X+1)/X, K_m = K_V(X+1) (ESπ1/2) or "
+        "K_q = K_V (ESπ3/4); free: Kq, Km, Dq, Deta, m directly (default: thesis, or free if Kq, Dq or Deta "
+        "is given)",
+    )
+
+
 def add_problem_options(p: argparse.ArgumentParser) -> None:
     """``--plant``, ``--reference``, ``--weight``, ``--band``, ``--json``."""
     p.add_argument(
@@ -233,7 +315,9 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
         "given keep their defaults",
     )
     p.add_argument(
-        "--plant-file", help="the plant from a plant.json that `espijax identify` wrote (instead of --plant)"
+        "--plant-file",
+        metavar="FILE",
+        help="the plant from a plant.json that `espijax identify` wrote (instead of --plant; default: none)",
     )
     p.add_argument(
         "--reference",
@@ -244,120 +328,45 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--band",
         type=float,
-        default=6.0,
-        help="the impedance band: |20 log10 |Z/Z_V|| <= BAND [dB] on the thesis grid (default 6)",
+        help="the impedance band: |20 log10 |Z/Z_V|| <= BAND [dB] on the thesis grid "
+        "ω = 0.1:0.1:10 ∪ 11:1:1000 rad/s (default 6)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
 
-def add_noise_options(p: argparse.ArgumentParser) -> None:
-    """``--noise-model`` and the MISO sensor options."""
-    p.add_argument(
-        "--noise-model",
-        choices=("siso", "miso"),
-        default="siso",
-        help="siso (the default): the thesis model (3.19), u from q and its derivatives; miso: the implementation's "
-        "loop, q and θ measured separately (Section 3.4)",
-    )
+def add_noise_options(p: argparse.ArgumentParser, sampled: bool = False) -> None:
+    """``--noise-model`` (not where the loop is ``sampled``: the testbed and the export are always the
+    implementation's loop) and the MISO sensor options, with the same defaults in every verb."""
+    if not sampled:
+        p.add_argument(
+            "--noise-model",
+            choices=("siso", "miso"),
+            help="siso (the default): the thesis model (3.19), u from q and its derivatives; miso: the "
+            "implementation's loop, q and θ measured separately (Section 3.4), with the sensors below",
+        )
+    where = "" if sampled else "miso: "
+    ideal = "" if sampled else "; ideal: an ideal derivative"
     p.add_argument(
         "--observer-gain",
         type=float,
-        help="miso: gain K_O [1/s] of the momentum observer that estimates τ_ext (default: a torque sensor "
-        "measures it)",
+        metavar="K_O",
+        help=f"{where}gain K_O [1/s] of the momentum observer that estimates τ_ext from q, θ and u "
+        "(default: none, a torque sensor measures τ_ext)",
     )
     p.add_argument(
-        "--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal derivative)"
+        "--derivative-corner",
+        type=corner,
+        metavar="RAD_S",
+        help=f"{where}corner of the first-order filter of τ̇_ext, used by ESπ0 only [rad/s] "
+        f"(default {DEFAULT_CORNER:g}{ideal})",
     )
     p.add_argument(
-        "--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal derivative)"
+        "--velocity-corner",
+        type=corner,
+        metavar="RAD_S",
+        help=f"{where}corner of the first-order filter that differentiates q and θ [rad/s] "
+        f"(default {DEFAULT_CORNER:g}{ideal})",
     )
-
-
-#: the longest output path, and the longest name in it (Linux's PATH_MAX and NAME_MAX)
-MAX_PATH, MAX_NAME = 4096, 255
-
-
-def _output_path(option: str, path: str) -> Path:
-    """``path`` within `MAX_PATH` and `MAX_NAME` (a 100,000-character ``--out`` is refused, not an OSError)."""
-    size = len(os.fsencode(path))
-    if size > MAX_PATH:
-        raise InputError(f"{option}: a path of {size} bytes, longer than the limit of {MAX_PATH}")
-    longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
-    if longest > MAX_NAME:
-        raise InputError(f"{option}: a name of {longest} bytes in the path, longer than the limit of {MAX_NAME}")
-    return Path(path)
-
-
-def output_file(option: str, path: str) -> Path:
-    """``path`` as a file this process can write, tried by writing before any work (an existing file is replaced).
-
-    Trying is the only sure test: permission bits do not bind root, and folders such as /proc refuse files.
-    An existing ``path`` must be a regular file (``/dev/full`` or a FIFO is refused: the result is written
-    to a temporary file and renamed over it, which would replace the device).
-    """
-    p = _output_path(option, path)
-    if p.is_dir():
-        raise InputError(f"{option} {path}: is a folder, not a file")
-    if p.exists() and not p.is_file():
-        raise InputError(f"{option} {path}: exists and is not a regular file")
-    existed = p.exists()
-    try:
-        with open(p, "a"):
-            pass
-    except OSError as e:
-        raise InputError(f"{option} {path}: cannot write there ({e.strerror})") from None
-    if not existed:
-        p.unlink()
-    return p
-
-
-def output_folder(option: str, path: str, create: bool = True) -> Path:
-    """``path`` as a folder this process can write into, tried by writing before any work; a missing one is
-    created, or with ``create=False`` left to the writer (its nearest existing ancestor is tried instead,
-    so nothing is made before the input is accepted)."""
-    p = _output_path(option, path)
-    if p.exists() and not p.is_dir():
-        raise InputError(f"{option} {path}: exists and is not a folder")
-    probe_in = p
-    if not create:
-        while not probe_in.exists():
-            probe_in = probe_in.parent
-        if not probe_in.is_dir():
-            raise InputError(f"{option} {path}: {probe_in} is not a folder")
-    try:
-        if create:
-            p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=probe_in, prefix=".espijax-write-test-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise InputError(f"{option} {path}: cannot write there ({e.strerror})") from None
-    return p
-
-
-def new_folder(base: str) -> Path:
-    """The first of ``base``, ``base-2``, ``base-3``, ... that does not exist (never an existing folder).
-
-    Not created here (the writer creates it); its nearest existing ancestor is tried by writing.
-    """
-    p, k = Path(base), 2
-    while p.exists():
-        p, k = Path(f"{base}-{k}"), k + 1
-    return output_folder("--out", str(p), create=False)
-
-
-#: the arguments of a verb that name a file it reads
-INPUT_ARGS = ("data", "config", "file", "plant_file", "plant_set")
-
-
-def not_an_input(option: str, outputs, args) -> None:
-    """`InputError` if an output path is one of the files ``args`` reads (``optimize --plant-file p.json
-    --out p.json``; a time series named frf.csv in identify's ``--out``): an input is never overwritten."""
-    inputs = [getattr(args, name, None) for name in INPUT_ARGS]
-    inputs = [os.path.realpath(x) for x in inputs if isinstance(x, str)]
-    for out in outputs:
-        if os.path.realpath(out) in inputs:
-            raise InputError(f"{option}: {out} is an input of this command; it would be overwritten")
 
 
 def add_progress_option(p: argparse.ArgumentParser) -> None:

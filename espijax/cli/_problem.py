@@ -47,7 +47,7 @@ ESPI_FLAGS = {
 
 def refuse_espi_flags(args) -> None:
     """`InputError` naming a thesis-problem flag given beside ``--problem``."""
-    defaults = {"band": 6.0, "noise_model": "siso", "optimizer": "adam"}
+    defaults = {"band": None, "noise_model": None, "optimizer": "adam"}
     given = [flag for key, flag in ESPI_FLAGS.items() if getattr(args, key, None) not in (None, [])]
     given += [f"--{k.replace('_', '-')}" for k, v in defaults.items() if getattr(args, k, v) != v]
     if given:
@@ -106,7 +106,7 @@ def _lines(path: str, problem: DesignProblem, cert: dict, proof, head: str) -> l
 
 def _emit(args, verb: str, path: str, tables: dict, body: dict, lines: list[str]) -> None:
     payload = versioned(verb, {"file": path, "tables": tables}, kind="design", **body)
-    out = None if getattr(args, "out", None) is None else opt.output_file("--out", args.out)
+    out = opt.result_path(args)
     if out is not None:
         write_json(out, payload)
     if args.json:

@@ -193,7 +193,8 @@ def proof_lines(proofs) -> list[str]:
 
 
 def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
-    """``frf.csv`` (ω, H1, γ², analytic responses), ``frf.png`` and ``summary.json`` in folder ``out``."""
+    """``frf.csv`` (ω [rad/s], H1 in dB and degrees, its γ², the sampled, MISO and SISO responses in dB),
+    ``frf.png`` and ``summary.json`` in folder ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = exp.estimate
@@ -210,7 +211,9 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
             ]
         )
     csv = out / "frf.csv"
-    header = "omega_rad_s,h1_db,h1_phase_deg,coherence,sampled_db,miso_db,siso_db"
+    # the vocabulary of every CSV espijax reads or writes (identify's too): frequency_rad_s, then
+    # <signal>_mag_db, <signal>_phase_deg, <signal>_coherence
+    header = "frequency_rad_s,h1_mag_db,h1_phase_deg,h1_coherence,sampled_mag_db,miso_mag_db,siso_mag_db"
     text = io.StringIO()
     np.savetxt(text, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
     write_file(csv, text.getvalue())

@@ -13,7 +13,9 @@ def add_parser(sub) -> None:
         help="the thesis's figures and tables, and new studies -> report.md",
         epilog="example: espijax reproduce --out out --quick",
     )
-    rp.add_argument("--out", default="out", help="output folder (default ./out)")
+    rp.add_argument(
+        "--out", metavar="DIR", help=f"{opt.OUT_HELP} (default: a new folder out/reproduce, out/reproduce-2, ...)"
+    )
     rp.add_argument(
         "--quick", action="store_true", help="8 starts per variant and coarse grids (default: 256 starts, fine grids)"
     )
@@ -22,6 +24,6 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    out = opt.output_folder("--out", args.out)
+    out = opt.output_folder("--out", str(opt.new_folder("out/reproduce")) if args.out is None else args.out)
     print(reproduce(out, args.quick, progress=progress_printer(opt.progress_enabled(args))))
     return 0

@@ -22,8 +22,12 @@ CHECK_STEP = 1e-3
 
 
 def add_parser(sub) -> None:
-    se = sub.add_parser("sensitivity", help="elasticities of the certified optimum to the problem's data")
-    se.add_argument("--variant", required=True, help="1..4")
+    se = sub.add_parser(
+        "sensitivity",
+        help="elasticities of the certified optimum to the problem's data",
+        epilog="example: `espijax sensitivity --variant 2 --check`",
+    )
+    opt.add_variant_option(se, several=False, zero=False, note="required")
     se.add_argument("--starts", type=int, default=64, help="random starts of the optimisation (default 64)")
     se.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     se.add_argument(
@@ -37,6 +41,8 @@ def add_parser(sub) -> None:
 
 def _problem(args):
     """The problem of the flags, refused (naming the flag) where the sensitivity has no parameter for it."""
+    if args.variant is None:
+        raise InputError("--variant is required (1, 2, 3 or 4)")
     v = opt.variant(args.variant)
     if v == 0:
         raise InputError("--variant 0: ESπ0 has no parameter to differentiate (choose 1, 2, 3 or 4)")

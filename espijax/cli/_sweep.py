@@ -22,12 +22,18 @@ def add_parser(sub) -> None:
         epilog="example: espijax sweep experiments/data/sweep.toml --out runs/demo",
     )
     sw.add_argument("config", help="sweep config (TOML)")
-    sw.add_argument("--out", required=True, help="output folder: manifest.json, records.jsonl, results.json")
+    sw.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help=f"{opt.OUT_HELP}: manifest.json, records.jsonl, results.json; required (no default): the folder is the "
+        "sweep's state, and the same --out resumes it",
+    )
     sw.add_argument("--devices", type=int, help="use the first N JAX devices (default: all)")
-    sw.add_argument("--json", action="store_true", help="print JSON")
-    sw.add_argument("--coordinator", help="multi-host: jax.distributed coordinator HOST:PORT")
-    sw.add_argument("--num-processes", type=int, help="multi-host: number of processes")
-    sw.add_argument("--process-id", type=int, help="multi-host: this process's index")
+    sw.add_argument("--json", action="store_true", help="print JSON instead of text")
+    sw.add_argument("--coordinator", help="multi-host: jax.distributed coordinator HOST:PORT (default: none, one host)")
+    sw.add_argument("--num-processes", type=int, help="multi-host: number of processes (default: none, one host)")
+    sw.add_argument("--process-id", type=int, help="multi-host: this process's index (default: none, one host)")
     opt.add_progress_option(sw)
     sw.set_defaults(func=run)
 

@@ -12,13 +12,13 @@ from ..testbed import (
     PLANT_TEST_SENSOR_PSD,
     PLANT_TEST_TORQUE,
     RATE,
-    TESTBED_SENSORS,
     check_samples,
     plant_test,
     run_experiment,
     summarise_experiment,
 )
 from . import _options as opt
+from ._from import add_from_option, apply_from, is_plant_file
 from ._render import (
     echo_lines,
     print_json,
@@ -37,15 +37,13 @@ def add_parser(sub) -> None:
         help="virtual testbed: sampled loop, noise or impact test, H1 estimate",
         description="The sampled closed loop (or the plant alone) simulated; H1 is the frequency-response estimate "
         "cross-spectrum / auto-spectrum (2.23), γ² its coherence (2.24).",
-        epilog="example: espijax testbed --variant 2 --signal noise --seconds 4 --out tb",
+        epilog="examples: `espijax testbed --from lab/opt --signal noise --out lab/check` (the optimum that "
+        "`optimize --out lab/opt` wrote, on its plant); "
+        "`espijax testbed --variant 2 --signal noise --seconds 4 --out tb`",
     )
-    tb.add_argument("--variant", help="ESπ variant 0..4 (not for --signal plant)")
-    tb.add_argument(
-        "--param", action="append", metavar="NAME=VALUE", help="as for evaluate (default: the Table 3.4 start point)"
-    )
-    tb.add_argument(
-        "--params", choices=("thesis", "free"), default=None, help="thesis or free parameter set (as for evaluate)"
-    )
+    opt.add_variant_option(tb, several=False, zero=True, note="required unless --from; not for --signal plant")
+    add_from_option(tb)
+    opt.add_param_options(tb)
     tb.add_argument(
         "--signal",
         required=True,
@@ -59,11 +57,9 @@ def add_parser(sub) -> None:
     tb.add_argument("--impact-peak", type=float, default=10.0, help="impact torque peak [N m] (default 10)")
     tb.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     tb.add_argument(
-        "--out", help="output folder, files replaced (default: a new folder out/testbed, out/testbed-2, ...)"
+        "--out", metavar="DIR", help=f"{opt.OUT_HELP} (default: a new folder out/testbed, out/testbed-2, ...)"
     )
-    tb.add_argument("--observer-gain", type=float, help="momentum observer gain K_O [1/s] (default: torque sensor)")
-    tb.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
-    tb.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
+    opt.add_noise_options(tb, sampled=True)
     opt.add_problem_options(tb)
     opt.add_progress_option(tb)
     tb.set_defaults(func=run)
@@ -72,10 +68,11 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     if args.signal == "plant":
         return _plant_test(args)
+    apply_from(args, sampled=True)
     if args.variant is None:
-        raise InputError("--variant is required for the noise and impact tests")
+        raise InputError("--variant is required for the noise and impact tests, or --from RESULT")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
-    sensors = opt.sensor_options(args, TESTBED_SENSORS)
+    sensors = opt.sensor_options(args, sampled=True)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 32.0)
     extra = {} if args.psd is None else {"psd": opt.ranged("psd", "--psd", args.psd)}
@@ -83,7 +80,7 @@ def run(args) -> int:
         extra |= {"impact_peak": opt.ranged("impact_peak", "--impact-peak", args.impact_peak)}
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
-    out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
+    out = opt.out_folder(args, "testbed")
     say = progress_printer(opt.progress_enabled(args, quiet=args.json)) or (lambda _msg: None)
     say(f"{args.signal} test: {seconds * rate:.0f} samples at {rate:g} Hz")
     exp = run_experiment(variant, c, plant, sensors, args.signal, seconds, rate, seed=seed, **extra)
@@ -105,13 +102,16 @@ def _plant_test(args) -> int:
     """``--signal plant``: the open-loop plant test, written as a time-series CSV for `espijax identify`."""
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
+    if args.source is not None and not is_plant_file(args.source):
+        raise InputError("--signal plant runs the plant without the controller: --from takes a plant.json here")
+    apply_from(args, sampled=True)
     plant, ref, weight, band = opt.physics(args)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 30.0)
     seed = opt.seed(args.seed)
     check_samples(seconds, rate, ("--seconds", "--rate"))
     psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.ranged("psd", "--psd", args.psd)
-    out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
+    out = opt.out_folder(args, "testbed")
     test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
     fh = io.StringIO(newline="")
     w = csv.writer(fh)

@@ -17,6 +17,8 @@ from .._errors import InputError
 from .._read import read_json
 from ..proof import read_points, verify_points
 from . import _problem
+from ._from import source_path
+from ._options import RESULT_FILE
 from ._render import print_json, versioned
 
 
@@ -24,14 +26,27 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "verify",
         help="re-prove a result file (optimize, evaluate, sweep JSON) in exact arithmetic",
-        epilog="example: espijax verify result.json",
+        epilog="examples: `espijax verify lab/opt` (the result.json that `optimize --out lab/opt` wrote); "
+        "`espijax verify t41.json`",
     )
-    p.add_argument("file", help="a JSON file that espijax wrote (optimize/evaluate --json or --out, a sweep's results)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "file",
+        nargs="?",
+        help="a JSON file that espijax wrote (optimize/evaluate --json, or --out DIR's DIR/result.json, a sweep's "
+        "results.json), or the folder holding it",
+    )
+    p.add_argument(
+        "--from", dest="source", metavar="FILE", help="the same as FILE, as the other verbs spell it (default: none)"
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if (args.file is None) == (args.source is None):
+        raise InputError("give the result to verify once: FILE or --from FILE")
+    given, option = (args.file, "FILE") if args.source is None else (args.source, "--from")
+    args.file = source_path(given, option, (RESULT_FILE, "results.json"))
     doc = read_json(args.file, label=args.file)  # read once: a design result or the thesis's
     if isinstance(doc, dict) and doc.get("kind") == "design":
         return _verify_design(args, doc)
