@@ -99,7 +99,8 @@ def test_no_point_of_an_independent_scan_beats_the_miso_optimum(espi2):
 def test_cli_optimize_miso_json_matches_the_api(espi2, capsys):
     from espijax.cli import main
 
-    code = main(["optimize", "--variant", "2", "--starts", "8", "--noise-model", "miso", "--json"])
+    ideal = ["--velocity-corner", "ideal", "--derivative-corner", "ideal"]  # SENSOR's; the CLI's default is 500 rad/s
+    code = main(["optimize", "--variant", "2", "--starts", "8", "--noise-model", "miso", *ideal, "--json"])
     out = capsys.readouterr()
     assert code == 0, out.err
     (data,) = json.loads(out.out)["variants"]
