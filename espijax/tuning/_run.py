@@ -241,20 +241,70 @@ def optimize(
     sensors: Sensors | None = None,
     prefetch: Sequence[Callable[[], None]] = (),
 ) -> list[VariantResult]:
-    """Multi-start certified optimisation of the given ESπ variants (module docstring).
+    """Multi-start certified optimisation of the given ESπ variants: Table 4.1 of the thesis.
 
-    ``plants`` (a `Plant` with leaves of shape (P,)) tunes one controller for the
-    worst case over that plant set; ``plant`` stays the design plant of the
-    thesis rules. ``devices`` (default: the first device) splits the starts over
-    several devices. ``sensors`` optimises under the MISO noise model of that
-    sensor set (`Sensors`) instead of the thesis's SISO model.
+    For each variant, minimise J(θ) = ‖[w_N·N, D]‖∞ (weighted sensor noise N and disturbance D to the
+    motor torque) over the virtual parameters θ, subject to the impedance band
+    max_ω |20 log10 |Z(jω)/Z_V(jω)|| ≤ ``band`` dB on the thesis grid ω = 0.1:0.1:10 ∪ 11:1:1000 rad/s
+    and a stable closed loop. The pipeline, all variants and starts in one compiled call per stage:
 
-    The programs after the surrogate stage compile on a background thread while it runs
-    (`prefetch_run`); each of ``prefetch`` (e.g. `espijax.prefetch_evaluate`) is called right
-    after, so the programs the caller needs next queue behind them.
+    1. ``starts`` random starts z0 ~ U(box) in log-parameter space (seeded by ``seed``);
+    2. the surrogate stage: an optax descent on a soft-max surrogate of J with the band as a penalty;
+    3. every end point certified on the exact functions (`certify`: Routh–Hurwitz stability, the exact
+       peak search for J, the band on the grid), the certified ones clustered;
+    4. an exact polish of one point per cluster on the active constraints, certified again;
+    5. distinct optima, each probed for feasible descent (`local_check`, 40 probes) unless
+       ``check_local`` is False.
 
-    Input is checked before any work (`InputError`): the variants, ``starts ≥ 1``,
-    the seed, and every plant, reference, weight, band and sensor value positive and finite.
+    Parameters
+    ----------
+    variants : sequence of int
+        The ESπ variants to tune, each 1..4 (ESπ0 is refused: its D is improper, so J = ∞).
+    starts : int
+        Random starts per variant, ≥ 1 (default 64).
+    seed : int
+        Seed of the starts and probes, in [0, 2⁶³) (default 0); the same seed gives the same result.
+    config : OptimizeConfig
+        Static settings of the surrogate stage: ``optimizer`` ("adam" or "lbfgs"), its ``steps`` and
+        ``learning_rate``, the annealed soft-max temperatures, ``polish_steps``, and ``free`` (tune the
+        free set Kq, Km, Dq, Deta, m instead of the thesis set X or Km and m/M).
+    plant : Plant
+        The design plant (M, B, K [kg m², kg m², N m/rad], dampers [N m s/rad]); the thesis's by default.
+    ref : Reference
+        The ESπV reference Z_V: stiffness Kv [N m/rad], damping ratio zeta (default Kv = 200, ζ = 0.7).
+    weight : Weight
+        The noise weight w_N = KN/(s + wc)³ (default KN = 150, wc = 100 rad/s).
+    band : float
+        The impedance band [dB], in (0, 60] (default 6).
+    progress : callable or None
+        Called with one line of text per stage (None: silent).
+    check_local : bool
+        Run the local-optimality probe of each distinct optimum (default True).
+    plants : Plant or None
+        A plant set (a `Plant` whose leaves have shape (P,)): one controller for the worst case over it,
+        the band on every plant; ``plant`` stays the design plant of the thesis rules. None: nominal.
+    devices : sequence of jax.Device or None
+        The devices the surrogate stage's starts are split over (None: the first device).
+    sensors : Sensors or None
+        Optimise under the MISO noise model of this sensor set (observer gain K_O [1/s], filter corners
+        [rad/s]; None fields: torque sensor, ideal derivatives) instead of the thesis's SISO model (None).
+    prefetch : sequence of callables
+        Called right after the later stages' programs are queued for compilation (e.g.
+        `espijax.prefetch_evaluate`), so the programs the caller needs next compile behind them.
+
+    Returns
+    -------
+    list of VariantResult
+        One per variant, in the order given: ``best`` (the certified `Optimum` of least J, or None if no
+        start was certified), ``distinct_optima``, ``local_check``, ``least_infeasible`` (the point of
+        smallest band excess where none was certified), ``feasible_starts`` and ``seconds``.
+
+    Raises
+    ------
+    InputError
+        Before any work: an unknown variant or ESπ0, ``starts < 1`` or past the memory estimate
+        (`check_memory`), a seed outside [0, 2⁶³), a plant, reference, weight, band or sensor value that is
+        not positive and finite, a plant set without M, B, K.
     """
     say = progress or (lambda _msg: None)
     variants = check_variants(variants)
