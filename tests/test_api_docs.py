@@ -15,6 +15,7 @@ callables not documented yet; each must still fail the check (the list only shri
 is documented must leave it), and every other callable must pass.
 """
 
+import enum
 import importlib
 import inspect
 import re
@@ -68,8 +69,8 @@ def problems(obj) -> list[str]:
         if sig is None
         else [p.name for p in sig.parameters.values() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
     )
-    if inspect.isclass(obj) and issubclass(obj, BaseException):
-        names = []  # an exception takes its message
+    if inspect.isclass(obj) and issubclass(obj, (BaseException, enum.Enum)):
+        names = []  # an exception takes its message; an enum its value
     if names:
         entries = set(re.findall(r"^([\w, *]+?) ?:", sections.get("Parameters", ""), flags=re.M))
         documented = {n.strip(" *") for e in entries for n in e.split(",")}

@@ -69,6 +69,20 @@ class Sensors(NamedTuple):
     ``observer_gain`` K_O [1/s] (None: a torque sensor, τ̂ = τ_ext);
     ``derivative_corner`` ω_f [rad/s] of the τ̇̂ filter (None: ideal; only ESπ0 uses τ̇̂);
     ``velocity_corner`` ω_v [rad/s] of the filtered derivative of q and θ (None: ideal).
+
+    Parameters
+    ----------
+    observer_gain : float or None
+        K_O [1/s] of the momentum observer τ̂_ext; None (default): a torque sensor measures τ_ext.
+    derivative_corner : float or None
+        ω_f [rad/s] of the first-order filter of τ̇_ext (ESπ0 only); None (default): ideal.
+    velocity_corner : float or None
+        ω_v [rad/s] of the first-order filter that differentiates q and θ; None (default): ideal. The
+        testbed and the export need one (`espijax.TESTBED_SENSORS`: 500 rad/s, the CLI's default).
+
+    Raises
+    ------
+    Nothing on construction: the values are checked where used (positive and finite).
     """
 
     observer_gain: Array | None = None

@@ -58,21 +58,78 @@ TABLE_4_1: dict[int, dict[str, float]] = {
 
 
 def default_deta(plant: Plant, xp=jnp) -> Array:
-    """D_η = 0.3 · 2 √(K B) (3.26), in the array module ``xp`` (numpy for concrete input: no compilation)."""
+    """D_η = 0.3 · 2 √(K B) (3.26): the motor-side damping of the thesis rules.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; its spring K [N m/rad] and motor inertia B [kg m²] are read.
+    xp : module
+        The array module, ``jax.numpy`` (default, traceable) or ``numpy`` (concrete input: no compilation).
+
+    Returns
+    -------
+    array
+        D_η [N m s/rad], of the broadcast shape of K and B.
+
+    Raises
+    ------
+    Nothing of its own: the input is not checked (`from_thesis` checks it).
+    """
     return ETA_DAMPING * 2.0 * xp.sqrt(plant.K * plant.B)
 
 
 def default_dq(Kq: Array, plant: Plant, xp=jnp) -> Array:
-    """D_q = 0.7 · 2 √(K_q M) (3.27), in the array module ``xp``."""
+    """D_q = 0.7 · 2 √(K_q M) (3.27): the damping of the virtual spring K_q.
+
+    Parameters
+    ----------
+    Kq : array
+        The virtual stiffness K_q [N m/rad].
+    plant : Plant
+        The plant; its link inertia M [kg m²] is read.
+    xp : module
+        The array module, ``jax.numpy`` (default, traceable) or ``numpy``.
+
+    Returns
+    -------
+    array
+        D_q [N m s/rad], of the broadcast shape of K_q and M.
+
+    Raises
+    ------
+    Nothing of its own: the input is not checked.
+    """
     return LINK_DAMPING * 2.0 * xp.sqrt(Kq * plant.M)
 
 
 def from_thesis(variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
-    """Physical `Controller` from the thesis vector ``theta = (p1, p2)``.
+    """Physical `Controller` from the thesis vector ``theta = (p1, p2)`` by the rules (3.26)-(3.31).
 
-    ``variant`` may be traced. For ESπ3/4 p1 = K_m; for ESπ1/2 p1 = X. Concrete input
-    is checked (`InputError`): the plant, the reference and the entries of theta the
-    variant uses must be positive and finite; traced values are not checked.
+    ESπ1/2: K_m = K_V (X + 1), K_q = K_V (X + 1)/X with p1 = X; ESπ3/4: K_q = K_V, K_m = p1; ESπ0:
+    K_q = K_V; ESπ2/4: m = p2 · M (p2 = m/M); D_q = 0.7 · 2 √(K_q M), D_η = 0.3 · 2 √(K B).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4 (may be traced: one kernel for every variant).
+    theta : array (2,)
+        (p1, p2): X or K_m [N m/rad], and m/M; entries the variant does not use are ignored.
+    plant : Plant
+        The plant whose M, B, K the rules read (default: the thesis's).
+    ref : Reference
+        The ESπV reference whose Kv the rules read (default Kv = 200 N m/rad).
+
+    Returns
+    -------
+    Controller
+        Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²] (Km = 0 for ESπ0, m = 0 without a virtual mass).
+
+    Raises
+    ------
+    InputError
+        Concrete input only: a variant outside 0..4, a ``theta`` that is not two numbers, a used entry, plant
+        or reference value that is not positive and finite. Traced values are not checked.
     """
     variant = check_variant(variant)
     check_problem(plant, ref)
@@ -103,8 +160,30 @@ def thesis_controller(
     variant, theta: Array, plant: Plant = Plant(), ref: Reference = Reference(), xp=jnp
 ) -> Controller:
     """`from_thesis` without the input checks: the kernel that the optimiser and the certificate trace,
-    where a non-physical value is a point to reject (never certified), not bad input. In the
-    array module ``xp`` (numpy for concrete host input: no compilation)."""
+    where a non-physical value is a point to reject (never certified), not bad input.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    theta : array (2,)
+        (p1, p2): X or K_m [N m/rad], and m/M.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad).
+    xp : module
+        The array module, ``jax.numpy`` (default) or ``numpy`` (concrete host input: no compilation).
+
+    Returns
+    -------
+    Controller
+        The physical parameters of (3.26)-(3.31), as `from_thesis`.
+
+    Raises
+    ------
+    Nothing: a non-physical input gives non-finite or negative entries, never an exception.
+    """
     return _thesis_controller(xp, variant, theta, plant, ref)
 
 
@@ -123,8 +202,26 @@ def _thesis_controller(xp, variant, theta, plant: Plant, ref: Reference) -> Cont
 
 
 def thesis_vector(variant: int, named: dict[str, float]) -> np.ndarray:
-    """``theta`` (2,) float64 from named thesis parameters (missing/unused entries -> 1.0); each value
-    positive and finite. A numpy array: built on the host, it costs no compilation."""
+    """The thesis vector ``theta = (p1, p2)`` of named thesis parameters, the Table 3.4 start point filling
+    the names not given (X = 10, K_m = 2000 N m/rad, m/M = 0.1) and 1.0 the entries the variant does not use.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    named : dict of str to float
+        Thesis parameters by name: ``X`` (ESπ1/2) or ``Km`` [N m/rad] (ESπ3/4), ``m`` (= m/M, ESπ2/4).
+
+    Returns
+    -------
+    numpy.ndarray (2,)
+        float64 (p1, p2), built on the host (no compilation).
+
+    Raises
+    ------
+    InputError
+        An unknown variant, a name not in the variant's thesis set, a value that is not positive and finite.
+    """
     names = THESIS_NAMES[check_variant(variant)]
     unknown = set(named) - set(names)
     if unknown:
@@ -151,6 +248,27 @@ def free_controller(
 
     Dq and Deta not given follow the rules (3.27) (with the given Kq) and (3.26);
     Kq, Km and m not given keep their values at the variant's Table 3.4 start point.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    named : dict of str to float
+        Free parameters by name (a subset of `FREE_NAMES`), each positive and finite.
+    plant : Plant
+        The plant of the rules for the names not given (default: the thesis's).
+    ref : Reference
+        The ESπV reference of the start point (default Kv = 200 N m/rad).
+
+    Returns
+    -------
+    Controller
+        The physical parameters, float64 arrays.
+
+    Raises
+    ------
+    InputError
+        An unknown name, a value that is not positive and finite, a bad variant, plant or reference.
     """
     unknown = set(named) - set(FREE_NAMES)
     if unknown:
@@ -165,7 +283,25 @@ def free_controller(
 
 
 def physical_dict(variant: int, c: Controller) -> dict[str, float | None]:
-    """Physical parameters as floats; None where the variant has no such element."""
+    """Physical parameters as floats; None where the variant has no such element.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4 (Km is None for ESπ0, m for ESπ0, 1, 3).
+    c : Controller
+        Concrete physical parameters.
+
+    Returns
+    -------
+    dict of str to float or None
+        ``Kq``, ``Km`` [N m/rad], ``Dq``, ``Deta`` [N m s/rad], ``m`` [kg m²].
+
+    Raises
+    ------
+    ValueError
+        A variant outside 0..4 (`Variant`).
+    """
     v = Variant(int(variant))
     return {
         "Kq": float(c.Kq),
@@ -177,11 +313,47 @@ def physical_dict(variant: int, c: Controller) -> dict[str, float | None]:
 
 
 def thesis_named(variant: int, theta) -> dict[str, float]:
-    """Named thesis parameters of ``theta = (p1, p2)``: p1 as X or Km, p2 as m (= m/M)."""
+    """Named thesis parameters of ``theta = (p1, p2)``: p1 as X or Km, p2 as m (= m/M).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4 (its names: `THESIS_NAMES`).
+    theta : array (2,)
+        (p1, p2), concrete.
+
+    Returns
+    -------
+    dict of str to float
+        The variant's thesis names and values (empty for ESπ0).
+
+    Raises
+    ------
+    KeyError
+        A variant outside 0..4.
+    """
     theta = np.asarray(theta)  # one host copy, not one device slice per entry
     return {name: float(theta[1] if name == "m" else theta[0]) for name in THESIS_NAMES[int(variant)]}
 
 
 def merged_params(named: dict, physical: dict) -> dict:
-    """Named thesis parameters (m as ``m/M``) followed by the physical ones (m in kg m²)."""
+    """Named thesis parameters (m as ``m/M``) followed by the physical ones (m in kg m²): the ``params``
+    object of every result the CLI writes.
+
+    Parameters
+    ----------
+    named : dict of str to float
+        Thesis parameters (``X`` or ``Km``, ``m`` = m/M); empty for the free set.
+    physical : dict of str to float or None
+        Physical parameters (`physical_dict`).
+
+    Returns
+    -------
+    dict
+        ``named`` with ``m`` renamed ``m/M``, then ``physical``.
+
+    Raises
+    ------
+    Nothing.
+    """
     return {("m/M" if k == "m" else k): v for k, v in named.items()} | physical

@@ -18,7 +18,19 @@ Array = jax.Array
 
 
 class Variant(enum.IntEnum):
-    """The ESπ controller family of Table 3.3."""
+    """The ESπ controller family of Table 3.3: ESπ0 the ESπ controller, ESπ1-4 its enhanced variants with a
+    virtual spring K_m to a virtual coordinate q_m (ESπ1, 3) and a virtual mass m (ESπ2, 4).
+
+    Parameters
+    ----------
+    value : int
+        0..4.
+
+    Raises
+    ------
+    ValueError
+        A value outside 0..4.
+    """
 
     ESPI0 = 0
     ESPI1 = 1
@@ -46,6 +58,21 @@ class Plant(NamedTuple):
 
         M q'' = K (θ - q) + dK (θ' - q') - dq q' + τ_ext
         B θ'' + K (θ - q) + dK (θ' - q') + dtheta θ' = u
+
+    Parameters
+    ----------
+    M, B : float or array
+        Link and motor inertia [kg m²] (default 1 and 0.598, the thesis's); arrays of shape (P,) make a
+        plant set (`espijax.optimize`'s ``plants``).
+    K : float or array
+        Joint stiffness [N m/rad] (default 374).
+    dK, dtheta, dq : float or array
+        Dampers [N m s/rad]: parallel to the spring, motor friction, link friction (default 0).
+
+    Raises
+    ------
+    Nothing on construction: the values are checked where they are used (`check_problem`: positive and
+    finite M, B, K; non-negative dampers), so a traced plant passes.
     """
 
     M: Array = 1.0
@@ -66,14 +93,39 @@ PLANT_KEYS = ("M", "B", "K", "dK", "dtheta", "dq")
 
 
 class Reference(NamedTuple):
-    """ESπV reference (3.3): stiffness Kv [N m/rad], damping ratio zeta; D_V = 2 ζ √(K_V M)."""
+    """ESπV reference (3.3): the impedance Z_V of a spring-mass-damper that the link impedance follows,
+    stiffness Kv, damping D_V = 2 ζ √(K_V M).
+
+    Parameters
+    ----------
+    Kv : float or array
+        The reference stiffness K_V [N m/rad] (default 200).
+    zeta : float or array
+        Its damping ratio ζ (default 0.7).
+
+    Raises
+    ------
+    Nothing on construction: checked where used (`check_problem`).
+    """
 
     Kv: Array = 200.0
     zeta: Array = 0.7
 
 
 class Weight(NamedTuple):
-    """Noise weight (3.32) ``w_N = K_N / (s + ω_c*)³``."""
+    """Noise weight (3.32) ``w_N = K_N / (s + ω_c*)³`` on the sensor noise N in the objective ‖[w_N N, D]‖∞.
+
+    Parameters
+    ----------
+    KN : float or array
+        The gain K_N (default 150).
+    wc : float or array
+        The corner ω_c* [rad/s] (default 100).
+
+    Raises
+    ------
+    Nothing on construction: checked where used (`check_problem`).
+    """
 
     KN: Array = 150.0
     wc: Array = 100.0
@@ -83,6 +135,19 @@ class Controller(NamedTuple):
     """Physical virtual parameters: Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²].
 
     Entries a variant does not use (Km and m for ESπ0, m for ESπ1/3) are ignored.
+
+    Parameters
+    ----------
+    Kq, Km : float or array
+        The virtual stiffnesses K_q (to the set point) and K_m (to the virtual coordinate q_m) [N m/rad].
+    Dq, Deta : float or array
+        The dampings D_q and D_η [N m s/rad].
+    m : float or array
+        The virtual mass [kg m²] (ESπ2/4).
+
+    Raises
+    ------
+    Nothing on construction: checked where used (`check_controller`).
     """
 
     Kq: Array
@@ -97,6 +162,17 @@ class Rational(NamedTuple):
 
     `coefficients` gives numpy's form (descending, trimmed) of one concrete function, as
     scipy.signal and python-control take it.
+
+    Parameters
+    ----------
+    num : array (..., L) or (..., r, L)
+        Numerator coefficients, ascending powers of s, zero-padded to one length L (a row: r numerators).
+    den : array (..., L)
+        Denominator coefficients, ascending.
+
+    Raises
+    ------
+    Nothing on construction; `to_scipy` and `to_control` raise `InputError` (a row, python-control missing).
     """
 
     num: Array
