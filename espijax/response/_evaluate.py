@@ -209,8 +209,22 @@ def float64_limits(k: dict, grid_margin: float, continuous_margin: float) -> tup
 
 
 def prefetch_evaluate(priority: int = 0):
-    """Compile `evaluate`'s program (one for every variant and problem) on the background thread
-    (`espijax.Kernel.prefetch`: its future, or None)."""
+    """Compile `evaluate`'s program (one for every variant and problem) on the background thread.
+
+    Parameters
+    ----------
+    priority : int
+        The queue priority (`espijax.Kernel.prefetch`; lower runs first, default 0).
+
+    Returns
+    -------
+    concurrent.futures.Future or None
+        The compilation job, or None where the program is compiled already.
+
+    Raises
+    ------
+    Nothing: a failed compilation surfaces at `evaluate`'s call.
+    """
     s, i = jax.ShapeDtypeStruct((), np.float64), jax.ShapeDtypeStruct((), np.int64)
     fill = lambda cls: cls(*(s for _ in cls._fields))  # noqa: E731
     return _evaluate_kernel.prefetch(
@@ -227,11 +241,44 @@ def evaluate(
     band: float = 6.0,
     named: dict | None = None,
 ) -> Evaluation:
-    """All exact figures of ESπ``variant`` with physical parameters ``c``.
+    """All exact figures of ESπ``variant`` with physical parameters ``c`` on the thesis's SISO loop (3.19).
 
-    Concrete input is checked first (`InputError` naming the argument): every
-    element the variant uses, the plant, reference, weight and band must be
-    positive and finite.
+    The objective J = ‖[w_N N, D]‖∞ and its peak frequency by the exact peak search; the band excess
+    max_ω |20 log10 |Z/Z_V|| − band on the thesis grid and on [0.1, 1000] rad/s (continuous); stability
+    (Routh–Hurwitz), the closed-loop poles and their damping; M_S = ‖S‖∞ and M_T = ‖T‖∞ in dB.
+    One compiled program (for every variant) computes them all.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters (`from_thesis`, `free_controller`).
+    plant : Plant
+        The plant (default: the thesis's M = 1, B = 0.598, K = 374).
+    ref : Reference
+        The ESπV reference Z_V (default Kv = 200 N m/rad, ζ = 0.7).
+    weight : Weight
+        The noise weight w_N (default KN = 150, wc = 100 rad/s).
+    band : float
+        The impedance band [dB] (default 6).
+    named : dict or None
+        The thesis parameters the controller came from, echoed in the result (None: none).
+
+    Returns
+    -------
+    Evaluation
+        Every figure (``hinf``, ``peak_frequency``, ``impedance_margin_db`` (≤ 0 inside the band),
+        ``impedance_margin_continuous_db``, ``stable``, ``poles``, ``ms_db``, ``mt_db``, ...); ``unresolved``
+        names the figures float64 cannot compute at this point (NaN), which the exact proof decides.
+
+    Raises
+    ------
+    InputError
+        Before any work: a variant outside 0..4, an element the variant uses, a plant, reference, weight
+        or band value that is not positive and finite.
+    NumericalError
+        The closed-loop coefficients overflow float64 (beyond 1.8e308).
     """
     variant = check_variant(variant)
     check_problem(plant, ref, weight, band)

@@ -62,10 +62,27 @@ def _unbucketed(h, shape: tuple[int, ...], n: int) -> np.ndarray:
 
 
 def freqresp(tf: Rational, omega: Array) -> Array:
-    """``H(jω)`` for ω (...,) [rad/s]; num (L,) -> (...,) complex, or (r, L) -> (r, ...).
+    """``H(jω) = num(jω)/den(jω)`` on a grid, evaluated in the scaled variable jω/ω_ref (ω_ref from the
+    denominator's coefficients, `reference_frequency`) so that high-degree polynomials do not overflow.
 
     Called with concrete arrays it evaluates on ω padded to a bucketed length (`GRID_BUCKET`,
     one compilation for every grid up to it) and returns numpy; inside a trace it is inlined.
+
+    Parameters
+    ----------
+    tf : Rational
+        num (L,) for a SISO function or (r, L) for a 1×r row, den (L,), ascending coefficients.
+    omega : array (...,)
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    array
+        Complex H(jω): shape (...,) for a SISO function, (r, ...) for a row.
+
+    Raises
+    ------
+    Nothing of its own: a denominator root on the grid gives inf or NaN there.
     """
     if outside_trace(tf, omega):
         padded, shape, n = _bucketed(omega)
@@ -86,10 +103,33 @@ def _freqresp(tf: Rational, omega: Array) -> Array:
 def frequency_responses(
     variant, c: Controller, omega: Array, plant: Plant = Plant(), ref: Reference = Reference()
 ) -> dict[str, Array]:
-    """Every function of `transfer_functions` at ω (...,) rad/s (jitted; the variant may be traced).
+    """Every closed-loop function of the SISO loop (3.19) at s = jω (jitted; the variant may be traced).
 
-    Concrete input is checked (`InputError`): the controller's elements, the plant and
-    the reference positive and finite, ω finite. Traced values are not checked.
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    omega : array (...,)
+        Frequencies [rad/s].
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+
+    Returns
+    -------
+    dict of str to array
+        Complex responses of shape (...,) by name: S, T (sensitivity, complementary sensitivity), N, D
+        (noise and disturbance to the motor torque), R, Z (link impedance), L, G, Gd, Z_V, R_V, Z_over_ZV
+        (`espijax.transfer_functions`).
+
+    Raises
+    ------
+    InputError
+        Concrete input only: a variant outside 0..4, a controller element, plant or reference value that is
+        not positive and finite. Traced values are not checked.
     """
     variant = check_variant(variant)
     check_problem(plant, ref)
@@ -110,10 +150,31 @@ def _frequency_responses(variant, c: Controller, omega: Array, plant: Plant, ref
 def miso_responses(
     variant: int, c: Controller, plant: Plant, omega: np.ndarray, sensors: Sensors = Sensors()
 ) -> dict[str, np.ndarray]:
-    """Closed-loop responses at s = jω (ω (n,) rad/s), each complex (n,).
+    """Closed-loop responses of the MISO implementation loop (Section 3.4) at s = jω.
 
-    Keys: ``u_nq`` (u/n_q), ``u_ntheta`` (u/n_θ), ``u_tau`` (u/τ_ext, the MISO D),
-    ``Z`` (τ_ext/(s q), the link impedance).
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant.
+    omega : numpy.ndarray (n,)
+        Frequencies [rad/s].
+    sensors : Sensors
+        The sensor set (default: a torque sensor, ideal derivatives).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Complex (n,) each: ``u_nq`` (u/n_q), ``u_ntheta`` (u/n_θ), ``u_tau`` (u/τ_ext, the MISO D),
+        ``Z`` (τ_ext/(s q), the link impedance).
+
+    Raises
+    ------
+    InputError
+        A variant outside 0..4, a controller element or plant value that is not positive and finite.
     """
     variant = check_variant(variant)
     check_problem(plant)

@@ -36,6 +36,17 @@ class Peak(NamedTuple):
 
     ``frequency`` is ``inf`` for a peak at infinity, ``nan`` where the norm is
     infinite because the denominator is not Hurwitz.
+
+    Parameters
+    ----------
+    value : array
+        The peak gain (σ̄ for a row; ``inf`` for an unstable or improper function).
+    frequency : array
+        Where it is attained [rad/s].
+
+    Raises
+    ------
+    Nothing.
     """
 
     value: Array
@@ -43,7 +54,23 @@ class Peak(NamedTuple):
 
 
 def reference_frequency(den: Array) -> Array:
-    """Geometric mean of the root moduli of ``den``: ``|c_lo / c_hi|^(1/(hi-lo))``."""
+    """Geometric mean of the root moduli of ``den``: ``|c_lo / c_hi|^(1/(hi-lo))``, with c_lo and c_hi its
+    lowest and highest non-zero coefficients; the scale of s that balances the coefficients.
+
+    Parameters
+    ----------
+    den : array (..., L)
+        Ascending coefficients.
+
+    Returns
+    -------
+    array (...)
+        ω_ref [rad/s]; 1 for a constant or zero polynomial. Held constant under differentiation.
+
+    Raises
+    ------
+    Nothing.
+    """
     L = den.shape[-1]
     idx = jnp.arange(L)
     nz = den != 0
@@ -66,6 +93,22 @@ def routh_first_column(c: Array, omega_ref: Array | None = None) -> tuple[Array,
     by `reference_frequency` and the coefficients by their max first, so the
     entries are O(1) for well-balanced polynomials. Pass a fixed ``omega_ref`` to
     differentiate the entries (the automatic scale is held constant under grad).
+
+    Parameters
+    ----------
+    c : array (L,)
+        Ascending coefficients, zero-padded.
+    omega_ref : array or None
+        The scale of s (None: `reference_frequency` of ``c``).
+
+    Returns
+    -------
+    tuple of array (L,), array (L,)
+        ``(first, valid)`` as above.
+
+    Raises
+    ------
+    Nothing: a zero pivot gives a non-finite entry (not Hurwitz).
     """
     c = poly.scale_variable(c, reference_frequency(c) if omega_ref is None else omega_ref)
     c = c / jnp.max(jnp.abs(c))
@@ -95,6 +138,20 @@ def is_hurwitz(c: Array) -> Array:
 
     A zero or non-finite first-column entry, i.e. a root on or across the
     imaginary axis, gives False.
+
+    Parameters
+    ----------
+    c : array (L,)
+        Ascending coefficients, zero-padded.
+
+    Returns
+    -------
+    array of bool
+        Whether every root has a negative real part (False for the zero polynomial).
+
+    Raises
+    ------
+    Nothing.
     """
     first, valid = routh_first_column(c)
     ok = (first > 0) & jnp.isfinite(first)
@@ -185,9 +242,29 @@ def peak_gain(
 ) -> Peak:
     """``max_{lo <= ω <= hi} σ̄(H(jω))`` without any stability check.
 
-    num (L,) for SISO or (r, L) for a 1×r row, den (L,), ascending, one padded
-    length. ``hi = inf`` includes the limit ω → ∞ (exact, from the degrees);
-    ``lo = 0`` includes ω = 0. Returns `Peak` with the frequency in rad/s.
+    The exact peak search (module docstring): the interior maxima are real positive roots of
+    h = f'g − fg' in x = ω², polished by Newton steps, compared with the end points. No grid.
+
+    Parameters
+    ----------
+    num : array (L,) or (r, L)
+        Numerator(s), ascending, one padded length L with ``den``.
+    den : array (L,)
+        Denominator, ascending.
+    lo, hi : float or array
+        The frequency interval [rad/s]; ``hi = inf`` (default) includes the limit ω → ∞ (exact, from the
+        degrees), ``lo = 0`` (default) includes ω = 0.
+    newton_steps : int
+        Newton steps of each candidate (default 4).
+
+    Returns
+    -------
+    Peak
+        The largest gain on [lo, hi] and its frequency [rad/s].
+
+    Raises
+    ------
+    Nothing: no stability check; an unbounded function gives ``inf``.
     """
     w_ref, ns, ds = _scaled(num, den)
     lo = jnp.asarray(lo, dtype=jnp.float64)
@@ -219,6 +296,24 @@ def hinf_norm(num: Array, den: Array, newton_steps: int = 4) -> Peak:
     unstable or marginally stable; ``inf`` (frequency inf) if some numerator
     has a higher degree than ``den`` (improper). Otherwise the exact peak over
     ``[0, ∞]`` (`peak_gain`).
+
+    Parameters
+    ----------
+    num : array (L,) or (r, L)
+        Numerator(s), ascending, one padded length L with ``den``.
+    den : array (L,)
+        Denominator, ascending.
+    newton_steps : int
+        Newton steps of each candidate (default 4).
+
+    Returns
+    -------
+    Peak
+        ‖H‖∞ and the frequency [rad/s] where it is attained.
+
+    Raises
+    ------
+    Nothing: instability and improperness are the value ``inf``.
     """
     return guarded_peak(num, den, peak_gain(num, den, newton_steps=newton_steps))
 
@@ -240,6 +335,15 @@ class Stationary(NamedTuple):
 
     frequency (n,) [rad/s], value (n,) = σ̄ there, curvature (n,) =
     ``d² log σ̄² / d(log ω)²`` (< 0: local maximum, > 0: local minimum), valid (n,).
+
+    Parameters
+    ----------
+    frequency, value, curvature, valid : array (n,)
+        As above.
+
+    Raises
+    ------
+    Nothing.
     """
 
     frequency: Array
@@ -257,6 +361,24 @@ def stationary_points(num: Array, den: Array, newton_steps: int = 8) -> Stationa
     (unguarded, so minima converge too; each step clipped to a factor e^±0.5).
     A candidate is valid if ``|φ_u|`` ends below 1e-6 and its root of h was
     (numerically) real; duplicates are marked invalid.
+
+    Parameters
+    ----------
+    num : array (L,) or (r, L)
+        Numerator(s), ascending, one padded length L with ``den``.
+    den : array (L,)
+        Denominator, ascending.
+    newton_steps : int
+        Newton steps of each candidate (default 8).
+
+    Returns
+    -------
+    Stationary
+        Padded frequency, value, curvature and valid arrays.
+
+    Raises
+    ------
+    Nothing.
     """
     w_ref, ns, ds = _scaled(num, den)
     t, ok = _stationary_candidates(ns, ds)
