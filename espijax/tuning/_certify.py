@@ -28,7 +28,25 @@ CERTIFY_CHUNK = 64
 
 
 class Certificate(NamedTuple):
-    """Exact figures of a point: ``certified = stable & margin <= 0 & finite hinf``."""
+    """Exact figures of a point: ``certified = stable & margin <= 0 & finite hinf``.
+
+    Parameters
+    ----------
+    hinf : array
+        J = ‖[w_N N, D]‖∞ by the exact peak search (the worst plant's over a plant set).
+    peak_frequency : array
+        Where J is attained [rad/s] (inf: the limit ω → ∞).
+    margin_db : array
+        The band excess on the thesis grid, max_ω |20 log10 |Z/Z_V|| − band [dB] (≤ 0 inside).
+    stable : array of bool
+        Routh–Hurwitz stability of the closed loop (on every plant).
+    certified : array of bool
+        stable, inside the band and J finite (on every plant).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     hinf: Array
     peak_frequency: Array
@@ -38,7 +56,26 @@ class Certificate(NamedTuple):
 
 
 def plant_certificates(problem: Problem, z: Array, free: bool) -> Certificate:
-    """`Certificate` of one controller on each plant: leaves () nominal, (P,) with a plant set."""
+    """`Certificate` of one controller on each plant: leaves () nominal, (P,) with a plant set.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem.
+    z : array (dim,)
+        Log-parameters.
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    Certificate
+        Per plant: leaves of shape () or (P,).
+
+    Raises
+    ------
+    Nothing.
+    """
     c = controller_from_z(problem, z, free)
     finite_z = jnp.all(jnp.isfinite(z))
 
@@ -60,6 +97,24 @@ def certify(problem: Problem, z: Array, free: bool) -> Certificate:
     ``peak_frequency`` are those of the worst plant. Called with concrete arrays it runs
     as one compiled program (eagerly, each of its operations compiled its own: ~70 at a first call);
     inside a trace it is inlined.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`).
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    Certificate
+        The exact figures; a non-finite z is never certified.
+
+    Raises
+    ------
+    Nothing: a bad point is a point that is not certified.
     """
     if outside_trace(problem, z):
         return _certify_compiled(problem, z, free)
@@ -98,6 +153,36 @@ def certify_controller(
     Entries the variant does not use (K_m of ESπ0, m of ESπ1/3) are ignored, so
     they may be 0. Concrete input is checked first (`InputError`): the elements the
     variant uses, the plant, reference, weight and band positive and finite.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+    weight : Weight
+        The noise weight (default KN = 150, wc = 100 rad/s).
+    band : float
+        The impedance band [dB] (default 6).
+    sensors : Sensors or None
+        The MISO loop's sensor set; None (default): the SISO loop (3.19).
+    plants : Plant or None
+        A plant set (leaves (P,)): the worst case over it; None: ``plant`` alone.
+
+    Returns
+    -------
+    Certificate
+        Python floats and bools.
+
+    Raises
+    ------
+    InputError
+        A variant outside 0..4, a used element, plant, reference, weight or band value that is not positive
+        and finite.
     """
     variant = check_variant(variant)
     check_controller(variant, c)
@@ -129,6 +214,24 @@ def certify_batch(free: bool, problems: Problem, z) -> Certificate:
 
     Runs on this process's default device and returns numpy arrays (with several
     processes every process certifies every point: the inputs are replicated).
+
+    Parameters
+    ----------
+    free : bool
+        Whether ``z`` is of the free set.
+    problems : Problem
+        The stacked problems of V variants (`make_problems`).
+    z : array (V, n, dim)
+        Log-parameters of n points per variant.
+
+    Returns
+    -------
+    Certificate
+        numpy arrays of shape (V, n).
+
+    Raises
+    ------
+    Nothing: a bad point is a point that is not certified.
     """
     z = np.asarray(z)
     n = z.shape[1]

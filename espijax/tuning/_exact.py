@@ -24,13 +24,51 @@ ROBUST_TAU = 1e-5
 
 
 def impedance_db(problem: Problem, c: Controller, omega: Array) -> Array:
-    """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega."""
+    """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem; its nominal ``plant`` is used.
+    c : Controller
+        The physical parameters.
+    omega : array (n,)
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    array (n,)
+        20 log10 |Z/Z_V| [dB].
+
+    Raises
+    ------
+    Nothing.
+    """
     zr = problem_loop(problem, c, problem.plant).z_over_zv
     return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
 
 
 def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact ``‖row‖∞`` of one controller on each plant: () nominal, (P,) with a plant set."""
+    """Exact ``‖row‖∞`` of one controller on each plant: () nominal, (P,) with a plant set.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        ‖[w_N N, D]‖∞ on each plant: shape () nominal, (P,) with a plant set.
+
+    Raises
+    ------
+    Nothing.
+    """
     c = controller_from_z(problem, z, free)
 
     def one(plant):
@@ -41,13 +79,52 @@ def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
 
 
 def exact_objective(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact (worst-case) ``max_p ‖row‖∞`` (inf if unstable/improper); envelope-theorem gradient."""
+    """Exact (worst-case) ``max_p ‖row‖∞`` (inf if unstable/improper); envelope-theorem gradient.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        J = max over plants of ‖[w_N N, D]‖∞ (exact peak search; inf where unstable or improper); its
+        gradient follows the envelope theorem (the peak frequency held fixed).
+
+    Raises
+    ------
+    Nothing: a bad point has J = inf.
+    """
     return jnp.max(plant_objectives(problem, z, free))
 
 
 def polish_log_objective(problem: Problem, z: Array, free: bool) -> Array:
     """``log J`` for the exact polish: ``log ‖·‖∞`` nominal; with a plant set the smooth
-    ``τ log Σ_p exp(log J_p / τ)`` (τ = `ROBUST_TAU`), whose kinks at plant ties are rounded."""
+    ``τ log Σ_p exp(log J_p / τ)`` (τ = `ROBUST_TAU`), whose kinks at plant ties are rounded.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        log J, or its soft maximum over the plant set.
+
+    Raises
+    ------
+    Nothing.
+    """
     logs = jnp.log(plant_objectives(problem, z, free))
     if problem.plants is None:
         return logs
@@ -67,6 +144,24 @@ def fast_grid_margin(problem: Problem, z: Array, free: bool) -> Array:
     """`grid_margin` through the Vandermonde evaluation (~1e-11 dB from the exact one).
 
     Used inside the polish loop; every reported margin comes from `grid_margin`.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        The band excess [dB] (≤ 0 inside), worst over the plants.
+
+    Raises
+    ------
+    Nothing.
     """
     return grid_band_excess(fast_impedance_db(problem, z, free), problem.band)
 
@@ -83,11 +178,49 @@ def loop_margin(z_over_zv, band: Array) -> Array:
 
 
 def plant_margins(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact thesis-grid impedance margin [dB] on each plant: () or (P,)."""
+    """Exact thesis-grid impedance margin [dB] on each plant: () or (P,).
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        The band excess [dB] on each plant: () or (P,).
+
+    Raises
+    ------
+    Nothing.
+    """
     c = controller_from_z(problem, z, free)
     return over_plants(problem, lambda plant: loop_margin(problem_loop(problem, c, plant).z_over_zv, problem.band))
 
 
 def grid_margin(problem: Problem, z: Array, free: bool) -> Array:
-    """Exact thesis-grid impedance margin, worst over the plant set [dB] (subgradient at the argmax)."""
+    """Exact thesis-grid impedance margin, worst over the plant set [dB] (subgradient at the argmax).
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    array
+        max_k |20 log10 |Z/Z_V|(ω_k)| − band [dB] on the thesis grid (≤ 0 inside), worst over the plants.
+
+    Raises
+    ------
+    Nothing.
+    """
     return jnp.max(plant_margins(problem, z, free))
