@@ -110,7 +110,37 @@ def _screen_and_polish(z0, args, hold, polish: bool):
 
 @dataclass(frozen=True)
 class Identification:
-    """A fitted plant: ``params`` (all six), ``stderr`` (the fitted ones), residual figures per output."""
+    """A fitted plant: ``params`` (all six), ``stderr`` (the fitted ones), residual figures per output.
+
+    Parameters
+    ----------
+    params : dict
+        All six plant parameters by name [SI units].
+    stderr : dict
+        Standard errors of the fitted ones.
+    fitted : tuple of str
+        The fitted names.
+    residual_db, residual_deg : dict
+        Output -> RMS magnitude [dB] and phase [deg] error over its fitted bins.
+    cost : float
+        The weighted least-squares cost at the optimum.
+    points : int
+        Complex data points fitted.
+    starts : int
+        Levenberg–Marquardt starts.
+    source : str
+        The data's file.
+    method : str
+        "h1" or "record".
+    hold : str
+        The hold the data was compared under (zoh, foh, none).
+    hold_scores : dict or None
+        Hold -> score where several were tried (lower is better).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     params: dict
     stderr: dict
@@ -256,6 +286,37 @@ def identify(
     (`_score`): the same plant, so the same parameter count, and the maximum likelihood.
     A wrong hold is no small bias here: zoh fitted to foh data (scipy's ``lsim``) ends far from
     the plant, where foh recovers it to 1e-10.
+
+    The model: q/u = k/d_G, θ/u = (M s² + dq s + k)/d_G with k = K + dK s and
+    d_G = (M s² + dq s + k)(B s² + dθ s + k) − k²; the residuals sqrt(w_i) · log(H_model/H_data) per
+    output and bin, w_i = γ²/(1 − γ²) where a coherence is given (bins with γ² < 0.9 dropped), minimised by
+    Levenberg–Marquardt from many starts; standard errors from cov = σ² (JᵀJ)⁻¹.
+
+    Parameters
+    ----------
+    data : FRFData
+        The measurements (`read_measurements`: a frequency-response CSV, or a time series's H1 estimate
+        with its record and hold).
+    fit : tuple of str
+        The parameters fitted, names of M, B, K, dK, dtheta, dq (default: all six).
+    fixed : dict or None
+        Values of the parameters not fitted [SI units] (None: none).
+    method : str or None
+        "h1" or "record" (None: "record" for a time series, "h1" for a frequency-response CSV).
+
+    Returns
+    -------
+    Identification
+        ``params`` (all six [kg m², kg m², N m/rad, N m s/rad ×3]), ``stderr`` (the fitted ones), the RMS
+        residuals per output [dB, deg], the cost, the hold and, for ``hold="auto"``, each hold's score;
+        ``plant_json()`` is the ``plant.json`` that `read_plant_file` reads.
+
+    Raises
+    ------
+    InputError
+        An unknown, repeated or missing name (each of M, B, K fitted or fixed), a fixed value out of its
+        domain, an unknown ``method`` or "record" for data that is not a time series, fewer complex points
+        than parameters.
     """
     fixed = dict(fixed or {})
     _check_fit(fit, fixed)
@@ -325,6 +386,22 @@ def read_plant_file(path: str) -> tuple[Plant, dict]:
 
     M, B, K are required and positive; the dampers default to 0 and must be non-negative;
     ``<name>_stderr`` entries are optional and non-negative. Other keys are refused.
+
+    Parameters
+    ----------
+    path : str
+        The ``plant.json``.
+
+    Returns
+    -------
+    tuple of Plant, dict
+        The plant, and the standard errors given (name -> σ, the same units).
+
+    Raises
+    ------
+    InputError
+        A file that is not a regular readable JSON object (`espijax._read`), an unknown or missing key, a
+        value outside its quantity's range (`espijax._limits.RANGES`), named with ``--plant-file PATH``.
     """
     doc = read_json(path, label=f"--plant-file {path}")  # a regular file, capped, shallow, no key twice
     if not isinstance(doc, dict):
@@ -351,7 +428,26 @@ STDERR_RANGES = {k: Range(0.0, RANGES[k].hi, RANGES[k].unit) for k in PLANT_KEYS
 
 
 def sigma_box(plant: Plant, stderr: dict, sigma: float) -> dict[str, list[float]]:
-    """The corners of the ±σ·stderr box per parameter (``plant_grid`` values); dampers clipped at 0."""
+    """The corners of the ±σ·stderr box per parameter (``plant_grid`` values); dampers clipped at 0.
+
+    Parameters
+    ----------
+    plant : Plant
+        The fitted plant.
+    stderr : dict
+        Standard errors by name (those of `read_plant_file`); the names not given are not varied.
+    sigma : float
+        The half-width of the box in standard errors.
+
+    Returns
+    -------
+    dict of str to list of float
+        Name -> [p − σ·se, p + σ·se] (a damper's lower corner clipped at 0), for `espijax.plant_grid`.
+
+    Raises
+    ------
+    Nothing of its own: `plant_grid` and `check_plants` check the corners.
+    """
     if not (math.isfinite(sigma) and sigma > 0):
         raise InputError(f"--robust-sigma must be positive, got {sigma!r}")
     if not stderr:

@@ -48,6 +48,23 @@ class Experiment(NamedTuple):
     exact sampled-loop, continuous MISO and continuous SISO responses on
     ``estimate.omega`` (the SISO N for noise, D for impact). ``run`` holds the
     signals, ``excitation`` the injected one.
+
+    Parameters
+    ----------
+    signal : str
+        "noise" or "impact".
+    estimate : FRFEstimate
+        The H1 estimate and its coherence.
+    sampled, miso, siso : numpy.ndarray
+        Complex references on ``estimate.omega``.
+    run : Run
+        The simulated signals.
+    excitation : numpy.ndarray
+        The injected signal.
+
+    Raises
+    ------
+    Nothing.
     """
 
     signal: str
@@ -133,6 +150,49 @@ def run_experiment(
     `IMPACT_BACKGROUND_PSD`), so that the impact's coherence falls where the pulse
     has no energy, as on the testbed (Fig 4.16). The exponential window's time
     constant is ``impact_window`` of the impact period.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant simulated, whose M, B, K the law also reads (default: the thesis's).
+    sensors : Sensors
+        The sensor set (default `TESTBED_SENSORS`: torque sensor, 500 rad/s filters).
+    signal : str
+        "noise" (noise on q) or "impact" (a train of torque pulses on the link).
+    seconds : float
+        Simulated time [s] (default 30).
+    rate : float
+        The controller and sampling rate [Hz] (default 3000).
+    psd : float or None
+        The noise on q [W/Hz] (None: `NOISE_PSD` or `IMPACT_BACKGROUND_PSD`).
+    impact_peak : float
+        The impact torque peak [N m] (default 10).
+    impact_width : float
+        The impact pulse's width [s] (default 0.004).
+    impact_period : float
+        Time between impacts [s] (default 4).
+    impact_window : float
+        The exponential window's time constant as a fraction of the impact period (default 0.25).
+    segment_seconds : float
+        The noise test's H1 segment [s] (default 2).
+    seed : int
+        Seed of the noise (default 0).
+
+    Returns
+    -------
+    Experiment
+        The H1 estimate of u over the excitation with its coherence γ², the exact sampled, continuous MISO
+        and SISO responses on its frequencies, the simulated signals and the excitation.
+
+    Raises
+    ------
+    InputError
+        A value out of its range, a record too short for one segment or impact, bad controller or plant
+        input, or a sampled loop that is unstable at ``rate``.
     """
     _check_run(signal, seconds, rate, psd, impact_peak, seed)
     _check_segments(signal, seconds, segment_seconds, impact_period)
@@ -178,7 +238,19 @@ PLANT_TEST_SENSOR_PSD = 1e-15
 
 class PlantTest(NamedTuple):
     """An open-loop plant test: samples (n,) of time [s], the motor torque u [N m] and the
-    measured q, θ [rad] (sensor noise added), and the PD gains that held the joint."""
+    measured q, θ [rad] (sensor noise added), and the PD gains that held the joint.
+
+    Parameters
+    ----------
+    time, u, q, theta : numpy.ndarray (n,)
+        Time [s], motor torque [N m], measured link and motor angles [rad].
+    pd : tuple of float
+        The PD gains (K_p [N m/rad], K_d [N m s/rad]).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     time: np.ndarray
     u: np.ndarray
@@ -203,6 +275,32 @@ def plant_test(
     true angle (a drive's own loop); the recorded u is the torque applied, so q/u and θ/u
     are the plant's own responses, and the recorded q, θ carry sensor noise of ``sensor_psd``.
     The plant is discretised by zero-order hold at ``rate``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant simulated (default: the thesis's).
+    seconds : float
+        Simulated time [s] (default 30).
+    rate : float
+        Sampling rate [Hz] (default 3000).
+    torque : float
+        Standard deviation of the torque noise r [N m], white at the rate (default 5).
+    sensor_psd : float
+        Sensor noise on the recorded q and θ [W/Hz] (default 1e-15).
+    seed : int
+        Seed of the noise (default 0).
+
+    Returns
+    -------
+    PlantTest
+        time [s], u [N m], q, θ [rad] (n,) each, and the PD gains (K_p, K_d).
+
+    Raises
+    ------
+    InputError
+        A duration or rate that is not positive, more than `MAX_SAMPLES` samples, a negative ``torque`` or
+        ``sensor_psd``, a bad seed or plant.
     """
     check_problem(plant)
     _check_duration(seconds, rate)
