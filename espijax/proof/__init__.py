@@ -39,7 +39,24 @@ from ._sturm import is_hurwitz as is_hurwitz_exact  # espijax.is_hurwitz is the 
 
 
 def verify_file(path: str) -> list[Verdict]:
-    """Re-prove every point of a result file (optimize, evaluate, sweep JSON) and check its claims."""
+    """Re-prove every point of a result file (optimize, evaluate, sweep JSON) and check its claims.
+
+    Parameters
+    ----------
+    path : str
+        The result file (a sweep's ``results.json`` reads its folder's ``manifest.json``).
+
+    Returns
+    -------
+    list of Verdict
+        One per claim: "proven", "refuted" or "undecided", with the point, the claim and the detail.
+
+    Raises
+    ------
+    InputError
+        A file that cannot be read, is not an espijax result, or breaks its verb's schema (the field named
+        by its path).
+    """
     return verify_points(read_points(path))
 
 

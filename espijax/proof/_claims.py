@@ -28,7 +28,23 @@ CLAIM_RTOL = 1e-9
 
 @dataclass(frozen=True)
 class Verdict:
-    """One claim of one point: ``status`` is "proven", "refuted" or "undecided"."""
+    """One claim of one point: ``status`` is "proven", "refuted" or "undecided".
+
+    Parameters
+    ----------
+    point : str
+        The point's label (``ESπ2 optimum``).
+    claim : str
+        The claim checked (``stable``, ``hinf``, ...).
+    status : str
+        "proven", "refuted" or "undecided".
+    detail : str
+        What was proven, in words.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     point: str
     claim: str
@@ -277,7 +293,23 @@ def proof_line(proof: PointProof) -> str:
 
 def prove_points(points) -> list[PointProof]:
     """`prove_point` of each `ResultPoint`; a point met twice (the optimum is also its first distinct
-    optimum) is proven once."""
+    optimum) is proven once.
+
+    Parameters
+    ----------
+    points : sequence of ResultPoint
+        The points (`points_of`, `read_points`).
+
+    Returns
+    -------
+    list of PointProof
+        One per point, in order.
+
+    Raises
+    ------
+    InputError
+        A point whose parameters are missing or not finite.
+    """
     cache: dict = {}
     out = []
     for pt in points:
@@ -293,6 +325,21 @@ def verify_points(points) -> list[Verdict]:
 
     A point with no claim to check gets an "undecided" verdict (claim ``claims``): a point, or a
     document, with nothing checked is never reported as proven.
+
+    Parameters
+    ----------
+    points : sequence of ResultPoint
+        The points of a document.
+
+    Returns
+    -------
+    list of Verdict
+        One per claim, in order.
+
+    Raises
+    ------
+    InputError
+        A point whose parameters are missing or not finite.
     """
     out = []
     for pt, proof in zip(points, prove_points(points), strict=True):

@@ -127,7 +127,27 @@ def _verb_of(doc, sibling_manifest: dict | None, where: str) -> tuple[str | None
 
 def points_of(doc: dict, where: str, sibling_manifest: dict | None = None) -> list[ResultPoint]:
     """Every reported point of a result document (see the module docstring), after the document
-    is held to its verb's schema (`check_result`): `InputError` names ``where`` and the field."""
+    is held to its verb's schema (`check_result`): `InputError` names ``where`` and the field.
+
+    Parameters
+    ----------
+    doc : dict
+        The result document.
+    where : str
+        How errors name the document (its file).
+    sibling_manifest : dict or None
+        A sweep's ``manifest.json`` beside its ``results.json`` (None: none).
+
+    Returns
+    -------
+    list of ResultPoint
+        Every reported point.
+
+    Raises
+    ------
+    InputError
+        A document that breaks its verb's schema (`check_result`), naming ``where`` and the field.
+    """
     verb, doc = _verb_of(doc, sibling_manifest, where)
     try:
         check_result(doc, verb)
@@ -171,7 +191,25 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
 
 def read_points(path: str, doc=None) -> list[ResultPoint]:
     """The points of a result file; a sweep's ``results.json`` reads its folder's ``manifest.json``.
-    ``doc``: the file's document where the caller has read it already (`espijax._read.read_json`)."""
+    ``doc``: the file's document where the caller has read it already (`espijax._read.read_json`).
+
+    Parameters
+    ----------
+    path : str
+        The result file.
+    doc : dict or None
+        Its document, where already read (None: read here).
+
+    Returns
+    -------
+    list of ResultPoint
+        Every reported point with its claims and its exact problem.
+
+    Raises
+    ------
+    InputError
+        An unreadable file, a document that is not a result or breaks its schema.
+    """
     p = Path(path)
     if doc is None:
         doc = read_json(p, label=path)  # a regular file, capped, shallow, no key twice
@@ -186,7 +224,23 @@ def read_points(path: str, doc=None) -> list[ResultPoint]:
 
 def attach_proofs(doc: dict) -> list[tuple[ResultPoint, PointProof]]:
     """Prove every reported point of a document a verb is about to write, and write each
-    point's ``proof`` block into it (the same traversal `espijax verify` reads back)."""
+    point's ``proof`` block into it (the same traversal `espijax verify` reads back).
+
+    Parameters
+    ----------
+    doc : dict
+        An optimize, evaluate or sweep document (changed in place: each point gets its ``proof`` block).
+
+    Returns
+    -------
+    list of tuple of ResultPoint, PointProof
+        Each point and its proof, in the document's order.
+
+    Raises
+    ------
+    InputError
+        A document that is not of a known verb.
+    """
     verb, doc = _verb_of(doc, None, "output")
     points = _points(doc, verb, "output")
     proofs = prove_points(points)

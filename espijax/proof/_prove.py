@@ -32,7 +32,26 @@ SENSOR_KEYS = ("observer_gain", "derivative_corner", "velocity_corner")
 @dataclass(frozen=True)
 class ExactProblem:
     """A problem as exact rationals: ``plants`` (the nominal plant, or the set), ``ref``
-    (K_V, ζ), ``weight`` (K_N, ω_c), ``band_db`` and ``sensors`` (None: the SISO loop)."""
+    (K_V, ζ), ``weight`` (K_N, ω_c), ``band_db`` and ``sensors`` (None: the SISO loop).
+
+    Parameters
+    ----------
+    plants : tuple of tuple of Fraction
+        Rows (M, B, K, dK, dtheta, dq): the nominal plant, or the set.
+    ref : tuple of Fraction
+        (K_V [N m/rad], ζ).
+    weight : tuple of Fraction
+        (K_N, ω_c [rad/s]).
+    band_db : float
+        The band [dB] (the decimal it means is used).
+    sensors : dict or None
+        observer_gain, derivative_corner, velocity_corner (None values: absent); None: the SISO loop.
+
+    Raises
+    ------
+    Nothing on construction; `ExactProblem.of` (from floats) raises `InputError` for an empty plant set,
+    an unknown sensor key, a value that is not positive and finite.
+    """
 
     plants: tuple[tuple[Fraction, ...], ...]  # (M, B, K, dK, dtheta, dq)
     ref: tuple[Fraction, Fraction]
@@ -106,7 +125,19 @@ class LoopProof:
 
 @dataclass(frozen=True)
 class PointProof:
-    """The proofs of one point, on every plant; the worst plant decides each figure."""
+    """The proofs of one point, on every plant; the worst plant decides each figure.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant.
+    loops : tuple of LoopProof
+        The proofs on each plant.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     variant: int
     loops: tuple[LoopProof, ...]
@@ -153,6 +184,23 @@ def exact_controller(variant: int, params: dict) -> dict[str, Fraction]:
 
     Any finite value is accepted: a non-physical controller (a negative K_m or m) is a point
     to prove unstable or infeasible, not bad input.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    params : dict
+        Physical Kq, Km, Dq, Deta, m (floats; unused entries may be None).
+
+    Returns
+    -------
+    dict of str to Fraction
+        Kq, Km, Dq, Deta, m.
+
+    Raises
+    ------
+    InputError
+        A variant outside 0..4, a used entry missing or not finite.
     """
     if variant not in range(5):
         raise InputError(f"proof: variant must be 0..4, got {variant!r}")
@@ -170,7 +218,34 @@ def exact_controller(variant: int, params: dict) -> dict[str, Fraction]:
 
 def prove_point(variant: int, params: dict, problem: ExactProblem) -> PointProof:
     """Prove one point: ``params`` holds the physical Kq, Km, Dq, Deta, m (floats, as a result
-    file prints them; unused entries may be None)."""
+    file prints them; unused entries may be None).
+
+    Each float is the binary rational it is; the loop is rebuilt exactly (the SISO chain of rational
+    functions, or the MISO 5×5 system over Q(s) where ``problem.sensors`` is given) on every plant, and
+    proven: stability by the exact Routh array of χ, ‖[w_N N, D]‖∞ enclosed in [γ_lo, γ_hi] by Sturm counts,
+    the band on the thesis grid by integer comparisons and on [0.1, 1000] rad/s by Sturm counts.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    params : dict
+        Physical Kq, Km [N m/rad], Dq, Deta [N m s/rad], m [kg m²] as floats; entries the variant does not
+        use may be None.
+    problem : ExactProblem
+        The problem (`ExactProblem.of`).
+
+    Returns
+    -------
+    PointProof
+        One `LoopProof` per plant (stability, enclosure, grid and continuous band); ``stable`` and ``hinf``
+        are decided by the worst plant.
+
+    Raises
+    ------
+    InputError
+        A variant outside 0..4, a used parameter missing or not finite.
+    """
     c = exact_controller(variant, params)
     loops = []
     for plant in problem.plants:
