@@ -32,6 +32,17 @@ class LTI:
     ``A`` (n, n), ``B`` (n, m), ``C`` (p, n), ``D`` (p, m), float64; ``inputs`` (m names) and
     ``outputs`` (p names), each unique. Units are the user's (SI throughout espijax's
     built-ins: rad, rad/s, N m, kg m²).
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        The matrices, float64.
+    inputs, outputs : tuple of str
+        The signal names.
+
+    Raises
+    ------
+    Nothing on construction; the builders (`state_space`, ...) check their input.
     """
 
     A: np.ndarray
@@ -86,6 +97,26 @@ def state_space(A, B, C, D, inputs: Sequence[str], outputs: Sequence[str]) -> LT
 
     Raises `InputError` for shapes that do not fit, non-finite entries, more than
     `MAX_PLANT_ORDER` states, or names that are not unique identifiers.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        (n, n), (n, m), (p, n), (p, m) matrices.
+    inputs : sequence of str
+        m input names.
+    outputs : sequence of str
+        p output names.
+
+    Returns
+    -------
+    LTI
+        The plant.
+
+    Raises
+    ------
+    InputError
+        Shapes that do not fit, non-finite entries, more than `MAX_PLANT_ORDER` states, names that are not
+        unique identifiers.
     """
     A = np.asarray(A, dtype=np.float64) if np.size(A) else np.zeros((0, 0))
     n = A.shape[0] if A.ndim == 2 and A.shape[0] == A.shape[1] else -1
@@ -132,6 +163,25 @@ def flexible_joint(
     ``K (θ - q) + dK (θ' - q')`` a torque sensor reads [N m]) and ``ddq`` (the link acceleration an
     accelerometer reads [rad/s²], which has a feedthrough from ``tau_ext``) and ``tau_ext_measured``
     (τ_ext itself, as the thesis's torque-sensor model of the MISO law reads it).
+
+    Parameters
+    ----------
+    M, B : float
+        Link and motor inertia [kg m²] (default 1, 0.598).
+    K : float
+        Joint stiffness [N m/rad] (default 374).
+    dK, dtheta, dq : float
+        Dampers [N m s/rad]: parallel to the spring, motor, link (default 0).
+
+    Returns
+    -------
+    LTI
+        Four states, inputs (u, tau_ext), the outputs above.
+
+    Raises
+    ------
+    InputError
+        Matrices that are not finite (a zero inertia), through `state_space`; values are not range-checked.
     """
     M, B, K = _positive("M", M), _positive("B", B), _positive("K", K)
     dK, dtheta, dq = _nonnegative("dK", dK), _nonnegative("dtheta", dtheta), _nonnegative("dq", dq)
@@ -152,6 +202,23 @@ def rigid_joint(J: float = 1.598, d: float = 0.0) -> LTI:
     """A rigid joint ``J q'' = u + τ_ext - d q'`` (inertia J [kg m²], viscous friction d [N m s/rad]).
 
     Inputs ``u``, ``tau_ext``; outputs ``q``, ``dq_dt`` and ``ddq``.
+
+    Parameters
+    ----------
+    J : float
+        Inertia [kg m²] (default 1.598, the thesis's M + B).
+    d : float
+        Viscous friction [N m s/rad] (default 0).
+
+    Returns
+    -------
+    LTI
+        Two states (q, q').
+
+    Raises
+    ------
+    InputError
+        Matrices that are not finite (a zero inertia), through `state_space`.
     """
     J, d = _positive("J", J), _nonnegative("d", d)
     A = [[0, 1], [0, -d / J]]
@@ -167,6 +234,25 @@ def mass_chain(masses: Sequence[float], springs: Sequence[float], dampers: Seque
     The actuator ``u`` drives the first inertia, ``tau_ext`` acts on the last. Outputs
     ``q1``..``qN`` and ``dq1``..``dqN``. ``flexible_joint(M, B, K)`` is ``mass_chain([B, M], [K])``
     with its signals renamed.
+
+    Parameters
+    ----------
+    masses : sequence of float
+        The N inertias [kg m²].
+    springs : sequence of float
+        The N - 1 stiffnesses [N m/rad].
+    dampers : sequence of float or None
+        The N - 1 parallel dampers [N m s/rad] (None: 0).
+
+    Returns
+    -------
+    LTI
+        2N states.
+
+    Raises
+    ------
+    InputError
+        Lengths that do not fit; matrices that are not finite, through `state_space`.
     """
     ms = [_positive(f"masses[{i}]", x) for i, x in enumerate(masses)]
     ks = [_positive(f"springs[{i}]", x) for i, x in enumerate(springs)]
@@ -206,7 +292,25 @@ def _descending_trimmed(c, what: str) -> np.ndarray:
 
 def transfer_function(num, den, inputs=("u",), outputs=("y",)) -> LTI:
     """The controllable canonical realisation of one SISO ``num(s)/den(s)`` (numpy's descending
-    coefficients, as scipy.signal and python-control give them). Proper only."""
+    coefficients, as scipy.signal and python-control give them). Proper only.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Descending coefficients; deg num ≤ deg den.
+    inputs, outputs : sequence of str
+        One name each (default ("u",) and ("y",)).
+
+    Returns
+    -------
+    LTI
+        The realisation.
+
+    Raises
+    ------
+    InputError
+        An improper function, non-finite coefficients, names that are not unique identifiers.
+    """
     num = _descending_trimmed(num, "transfer_function num")
     den = _descending_trimmed(den, "transfer_function den")
     n = den.size - 1
@@ -232,6 +336,23 @@ def as_lti(system, inputs: Sequence[str] | None = None, outputs: Sequence[str] |
     is taken as a state space; a SISO object with ``num``/``den`` (``scipy.signal.TransferFunction``,
     ``control.TransferFunction``) is realised (`transfer_function`). Signal names default to
     ``u``, ``w1``, ... and ``y1``, ...: name them to use them in goals.
+
+    Parameters
+    ----------
+    system : object
+        A state space (attributes A, B, C, D) or a SISO transfer function (num, den).
+    inputs, outputs : sequence of str or None
+        Signal names (None: u, w1, ... and y1, ...).
+
+    Returns
+    -------
+    LTI
+        The plant.
+
+    Raises
+    ------
+    InputError
+        An object that is neither, or whose matrices do not fit (`state_space`).
     """
     if isinstance(system, LTI):
         return system

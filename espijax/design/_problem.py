@@ -56,6 +56,29 @@ class DesignProblem:
 
     ``plants``: further plants of the same signals (robust tuning): every goal is then evaluated on
     the plant and each of them, a soft goal by its worst case, a hard goal on every plant.
+
+    Parameters
+    ----------
+    plant : LTI
+        The plant with named inputs and outputs (`flexible_joint`, `state_space`, `as_lti`, ...).
+    controller : tuple of Feedback
+        The controller's blocks and the signals each reads.
+    params : tuple of Param
+        One per block parameter: its start box, scale, or fixed value.
+    goals : tuple
+        `PeakGain` (at least one soft: the objective), `Band`, `SensitivityPeak`, `ComplementaryPeak`,
+        `GainMargin`, `PhaseMargin`, `DecayRate`, `PoleDamping`, each with a unique name.
+    actuator : str
+        The plant input the controller drives (default "u").
+    plants : tuple of LTI
+        Further plants of the same signals for robust tuning (default: none).
+
+    Raises
+    ------
+    InputError
+        A controller that is not a tuple of `Feedback`, more than `MAX_PLANTS` plants or one with other
+        signals, parameter names that are not unique, declared but unused or used but undeclared, a goal's
+        channel that the loop does not have, no soft `PeakGain`, goal names that are not unique.
     """
 
     plant: LTI
@@ -353,6 +376,24 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
     Returns a `DesignCertificate`; ``certified`` is True only where the loop is stable, every
     hard goal is met, and the objective is finite. One compiled program per problem computes
     every figure. `InputError` for unknown, missing or out-of-domain names and values.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    values : mapping of str to float, or sequence of float
+        The tuned parameters by name, or z (their log or linear coordinates, in `DesignProblem.free`'s order).
+
+    Returns
+    -------
+    DesignCertificate
+        ``stable``, ``objective`` (the largest soft peak), ``goals`` (name -> value, bound, met[, frequency]),
+        ``certified``, ``values``.
+
+    Raises
+    ------
+    InputError
+        Unknown, missing or out-of-domain names and values.
     """
     if isinstance(values, Mapping):
         theta = problem.theta(values)

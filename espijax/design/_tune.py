@@ -103,7 +103,25 @@ def design_surrogate(
 @dataclass(frozen=True)
 class DesignResult:
     """The outcome of `tune`: ``certified`` (the point met every hard goal, exactly), ``values``
-    (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``."""
+    (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``.
+
+    Parameters
+    ----------
+    certified : bool
+        Whether the point met every hard goal, exactly.
+    values : dict
+        The point's parameters by name.
+    certificate : DesignCertificate
+        Its exact figures.
+    starts : int
+        Starts run.
+    certified_starts : int
+        End points certified.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     certified: bool
     values: dict
@@ -162,6 +180,32 @@ def tune(
     ``steps`` Adam steps each (all starts in one vmapped program), then every end point is
     certified exactly. Returns the best certified point, or ``certified=False`` with the
     end point of least hard-goal violation (infeasible: never an optimum).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    starts : int
+        Random starts, 1..4096 (default 16).
+    seed : int
+        Seed of the starts (default 0).
+    steps : int
+        Adam steps per start, 1..100000 (default 300).
+    learning_rate : float
+        Adam's step size, in (0, 10) (default 0.05).
+    grid : sequence of float or None
+        The frequency grid [rad/s] of the surrogate's soft maxima (None: `DESIGN_GRID`).
+
+    Returns
+    -------
+    DesignResult
+        ``certified``, ``values`` (θ by name), ``certificate`` (`certify_design`'s figures), ``starts``,
+        ``certified_starts``.
+
+    Raises
+    ------
+    InputError
+        ``starts``, ``steps`` or ``learning_rate`` out of range.
     """
     if not (isinstance(starts, int) and 1 <= starts <= 4096):
         raise InputError(f"tune: starts must be an integer in 1..4096, got {starts!r}")
