@@ -78,8 +78,8 @@ def problems(obj) -> list[str]:
     returns_none = sig is not None and sig.return_annotation in (None, "None")
     if not inspect.isclass(obj) and not returns_none and "Returns" not in sections and "Yields" not in sections:
         out.append("no Returns section")
-    if "Raises" not in sections:
-        out.append("no Raises section")
+    if "Raises" not in sections and not (inspect.isclass(obj) and issubclass(obj, BaseException)):
+        out.append("no Raises section")  # an exception is what is raised
     return out
 
 

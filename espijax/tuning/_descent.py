@@ -42,7 +42,35 @@ FREE_BOX = {
 
 @dataclasses.dataclass(frozen=True)
 class OptimizeConfig:
-    """Static settings of a sweep (hashable: it is a jit static argument)."""
+    """Static settings of a sweep (hashable: it is a jit static argument).
+
+    Parameters
+    ----------
+    optimizer : str
+        "adam" (default) or "lbfgs", the optax optimiser of the surrogate stage.
+    steps : int
+        Its steps per start (default 120).
+    learning_rate : float
+        Its step size (default 0.05).
+    tau : tuple of float
+        The soft-max temperature of the objective, annealed from the first to the second (default (0.05, 0.002)).
+    tau_c : tuple of float
+        The soft-max temperature of the band constraint, annealed likewise (default (0.3, 0.01)).
+    rho : float
+        The band penalty weight (default 30).
+    delta : float
+        The band's inner margin in the surrogate [dB] (default 0.02).
+    polish_steps : int
+        Steps of the exact polish (default 400).
+    free : bool
+        Tune the free set Kq, Km, Dq, Deta, m (default False: the thesis set).
+    max_clusters : int
+        Clusters of certified end points polished per variant (default 6).
+
+    Raises
+    ------
+    Nothing on construction; `optimize` refuses an unknown optimizer when it makes it.
+    """
 
     optimizer: str = "adam"
     steps: int = 120

@@ -53,7 +53,25 @@ def prefetch_local_check(problem: Problem, free: bool, n_random: int = 16, radii
 
 @dataclasses.dataclass(frozen=True)
 class LocalCheck:
-    """Feasible-descent probe around an optimum (``verified``: no feasible probe is better)."""
+    """Feasible-descent probe around an optimum (``verified``: no feasible probe is better).
+
+    Parameters
+    ----------
+    probes : int
+        Probes evaluated.
+    feasible_probes : int
+        Probes inside the band and stable.
+    best_relative_improvement : float
+        (J* − min feasible J_probe)/J*; ≤ the tolerance when verified.
+    radii : tuple of float
+        The probe radii in log-parameter space.
+    verified : bool
+        No feasible probe is better than the tolerance.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     probes: int
     feasible_probes: int
@@ -82,6 +100,34 @@ def local_check(
     the interior. ``objective`` is the exact J(z) where the caller has it (its
     certificate). ``tol`` defaults to 1e-9 relative, and to ``ROBUST_TAU · log P``
     for a plant set (the bias of the smoothed worst case the polish minimises).
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem.
+    z : numpy.ndarray (dim,)
+        The optimum's log-parameters.
+    free : bool
+        Whether ``z`` is of the free set.
+    key : array
+        The threefry key of the random directions (`espijax._random.prng_key`).
+    n_random : int
+        Random directions besides the ±unit ones (default 16).
+    radii : tuple of float
+        Probe radii in log space (default (1e-3, 1e-5)).
+    tol : float or None
+        The relative improvement tolerated (None: as above).
+    objective : float or None
+        J(z) where known (None: computed).
+
+    Returns
+    -------
+    LocalCheck
+        The probe counts, the best relative improvement and the verdict.
+
+    Raises
+    ------
+    Nothing: a probe that cannot be evaluated is infeasible.
     """
     if tol is None:
         tol = 1e-9 + ROBUST_TAU * math.log(plant_count(problem))  # log 1 = 0 for a nominal problem

@@ -34,7 +34,31 @@ def cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
 
 @dataclasses.dataclass
 class Optimum:
-    """A certified (or, as ``least_infeasible``, a rejected) point with its exact figures."""
+    """A certified (or, as ``least_infeasible``, a rejected) point with its exact figures.
+
+    Parameters
+    ----------
+    z : numpy.ndarray (dim,)
+        Log-parameters.
+    controller : Controller
+        The physical parameters.
+    named : dict
+        The thesis parameters by name (empty for the free set).
+    physical : dict
+        Kq, Km, Dq, Deta, m (None where unused).
+    hinf : float
+        J = ‖[w_N N, D]‖∞ (the worst plant's over a plant set).
+    peak_frequency : float
+        Where J is attained [rad/s].
+    margin_db : float
+        The band excess on the thesis grid [dB] (≤ 0 inside).
+    stable : bool
+        Routh–Hurwitz stability.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     z: np.ndarray
     controller: Controller
@@ -48,7 +72,37 @@ class Optimum:
 
 @dataclasses.dataclass
 class VariantResult:
-    """Result of one variant's multi-start sweep; ``best`` is None if nothing was certified."""
+    """Result of one variant's multi-start sweep; ``best`` is None if nothing was certified.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant.
+    starts : int
+        Random starts run.
+    feasible_starts : int
+        End points certified.
+    best : Optimum or None
+        The certified optimum of least J (None: nothing certified).
+    distinct_optima : list of Optimum
+        The distinct certified local optima, best first.
+    local_check : LocalCheck or None
+        The local-optimality probe of ``best``.
+    least_infeasible : Optimum or None
+        Where nothing was certified, the point of least band excess.
+    seconds : float
+        Wall time of the variant's run [s].
+    unverified_points : int
+        Certified polished points that failed the local check (not reported as optima).
+    evaluation : Evaluation or None
+        `evaluate` of ``best`` (set by callers).
+    thesis : Evaluation or None
+        `evaluate` of the Table 4.1 point, where it applies (set by callers).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     variant: int
     starts: int
