@@ -79,7 +79,25 @@ def _values(where: str, spec, positive: bool = True) -> list[float]:
 
 
 def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
-    """Cartesian product of ``values`` (name -> list); unlisted names keep ``nominal``'s value."""
+    """Cartesian product of ``values`` (name -> list); unlisted names keep ``nominal``'s value.
+
+    Parameters
+    ----------
+    nominal : Plant
+        The design plant (its values fill the names not listed).
+    values : dict of str to list of float
+        Plant parameter name -> its values.
+
+    Returns
+    -------
+    Plant
+        A plant set: every leaf of shape (P,), P the product of the list lengths.
+
+    Raises
+    ------
+    ConfigError
+        More than `MAX_PLANTS` plants (refused before the product is built).
+    """
     axes = [values.get(k, [float(getattr(nominal, k))]) for k in PLANT_KEYS]
     size = math.prod(len(a) for a in axes)
     if size > MAX_PLANTS:  # refused before the product is built
@@ -89,7 +107,28 @@ def plant_grid(nominal: Plant, values: dict[str, list[float]]) -> Plant:
 
 
 def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> Plant:
-    """A plant set from a parsed TOML table (module docstring); `ConfigError` names the bad key."""
+    """A plant set from a parsed TOML table (module docstring); `ConfigError` names the bad key.
+
+    Parameters
+    ----------
+    table : dict
+        A parsed ``[grid]`` or ``samples`` table (module docstring).
+    nominal : Plant
+        The design plant.
+    where : str
+        How errors name the table (a file, or ``plants``).
+
+    Returns
+    -------
+    Plant
+        The plant set (leaves (P,)).
+
+    Raises
+    ------
+    ConfigError
+        A table that is not one of the forms, an unknown or bad key, a value out of its range, more than
+        `MAX_PLANTS` plants.
+    """
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: expected a table")
     unknown = set(table) - {"grid", "samples"}
@@ -133,12 +172,46 @@ def plant_set_from_table(table: dict, nominal: Plant, where: str = "plants") -> 
 
 
 def load_plant_set(path: str, nominal: Plant) -> Plant:
-    """`plant_set_from_table` of a TOML file."""
+    """`plant_set_from_table` of a TOML file.
+
+    Parameters
+    ----------
+    path : str
+        The TOML file (``--plant-set``).
+    nominal : Plant
+        The design plant.
+
+    Returns
+    -------
+    Plant
+        The plant set.
+
+    Raises
+    ------
+    ConfigError
+        An unreadable or malformed file, or a table `plant_set_from_table` refuses (file and key named).
+    """
     return plant_set_from_table(read_toml(path), nominal, where=path)
 
 
 def parse_plant_range(text: str) -> tuple[str, list[float]]:
-    """``NAME=LO:HI[:COUNT]`` (COUNT default 3) or ``NAME=V1,V2,...``."""
+    """``NAME=LO:HI[:COUNT]`` (COUNT default 3) or ``NAME=V1,V2,...``.
+
+    Parameters
+    ----------
+    text : str
+        The ``--plant-range`` value: LO:HI[:COUNT] linearly spaced with the ends, or explicit values.
+
+    Returns
+    -------
+    tuple of str, list of float
+        The parameter's name and its values.
+
+    Raises
+    ------
+    ConfigError
+        No ``=``, an unknown name, a malformed or out-of-range spec (naming ``--plant-range``).
+    """
     if "=" not in text:
         raise ConfigError(f"--plant-range: expected NAME=LO:HI[:COUNT], got {text!r}")
     name, spec = (t.strip() for t in text.split("=", 1))
@@ -161,7 +234,22 @@ def parse_plant_range(text: str) -> tuple[str, list[float]]:
 
 
 def plant_rows(plants: Plant) -> list[dict[str, float]]:
-    """The plant set as a list of ``{M, B, K}`` dicts."""
+    """The plant set as a list of ``{M, B, K}`` dicts.
+
+    Parameters
+    ----------
+    plants : Plant
+        A plant set (leaves (P,), or scalars).
+
+    Returns
+    -------
+    list of dict
+        One dict of M, B, K, dK, dtheta, dq (floats) per plant.
+
+    Raises
+    ------
+    Nothing.
+    """
     size = np.size(plants.K)
     columns = [np.broadcast_to(np.asarray(x, dtype=np.float64), (size,)) for x in plants]
     return [dict(zip(PLANT_KEYS, map(float, row), strict=True)) for row in np.stack(columns, axis=1)]
@@ -183,6 +271,33 @@ def price_of_robustness(
     grid) and ``ok`` (stable, inside the band, finite H∞), from `certify_controller`
     on that plant alone (the loop of the problem's noise model) — the per-plant
     path, independent of the worst-case reduction the optimiser used.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant.
+    robust, nominal : Optimum or None
+        The robust and the nominal optimum (None: none certified; its entries are then None).
+    plants : Plant
+        The plant set.
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    band : float
+        The band [dB].
+    sensors : Sensors or None
+        The MISO sensor set (None: the SISO loop).
+
+    Returns
+    -------
+    list of dict
+        One row per plant: ``plant``, ``robust`` and ``nominal`` ({hinf, margin_db, ok} or None).
+
+    Raises
+    ------
+    InputError
+        A plant of the set that `certify_controller` refuses.
     """
     rows = []
     for p in plant_rows(plants):
@@ -217,6 +332,35 @@ def robustness_price(
     A robust controller equal to the nominal one costs exactly 0 on the design plant. Returns
     ``{"design_plant": {"robust", "nominal", "relative"}, "worst_case": {"robust", "nominal",
     "relative"}, "nominal_outside_band_on": n}`` (objectives absolute, ``relative`` a fraction).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant.
+    robust, nominal : Optimum
+        The robust and the nominal optimum.
+    plant : Plant
+        The design plant.
+    table : list of dict
+        `price_of_robustness`'s rows.
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    band : float
+        The band [dB].
+    sensors : Sensors or None
+        The MISO sensor set (None: the SISO loop).
+
+    Returns
+    -------
+    dict
+        As above.
+
+    Raises
+    ------
+    InputError
+        Bad input to `certify_controller`.
     """
     # both through one path (`certify_controller` on the design plant): the same controller costs exactly 0
     j_rob, j_nom = (
