@@ -27,7 +27,30 @@ Array = jax.Array
 
 
 def impedance_ratio_db(variant, c: Controller, plant: Plant, ref: Reference, omega: Array) -> Array:
-    """``20 log10(|Z|/|Z_V|)`` at ω [dB]."""
+    """``20 log10(|Z|/|Z_V|)`` at ω [dB].
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant.
+    ref : Reference
+        The ESπV reference.
+    omega : array (...,)
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    array (...,)
+        20 log10 |Z/Z_V| [dB].
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     zr = transfer_functions(variant, c, plant, ref)["Z_over_ZV"]
     return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
 
@@ -40,7 +63,32 @@ def impedance_margin_grid(
     band: float | Array = 6.0,
     omega: Array | None = None,
 ) -> Array:
-    """``max |20 log10(|Z|/|Z_V|)| - band`` on the thesis grid (or ``omega``) [dB]."""
+    """``max |20 log10(|Z|/|Z_V|)| - band`` on the thesis grid (or ``omega``) [dB].
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+    band : float or array
+        The band [dB] (default 6).
+    omega : array or None
+        The grid [rad/s] (None: the thesis grid 0.1:0.1:10 ∪ 11:1:1000).
+
+    Returns
+    -------
+    array
+        The band excess [dB] on the grid (≤ 0 inside).
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     omega = THESIS_GRID if omega is None else omega
     return jnp.max(jnp.abs(impedance_ratio_db(variant, c, plant, ref, omega))) - band
 
@@ -53,7 +101,32 @@ def impedance_margin_continuous(
     band: float | Array = 6.0,
     interval: tuple[float, float] = CONSTRAINT_INTERVAL,
 ) -> tuple[Array, Array]:
-    """Exact ``max_{ω∈interval} |20 log10(|Z|/|Z_V|)| - band`` and its frequency."""
+    """Exact ``max_{ω∈interval} |20 log10(|Z|/|Z_V|)| - band`` and its frequency.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+    band : float or array
+        The band [dB] (default 6).
+    interval : tuple of float
+        [lo, hi] [rad/s] (default (0.1, 1000)).
+
+    Returns
+    -------
+    tuple of array, array
+        The band excess [dB] (≤ 0 inside) and its frequency [rad/s].
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     return continuous_margin(transfer_functions(variant, c, plant, ref)["Z_over_ZV"], band, interval)
 
 
@@ -61,7 +134,26 @@ def continuous_margin(
     z_over_zv: Rational, band: float | Array, interval: tuple[float, float] = CONSTRAINT_INTERVAL
 ) -> tuple[Array, Array]:
     """``max_{ω∈interval} |20 log10 |Z/Z_V|(jω)| - band`` [dB] by the exact peak search of
-    ``Z/Z_V`` and of ``Z_V/Z``, and the frequency where it is attained."""
+    ``Z/Z_V`` and of ``Z_V/Z``, and the frequency where it is attained.
+
+    Parameters
+    ----------
+    z_over_zv : Rational
+        Z/Z_V of one loop.
+    band : float or array
+        The band [dB].
+    interval : tuple of float
+        [lo, hi] [rad/s] (default (0.1, 1000)).
+
+    Returns
+    -------
+    tuple of array, array
+        The band excess [dB] (≤ 0 inside) and its frequency [rad/s].
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     lo, hi = interval
     # both directions as one loop: one copy of the peak search in the compiled program
     num, den = z_over_zv.num, z_over_zv.den
@@ -89,7 +181,23 @@ _poles_jit = strong_jit(poles_kernel)  # the variant is traced: one compilation 
 
 
 class Poles(NamedTuple):
-    """Closed-loop poles (roots of P), their largest real part, damping ratios."""
+    """Closed-loop poles (roots of P), their largest real part, damping ratios.
+
+    Parameters
+    ----------
+    poles : numpy.ndarray
+        The closed-loop poles [1/s].
+    max_real : float
+        Their largest real part [1/s].
+    damping : numpy.ndarray
+        Each pole's damping ratio −Re p/|p|.
+    stable : bool
+        Routh–Hurwitz stable and max Re < 0.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     poles: np.ndarray
     max_real: float
@@ -109,19 +217,78 @@ def poles_from_roots(roots, valid, w_ref, hurwitz: bool) -> Poles:
 
 
 def closed_loop_poles(variant, c: Controller, plant: Plant = Plant()) -> Poles:
-    """Roots of the characteristic polynomial P; ``stable`` = Routh–Hurwitz and max Re < 0."""
+    """Roots of the characteristic polynomial P; ``stable`` = Routh–Hurwitz and max Re < 0.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    Poles
+        The roots [1/s], the largest real part, each damping ratio −Re p/|p|, and ``stable``.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     P, r, valid, w_ref = _poles_jit(variant, c, plant)
     return poles_from_roots(r, valid, w_ref, bool(is_hurwitz(P)))
 
 
 def sensitivity_peaks(variant, c: Controller, plant: Plant = Plant()) -> dict[str, Peak]:
-    """``M_S = ‖S‖∞`` and ``M_T = ‖T‖∞`` (absolute, with their frequencies)."""
+    """``M_S = ‖S‖∞`` and ``M_T = ‖T‖∞`` (absolute, with their frequencies).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    dict of str to Peak
+        ``"S"`` (M_S = ‖S‖∞) and ``"T"`` (M_T = ‖T‖∞), absolute gains and their frequencies [rad/s].
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     tfs = transfer_functions(variant, c, plant)
     return {k: hinf_norm(tfs[k].num, tfs[k].den) for k in ("S", "T")}
 
 
 def objective(variant, c: Controller, plant: Plant = Plant(), weight: Weight = Weight()) -> Peak:
-    """Exact thesis objective ``‖[w_N N, D]‖∞`` (3.33)."""
+    """Exact thesis objective ``‖[w_N N, D]‖∞`` (3.33).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    weight : Weight
+        The noise weight w_N (default KN = 150, wc = 100 rad/s).
+
+    Returns
+    -------
+    Peak
+        J = ‖[w_N N, D]‖∞ and its frequency [rad/s] (inf where unstable or improper).
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     row = objective_row(variant, c, plant, weight)
     return hinf_norm(row.num, row.den)
 
@@ -142,6 +309,26 @@ def substitution_states(variant, c: Controller, omega, plant: Plant = Plant()) -
     A damped plant (`Plant` dampers): q comes from the damped loop's Z and q_m/q is the
     controller's own, both exact; η/q is (3.7), the substitution model of the undamped
     plant, which the dampers perturb (the thesis's substitution model has none).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    omega : array (n,)
+        Frequencies [rad/s].
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        As above.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
     """
     v = int(variant)
     w = np.asarray(omega, dtype=float)
@@ -163,6 +350,25 @@ def resonance_modes(variant: int, c: Controller, plant: Plant = Plant()) -> list
 
     Each: natural frequency |λ|, damping ratio -Re λ/|λ|, the forced frequency
     ω_d = Im λ, and the substitution-model responses q, η, q_m to τ_ext there.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    list of dict
+        One per mode: ``omega_n`` = |λ| and ``omega_d`` = Im λ [rad/s], ``zeta`` = −Re λ/|λ|, and the
+        substitution-model responses ``q``, ``eta``[, ``qm``] to τ_ext at ω_d (complex).
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
     """
     poles = closed_loop_poles(variant, c, plant).poles
     modes = []
@@ -180,7 +386,29 @@ def resonance_modes(variant: int, c: Controller, plant: Plant = Plant()) -> list
 
 
 def impedance_extrema(variant: int, c: Controller, plant: Plant = Plant(), lo=0.1, hi=1000.0) -> list[dict]:
-    """Stationary points of |Z(jω)| in [lo, hi]: dips (resonances) and peaks (anti-resonances)."""
+    """Stationary points of |Z(jω)| in [lo, hi]: dips (resonances) and peaks (anti-resonances).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    lo, hi : float
+        The interval [rad/s] (default 0.1, 1000).
+
+    Returns
+    -------
+    list of dict
+        Each stationary point as ``{"omega": ω [rad/s], "Z_db": 20 log10 |Z|, "kind": "peak" or "dip"}``,
+        lowest ω first.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
+    """
     tf = transfer_functions(variant, c, plant)["Z"]
     st = stationary_points(tf.num, tf.den)
     out = []
@@ -197,6 +425,22 @@ def step_response(tf: Rational, t: np.ndarray) -> np.ndarray:
 
     Controllable canonical realisation in the scaled time ``ω_ref t`` and the
     zero-order-hold discretisation ``expm([[A, B], [0, 0]] h)``, exact for a step.
+
+    Parameters
+    ----------
+    tf : Rational
+        A proper SISO function.
+    t : numpy.ndarray (n,)
+        Uniform times [s], t[0] = 0.
+
+    Returns
+    -------
+    numpy.ndarray (n,)
+        The response to a unit step.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (`evaluate` checks it).
     """
     w = float(reference_frequency(tf.den))
     num = np.asarray(poly.scale_variable(tf.num, w))

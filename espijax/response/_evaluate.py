@@ -61,6 +61,39 @@ class Evaluation:
     ``unresolved`` names the figures (JSON keys) that float64 cannot compute at this point and
     ``float64_reason`` says why; those figures are NaN (``null`` in JSON, never ``inf``) and
     ``stable`` is None there: the exact proof (`espijax.prove_point`) decides such a point.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant.
+    named : dict
+        The thesis parameters the controller came from (may be empty).
+    physical : dict
+        Kq, Km, Dq, Deta, m (None where unused).
+    hinf, peak_frequency : float
+        J = ‖[w_N N, D]‖∞ and where it is attained [rad/s].
+    impedance_margin_db : float
+        The band excess on the thesis grid [dB].
+    impedance_margin_continuous_db, impedance_margin_frequency : float
+        The band excess on [0.1, 1000] rad/s [dB] and its frequency [rad/s].
+    stable : bool or None
+        Routh–Hurwitz stability (None where float64 cannot decide).
+    max_pole_real : float
+        The largest pole real part [1/s].
+    poles, damping : numpy.ndarray
+        The closed-loop poles [1/s] and their damping ratios.
+    ms_db, ms_frequency, mt_db, mt_frequency : float
+        20 log10 ‖S‖∞, 20 log10 ‖T‖∞ [dB] and their frequencies [rad/s].
+    band : float
+        The band [dB].
+    unresolved : tuple of str
+        The figures float64 cannot compute (NaN).
+    float64_reason : str or None
+        Why.
+
+    Raises
+    ------
+    Nothing.
     """
 
     variant: int

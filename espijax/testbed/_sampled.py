@@ -31,7 +31,23 @@ TESTBED_SENSORS = Sensors(velocity_corner=500.0, derivative_corner=500.0)
 
 
 class Testbed(NamedTuple):
-    """The sampled loop: plant ``(Φ, Γ)`` (inputs u, τ_ext) and the Tustin controller."""
+    """The sampled loop: plant ``(Φ, Γ)`` (inputs u, τ_ext) and the Tustin controller.
+
+    Parameters
+    ----------
+    phi, gamma : numpy.ndarray
+        The plant's ZOH matrices Φ (4, 4), Γ (4, 2).
+    controller : Discrete
+        The Tustin controller.
+    rate : float
+        [Hz].
+    saturation : float
+        The torque limit [N m].
+
+    Raises
+    ------
+    Nothing.
+    """
 
     phi: np.ndarray
     gamma: np.ndarray
@@ -48,7 +64,35 @@ def make_testbed(
     rate: float = RATE,
     saturation: float = SATURATION,
 ) -> Testbed:
-    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]; concrete input checked (`InputError`)."""
+    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]; concrete input checked (`InputError`).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant simulated, whose M, B, K the law also reads (default: the thesis's).
+    sensors : Sensors
+        The sensor set (default `TESTBED_SENSORS`); a velocity filter is needed.
+    rate : float
+        The sampling and controller rate [Hz] (default 3000).
+    saturation : float
+        The torque limit [N m] on the applied u (default 100; inf: none).
+
+    Returns
+    -------
+    Testbed
+        Φ, Γ of the plant (inputs u, τ_ext), the discrete controller, the rate and the saturation.
+
+    Raises
+    ------
+    InputError
+        Bad variant, controller, plant or sensors, a rate or saturation that is not positive.
+    NumericalError
+        Matrices that overflow float64.
+    """
     variant = check_variant(variant)
     check_controller(variant, c)
     check_problem(plant)
@@ -69,7 +113,22 @@ def make_testbed(
 
 
 def closed_loop_matrices(tb: Testbed):
-    """Discrete closed loop, state (x_p, w), inputs (n_q, n_θ, τ_ext), output u (no saturation)."""
+    """Discrete closed loop, state (x_p, w), inputs (n_q, n_θ, τ_ext), output u (no saturation).
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (A, B, C, D) of the discrete closed loop.
+
+    Raises
+    ------
+    Nothing.
+    """
     # the controller reads y = Cm x_p + (n_q, n_θ, τ_ext): the inputs enter y one to one
     Cm = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 0]])  # (q, θ, 0) of x_p
     A, Bc, C, D = tb.controller
@@ -81,7 +140,24 @@ def closed_loop_matrices(tb: Testbed):
 
 
 def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
-    """Exact frequency responses of the sampled loop at ``z = e^{jωT}``: u/n_q, u/n_θ, u/τ_ext."""
+    """Exact frequency responses of the sampled loop at ``z = e^{jωT}``: u/n_q, u/n_θ, u/τ_ext.
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+    omega : numpy.ndarray (n,)
+        Frequencies [rad/s], below the Nyquist frequency π·rate.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Complex (n,) responses ``u_nq``, ``u_ntheta``, ``u_tau``.
+
+    Raises
+    ------
+    Nothing.
+    """
     A, B, C, D = closed_loop_matrices(tb)
     z = np.exp(1j * np.asarray(omega, dtype=float) / tb.rate)
     n = A.shape[0]
@@ -90,7 +166,22 @@ def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def is_stable(tb: Testbed) -> bool:
-    """All closed-loop eigenvalues strictly inside the unit circle."""
+    """All closed-loop eigenvalues strictly inside the unit circle.
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+
+    Returns
+    -------
+    bool
+        Whether the spectral radius of the closed loop is < 1.
+
+    Raises
+    ------
+    Nothing.
+    """
     return bool(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))) < 1.0)
 
 
@@ -113,7 +204,17 @@ def _run(phi, gamma, ctrl: Discrete, saturation, n_q, n_theta, tau):
 
 class Run(NamedTuple):
     """Sampled signals (n,): commanded u, applied (saturated) u, link angle q, motor angle θ
-    (the controller read ``(q + n_q, θ + n_θ, τ_ext)`` at each sample)."""
+    (the controller read ``(q + n_q, θ + n_θ, τ_ext)`` at each sample).
+
+    Parameters
+    ----------
+    u, u_applied, q, theta : numpy.ndarray (n,)
+        Commanded and applied torque [N m], link and motor angle [rad].
+
+    Raises
+    ------
+    Nothing.
+    """
 
     u: np.ndarray
     u_applied: np.ndarray
@@ -122,7 +223,28 @@ class Run(NamedTuple):
 
 
 def simulate(tb: Testbed, n_q: np.ndarray, n_theta: np.ndarray | None = None, tau_ext: np.ndarray | None = None) -> Run:
-    """Run the sampled loop from rest for the given input samples (each (n,))."""
+    """Run the sampled loop from rest for the given input samples (each (n,)).
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+    n_q : numpy.ndarray (n,)
+        Noise on the measured q [rad].
+    n_theta : numpy.ndarray or None
+        Noise on the measured θ [rad] (None: 0).
+    tau_ext : numpy.ndarray or None
+        External torque on the link [N m] (None: 0).
+
+    Returns
+    -------
+    Run
+        The signals.
+
+    Raises
+    ------
+    Nothing.
+    """
     n_q = np.asarray(n_q, dtype=float)
     zeros = np.zeros_like(n_q)
     n_theta = zeros if n_theta is None else np.asarray(n_theta, dtype=float)
