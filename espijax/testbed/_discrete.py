@@ -27,7 +27,17 @@ from ..model import Controller, Plant, Sensors
 
 
 class Discrete(NamedTuple):
-    """A discrete-time LTI system ``w' = A w + B y``, ``u = C w + D y``."""
+    """A discrete-time LTI system ``w' = A w + B y``, ``u = C w + D y``.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        The matrices: (n, n), (n, k), (1, n), (1, k) for k inputs.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -36,7 +46,22 @@ class Discrete(NamedTuple):
 
 
 def plant_matrices(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous ``(A, B)`` of the joint with its dampers (`Plant`), state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
+    """Continuous ``(A, B)`` of the joint with its dampers (`Plant`), state (q, q̇, θ, θ̇), inputs (u, τ_ext).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (A (4, 4), B (4, 2)).
+
+    Raises
+    ------
+    Nothing: the plant is not checked (a zero inertia gives non-finite entries).
+    """
     M, B, K, dK, dth, dq = (float(x) for x in plant)
     A = np.array(
         [
@@ -52,7 +77,24 @@ def plant_matrices(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation ``(Φ, Γ)`` via one block matrix exponential."""
+    """Exact zero-order-hold discretisation ``(Φ, Γ)`` via one block matrix exponential.
+
+    Parameters
+    ----------
+    A, B : numpy.ndarray
+        A continuous (A (n, n), B (n, m)).
+    T : float
+        The sample period [s].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (Φ, Γ) = (e^{AT}, ∫₀^T e^{Aτ} dτ B).
+
+    Raises
+    ------
+    Nothing.
+    """
     n, m = B.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n], block[:n, n:] = A, B
@@ -61,7 +103,25 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def tustin(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: float) -> Discrete:
-    """Bilinear (Tustin) discretisation with feedthrough: the map ``s = (2/T)(z-1)/(z+1)``."""
+    """Bilinear (Tustin) discretisation with feedthrough: the map ``s = (2/T)(z-1)/(z+1)``.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        A continuous state space.
+    T : float
+        The sample period [s].
+
+    Returns
+    -------
+    Discrete
+        The bilinear discretisation, no pre-warping.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        I − (T/2) A singular (a pole at s = 2/T).
+    """
     ima = np.eye(A.shape[0]) - 0.5 * T * A
     Bd = np.linalg.solve(ima, T * B)
     return Discrete(
@@ -82,6 +142,29 @@ def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sens
     and its derivatives are omitted as the implementation omits them (q_d constant,
     Section 3.5.1). The state layout depends on the variant and the sensors; the
     matrices are the Jacobians of the (linear) time-domain law.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant whose M, B, K the law reads (its dampers are not in the law).
+    sensors : Sensors
+        The sensor set; ``velocity_corner`` is required, and ``derivative_corner`` for ESπ0.
+    setpoint : bool
+        Whether q_d is the first input (default False).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (A, B, C, D), continuous.
+
+    Raises
+    ------
+    InputError
+        No velocity filter, or ESπ0 without a τ̇_ext filter.
     """
     v = int(variant)
     M, B, K = (float(x) for x in plant[:3])  # the controller's model: the plant's dampers are not in the law

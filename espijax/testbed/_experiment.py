@@ -29,12 +29,56 @@ IMPACT_BACKGROUND_PSD = 1e-14
 
 
 def band_limited_noise(rng: np.random.Generator, samples: int, rate: float, psd: float = NOISE_PSD) -> np.ndarray:
-    """White noise of power spectral density ``psd`` [W/Hz], band-limited by sampling: variance psd · rate."""
+    """White noise of power spectral density ``psd`` [W/Hz], band-limited by sampling: variance psd · rate.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    samples : int
+        Samples.
+    rate : float
+        Sampling rate [Hz].
+    psd : float
+        One-sided density [W/Hz] (default 1e-9).
+
+    Returns
+    -------
+    numpy.ndarray (samples,)
+        Gaussian, standard deviation √(psd·rate).
+
+    Raises
+    ------
+    Nothing.
+    """
     return rng.standard_normal(samples) * np.sqrt(psd * rate)
 
 
 def impact_train(samples: int, rate: float, peak: float, width: float, period: float) -> np.ndarray:
-    """Half-sine torque pulses of ``peak`` [N m] and ``width`` [s], one every ``period`` [s]."""
+    """Half-sine torque pulses of ``peak`` [N m] and ``width`` [s], one every ``period`` [s].
+
+    Parameters
+    ----------
+    samples : int
+        Samples.
+    rate : float
+        Sampling rate [Hz].
+    peak : float
+        Pulse peak [N m].
+    width : float
+        Pulse width [s].
+    period : float
+        Time between pulses [s].
+
+    Returns
+    -------
+    numpy.ndarray (samples,)
+        The torque [N m].
+
+    Raises
+    ------
+    Nothing.
+    """
     t = np.arange(samples) / rate
     phase = np.mod(t, period)
     return np.where(phase < width, peak * np.sin(np.pi * phase / width), 0.0)
@@ -104,7 +148,22 @@ def _check_duration(seconds: float, rate: float) -> None:
 
 
 def check_samples(seconds: float, rate: float, names: tuple[str, str] = ("seconds", "rate")) -> None:
-    """`InputError` (naming ``names``) if ``seconds × rate`` exceeds `MAX_SAMPLES`, with the memory it would take."""
+    """`InputError` (naming ``names``) if ``seconds × rate`` exceeds `MAX_SAMPLES`, with the memory it would take.
+
+    Parameters
+    ----------
+    seconds : float
+        Duration [s].
+    rate : float
+        Rate [Hz].
+    names : tuple of str
+        How the error names the two (default ("seconds", "rate")).
+
+    Raises
+    ------
+    InputError
+        More than `MAX_SAMPLES` samples.
+    """
     samples = seconds * rate
     if not np.isfinite(samples) or samples > MAX_SAMPLES:
         raise InputError(
@@ -339,6 +398,25 @@ def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:
 
     Deviations are ``|20 log10 |H1/H_ref||`` in dB over the coherent bins with ω > 0,
     against the exact sampled loop and against the continuous MISO response.
+
+    Parameters
+    ----------
+    exp : Experiment
+        The experiment.
+    min_coherence : float
+        The coherence a bin needs to count (default 0.9).
+
+    Returns
+    -------
+    dict
+        ``signal``, ``segments``, ``coherent_bins``, ``bins``, ``coherent_up_to_rad_s``, ``peak_gain`` and
+        ``peak_gain_frequency_rad_s``, ``peak_control_effort_nm``, ``saturated_samples``,
+        ``max_deviation_from_sampled_db``, ``max_deviation_from_miso_db``, ``p95_deviation_from_miso_db`` [dB]
+        (None where no bin is coherent) and ``min_coherence``.
+
+    Raises
+    ------
+    Nothing.
     """
     est = exp.estimate
     ok = (est.coherence >= min_coherence) & (est.omega > 0) & np.isfinite(est.h1)

@@ -29,13 +29,46 @@ from .._errors import InputError
 
 
 def hann(length: int) -> np.ndarray:
-    """Periodic Hann window (2.25) of ``length`` samples."""
+    """Periodic Hann window (2.25) of ``length`` samples.
+
+    Parameters
+    ----------
+    length : int
+        Samples.
+
+    Returns
+    -------
+    numpy.ndarray (length,)
+        0.5 (1 − cos(2π n/length)).
+
+    Raises
+    ------
+    Nothing.
+    """
     n = np.arange(length)
     return 0.5 * (1.0 - np.cos(2.0 * np.pi * n / length))
 
 
 def exponential(length: int, tau: float) -> np.ndarray:
-    """Exponential window (2.26) ``exp(-n / (length τ))``; τ is a fraction of the segment."""
+    """Exponential window (2.26) ``exp(-n / (length τ))``; τ is a fraction of the segment.
+
+    Parameters
+    ----------
+    length : int
+        Samples.
+    tau : float
+        The time constant as a fraction of the segment, > 0.
+
+    Returns
+    -------
+    numpy.ndarray (length,)
+        The window.
+
+    Raises
+    ------
+    InputError
+        A non-positive ``tau``.
+    """
     if not tau > 0:
         raise InputError(f"exponential window: tau must be positive, got {tau!r}")
     n = np.arange(length)
@@ -43,7 +76,23 @@ def exponential(length: int, tau: float) -> np.ndarray:
 
 
 class FRFEstimate(NamedTuple):
-    """H1 estimate: ``omega`` [rad/s] (L//2+1,), ``h1`` complex, ``coherence`` in [0, 1], ``segments`` N."""
+    """H1 estimate: ``omega`` [rad/s] (L//2+1,), ``h1`` complex, ``coherence`` in [0, 1], ``segments`` N.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        The bins [rad/s].
+    h1 : numpy.ndarray
+        The complex H1 estimate.
+    coherence : numpy.ndarray
+        γ² in [0, 1].
+    segments : int
+        The segments averaged.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     omega: np.ndarray
     h1: np.ndarray
@@ -63,6 +112,32 @@ def h1_estimate(
 
     Segments of ``segment`` samples, advanced by ``segment·(1 - overlap)``;
     ``window`` defaults to `hann`. Frequencies are the FFT bins ``2π k rate / L``.
+
+    H1 = Ĝ_ue/Ĝ_ee (averaged cross- over auto-spectrum), γ² = |Ĝ_ue|²/(Ĝ_ee Ĝ_uu).
+
+    Parameters
+    ----------
+    excitation, response : numpy.ndarray (n,)
+        The two signals, sampled together.
+    rate : float
+        Their sampling rate [Hz].
+    segment : int
+        Samples per segment, 2..n.
+    window : numpy.ndarray or None
+        The window (``segment`` samples; None: `hann`).
+    overlap : float
+        The segments' overlap in [0, 1) (default 0).
+
+    Returns
+    -------
+    FRFEstimate
+        The bins, H1, γ² and the segment count.
+
+    Raises
+    ------
+    InputError
+        Signals not 1-D of one length, a segment out of range, a window of the wrong length, an overlap outside
+        [0, 1).
     """
     e = np.asarray(excitation, dtype=float)
     a = np.asarray(response, dtype=float)
