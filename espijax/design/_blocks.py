@@ -37,7 +37,25 @@ __all__ = [
 @dataclass(frozen=True)
 class Param:
     """A tunable parameter: its start box ``(lo, hi)``, a log scale (positive quantities, the
-    default) or a linear one, and ``fixed`` (a value: the parameter is not tuned)."""
+    default) or a linear one, and ``fixed`` (a value: the parameter is not tuned).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name (letters, digits, _), as the blocks use it.
+    box : tuple of float
+        The start box (lo, hi), lo < hi (default (0.01, 100)); positive where log-scaled.
+    log : bool
+        Log scale (default True: positive quantities) or linear.
+    fixed : float or None
+        A value: the parameter is not tuned (default None).
+
+    Raises
+    ------
+    InputError
+        A bad name, a box that is not finite with lo < hi (or not positive on a log scale), a fixed value
+        that is not finite.
+    """
 
     name: str
     box: tuple[float, float] = (1e-2, 1e2)
@@ -59,7 +77,24 @@ class Param:
 def canonical(nums: Sequence[Sequence], den: Sequence):
     """Observable canonical ``(A, B, C, D)`` of the row ``[num_1, ..., num_k]/den`` (descending
     coefficients, each numerator no longer than den), in operator-only arithmetic: floats, JAX
-    arrays or Fractions. ``A`` (n, n), ``B`` (n, k), ``C`` (1, n), ``D`` (1, k), n = len(den) - 1."""
+    arrays or Fractions. ``A`` (n, n), ``B`` (n, k), ``C`` (1, n), ``D`` (1, k), n = len(den) - 1.
+
+    Parameters
+    ----------
+    nums : sequence of sequence
+        The k numerators, descending.
+    den : sequence
+        The denominator, descending, monic or not.
+
+    Returns
+    -------
+    tuple
+        (A, B, C, D) as nested lists of the input's number type.
+
+    Raises
+    ------
+    Nothing of its own: a zero leading coefficient of den divides by zero.
+    """
     n = len(den) - 1
     a0 = den[0]
     a = [x / a0 for x in den]
@@ -80,6 +115,19 @@ class Block:
     ``coefficients(p)`` returns ``(num, den)`` (one input) or ``([num_1, ...], den)`` in
     descending powers from a mapping of parameter values; ``exact_coefficients`` is the same in
     `Fraction`s (by default the same operator-only code). Subclasses fix the form.
+
+    Parameters
+    ----------
+    params : tuple of str
+        The parameter names the block reads.
+    order : int
+        deg den.
+    inputs : int
+        The signals it reads (default 1).
+
+    Raises
+    ------
+    Nothing on construction; ``coefficients`` is the subclass's (NotImplementedError here).
     """
 
     params: tuple[str, ...]
@@ -104,7 +152,17 @@ class Block:
 
 
 class Gain(Block):
-    """``K(s) = k``."""
+    """``K(s) = k``.
+
+    Parameters
+    ----------
+    k : str
+        The gain's parameter name (default "k").
+
+    Raises
+    ------
+    Nothing.
+    """
 
     def __init__(self, k: str = "k"):
         super().__init__((k,), 0)
@@ -115,7 +173,17 @@ class Gain(Block):
 
 class PID(Block):
     """``K(s) = kp + ki/s + kd s/(tf s + 1)``: PID with a first-order derivative filter (time
-    constant tf [s]); ``ki=None`` makes it a PD with filter."""
+    constant tf [s]); ``ki=None`` makes it a PD with filter.
+
+    Parameters
+    ----------
+    kp, ki, kd, tf : str or None
+        The parameter names (defaults "kp", "ki", "kd", "tf"); ``ki=None``: no integral term.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     def __init__(self, kp: str = "kp", ki: str | None = "ki", kd: str = "kd", tf: str = "tf"):
         names = (kp, kd, tf) if ki is None else (kp, ki, kd, tf)
@@ -131,7 +199,17 @@ class PID(Block):
 
 
 class LeadLag(Block):
-    """``K(s) = k (s + z) / (s + p)``: a lead for z < p, a lag for z > p."""
+    """``K(s) = k (s + z) / (s + p)``: a lead for z < p, a lag for z > p.
+
+    Parameters
+    ----------
+    k, zero, pole : str
+        The parameter names of k, z, p (defaults "k", "z", "p").
+
+    Raises
+    ------
+    Nothing.
+    """
 
     def __init__(self, k: str = "k", zero: str = "z", pole: str = "p"):
         super().__init__((k, zero, pole), 1)
@@ -144,7 +222,20 @@ class LeadLag(Block):
 class TransferFunctionBlock(Block):
     """A fixed-order ``(b_n s^n + ... + b_0) / (s^n + a_{n-1} s^{n-1} + ... + a_0)`` with free
     coefficients named ``{prefix}b0..b{n}`` and ``{prefix}a0..a{n-1}`` (log-scaled parameters
-    keep them positive; give a linear `Param` for a coefficient that may change sign)."""
+    keep them positive; give a linear `Param` for a coefficient that may change sign).
+
+    Parameters
+    ----------
+    order : int
+        n, in 0..6.
+    prefix : str
+        The coefficient names' prefix (default "").
+
+    Raises
+    ------
+    InputError
+        An order outside 0..6.
+    """
 
     def __init__(self, order: int, prefix: str = ""):
         if not (isinstance(order, int) and 0 <= order <= 6):
@@ -163,7 +254,23 @@ class TransferFunctionBlock(Block):
 class RationalBlock(Block):
     """A block whose coefficients are a user expression rational in the parameters:
     ``coefficients(p) -> (num, den)`` (descending powers), written with ``+ - * /`` and
-    numbers only (no ``math``/``numpy`` calls), so it runs on floats, JAX arrays and Fractions."""
+    numbers only (no ``math``/``numpy`` calls), so it runs on floats, JAX arrays and Fractions.
+
+    Parameters
+    ----------
+    params : sequence of str
+        The parameter names the expression reads.
+    order : int
+        deg den.
+    coefficients : callable
+        p -> (num, den), descending, operators only.
+
+    Raises
+    ------
+    InputError
+        Not on construction: ``coefficients(p)`` raises it `InputError` where the expression gives the wrong
+    number of coefficients for ``order``.
+    """
 
     function: Callable = field(default=None, compare=False)
 
@@ -191,6 +298,21 @@ class Feedback:
     ``measure``: the plant output the block reads (None: a feedforward of r alone), or one per
     input of a block with several; ``reference``: the block reads ``r - y`` (True) or ``-y``
     (False), one flag for all inputs or one per input.
+
+    Parameters
+    ----------
+    block : Block
+        The block.
+    measure : str or None or tuple
+        As above (default None).
+    reference : bool or tuple of bool
+        As above (default True).
+
+    Raises
+    ------
+    InputError
+        Counts that do not match the block's inputs, an input reading neither a measurement nor the
+        reference, a reference flag that is not a bool.
     """
 
     block: Block

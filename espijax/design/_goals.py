@@ -55,7 +55,18 @@ def _descending(c, what: str) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class Weighting:
-    """A proper transfer function ``num(s)/den(s)``, descending coefficients (numpy's form)."""
+    """A proper transfer function ``num(s)/den(s)``, descending coefficients (numpy's form).
+
+    Parameters
+    ----------
+    num, den : tuple of float
+        Descending coefficients; proper, poles in the open left half plane.
+
+    Raises
+    ------
+    InputError
+        A coefficient that is not finite, the zero polynomial, an improper or unstable weight.
+    """
 
     num: tuple[float, ...]
     den: tuple[float, ...]
@@ -103,7 +114,25 @@ def _number(x, what: str, positive: bool = False) -> float:
 
 @dataclass(frozen=True)
 class PeakGain:
-    """``‖[W_1 T_1, ..., W_k T_k]‖∞``: soft (``bound=None``) or hard (``≤ bound``, absolute gain)."""
+    """``‖[W_1 T_1, ..., W_k T_k]‖∞``: soft (``bound=None``) or hard (``≤ bound``, absolute gain).
+
+    Parameters
+    ----------
+    channels : tuple of (str, str)
+        (input, signal) pairs, e.g. ("tau_ext", "u").
+    weights : tuple of Weighting or None
+        One per channel, or () for none (default).
+    bound : float or None
+        None (default): a soft goal, minimised; a number: a hard goal ≤ bound (absolute gain).
+    name : str
+        The goal's name in results and proofs (default "peak").
+
+    Raises
+    ------
+    InputError
+        No channel, a malformed channel, a weight count that does not match, a bound that is not a
+        positive finite number.
+    """
 
     channels: tuple[tuple[str, str], ...]
     weights: tuple[Weighting | None, ...] = ()
@@ -129,7 +158,31 @@ class PeakGain:
 
 @dataclass(frozen=True)
 class Band:
-    """``lower ≤ 20 log10|T/T_ref| ≤ upper`` [dB] on ``grid`` [rad/s] (and on ``interval``)."""
+    """``lower ≤ 20 log10|T/T_ref| ≤ upper`` [dB] on ``grid`` [rad/s] (and on ``interval``).
+
+    Parameters
+    ----------
+    channel : (str, str)
+        The (input, signal) pair T.
+    reference : Weighting
+        T_ref.
+    grid : numpy.ndarray
+        Positive frequencies [rad/s].
+    lower, upper : float or sequence of float or dict
+        Bounds [dB], one number, one per grid point, or ``{steps = ...}`` (default −6, 6).
+    interval : tuple of float or None
+        Also on the continuous [a, b] [rad/s] (constant bounds only; default None).
+    inverse : bool
+        Bound 20 log10 |T_ref/T| instead (default False).
+    name : str
+        The goal's name in results and proofs (default "band").
+
+    Raises
+    ------
+    InputError
+        A grid that is not positive and finite, bounds with lower ≥ upper or of the wrong length, a bad
+        interval.
+    """
 
     channel: tuple[str, str]
     reference: Weighting
@@ -167,7 +220,19 @@ class Band:
 
 @dataclass(frozen=True)
 class SensitivityPeak:
-    """``M_S = ‖S‖∞ ≤ max_db`` [dB], S = u_plant/d_u (the loop broken at the actuator)."""
+    """``M_S = ‖S‖∞ ≤ max_db`` [dB], S = u_plant/d_u (the loop broken at the actuator).
+
+    Parameters
+    ----------
+    max_db : float
+        The bound on 20 log10 M_S [dB].
+    name : str
+        The goal's name in results and proofs (default "M_S").
+
+    Raises
+    ------
+    Nothing on construction: the bound is read as given.
+    """
 
     max_db: float
     name: str = "M_S"
@@ -175,7 +240,19 @@ class SensitivityPeak:
 
 @dataclass(frozen=True)
 class ComplementaryPeak:
-    """``M_T = ‖T‖∞ ≤ max_db`` [dB], T = -u/d_u."""
+    """``M_T = ‖T‖∞ ≤ max_db`` [dB], T = -u/d_u.
+
+    Parameters
+    ----------
+    max_db : float
+        The bound on 20 log10 M_T [dB].
+    name : str
+        The goal's name in results and proofs (default "M_T").
+
+    Raises
+    ------
+    Nothing on construction: the bound is read as given.
+    """
 
     max_db: float
     name: str = "M_T"
@@ -185,7 +262,20 @@ class ComplementaryPeak:
 class GainMargin:
     """The gain margin at the actuator ``≥ min_db`` [dB] at every phase crossover (module docstring).
     The surrogate enforces it through the M_S bound that guarantees it, ``M_S ≤ g/(g - 1)``
-    (g = 10^(min_db/20)); the certificate checks the margin itself."""
+    (g = 10^(min_db/20)); the certificate checks the margin itself.
+
+    Parameters
+    ----------
+    min_db : float
+        The margin [dB].
+    name : str
+        The goal's name in results and proofs (default "GM").
+
+    Raises
+    ------
+    InputError
+        A margin that is not a positive finite number.
+    """
 
     min_db: float
     name: str = "GM"
@@ -202,7 +292,20 @@ class GainMargin:
 @dataclass(frozen=True)
 class PhaseMargin:
     """The phase margin at the actuator ``≥ min_deg`` [degrees] at every gain crossover. The surrogate
-    enforces it through ``M_S ≤ 1/(2 sin(min_deg/2))``, which guarantees it; the certificate checks it."""
+    enforces it through ``M_S ≤ 1/(2 sin(min_deg/2))``, which guarantees it; the certificate checks it.
+
+    Parameters
+    ----------
+    min_deg : float
+        The margin [degrees], below 180.
+    name : str
+        The goal's name in results and proofs (default "PM").
+
+    Raises
+    ------
+    InputError
+        A margin that is not positive and finite or not below 180.
+    """
 
     min_deg: float
     name: str = "PM"
@@ -220,7 +323,20 @@ class PhaseMargin:
 
 @dataclass(frozen=True)
 class DecayRate:
-    """Every closed-loop pole with ``Re p ≤ -min_rate`` [1/s]."""
+    """Every closed-loop pole with ``Re p ≤ -min_rate`` [1/s].
+
+    Parameters
+    ----------
+    min_rate : float
+        The decay rate [1/s].
+    name : str
+        The goal's name in results and proofs (default "decay").
+
+    Raises
+    ------
+    InputError
+        A rate that is not a positive finite number.
+    """
 
     min_rate: float
     name: str = "decay"
@@ -231,7 +347,20 @@ class DecayRate:
 
 @dataclass(frozen=True)
 class PoleDamping:
-    """Every closed-loop pole with damping ratio ``-Re p/|p| ≥ min_zeta`` (0 < min_zeta < 1)."""
+    """Every closed-loop pole with damping ratio ``-Re p/|p| ≥ min_zeta`` (0 < min_zeta < 1).
+
+    Parameters
+    ----------
+    min_zeta : float
+        The damping ratio, in (0, 1).
+    name : str
+        The goal's name in results and proofs (default "damping").
+
+    Raises
+    ------
+    InputError
+        A ratio outside (0, 1).
+    """
 
     min_zeta: float
     name: str = "damping"
