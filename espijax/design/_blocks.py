@@ -268,8 +268,8 @@ class RationalBlock(Block):
     Raises
     ------
     InputError
-        Not on construction: ``coefficients(p)`` raises it `InputError` where the expression gives the wrong
-    number of coefficients for ``order``.
+        Not on construction: ``coefficients(p)``, where the expression gives the wrong number of
+        coefficients for ``order``.
     """
 
     function: Callable = field(default=None, compare=False)
