@@ -55,6 +55,17 @@ example:
 
 
 def build_parser() -> Parser:
+    """The parser of ``espijax`` and every verb, with the glossary (`GLOSSARY`) in ``espijax --help``.
+
+    Returns
+    -------
+    Parser
+        An argparse parser whose errors are `InputError` (one line, exit 2), not a usage dump.
+
+    Raises
+    ------
+    Nothing.
+    """
     parser = Parser(
         prog="espijax",
         description="Tune ESπ impedance controllers (H∞, JAX); `espijax VERB --help` for each verb.",
@@ -93,7 +104,22 @@ def _one_line(e: Exception) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one verb; returns its exit code (module docstring)."""
+    """Run one verb; returns its exit code (module docstring).
+
+    Parameters
+    ----------
+    argv : list of str or None
+        The arguments after ``espijax`` (None: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 done, 1 an infeasible or failed result, 2 bad input, 3 an internal error, 130 interrupted.
+
+    Raises
+    ------
+    Nothing: every outcome is an exit code and at most one line on stderr.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv  # wherever it stands, so that a failing parse can show its traceback too
     argv = [a for a in argv if a != "--debug"]
@@ -127,4 +153,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
+    """The console script ``espijax``: `main` of the process's arguments.
+
+    Raises
+    ------
+    SystemExit
+        Always, with `main`'s exit code.
+    """
     sys.exit(main())

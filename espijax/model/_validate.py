@@ -41,14 +41,47 @@ def _concrete(name: str, x, scalar: bool = False) -> np.ndarray | None:
 
 def check_number(name: str, value) -> float:
     """A concrete real scalar (an int or float, a numpy scalar or 0-d array) as a float, else
-    `InputError` naming ``name`` (a list, an array, a str or a bool is refused); traced: unchanged."""
+    `InputError` naming ``name`` (a list, an array, a str or a bool is refused); traced: unchanged.
+
+    Parameters
+    ----------
+    name : str
+        How the error names the value.
+    value : object
+        The value.
+
+    Returns
+    -------
+    float or traced value
+        The number as a float.
+
+    Raises
+    ------
+    InputError
+        Not one real number.
+    """
     arr = _concrete(name, value, scalar=True)
     return value if arr is None else float(arr)
 
 
 def check_positive(name: str, value, scalar: bool = False) -> None:
     """`InputError` naming ``name`` unless every entry of a concrete ``value`` is positive and finite
-    (``scalar``: and ``value`` is one real number, `check_number`)."""
+    (``scalar``: and ``value`` is one real number, `check_number`).
+
+    Parameters
+    ----------
+    name : str
+        How the error names the value.
+    value : number or array
+        The value (traced: not checked).
+    scalar : bool
+        It must be one real number (default False).
+
+    Raises
+    ------
+    InputError
+        An entry that is not positive and finite, or (``scalar``) not one real number.
+    """
     arr = _concrete(name, value, scalar)
     if arr is not None and not np.all(np.isfinite(arr) & (arr > 0)):
         shown = value if arr.ndim == 0 else arr.tolist()
@@ -60,7 +93,22 @@ MAX_SEED = 2**63 - 1
 
 
 def check_nonnegative(name: str, value, scalar: bool = False) -> None:
-    """`InputError` naming ``name`` unless every entry of a concrete ``value`` is non-negative and finite."""
+    """`InputError` naming ``name`` unless every entry of a concrete ``value`` is non-negative and finite.
+
+    Parameters
+    ----------
+    name : str
+        How the error names the value.
+    value : number or array
+        The value (traced: not checked).
+    scalar : bool
+        It must be one real number (default False).
+
+    Raises
+    ------
+    InputError
+        A negative or non-finite entry, or (``scalar``) not one real number.
+    """
     arr = _concrete(name, value, scalar)
     if arr is not None and not np.all(np.isfinite(arr) & (arr >= 0)):
         shown = value if arr.ndim == 0 else arr.tolist()
@@ -68,21 +116,73 @@ def check_nonnegative(name: str, value, scalar: bool = False) -> None:
 
 
 def check_seed(seed, name: str = "seed") -> int:
-    """``seed`` a whole number in [0, `MAX_SEED`], else `InputError` naming ``name``."""
+    """``seed`` a whole number in [0, `MAX_SEED`], else `InputError` naming ``name``.
+
+    Parameters
+    ----------
+    seed : object
+        The seed.
+    name : str
+        How the error names it (default "seed").
+
+    Returns
+    -------
+    int
+        The seed.
+
+    Raises
+    ------
+    InputError
+        Not a whole number in [0, `MAX_SEED`].
+    """
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= MAX_SEED:
         raise InputError(f"{name} must be a whole number in [0, {MAX_SEED}], got {seed!r}")
     return int(seed)
 
 
 def check_fields(owner: str, values, names: tuple[str, ...], scalar: bool = False) -> None:
-    """`check_positive` of the named fields of a NamedTuple, named ``owner.field``."""
+    """`check_positive` of the named fields of a NamedTuple, named ``owner.field``.
+
+    Parameters
+    ----------
+    owner : str
+        How errors name the tuple (``plant``).
+    values : NamedTuple
+        The tuple.
+    names : tuple of str
+        The fields checked.
+    scalar : bool
+        Each field one real number (default False: arrays allowed).
+
+    Raises
+    ------
+    InputError
+        A field that is not positive and finite, named ``owner.field``.
+    """
     for name in names:
         check_positive(f"{owner}.{name}", getattr(values, name), scalar)
 
 
 def check_problem(plant: Plant, ref: Reference | None = None, weight: Weight | None = None, band=None) -> None:
     """The plant, and the reference, weight and band where given: each one real number (a plant
-    set is a `Plant` of arrays, passed as ``plants`` and checked by `check_fields`)."""
+    set is a `Plant` of arrays, passed as ``plants`` and checked by `check_fields`).
+
+    Parameters
+    ----------
+    plant : Plant
+        M, B, K positive and finite, the dampers non-negative and finite.
+    ref : Reference or None
+        Kv, zeta positive and finite (None: not checked).
+    weight : Weight or None
+        KN, wc positive and finite (None: not checked).
+    band : float or None
+        Positive and finite (None: not checked).
+
+    Raises
+    ------
+    InputError
+        The first value that fails, named (``plant.M``, ``band``).
+    """
     check_fields("plant", plant, ("M", "B", "K"), scalar=True)
     for name in DAMPERS:
         check_nonnegative(f"plant.{name}", getattr(plant, name), scalar=True)
@@ -95,7 +195,23 @@ def check_problem(plant: Plant, ref: Reference | None = None, weight: Weight | N
 
 
 def check_variant(variant) -> int:
-    """A concrete variant 0..4 as an int (a traced one is passed through)."""
+    """A concrete variant 0..4 as an int (a traced one is passed through).
+
+    Parameters
+    ----------
+    variant : object
+        The variant (an int, `Variant`, numpy integer, or traced).
+
+    Returns
+    -------
+    int or traced value
+        The variant.
+
+    Raises
+    ------
+    InputError
+        A concrete value that is not 0..4.
+    """
     if isinstance(variant, jax.core.Tracer):
         return variant
     try:
@@ -105,7 +221,20 @@ def check_variant(variant) -> int:
 
 
 def check_controller(variant, c: Controller) -> None:
-    """The controller's elements that ESπ``variant`` uses (K_m not for ESπ0, m only for ESπ2/4)."""
+    """The controller's elements that ESπ``variant`` uses (K_m not for ESπ0, m only for ESπ2/4).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+
+    Raises
+    ------
+    InputError
+        A used element (concrete) that is not positive and finite, naming it (``controller.Kq``).
+    """
     if isinstance(variant, jax.core.Tracer):
         check_fields("controller", c, ("Kq", "Dq", "Deta"), scalar=True)
         return
