@@ -61,7 +61,23 @@ def config_table(where: str, value, keys) -> dict:
 
 def read_toml(path: str) -> dict:
     """A TOML file as a dict (`espijax._read`: a regular file, capped, shallow); an unreadable, undecodable or
-    malformed file is a one-line `ConfigError`."""
+    malformed file is a one-line `ConfigError`.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+
+    Returns
+    -------
+    dict
+        Its tables.
+
+    Raises
+    ------
+    ConfigError
+        An unreadable, undecodable or malformed file (an `InputError`).
+    """
     try:
         return read_toml_text(path)
     except InputError as e:

@@ -37,7 +37,22 @@ def number(x) -> float | str | None:
 
 
 def jsonable(obj: Any) -> Any:
-    """``obj`` with every float (numpy scalars and arrays too) mapped by `number`, recursively."""
+    """``obj`` with every float (numpy scalars and arrays too) mapped by `number`, recursively.
+
+    Parameters
+    ----------
+    obj : object
+        Plain data.
+
+    Returns
+    -------
+    object
+        The same structure with floats by the number policy (±∞ -> "inf"/"-inf").
+
+    Raises
+    ------
+    Nothing.
+    """
     if isinstance(obj, bool | np.bool_):
         return bool(obj)
     if isinstance(obj, int | np.integer):
@@ -54,5 +69,23 @@ def jsonable(obj: Any) -> Any:
 
 
 def dumps(obj: Any, **kwargs) -> str:
-    """``json.dumps`` of `jsonable` (obj); NaN or ±∞ left over is an error, never ``NaN`` in a file."""
+    """``json.dumps`` of `jsonable` (obj); NaN or ±∞ left over is an error, never ``NaN`` in a file.
+
+    Parameters
+    ----------
+    obj : object
+        Plain data (dicts, lists, numbers, numpy values).
+    **kwargs
+        Passed to ``json.dumps``.
+
+    Returns
+    -------
+    str
+        The JSON text.
+
+    Raises
+    ------
+    ValueError
+        A NaN or ±∞ that `jsonable` left (``allow_nan=False``).
+    """
     return json.dumps(jsonable(obj), allow_nan=False, **kwargs)

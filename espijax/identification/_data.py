@@ -45,7 +45,25 @@ MIN_BIN = 10
 
 class TimeSeries(NamedTuple):
     """A measured record at a constant rate: ``u`` (n,) the motor torque [N m], ``outputs`` name ->
-    (n,) [rad] for q and θ, ``rate`` [Hz], and the band analysed, bins up to ``max_frequency`` [rad/s]."""
+    (n,) [rad] for q and θ, ``rate`` [Hz], and the band analysed, bins up to ``max_frequency`` [rad/s].
+
+    Parameters
+    ----------
+    u : numpy.ndarray (n,)
+        The motor torque [N m].
+    outputs : dict
+        "q", "theta" -> (n,) angles [rad].
+    rate : float
+        The sampling rate [Hz].
+    max_frequency : float
+        The highest bin analysed [rad/s].
+    source : str
+        The file.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     u: np.ndarray
     outputs: dict
@@ -62,7 +80,29 @@ class FRFData(NamedTuple):
     `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV, or a series of a
     continuous u) or "auto" (a series: `identify` tries each); ``series`` the time series the
     responses were estimated from (None for a frequency-response CSV), which the record fit
-    (`fit_record`) reads."""
+    (`fit_record`) reads.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray (N,)
+        Frequencies [rad/s].
+    responses : dict
+        "q", "theta" -> complex (N,) responses to u [rad/(N m)].
+    coherence : dict
+        Name -> γ² (N,) or None.
+    source : str
+        The file.
+    sample_rate : float or None
+        [Hz] for sampled responses, else None.
+    hold : str
+        "zoh", "foh", "none" or "auto".
+    series : TimeSeries or None
+        The record the responses came from.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     omega: np.ndarray
     responses: dict
@@ -115,7 +155,28 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
 
 
 def read_frf_csv(path: str) -> FRFData:
-    """A frequency-response CSV (module docstring)."""
+    """A frequency-response CSV (module docstring).
+
+    Columns: ``frequency_rad_s`` and, for y in q, theta, ``y_mag_db``, ``y_phase_deg`` and optionally
+    ``y_coherence`` (the responses y/u to the motor torque u).
+
+    Parameters
+    ----------
+    path : str
+        The CSV.
+
+    Returns
+    -------
+    FRFData
+        The responses (``hold="none"``, no sample rate).
+
+    Raises
+    ------
+    InputError
+        A file that is not a regular readable CSV within its size cap, a missing column, a cell that is not
+        a number or out of its range, non-increasing frequencies or a non-constant time step, a coherence
+        outside [0, 1] (file, row and column named).
+    """
     return _frf(path, *_rows(path))
 
 
@@ -162,7 +223,34 @@ def frf_from_time_series(
     samples: held (zoh, a digital drive) or linear (foh, ``scipy.signal.lsim``'s default), so the fit
     compares with the sampled plant; "none" compares with the continuous one (u itself continuous,
     only sampled for the file); "auto" (the default) lets `identify` try each. The series itself
-    rides along (``FRFData.series``)."""
+    rides along (``FRFData.series``).
+
+    Parameters
+    ----------
+    path : str
+        The CSV, ``time_s,u,q,theta`` at a constant rate.
+    segment_seconds : float
+        The H1 segment [s] (default 10).
+    overlap : float
+        The segments' overlap in [0, 1) (default 0.5).
+    max_frequency : float or None
+        The highest bin [rad/s] (None: 2π·rate/20).
+    hold : str
+        "zoh", "foh", "none" or "auto" (default).
+
+    Returns
+    -------
+    tuple of FRFData, dict
+        The H1 estimate (with the series), and ``{rate_hz, seconds, segments, overlap}``.
+
+    Raises
+    ------
+    InputError
+        A file that is not a regular readable CSV within its size cap, a missing column, a cell that is not
+        a number or out of its range, non-increasing frequencies or a non-constant time step, a coherence
+        outside [0, 1] (file, row and column named); a bad ``hold`` or ``overlap``, a record shorter than one
+    segment.
+    """
     return _series(path, *_rows(path), segment_seconds, overlap, max_frequency, hold)
 
 
@@ -221,7 +309,33 @@ def read_measurements(
     hold: str = "auto",
 ) -> tuple[FRFData, dict | None]:
     """Either kind of CSV, read once: a time series (``time_s`` in the header) through H1, with its
-    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None."""
+    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None.
+
+    Parameters
+    ----------
+    path : str
+        The CSV.
+    segment_seconds : float
+        The H1 segment [s] (default 10).
+    overlap : float
+        The segments' overlap in [0, 1) (default 0.5).
+    max_frequency : float or None
+        The highest bin [rad/s] (None: 2π·rate/20).
+    hold : str
+        "zoh", "foh", "none" or "auto" (default).
+
+    Returns
+    -------
+    tuple of FRFData, dict or None
+        The data, and a time series's figures (None for a frequency-response CSV).
+
+    Raises
+    ------
+    InputError
+        A file that is not a regular readable CSV within its size cap, a missing column, a cell that is not
+        a number or out of its range, non-increasing frequencies or a non-constant time step, a coherence
+        outside [0, 1] (file, row and column named).
+    """
     header, rows = _rows(path)
     if "time_s" in header:
         return _series(path, header, rows, segment_seconds, overlap, max_frequency, hold)
@@ -229,7 +343,25 @@ def read_measurements(
 
 
 def write_frf_csv(path: Path, data: FRFData) -> Path:
-    """The frequency-response CSV of ``data`` (the format `read_frf_csv` reads)."""
+    """The frequency-response CSV of ``data`` (the format `read_frf_csv` reads).
+
+    Parameters
+    ----------
+    path : Path
+        The file (written atomically).
+    data : FRFData
+        The responses.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written.
+    """
     cols = ["frequency_rad_s"]
     for y in data.responses:
         cols += [f"{y}_mag_db", f"{y}_phase_deg"] + ([f"{y}_coherence"] if data.coherence.get(y) is not None else [])
