@@ -51,6 +51,27 @@ class Problem(NamedTuple):
     ``sensors`` selects the noise model (`build_loop`): None is the thesis's SISO
     model (3.19); `SensorArrays` (as `make_problems` stores them, so every sensor
     configuration shares one compilation) the MISO implementation loop.
+
+    Parameters
+    ----------
+    variant : array of int
+        0..4 (traced in a batch).
+    plant : Plant
+        The design plant.
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    band : array
+        The band [dB].
+    plants : Plant or None
+        The plant set (leaves (P,)) or None.
+    sensors : SensorArrays or Sensors or None
+        The MISO sensors, or None (SISO).
+
+    Raises
+    ------
+    Nothing.
     """
 
     variant: Array
@@ -63,19 +84,70 @@ class Problem(NamedTuple):
 
 
 def problem_loop(problem: Problem, c: Controller, plant: Plant) -> Loop:
-    """The closed `Loop` of controller c on ``plant`` under the problem's noise model."""
+    """The closed `Loop` of controller c on ``plant`` under the problem's noise model.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its variant, reference, weight and noise model).
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant the loop is closed on.
+
+    Returns
+    -------
+    Loop
+        The objective row, the characteristic polynomial and Z/Z_V (`build_loop`).
+
+    Raises
+    ------
+    Nothing.
+    """
     return build_loop(problem.variant, c, plant, problem.ref, problem.weight, problem.sensors)
 
 
 def over_plants(problem: Problem, fn: Callable[[Plant], object]):
-    """``fn(plant)`` on the nominal plant, or stacked over ``problem.plants`` (leading axis P)."""
+    """``fn(plant)`` on the nominal plant, or stacked over ``problem.plants`` (leading axis P).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    fn : callable
+        Plant -> pytree.
+
+    Returns
+    -------
+    pytree
+        ``fn(problem.plant)``, or its values over the set stacked on a leading axis P.
+
+    Raises
+    ------
+    Nothing.
+    """
     if problem.plants is None:
         return fn(problem.plant)
     return jax.vmap(fn)(problem.plants)
 
 
 def plant_count(problem: Problem) -> int:
-    """P, the size of the evaluation plant set (1 for a nominal problem)."""
+    """P, the size of the evaluation plant set (1 for a nominal problem).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+
+    Returns
+    -------
+    int
+        P (1 for a nominal problem).
+
+    Raises
+    ------
+    Nothing.
+    """
     return 1 if problem.plants is None else int(jnp.shape(problem.plants.K)[-1])
 
 
@@ -86,7 +158,24 @@ def _array_module(*trees):
 
 
 def active_mask(variant: Array, free: bool) -> Array:
-    """1 for the decision entries the variant uses, 0 for frozen ones."""
+    """1 for the decision entries the variant uses, 0 for frozen ones.
+
+    Parameters
+    ----------
+    variant : array of int
+        The variant (may be traced).
+    free : bool
+        The free set (dim 5) or the thesis set (dim 2).
+
+    Returns
+    -------
+    array (dim,)
+        1.0 where the variant uses the entry, else 0.0.
+
+    Raises
+    ------
+    Nothing.
+    """
     xp = _array_module(variant)
     v = xp.asarray(variant)
     has_km = xp.where(v == 0, 0.0, 1.0)
@@ -98,7 +187,26 @@ def active_mask(variant: Array, free: bool) -> Array:
 
 
 def controller_from_z(problem: Problem, z: Array, free: bool) -> Controller:
-    """Physical controller for log-parameters z."""
+    """Physical controller for log-parameters z.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+
+    Returns
+    -------
+    Controller
+        exp(z) through the thesis rules (thesis set) or directly (free set), on the design plant.
+
+    Raises
+    ------
+    Nothing.
+    """
     xp = _array_module(problem, z)
     theta = xp.exp(z)
     if not free:
@@ -119,6 +227,32 @@ def make_problems(
 
     ``plants`` (leaves (P,)) makes every problem robust over that plant set;
     ``sensors`` switches to the MISO noise model (`Problem`).
+
+    Parameters
+    ----------
+    variants : list of int
+        The variants, each 0..4.
+    plant : Plant
+        The design plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    band : float
+        The band [dB] (default 6).
+    plants : Plant or None
+        The plant set (None: nominal).
+    sensors : Sensors or None
+        The MISO sensors (None: SISO).
+
+    Returns
+    -------
+    Problem
+        Stacked, leading axis V.
+
+    Raises
+    ------
+    Nothing.
     """
     V = len(variants)
     # strongly typed host arrays: one compilation for all callers, and none to build them
@@ -138,5 +272,24 @@ def make_problems(
 
 
 def select(tree, i, j=None):
-    """Entry ``i`` (or ``i, j``) of every leaf: one problem of a batch, one point of a certificate."""
+    """Entry ``i`` (or ``i, j``) of every leaf: one problem of a batch, one point of a certificate.
+
+    Parameters
+    ----------
+    tree : pytree
+        A batch (leading axes V[, n]).
+    i : int
+        The first index.
+    j : int or None
+        The second index (None: none).
+
+    Returns
+    -------
+    pytree
+        The same structure, one entry.
+
+    Raises
+    ------
+    Nothing.
+    """
     return jax.tree.map(lambda x: x[i] if j is None else x[i, j], tree)

@@ -47,6 +47,24 @@ def prefetch_run(problems: Problem, config: OptimizeConfig, check_local: bool = 
     Returns the prefetch futures (`espijax.Kernel.prefetch`; None for a program already made).
     Measured on the CLI's ``optimize --variant all`` (64 starts), alternating with the commit
     before: cold 23.7 and 25.0 s against 32.2 and 27.9 s (README, Latency).
+
+    Parameters
+    ----------
+    problems : Problem
+        The stacked problems.
+    config : OptimizeConfig
+        The settings.
+    check_local : bool
+        Whether the local check's program is wanted (default True).
+
+    Returns
+    -------
+    list
+        The futures.
+
+    Raises
+    ------
+    Nothing: a failed compilation surfaces at the call.
     """
     futures = [
         prefetch_certify(config.free, problems, config.dim),
@@ -63,6 +81,25 @@ class Candidates(NamedTuple):
     ``z``/``cert``: the polished cluster representatives (V, K, ·) with ``valid`` (V, K);
     ``feasible_starts`` (V,): certified surrogate end points; ``least_z``/``least_cert``:
     the end point with the smallest grid margin (reported when nothing is certified).
+
+    Parameters
+    ----------
+    z : numpy.ndarray (V, K, dim)
+        Polished representatives.
+    cert : Certificate
+        Their certificates (V, K).
+    valid : numpy.ndarray (V, K)
+        Which are real.
+    feasible_starts : numpy.ndarray (V,)
+        Certified end points per variant.
+    least_z : numpy.ndarray (V, dim)
+        The end point of least grid margin.
+    least_cert : Certificate
+        Its certificate.
+
+    Raises
+    ------
+    Nothing.
     """
 
     z: np.ndarray
@@ -92,6 +129,28 @@ def run_batch(
     batch of 4 × 4096 starts stopped at 0 % CPU) — so they are not sharded. With
     several processes each one certifies and polishes every point itself (the
     inputs are replicated), so nothing after the surrogate stage is gathered.
+
+    Parameters
+    ----------
+    problems : Problem
+        The stacked problems (V,).
+    z0 : numpy.ndarray (V, n, dim)
+        The starts.
+    config : OptimizeConfig
+        The settings.
+    devices : sequence of jax.Device or None
+        The surrogate stage's devices (None: the default one).
+    progress : callable or None
+        Called with one line per stage.
+
+    Returns
+    -------
+    Candidates
+        What the batch leaves for `summarise`.
+
+    Raises
+    ------
+    Nothing.
     """
     say = progress or (lambda _msg: None)
     V, n, _ = z0.shape
@@ -140,7 +199,36 @@ def summarise(
     seconds: float,
     check_local: bool = True,
 ) -> list[VariantResult]:
-    """Distinct certified optima per variant from the candidates of one or more batches (stage 5)."""
+    """Distinct certified optima per variant from the candidates of one or more batches (stage 5).
+
+    Parameters
+    ----------
+    problems : Problem
+        The stacked problems.
+    variants : list of int
+        Their variants.
+    batches : list of Candidates
+        The batches' candidates.
+    starts : int
+        Starts per variant, over all batches.
+    config : OptimizeConfig
+        The settings.
+    probe_key : array
+        The local check's key.
+    seconds : float
+        The wall time so far [s].
+    check_local : bool
+        Run the local check (default True).
+
+    Returns
+    -------
+    list of VariantResult
+        One per variant.
+
+    Raises
+    ------
+    Nothing.
+    """
     z = np.concatenate([b.z for b in batches], axis=1)
     cert = jax.tree.map(lambda *a: np.concatenate(a, axis=1), *[b.cert for b in batches])
     valid = np.concatenate([b.valid for b in batches], axis=1)
@@ -181,7 +269,23 @@ def summarise(
 
 
 def check_variants(variants) -> list[int]:
-    """The variants as ints; an unknown variant or ESπ0 (whose objective is infinite) is an `InputError`."""
+    """The variants as ints; an unknown variant or ESπ0 (whose objective is infinite) is an `InputError`.
+
+    Parameters
+    ----------
+    variants : sequence of int
+        The variants.
+
+    Returns
+    -------
+    list of int
+        The same, as ints.
+
+    Raises
+    ------
+    InputError
+        An unknown variant, or ESπ0 (its D is improper: ‖[w_N N, D]‖∞ = ∞).
+    """
     try:
         variants = [int(Variant(v)) for v in variants]
     except (ValueError, TypeError):
@@ -208,7 +312,22 @@ MAX_BATCH_BYTES = 8 * 2**30
 
 
 def check_memory(variants: int, starts: int, plants: int = 1) -> None:
-    """`InputError` if ``variants × starts`` starts over ``plants`` plants need more than `MAX_BATCH_BYTES`."""
+    """`InputError` if ``variants × starts`` starts over ``plants`` plants need more than `MAX_BATCH_BYTES`.
+
+    Parameters
+    ----------
+    variants : int
+        Variants.
+    starts : int
+        Starts per variant.
+    plants : int
+        Plants of the set (default 1).
+
+    Raises
+    ------
+    InputError
+        More than `MAX_BATCH_BYTES` of working memory, with the most starts that fit.
+    """
     need = variants * starts * plants * BYTES_PER_START
     if need > MAX_BATCH_BYTES:
         most = MAX_BATCH_BYTES // (variants * plants * BYTES_PER_START)
