@@ -197,7 +197,26 @@ def certify_controller(
 
 @kernel(static_argnums=(0,))
 def certify_chunk(free: bool, problems: Problem, z: Array) -> Certificate:
-    """`certify` over problems (V,) × points z (V, n, dim), one compiled call."""
+    """`certify` over problems (V,) × points z (V, n, dim), one compiled call.
+
+    Parameters
+    ----------
+    free : bool
+        Whether z is of the free set (static).
+    problems : Problem
+        The stacked problems (V,).
+    z : array (V, n, dim)
+        The points.
+
+    Returns
+    -------
+    Certificate
+        Leaves (V, n).
+
+    Raises
+    ------
+    Nothing.
+    """
     one = lambda p, zz: certify(p, zz, free)  # noqa: E731
     return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, 0))(problems, z)
 

@@ -91,7 +91,23 @@ class OptimizeConfig:
 def make_optimizer(cfg: OptimizeConfig) -> optax.GradientTransformationExtraArgs:
     """The optax transformation of ``cfg.optimizer``. optax is imported here, when an optimiser is
     made (a warm process loads the surrogate stage's program and never does): a verb that does
-    not optimise, and ``import espijax``, do without it (measured: 42 ms after jax)."""
+    not optimise, and ``import espijax``, do without it (measured: 42 ms after jax).
+
+    Parameters
+    ----------
+    cfg : OptimizeConfig
+        Its ``optimizer`` and ``learning_rate``.
+
+    Returns
+    -------
+    optax.GradientTransformationExtraArgs
+        The transformation.
+
+    Raises
+    ------
+    InputError
+        An optimiser other than adam or lbfgs.
+    """
     import optax
 
     if cfg.optimizer == "adam":
@@ -105,6 +121,24 @@ def start_box(variant: int, free: bool, box: dict | None = None) -> tuple[np.nda
     """(lo, hi) of the log-uniform start box; frozen entries get a degenerate box at 1.
 
     ``box`` overrides entries of `THESIS_BOX` / `FREE_BOX` (name -> (lo, hi)).
+
+    Parameters
+    ----------
+    variant : int
+        The variant.
+    free : bool
+        The free set or the thesis set.
+    box : dict or None
+        Overrides (None: none).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (lo, hi) in log space, (dim,) each.
+
+    Raises
+    ------
+    Nothing: a name of ``box`` that the set does not have is ignored.
     """
     if free:
         names = ("Kq", "Km", "Dq", "Deta", "m")
@@ -126,6 +160,28 @@ def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict
 
     ``u`` and the subkeys are `jax.random.uniform`'s and `jax.random.split`'s bits, computed in numpy
     (`espijax._random`), like the map: eager jax compiled a program per operation and shape.
+
+    Parameters
+    ----------
+    key : array
+        The threefry key.
+    variants : list of int
+        The variants.
+    n : int
+        Starts per variant.
+    free : bool
+        The free set or the thesis set.
+    box : dict or None
+        Overrides of the start box (name -> (lo, hi)).
+
+    Returns
+    -------
+    numpy.ndarray (V, n, dim)
+        Log-parameters.
+
+    Raises
+    ------
+    Nothing.
     """
     keys = split(key, len(variants))
     out = []
@@ -137,7 +193,19 @@ def sample_starts(key: Array, variants: list[int], n: int, free: bool, box: dict
 
 
 class SolverState(NamedTuple):
-    """Optimiser state pytree: optax state and the step counter (for annealing)."""
+    """Optimiser state pytree: optax state and the step counter (for annealing).
+
+    Parameters
+    ----------
+    opt_state : optax.OptState
+        The optax state.
+    step : array of int
+        The step counter.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     opt_state: optax.OptState
     step: Array
@@ -149,7 +217,23 @@ def _anneal(pair: tuple[float, float], frac: Array) -> Array:
 
 
 def make_solver(cfg: OptimizeConfig) -> tuple[Callable, Callable]:
-    """``init(problem, z) -> state`` and ``update(problem, z, state) -> (z, state)``."""
+    """``init(problem, z) -> state`` and ``update(problem, z, state) -> (z, state)``.
+
+    Parameters
+    ----------
+    cfg : OptimizeConfig
+        The settings.
+
+    Returns
+    -------
+    tuple of callable
+        ``(init, update)``.
+
+    Raises
+    ------
+    InputError
+        An unknown optimiser (`make_optimizer`).
+    """
     import optax  # make_optimizer's reason
 
     opt = make_optimizer(cfg)
@@ -206,6 +290,24 @@ def surrogate_stage(cfg: OptimizeConfig, problems: Problem, z0: Array) -> Array:
 
     One compiled program (a kernel); from `LARGE_BATCH_LANES` lanes V·n on it is compiled with
     XLA's newer fusion emitters, the same computation. Inside a trace it is inlined.
+
+    Parameters
+    ----------
+    cfg : OptimizeConfig
+        The settings (static).
+    problems : Problem
+        The stacked problems (V,).
+    z0 : array (V, n, dim)
+        The starts.
+
+    Returns
+    -------
+    array (V, n, dim)
+        The end points.
+
+    Raises
+    ------
+    Nothing.
     """
     V, n = np.shape(z0)[:2]
     return (_large_stage if V * n >= LARGE_BATCH_LANES else _small_stage)(cfg, problems, z0)

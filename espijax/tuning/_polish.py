@@ -32,7 +32,31 @@ class PolishState(NamedTuple):
     ``r_k`` (Vandermonde, dB) and their Jacobian (n, dim), and whether it violates the band, the
     step-length factor, the trial point the next step evaluates, whether that trial is the one
     just rejected, bit for bit (then every later step would reject it again: converged), and the
-    step count (-1 before the start point has been evaluated)."""
+    step count (-1 before the start point has been evaluated).
+
+    Parameters
+    ----------
+    z : array (dim,)
+        The accepted point.
+    step_scale : array
+        The step-length factor.
+    log_j, grad : array
+        log J and ∇ log J there.
+    impedance_db, impedance_jac : array
+        The grid values r_k [dB] and their Jacobian (n, dim).
+    infeasible : array of bool
+        Whether it violates the band.
+    trial : array (dim,)
+        The point the next step evaluates.
+    stalled : array of bool
+        Whether the trial is the one just rejected.
+    steps : array of int
+        Steps so far (-1 before the start point is evaluated).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     z: Array
     step_scale: Array
@@ -94,6 +118,26 @@ def active_constraints(problem: Problem, z: Array, free: bool, tol: float = ACTI
     Returns ``(g, A, active, con)``: values ``g_i = |r_{k_i}| - band`` (largest
     first), their Jacobian ``A`` (dim, dim) w.r.t. z with frozen entries and
     inactive rows zeroed, the mask of active rows, and ``con(z) = g(z)``.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+    tol : float
+        How close to the band a grid point counts as active [dB] (default `ACTIVE_TOL_DB`).
+
+    Returns
+    -------
+    tuple
+        (g, A, active, con) as above.
+
+    Raises
+    ------
+    Nothing.
     """
     # the grid values and their Jacobian in one forward pass; the rows of the top points are picked after
     dr, r = impedance_with_jacobian(problem, z, free)
@@ -118,7 +162,30 @@ def constraints_at(problem: Problem, z: Array, free: bool, r: Array, dr: Array, 
 
 
 def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float = 1e-8) -> Array:
-    """Least-norm Newton steps onto ``g_i(z) = -eps`` for all active grid constraints, where violated or near."""
+    """Least-norm Newton steps onto ``g_i(z) = -eps`` for all active grid constraints, where violated or near.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+    iters : int
+        Newton steps (default 2).
+    eps : float
+        The target distance inside the band [dB] (default 1e-8).
+
+    Returns
+    -------
+    array (dim,)
+        The restored point.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     def body(_, z):
         g, A, active, _ = active_constraints(problem, z, free)
@@ -139,6 +206,22 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     of the active grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
     restoration (second-order correction). So the program holds one copy of the exact
     objective and its gradient, evaluated once per step.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem.
+    free : bool
+        Whether z is of the free set.
+
+    Returns
+    -------
+    tuple of callable
+        ``(init, step)``.
+
+    Raises
+    ------
+    Nothing.
     """
     base = 0.05
     mask = active_mask(problem.variant, free)
@@ -192,7 +275,17 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
 
 
 def polish_threads() -> int:
-    """Threads `polish_batch` runs its lanes on: the CPUs this process may use."""
+    """Threads `polish_batch` runs its lanes on: the CPUs this process may use.
+
+    Returns
+    -------
+    int
+        ``len(os.sched_getaffinity(0))`` where the platform has it, else ``os.cpu_count()``, at least 1.
+
+    Raises
+    ------
+    Nothing.
+    """
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
@@ -226,6 +319,28 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     returns numpy. Each lane is its own while loop, so its result is the same bits in any batch
     (tests/test_optimize.py compares lanes with a plain while loop). Inside a trace: one program
     of all lanes.
+
+    Parameters
+    ----------
+    free : bool
+        Whether z is of the free set.
+    steps : int
+        The most steps per lane.
+    problems : Problem
+        The stacked problems (V,).
+    z : array (V, K, dim)
+        The start points.
+    valid : array (V, K) of bool or None
+        The lanes to polish (None: all).
+
+    Returns
+    -------
+    numpy.ndarray (V, K, dim)
+        The polished points.
+
+    Raises
+    ------
+    Nothing.
     """
     valid = np.ones(np.shape(z)[:2], dtype=bool) if valid is None else valid
     if not outside_trace(problems, z, valid):

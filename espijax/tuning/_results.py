@@ -23,6 +23,24 @@ def cluster(z: np.ndarray, values: np.ndarray, tol: float) -> list[int]:
 
     One vectorised distance test per point against all representatives (at 4 × 1024 starts
     the pairwise Python loop took 1.7 s of a 12 s run).
+
+    Parameters
+    ----------
+    z : numpy.ndarray (n, dim)
+        Points in log space.
+    values : numpy.ndarray (n,)
+        Their objective values (non-finite: skipped).
+    tol : float
+        The ∞-norm radius of a cluster.
+
+    Returns
+    -------
+    list of int
+        The representatives' indices, best first.
+
+    Raises
+    ------
+    Nothing.
     """
     z = np.asarray(z)
     reps: list[int] = []

@@ -171,6 +171,26 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
     Returns ``dlogJ`` (n_p,), ``dz`` (d, n_p) with d the active dimension, the multipliers
     ``lambda``, the ``active_frequencies`` and the ``peak_frequency`` (inf: the limit), for p in
     `SENSITIVITY_PARAMS`.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 1..4 (thesis set, nominal SISO problem).
+    z_opt : numpy.ndarray (2,)
+        The certified optimum's log-parameters.
+    base : dict or None
+        Changes of the default problem (None: the thesis's).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``dlogJ``, ``dz``, ``lambda``, ``active_frequencies``, ``peak_frequency``: d log J*/d log p and
+        d z*/d log p for p in `SENSITIVITY_PARAMS`.
+
+    Raises
+    ------
+    InputError
+        An unknown key or bad value in ``base``; tied peaks (J not differentiable).
     """
     base = checked_data("base", base)
     dims = (0, 1) if variant in (2, 4) else (0,)
@@ -221,6 +241,29 @@ def reoptimised(
     An unknown key (of `SENSITIVITY_PARAMS`) or a bad value in ``base`` or a change is an
     `InputError` naming it. An uncertified re-optimum is a `RuntimeError`: the finite-difference
     check has no point there.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 1..4.
+    z_opt : numpy.ndarray (2,)
+        The start (the optimum of the unchanged problem).
+    changes : list of dict
+        Each a change of the problem (keys of `SENSITIVITY_PARAMS`).
+    base : dict or None
+        Changes of the default problem common to all (None: none).
+
+    Returns
+    -------
+    list of tuple of numpy.ndarray, float
+        (z, J) per change.
+
+    Raises
+    ------
+    InputError
+        An unknown key or a bad value.
+    RuntimeError
+        A re-optimum that is not certified.
     """
     base = checked_data("base", base)
     probs = [sensitivity_problem(variant, base | checked_data(f"changes[{i}]", ch)) for i, ch in enumerate(changes)]

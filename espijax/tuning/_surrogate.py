@@ -85,6 +85,22 @@ def routh_barrier(P: Array, weight: float = 1e-4) -> Array:
 
     Finite and smooth inside the Hurwitz region, growing without bound at its
     edge; outside it a constant 1e3 (with zero gradient) marks the point as bad.
+
+    Parameters
+    ----------
+    P : array (L,)
+        The characteristic polynomial, ascending.
+    weight : float
+        The barrier weight (default 1e-4).
+
+    Returns
+    -------
+    array
+        The barrier value (scalar).
+
+    Raises
+    ------
+    Nothing.
     """
     first, valid = routh_first_column(P, SURROGATE_SCALE)  # fixed scale: exact gradients
     inside = jnp.all(jnp.where(valid, first > 0, True))
@@ -93,7 +109,23 @@ def routh_barrier(P: Array, weight: float = 1e-4) -> Array:
 
 
 class SurrogateConfig(NamedTuple):
-    """Temperatures and penalty weights (arrays so they can be annealed inside jit)."""
+    """Temperatures and penalty weights (arrays so they can be annealed inside jit).
+
+    Parameters
+    ----------
+    tau : array
+        The objective's soft-max temperature [log units] (default 0.05).
+    tau_c : array
+        The constraint's soft-max temperature [dB] (default 0.3).
+    rho : array
+        The penalty weight [1/dB²] (default 30).
+    delta : array
+        The safety offset inside the band [dB] (default 0.02).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     tau: Array = 0.05  # objective soft-max temperature [log units]
     tau_c: Array = 0.3  # constraint soft-max temperature [dB]
@@ -115,12 +147,49 @@ def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
 
     With a plant set the soft-max runs over every (plant, ω) pair, so it tends to
     ``log max_p max_ω σ̄_p`` as τ → 0.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem.
+    c : Controller
+        The physical parameters (may be traced).
+    tau : array
+        The temperature [log units].
+
+    Returns
+    -------
+    array
+        J_τ (scalar), an upper bound of log max σ̄ on the grid that tends to it as τ → 0.
+
+    Raises
+    ------
+    Nothing.
     """
     return _soft_max(over_plants(problem, lambda plant: log_gain_terms(problem_loop(problem, c, plant).row)), tau)
 
 
 def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
-    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB]."""
+    """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB].
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem.
+    c : Controller
+        The physical parameters (may be traced).
+    tau_c : array
+        The temperature [dB].
+
+    Returns
+    -------
+    array
+        C_τc [dB] (scalar); tends to the grid band excess as τ_c → 0.
+
+    Raises
+    ------
+    Nothing.
+    """
     ratios = over_plants(problem, lambda plant: ratio_db_on_grid(problem_loop(problem, c, plant).z_over_zv, _V_CON))
     return _soft_band(ratios, tau_c, problem.band)
 
@@ -129,6 +198,26 @@ def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> A
     """Penalised smooth surrogate ``J_τ + ρ max(0, C_τc + δ)² + barrier``; scalar.
 
     The loop is built once per plant and feeds all three terms.
+
+    Parameters
+    ----------
+    problem : Problem
+        One variant's problem (`make_problems`, `select`): plant (or plant set), reference, weight, band.
+    z : array (dim,)
+        Log-parameters: log θ of the thesis set (dim 2) or of the free set (dim 5).
+    free : bool
+        Whether ``z`` is of the free set.
+    cfg : SurrogateConfig
+        The temperatures and penalty.
+
+    Returns
+    -------
+    array
+        The surrogate (scalar), differentiable in z.
+
+    Raises
+    ------
+    Nothing.
     """
     c = controller_from_z(problem, z, free)
 
