@@ -27,7 +27,21 @@ Array = jax.Array
 
 
 class Loop(NamedTuple):
-    """What the optimiser and the certificate read of one closed loop (module docstring)."""
+    """What the optimiser and the certificate read of one closed loop (module docstring).
+
+    Parameters
+    ----------
+    row : Rational
+        The objective row ([w_N N, D], or the MISO row).
+    characteristic : array
+        The characteristic polynomial.
+    z_over_zv : Rational
+        Z/Z_V.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     row: Rational
     characteristic: Array
@@ -45,6 +59,30 @@ def build_loop(
     """The `Loop` of ESπ``variant`` on ``plant``: SISO for ``sensors=None``, else the MISO loop.
 
     ``variant`` and every array may be traced; ``sensors is None`` is static structure.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant.
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    sensors : Sensors or SensorArrays or None
+        None: the SISO loop (3.19); else the MISO loop of these sensors.
+
+    Returns
+    -------
+    Loop
+        The objective row, the characteristic polynomial and Z/Z_V.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     if sensors is None:
         cl = closed_loop(variant, c, plant)

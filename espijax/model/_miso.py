@@ -93,7 +93,19 @@ class Sensors(NamedTuple):
 class SensorArrays(NamedTuple):
     """`Sensors` as arrays only (flags 0/1 and values), so one compiled kernel serves every
     sensor configuration: an absent filter or observer is flag 0, and its polynomials are
-    then selected as the exact ideal ones (s, 1), so the arithmetic is unchanged."""
+    then selected as the exact ideal ones (s, 1), so the arithmetic is unchanged.
+
+    Parameters
+    ----------
+    observer, jerk_filter, velocity_filter : array
+        Flags 0/1.
+    observer_gain, derivative_corner, velocity_corner : array
+        The values (1 where the flag is 0).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     observer: Array
     observer_gain: Array
@@ -104,7 +116,22 @@ class SensorArrays(NamedTuple):
 
 
 def sensor_arrays(sensors: Sensors | SensorArrays) -> SensorArrays:
-    """Normalise a `Sensors` (None fields allowed) to `SensorArrays`; idempotent."""
+    """Normalise a `Sensors` (None fields allowed) to `SensorArrays`; idempotent.
+
+    Parameters
+    ----------
+    sensors : Sensors or SensorArrays
+        The sensor set.
+
+    Returns
+    -------
+    SensorArrays
+        The same as arrays.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
+    """
     if isinstance(sensors, SensorArrays):
         return sensors
 
@@ -118,7 +145,19 @@ def sensor_arrays(sensors: Sensors | SensorArrays) -> SensorArrays:
 
 
 class MisoLoop(NamedTuple):
-    """Closed-loop polynomials of the MISO loop (module docstring), each (MISO_LENGTH,)."""
+    """Closed-loop polynomials of the MISO loop (module docstring), each (MISO_LENGTH,).
+
+    Parameters
+    ----------
+    chi : array (MISO_LENGTH,)
+        The characteristic polynomial χ.
+    u_nq, u_ntheta, u_tau, q_tau : array (MISO_LENGTH,)
+        The numerators of u/n_q, u/n_θ, u/τ_ext and q/τ_ext over χ.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     chi: Array  # characteristic polynomial χ
     u_nq: Array  # numerator of u/n_q
@@ -149,7 +188,28 @@ def _switches(variant, c: Controller):
 
 
 def miso_loop(variant, c: Controller, plant: Plant = Plant(), sensors: Sensors | SensorArrays = Sensors()) -> MisoLoop:
-    """The MISO closed loop of ESπ``variant`` as polynomials (module docstring)."""
+    """The MISO closed loop of ESπ``variant`` as polynomials (module docstring).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    sensors : Sensors or SensorArrays
+        The sensor set (default: a torque sensor, ideal derivatives).
+
+    Returns
+    -------
+    MisoLoop
+        The polynomials.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
+    """
     return _miso_loop(variant, c, plant, sensor_arrays(sensors))
 
 
@@ -236,6 +296,28 @@ def miso_transfer_functions(
 
     Keys: ``u_nq``, ``u_ntheta``, ``D`` (u/τ_ext), ``Z`` (τ_ext/(s q)) and
     ``Z_over_ZV`` = χ / (q_tau (M s² + D_V s + K_V)), the factor s cancelled by hand.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+    sensors : Sensors or SensorArrays
+        The sensor set (default: a torque sensor, ideal derivatives).
+
+    Returns
+    -------
+    dict of str to Rational
+        The functions by name.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     return _miso_transfer_functions(variant, c, plant, ref, sensor_arrays(sensors))
 
@@ -266,6 +348,28 @@ def miso_objective_row(
 
     ``num`` (3, MISO_LENGTH), ``den`` (MISO_LENGTH,): ``σ̄² = Σ_i |num_i|² / |den|²``.
     Both sensor channels carry the thesis weight w_N (3.32).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    weight : Weight
+        The noise weight (default KN = 150, wc = 100 rad/s).
+    sensors : Sensors or SensorArrays
+        The sensor set (default: a torque sensor, ideal derivatives).
+
+    Returns
+    -------
+    Rational
+        The row.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     return _miso_objective_row(variant, c, plant, weight, sensor_arrays(sensors))
 
@@ -296,6 +400,26 @@ def miso_controller(
 
     Keys ``u_qn``, ``u_thetan``, ``u_tau`` over one denominator d (module docstring); with a
     momentum observer ``C_τ = 0`` (τ is estimated from q_n and θ_n).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    sensors : Sensors or SensorArrays
+        The sensor set (default: a torque sensor, ideal derivatives).
+
+    Returns
+    -------
+    dict of str to Rational
+        ``u_qn``, ``u_thetan``, ``u_tau``.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     return _miso_controller(variant, c, plant, sensor_arrays(sensors))
 

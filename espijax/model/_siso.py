@@ -69,6 +69,22 @@ def controller_terms(variant, c: Controller) -> tuple[Array, Array, Array]:
 
     ``variant`` may be a Python int or a traced integer (then all five rows are
     built and one is selected, so a vmap over variants is one kernel).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+
+    Returns
+    -------
+    tuple of array
+        (n1, n2, d2), ascending.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     z = jnp.zeros_like(jnp.asarray(c.Kq, dtype=jnp.float64))
     Kq, Km, Dq, m = c.Kq, c.Km, c.Dq, c.m
@@ -99,6 +115,23 @@ class ClosedLoop(NamedTuple):
 
     See the module docstring for the formulas. ``L = n_Ky / (d2 d_G)`` is kept as
     ``loop_num``/``loop_den``.
+
+    Parameters
+    ----------
+    P : array (LENGTH,)
+        The characteristic polynomial.
+    S_num, T_num, N_num, D_num, R_num, Zinv_num : array (LENGTH,)
+        The numerators of S, T, N, D, R and 1/Z over P.
+    loop_num, loop_den : array (LENGTH,)
+        The loop gain L.
+    d2 : array
+        The controller's denominator.
+    motor : array
+        The motor polynomial B s² + D_η s + K.
+
+    Raises
+    ------
+    Nothing.
     """
 
     P: Array
@@ -134,7 +167,26 @@ def plant_polys(plant: Plant) -> tuple[Array, Array]:
 
 @strong_jit  # eager callers compile once; inside jit it is inlined (the variant may be traced)
 def closed_loop(variant, c: Controller, plant: Plant = Plant()) -> ClosedLoop:
-    """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring)."""
+    """Closed-loop polynomials of ESπ``variant`` on ``plant`` (module docstring).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    ClosedLoop
+        The polynomials, ascending.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
+    """
     M, B, K, dK, dth, dq = plant
     n1, n2, d2 = controller_terms(variant, c)
     z = jnp.zeros_like(jnp.asarray(K, dtype=jnp.float64))
@@ -200,6 +252,26 @@ def transfer_functions(
     """All closed-loop functions as `Rational`s of length LENGTH.
 
     Keys: S, T, N, D, R, Z, L, G, Gd, Z_V, R_V, Z_over_ZV.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    ref : Reference
+        The ESπV reference (default Kv = 200 N m/rad, ζ = 0.7).
+
+    Returns
+    -------
+    dict of str to Rational
+        The functions by name.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     cl = closed_loop(variant, c, plant)
     L = LENGTH
@@ -246,6 +318,26 @@ def objective_row(variant, c: Controller, plant: Plant = Plant(), weight: Weight
 
     ``num`` (2, LENGTH): ``K_N N_num`` and ``D_num (s+ω_c)³``; ``den = P (s+ω_c)³``,
     so ``σ̄²(jω) = (|num_0|² + |num_1|²) / |den|²``.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+    weight : Weight
+        The noise weight (default KN = 150, wc = 100 rad/s).
+
+    Returns
+    -------
+    Rational
+        The row.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     return siso_row(closed_loop(variant, c, plant), weight)
 
@@ -265,6 +357,24 @@ def controller_transfer_functions(variant, c: Controller, plant: Plant = Plant()
 
     ``K_y = n_Ky/(K d2)``, ``K_v = n1 (B s² + D_η s + K)/(K d2)``, ``K_τ = D_η s/K``
     (module docstring); K_τ is improper by one degree, as the thesis's law is.
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant (default: the thesis's).
+
+    Returns
+    -------
+    dict of str to Rational
+        ``K_v``, ``K_y``, ``K_tau``.
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
     """
     n1, n2, d2 = controller_terms(variant, c)
     M, B, K = plant.M, plant.B, plant.K
