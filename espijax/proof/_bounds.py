@@ -45,6 +45,21 @@ class StabilityProof:
     ``right_half_plane_roots``: Routh's count (None where the array has a zero in its first
     column: a root on or right of the imaginary axis); ``real_root``: an interval (lo, hi]
     holding a real root ≥ 0 of an unstable χ, where there is one.
+
+    Parameters
+    ----------
+    stable : bool
+        As above.
+    degree : int
+        deg χ.
+    right_half_plane_roots : int or None
+        As above.
+    real_root : tuple of float or None
+        As above.
+
+    Raises
+    ------
+    Nothing.
     """
 
     stable: bool
@@ -54,6 +69,23 @@ class StabilityProof:
 
 
 def prove_stability(chi: Poly) -> StabilityProof:
+    """Stability of χ by the exact Routh array: stable where degree ≥ 1 and no root is in Re s ≥ 0.
+
+    Parameters
+    ----------
+    chi : Poly
+        The characteristic polynomial, exact rationals, ascending.
+
+    Returns
+    -------
+    StabilityProof
+        The verdict, the degree, Routh's right-half-plane count, and for an unstable χ an interval holding
+        a real root ≥ 0 where there is one.
+
+    Raises
+    ------
+    Nothing.
+    """
     rhp = right_half_plane_roots(chi)
     stable = degree(chi) >= 1 and rhp == 0
     real_root = None
@@ -80,6 +112,21 @@ class Enclosure:
 
     ``witness``: the frequency [rad/s] of the exact lower bound (``math.inf`` for the limit
     ω → ∞); ``proven``: the upper bound is proven (False only if the search gave up).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The bounds, rounded outward.
+    witness : float
+        The lower bound's frequency [rad/s].
+    proven : bool
+        Whether the upper bound is proven.
+    lo_squared, hi_squared : Fraction
+        The exact bounds of ‖·‖∞².
+
+    Raises
+    ------
+    Nothing.
     """
 
     lo: float
@@ -164,7 +211,24 @@ def _limit_at_infinity(f: Poly, g: Poly) -> Fraction | None:
 
 def prove_hinf(f: Poly, g: Poly, rounds: int = 8) -> Enclosure:
     """The enclosure of ``sup_ω sqrt(f/g)`` (module docstring); g > 0 on [0, ∞) is assumed
-    (it is ``|den(jω)|²`` of a loop proven stable). An improper ratio gives [inf, inf]."""
+    (it is ``|den(jω)|²`` of a loop proven stable). An improper ratio gives [inf, inf].
+
+    Parameters
+    ----------
+    f, g : Poly
+        σ̄² = f/g in x = ω², exact, g > 0 on [0, ∞).
+    rounds : int
+        Bisection rounds of the upper bound (default 8).
+
+    Returns
+    -------
+    Enclosure
+        lo ≤ ‖·‖∞ ≤ hi, relative width about `ENCLOSURE_WIDTH`.
+
+    Raises
+    ------
+    Nothing.
+    """
     limit = _limit_at_infinity(f, g)
     if limit is None:
         return Enclosure(math.inf, math.inf, math.inf, True, Fraction(0), Fraction(0))
@@ -278,6 +342,21 @@ class GridBandProof:
 
     ``first_outside`` and ``worst_outside``: (ω [rad/s], excess [dB], side) of the first point
     proven outside and of the one with the largest excess (the float margin's point).
+
+    Parameters
+    ----------
+    inside : bool or None
+        As above.
+    points : int
+        Grid points checked.
+    first_outside, worst_outside : tuple or None
+        As above.
+    undecided : int
+        Points neither proven inside nor outside.
+
+    Raises
+    ------
+    Nothing.
     """
 
     inside: bool | None
@@ -334,7 +413,26 @@ def _within(num: int, den: int, t: BandThreshold) -> tuple[bool | None, bool | N
 
 
 def prove_grid_band(n: Poly, d: Poly, band_db: float, grid=EXACT_GRID) -> GridBandProof:
-    """``|20 log10 r(ω_k)| ≤ b`` at every grid frequency, exactly (module docstring)."""
+    """``|20 log10 r(ω_k)| ≤ b`` at every grid frequency, exactly (module docstring).
+
+    Parameters
+    ----------
+    n, d : Poly
+        |Z/Z_V|² = n/d in x = ω², exact.
+    band_db : float
+        The band b [dB] (the decimal it means).
+    grid : tuple of Fraction
+        The frequencies [rad/s] (default the thesis grid, `EXACT_GRID`).
+
+    Returns
+    -------
+    GridBandProof
+        The verdict and the points outside.
+
+    Raises
+    ------
+    Nothing.
+    """
     threshold = BandThreshold.of(band_db)
     undecided = 0
     outside = []
@@ -354,7 +452,21 @@ def prove_grid_band(n: Poly, d: Poly, band_db: float, grid=EXACT_GRID) -> GridBa
 @dataclass(frozen=True)
 class ContinuousBandProof:
     """The band on the whole interval: ``inside`` True (proven), False (proven outside on
-    ``outside_on`` = (ω_lo, ω_hi), ``side``), or None (undecided within the bracket of c)."""
+    ``outside_on`` = (ω_lo, ω_hi), ``side``), or None (undecided within the bracket of c).
+
+    Parameters
+    ----------
+    inside : bool or None
+        As above.
+    outside_on : tuple of float or None
+        (ω_lo, ω_hi) [rad/s] where it is proven outside.
+    side : str or None
+        "upper" or "lower".
+
+    Raises
+    ------
+    Nothing.
+    """
 
     inside: bool | None
     outside_on: tuple[float, float] | None
@@ -377,7 +489,26 @@ def _below_on(num: Poly, den: Poly, threshold: BandThreshold, a: Fraction, b: Fr
 
 
 def prove_continuous_band(n: Poly, d: Poly, band_db: float, interval=INTERVAL) -> ContinuousBandProof:
-    """``|20 log10 r(ω)| ≤ b`` for every ω in ``interval``, exactly (module docstring)."""
+    """``|20 log10 r(ω)| ≤ b`` for every ω in ``interval``, exactly (module docstring).
+
+    Parameters
+    ----------
+    n, d : Poly
+        |Z/Z_V|² = n/d in x = ω², exact.
+    band_db : float
+        The band b [dB] (the decimal it means).
+    interval : tuple of Fraction
+        [a, b] [rad/s] (default [1/10, 1000]).
+
+    Returns
+    -------
+    ContinuousBandProof
+        Inside, outside (with where and which side), or undecided.
+
+    Raises
+    ------
+    Nothing.
+    """
     threshold = BandThreshold.of(band_db)
     a, b = interval[0] ** 2, interval[1] ** 2
     for side, (num, den) in (("upper", (n, d)), ("lower", (d, n))):

@@ -34,6 +34,20 @@ def sturm_sequence(p: Poly) -> list[tuple[int, ...]]:
 
     Square-free, so that an end point that is a root counts as Sturm's theorem says: the
     roots in ``(a, b]`` are ``V(a) - V(b)`` wherever a and b lie.
+
+    Parameters
+    ----------
+    p : Poly
+        Exact, ascending.
+
+    Returns
+    -------
+    list of tuple of int
+        The sequence as integer polynomials.
+
+    Raises
+    ------
+    Nothing.
     """
     p0 = integer_form(p)
     if len(p0) <= 1:
@@ -62,7 +76,26 @@ def variations(seq: list[tuple[int, ...]], x) -> int:
 
 
 def count_roots(p: Poly, a, b, seq: list[tuple[int, ...]] | None = None) -> int:
-    """Number of distinct real roots of p in ``(a, b]`` (a may be ``-inf``, b may be ``inf``)."""
+    """Number of distinct real roots of p in ``(a, b]`` (a may be ``-inf``, b may be ``inf``).
+
+    Parameters
+    ----------
+    p : Poly
+        Exact, ascending.
+    a, b : Fraction or float
+        The interval (a, b] (±inf allowed).
+    seq : list or None
+        Its Sturm sequence where computed (None: computed here).
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    Nothing.
+    """
     seq = seq if seq is not None else sturm_sequence(p)
     return variations(seq, a) - variations(seq, b)
 
@@ -70,7 +103,26 @@ def count_roots(p: Poly, a, b, seq: list[tuple[int, ...]] | None = None) -> int:
 def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tuple[Fraction, Fraction]]:
     """Disjoint intervals ``(lo, hi]``, each holding exactly one distinct real root of p in ``(a, b]``,
     ``hi - lo <= width``: splitting (`_split`) by exact Sturm counts until each interval holds one
-    root, then by the sign of the square-free part alone (`_narrow`)."""
+    root, then by the sign of the square-free part alone (`_narrow`).
+
+    Parameters
+    ----------
+    p : Poly
+        Exact, ascending.
+    a, b : Fraction
+        The interval (a, b].
+    width : Fraction
+        The widest interval returned.
+
+    Returns
+    -------
+    list of tuple of Fraction
+        The isolating intervals, ascending.
+
+    Raises
+    ------
+    Nothing.
+    """
     seq = sturm_sequence(p)
     out = []
     stack = [(Fraction(a), Fraction(b), count_roots(p, a, b, seq))]
@@ -148,7 +200,22 @@ def routh_first_column(p: Poly) -> list[Fraction] | None:
 
 def right_half_plane_roots(p: Poly) -> int | None:
     """Number of roots with positive real part by Routh's sign changes, or None where the
-    array has a zero in its first column (a root on the axis or a degenerate array)."""
+    array has a zero in its first column (a root on the axis or a degenerate array).
+
+    Parameters
+    ----------
+    p : Poly
+        Exact, ascending.
+
+    Returns
+    -------
+    int or None
+        The count.
+
+    Raises
+    ------
+    Nothing.
+    """
     column = routh_first_column(p)
     if column is None:
         return None
@@ -156,5 +223,20 @@ def right_half_plane_roots(p: Poly) -> int | None:
 
 
 def is_hurwitz(p: Poly) -> bool:
-    """Every root in the open left half plane, exactly: a full first column of one sign."""
+    """Every root in the open left half plane, exactly: a full first column of one sign.
+
+    Parameters
+    ----------
+    p : Poly
+        Exact, ascending.
+
+    Returns
+    -------
+    bool
+        The verdict.
+
+    Raises
+    ------
+    Nothing.
+    """
     return degree(p) >= 1 and right_half_plane_roots(p) == 0
