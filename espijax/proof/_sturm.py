@@ -117,7 +117,7 @@ def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tu
     Returns
     -------
     list of tuple of Fraction
-        The isolating intervals, ascending.
+        The isolating intervals, one per distinct root.
 
     Raises
     ------
