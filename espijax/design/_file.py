@@ -342,7 +342,27 @@ def _goal(doc: dict, where: str):
 
 
 def problem_from_dict(doc: dict, where: str = "problem") -> DesignProblem:
-    """A `DesignProblem` from the problem file's tables (module docstring); `ConfigError` names the key."""
+    """A `DesignProblem` from the problem file's tables (module docstring); `ConfigError` names the key.
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed tables: ``[plant]``, ``[[plant_set]]``, ``[[controller]]``, ``[params.NAME]``, ``[[goal]]``,
+        ``[tune]``, ``actuator``.
+    where : str
+        How errors name the file (default "problem").
+
+    Returns
+    -------
+    DesignProblem
+        The problem.
+
+    Raises
+    ------
+    ConfigError
+        An unknown or malformed key, named by its path (``pid.toml.goal[1].bound``); an `InputError` of the
+        problem's own checks.
+    """
     t = config_table(where, doc, ("plant", "plant_set", "controller", "params", "goal", "tune", "actuator"))
     if not isinstance(t.get("plant"), dict):
         raise ConfigError(f"{where}.plant: a [plant] table is needed")
@@ -379,7 +399,25 @@ def _named(parse, value, where: str):
 
 
 def tune_options(doc: dict, where: str = "problem") -> dict:
-    """The ``[tune]`` table's options for `espijax.tune` (defaults where absent)."""
+    """The ``[tune]`` table's options for `espijax.tune` (defaults where absent).
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed tables.
+    where : str
+        How errors name the file (default "problem").
+
+    Returns
+    -------
+    dict
+        ``starts``, ``steps``, ``seed``, ``learning_rate`` where given.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key, a value of the wrong kind.
+    """
     t = config_table(f"{where}.tune", doc.get("tune", {}), TUNE_KEYS)
     out = {k: config_number(f"{where}.tune.{k}", t[k], kind=int, positive=k != "seed") for k in TUNE_KEYS[:3] if k in t}
     if "learning_rate" in t:
@@ -388,6 +426,22 @@ def tune_options(doc: dict, where: str = "problem") -> dict:
 
 
 def read_problem(path: str) -> tuple[DesignProblem, dict]:
-    """``(problem, tables)`` of a problem file (TOML); the tables are what a result echoes."""
+    """``(problem, tables)`` of a problem file (TOML); the tables are what a result echoes.
+
+    Parameters
+    ----------
+    path : str
+        The TOML file.
+
+    Returns
+    -------
+    tuple of DesignProblem, dict
+        The problem and its tables.
+
+    Raises
+    ------
+    ConfigError
+        An unreadable or malformed file, or a table `problem_from_dict` refuses.
+    """
     doc = read_toml(path)
     return problem_from_dict(doc, path), doc

@@ -264,7 +264,17 @@ def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational
 
 class DesignCertificate(dict):
     """Exact figures of one point (a dict): ``stable``, ``objective`` (largest soft peak),
-    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ)."""
+    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ).
+
+    Parameters
+    ----------
+    mapping : dict
+        The figures, as a dict's constructor takes them.
+
+    Raises
+    ------
+    Nothing.
+    """
 
 
 def _raw_figures(problem: DesignProblem, theta: Array) -> dict:

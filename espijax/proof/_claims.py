@@ -92,7 +92,26 @@ def _band_word(inside: bool | None) -> str:
 
 
 def check_point(label: str, fields: dict, proof: PointProof) -> list[Verdict]:
-    """The verdicts on the claims in ``fields`` (a point of a result file) against ``proof``."""
+    """The verdicts on the claims in ``fields`` (a point of a result file) against ``proof``.
+
+    Parameters
+    ----------
+    label : str
+        The point's label.
+    fields : dict
+        The point's object in the document (its claims).
+    proof : PointProof
+        Its proof.
+
+    Returns
+    -------
+    list of Verdict
+        One per claim present.
+
+    Raises
+    ------
+    Nothing.
+    """
     out = []
     if isinstance(fields.get("stable"), bool):
         out.append(_verdict(label, "stable", fields["stable"], proof.stable, f"Routh–Hurwitz: {_stability(proof)}"))
@@ -149,6 +168,25 @@ def exact_stands(label: str, fields: dict, proof: PointProof) -> dict:
     figure is ``null`` and named in ``float64.unresolved`` with the reason, and the verdicts
     ``stable``, ``feasible`` (the grid band) and ``certified`` are the proof's. A point float64
     resolves, and the proof confirms, comes back unchanged.
+
+    Parameters
+    ----------
+    label : str
+        The point's label.
+    fields : dict
+        The evaluated point (JSON).
+    proof : PointProof
+        Its proof.
+
+    Returns
+    -------
+    dict
+        ``fields`` itself where nothing is unresolved or refuted, else a copy with those figures null, named
+        in ``float64.unresolved``, and the verdicts set from the proof.
+
+    Raises
+    ------
+    Nothing.
     """
     f64 = fields.get("float64") or {}
     unresolved = list(f64.get("unresolved") or [])
@@ -235,7 +273,24 @@ def _continuous_where(proof: PointProof) -> str:
 
 
 def proof_json(proof: PointProof) -> dict:
-    """The ``proof`` block of a point in a result file (floats by the JSON number policy)."""
+    """The ``proof`` block of a point in a result file (floats by the JSON number policy).
+
+    Parameters
+    ----------
+    proof : PointProof
+        The proof.
+
+    Returns
+    -------
+    dict
+        ``method``, ``stable``, ``stability``, ``hinf_enclosure``, ``hinf_upper_bound_proven``,
+        ``hinf_witness_frequency``, ``grid_band`` (inside, outside, undecided) with its first and worst point
+        outside, ``continuous_band`` and the rest of the block.
+
+    Raises
+    ------
+    Nothing.
+    """
     enc = proof.hinf
     grid = next((lp.grid_band for lp in proof.loops if lp.grid_band.first_outside), None)
     cont = next((lp.continuous_band for lp in proof.loops if lp.continuous_band.inside is False), None)
@@ -280,7 +335,22 @@ def _directed(x: float, digits: int, up: bool) -> str:
 
 
 def proof_line(proof: PointProof) -> str:
-    """The proof of a point in one line of text."""
+    """The proof of a point in one line of text.
+
+    Parameters
+    ----------
+    proof : PointProof
+        The proof.
+
+    Returns
+    -------
+    str
+        E.g. "stable, ‖·‖∞ ∈ [3.79025107252, 3.79025107289], grid band inside, continuous band outside (...)".
+
+    Raises
+    ------
+    Nothing.
+    """
     enc = proof.hinf
     stable = "stable" if proof.stable else "UNSTABLE"
     hinf = "‖·‖∞ = ∞ (unstable)" if enc is None else f"‖·‖∞ ∈ {_interval(enc.lo, enc.hi, 12, outward=True)}"

@@ -262,7 +262,20 @@ def _variant_result(r, path: str) -> None:
 
 def check_result(doc, verb: str) -> None:
     """`InputError` (the offending field's path) unless ``doc`` is a well-formed ``verb`` document:
-    "evaluate", "optimize" or "sweep" (``{"config": ..., "results": [...]}``)."""
+    "evaluate", "optimize" or "sweep" (``{"config": ..., "results": [...]}``).
+
+    Parameters
+    ----------
+    doc : object
+        The parsed JSON.
+    verb : str
+        "evaluate", "optimize" or "sweep".
+
+    Raises
+    ------
+    InputError
+        A field of the wrong type, NaN, a missing claim, named by its path (``variants[1].hinf``).
+    """
     _finite_everywhere(doc, "")
     _obj(doc, "")
     if verb == "evaluate":
