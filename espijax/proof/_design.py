@@ -158,7 +158,23 @@ def _faddeev_leverrier(A, B, C, D) -> tuple[list[list[Poly]], Poly]:
 
 def plant_polynomials(A, B, C, D) -> tuple[Poly, list[list[Poly]]]:
     """``(d_P, N)`` of a plant, exactly: ``d_P = det(sI - A)`` (monic, ascending) and
-    ``N = C adj(sI - A) B + D d_P`` (``N[i][j]`` ascending), from float matrices taken exactly."""
+    ``N = C adj(sI - A) B + D d_P`` (``N[i][j]`` ascending), from float matrices taken exactly.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        The plant's matrices (floats, taken exactly).
+
+    Returns
+    -------
+    tuple of Poly, list of list of Poly
+        (d_P, N).
+
+    Raises
+    ------
+    InputError
+        An entry that is not a finite number.
+    """
     mats = [_matrix(m, f"plant {k}") for m, k in zip((A, B, C, D), "ABCD", strict=True)]
     N, chi = _faddeev_leverrier(*mats)
     return chi, N
@@ -178,7 +194,25 @@ class ExactDesignLoop:
 
 
 def exact_design_loop(desc: dict, values: dict) -> ExactDesignLoop:
-    """The closed loop of a design description at parameter values (floats, taken exactly)."""
+    """The closed loop of a design description at parameter values (floats, taken exactly).
+
+    Parameters
+    ----------
+    desc : dict
+        The problem's plain description (`DesignProblem.description`; a result's echoed tables rebuild it).
+    values : dict
+        Parameter name -> float (taken as the binary rational it is).
+
+    Returns
+    -------
+    ExactDesignLoop
+        χ and every channel's numerator (Faddeev–LeVerrier over Q).
+
+    Raises
+    ------
+    InputError
+        A value that is not a finite number, an ill-posed loop (1 + D_K S D_yu = 0).
+    """
     params = {k: _exact(v, f"parameter {k}") for k, v in values.items()}
     N, chi = _faddeev_leverrier(*_assemble(desc, params))
     return ExactDesignLoop(N, chi, tuple(desc["inputs"]), tuple(desc["signals"]))
@@ -188,7 +222,25 @@ def exact_design_loop(desc: dict, values: dict) -> ExactDesignLoop:
 class GoalProof:
     """One goal: ``met`` True/False (proven either way) or None (undecided: ``detail``); ``provable``
     False for a goal this proof does not cover (pole damping), with the reason in ``detail``. A soft
-    goal is ``met`` where its enclosure is proven."""
+    goal is ``met`` where its enclosure is proven.
+
+    Parameters
+    ----------
+    name : str
+        The goal's name.
+    met : bool or None
+        As above.
+    detail : str
+        What was proven, or why not.
+    enclosure : tuple of float or None
+        A peak's [lo, hi] (None: not a peak).
+    provable : bool
+        Whether this proof covers the goal (default True).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     name: str
     met: bool | None
@@ -201,7 +253,19 @@ class GoalProof:
 class DesignProof:
     """The proof of one point: ``stable`` (proven either way) and each goal's `GoalProof`;
     ``proven`` is True only where stability and every provable goal are proven (``unproven`` lists
-    the goals this proof does not cover)."""
+    the goals this proof does not cover).
+
+    Parameters
+    ----------
+    stable : bool
+        Proven stability (either way).
+    goals : tuple of GoalProof
+        One per goal.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     stable: bool
     goals: tuple[GoalProof, ...]
@@ -291,6 +355,23 @@ def prove_design(desc: dict, values: dict) -> DesignProof:
     With a plant set (``desc["plants"]``) every plant is proven and each goal stands for all of
     them: met where it is proven on every plant, refuted where it is refuted on one (the detail
     names it), a peak's enclosure that of the worst plant, ``[max_p lo_p, max_p hi_p]``.
+
+    Parameters
+    ----------
+    desc : dict
+        The problem's plain description (`DesignProblem.description`; a result's echoed tables rebuild it).
+    values : dict
+        Parameter name -> float (taken as the binary rational it is).
+
+    Returns
+    -------
+    DesignProof
+        ``stable``, each goal's `GoalProof`, ``proven`` and ``unproven``.
+
+    Raises
+    ------
+    InputError
+        A value that is not a finite number, an ill-posed loop, an unknown goal kind.
     """
     plants = [desc["plant"], *desc.get("plants", [])]
     proofs = [_prove_plant(dict(desc, plant=p), values) for p in plants]

@@ -21,7 +21,27 @@ from ._schema import check_result
 class ResultPoint(NamedTuple):
     """A reported point: ``fields`` is the point's own object in the document (its claims; a
     ``proof`` block is written into it), ``implied`` the claims its place makes (a distinct
-    optimum is certified)."""
+    optimum is certified).
+
+    Parameters
+    ----------
+    label : str
+        The point's label (``ESπ2 optimum``).
+    variant : int
+        The ESπ variant.
+    params : dict
+        Its physical parameters.
+    fields : dict
+        Its object in the document.
+    problem : ExactProblem
+        Its problem, exactly.
+    implied : dict
+        The claims its place makes.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     label: str
     variant: int

@@ -43,7 +43,21 @@ S = (Fraction(0), Fraction(1))  # the polynomial s
 
 
 class ExactLoop(NamedTuple):
-    """One closed loop, exactly: χ in s; ``σ̄² = f/g`` and ``|Z/Z_V|² = n/d`` in x = ω²."""
+    """One closed loop, exactly: χ in s; ``σ̄² = f/g`` and ``|Z/Z_V|² = n/d`` in x = ω².
+
+    Parameters
+    ----------
+    characteristic : Poly
+        χ, ascending in s.
+    objective : tuple of Poly
+        (f, g) of σ̄² in x = ω².
+    band : tuple of Poly
+        (n, d) of |Z/Z_V|² in x.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     characteristic: Poly
     objective: tuple[Poly, Poly]
@@ -117,7 +131,30 @@ def _weighted_sum(terms: list[tuple[int, RF]], weight) -> tuple[Poly, Poly]:
 
 
 def exact_siso_loop(variant: int, c: dict, plant, ref, weight) -> ExactLoop:
-    """The SISO loop of ESπ``variant`` (module docstring), exactly."""
+    """The SISO loop of ESπ``variant`` (module docstring), exactly.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : dict
+        The exact controller (`exact_controller`).
+    plant : tuple of Fraction
+        (M, B, K, dK, dtheta, dq).
+    ref : tuple of Fraction
+        (K_V, ζ).
+    weight : tuple of Fraction
+        (K_N, ω_c).
+
+    Returns
+    -------
+    ExactLoop
+        χ, the objective and the band ratio, exactly.
+
+    Raises
+    ------
+    Nothing.
+    """
     M, B, K = plant[:3]  # the law (3.19) reads M, B, K: the dampers are the plant's
     Deta = c["Deta"]
     K1, K2, d2 = _table_3_3(variant, c)
@@ -264,7 +301,32 @@ def determinant(matrix: list[list[Poly]]) -> Poly:
 
 def exact_miso_loop(variant: int, c: dict, plant, ref, weight, sensors: dict) -> ExactLoop:
     """The MISO loop of ESπ``variant`` with ``sensors`` (keys observer_gain, derivative_corner,
-    velocity_corner; None for a torque sensor or an ideal derivative), exactly."""
+    velocity_corner; None for a torque sensor or an ideal derivative), exactly.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : dict
+        The exact controller (`exact_controller`).
+    plant : tuple of Fraction
+        (M, B, K, dK, dtheta, dq).
+    ref : tuple of Fraction
+        (K_V, ζ).
+    weight : tuple of Fraction
+        (K_N, ω_c).
+    sensors : dict
+        As above (exact values or None).
+
+    Returns
+    -------
+    ExactLoop
+        χ, the MISO objective and the band ratio, exactly.
+
+    Raises
+    ------
+    Nothing.
+    """
     rows = [_cleared(r) for r in _miso_rows(variant, c, plant, sensors)]
     A = [[row.get(x, ()) for x in UNKNOWNS] for row in rows]
     E = [[scale(-1, row.get(w, ())) for w in INPUTS] for row in rows]  # A x = E w

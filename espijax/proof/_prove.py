@@ -115,7 +115,23 @@ def _positive(name: str, x) -> Fraction:
 
 @dataclass(frozen=True)
 class LoopProof:
-    """The proofs on one plant."""
+    """The proofs on one plant.
+
+    Parameters
+    ----------
+    stability : StabilityProof
+        The stability proof.
+    hinf : Enclosure or None
+        The objective's enclosure (None: unstable).
+    grid_band : GridBandProof
+        The band on the grid.
+    continuous_band : ContinuousBandProof
+        The band on [0.1, 1000] rad/s.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     stability: StabilityProof
     hinf: Enclosure | None  # None where the loop is unstable (then ‖·‖∞ is taken as ∞)
