@@ -44,7 +44,29 @@ class EspiBlock(Block):
     with an observer (``observer_gain`` K_O [1/s]), or (q, θ, q̈_meas) with an accelerometer
     (``accelerometer=True``: ``τ̂ = M q̈_meas - K (θ_n - q_n)``, the estimate Chapter 5 proposes);
     ``velocity_corner`` ω_v and ``derivative_corner`` ω_f [rad/s]; ``model`` (M, B, K) the
-    controller's joint model [kg m², kg m², N m/rad]."""
+    controller's joint model [kg m², kg m², N m/rad].
+
+    Parameters
+    ----------
+    variant : int
+        0..4.
+    velocity_corner : float
+        ω_v [rad/s].
+    derivative_corner : float or None
+        ω_f [rad/s] (ESπ0; None: none).
+    observer_gain : float or None
+        K_O [1/s] (None: a torque sensor or the accelerometer).
+    model : tuple of float
+        (M, B, K) (default the thesis's).
+    accelerometer : bool
+        Estimate τ_ext from q̈_meas (default False).
+
+    Raises
+    ------
+    InputError
+        A variant outside 0..4, a value that is not positive and finite, no velocity corner (an ideal
+        derivative makes the law improper), ESπ0 without ω_f, an observer together with the accelerometer.
+    """
 
     def __init__(
         self,

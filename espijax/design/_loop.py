@@ -43,7 +43,23 @@ __all__ = ["DesignLoop", "LoopStructure", "PlantPolynomials", "interconnect", "l
 
 class LoopStructure(NamedTuple):
     """The static structure of a loop: the names of its exogenous inputs and signals, the plant's
-    actuator and the measured outputs, in the order of `DesignLoop`'s channels."""
+    actuator and the measured outputs, in the order of `DesignLoop`'s channels.
+
+    Parameters
+    ----------
+    inputs, signals : tuple of str
+        The exogenous inputs and the signals.
+    actuator : str
+        The plant input the controller drives.
+    measured : tuple of str
+        The measured outputs.
+    order : int
+        The loop's order bound.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     inputs: tuple[str, ...]
     signals: tuple[str, ...]
@@ -56,7 +72,29 @@ def loop_structure(
     plant: LTI, controller: tuple[Feedback, ...], actuator: str = "u", plant_order: int | None = None
 ) -> LoopStructure:
     """The names of a loop's channels (module docstring); `InputError` for an unknown signal name.
-    ``plant_order``: the largest order of a plant set (default the plant's)."""
+    ``plant_order``: the largest order of a plant set (default the plant's).
+
+    Parameters
+    ----------
+    plant : LTI
+        The plant.
+    controller : tuple of Feedback
+        The blocks.
+    actuator : str
+        The plant input driven (default "u").
+    plant_order : int or None
+        The largest order of a plant set (None: the plant's).
+
+    Returns
+    -------
+    LoopStructure
+        The names.
+
+    Raises
+    ------
+    InputError
+        An unknown actuator or measured signal.
+    """
     plant.input_index(actuator)
     measured = []
     for f in controller:
@@ -78,7 +116,21 @@ def loop_structure(
 class PlantPolynomials(NamedTuple):
     """The plant's polynomials (float64, ascending, length n + 1): ``d_P``, ``N_zw`` (outputs,
     disturbances), ``N_zu`` (outputs,), ``N_jw`` and ``N_ju`` of the measured outputs, and
-    ``Δ`` (outputs, measured, disturbances), each rounded once from its exact value."""
+    ``Δ`` (outputs, measured, disturbances), each rounded once from its exact value.
+
+    Parameters
+    ----------
+    d : numpy.ndarray
+        d_P.
+    N_w, N_u, M_w, M_u : numpy.ndarray
+        The output and measured-output numerators from the disturbances and the actuator.
+    minors : numpy.ndarray
+        Δ.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     d: np.ndarray
     N_w: np.ndarray
@@ -96,7 +148,26 @@ def _floats(p, length: int) -> np.ndarray:
 
 def plant_data(plant: LTI, structure: LoopStructure, length: int | None = None) -> PlantPolynomials:
     """`PlantPolynomials` of a plant for a loop structure, from the exact polynomials, padded to
-    ``length`` (default the plant's order + 1; a plant set pads to its largest)."""
+    ``length`` (default the plant's order + 1; a plant set pads to its largest).
+
+    Parameters
+    ----------
+    plant : LTI
+        The plant.
+    structure : LoopStructure
+        The loop's structure.
+    length : int or None
+        The padded length (None: the plant's order + 1).
+
+    Returns
+    -------
+    PlantPolynomials
+        float64, ascending.
+
+    Raises
+    ------
+    Nothing.
+    """
     d, N = plant_polynomials(plant.A.tolist(), plant.B.tolist(), plant.C.tolist(), plant.D.tolist())
     L = plant.order + 1 if length is None else length
     iu = plant.input_index(structure.actuator)
@@ -131,7 +202,19 @@ def check_channel(structure: LoopStructure, inp: str, sig: str) -> None:
 
 class DesignLoop(NamedTuple):
     """All channels of one closed loop: ``numerators`` (signals, inputs, L) and the characteristic
-    polynomial ``chi`` (L,), ascending in s, L = the loop's order + 1."""
+    polynomial ``chi`` (L,), ascending in s, L = the loop's order + 1.
+
+    Parameters
+    ----------
+    numerators : array (signals, inputs, L)
+        Every channel's numerator over χ.
+    chi : array (L,)
+        The characteristic polynomial.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     numerators: Array
     chi: Array
@@ -151,7 +234,28 @@ def _ascending(coeffs, length: int) -> Array:
 
 
 def controller_polynomials(controller: tuple[Feedback, ...], params: dict, measured: tuple[str, ...], length: int):
-    """``(d_K, k (measured, L), k_r)``: the controller over its common denominator (module docstring)."""
+    """``(d_K, k (measured, L), k_r)``: the controller over its common denominator (module docstring).
+
+    Parameters
+    ----------
+    controller : tuple of Feedback
+        The blocks.
+    params : dict
+        Parameter values (may be traced).
+    measured : tuple of str
+        The measured outputs, in the loop's order.
+    length : int
+        The padded length L.
+
+    Returns
+    -------
+    tuple
+        (d_K (L,), k (measured, L), k_r (L,)), ascending.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     rows = [f.block.row(params) for f in controller]
     dens = [_ascending(d, length) for _, d in rows]
     d_K = poly.mul_all(*dens, length=length) if dens else poly.pad(jnp.ones(1), length)
@@ -171,7 +275,28 @@ def controller_polynomials(controller: tuple[Feedback, ...], params: dict, measu
 
 
 def interconnect(plant: PlantPolynomials, controller: tuple[Feedback, ...], params: dict, structure: LoopStructure):
-    """Every channel of the closed loop over χ (module docstring); params may be traced."""
+    """Every channel of the closed loop over χ (module docstring); params may be traced.
+
+    Parameters
+    ----------
+    plant : PlantPolynomials
+        The plant's polynomials.
+    controller : tuple of Feedback
+        The blocks.
+    params : dict
+        Parameter values (may be traced).
+    structure : LoopStructure
+        The channels' names and order.
+
+    Returns
+    -------
+    DesignLoop
+        Every channel over χ.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     L = structure.order + 1
     pad = lambda x: poly.pad(jnp.asarray(x), L)  # noqa: E731
     mul = lambda a, b: poly.mul(a, b, L)  # noqa: E731

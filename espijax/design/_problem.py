@@ -210,7 +210,27 @@ def _goal_description(g) -> dict:
 
 def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = False) -> DesignLoop:
     """The closed loop at decision vector z (traced or not), or at parameter values by name: on the
-    plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P)."""
+    plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : array or mapping
+        The decision vector (in `DesignProblem.free`'s order) or parameter values by name.
+    every_plant : bool
+        Stack over the plant set (default False).
+
+    Returns
+    -------
+    DesignLoop
+        The loop.
+
+    Raises
+    ------
+    InputError
+        Concrete values by name: unknown, missing or out-of-domain names.
+    """
     if isinstance(z, Mapping) or outside_trace(z):  # concrete: one compiled program per problem
         theta = problem.theta(z) if isinstance(z, Mapping) else {k: float(v) for k, v in problem.values(z).items()}
         vec = np.array([theta[p.name] for p in problem.params], dtype=np.float64)
@@ -240,7 +260,26 @@ def plant_loops(problem: DesignProblem, theta: dict) -> DesignLoop:
 
 
 def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Rational:
-    """The weighted stack ``[W_1 T_1, ...]`` over one denominator ``χ Π den(W_i)``: num (k, L), den (L,)."""
+    """The weighted stack ``[W_1 T_1, ...]`` over one denominator ``χ Π den(W_i)``: num (k, L), den (L,).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    loop : DesignLoop
+        Its closed loop (`design_loop`).
+    goal : PeakGain
+        The peak goal.
+
+    Returns
+    -------
+    Rational
+        The weighted row.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     chans = [loop.channel(problem.structure, i, s) for i, s in goal.channels]
     dens = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[1]) for w in goal.weights]
     nums = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[0]) for w in goal.weights]
@@ -254,7 +293,26 @@ def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Ration
 
 
 def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational:
-    """``T/T_ref`` (or ``T_ref/T`` with ``inverse``) as one ratio of polynomials."""
+    """``T/T_ref`` (or ``T_ref/T`` with ``inverse``) as one ratio of polynomials.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    loop : DesignLoop
+        Its closed loop (`design_loop`).
+    goal : Band
+        The band goal.
+
+    Returns
+    -------
+    Rational
+        The ratio.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     ch = loop.channel(problem.structure, *goal.channel)
     rn, rd = (jnp.asarray(x) for x in goal.reference.ascending)
     L = ch.num.shape[-1] + max(rn.shape[0], rd.shape[0]) - 1

@@ -91,7 +91,34 @@ def design_surrogate(
     problem: DesignProblem, z: Array, grid=DESIGN_GRID, tau=0.02, tau_c=0.2, rho=10.0, delta=0.02, beta=1e-4
 ) -> Array:
     """The penalised smooth surrogate of z (module docstring); scalar, differentiable. With a plant
-    set every soft-max runs over all (plant, ω) pairs and the barrier is summed over the plants."""
+    set every soft-max runs over all (plant, ω) pairs and the barrier is summed over the plants.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : array
+        The decision vector.
+    grid : numpy.ndarray
+        The soft maxima's frequencies [rad/s] (default `DESIGN_GRID`).
+    tau, tau_c : float
+        The soft-max temperatures of peaks and bands (default 0.02, 0.2).
+    rho : float
+        The penalty weight (default 10).
+    delta : float
+        The safety offset of hard goals (default 0.02).
+    beta : float
+        The Routh barrier weight (default 1e-4).
+
+    Returns
+    -------
+    array
+        The surrogate (scalar).
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     loops = design_loop(problem, z, every_plant=True)
     omega = jnp.asarray(grid)
     omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
