@@ -35,7 +35,22 @@ def physical(z: jax.Array, fitted: jax.Array, fixed: jax.Array, logged: jax.Arra
 
 
 def plant_state_space(p: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``(A, b)``, (4, 4) and (4,), for the six parameters ``p = (M, B, K, dK, dθ, dq)`` (module docstring)."""
+    """``(A, b)``, (4, 4) and (4,), for the six parameters ``p = (M, B, K, dK, dθ, dq)`` (module docstring).
+
+    Parameters
+    ----------
+    p : jax.Array (6,)
+        (M, B, K, dK, dθ, dq) [SI units].
+
+    Returns
+    -------
+    tuple of jax.Array
+        (A (4, 4), b (4,)): the states (q, q̇, θ, θ̇), the input u.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     M, B, K, dK, dth, dq = (p[i] for i in range(6))
     zero, one = jnp.zeros_like(M), jnp.ones_like(M)
     A = jnp.stack(
@@ -60,6 +75,20 @@ def expm_small(x: jax.Array) -> jax.Array:
     Small to compile (one Horner loop and one squaring loop), where ``jax.scipy.linalg.expm``'s
     Padé branches make the fits' programs several times larger; accurate to the rounding of the
     squarings for the plant's block matrices (tested against scipy's expm).
+
+    Parameters
+    ----------
+    x : jax.Array (n, n)
+        The matrix.
+
+    Returns
+    -------
+    jax.Array (n, n)
+        e^X (NaN for a non-finite X).
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
     """
     norm = jnp.max(jnp.sum(jnp.abs(x), axis=0))
     # at most 64 squarings, none for a non-finite X (whose e^X is NaN anyway): a NaN cast to an
@@ -81,7 +110,24 @@ def discretise(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array
 
 
 def plant_responses(p: jax.Array, omega: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``(q/u, θ/u)`` (N,) at s = jω, ω (N,) (module docstring)."""
+    """``(q/u, θ/u)`` (N,) at s = jω, ω (N,) (module docstring).
+
+    Parameters
+    ----------
+    p : jax.Array (6,)
+        (M, B, K, dK, dθ, dq) [SI units].
+    omega : jax.Array (N,)
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    tuple of jax.Array
+        (q/u, θ/u), complex (N,) [rad/(N m)].
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     M, B, K, dK, dth, dq = (p[i] for i in range(6))
     s = 1j * omega
     k = K + dK * s
@@ -151,6 +197,26 @@ def sampled_plant_responses(
 
     What H1 estimates from a sampled time series: the continuous model would be off by the
     hold's half-sample delay and more near the Nyquist frequency.
+
+    Parameters
+    ----------
+    p : jax.Array (6,)
+        (M, B, K, dK, dθ, dq) [SI units].
+    omega : jax.Array (N,)
+        Frequencies [rad/s], below π/T.
+    period : jax.Array
+        The sample period T [s].
+    hold : str
+        "zoh" (default) or "foh".
+
+    Returns
+    -------
+    tuple of jax.Array
+        (q_n/u_n, θ_n/u_n), complex (N,).
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
     """
     if hold not in ("zoh", "foh"):
         raise ValueError(f"hold must be 'zoh' or 'foh', got {hold!r}")

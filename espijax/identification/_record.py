@@ -47,7 +47,27 @@ ITERATIONS = 200
 
 class RecordSpectra(NamedTuple):
     """The record's DFT over the bins fitted: ``omega`` (N,) [rad/s], ``u`` (N,), ``y`` (2, N)
-    (q, θ; zeros where not measured), ``present`` (2,), the sample ``period`` [s] and the hold."""
+    (q, θ; zeros where not measured), ``present`` (2,), the sample ``period`` [s] and the hold.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray (N,)
+        The bins [rad/s].
+    u : numpy.ndarray (N,)
+        The input's DFT.
+    y : numpy.ndarray (2, N)
+        The outputs' DFTs.
+    present : numpy.ndarray (2,)
+        Which outputs were measured.
+    period : float
+        The sample period [s].
+    hold : str
+        The hold.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     omega: np.ndarray
     u: np.ndarray
@@ -61,7 +81,29 @@ class RecordFit(NamedTuple):
     """The record fit's plant ``params`` (6,), standard errors ``stderr`` (6,; 0 where not fitted),
     its cost ‖r‖², the real residuals n, the bins, the plant's ``responses`` (2, M) of q and θ at
     the frequencies asked for, each output's residual RMS ``sigma`` (2,; the noise estimate σ̂_y,
-    per real part of a bin, 0 where not measured) and the ``score`` ``Σ_y n_y log σ̂_y²``."""
+    per real part of a bin, 0 where not measured) and the ``score`` ``Σ_y n_y log σ̂_y²``.
+
+    Parameters
+    ----------
+    params, stderr : numpy.ndarray (6,)
+        The plant and its standard errors.
+    cost : float
+        ‖r‖².
+    residuals : int
+        Real residuals n.
+    bins : int
+        Bins fitted.
+    responses : numpy.ndarray (2, M)
+        The fitted plant's q/u, θ/u.
+    sigma : numpy.ndarray (2,)
+        Each output's σ̂_y.
+    score : float
+        Σ_y n_y log σ̂_y² (lower is better).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     params: np.ndarray
     stderr: np.ndarray
@@ -75,7 +117,24 @@ class RecordFit(NamedTuple):
 
 def record_spectra(series: TimeSeries, hold: str) -> RecordSpectra:
     """The DFT of the whole record over the bins 1 … k_max with ``ω_k ≤ series.max_frequency``, for
-    the record's ``hold`` (one of `HOLDS`)."""
+    the record's ``hold`` (one of `HOLDS`).
+
+    Parameters
+    ----------
+    series : TimeSeries
+        The record.
+    hold : str
+        "zoh", "foh" or "none".
+
+    Returns
+    -------
+    RecordSpectra
+        The DFT over the bins.
+
+    Raises
+    ------
+    Nothing: the series was checked when it was read.
+    """
     n = series.u.size
     omega = 2.0 * np.pi * np.fft.rfftfreq(n, 1.0 / series.rate)
     keep = (omega > 0) & (omega <= series.max_frequency)
@@ -140,7 +199,30 @@ def fit_record(
 ) -> RecordFit:
     """The record fit (module docstring) from the start plants ``starts`` (S, 6); ``fitted`` (6,) bool,
     ``fixed`` (6,) the values of the others; the fitted plant's responses are given at ``model_omega``
-    (M,) [rad/s] (default: the record's bins)."""
+    (M,) [rad/s] (default: the record's bins).
+
+    Parameters
+    ----------
+    spectra : RecordSpectra
+        The record's DFT (`record_spectra`).
+    starts : numpy.ndarray (S, 6)
+        The start plants.
+    fitted : numpy.ndarray (6,) of bool
+        Which parameters are fitted.
+    fixed : numpy.ndarray (6,)
+        The others' values.
+    model_omega : numpy.ndarray or None
+        Where the fitted plant's responses are given [rad/s] (None: the bins).
+
+    Returns
+    -------
+    RecordFit
+        The best start's fit.
+
+    Raises
+    ------
+    Nothing.
+    """
     logged = np.arange(6) < 3
     masks = tuple(jnp.asarray(a) for a in (fitted, fixed, logged))
     data = (*(jnp.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
