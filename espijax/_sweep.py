@@ -98,7 +98,39 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A parsed, validated sweep config (module docstring); ``plants`` is a `Plant` set or None."""
+    """A parsed, validated sweep config (module docstring); ``plants`` is a `Plant` set or None.
+
+    Parameters
+    ----------
+    variants : tuple of int
+        1..4, each once.
+    starts : int
+        Starts per variant.
+    batch_starts : int
+        Starts per batch (a divisor of ``starts``).
+    seed : int
+        The seed.
+    free : bool
+        The free parameter set.
+    band : float
+        The band [dB].
+    plant : Plant
+        The design plant.
+    ref : Reference
+        The ESπV reference.
+    weight : Weight
+        The noise weight.
+    box : dict
+        Overrides of the start box.
+    optimizer : OptimizeConfig
+        The surrogate stage's settings.
+    plants : Plant or None
+        The plant set.
+
+    Raises
+    ------
+    Nothing on construction; `parse_config` checks.
+    """
 
     variants: tuple[int, ...]
     starts: int
@@ -176,7 +208,26 @@ def _optimizer(table, free: bool) -> OptimizeConfig:
 
 
 def parse_config(data: dict, where: str = "config") -> SweepConfig:
-    """`SweepConfig` from a parsed TOML document; `ConfigError` names the bad key."""
+    """`SweepConfig` from a parsed TOML document; `ConfigError` names the bad key.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    where : str
+        How errors name it (default "config").
+
+    Returns
+    -------
+    SweepConfig
+        The config.
+
+    Raises
+    ------
+    ConfigError
+        A missing or bad key: variants, box, optimizer, starts not a multiple of batch_starts or past
+        `MAX_BATCHES` batches, a seed past 2⁶³ − 1, an unknown param_set, a bad plant or plant set.
+    """
     config_table(where, data, sorted(_TOP_KEYS))
     for key in ("variants", "starts"):
         if key not in data:
@@ -234,7 +285,23 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
 
 
 def load_config(path: str) -> SweepConfig:
-    """`parse_config` of a TOML file; `ConfigError` names the file and the key."""
+    """`parse_config` of a TOML file; `ConfigError` names the file and the key.
+
+    Parameters
+    ----------
+    path : str
+        The TOML file.
+
+    Returns
+    -------
+    SweepConfig
+        The config.
+
+    Raises
+    ------
+    ConfigError
+        An unreadable file or a bad key, naming the file.
+    """
     data = read_toml(path)
     try:
         return parse_config(data)
@@ -298,6 +365,20 @@ def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
 
     A last line without its newline (a kill mid-write) or one that does not
     parse is not complete; everything after the first such line is dropped.
+
+    Parameters
+    ----------
+    path : Path
+        ``records.jsonl``.
+
+    Returns
+    -------
+    tuple of dict, int
+        Batch index -> `Candidates`, and the byte length of the complete lines.
+
+    Raises
+    ------
+    Nothing: an incomplete or unparsable tail is dropped.
     """
     records: dict[int, Candidates] = {}
     good = 0
@@ -318,6 +399,24 @@ def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
 
 @dataclasses.dataclass
 class SweepOutcome:
+    """What a sweep ends with.
+
+    Parameters
+    ----------
+    results : list of VariantResult
+        One per variant, as `espijax.optimize` returns them.
+    batches_run : int
+        Batches run by this invocation.
+    batches_resumed : int
+        Batches found complete on disk.
+    seconds : float
+        Wall time [s].
+
+    Raises
+    ------
+    Nothing.
+    """
+
     results: list[VariantResult]
     batches_run: int  # by this invocation
     batches_resumed: int  # found complete on disk
@@ -362,6 +461,27 @@ def run_sweep(
 
     ``devices`` (default: every JAX device, all hosts under `jax.distributed`)
     share each batch along its start axis. Only process 0 writes files.
+
+    Parameters
+    ----------
+    cfg : SweepConfig
+        The config.
+    out : Path
+        The folder: manifest.json, records.jsonl, results.json.
+    devices : sequence of jax.Device or None
+        The devices (None: all).
+    progress : callable or None
+        Called with one line per batch.
+
+    Returns
+    -------
+    SweepOutcome
+        The results and the batch counts.
+
+    Raises
+    ------
+    ConfigError
+        A folder holding another config's manifest, or a file there that is not a sweep manifest.
     """
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
@@ -406,7 +526,22 @@ def run_sweep(
 
 
 def init_distributed(coordinator: str | None, num_processes: int | None, process_id: int | None) -> None:
-    """`jax.distributed.initialize` for a multi-host sweep (all three given), else nothing."""
+    """`jax.distributed.initialize` for a multi-host sweep (all three given), else nothing.
+
+    Parameters
+    ----------
+    coordinator : str or None
+        HOST:PORT of process 0.
+    num_processes : int or None
+        The process count.
+    process_id : int or None
+        This process's index.
+
+    Raises
+    ------
+    ConfigError
+        Some of the three given but not all.
+    """
     given = [x is not None for x in (coordinator, num_processes, process_id)]
     if not any(given):
         return
