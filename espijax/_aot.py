@@ -69,12 +69,32 @@ _CACHE_DIR: list[str | None] = [os.environ.get("ESPIJAX_CACHE")]
 
 
 def set_kernel_cache_dir(path: str | os.PathLike | None) -> None:
-    """Write and read kernel artefacts under ``path/aot`` (None: no artefacts, plain jit)."""
+    """Write and read kernel artefacts under ``path/aot`` (None: no artefacts, plain jit).
+
+    Parameters
+    ----------
+    path : str or os.PathLike or None
+        The cache folder.
+
+    Raises
+    ------
+    Nothing: the path is only recorded here.
+    """
     _CACHE_DIR[0] = None if path is None else os.fspath(path)
 
 
 def kernel_cache_dir() -> Path | None:
-    """The artefact folder (``<cache>/aot``), or None when artefacts are off."""
+    """The artefact folder (``<cache>/aot``), or None when artefacts are off.
+
+    Returns
+    -------
+    pathlib.Path or None
+        The folder.
+
+    Raises
+    ------
+    Nothing.
+    """
     return None if _CACHE_DIR[0] is None else Path(_CACHE_DIR[0]) / "aot"
 
 
@@ -127,7 +147,17 @@ def _constants_digest() -> str:
 
 
 def environment_key() -> dict:
-    """What every artefact depends on beyond its own signature."""
+    """What every artefact depends on beyond its own signature.
+
+    Returns
+    -------
+    dict
+        The espijax version, source and constants digests, jax and jaxlib versions, the backend and x64.
+
+    Raises
+    ------
+    Nothing.
+    """
     return {
         "espijax": __version__,
         "source": _source_digest(),
@@ -141,7 +171,22 @@ def environment_key() -> dict:
 
 def spec(x) -> jax.ShapeDtypeStruct:
     """The shape, dtype and weak type of array ``x`` (or of a `jax.ShapeDtypeStruct`): what a
-    kernel's signature sees of an argument, for `Kernel.prefetch`."""
+    kernel's signature sees of an argument, for `Kernel.prefetch`.
+
+    Parameters
+    ----------
+    x : array or jax.ShapeDtypeStruct
+        The argument.
+
+    Returns
+    -------
+    jax.ShapeDtypeStruct
+        Its shape, dtype and weak type.
+
+    Raises
+    ------
+    Nothing.
+    """
     if isinstance(x, jax.ShapeDtypeStruct):
         return x
     aval = jax.typeof(x)
@@ -160,14 +205,44 @@ def _strong(x):
 
 def outside_trace(*trees) -> bool:
     """True when called outside any trace with no tracer among the leaves of ``trees``: a call
-    whose arguments are all concrete, so its shapes and dtypes may be chosen (bucketed) freely."""
+    whose arguments are all concrete, so its shapes and dtypes may be chosen (bucketed) freely.
+
+    Parameters
+    ----------
+    *trees : pytree
+        The arguments.
+
+    Returns
+    -------
+    bool
+        As above.
+
+    Raises
+    ------
+    Nothing.
+    """
     return _trace_state_clean() and not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
 
 
 def strong_jit(fun: Callable) -> Callable:
     """``jax.jit(fun)`` whose calls see every concrete argument strongly typed (`_strong`), so a
     Python number, a numpy scalar and a 0-d array of one dtype share one compilation (under plain
-    jit each is its own signature). Inside a trace it is ``fun`` inlined, like any jit."""
+    jit each is its own signature). Inside a trace it is ``fun`` inlined, like any jit.
+
+    Parameters
+    ----------
+    fun : callable
+        The function.
+
+    Returns
+    -------
+    callable
+        The jitted function.
+
+    Raises
+    ------
+    Nothing.
+    """
     jitted = jax.jit(fun)
 
     @functools.wraps(fun)
@@ -288,7 +363,23 @@ def _supported_names(items: tuple) -> frozenset:
 
 
 class Kernel:
-    """A jitted function whose compiled form is shared between processes (module docstring)."""
+    """A jitted function whose compiled form is shared between processes (module docstring).
+
+    Parameters
+    ----------
+    fun : callable
+        The function (traceable).
+    static_argnums : tuple of int
+        Its static arguments, as for ``jax.jit``.
+    name : str
+        The artefact's name.
+    cpu_options : dict or None
+        XLA options on top of `CPU_COMPILER_OPTIONS` (None: none).
+
+    Raises
+    ------
+    Nothing on construction; a call raises what ``fun`` raises.
+    """
 
     def __init__(self, fun: Callable, static_argnums: tuple[int, ...], name: str, cpu_options: dict | None = None):
         self.fun = fun
@@ -470,7 +561,28 @@ def kernel(
     cpu_options: dict | None = None,
 ):
     """Decorator: ``fun`` as a `Kernel` (``jax.jit`` with artefacts shared between processes);
-    ``cpu_options`` are XLA options on top of `CPU_COMPILER_OPTIONS` for the CPU backend."""
+    ``cpu_options`` are XLA options on top of `CPU_COMPILER_OPTIONS` for the CPU backend.
+
+    Parameters
+    ----------
+    fun : callable or None
+        The function (None: the decorator with these options).
+    static_argnums : tuple of int
+        As for ``jax.jit`` (default ()).
+    name : str or None
+        The artefact's name (None: ``fun``'s qualified name).
+    cpu_options : dict or None
+        As above.
+
+    Returns
+    -------
+    Kernel or callable
+        The kernel, or a decorator making one.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     def wrap(f):
         name_ = name or f"{f.__module__}.{f.__qualname__}".replace("<", "").replace(">", "")
