@@ -35,8 +35,8 @@ terms:
   w_N        the noise weight KN/(s+wc)³ on the sensor noise N; the objective is ‖[w_N N, D]‖∞,
              the peak over ω of weighted noise and disturbance D to the motor torque
   thesis/free parameter set
-             thesis: tune X (ESπ1/2) or K_m (ESπ3/4) and m/M, the dampings and K_q by the thesis's
-             rules (3.26), (3.27); free: tune K_q, K_m, D_q, D_η, m directly
+             thesis: tune X (ESπ1/2) or K_m (ESπ3/4) and m/M, the rest by the thesis's rules
+             (3.26)-(3.31); free: tune K_q, K_m, D_q, D_η, m directly
   siso/miso  noise models: the thesis's SISO loop (3.19), or the implementation's MISO loop with
              q and θ measured separately, filtered derivatives and a torque sensor or observer
   K_O        the gain [1/s] of the momentum observer that estimates τ_ext (default: a torque sensor)

@@ -350,7 +350,7 @@ def add_noise_options(p: argparse.ArgumentParser, sampled: bool = False) -> None
         "--observer-gain",
         type=float,
         metavar="K_O",
-        help=f"{where}gain K_O [1/s] of the momentum observer that estimates τ_ext from q, θ and u "
+        help=f"{where}gain K_O [1/s] of the momentum observer that estimates τ_ext from q and θ "
         "(default: none, a torque sensor measures τ_ext)",
     )
     p.add_argument(
