@@ -159,6 +159,21 @@ def test_from_takes_the_point_and_the_problem_bit_for_bit(tmp_path):
         assert plant._asdict() == PLANT and (ref.Kv, ref.zeta, weight.KN, weight.wc, band) == (200, 0.7, 150, 100, 6)
 
 
+def test_from_a_free_set_result_takes_the_elements_its_variant_uses(tmp_path):
+    folder = _result(tmp_path, param_set="free")
+    doc = json.loads((folder / "result.json").read_text())
+    doc["variants"][0] = {
+        "variant": 1,
+        "certified": True,
+        "params": {"Kq": X, "Km": MM, "Dq": 3.0, "Deta": 4.0, "m": None},
+    }
+    (folder / "result.json").write_text(json.dumps(doc))
+    args = _args("export", "--from", folder, "--variant", "1")
+    apply_from(args, sampled=True)
+    assert args.params == "free" and args.param == [f"Kq={X!r}", f"Km={MM!r}", "Dq=3.0", "Deta=4.0"]
+    assert opt.one_controller(args).controller.Kq == X
+
+
 def test_from_a_miso_result_takes_its_sensors(tmp_path):
     sensors = {"observer_gain": 80.0, "derivative_corner": None, "velocity_corner": 250.0}
     folder = _result(tmp_path, noise_model="miso", sensors=sensors)

@@ -115,6 +115,8 @@ def _param_texts(v: int, params: dict, param_set: str, path: str) -> list[str]:
     """``NAME=VALUE`` of the point's parameter set, each value its shortest round-trip repr."""
     names = THESIS_NAMES[v] if param_set == "thesis" else FREE_NAMES
     keys = {n: ("m/M" if n == "m" and param_set == "thesis" else n) for n in names}
+    if param_set == "free":  # an element the variant does not use is null (Km of ESπ0, m of ESπ1/3)
+        keys = {n: k for n, k in keys.items() if params.get(k) is not None}
     missing = [k for k in keys.values() if not isinstance(params.get(k), (int, float)) or isinstance(params[k], bool)]
     if missing:
         raise InputError(f"--from {path}: params has no number {missing[0]!r}")
