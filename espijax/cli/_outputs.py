@@ -127,8 +127,9 @@ INPUT_ARGS = ("data", "config", "file", "plant_file", "plant_set", "source")
 
 
 def not_an_input(option: str, outputs, args) -> None:
-    """`InputError` if an output path is one of the files ``args`` reads (``optimize --plant-file p.json
-    --out p.json``; a time series named frf.csv in identify's ``--out``): an input is never overwritten."""
+    """`InputError` if an output path is one of the files ``args`` reads (``optimize --plant-file
+    DIR/result.json --out DIR``; a time series named frf.csv in identify's ``--out``): an input is never
+    overwritten."""
     inputs = [getattr(args, name, None) for name in INPUT_ARGS]
     inputs = [os.path.realpath(x) for x in inputs if isinstance(x, str)]
     for out in outputs:
