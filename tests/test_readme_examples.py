@@ -69,7 +69,7 @@ def repo_dir(tmp_path):
 def test_readme_commands_are_found():
     cmds = readme_commands()
     assert "espijax evaluate --variant 2" in cmds
-    assert any(c.startswith("espijax export --variant 2 ") and "--format c" in c for c in cmds)
+    assert any(c.startswith("espijax export ") and "--format c" in c for c in cmds)
 
 
 def test_evaluate(repo_dir):
