@@ -184,7 +184,7 @@ def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
     Returns
     -------
     array
-        C_τc [dB] (scalar); tends to the grid band excess as τ_c → 0.
+        C_τc [dB] (scalar); tends to max |20 log10 |Z/Z_V|| − band over `CONSTRAINT_GRID` as τ_c → 0.
 
     Raises
     ------
