@@ -25,8 +25,13 @@ CHECK_STEP = 1e-3
 
 
 def add_parser(sub) -> None:
-    se = sub.add_parser("sensitivity", help="elasticities of the certified optimum to the problem's data")
-    se.add_argument("--variant", help="ESπ variant 1..4; required unless --problem")
+    se = sub.add_parser(
+        "sensitivity",
+        help="elasticities of the certified optimum to the problem's data",
+        epilog="examples: `espijax sensitivity --variant 2 --check`; `espijax sensitivity --problem "
+        "experiments/problems/pid_joint.toml --of plant.K,goal.impedance_band.upper`",
+    )
+    opt.add_variant_option(se, several=False, zero=False, note="required unless --problem")
     se.add_argument(
         "--problem",
         metavar="FILE",
@@ -61,7 +66,7 @@ def add_parser(sub) -> None:
 def _problem(args):
     """The problem of the flags, refused (naming the flag) where the sensitivity has no parameter for it."""
     if args.variant is None:
-        raise InputError("--variant is required (or --problem FILE)")
+        raise InputError("--variant is required (1, 2, 3 or 4), or --problem FILE")
     for flag, key in (("--of", "of"), ("--param", "param")):
         if getattr(args, key) is not None:
             raise InputError(f"{flag} applies with --problem only")

@@ -48,7 +48,24 @@ def _directions(n: int, count: int, key) -> np.ndarray:
 def violation(problem: DesignProblem, cert: DesignCertificate) -> float:
     """How far a point is from certified: 0 where certified, ∞ where the loop is unstable or outside
     the bounds, else the largest hard-goal excess: a peak's ``value/bound − 1``, a band's excess in dB,
-    a lower-bounded goal's (margins, decay, damping) ``(bound − value)/max(1, |bound|)``."""
+    a lower-bounded goal's (margins, decay, damping) ``(bound − value)/max(1, |bound|)``.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    cert : DesignCertificate
+        A point's certificate.
+
+    Returns
+    -------
+    float
+        0 (certified), a positive excess, or inf (unstable, out of bounds, or not measurable).
+
+    Raises
+    ------
+    Nothing.
+    """
     if cert["certified"]:
         return 0.0
     if not cert["stable"] or cert["outside_bounds"]:
@@ -88,7 +105,36 @@ def polish_design(
     """Polish a point (module docstring): returns ``(z, its certificate, polls made)``. ``z`` (free,) in
     the problem's decision units; ``cert`` its certificate. An uncertified but stable point is first
     restored: the same poll lowers its `violation` until it is certified (the re-optimisation of a
-    changed problem starts where a hard goal just fails); an unstable one is returned as it is."""
+    changed problem starts where a hard goal just fails); an unstable one is returned as it is.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : numpy.ndarray (free,)
+        The start point in decision units.
+    cert : DesignCertificate
+        Its certificate.
+    step : float
+        The first poll step in scaled units (default 0.05).
+    min_step : float
+        The poll stops where the step falls below this (default 1e-7).
+    max_polls : int
+        At most this many polls (default 200).
+    seed : int
+        Seed of the random poll directions (default 0).
+
+    Returns
+    -------
+    tuple
+        ``(z, certificate, polls)``: the polished point, its certificate, the polls made.
+
+    Raises
+    ------
+    InputError
+        A poll point whose parameters are out of their domain (a linear parameter cannot be; a log one
+        is positive by construction).
+    """
     n = len(problem.free)
     if n == 0 or not math.isfinite(violation(problem, cert)):
         return np.asarray(z, dtype=np.float64), cert, 0
@@ -110,7 +156,25 @@ def polish_design(
 @dataclasses.dataclass(frozen=True)
 class DesignLocalCheck:
     """Probes around a certified point: ``verified`` when none that is certified improves the
-    objective by more than ``tol`` (relative); ``best_relative_improvement`` = (J* − min J_probe)/J*."""
+    objective by more than ``tol`` (relative); ``best_relative_improvement`` = (J* − min J_probe)/J*.
+
+    Parameters
+    ----------
+    probes : int
+        Probes evaluated.
+    certified_probes : int
+        Of them certified.
+    best_relative_improvement : float
+        (J* − min certified J_probe)/J* (0 where none improves).
+    radii : tuple of float
+        The probe radii in scaled units.
+    tol : float
+        The relative improvement ignored.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     probes: int
     certified_probes: int
@@ -131,7 +195,32 @@ def local_check_design(
     tol: float = LOCAL_TOL,
 ) -> DesignLocalCheck:  # fmt: skip
     """The local check of a certified point (module docstring): ``± e_i`` and ``2n`` random unit
-    directions per radius, in the polish's scaled units (so one compiled batch of the polish's size)."""
+    directions per radius, in the polish's scaled units (so one compiled batch of the polish's size).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : numpy.ndarray (free,)
+        The point in decision units.
+    cert : DesignCertificate
+        Its certificate (certified).
+    radii : tuple of float
+        Probe radii in scaled units (default (1e-3, 1e-5)).
+    seed : int
+        Seed of the random directions (default 1).
+    tol : float
+        The relative improvement ignored (default `LOCAL_TOL`).
+
+    Returns
+    -------
+    DesignLocalCheck
+        The probes, how many are certified, the best relative improvement; ``verified``.
+
+    Raises
+    ------
+    Nothing.
+    """
     n = len(problem.free)
     z, scale = np.asarray(z, dtype=np.float64), _scales(problem)
     probes = certified = 0

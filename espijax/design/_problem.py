@@ -56,6 +56,29 @@ class DesignProblem:
 
     ``plants``: further plants of the same signals (robust tuning): every goal is then evaluated on
     the plant and each of them, a soft goal by its worst case, a hard goal on every plant.
+
+    Parameters
+    ----------
+    plant : LTI
+        The plant with named inputs and outputs (`flexible_joint`, `state_space`, `as_lti`, ...).
+    controller : tuple of Feedback
+        The controller's blocks and the signals each reads.
+    params : tuple of Param
+        One per block parameter: its start box, scale, or fixed value.
+    goals : tuple
+        `PeakGain` (at least one soft: the objective), `Band`, `SensitivityPeak`, `ComplementaryPeak`,
+        `GainMargin`, `PhaseMargin`, `DecayRate`, `PoleDamping`, each with a unique name.
+    actuator : str
+        The plant input the controller drives (default "u").
+    plants : tuple of LTI
+        Further plants of the same signals for robust tuning (default: none).
+
+    Raises
+    ------
+    InputError
+        A controller that is not a tuple of `Feedback`, more than `MAX_PLANTS` plants or one with other
+        signals, parameter names that are not unique, declared but unused or used but undeclared, a goal's
+        channel that the loop does not have, no soft `PeakGain`, goal names that are not unique.
     """
 
     plant: LTI
@@ -193,7 +216,27 @@ def _goal_description(g) -> dict:
 
 def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = False) -> DesignLoop:
     """The closed loop at decision vector z (traced or not), or at parameter values by name: on the
-    plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P)."""
+    plant, or with ``every_plant`` stacked over the plant and ``problem.plants`` (leading axis P).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : array or mapping
+        The decision vector (in `DesignProblem.free`'s order) or parameter values by name.
+    every_plant : bool
+        Stack over the plant set (default False).
+
+    Returns
+    -------
+    DesignLoop
+        The loop.
+
+    Raises
+    ------
+    InputError
+        Concrete values by name: unknown, missing or out-of-domain names.
+    """
     if isinstance(z, Mapping) or outside_trace(z):  # concrete: one compiled program per problem
         theta = problem.theta(z) if isinstance(z, Mapping) else {k: float(v) for k, v in problem.values(z).items()}
         vec = np.array([theta[p.name] for p in problem.params], dtype=np.float64)
@@ -223,7 +266,26 @@ def plant_loops(problem: DesignProblem, theta: dict) -> DesignLoop:
 
 
 def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Rational:
-    """The weighted stack ``[W_1 T_1, ...]`` over one denominator ``χ Π den(W_i)``: num (k, L), den (L,)."""
+    """The weighted stack ``[W_1 T_1, ...]`` over one denominator ``χ Π den(W_i)``: num (k, L), den (L,).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    loop : DesignLoop
+        Its closed loop (`design_loop`).
+    goal : PeakGain
+        The peak goal.
+
+    Returns
+    -------
+    Rational
+        The weighted row.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     chans = [loop.channel(problem.structure, i, s) for i, s in goal.channels]
     dens = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[1]) for w in goal.weights]
     nums = [jnp.ones(1) if w is None else jnp.asarray(w.ascending[0]) for w in goal.weights]
@@ -237,7 +299,26 @@ def goal_row(problem: DesignProblem, loop: DesignLoop, goal: PeakGain) -> Ration
 
 
 def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational:
-    """``T/T_ref`` (or ``T_ref/T`` with ``inverse``) as one ratio of polynomials."""
+    """``T/T_ref`` (or ``T_ref/T`` with ``inverse``) as one ratio of polynomials.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    loop : DesignLoop
+        Its closed loop (`design_loop`).
+    goal : Band
+        The band goal.
+
+    Returns
+    -------
+    Rational
+        The ratio.
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     ch = loop.channel(problem.structure, *goal.channel)
     rn, rd = (jnp.asarray(x) for x in goal.reference.ascending)
     L = ch.num.shape[-1] + max(rn.shape[0], rd.shape[0]) - 1
@@ -248,7 +329,17 @@ def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational
 class DesignCertificate(dict):
     """Exact figures of one point (a dict): ``stable``, ``objective`` (largest soft peak),
     ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ),
-    ``outside_bounds`` (names of parameters outside their `Param.bounds`: never certified)."""
+    ``outside_bounds`` (names of parameters outside their `Param.bounds`: never certified).
+
+    Parameters
+    ----------
+    mapping : dict
+        The figures, as a dict's constructor takes them.
+
+    Raises
+    ------
+    Nothing.
+    """
 
 
 def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
@@ -361,6 +452,24 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
     hard goal is met, every parameter lies in its bounds, and the objective is finite. One
     compiled program per problem computes every figure. `InputError` for unknown, missing or
     out-of-domain names and values.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    values : mapping of str to float, or sequence of float
+        The tuned parameters by name, or z (their log or linear coordinates, in `DesignProblem.free`'s order).
+
+    Returns
+    -------
+    DesignCertificate
+        ``stable``, ``objective`` (the largest soft peak), ``goals`` (name -> value, bound, met[, frequency]),
+        ``certified``, ``values``, ``outside_bounds``.
+
+    Raises
+    ------
+    InputError
+        Unknown, missing or out-of-domain names and values.
     """
     if isinstance(values, Mapping):
         theta = problem.theta(values)
@@ -372,7 +481,25 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
 
 def certify_design_batch(problem: DesignProblem, z: np.ndarray) -> list[DesignCertificate]:
     """`certify_design` of every row of z (n, free): one compiled program per (problem, n), every
-    point's figures in one call (the polish's and the local check's probes)."""
+    point's figures in one call (the polish's and the local check's probes).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : numpy.ndarray (n, free)
+        Decision vectors (log or linear coordinates, in `DesignProblem.free`'s order).
+
+    Returns
+    -------
+    list of DesignCertificate
+        One certificate per row, as `certify_design` gives it.
+
+    Raises
+    ------
+    InputError
+        A z whose parameters are out of their domain.
+    """
     z = np.asarray(z, dtype=np.float64)
     thetas = [{k: float(v) for k, v in problem.values(zi).items()} for zi in z]
     vec = np.array([[t[p.name] for p in problem.params] for t in thetas], dtype=np.float64)

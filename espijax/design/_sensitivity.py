@@ -37,6 +37,23 @@ def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
     ``path`` is dotted: table keys, list indices (``plant_set.0.K``), and a goal or controller by its
     ``name`` (``goal.impedance_band.upper``, ``goal.noise_disturbance.weights.0.num.0``). `InputError`
     names the path where it does not lead to a finite, positive number (an elasticity is in log p).
+
+    Parameters
+    ----------
+    tables : dict
+        The problem file's tables (as `read_problem` returns them).
+    path : str
+        The dotted path.
+
+    Returns
+    -------
+    tuple
+        ``(container, key)``: ``container[key]`` is the number.
+
+    Raises
+    ------
+    InputError
+        A path that leads nowhere, or to something other than a positive finite number.
     """
     parts = path.split(".")
     node, key = tables, None
@@ -78,6 +95,30 @@ def design_sensitivity(
     Returns ``{path: {"objective": ε_J, "params": {name: ε_θ}, "objective_minus", "objective_plus"}}``, or
     for a datum where the re-optimisation fails ``{path: {"objective": None, "error": reason}}``.
     `InputError` for a bad path (before any work), an uncertified ``values``, or a bad ``step``.
+
+    Parameters
+    ----------
+    tables : dict
+        The problem file's tables.
+    values : mapping of str to float
+        The certified point (parameters by name).
+    paths : sequence of str
+        The data, as dotted paths (`data_path`).
+    step : float
+        The relative step h in log p, in [1e-8, 0.1] (default `SENSITIVITY_STEP`).
+    max_polls : int
+        The polish's poll limit per re-optimisation (default 400).
+
+    Returns
+    -------
+    dict
+        Per path: ``objective`` (ε_J), ``params`` (name → ε_θ), ``objective_plus``, ``objective_minus``; or
+        ``objective`` None and ``error``.
+
+    Raises
+    ------
+    InputError
+        A bad path, step or ``values``, or a point that is not certified.
     """
     if not (isinstance(step, float) and 1e-8 <= step <= 0.1):
         raise InputError(f"sensitivity: step must be a float in [1e-8, 0.1], got {step!r}")

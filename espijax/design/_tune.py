@@ -94,7 +94,34 @@ def design_surrogate(
     problem: DesignProblem, z: Array, grid=DESIGN_GRID, tau=0.02, tau_c=0.2, rho=10.0, delta=0.02, beta=1e-4
 ) -> Array:
     """The penalised smooth surrogate of z (module docstring); scalar, differentiable. With a plant
-    set every soft-max runs over all (plant, ω) pairs and the barrier is summed over the plants."""
+    set every soft-max runs over all (plant, ω) pairs and the barrier is summed over the plants.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : array
+        The decision vector.
+    grid : numpy.ndarray
+        The soft maxima's frequencies [rad/s] (default `DESIGN_GRID`).
+    tau, tau_c : float
+        The soft-max temperatures of peaks and bands (default 0.02, 0.2).
+    rho : float
+        The penalty weight (default 10).
+    delta : float
+        The safety offset of hard goals (default 0.02).
+    beta : float
+        The Routh barrier weight (default 1e-4).
+
+    Returns
+    -------
+    array
+        The surrogate (scalar).
+
+    Raises
+    ------
+    Nothing: traceable, not checked.
+    """
     loops = design_loop(problem, z, every_plant=True)
     omega = jnp.asarray(grid)
     omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
@@ -109,7 +136,31 @@ class DesignResult:
     (θ by name), ``certificate`` (its exact figures), ``starts``, ``certified_starts``,
     ``descent_objective`` (the best certified end point's objective before the polish),
     ``polish_polls`` (batched polls the exact polish made), ``local_check`` (`DesignLocalCheck`,
-    None where nothing was certified or ``polish=False``)."""
+    None where nothing was certified or ``polish=False``).
+
+    Parameters
+    ----------
+    certified : bool
+        Whether the point met every hard goal, exactly.
+    values : dict
+        The point's parameters by name.
+    certificate : DesignCertificate
+        Its exact figures.
+    starts : int
+        Starts run.
+    certified_starts : int
+        End points certified.
+    descent_objective : float
+        The best certified end point's objective before the polish.
+    polish_polls : int
+        Batched polls the exact polish made.
+    local_check : DesignLocalCheck or None
+        The local check of the polished point (None: nothing certified, or ``polish=False``).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     certified: bool
     values: dict
@@ -174,6 +225,34 @@ def tune(
     certified exactly. Returns the best certified point, polished on the exact certificate and
     locally checked (``polish=True``), or ``certified=False`` with the end point of least hard-goal
     violation (infeasible: never an optimum, never polished).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    starts : int
+        Random starts, 1..4096 (default 16).
+    seed : int
+        Seed of the starts (default 0).
+    steps : int
+        Adam steps per start, 1..100000 (default 300).
+    learning_rate : float
+        Adam's step size, in (0, 10) (default 0.05).
+    grid : sequence of float or None
+        The frequency grid [rad/s] of the surrogate's soft maxima (None: `DESIGN_GRID`).
+    polish : bool
+        Polish the best certified end point on the exact certificate and check it locally (default True).
+
+    Returns
+    -------
+    DesignResult
+        ``certified``, ``values`` (θ by name), ``certificate`` (`certify_design`'s figures), ``starts``,
+        ``certified_starts``, ``descent_objective``, ``polish_polls``, ``local_check``.
+
+    Raises
+    ------
+    InputError
+        ``starts``, ``steps`` or ``learning_rate`` out of range.
     """
     if not (isinstance(starts, int) and 1 <= starts <= 4096):
         raise InputError(f"tune: starts must be an integer in 1..4096, got {starts!r}")

@@ -42,12 +42,56 @@ IMPACT_BACKGROUND_PSD = 1e-14
 
 
 def band_limited_noise(rng: np.random.Generator, samples: int, rate: float, psd: float = NOISE_PSD) -> np.ndarray:
-    """White noise of power spectral density ``psd`` [W/Hz], band-limited by sampling: variance psd · rate."""
+    """White noise of power spectral density ``psd`` [W/Hz], band-limited by sampling: variance psd · rate.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    samples : int
+        Samples.
+    rate : float
+        Sampling rate [Hz].
+    psd : float
+        One-sided density [W/Hz] (default 1e-9).
+
+    Returns
+    -------
+    numpy.ndarray (samples,)
+        Gaussian, standard deviation √(psd·rate).
+
+    Raises
+    ------
+    Nothing.
+    """
     return rng.standard_normal(samples) * np.sqrt(psd * rate)
 
 
 def impact_train(samples: int, rate: float, peak: float, width: float, period: float) -> np.ndarray:
-    """Half-sine torque pulses of ``peak`` [N m] and ``width`` [s], one every ``period`` [s]."""
+    """Half-sine torque pulses of ``peak`` [N m] and ``width`` [s], one every ``period`` [s].
+
+    Parameters
+    ----------
+    samples : int
+        Samples.
+    rate : float
+        Sampling rate [Hz].
+    peak : float
+        Pulse peak [N m].
+    width : float
+        Pulse width [s].
+    period : float
+        Time between pulses [s].
+
+    Returns
+    -------
+    numpy.ndarray (samples,)
+        The torque [N m].
+
+    Raises
+    ------
+    Nothing.
+    """
     t = np.arange(samples) / rate
     phase = np.mod(t, period)
     return np.where(phase < width, peak * np.sin(np.pi * phase / width), 0.0)
@@ -64,6 +108,27 @@ class Experiment(NamedTuple):
     ``quantisation`` (where the sensors are quantised): the RMS of u's quantisation
     share [N m], measured (the run minus the same run with exact sensors) and
     predicted by the white-noise model (`quantisation_noise`), and their ratio in dB.
+
+    Parameters
+    ----------
+    signal : str
+        "noise" or "impact".
+    estimate : FRFEstimate
+        The H1 estimate and its coherence.
+    sampled, miso, siso : numpy.ndarray
+        Complex references on ``estimate.omega``.
+    run : Run
+        The simulated signals.
+    excitation : numpy.ndarray
+        The injected signal.
+    testbed : Testbed
+        The loop that ran.
+    quantisation : dict or None
+        Measured and predicted RMS of u's quantisation share [N m] and their ratio [dB] (None: exact sensors).
+
+    Raises
+    ------
+    Nothing.
     """
 
     signal: str
@@ -105,7 +170,22 @@ def _check_duration(seconds: float, rate: float) -> None:
 
 
 def check_samples(seconds: float, rate: float, names: tuple[str, str] = ("seconds", "rate")) -> None:
-    """`InputError` (naming ``names``) if ``seconds × rate`` exceeds `MAX_SAMPLES`, with the memory it would take."""
+    """`InputError` (naming ``names``) if ``seconds × rate`` exceeds `MAX_SAMPLES`, with the memory it would take.
+
+    Parameters
+    ----------
+    seconds : float
+        Duration [s].
+    rate : float
+        Rate [Hz].
+    names : tuple of str
+        How the error names the two (default ("seconds", "rate")).
+
+    Raises
+    ------
+    InputError
+        More than `MAX_SAMPLES` samples.
+    """
     samples = seconds * rate
     if not np.isfinite(samples) or samples > MAX_SAMPLES:
         raise InputError(
@@ -155,6 +235,55 @@ def run_experiment(
     has no energy, as on the testbed (Fig 4.16). The exponential window's time
     constant is ``impact_window`` of the impact period. ``torque_limit`` [N m] saturates u,
     ``delay`` [samples] delays it, ``quantisation`` rounds the sensors (`make_testbed`).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant simulated, whose M, B, K the law also reads (default: the thesis's).
+    sensors : Sensors
+        The sensor set (default `TESTBED_SENSORS`: torque sensor, 500 rad/s filters).
+    signal : str
+        "noise" (noise on q) or "impact" (a train of torque pulses on the link).
+    seconds : float
+        Simulated time [s] (default 30).
+    rate : float
+        The controller and sampling rate [Hz] (default 3000).
+    psd : float or None
+        The noise on q [W/Hz] (None: `NOISE_PSD` or `IMPACT_BACKGROUND_PSD`).
+    impact_peak : float
+        The impact torque peak [N m] (default 10).
+    impact_width : float
+        The impact pulse's width [s] (default 0.004).
+    impact_period : float
+        Time between impacts [s] (default 4).
+    impact_window : float
+        The exponential window's time constant as a fraction of the impact period (default 0.25).
+    segment_seconds : float
+        The noise test's H1 segment [s] (default 2).
+    seed : int
+        Seed of the noise (default 0).
+    torque_limit : float
+        u saturated at ±this [N m] (default 100).
+    delay : int
+        Computational delay [samples] (default 0).
+    quantisation : Quantisation
+        The sensors' resolutions (default: exact sensors).
+
+    Returns
+    -------
+    Experiment
+        The H1 estimate of u over the excitation with its coherence γ², the exact sampled, continuous MISO
+        and SISO responses on its frequencies, the simulated signals and the excitation.
+
+    Raises
+    ------
+    InputError
+        A value out of its range, a record too short for one segment or impact, bad controller or plant
+        input, or a sampled loop that is unstable at ``rate``.
     """
     _check_run(signal, seconds, rate, psd, impact_peak, seed)
     _check_segments(signal, seconds, segment_seconds, impact_period)
@@ -211,7 +340,19 @@ PLANT_TEST_SENSOR_PSD = 1e-15
 
 class PlantTest(NamedTuple):
     """An open-loop plant test: samples (n,) of time [s], the motor torque u [N m] and the
-    measured q, θ [rad] (sensor noise added), and the PD gains that held the joint."""
+    measured q, θ [rad] (sensor noise added), and the PD gains that held the joint.
+
+    Parameters
+    ----------
+    time, u, q, theta : numpy.ndarray (n,)
+        Time [s], motor torque [N m], measured link and motor angles [rad].
+    pd : tuple of float
+        The PD gains (K_p [N m/rad], K_d [N m s/rad]).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     time: np.ndarray
     u: np.ndarray
@@ -236,6 +377,32 @@ def plant_test(
     true angle (a drive's own loop); the recorded u is the torque applied, so q/u and θ/u
     are the plant's own responses, and the recorded q, θ carry sensor noise of ``sensor_psd``.
     The plant is discretised by zero-order hold at ``rate``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant simulated (default: the thesis's).
+    seconds : float
+        Simulated time [s] (default 30).
+    rate : float
+        Sampling rate [Hz] (default 3000).
+    torque : float
+        Standard deviation of the torque noise r [N m], white at the rate (default 5).
+    sensor_psd : float
+        Sensor noise on the recorded q and θ [W/Hz] (default 1e-15).
+    seed : int
+        Seed of the noise (default 0).
+
+    Returns
+    -------
+    PlantTest
+        time [s], u [N m], q, θ [rad] (n,) each, and the PD gains (K_p, K_d).
+
+    Raises
+    ------
+    InputError
+        A duration or rate that is not positive, more than `MAX_SAMPLES` samples, a negative ``torque`` or
+        ``sensor_psd``, a bad seed or plant.
     """
     check_problem(plant)
     _check_duration(seconds, rate)
@@ -274,6 +441,25 @@ def summarise_experiment(exp: Experiment, min_coherence: float = 0.9) -> dict:
 
     Deviations are ``|20 log10 |H1/H_ref||`` in dB over the coherent bins with ω > 0,
     against the exact sampled loop and against the continuous MISO response.
+
+    Parameters
+    ----------
+    exp : Experiment
+        The experiment.
+    min_coherence : float
+        The coherence a bin needs to count (default 0.9).
+
+    Returns
+    -------
+    dict
+        ``signal``, ``segments``, ``coherent_bins``, ``bins``, ``coherent_up_to_rad_s``, ``peak_gain`` and
+        ``peak_gain_frequency_rad_s``, ``peak_control_effort_nm``, ``saturated_samples``,
+        ``max_deviation_from_sampled_db``, ``max_deviation_from_miso_db``, ``p95_deviation_from_miso_db`` [dB]
+        (None where no bin is coherent) and ``min_coherence``.
+
+    Raises
+    ------
+    Nothing.
     """
     est = exp.estimate
     ok = (est.coherence >= min_coherence) & (est.omega > 0) & np.isfinite(est.h1)

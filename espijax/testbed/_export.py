@@ -45,7 +45,29 @@ INPUTS = ("q_d", "q_n", "theta_n", "tau_meas")
 
 @dataclass(frozen=True)
 class ExportedController:
-    """The discrete controller (module docstring) and what it was made from."""
+    """The discrete controller (module docstring) and what it was made from.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        The discrete state-space matrices: (n, n), (n, 4), (1, n), (1, 4).
+    rate_hz : float
+        The controller rate [Hz].
+    spectral_radius : float
+        Of the sampled closed loop on the plant it was exported for (< 1: stable).
+    variant : int
+        The ESπ variant.
+    sensors : Sensors
+        The sensor set of the law.
+    torque_limit : float or None
+        u clamped to ±this [N m] (None: not saturated).
+    setpoint_step : float or None
+        The largest change of the set point a sample [rad] (None: not limited).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -107,6 +129,46 @@ def export_controller(
 
     `InputError` for bad concrete input or a rate at which the sampled loop on ``plant``
     is unstable; `NumericalError` where the matrices overflow float64.
+
+    The controller is the one the virtual testbed runs, Tustin at the rate without pre-warping, with the
+    desired link position as a first input::
+
+        x_{k+1} = A x_k + B y_k,   u_k = C x_k + D y_k,   y = (q_d, q_n, θ_n, τ_meas)
+
+    (angles [rad], torques [N m]; τ_meas's column is 0 with a momentum observer); u is the motor torque
+    to apply over the next sample period, not saturated.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant whose M, B, K the law reads, and on which the sampled closed loop is checked.
+    sensors : Sensors
+        The sensor set; ``velocity_corner`` is required (an ideal derivative cannot be sampled), and for
+        ESπ0 ``derivative_corner``.
+    rate : float
+        The controller rate [Hz].
+    torque_limit : float or None
+        u clamped to ±this [N m] (default None: not saturated).
+    setpoint_step : float or None
+        The largest change of the set point a sample [rad] (default None: not limited).
+
+    Returns
+    -------
+    ExportedController
+        A, B, C, D, the rate, the sampled closed loop's spectral radius (< 1), the variant and sensors;
+        ``metadata()`` and ``to_json()`` give controller.json's fields.
+
+    Raises
+    ------
+    InputError
+        Bad concrete input (variant, controller, plant, sensors, a rate that is not positive and finite), or
+        a rate at which the sampled closed loop on ``plant`` is unstable (spectral radius ≥ 1).
+    NumericalError
+        The matrices overflow float64.
     """
     variant = check_variant(variant)
     check_controller(variant, c)
@@ -170,7 +232,24 @@ def _c_limits(ex: ExportedController, name: str) -> tuple[str, str, str, str]:
 
 
 def c_header(ex: ExportedController, name: str = "espi_controller") -> str:
-    """The C99 header: the state type and the two functions."""
+    """The C99 header: the state type and the two functions.
+
+    Parameters
+    ----------
+    ex : ExportedController
+        The exported controller.
+    name : str
+        The C identifier prefix and file stem (default "espi_controller").
+
+    Returns
+    -------
+    str
+        The header's text (C99, no dependency).
+
+    Raises
+    ------
+    Nothing.
+    """
     guard = name.upper() + "_H"
     defines, member, _, _ = _c_limits(ex, name)
     saturation = (
@@ -209,7 +288,24 @@ double {name}_step({name}_state *state, double q_d, double q, double theta, doub
 
 
 def c_source(ex: ExportedController, name: str = "espi_controller") -> str:
-    """The C99 source: the matrices as literals that round-trip exactly, init and step (with the limits)."""
+    """The C99 source: the matrices as literals that round-trip exactly, init and step (with the limits).
+
+    Parameters
+    ----------
+    ex : ExportedController
+        The exported controller.
+    name : str
+        The C identifier prefix; the source includes ``name.h`` (default "espi_controller").
+
+    Returns
+    -------
+    str
+        The source's text (C99, compiles with ``cc -std=c99 -Wall -Wextra -Werror -pedantic``).
+
+    Raises
+    ------
+    Nothing.
+    """
     n = ex.states
     _, _, setpoint, clamp = _c_limits(ex, name)
     init_setpoint = "" if ex.setpoint_step is None else "    state->q_d = 0.0;\n"

@@ -43,7 +43,19 @@ TESTBED_SENSORS = Sensors(velocity_corner=500.0, derivative_corner=500.0)
 
 class Quantisation(NamedTuple):
     """Sensor resolution: encoder counts per revolution of q and of θ (link side), and the torque
-    sensor's step [N m]; None: not quantised. `levels` gives the steps Δ (0: none)."""
+    sensor's step [N m]; None: not quantised. `levels` gives the steps Δ (0: none).
+
+    Parameters
+    ----------
+    q_counts, theta_counts : int or None
+        Encoder counts per revolution of q and of θ (None: not quantised).
+    torque_resolution : float or None
+        The torque sensor's step [N m] (None: not quantised).
+
+    Raises
+    ------
+    Nothing.
+    """
 
     q_counts: int | None = None
     theta_counts: int | None = None
@@ -57,7 +69,29 @@ class Quantisation(NamedTuple):
 
 class Testbed(NamedTuple):
     """The sampled loop: plant ``(Φ, Γ)`` (inputs u, τ_ext), the Tustin controller (inputs q_n, θ_n,
-    τ_meas), its set-point column ``(b, d)`` (q_d's column of B and D), the delay and the quantisers."""
+    τ_meas), its set-point column ``(b, d)`` (q_d's column of B and D), the delay and the quantisers.
+
+    Parameters
+    ----------
+    phi, gamma : numpy.ndarray
+        The plant's ZOH matrices Φ (4, 4), Γ (4, 2).
+    controller : Discrete
+        The Tustin controller.
+    rate : float
+        [Hz].
+    saturation : float
+        The torque limit [N m].
+    delay : int
+        Computational delay [samples].
+    quantisation : Quantisation
+        The sensors' resolutions.
+    setpoint : tuple of numpy.ndarray
+        q_d's columns ``(b, d)`` of the controller's B and D.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     phi: np.ndarray
     gamma: np.ndarray
@@ -99,6 +133,39 @@ def make_testbed(
     """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]; concrete input checked (`InputError`).
 
     ``saturation`` [N m] (inf: none), ``delay`` [samples, 0..`MAX_DELAY`], ``quantisation`` of the sensors.
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The plant simulated, whose M, B, K the law also reads (default: the thesis's).
+    sensors : Sensors
+        The sensor set (default `TESTBED_SENSORS`); a velocity filter is needed.
+    rate : float
+        The sampling and controller rate [Hz] (default 3000).
+    saturation : float
+        The torque limit [N m] on the applied u (default 100; inf: none).
+    delay : int
+        Computational delay [samples], 0..`MAX_DELAY` (default 0).
+    quantisation : Quantisation
+        The sensors' resolutions (default: exact sensors).
+
+    Returns
+    -------
+    Testbed
+        Φ, Γ of the plant (inputs u, τ_ext), the discrete controller, the rate, the saturation, the delay,
+        the quantisers and the set-point columns.
+
+    Raises
+    ------
+    InputError
+        Bad variant, controller, plant or sensors, a rate or saturation that is not positive, a delay out
+        of range.
+    NumericalError
+        Matrices that overflow float64.
     """
     variant = check_variant(variant)
     check_controller(variant, c)
@@ -143,14 +210,46 @@ def _loop(tb: Testbed):
 
 def closed_loop_matrices(tb: Testbed):
     """Discrete closed loop, state (x_p, w, r_1..r_d), inputs (n_q, n_θ, τ_ext), output the command u
-    (no saturation, no quantisation)."""
+    (no saturation, no quantisation).
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (A, B, C, D) of the discrete closed loop.
+
+    Raises
+    ------
+    Nothing.
+    """
     A, E, F, C, D = _loop(tb)
     B = E + np.hstack([np.zeros((A.shape[0], 2)), F])
     return A, B, C, D
 
 
 def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
-    """Exact frequency responses of the sampled loop at ``z = e^{jωT}``: u/n_q, u/n_θ, u/τ_ext."""
+    """Exact frequency responses of the sampled loop at ``z = e^{jωT}``: u/n_q, u/n_θ, u/τ_ext.
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+    omega : numpy.ndarray (n,)
+        Frequencies [rad/s], below the Nyquist frequency π·rate.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Complex (n,) responses ``u_nq``, ``u_ntheta``, ``u_tau``.
+
+    Raises
+    ------
+    Nothing.
+    """
     A, B, C, D = closed_loop_matrices(tb)
     z = np.exp(1j * np.asarray(omega, dtype=float) / tb.rate)
     n = A.shape[0]
@@ -160,7 +259,22 @@ def sampled_response(tb: Testbed, omega: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def is_stable(tb: Testbed) -> bool:
-    """All closed-loop eigenvalues strictly inside the unit circle."""
+    """All closed-loop eigenvalues strictly inside the unit circle.
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+
+    Returns
+    -------
+    bool
+        Whether the spectral radius of the closed loop is < 1.
+
+    Raises
+    ------
+    Nothing.
+    """
     return bool(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))) < 1.0)
 
 
@@ -173,6 +287,20 @@ def quantisation_noise(tb: Testbed) -> dict[str, float]:
     ``Δ²/12 · Σ_k h_k²`` (h the loop's impulse response from that measurement to u), the sum
     from the discrete Lyapunov equation ``P = A P Aᵀ + e eᵀ`` (doubling). Returns the RMS per
     sensor (``q``, ``theta``, ``tau``) and ``total`` (independent errors: variances add).
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop and its quantisers.
+
+    Returns
+    -------
+    dict of str to float
+        RMS of u [N m] per sensor (``q``, ``theta``, ``tau``; 0 where not quantised) and ``total``.
+
+    Raises
+    ------
+    Nothing.
     """
     A, E, _, C, D = _loop(tb)
     W, Ak = C.T @ C, A.copy()
@@ -222,7 +350,21 @@ def _run(phi, gamma, ctrl: Discrete, setpoint, limits, levels, registers, signal
 class Run(NamedTuple):
     """Sampled signals (n,): the command u, the torque applied over the sample (saturated, d samples
     late), link angle q, motor angle θ, what the controller read (``q_read``, ``theta_read``,
-    ``tau_read``: quantised sensor plus injected noise) and the limited set point."""
+    ``tau_read``: quantised sensor plus injected noise) and the limited set point.
+
+    Parameters
+    ----------
+    u, u_applied, q, theta : numpy.ndarray (n,)
+        Commanded and applied torque [N m], link and motor angle [rad].
+    q_read, theta_read, tau_read : numpy.ndarray (n,)
+        What the controller read: quantised sensor plus injected noise [rad, rad, N m].
+    q_d : numpy.ndarray (n,)
+        The limited set point [rad].
+
+    Raises
+    ------
+    Nothing.
+    """
 
     u: np.ndarray
     u_applied: np.ndarray
@@ -246,6 +388,31 @@ def simulate(
 
     ``q_d`` the desired link position [rad] (default 0), limited to ``setpoint_step`` [rad] of change
     a sample (inf: a step passes whole); the saturation, delay and quantisers are ``tb``'s.
+
+    Parameters
+    ----------
+    tb : Testbed
+        The sampled loop.
+    n_q : numpy.ndarray (n,)
+        Noise on the measured q [rad].
+    n_theta : numpy.ndarray or None
+        Noise on the measured θ [rad] (None: 0).
+    tau_ext : numpy.ndarray or None
+        External torque on the link [N m] (None: 0).
+    q_d : numpy.ndarray or None
+        The desired link position [rad] (None: 0).
+    setpoint_step : float
+        The largest change of the set point a sample [rad] (default inf: a step passes whole).
+
+    Returns
+    -------
+    Run
+        The signals.
+
+    Raises
+    ------
+    InputError
+        A signal of another length than ``n_q``.
     """
     n_q = np.asarray(n_q, dtype=float)
     zeros = np.zeros_like(n_q)
@@ -274,6 +441,23 @@ def simulate(
 
 
 def time_at_limit(run: Run, tb: Testbed) -> dict:
-    """The samples whose command exceeds the torque limit (|u| > saturation): count, fraction and seconds."""
+    """The samples whose command exceeds the torque limit (|u| > saturation): count, fraction and seconds.
+
+    Parameters
+    ----------
+    run : Run
+        The simulated signals.
+    tb : Testbed
+        The loop that ran (its saturation and rate).
+
+    Returns
+    -------
+    dict
+        ``samples`` (count), ``fraction`` (of the run) and ``seconds``.
+
+    Raises
+    ------
+    Nothing.
+    """
     n = int(np.sum(np.abs(run.u) > tb.saturation))
     return {"samples": n, "fraction": n / max(run.u.size, 1), "seconds": n / tb.rate}
