@@ -1,10 +1,13 @@
 """Plotting helpers of the studies and the command line: figures through matplotlib's object API (no pyplot,
 no global backend).
 
-Conventions: Bode plots in dB and degrees over a log frequency axis in rad/s,
-constraint bands shaded, every axis labelled with its unit, legends naming
-variant and parameters. matplotlib is imported where a figure is made, so
-``import espijax`` does not load it.
+Conventions: Bode plots in dB and degrees over a log frequency axis in rad/s, magnitude and
+phase both drawn; the phase of a rational function is the continuous sum of its factors'
+phases (`rational_phase_deg`: one branch for every plot of the same function, a pole pair on
+the imaginary axis a −180° step as the limit of a damped one), measured phases are unwrapped
+and put on the model's branch (`anchored_phase_deg`). Constraint bands shaded, every axis
+labelled with one unit, legends beside or below the data, figures written at `DPI` in the
+`FORMATS`. matplotlib is imported where a figure is made, so ``import espijax`` does not load it.
 """
 
 from __future__ import annotations
@@ -12,6 +15,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from ._errors import InputError
+
+#: resolution of every raster figure [dots per inch]
+DPI = 150
+#: the file formats a figure is written in (``--format``)
+FORMATS = ("png", "svg", "pdf")
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, figsize=(7, 4), **subplots):
@@ -22,10 +32,24 @@ def new_figure(nrows: int = 1, ncols: int = 1, figsize=(7, 4), **subplots):
     return fig, fig.subplots(nrows, ncols, **subplots)
 
 
-def save(fig, out: Path, name: str) -> Path:
-    """Write ``out/name.png`` (110 dpi, tight) and return its path."""
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+def check_format(fmt: str, name: str = "--format") -> str:
+    """``fmt`` if it is one of `FORMATS`; else `InputError` naming ``name``."""
+    if fmt not in FORMATS:
+        raise InputError(f"{name}: unknown figure format {fmt!r} (use {', '.join(FORMATS)})")
+    return fmt
+
+
+def save(fig, out: Path, name: str, fmt: str = "png", stamp: str | None = None) -> Path:
+    """Write ``out/name.<fmt>`` (`DPI` dots per inch, tight bounding box) and return its path.
+
+    ``fmt``: one of `FORMATS`; ``stamp``: a line written in small red type in the figure's
+    lower right corner (the studies' quick mode), or None.
+    """
+    check_format(fmt, "format")
+    if stamp:
+        fig.text(0.995, 0.005, stamp, ha="right", va="bottom", fontsize=7, color="tab:red", alpha=0.9)
+    path = out / f"{name}.{fmt}"
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", format=fmt)
     return path
 
 
@@ -35,19 +59,88 @@ def db(x):
 
 
 def phase_deg(x):
-    """Unwrapped phase of x in degrees."""
+    """Unwrapped phase of the samples x (...,) in degrees, on the branch of its first sample's principal angle."""
     return np.degrees(np.unwrap(np.angle(x)))
 
 
-def bode(axes, omega, h, label, **kw):
-    """Magnitude (dB) and phase (deg) of h on the two axes."""
+def _factor_phase(omega: np.ndarray, roots: np.ndarray, scale: float) -> np.ndarray:
+    """``Σ_r arg(jω − r)`` [rad] over the roots r, each continuous in ω.
+
+    A root in the closed left half plane gives ``atan2(ω − Im r, −Re r)`` ∈ [−π/2, π/2] (a root
+    on the imaginary axis, |Re r| ≤ 1e-9 ``scale``, as the limit of a damped one: a step of π at
+    ω = Im r); a right-half-plane root ``π − atan2(ω − Im r, Re r)``, from 3π/2 down to π/2.
+    """
+    total = np.zeros_like(omega)
+    for r in roots:
+        a, b = float(np.real(r)), float(np.imag(r))
+        if a > 1e-9 * scale:
+            total += np.pi - np.arctan2(omega - b, a)
+        else:
+            total += np.arctan2(omega - b, max(-a, 0.0))
+    return total
+
+
+def _scaled_roots(coeffs: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``(roots, leading coefficient, root scale)`` of a descending polynomial, its variable scaled
+    by ``|a_0/a_n|^(1/n)`` before `numpy.roots` (coefficients over many decades)."""
+    c = np.trim_zeros(np.asarray(coeffs, dtype=float), "f")
+    if c.size == 0:
+        raise ValueError("rational_phase_deg: a zero polynomial has no phase")
+    n = c.size - 1
+    tail = np.flatnonzero(c)[-1]  # c[tail] is the lowest nonzero coefficient: n - tail roots at s = 0
+    w = abs(c[tail] / c[0]) ** (1.0 / (tail)) if tail > 0 else 1.0
+    scaled = c * w ** np.arange(n, -1, -1) / w**n  # p(w t) / w^n: the same leading coefficient
+    return np.roots(scaled) * w, float(c[0]), w
+
+
+def rational_phase_deg(num, den, omega) -> np.ndarray:
+    """Phase of ``num(jω)/den(jω)`` [deg] as the continuous sum of its factors' phases.
+
+    ``arg H(jω) = arg(a_n/b_m) + Σ_zeros arg(jω − z) − Σ_poles arg(jω − p)`` (`_factor_phase`'s
+    branch of each factor), so the phase is continuous wherever H has no root on the imaginary
+    axis, steps by ∓180° at an undamped pole (zero) pair, and starts at ``−90°`` per integrator:
+    every plot of the same function is on the same branch, damped or not. Equal to
+    ``angle(H(jω))`` modulo 360°.
+
+    num, den: descending coefficients (numpy's order, `Rational.coefficients`); omega (n,) rad/s > 0.
+    Returns (n,) degrees.
+    """
+    w = np.asarray(omega, dtype=float)
+    zeros, a, sz = _scaled_roots(num)
+    poles, b, sp = _scaled_roots(den)
+    lead = 0.0 if a / b > 0 else np.pi
+    return np.degrees(lead + _factor_phase(w, zeros, sz) - _factor_phase(w, poles, sp))
+
+
+def anchored_phase_deg(h, reference_deg) -> np.ndarray:
+    """Unwrapped phase of measured samples h (n,) [deg], moved by the multiple of 360° that puts it
+    nearest (in the median) to ``reference_deg`` (n,), the model's phase at the same frequencies:
+    the data on the model's branch."""
+    ph = phase_deg(h)
+    if ph.size == 0:
+        return ph
+    k = np.round(np.median(np.asarray(reference_deg) - ph) / 360.0)
+    return ph + 360.0 * k
+
+
+def bode(axes, omega, h, label, phase=None, **kw):
+    """Magnitude (dB) and phase (deg) of h on the two axes; ``phase`` [deg] where given (a model's
+    `rational_phase_deg`), else h's unwrapped phase."""
     axes[0].semilogx(omega, db(h), label=label, **kw)
-    axes[1].semilogx(omega, phase_deg(h), label=label, **kw)
+    axes[1].semilogx(omega, phase_deg(h) if phase is None else phase, label=label, **kw)
     axes[0].set_ylabel("magnitude [dB]")
     axes[1].set_ylabel("phase [deg]")
     axes[1].set_xlabel("frequency ω [rad/s]")
     for a in axes:
         a.grid(True, which="both", alpha=0.3)
+
+
+def phase_ticks(ax) -> None:
+    """Phase axis ticks at multiples of 90°."""
+    from matplotlib.ticker import MultipleLocator  # only where a plot is drawn
+
+    lo, hi = ax.get_ylim()
+    ax.yaxis.set_major_locator(MultipleLocator(90.0 if hi - lo <= 720 else 180.0))
 
 
 def band_plot(ax, w, zv, band=6.0):

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plot import save as _save_png
+from .._plot import rational_phase_deg
+from .._plot import save as _save_figure
 from ..model import Controller, Variant, Weight, from_thesis, thesis_vector
 from ..tuning import VariantResult, optimize
 
@@ -16,12 +17,20 @@ from ..tuning import VariantResult, optimize
 QUICK_STARTS = 8
 #: starts per variant of a full run
 FULL_STARTS = 256
+#: the line a quick run writes on each of its figures
+QUICK_STAMP = f"quick mode: coarse grids, {QUICK_STARTS} starts per variant (espijax reproduce --quick)"
 
 
 @dataclasses.dataclass
 class Artifact:
     """What one study wrote: figure files (none where its context writes no figures), a markdown
-    table, and a one-line summary."""
+    table (several separated by blank lines), and a one-line summary.
+
+    ``captions``: a figure's caption by its file stem (``fig3_1_plant_bode``), one per figure
+    the study draws, written even where its context writes no figures; ``table_captions``: one
+    per table of ``table``, in order; ``data``: the study's numbers (the plotted arrays where a
+    test checks a figure's content).
+    """
 
     name: str
     title: str
@@ -29,6 +38,8 @@ class Artifact:
     table: str
     summary: str = ""
     data: dict = dataclasses.field(default_factory=dict)
+    captions: dict[str, str] = dataclasses.field(default_factory=dict)
+    table_captions: list[str] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -36,11 +47,13 @@ class StudyContext:
     """One reproduction run: quick or full, and the certified optima of ESπ1–4, computed on first use.
 
     ``figures=False``: the studies compute their tables and data but write no figure files
-    (rendering a PNG costs 0.2-1 s, most of a warm quick study's time).
+    (rendering a PNG costs 0.2-1 s, most of a warm quick study's time). ``format``: the figures'
+    file format, one of `espijax._plot.FORMATS`. A quick run stamps `QUICK_STAMP` on every figure.
     """
 
     quick: bool = False
     figures: bool = True
+    format: str = "png"
     _optima: dict[int, VariantResult] | None = dataclasses.field(default=None, repr=False)
 
     @property
@@ -63,8 +76,17 @@ class StudyContext:
 
 
 def save(ctx: StudyContext, fig, out: Path, name: str) -> list[Path]:
-    """``[out/name.png]`` as written by `espijax._plot.save`, or ``[]`` where ``ctx.figures`` is False."""
-    return [_save_png(fig, out, name)] if ctx.figures else []
+    """``[out/name.<ctx.format>]`` as written by `espijax._plot.save` (stamped `QUICK_STAMP` in a quick
+    run), or ``[]`` where ``ctx.figures`` is False."""
+    if not ctx.figures:
+        return []
+    return [_save_figure(fig, out, name, ctx.format, QUICK_STAMP if ctx.quick else None)]
+
+
+def model_phase(tf, omega) -> np.ndarray:
+    """The continuous phase [deg] of the rational function ``tf`` at ω (n,) rad/s (`rational_phase_deg`)."""
+    num, den = tf.coefficients()
+    return rational_phase_deg(num, den, omega)
 
 
 def controller(variant: int, named: dict | None = None) -> Controller:

@@ -7,12 +7,13 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .._plot import bode, db, new_figure
+from .._plot import bode, db, new_figure, phase_ticks
+from ..model import transfer_functions
 from ..response import (
     evaluate,
     frequency_responses,
 )
-from ._common import Artifact, StudyContext, controller, markdown, save
+from ._common import Artifact, StudyContext, controller, markdown, model_phase, save
 
 
 def fig_loop(ctx: StudyContext, out: Path) -> Artifact:
@@ -22,8 +23,11 @@ def fig_loop(ctx: StudyContext, out: Path) -> Artifact:
     fr = frequency_responses(2, c, jnp.asarray(w))
     ev = evaluate(2, c)
     fig, ax = new_figure(3, 1, figsize=(7, 8), sharex=True)
-    bode(ax[:2], w, np.asarray(fr["L"]), "L = K_y G, ESπ2 (K_q=220, K_m=2200, m=0.1M)")
-    ax[0].legend(fontsize=8)
+    phase = model_phase(transfer_functions(2, c)["L"], w)
+    bode(ax[:2], w, np.asarray(fr["L"]), "L = K_y G, ESπ2 (K_q=220, K_m=2200, m=0.1M)", phase=phase)
+    phase_ticks(ax[1])
+    ax[1].set_xlabel("")  # the shared axis is labelled once, below the last panel
+    ax[0].legend(fontsize=8, loc="upper right")
     ax[2].semilogx(w, db(fr["S"]), label=f"S, M_S = {ev.ms_db:.2f} dB at {ev.ms_frequency:.0f} rad/s")
     ax[2].semilogx(w, db(fr["T"]), label=f"T, M_T = {ev.mt_db:.2f} dB at {ev.mt_frequency:.0f} rad/s")
     ax[2].set_ylabel("magnitude [dB]")
@@ -33,4 +37,16 @@ def fig_loop(ctx: StudyContext, out: Path) -> Artifact:
     ax[0].set_title("Fig 3.9: loop shape and peaks of S and T (ESπ2)")
     f = save(ctx, fig, out, "fig3_9_loop_shaping")
     table = markdown(["", "dB", "rad/s"], [["M_S", ev.ms_db, ev.ms_frequency], ["M_T", ev.mt_db, ev.mt_frequency]])
-    return Artifact("loop", "Loop shaping of ESπ2 (Fig 3.9)", f, table)
+    caption = (
+        "Loop L = K_y G of ESπ2 at its start point (thesis Fig 3.9): magnitude and continuous phase (the plant's "
+        "undamped pole pair a −180° step), and the sensitivity S and complementary sensitivity T with their peaks."
+    )
+    return Artifact(
+        "loop",
+        "Loop shaping of ESπ2 (Fig 3.9)",
+        f,
+        table,
+        data={"omega": w, "phase": {"L": phase}},
+        captions={"fig3_9_loop_shaping": caption},
+        table_captions=["Peaks M_S = ‖S‖∞ and M_T = ‖T‖∞ of ESπ2 at its start point and their frequencies."],
+    )
