@@ -42,12 +42,12 @@ def check_format(fmt: str, name: str = "--format") -> str:
 def save(fig, out: Path, name: str, fmt: str = "png", stamp: str | None = None) -> Path:
     """Write ``out/name.<fmt>`` (`DPI` dots per inch, tight bounding box) and return its path.
 
-    ``fmt``: one of `FORMATS`; ``stamp``: a line written in small red type in the figure's
-    lower right corner (the studies' quick mode), or None.
+    ``fmt``: one of `FORMATS`; ``stamp``: a line written in small red type above the figure's
+    upper left corner, clear of every axes and legend (the studies' quick mode), or None.
     """
     check_format(fmt, "format")
     if stamp:
-        fig.text(0.995, 0.005, stamp, ha="right", va="bottom", fontsize=7, color="tab:red", alpha=0.9)
+        fig.text(0.005, 1.0, stamp, ha="left", va="bottom", fontsize=7.5, color="tab:red")
     path = out / f"{name}.{fmt}"
     fig.savefig(path, dpi=DPI, bbox_inches="tight", format=fmt)
     return path
