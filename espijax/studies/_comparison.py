@@ -47,22 +47,23 @@ def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
         rows.append(
             [Variant(v).label, ev.ms_db, ev.mt_db, 20 * math.log10(ref / n_peak), dev, 100 * (y.max() - 1), ev.hinf]
         )
-    ax[0, 1].fill_between(w, db(fr["Z_V"]) - 6, db(fr["Z_V"]) + 6, color="tab:green", alpha=0.15, label="±6 dB")
+    ax[0, 1].fill_between(w, db(fr["Z_V"]) - 6, db(fr["Z_V"]) + 6, color="tab:green", alpha=0.15, label="±6 dB band")
+    ax[0, 1].semilogx(w, db(fr["Z_V"]), "k--", lw=1.2, label="ESπV reference Z_V")
     titles = [
         ("step response", "time [s]", "q / q_d [-]"),
-        ("impedance", "ω [rad/s]", "|Z| [dB]"),
-        ("noise response", "ω [rad/s]", "|u/n| [dB]"),
+        ("impedance", "ω [rad/s]", "|Z| [dB re 1 N m s/rad]"),
+        ("noise response", "ω [rad/s]", "|u/n| [dB re 1 N m/rad]"),
         ("disturbance response", "ω [rad/s]", "|u/τ_ext| [dB]"),
     ]
-    for a, (ti, xl, yl) in zip(ax.flat, titles, strict=True):
-        a.set_title(ti)
+    for a, k, (ti, xl, yl) in zip(ax.flat, "abcd", titles, strict=True):
+        a.set_title(f"({k}) {ti}")
         a.set_xlabel(xl)
         a.set_ylabel(yl)
         a.grid(alpha=0.3, which="both")
     # one legend for all four panels, below them, at a readable size
     handles, labels = ax[0, 1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
-    fig.suptitle("Fig 4.7: optimised ESπ1–4 against ESπ0 (K_q = K_V)")
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=9, frameon=False)
+    fig.suptitle("Fig 4.7: the certified optima of ESπ1–4 against the initial model ESπ0")
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     f = save(ctx, fig, out, "fig4_7_comparison")
     table = markdown(
@@ -77,10 +78,20 @@ def fig_comparison(ctx: StudyContext, out: Path) -> Artifact:
         ],
         rows,
     )
+    caption = (
+        "The certified optima of ESπ1–4 (thesis parameter set) against the initial model ESπ0 (K_q = K_V, "
+        "Table 3.4) (thesis Fig 4.7): (a) step response q/q_d, (b) impedance Z with the reference Z_V (dashed) and "
+        "its ±6 dB band, (c) noise response u/n, (d) disturbance response u/τ_ext."
+    )
     return Artifact(
         "comparison",
         "Comparison of the optimised models (Fig 4.7)",
         f,
         table,
         summary="noise improvement of the weighted noise peak over ESπ0 per variant in the table",
+        captions={"fig4_7_comparison": caption},
+        table_captions=[
+            "Per variant: the peaks M_S, M_T, the weighted-noise peak's improvement over ESπ0, the largest deviation "
+            "of |Z| from |Z_V| on [0.1, 1000] rad/s, the step overshoot and the objective."
+        ],
     )

@@ -66,7 +66,7 @@ def _fig_modes(
         ax.axvline(md["omega_d"], color=f"C{k + 1}", ls=":", lw=1.2)
         ax.annotate(f"{md['omega_d']:.1f}", (md["omega_d"], ax.get_ylim()[0]), color=f"C{k + 1}", fontsize=8)
     ax.set_title("(a) impedance, closed-loop modes dotted")
-    ax.legend(fontsize=7)
+    handles, labels = ax.get_legend_handles_labels()
     rows = []
     for k, md in enumerate(modes[:3]):
         ax = axes.flat[k + 1]
@@ -80,11 +80,13 @@ def _fig_modes(
         ax.set_xlabel("time [s]")
         ax.set_ylabel("normalised position [-]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
         phase = "in phase" if abs(ph) < 90 else "out of phase"
         rows.append([f"mode {k + 1}", md["omega_n"], md["zeta"], wd, abs(md["qm"] / md["q"]), ph, phase])
+    more, names = axes[0, 1].get_legend_handles_labels()
+    # one legend below the panels: every panel's curves fill its height
+    fig.legend(handles + more, labels + names, loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle("Fig 4.1: resonances of ESπ4 and oscillations of q and q_m under τ_ext = sin(ω_d t)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     return save(ctx, fig, out, "fig4_1_resonances_espi4"), rows
 
 
@@ -106,7 +108,7 @@ def _motor_case(ctx: StudyContext, out: Path, plant: Plant, w: np.ndarray) -> tu
     ax.semilogx(w, db(frh["Z"]), label=f"ESπ4 start, B={heavy.B}, D_η=0.1·2√(KB)")
     ax.axvline(anti["omega"], color="C1", ls=":")
     ax.annotate(f"motor anti-resonance {anti['omega']:.2f} rad/s", (anti["omega"], anti["Z_db"]), fontsize=8)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=2, frameon=False)  # below: clear of data
     ax.set_title("Fig 4.2: increased impedance at the resonance of the motor inertia B")
     f2 = save(ctx, fig, out, "fig4_2_motor_antiresonance")
 
@@ -121,7 +123,7 @@ def _motor_case(ctx: StudyContext, out: Path, plant: Plant, w: np.ndarray) -> tu
     ax.set_xlabel("time [s]")
     ax.set_ylabel("normalised [-]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside: clear of data
     ph_eta = _phase_deg(eta, 1.0)
     ax.set_title(f"Fig 4.3: τ_ext and motor position at {wa:.2f} rad/s: phase {ph_eta:.1f}°")
     f3 = save(ctx, fig, out, "fig4_3_motor_absorber")
@@ -167,6 +169,22 @@ def fig_resonances(ctx: StudyContext, out: Path) -> Artifact:
         "the oscillations are steady-state responses of the substitution model (3.6)-(3.8) to τ_ext = sin(ω_d t)."
     )
     data = {"modes": modes, "extrema": ext, "motor_peak": motor["peak"], "motor_phase": motor["phase"]}
+    captions = {
+        "fig4_1_resonances_espi4": "A detuned ESπ4 (D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M; thesis Fig 4.1): "
+        "(a) its impedance in the ±6 dB band around Z_V, the closed-loop modes' damped frequencies dotted; (b)–(d) the "
+        "link q and the virtual mass q_m over two periods of τ_ext = sin(ω_d t) at the three lowest modes.",
+        "fig4_2_motor_antiresonance": "ESπ4 at its Table 3.4 start on the nominal plant and on a heavy motor "
+        f"(B = {HEAVY_MOTOR.B:g} kg m², D_η = 0.1·2√(K B); thesis Fig 4.2): the impedance rises above the band at the "
+        "motor inertia's resonance.",
+        "fig4_3_motor_absorber": "At that impedance peak the motor (η) moves against τ_ext while the link (q, same "
+        "scale) nearly stands still: the motor inertia acts as a vibration absorber (thesis Fig 4.3).",
+    }
+    table_captions = [
+        "The detuned ESπ4's closed-loop modes: natural and damped frequency, damping, and the amplitude and phase "
+        "of the virtual mass q_m relative to the link q.",
+        "The stationary points of the detuned ESπ4's impedance |Z(jω)| (exact roots of d|Z|²/dω).",
+        "The heavy-motor case of Figs 4.2 and 4.3.",
+    ]
     return Artifact(
         "resonances",
         "Resonances of ESπ4 and the motor anti-resonance (Fig 4.1–4.3)",
@@ -174,4 +192,6 @@ def fig_resonances(ctx: StudyContext, out: Path) -> Artifact:
         table,
         summary,
         data=data | {"w_motor": motor["w_motor"]},
+        captions=captions,
+        table_captions=table_captions,
     )
