@@ -113,14 +113,11 @@ def rational_phase_deg(num, den, omega) -> np.ndarray:
 
 
 def anchored_phase_deg(h, reference_deg) -> np.ndarray:
-    """Unwrapped phase of measured samples h (n,) [deg], moved by the multiple of 360° that puts it
-    nearest (in the median) to ``reference_deg`` (n,), the model's phase at the same frequencies:
-    the data on the model's branch."""
-    ph = phase_deg(h)
-    if ph.size == 0:
-        return ph
-    k = np.round(np.median(np.asarray(reference_deg) - ph) / 360.0)
-    return ph + 360.0 * k
+    """Phase of measured samples h (n,) [deg] on the model's branch: at each sample the angle of h
+    moved by the multiple of 360° nearest to ``reference_deg`` (n,), the model's phase at the same
+    frequency, so ``result − reference ∈ [−180°, 180°)`` (noisy bins cannot unwrap the rest astray)."""
+    ref = np.asarray(reference_deg, dtype=float)
+    return ref + (np.degrees(np.angle(h)) - ref + 180.0) % 360.0 - 180.0
 
 
 def bode(axes, omega, h, label, phase=None, **kw):

@@ -1,7 +1,7 @@
 """``espijax identify DATA.csv``: the plant fitted to a measured frequency response or time series.
 
 Writes ``plant.json`` (M, B, K, dK, dtheta, dq and ``<name>_stderr`` of each fitted one, the
-file `--plant-file` reads), ``identify.png`` (Bode plots of the data against the fit) and, for
+file `--plant-file` reads), ``identify.png`` (or ``--format``'s; Bode plots of the data over the fit) and, for
 a time series, ``frf.csv`` (its H1 estimate, in the frequency-response format).
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._limits import check_range
-from .._plot import bode, new_figure, save
+from .._plot import anchored_phase_deg, bode, db, new_figure, rational_phase_deg, save
 from ..identification import (
     HOLDS,
     METHODS,
@@ -61,6 +61,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
     p.add_argument("--json", action="store_true", help="print JSON")
+    opt.add_format_option(p)
     p.set_defaults(func=run)
 
 
@@ -85,7 +86,7 @@ def run(args) -> int:
         fixed |= values
     # nothing is made before the input is accepted: the folder is tried here, made by the first write
     out = opt.new_folder("out/identify") if args.out is None else opt.output_folder("--out", args.out, create=False)
-    opt.not_an_input("--out", [out / n for n in ("plant.json", "frf.csv", "identify.png")], args)
+    opt.not_an_input("--out", [out / n for n in ("plant.json", "frf.csv", f"identify.{args.format}")], args)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
@@ -103,7 +104,7 @@ def run(args) -> int:
     try:
         if info is not None:
             files.append(write_frf_csv(out / "frf.csv", data))
-        files.append(_figure(data, result, out))
+        files.append(_figure(data, result, out, args.format))
     except OSError as e:
         raise InputError(f"--out {out}: cannot write it ({e.strerror or type(e).__name__})") from None
     payload = versioned(
@@ -159,25 +160,45 @@ def _outside_ranges(plant: dict) -> str | None:
     return None
 
 
-def _figure(data, result, out):
-    fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False)
+def continuous_phases(params: dict, omega) -> dict[str, np.ndarray]:
+    """The continuous plant's phases [deg] of q/u and θ/u (`rational_phase_deg`: the branch of Fig 3.1).
+
+    From the equations of motion (`Plant`): with a = M s² + (d_K + d_q) s + K, b = B s² + (d_K + d_θ) s + K
+    and c = d_K s + K, ``q/u = c/(a b − c²)`` and ``θ/u = a/(a b − c²)``. params: the six of `PLANT_KEYS`.
+    """
+    M, B, K, dK, dth, dq = (float(params[k]) for k in PLANT_KEYS)
+    a, b, c = np.array([M, dK + dq, K]), np.array([B, dK + dth, K]), np.array([dK, K])
+    det = np.polysub(np.polymul(a, b), np.polymul(c, c))
+    return {"q": rational_phase_deg(c, det, omega), "theta": rational_phase_deg(a, det, omega)}
+
+
+def _figure(data, result, out, fmt: str = "png"):
+    """``identify.<fmt>``: magnitude and phase of each measured response (markers, over the fit's
+    line; bins with γ² < `MIN_COHERENCE` grey crosses), the data's phase on the fit's branch."""
+    fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False, sharex=True)
     p = np.array([result.params[k] for k in PLANT_KEYS])
     if result.hold == "none":
         model = plant_responses(p, data.omega)
     else:
         model = sampled_plant_responses(p, data.omega, 1.0 / data.sample_rate, result.hold)
     model = dict(zip(("q", "theta"), (np.asarray(m) for m in model), strict=True))
+    continuous = continuous_phases(result.params, data.omega)
     for j, y in enumerate(data.responses):
         ax = axes[:, j]
         g = data.coherence.get(y)
         ok = np.ones(data.omega.size, bool) if g is None else g >= MIN_COHERENCE
-        bode(ax, data.omega[ok], data.responses[y][ok], "data", marker=".", linestyle="none", markersize=3)
-        if not ok.all():  # sensor noise, not the plant: magnitude only (its phase is noise)
-            low = f"γ² < {MIN_COHERENCE:g}"
-            ax[0].semilogx(
-                data.omega[~ok], 20 * np.log10(np.abs(data.responses[y][~ok])), ".", ms=2, c="0.7", label=low
-            )
-        bode(ax, data.omega, model[y], "fit")
+        # the fitted (sampled) response's phase on the continuous plant's branch: a hold lags by less than 180°
+        branch = anchored_phase_deg(model[y], continuous[y])
+        h = data.responses[y]
+        bode(ax, data.omega, model[y], "fit", phase=branch, color="C3", zorder=2)
+        measured = (db(h), anchored_phase_deg(h, branch))
+        for a, values in zip(ax, measured, strict=True):
+            a.semilogx(data.omega[ok], values[ok], ".", ms=4, color="C0", zorder=3, label="data")
+            if not ok.all():  # sensor noise, not the plant
+                low = f"data, γ² < {MIN_COHERENCE:g}"
+                a.semilogx(data.omega[~ok], values[~ok], "x", ms=3, color="0.6", zorder=3, label=low)
+        ax[1].set_xlabel("frequency ω [rad/s]")
+        ax[0].set_xlabel("")
         ax[0].set_title(f"{'q' if y == 'q' else 'θ'}/u")
-        ax[0].legend()
-    return save(fig, out, "identify")
+        ax[0].legend(fontsize=8, loc="lower left")
+    return save(fig, out, "identify", fmt)

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 from .._errors import InputError
 from .._limits import RANGES, check_range
+from .._plot import DPI, FORMATS
 from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
@@ -367,6 +368,16 @@ def add_progress_option(p: argparse.ArgumentParser) -> None:
         choices=("auto", "always", "never"),
         default="auto",
         help="progress lines on stderr: auto (only on a terminal, the default), always, never",
+    )
+
+
+def add_format_option(p: argparse.ArgumentParser) -> None:
+    """``--format png|svg|pdf``: the file format of the figures a verb draws."""
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="png",
+        help=f"figure file format: png ({DPI} dpi, the default), svg or pdf (vector)",
     )
 
 

@@ -18,7 +18,8 @@ import numpy as np
 from .._artefact import write_atomic
 from .._errors import InputError
 from .._json import dumps
-from .._plot import db, new_figure
+from .._plot import anchored_phase_deg, db, new_figure, phase_deg
+from .._plot import save as save_figure
 from ..model import PLANT_KEYS, TABLE_4_1, Variant, merged_params
 from ..proof import proof_line
 from ..testbed import Experiment
@@ -192,8 +193,9 @@ def proof_lines(proofs) -> list[str]:
     return lines + [f"    {pt.label}: {proof_line(proof).removeprefix('proof (exact): ')}" for pt, proof in proofs]
 
 
-def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
-    """``frf.csv`` (ω, H1, γ², analytic responses), ``frf.png`` and ``summary.json`` in folder ``out``."""
+def write_experiment(exp: Experiment, summary: dict, out: Path, fmt: str = "png") -> list[Path]:
+    """``frf.csv`` (ω, H1, γ², analytic responses), ``frf.<fmt>`` (`frf_figure`; fmt one of
+    `espijax._plot.FORMATS`) and ``summary.json`` in folder ``out``; returns their paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = exp.estimate
@@ -214,28 +216,46 @@ def write_experiment(exp: Experiment, summary: dict, out: Path) -> list[Path]:
     text = io.StringIO()
     np.savetxt(text, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
     write_file(csv, text.getvalue())
+    fig = frf_figure(exp, summary.get("min_coherence", 0.9))
+    figure = save_figure(fig, out, "frf", fmt)
+    js = out / "summary.json"
+    write_json(js, summary)
+    return [csv, figure, js]
+
+
+def frf_figure(exp: Experiment, min_coherence: float):
+    """The testbed's figure: magnitude and phase of the H1 estimate (markers, drawn over the models) against
+    the continuous MISO and SISO responses, and the coherence γ²; bins with γ² < ``min_coherence`` marked
+    (grey crosses). The H1 phase is put on the MISO model's unwrapped branch (`anchored_phase_deg`)."""
     name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
-    fig, (ax, axc) = new_figure(2, 1, figsize=(7.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-    w = est.omega[1:]
-    ax.semilogx(w, db(est.h1[1:]), color="0.6", lw=0.8, label="H1 estimate (virtual testbed)")
-    ax.semilogx(w, db(exp.miso[1:]), "C3", label="MISO, continuous")
-    ax.semilogx(w, db(exp.siso[1:]), "k--", label="SISO model (3.19)" + (" N" if exp.signal == "noise" else " D"))
+    fig, (ax, axp, axc) = new_figure(3, 1, figsize=(7.5, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
+    est = exp.estimate
+    w, h1, g = est.omega[1:], est.h1[1:], est.coherence[1:]
+    ok = g >= min_coherence
+    model_phase = phase_deg(exp.miso[1:])
+    h1_phase = anchored_phase_deg(h1, model_phase)
+    siso = "SISO model (3.19)" + (" N" if exp.signal == "noise" else " D")
+    for a, model, data in (
+        (ax, (db(exp.miso[1:]), db(exp.siso[1:])), db(h1)),
+        (axp, (model_phase, phase_deg(exp.siso[1:])), h1_phase),
+    ):
+        a.semilogx(w, model[0], "C3", lw=1.2, zorder=2, label="MISO, continuous")
+        a.semilogx(w, model[1], "k--", lw=1.0, zorder=2, label=siso)
+        a.semilogx(w[ok], data[ok], "o", ms=2.5, color="C0", zorder=3, label=f"H1 estimate, γ² ≥ {min_coherence:g}")
+        a.semilogx(w[~ok], data[~ok], "x", ms=3, color="0.55", zorder=3, label=f"H1 estimate, γ² < {min_coherence:g}")
+        a.grid(True, which="both", alpha=0.3)
     ax.set_ylabel(f"|{name}| [dB]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{exp.signal} test: estimate against the analytic responses")
-    axc.semilogx(w, est.coherence[1:], color="C0")
-    axc.axhline(summary.get("min_coherence", 0.9), color="k", lw=0.6, ls=":")
-    axc.set_ylabel("γ²")
+    axp.set_ylabel(f"phase of {name} [deg]")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.set_title(f"{exp.signal} test: H1 estimate against the analytic responses")
+    axc.semilogx(w[ok], g[ok], "o", ms=2, color="C0")
+    axc.semilogx(w[~ok], g[~ok], "x", ms=3, color="0.55")
+    axc.axhline(min_coherence, color="k", lw=0.6, ls=":")
+    axc.set_ylabel("γ² [-]")
     axc.set_xlabel("ω [rad/s]")
     axc.set_ylim(0, 1.05)
     axc.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    png = out / "frf.png"
-    fig.savefig(png, dpi=110)
-    js = out / "summary.json"
-    write_json(js, summary)
-    return [csv, png, js]
+    return fig
 
 
 def robust_lines(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+
 from ..studies import reproduce
 from . import _options as opt
 from ._render import progress_printer
@@ -17,11 +19,16 @@ def add_parser(sub) -> None:
     rp.add_argument(
         "--quick", action="store_true", help="8 starts per variant and coarse grids (default: 256 starts, fine grids)"
     )
+    opt.add_format_option(rp)
     opt.add_progress_option(rp)
     rp.set_defaults(func=run)
 
 
 def run(args) -> int:
     out = opt.output_folder("--out", args.out)
-    print(reproduce(out, args.quick, progress=progress_printer(opt.progress_enabled(args))))
+    # the command as it ran, rebuilt from its options (the report's header)
+    words = ["espijax", "reproduce", *(["--quick"] if args.quick else []), "--out", args.out]
+    command = shlex.join(words + (["--format", args.format] if args.format != "png" else []))
+    say = progress_printer(opt.progress_enabled(args))
+    print(reproduce(out, args.quick, progress=say, command=command, fmt=args.format))
     return 0

@@ -65,6 +65,7 @@ def add_parser(sub) -> None:
     tb.add_argument("--derivative-corner", type=float, help="τ̇_ext filter corner [rad/s] (default 500, ESπ0 only)")
     tb.add_argument("--velocity-corner", type=float, help="q̇, θ̇ filter corner [rad/s] (default 500)")
     opt.add_problem_options(tb)
+    opt.add_format_option(tb)
     opt.add_progress_option(tb)
     tb.set_defaults(func=run)
 
@@ -93,7 +94,7 @@ def run(args) -> int:
     summary["sensors"] = sensors._asdict()
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("testbed", echo, **summary, out=str(out))
-    files = write_experiment(exp, payload, out)
+    files = write_experiment(exp, payload, out, args.format)
     if args.json:
         print_json(payload | {"files": [str(f) for f in files]})
         return 0

@@ -34,4 +34,15 @@ def fig_band(ctx: StudyContext, out: Path) -> Artifact:
         ["point", "grid margin [dB]", "exact margin [dB]"],
         [["ESπ2 start", ev.impedance_margin_db, ev.impedance_margin_continuous_db]],
     )
-    return Artifact("band", "Impedance band (Fig 3.10)", f, table)
+    caption = (
+        "The impedance |Z| of ESπ2 at its Table 3.4 start inside the ±6 dB constraint area around the reference "
+        "impedance Z_V (dashed) on the thesis grid, 0.1–1000 rad/s (thesis Fig 3.10)."
+    )
+    return Artifact(
+        "band",
+        "Impedance band (Fig 3.10)",
+        f,
+        table,
+        captions={"fig3_10_impedance_band": caption},
+        table_captions=["The band margin of ESπ2's start: on the thesis grid and exact on [0.1, 1000] rad/s."],
+    )

@@ -36,4 +36,15 @@ def fig_pole_zero(ctx: StudyContext, out: Path) -> Artifact:
     f = save(ctx, fig, out, "fig4_4_pole_zero")
     dist = max(float(np.min(np.abs(zs - p))) for p in pg)
     table = markdown(["quantity", "value"], [["max distance plant pole ↔ zero of S [rad/s]", dist]])
-    return Artifact("pole_zero", "Pole-zero cancellation (Fig 4.4)", f, table)
+    caption = (
+        "Poles and zeros of the sensitivity S of ESπ2 at its start, with the plant's poles (thesis Fig 4.4): the "
+        "plant's undamped poles on the imaginary axis are zeros of S."
+    )
+    return Artifact(
+        "pole_zero",
+        "Pole-zero cancellation (Fig 4.4)",
+        f,
+        table,
+        captions={"fig4_4_pole_zero": caption},
+        table_captions=["The largest distance between a plant pole and the nearest zero of S (numpy's roots)."],
+    )

@@ -55,6 +55,14 @@ def fig_sensitivity(ctx: StudyContext, out: Path) -> Artifact:
         f,
         table,
         data=data,
+        captions={
+            "sensitivity_espi2": "Elasticities (∂y/∂p)(p/y) of the certified ESπ2 optimum's objective and "
+            "parameters to each problem parameter p, from implicit differentiation of the KKT system (red: negative)."
+        },
+        table_captions=[
+            "The elasticities by implicit differentiation, and by central differences of exact re-optimisations at "
+            "p·e^(±10⁻³) where computed (quick mode: M and K_V only)."
+        ],
         summary=f"active grid constraints at {sens['active_frequencies']} rad/s, "
         f"multipliers λ = {np.round(sens['lambda'], 5)}; FD: exact re-optimisation at p·e^(±1e-3)",
     )

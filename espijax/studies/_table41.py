@@ -47,4 +47,8 @@ def fig_table41(ctx: StudyContext, out: Path) -> Artifact:
         ],
         rows,
     )
-    return Artifact("table41", "Table 4.1 side by side", [], table)
+    caption = (
+        "The thesis's optima (Table 4.1) and espijax's certified optima of ESπ1–4 on the thesis parameter set: "
+        "the exact objective ‖[w_N N, D]‖∞ and the band margin on the thesis grid (≤ 0: inside) of each."
+    )
+    return Artifact("table41", "Table 4.1 side by side", [], table, table_captions=[caption])
