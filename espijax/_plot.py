@@ -64,52 +64,54 @@ def phase_deg(x):
 
 
 def _factor_phase(omega: np.ndarray, roots: np.ndarray, scale: float) -> np.ndarray:
-    """``Σ_r arg(jω − r)`` [rad] over the roots r, each continuous in ω.
+    """``Σ_r arg(1 − jω/r)`` [rad] over the nonzero roots r, each continuous in ω from 0 at ω = 0.
 
-    A root in the closed left half plane gives ``atan2(ω − Im r, −Re r)`` ∈ [−π/2, π/2] (a root
-    on the imaginary axis, |Re r| ≤ 1e-9 ``scale``, as the limit of a damped one: a step of π at
-    ω = Im r); a right-half-plane root ``π − atan2(ω − Im r, Re r)``, from 3π/2 down to π/2.
+    ``1 − jω/r`` stays in the upper half plane for a root in the left half plane (0 → π/2 for a real
+    one) and in the lower for one in the right (0 → −π/2); a root on the imaginary axis (|Re r| ≤
+    1e-9 ``scale``) is taken as the limit of a damped one: a step of π at ω = Im r > 0.
     """
     total = np.zeros_like(omega)
     for r in roots:
-        a, b = float(np.real(r)), float(np.imag(r))
-        if a > 1e-9 * scale:
-            total += np.pi - np.arctan2(omega - b, a)
+        v = 1.0 - 1j * omega / r
+        if abs(np.real(r)) <= 1e-9 * scale:
+            total += np.where(v.real >= 0.0, 0.0, np.pi)
         else:
-            total += np.arctan2(omega - b, max(-a, 0.0))
+            total += np.angle(v)
     return total
 
 
-def _scaled_roots(coeffs: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """``(roots, leading coefficient, root scale)`` of a descending polynomial, its variable scaled
-    by ``|a_0/a_n|^(1/n)`` before `numpy.roots` (coefficients over many decades)."""
+def _scaled_roots(coeffs) -> tuple[np.ndarray, int, float, float]:
+    """``(nonzero roots, roots at 0, lowest nonzero coefficient, root scale)`` of a descending
+    polynomial, its variable scaled by ``|a_0/a_n|^(1/n)`` before `numpy.roots` (coefficients over
+    many decades)."""
     c = np.trim_zeros(np.asarray(coeffs, dtype=float), "f")
     if c.size == 0:
         raise ValueError("rational_phase_deg: a zero polynomial has no phase")
-    n = c.size - 1
-    tail = np.flatnonzero(c)[-1]  # c[tail] is the lowest nonzero coefficient: n - tail roots at s = 0
-    w = abs(c[tail] / c[0]) ** (1.0 / (tail)) if tail > 0 else 1.0
-    scaled = c * w ** np.arange(n, -1, -1) / w**n  # p(w t) / w^n: the same leading coefficient
-    return np.roots(scaled) * w, float(c[0]), w
+    tail = int(np.flatnonzero(c)[-1])  # c[tail] is the lowest nonzero coefficient: c.size - 1 - tail roots at 0
+    c, at_zero = c[: tail + 1], c.size - 1 - tail
+    w = abs(c[-1] / c[0]) ** (1.0 / tail) if tail > 0 else 1.0
+    scaled = c * w ** np.arange(tail, -1, -1) / w**tail  # p(w t) / w^n: the same leading coefficient
+    return np.roots(scaled) * w, at_zero, float(c[-1]), w
 
 
 def rational_phase_deg(num, den, omega) -> np.ndarray:
-    """Phase of ``num(jω)/den(jω)`` [deg] as the continuous sum of its factors' phases.
+    """Phase of ``H = num/den`` at s = jω [deg], continuous, on the branch its low-frequency form fixes.
 
-    ``arg H(jω) = arg(a_n/b_m) + Σ_zeros arg(jω − z) − Σ_poles arg(jω − p)`` (`_factor_phase`'s
-    branch of each factor), so the phase is continuous wherever H has no root on the imaginary
-    axis, steps by ∓180° at an undamped pole (zero) pair, and starts at ``−90°`` per integrator:
-    every plot of the same function is on the same branch, damped or not. Equal to
-    ``angle(H(jω))`` modulo 360°.
+    With H = k s^n Π(1 − s/z)/Π(1 − s/p) (k the ratio of the lowest nonzero coefficients, n the
+    roots at the origin of num less those of den): ``arg H = arg k + 90° n + Σ_z arg(1 − jω/z) −
+    Σ_p arg(1 − jω/p)`` (`_factor_phase`; arg k = 0° or −180°). Continuous wherever H has no root
+    on the imaginary axis, a −180° (+180°) step at an undamped pole (zero) pair, −90° per
+    integrator at low frequency: every plot of the same function is on the same branch, damped or
+    not. Equal to ``angle(H(jω))`` modulo 360°.
 
     num, den: descending coefficients (numpy's order, `Rational.coefficients`); omega (n,) rad/s > 0.
     Returns (n,) degrees.
     """
     w = np.asarray(omega, dtype=float)
-    zeros, a, sz = _scaled_roots(num)
-    poles, b, sp = _scaled_roots(den)
-    lead = 0.0 if a / b > 0 else np.pi
-    return np.degrees(lead + _factor_phase(w, zeros, sz) - _factor_phase(w, poles, sp))
+    zeros, nz, a, sz = _scaled_roots(num)
+    poles, npl, b, sp = _scaled_roots(den)
+    lead = 0.0 if a / b > 0 else -np.pi
+    return np.degrees(lead + (nz - npl) * np.pi / 2 + _factor_phase(w, zeros, sz) - _factor_phase(w, poles, sp))
 
 
 def anchored_phase_deg(h, reference_deg) -> np.ndarray:

@@ -103,3 +103,31 @@ def test_a_script_runs_as_a_command(tmp_path, monkeypatch):
     assert done.value.code == 0
     assert (tmp_path / "fig4_4_pole_zero.png").stat().st_size > 10_000
     assert (tmp_path / "pole_zero.md").read_text().startswith("## Pole-zero")
+
+
+def test_report_opens_with_version_date_and_command_and_captions_every_figure_and_table():
+    """The shell's report.md: espijax's version, a UTC date and the command that wrote it first; below
+    every embedded figure a numbered caption of its own (not the section title), below every table a
+    numbered one; every PNG at ≥ 150 dpi by its header."""
+    from test_figures import png_dpi
+
+    shell = shell_report()
+    lines = (shell / "report.md").read_text().splitlines()
+    header = "\n".join(lines[:4])
+    assert f"espijax {ej.__version__}," in header
+    assert re.search(r"\d{4}-\d\d-\d\d \d\d:\d\d UTC", header)
+    assert f"`espijax reproduce --quick --out {shell}`" in header
+    body = [ln for ln in lines if ln.strip()]
+    titles = {ln[3:] for ln in body if ln.startswith("## ")}
+    figures = tables = 0
+    for k, ln in enumerate(body):
+        if ln.startswith("!["):
+            figures += 1
+            caption = re.fullmatch(rf"\*Figure {figures}\. (.+)\*", body[k + 1])
+            assert caption and caption[1] not in titles and len(caption[1]) > 40, ln
+        elif ln.startswith("|") and not body[k + 1].startswith("|"):  # a table's last row
+            tables += 1
+            assert re.fullmatch(rf"\*Table {tables}\. .{{30,}}\*", body[k + 1]), (ln, body[k + 1])
+    assert figures == 15 and tables >= 11
+    for png in shell.glob("*.png"):
+        assert png_dpi(png) >= 150 - 0.5, png.name
