@@ -187,3 +187,13 @@ def test_the_testbed_figure_draws_h1_over_the_models_with_its_phase_and_incohere
     ok = coh[1:] >= 0.9
     np.testing.assert_allclose(ph["H1 estimate, γ² ≥ 0.9"], ph["MISO, continuous"][ok], atol=1e-9)
     assert np.min(ph["H1 estimate, γ² ≥ 0.9"]) < -300  # on the model's branch, not wrapped to ±180°
+
+
+@pytest.mark.parametrize("verb", [["reproduce"], ["testbed", "--variant", "2"], ["identify", "data.csv"]])
+def test_an_unknown_figure_format_is_refused_before_any_work(capsys, tmp_path, verb):
+    from espijax.cli import main
+
+    code = main([*verb, "--out", str(tmp_path / "o"), "--format", "jpg"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and err.startswith("espijax: error: argument --format:"), err
+    assert not (tmp_path / "o").exists()

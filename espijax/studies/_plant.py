@@ -86,5 +86,7 @@ def fig_plant(ctx: StudyContext, out: Path) -> Artifact:
         table,
         data={"omega": w, "phase": phases},
         captions=captions,
-        table_captions=["Resonance and anti-resonance of the plant, computed against read off the thesis's Fig 3.1."],
+        table_captions=[
+            "Resonance and anti-resonance of the plant: computed by espijax, and read off the thesis's Fig 3.1."
+        ],
     )

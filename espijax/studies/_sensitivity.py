@@ -34,7 +34,7 @@ def fig_sensitivity(ctx: StudyContext, out: Path) -> Artifact:
         a.set_title(f"elasticity of {lab}")
         a.set_xlabel("(∂y/∂p)(p/y) [-]")
         a.grid(alpha=0.3, axis="x")
-    fig.suptitle("Sensitivity of the certified ESπ2 optimum (implicit differentiation of the KKT system)")
+    fig.suptitle("Sensitivity of the certified ESπ2 optimum (implicit differentiation of the KKT system)", y=1.03)
     f = save(ctx, fig, out, "sensitivity_espi2")
     rows = []
     for i, k in enumerate(names):
