@@ -193,9 +193,13 @@ def proof_lines(proofs) -> list[str]:
     return lines + [f"    {pt.label}: {proof_line(proof).removeprefix('proof (exact): ')}" for pt, proof in proofs]
 
 
-def write_experiment(exp: Experiment, summary: dict, out: Path, fmt: str = "png") -> list[Path]:
+def write_experiment(
+    exp: Experiment, summary: dict, out: Path, fmt: str = "png", siso_phase: np.ndarray | None = None
+) -> list[Path]:
     """``frf.csv`` (ω, H1, γ², analytic responses), ``frf.<fmt>`` (`frf_figure`; fmt one of
-    `espijax._plot.FORMATS`) and ``summary.json`` in folder ``out``; returns their paths."""
+    `espijax._plot.FORMATS`) and ``summary.json`` in folder ``out``; returns their paths. ``siso_phase``: the
+    SISO model's continuous phase [deg] at ``exp.estimate.omega[1:]`` (`rational_phase_deg`), the branch the
+    figure's phases are drawn on (None: each unwrapped from its first bin)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     est = exp.estimate
@@ -216,28 +220,32 @@ def write_experiment(exp: Experiment, summary: dict, out: Path, fmt: str = "png"
     text = io.StringIO()
     np.savetxt(text, table[1:], delimiter=",", header=header, comments="", fmt="%.10g")
     write_file(csv, text.getvalue())
-    fig = frf_figure(exp, summary.get("min_coherence", 0.9))
+    fig = frf_figure(exp, summary.get("min_coherence", 0.9), siso_phase)
     figure = save_figure(fig, out, "frf", fmt)
     js = out / "summary.json"
     write_json(js, summary)
     return [csv, figure, js]
 
 
-def frf_figure(exp: Experiment, min_coherence: float):
+def frf_figure(exp: Experiment, min_coherence: float, siso_phase: np.ndarray | None = None):
     """The testbed's figure: magnitude and phase of the H1 estimate (markers, drawn over the models) against
     the continuous MISO and SISO responses, and the coherence γ²; bins with γ² < ``min_coherence`` marked
-    (grey crosses). The H1 phase is put on the MISO model's unwrapped branch (`anchored_phase_deg`)."""
+    (grey crosses). Phases: the SISO model's ``siso_phase`` where given (the branch of every other plot of
+    that function), the MISO model unwrapped and moved by the multiple of 360° nearest to it at the first
+    bin, the H1 estimate on the MISO model's branch bin by bin (`anchored_phase_deg`)."""
     name = "u/n_q" if exp.signal == "noise" else "u/τ_ext"
     fig, (ax, axp, axc) = new_figure(3, 1, figsize=(7.5, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1]})
     est = exp.estimate
     w, h1, g = est.omega[1:], est.h1[1:], est.coherence[1:]
     ok = g >= min_coherence
     model_phase = phase_deg(exp.miso[1:])
+    siso_ph = phase_deg(exp.siso[1:]) if siso_phase is None else np.asarray(siso_phase)
+    model_phase += 360.0 * np.round((siso_ph[0] - model_phase[0]) / 360.0)
     h1_phase = anchored_phase_deg(h1, model_phase)
     siso = "SISO model (3.19)" + (" N" if exp.signal == "noise" else " D")
     for a, model, data in (
         (ax, (db(exp.miso[1:]), db(exp.siso[1:])), db(h1)),
-        (axp, (model_phase, phase_deg(exp.siso[1:])), h1_phase),
+        (axp, (model_phase, siso_ph), h1_phase),
     ):
         a.semilogx(w, model[0], "C3", lw=1.2, zorder=2, label="MISO, continuous")
         a.semilogx(w, model[1], "k--", lw=1.0, zorder=2, label=siso)

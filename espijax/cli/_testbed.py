@@ -6,7 +6,8 @@ import csv
 import io
 
 from .._errors import InputError
-from ..model import merged_params
+from .._plot import rational_phase_deg
+from ..model import merged_params, transfer_functions
 from ..testbed import (
     PLANT_TEST_PD,
     PLANT_TEST_SENSOR_PSD,
@@ -94,7 +95,9 @@ def run(args) -> int:
     summary["sensors"] = sensors._asdict()
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("testbed", echo, **summary, out=str(out))
-    files = write_experiment(exp, payload, out, args.format)
+    siso = transfer_functions(variant, c, plant)["N" if args.signal == "noise" else "D"]  # the figure's phase branch
+    siso_phase = rational_phase_deg(*siso.coefficients(), exp.estimate.omega[1:])
+    files = write_experiment(exp, payload, out, args.format, siso_phase)
     if args.json:
         print_json(payload | {"files": [str(f) for f in files]})
         return 0
