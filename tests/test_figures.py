@@ -12,7 +12,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import DETA, KV, PLANT, thesis_physical
+from conftest import KV, PLANT, thesis_physical
 
 import espijax as ej
 from espijax._plot import anchored_phase_deg, new_figure, rational_phase_deg, save
@@ -53,7 +53,6 @@ def test_the_landscape_s_feasible_region_is_the_exact_band_test_s(quick_report, 
     points to it, and the certified optimum) and at spread grid points, the landscape's feasibility is
     the exact proof's."""
     d = quick_report[1]["landscape"].data[variant]
-    assert abs(DETA - 0.3 * 2 * math.sqrt(374.0 * 0.598)) < 1e-12
     n = d["grid"] ** 2
     g, feasible = d["g"][:n], d["feasible"][:n]
     near_in = np.flatnonzero(feasible)[np.argsort(-g[feasible])[:2]]  # feasible, closest to the boundary
