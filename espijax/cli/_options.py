@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 from .._errors import InputError
 from .._limits import RANGES, check_range
+from .._plot import DPI, FORMATS
 from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
@@ -376,6 +377,18 @@ def add_progress_option(p: argparse.ArgumentParser) -> None:
         choices=("auto", "always", "never"),
         default="auto",
         help="progress lines on stderr: auto (only on a terminal, the default), always, never",
+    )
+
+
+def add_format_option(p: argparse.ArgumentParser) -> None:
+    """``--figure-format png|svg|pdf``: the file format of the figures a verb draws (named apart from
+    export's ``--format json|c``, the format of its output, so one flag has one meaning)."""
+    p.add_argument(
+        "--figure-format",
+        dest="format",
+        choices=FORMATS,
+        default="png",
+        help=f"figure file format: png ({DPI} dpi, the default), svg or pdf (vector)",
     )
 
 
