@@ -36,13 +36,15 @@ def add_parser(sub) -> None:
         "--problem",
         metavar="FILE",
         help="a design problem file: its optimum's elasticities to the file's numbers named by --of, each by "
-        "exact re-optimisation (the polish from the optimum, certified) at p·e^(±1e-3)",
+        "exact re-optimisation (the polish from the optimum, certified) at p·e^(±1e-3) (default: the thesis "
+        "problem of the other flags)",
     )
     se.add_argument(
         "--of",
         metavar="PATH[,PATH...]",
         help="with --problem: the data, as dotted paths of the file (plant.K, goal.impedance_band.upper, "
-        "goal.noise_disturbance.weights.0.num.0; a goal by its name, a list item by its index)",
+        "goal.noise_disturbance.weights.0.num.0; a goal by its name, a list item by its index); required with "
+        "--problem",
     )
     se.add_argument(
         "--param",
