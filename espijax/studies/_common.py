@@ -30,6 +30,29 @@ class Artifact:
     the study draws, written even where its context writes no figures; ``table_captions``: one
     per table of ``table``, in order; ``data``: the study's numbers (the plotted arrays where a
     test checks a figure's content).
+
+    Parameters
+    ----------
+    name : str
+        The study's name (its key in `STUDIES`).
+    title : str
+        Its section title in report.md.
+    figures : list of pathlib.Path
+        The figure files it wrote.
+    table : str
+        Its markdown table(s).
+    summary : str
+        One line (default "").
+    data : dict
+        Its numbers (default empty).
+    captions : dict of str to str
+        A caption per figure, by file stem (default empty).
+    table_captions : list of str
+        A caption per table, in order (default empty).
+
+    Raises
+    ------
+    Nothing.
     """
 
     name: str
@@ -49,6 +72,22 @@ class StudyContext:
     ``figures=False``: the studies compute their tables and data but write no figure files
     (rendering a PNG costs 0.2-1 s, most of a warm quick study's time). ``format``: the figures'
     file format, one of `espijax._plot.FORMATS`. A quick run stamps `QUICK_STAMP` on every figure.
+
+    Parameters
+    ----------
+    quick : bool
+        Coarse grids and few starts (default False).
+    figures : bool
+        Write figure files (default True).
+    format : str
+        The figures' file format: "png", "svg" or "pdf" (default "png").
+    _optima : dict or None
+        The run's certified optima by variant, computed on first use (default None; not for callers).
+
+    Raises
+    ------
+    InputError
+        An unknown format, where a figure is saved.
     """
 
     quick: bool = False
@@ -90,7 +129,25 @@ def model_phase(tf, omega) -> np.ndarray:
 
 
 def controller(variant: int, named: dict | None = None) -> Controller:
-    """The controller of the thesis set's named parameters (Table 3.4 start where not given)."""
+    """The controller of the thesis set's named parameters (Table 3.4 start where not given).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    named : dict or None
+        Thesis-set parameters by name (X or Km, m as m/M); None: the Table 3.4 start.
+
+    Returns
+    -------
+    Controller
+        The physical parameters by the thesis's rules (3.26)–(3.31).
+
+    Raises
+    ------
+    InputError
+        An unknown name for the variant.
+    """
     return from_thesis(variant, thesis_vector(variant, named or {}))
 
 

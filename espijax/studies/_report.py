@@ -42,7 +42,25 @@ STUDIES: dict[str, Callable[[StudyContext, Path], Artifact]] = {
 
 
 def write_artifact(a: Artifact, out: Path) -> Path:
-    """``out/<name>.md``: the study's title, table and summary."""
+    """``out/<name>.md``: the study's title, table and summary.
+
+    Parameters
+    ----------
+    a : Artifact
+        What the study wrote.
+    out : pathlib.Path
+        The folder.
+
+    Returns
+    -------
+    pathlib.Path
+        The markdown file's path.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written.
+    """
     path = out / f"{a.name}.md"
     path.write_text(f"## {a.title}\n\n{a.table}\n\n{a.summary}\n")
     return path
@@ -92,6 +110,33 @@ def reproduce(
     Returns the report's path. The report opens with the espijax version, the UTC date and the
     command; every figure and every table has a numbered caption below it.
     Raises `InputError` for an unknown ``fmt``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The output folder (made if missing).
+    quick : bool
+        Coarse grids and `QUICK_STARTS` starts.
+    names : list of str or None
+        Studies of `STUDIES` (None: all).
+    progress : callable or None
+        Called with one line per study (None: silent).
+    context : StudyContext or None
+        Shares the optima with earlier studies of the run (None: a new one).
+    command : str or None
+        The command written into the report's header (None: this Python call).
+    fmt : str
+        The figures' format: "png", "svg" or "pdf" (default "png").
+
+    Returns
+    -------
+    pathlib.Path
+        The path of report.md.
+
+    Raises
+    ------
+    InputError
+        An unknown ``fmt`` or study name.
     """
     check_format(fmt)
     ctx = context or StudyContext(quick, format=fmt)
@@ -121,7 +166,26 @@ def reproduce(
 
 
 def run_study(name: str, argv: list[str] | None = None) -> int:
-    """Entry point of ``experiments/<name>.py [--out DIR] [--quick]``: one study, its files listed."""
+    """Entry point of ``experiments/<name>.py [--out DIR] [--quick] [--figure-format F]``: one study, its
+    files listed.
+
+    Parameters
+    ----------
+    name : str
+        The study, a key of `STUDIES`.
+    argv : list of str or None
+        The command-line arguments (None: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code, 0.
+
+    Raises
+    ------
+    SystemExit
+        Bad arguments (argparse's exit 2).
+    """
     ap = argparse.ArgumentParser(description=STUDIES[name].__doc__.splitlines()[0])
     ap.add_argument("--out", default="out", help="output folder (default ./out)")
     ap.add_argument("--quick", action="store_true", help="small grids and few starts (seconds)")

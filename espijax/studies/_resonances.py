@@ -29,7 +29,24 @@ from ._common import Artifact, StudyContext, markdown, save
 
 
 def detuned_espi4(plant: Plant = Plant(), ref: Reference = Reference()) -> Controller:
-    """Fig 4.1's detuned ESπ4: K_q = K_V, D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M, D_η by (3.26)."""
+    """Fig 4.1's detuned ESπ4: K_q = K_V, D_q = 0.1·2√(K_q M), K_m = 5 K_q, m = 2.5 M, D_η by (3.26).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (its M, B, K; default the thesis's).
+    ref : Reference
+        The ESπV reference (its K_V; default Kv = 200).
+
+    Returns
+    -------
+    Controller
+        The detuned controller's physical parameters.
+
+    Raises
+    ------
+    Nothing.
+    """
     Kq = float(ref.Kv)
     return Controller(
         Kq=jnp.asarray(Kq),
