@@ -14,6 +14,7 @@ _jax.config.update("jax_enable_x64", True)
 from . import (
     _aot,
     _config,
+    _design_sweep,
     _errors,
     _json,
     _robust,
@@ -29,6 +30,7 @@ from . import (
 )
 from ._aot import *
 from ._config import *
+from ._design_sweep import *
 from ._errors import *
 from ._json import *
 from ._robust import *
@@ -55,6 +57,7 @@ __all__ = [
     *proof.__all__,
     *_robust.__all__,
     *_sweep.__all__,
+    *_design_sweep.__all__,
     *testbed.__all__,
     *identification.__all__,
     *studies.__all__,

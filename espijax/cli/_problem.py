@@ -309,3 +309,15 @@ def run_sensitivity(args) -> int:
         cells = "  ".join(f"{k} {v:+.5f}" for k, v in e["params"].items())
         print(f"    {p}: objective {e['objective']:+.5f}   {cells}")
     return 0
+
+
+def design_document(verb: str, path: str, tables: dict, r: dict) -> dict:
+    """The result document of a design sweep (`espijax.design_sweep`'s dict): the problem's tables, the
+    polished point's certificate, local check and proof, as `verify` reads a design document."""
+    body = {"sweep": {k: r[k] for k in ("batches", "batches_run", "batches_resumed", "certified_starts")}}
+    if r["certified"]:
+        body["result"] = _result_json(r["certificate"]) | {
+            "descent_objective": r["descent_objective"], "polish_polls": r["polish_polls"],
+            "local_check": r["local_check"]}  # fmt: skip
+        body["proof"] = _proof_json(r["proof"])
+    return versioned(verb, {"file": path, "tables": tables}, kind="design", **body)

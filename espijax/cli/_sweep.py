@@ -8,11 +8,14 @@ import sys
 
 import jax
 
+from .._design_sweep import design_sweep
 from .._errors import InputError
 from .._sweep import init_distributed, load_config, run_sweep
+from ..design import read_problem, tune_options
 from . import _options as opt
+from . import _problem
 from ._optimize import _infeasible
-from ._render import echo_lines, print_json, problem_echo, progress_printer, sweep_lines, versioned
+from ._render import echo_lines, print_json, problem_echo, progress_printer, sweep_lines, versioned, write_json
 
 
 def add_parser(sub) -> None:
@@ -21,7 +24,17 @@ def add_parser(sub) -> None:
         help="resumable, device-sharded sweep from a TOML config",
         epilog="example: espijax sweep experiments/data/sweep.toml --out runs/demo",
     )
-    sw.add_argument("config", help="sweep config (TOML)")
+    sw.add_argument("config", nargs="?", help="sweep config (TOML) of the thesis problem; or give --problem")
+    sw.add_argument(
+        "--problem",
+        metavar="FILE",
+        help="sweep a design problem file instead: its starts in resumable batches, the best polished, checked "
+        "and proven (default: none, the config's thesis problem)",
+    )
+    sw.add_argument("--starts", type=int, help="with --problem: starts in all (default: the file's [tune] starts)")
+    sw.add_argument(
+        "--batch-starts", type=int, help="with --problem: starts per batch, one record each (default: --starts/4)"
+    )
     sw.add_argument(
         "--out",
         required=True,
@@ -57,6 +70,13 @@ def _stdout_to_stderr(enabled: bool):
 
 
 def run(args) -> int:
+    if (args.config is None) == (args.problem is None):
+        raise InputError("sweep: give a sweep config (TOML) or --problem FILE, one of them")
+    if args.problem is not None:
+        return _run_design(args)
+    for flag, v in (("--starts", args.starts), ("--batch-starts", args.batch_starts)):
+        if v is not None:
+            raise InputError(f"{flag} applies with --problem only (a sweep config states its starts)")
     multi_host = args.coordinator is not None
     cfg = load_config(args.config)
     out = opt.output_folder("--out", args.out, create=False)  # made by the sweep, after the config is accepted
@@ -86,3 +106,41 @@ def run(args) -> int:
     else:
         print("\n".join(echo_lines(echo) + sweep_lines(cfg, outcome, len(devices), out)))
     return _infeasible(outcome.results, cfg.band, robust=cfg.plants is not None)  # exit 1 with its one line
+
+
+def _run_design(args) -> int:
+    """``sweep --problem FILE --out DIR``: `espijax.design_sweep`; exit 1 where no start was certified."""
+    for flag, v in (("--devices", args.devices), ("--coordinator", args.coordinator)):
+        if v is not None:
+            raise InputError(f"{flag}: a design sweep runs on one device")
+    problem, tables = read_problem(args.problem)
+    options = tune_options(tables, args.problem)
+    starts = options.get("starts", 16) if args.starts is None else args.starts
+    batch = max(1, starts // 4) if args.batch_starts is None else args.batch_starts
+    if starts < 1 or batch < 1 or starts % batch:
+        raise InputError(f"--batch-starts: {batch} must be positive and divide --starts ({starts})")
+    out = opt.output_folder("--out", args.out, create=False)
+    say = progress_printer(opt.progress_enabled(args))
+    r = design_sweep(problem, tables, out, starts, batch, options.get("seed", 0), options.get("steps", 300),
+                     options.get("learning_rate", 0.05), progress=say)  # fmt: skip
+    head = (
+        f"sweep of {args.problem}: {r['batches']} batches of {batch} starts ({r['batches_resumed']} resumed), "
+        f"{r['certified_starts']} certified end points"
+    )
+    doc = _problem.design_document("sweep", args.problem, tables, r)
+    write_json(out / "results.json", doc)
+    if args.json:
+        print_json(doc)
+    elif r["certified"]:
+        lc = r["local_check"]
+        print("\n".join([head, "    " + "  ".join(f"{k} = {v!r}" for k, v in r["values"].items()),
+            f"    objective {r['certificate']['objective']:.9g} (best record {r['descent_objective']:.9g}, polished in "
+            f"{r['polish_polls']} polls); local check {'verified' if lc['verified'] else 'NOT verified'}",
+            f"    proof: {'proven' if r['proof'].proven else 'NOT proven'} (exact rational arithmetic)",
+            f"files: {out / 'manifest.json'}, {out / 'records.jsonl'}, {out / 'results.json'}"]))  # fmt: skip
+    else:
+        print(head)
+    if not r["certified"]:
+        print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
+        return 1
+    return 0
