@@ -261,10 +261,10 @@ def _miso_objective_row(variant, c, plant, weight, sensors: SensorArrays) -> Rat
     return miso_row(_miso_loop(variant, c, plant, sensors), weight)
 
 
-def miso_row(lp: MisoLoop, weight: Weight) -> Rational:
-    """`miso_objective_row` of an already built MISO loop."""
+def miso_row(lp: MisoLoop, weight: Weight, length: int = MISO_LENGTH) -> Rational:
+    """`miso_objective_row` of an already built MISO loop (or the sampled loop's, of ``length``)."""
     cube = weight_den(weight)
-    Ln = MISO_LENGTH
+    Ln = length
     num = jnp.stack(
         [
             weight.KN * poly.fit(lp.u_nq, Ln),

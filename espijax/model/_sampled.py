@@ -1,0 +1,250 @@
+"""The sampled loop: the implemented MISO law, discretised, closed around the zero-order-hold joint.
+
+What runs on the joint: at rate 1/T the controller reads ``(q_n, θ_n, τ_meas)`` at the
+sampling instants and its output is held over a sample (zero-order hold), ``delay``
+whole samples after the reading (computational delay, ``z^{-D}``); τ_ext is held as well
+(as the testbed holds it). The controller is the MISO law (`_miso`) discretised by
+Tustin's rule ``s = (2/T)(z - 1)/(z + 1)``; the joint (2.12), (2.13) by its exact
+zero-order-hold equivalent ``Φ = e^{AT}``, ``Γ = ∫_0^T e^{At} dt B``.
+
+Exact map to the imaginary axis. With ``w = (2/T)(z - 1)/(z + 1)`` the unit circle
+``z = e^{jωT}`` is the imaginary axis ``w = jν``, ``ν = (2/T) tan(ωT/2)`` (ν ≈ ω at low
+frequency; Nyquist ω = π/T ↦ ν = ∞), and |z| < 1 is Re w < 0. Every transfer function
+of the loop, rational in z, is rational in w:
+
+- the Tustin controller is the continuous law evaluated at w, ``u = (r_q q_n + r_θ θ_n
+  + c τ)/d`` with the polynomials of `_miso_law` unchanged;
+- the delay is ``z^{-D} = ((1 - wT/2)/(1 + wT/2))^D`` (modulus 1 on the axis);
+- the hold-equivalent joint in the delta form ``δ = (z - 1)/T``: ``Φ = I + TΨ``,
+  ``Γ = T Γ̂`` with ``Ψ = A φ1(AT)``, ``Γ̂ = φ1(AT) B``, ``φ1(X) = Σ X^k/(k+1)!`` (one
+  matrix exponential of ``[[AT, I], [0, 0]]``), so ``G(z) = C (δI - Ψ)^{-1} Γ̂``, whose
+  monic denominator ``a(δ)`` and numerators ``N(δ)`` come from Faddeev–LeVerrier; then
+  ``δ = w/(1 - wT/2)`` and a polynomial of degree ≤ m in δ becomes
+  ``p_w(w) = Σ_k p_k w^k (1 - wT/2)^{m-k}`` (m = 4 for the plant). As T → 0, Ψ → A and
+  Γ̂ → B: the continuous plant, without the cancellations of ``z - 1`` at high rates.
+
+The closed loop is then the MISO loop's algebra with the plant ``(a, N)`` and the law
+``(p r_q, p r_θ, p c, p̄ d)``, p = (1 - wT/2)^D, p̄ = (1 + wT/2)^D:
+
+    χ     = a p̄ d - p (N_qu r_q + N_θu r_θ)      (Hurwitz in w  ⇔  Schur in z)
+    u/n_q = p a r_q / χ,   u/n_θ = p a r_θ / χ,   u/τ = p (r_q N_qτ + r_θ N_θτ + a c) / χ
+    q/τ   = (N_qτ p̄ d + p r_θ Δ + p N_qu c) / χ,   Δ = (N_qu N_θτ - N_qτ N_θu)/a
+
+(Δ a polynomial: the plant's 2×2 minors are divisible by a). u is the applied torque.
+
+The objective row is the MISO row ``[w_N u/n_q, w_N u/n_θ, u/τ_ext]`` with the weight
+discretised by Tustin as well (w_N evaluated at w): noise on q and θ at the sampling
+instants, white in the sampled sense, shaped by the weight filter the implementation
+would run; its peak over ν ∈ [0, ∞) is the peak over ω ∈ [0, π/T]. The band compares
+the sampled impedance with the continuous reference at the physical frequency:
+``|Z(e^{jωT}) / Z_V(jω)|`` at the band's grid points ω_k, i.e. the rational
+``Z/Z_V,w`` (the reference evaluated at w) at ``ν_k`` times the per-point factor
+``|r_V(jν_k) / r_V(jω_k)|``, ``r_V = M s² + D_V s + K_V`` (`band_correction_db`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg
+import numpy as np
+
+from .._aot import strong_jit
+from . import _poly as poly
+from ._miso import MISO_LENGTH, MisoLoop, SensorArrays, Sensors, _miso_law, sensor_arrays
+from ._siso import reference_polys
+from ._types import Controller, Plant, Rational, Reference
+
+Array = jax.Array
+
+#: the most samples of computational delay the padded polynomials carry
+MAX_DELAY = 8
+#: padded length of the sampled loop's polynomials (the MISO length plus the delay's degree)
+SAMPLED_LENGTH = MISO_LENGTH + MAX_DELAY
+#: the controller's discretisations
+DISCRETISATIONS = ("tustin",)
+
+
+class Sampling(NamedTuple):
+    """How the controller runs: ``rate`` [Hz], ``delay`` whole samples of computational
+    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin")."""
+
+    rate: float = 3000.0
+    delay: int = 0
+    discretisation: str = "tustin"
+
+
+class SamplingArrays(NamedTuple):
+    """`Sampling` as arrays (period T [s], delay as a float count), so Problems vmap."""
+
+    period: Array
+    delay: Array
+
+
+def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
+    """Normalise a `Sampling` to `SamplingArrays`; idempotent."""
+    if isinstance(sampling, SamplingArrays):
+        return sampling
+    return SamplingArrays(np.float64(1.0 / float(sampling.rate)), np.float64(int(sampling.delay)))
+
+
+def plant_state_space(plant: Plant) -> tuple[Array, Array]:
+    """Continuous ``(A, B)`` of the joint with its dampers, state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
+    M, B, K, dK, dth, dq = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
+    z, one = jnp.zeros_like(K), jnp.ones_like(K)
+    A = jnp.stack(
+        [
+            jnp.stack([z, one, z, z]),
+            jnp.stack([-K / M, -(dK + dq) / M, K / M, dK / M]),
+            jnp.stack([z, z, z, one]),
+            jnp.stack([K / B, dK / B, -K / B, -(dK + dth) / B]),
+        ]
+    )
+    Bm = jnp.stack([jnp.stack([z, z]), jnp.stack([z, one / M]), jnp.stack([z, z]), jnp.stack([one / B, z])])
+    return A, Bm
+
+
+def hold_delta(plant: Plant, period) -> tuple[Array, Array]:
+    """The hold equivalent in the delta form: ``(Ψ, Γ̂)`` with ``Φ = I + TΨ``, ``Γ = TΓ̂`` (module docstring)."""
+    A, Bm = plant_state_space(plant)
+    T = jnp.asarray(period, dtype=jnp.float64)
+    n = A.shape[0]
+    block = jnp.zeros((2 * n, 2 * n)).at[:n, :n].set(A * T).at[:n, n:].set(jnp.eye(n))
+    phi1 = jax.scipy.linalg.expm(block)[:n, n:]  # φ1(AT)
+    return A @ phi1, phi1 @ Bm
+
+
+def faddeev(A: Array) -> tuple[Array, Array]:
+    """``det(δI - A)`` (ascending, monic, (n+1,)) and ``adj(δI - A)`` as (n, n, n) coefficients (ascending in δ)."""
+    n = A.shape[0]
+    Mk = jnp.eye(n)
+    c = [jnp.ones(())]  # descending: c_n = 1
+    mats = []
+    for k in range(1, n + 1):
+        if k > 1:
+            Mk = A @ Mk + c[-1] * jnp.eye(n)
+        mats.append(Mk)  # coefficient of δ^(n-k)
+        c.append(-jnp.trace(A @ Mk) / k)
+    return jnp.stack(c[::-1]), jnp.stack(mats[::-1], axis=-1)
+
+
+def hold_plant(plant: Plant, period) -> tuple[Array, Array, Array]:
+    """``(a, N, Δ)`` of the hold-equivalent joint in δ: a (5,) monic, N (2, 2, 5) with rows (q, θ) and
+    columns (u, τ_ext), Δ (3,) = (N_qu N_θτ - N_qτ N_θu)/a (module docstring)."""
+    psi, gam = hold_delta(plant, period)
+    a, adj = faddeev(psi)
+    rows = jnp.stack([adj[0], adj[2]])  # C selects q and θ
+    N = poly.pad(jnp.einsum("ijk,jl->ilk", rows, gam), 5)  # (2, 2, 5): the δ^3 coefficient at most
+    minor = poly.mul(N[0, 0], N[1, 1]) - poly.mul(N[0, 1], N[1, 0])  # (9,), degree <= 6
+    return a, N, _divide_monic(minor, a, 3)
+
+
+def _divide_monic(num: Array, den: Array, quotient_length: int) -> Array:
+    """Quotient of ``num`` by the monic ``den`` (synthetic division; the remainder is dropped)."""
+    n = den.shape[-1] - 1
+    r = num
+    q = []
+    for k in range(quotient_length - 1, -1, -1):
+        qk = r[k + n]
+        q.append(qk)
+        r = r - qk * jnp.zeros_like(r).at[k : k + n + 1].set(den)
+    return jnp.stack(q[::-1])
+
+
+def delta_to_w(p: Array, period, m: int) -> Array:
+    """``(1 - wT/2)^m p(w/(1 - wT/2))`` for p of degree ≤ m in δ: ascending (..., m+1) in w."""
+    T = jnp.asarray(period, dtype=jnp.float64)
+    lag = poly.stack(1.0, -T / 2)
+    out = 0.0
+    for k in range(m + 1):
+        term = poly.stack(*([0.0] * k), 1.0)
+        for _ in range(m - k):
+            term = poly.mul(term, lag)
+        out = out + p[..., k, None] * poly.pad(term, m + 1)
+    return out
+
+
+def delay_polys(sampling: SamplingArrays) -> tuple[Array, Array]:
+    """``(p, p̄) = ((1 - wT/2)^D, (1 + wT/2)^D)``, each (MAX_DELAY + 1,); D traced (≤ `MAX_DELAY`)."""
+    T, D = sampling.period, sampling.delay
+    p = poly.pad(poly.stack(1.0), MAX_DELAY + 1)
+    pb = p
+    for i in range(MAX_DELAY):
+        on = i < D
+        p = jnp.where(on, poly.fit(poly.mul(p, poly.stack(1.0, -T / 2)), MAX_DELAY + 1), p)
+        pb = jnp.where(on, poly.fit(poly.mul(pb, poly.stack(1.0, T / 2)), MAX_DELAY + 1), pb)
+    return p, pb
+
+
+def sampled_loop(
+    variant, c: Controller, plant: Plant, sensors: Sensors | SensorArrays, sampling: Sampling | SamplingArrays
+) -> MisoLoop:
+    """The sampled closed loop of ESπ``variant`` in w (module docstring), each (SAMPLED_LENGTH,)."""
+    return _sampled_loop(variant, c, plant, sensor_arrays(sensors), sampling_arrays(sampling))
+
+
+@strong_jit  # eager callers compile once; inside jit it is inlined (variant, sensors, sampling may be traced)
+def _sampled_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays, sampling: SamplingArrays) -> MisoLoop:
+    T = sampling.period
+    r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
+    a, N, delta = hold_plant(plant, T)
+    a, N, delta = delta_to_w(a, T, 4), delta_to_w(N, T, 4), delta_to_w(poly.pad(delta, 5), T, 4)
+    p, pb = delay_polys(sampling)
+    Ln = SAMPLED_LENGTH
+    pr_q, pr_th, pc = poly.mul(p, r_q), poly.mul(p, r_th), poly.mul(p, c_tau)
+    pd = poly.mul(pb, d)
+    chi = poly.add(poly.mul(a, pd), -poly.mul(N[0, 0], pr_q), -poly.mul(N[1, 0], pr_th), length=Ln)
+    return MisoLoop(
+        chi=chi,
+        u_nq=poly.mul(a, pr_q, length=Ln),
+        u_ntheta=poly.mul(a, pr_th, length=Ln),
+        u_tau=poly.add(poly.mul(pr_q, N[0, 1]), poly.mul(pr_th, N[1, 1]), poly.mul(a, pc), length=Ln),
+        q_tau=poly.add(poly.mul(N[0, 1], pd), poly.mul(pr_th, delta), poly.mul(N[0, 0], pc), length=Ln),
+    )
+
+
+def sampled_transfer_functions(
+    variant, c: Controller, plant: Plant, ref: Reference, sensors: Sensors, sampling: Sampling
+) -> dict[str, Rational]:
+    """The sampled loop's functions as `Rational`s in w (SAMPLED_LENGTH): evaluate them at ``jν``,
+    ``ν = sampled_frequency(T, ω)``, for the response at ``z = e^{jωT}``.
+
+    Keys ``u_nq``, ``u_ntheta``, ``D`` (u/τ_ext, u the applied torque), ``q_tau`` (q/τ_ext at the
+    sampling instants) and ``Z_over_ZV`` (`sampled_z_over_zv`: the reference evaluated at w).
+    """
+    lp = sampled_loop(variant, c, plant, sensors, sampling)
+    return {
+        "u_nq": Rational(lp.u_nq, lp.chi),
+        "u_ntheta": Rational(lp.u_ntheta, lp.chi),
+        "D": Rational(lp.u_tau, lp.chi),
+        "q_tau": Rational(lp.q_tau, lp.chi),
+        "Z_over_ZV": sampled_z_over_zv(lp, plant, ref),
+    }
+
+
+def sampled_z_over_zv(lp: MisoLoop, plant: Plant, ref: Reference) -> Rational:
+    """``Z/Z_V,w = χ / (q_tau r_V(w))``: the sampled impedance over the reference evaluated at w."""
+    refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
+    return Rational(lp.chi, poly.mul(lp.q_tau, refp, length=SAMPLED_LENGTH))
+
+
+def sampled_frequency(period, omega) -> Array:
+    """``ν = (2/T) tan(ωT/2)``: where the physical frequency ω [rad/s] lies on the w axis."""
+    T = jnp.asarray(period, dtype=jnp.float64)
+    return 2.0 / T * jnp.tan(jnp.asarray(omega) * T / 2.0)
+
+
+def physical_frequency(period, nu) -> Array:
+    """``ω = (2/T) atan(νT/2)`` [rad/s] of a w-axis frequency ν (∞ ↦ the Nyquist frequency π/T)."""
+    T = jnp.asarray(period, dtype=jnp.float64)
+    return 2.0 / T * jnp.arctan(jnp.asarray(nu) * T / 2.0)
+
+
+def band_correction_db(period, plant: Plant, ref: Reference, omega) -> Array:
+    """``20 log10 |r_V(jν) / r_V(jω)|`` [dB] at ω (...,): turns ``|Z/Z_V,w|(jν)`` into ``|Z(e^{jωT})/Z_V(jω)|``."""
+    refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
+    omega = jnp.asarray(omega)
+    nu = sampled_frequency(period, omega)
+    return 20.0 * (jnp.log10(jnp.abs(poly.horner(refp, 1j * nu))) - jnp.log10(jnp.abs(poly.horner(refp, 1j * omega))))

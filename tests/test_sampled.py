@@ -1,0 +1,86 @@
+"""The sampled noise model: the exact sampled loop in w against the testbed and an mpmath discrete loop."""
+
+from __future__ import annotations
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+import espijax as ej
+from espijax.model._sampled import Sampling, physical_frequency, sampled_frequency, sampled_transfer_functions
+
+ESPI2 = ej.from_thesis(2, ej.thesis_vector(2, {"X": 2.71935, "m": 0.390913}))
+OBSERVER = ej.Sensors(observer_gain=200.0, velocity_corner=500.0, derivative_corner=500.0)
+DAMPED = ej.Plant(dK=0.5, dtheta=0.3, dq=0.2)
+OMEGA = np.array([0.3, 3.0, 30.0, 300.0, 1000.0, 2500.0])  # rad/s, below the 1 kHz Nyquist 3141.6
+
+
+def _responses(rate, delay, sensors=OBSERVER, plant=DAMPED, variant=2, c=ESPI2, omega=OMEGA):
+    tfs = sampled_transfer_functions(variant, c, plant, ej.Reference(), sensors, Sampling(rate, delay))
+    nu = sampled_frequency(1.0 / rate, omega)
+    return {k: np.asarray(ej.freqresp(tf, np.asarray(nu))) for k, tf in tfs.items()}
+
+
+def _mp_discrete_loop(rate, delay, sensors, plant, variant, c, omega, dps=40):
+    """The discrete loop at z = e^{jωT} from the hold-equivalent plant (mpmath expm at ``dps`` digits),
+    the Tustin controller of the implementation's time-domain law and z^{-D}, composed as transfer
+    functions (no polynomial algebra, no w map)."""
+    with mp.workdps(dps):
+        T = mp.mpf(1) / mp.mpf(rate)
+        A, B = (mp.matrix(x.tolist()) for x in ej.plant_matrices(plant))
+        blk = mp.zeros(6, 6)
+        for i in range(4):
+            for j in range(4):
+                blk[i, j] = A[i, j] * T
+            for j in range(2):
+                blk[i, 4 + j] = B[i, j] * T
+        E = mp.expm(blk)
+        phi, gam = E[:4, :4], E[:4, 4:]
+        Ac, Bc, Cc, Dc = (mp.matrix(x.tolist()) for x in ej.controller_matrices(variant, c, plant, sensors))
+        n = Ac.rows
+        eye = mp.eye(n)
+        out = {k: [] for k in ("u_nq", "u_ntheta", "D", "q_tau")}
+        for w in omega:
+            z = mp.exp(1j * mp.mpf(float(w)) * T)
+            s = 2 / T * (z - 1) / (z + 1)  # Tustin: the controller's transfer function at s(z)
+            K = Cc * mp.inverse(s * eye - Ac) * Bc + Dc  # (1, 3): (q_n, θ_n, τ_meas)
+            P = mp.matrix([[1, 0, 0, 0], [0, 0, 1, 0]]) * mp.inverse(z * mp.eye(4) - phi) * gam  # (2, 2)
+            lag = z ** (-delay)
+            loop = 1 - lag * (K[0] * P[0, 0] + K[1] * P[1, 0])
+            u_tau = lag * (K[0] * P[0, 1] + K[1] * P[1, 1] + K[2]) / loop
+            out["u_nq"].append(lag * K[0] / loop)
+            out["u_ntheta"].append(lag * K[1] / loop)
+            out["D"].append(u_tau)
+            out["q_tau"].append(P[0, 0] * u_tau + P[0, 1])
+        return {k: np.array([complex(x) for x in v]) for k, v in out.items()}
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b) / np.abs(b)))
+
+
+@pytest.mark.parametrize("rate", [3000.0, 1000.0])
+def test_sampled_loop_equals_the_testbeds_exact_sampled_response(rate):
+    # the testbed's closed loop is a state-space solve of (zI - A_cl) at z = e^{jωT}: independent of the
+    # w map. Near z = 1 that solve loses digits (2e-10 at 0.3 rad/s against mpmath, where the w form's
+    # delta-form plant holds 6e-13), so the compare starts at 3 rad/s
+    tb = ej.make_testbed(2, ESPI2, DAMPED, OBSERVER, rate)
+    want = ej.sampled_response(tb, OMEGA[1:])
+    got = {k: v[1:] for k, v in _responses(rate, 0).items()}
+    for key, ref in (("u_nq", "u_nq"), ("u_ntheta", "u_ntheta"), ("D", "u_tau")):
+        assert _rel(got[key], want[ref]) < 1e-10, key
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_sampled_loop_equals_an_mpmath_discrete_loop(delay):
+    rate = 1000.0
+    want = _mp_discrete_loop(rate, delay, OBSERVER, DAMPED, 2, ESPI2, OMEGA)
+    got = _responses(rate, delay)
+    for key in want:
+        assert _rel(got[key], want[key]) < 1e-11, (key, _rel(got[key], want[key]))  # measured ≤ 6e-13
+
+
+def test_frequency_maps_are_inverse():
+    T = 1e-3
+    w = np.array([0.1, 10.0, 1000.0, 3000.0])
+    np.testing.assert_allclose(np.asarray(physical_frequency(T, sampled_frequency(T, w))), w, rtol=1e-14)
