@@ -84,3 +84,38 @@ def test_frequency_maps_are_inverse():
     T = 1e-3
     w = np.array([0.1, 10.0, 1000.0, 3000.0])
     np.testing.assert_allclose(np.asarray(physical_frequency(T, sampled_frequency(T, w))), w, rtol=1e-14)
+
+
+def _hinf(rate, delay, plant=DAMPED):
+    lp = ej.build_loop(2, ESPI2, plant, ej.Reference(), ej.Weight(), OBSERVER, Sampling(rate, delay))
+    return float(ej.hinf_norm(lp.row.num, lp.row.den).value)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_continuous_limit_is_first_order_in_T(delay):
+    # the hold's half-sample lag (and the delay's whole samples) are O(T): doubling the rate halves the
+    # distance to the continuous MISO figures. Measured ratios 2.003-2.006 (H∞, u/n_q, D at 1..1000 rad/s)
+    mrow = ej.miso_objective_row(2, ESPI2, DAMPED, ej.Weight(), OBSERVER)
+    h_miso = float(ej.hinf_norm(mrow.num, mrow.den).value)
+    tfs = ej.miso_transfer_functions(2, ESPI2, DAMPED, ej.Reference(), OBSERVER)
+    omega = np.array([1.0, 10.0, 55.0, 200.0, 1000.0])
+    cont = {k: np.asarray(ej.freqresp(tfs[k], omega)) for k in ("u_nq", "D")}
+    errors = []
+    for rate in (2e4, 4e4):
+        got = _responses(rate, delay, omega=omega)
+        errors.append([abs(_hinf(rate, delay) - h_miso)] + [_rel(got[k], cont[k]) for k in cont])
+    ratios = np.array(errors[0]) / np.array(errors[1])
+    assert np.all((ratios > 1.9) & (ratios < 2.1)), ratios
+
+
+@pytest.mark.parametrize("rate", [1e4, 1e5])
+def test_peak_of_a_biproper_row_against_a_dense_grid(rate):
+    # the sampled row is biproper in w (finite at Nyquist): the peak search's h = f'g - fg' then has a
+    # top coefficient that cancels exactly; left as rounding noise it gave a spurious root that spoiled
+    # every eigenvalue (H∞ 1.0 at ω = 0 where the peak is 1.80 at 55 rad/s, with one sample of delay)
+    lp = ej.build_loop(2, ESPI2, ej.Plant(), ej.Reference(), ej.Weight(), OBSERVER, Sampling(rate, 1))
+    nu = np.logspace(-1, 7, 20001)
+    grid = np.sqrt(np.sum(np.abs(np.asarray(ej.freqresp(lp.row, nu))) ** 2, axis=0))
+    pk = ej.hinf_norm(lp.row.num, lp.row.den)
+    assert float(pk.value) >= grid.max() * (1 - 1e-12)
+    assert float(pk.value) <= grid.max() * (1 + 1e-6)  # the grid's spacing near the peak

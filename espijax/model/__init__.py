@@ -2,8 +2,9 @@
 
 The plant, reference, weight and controller (`_types`), the ESπ parameter
 sets (`_params`), polynomial arithmetic (`_poly`), the thesis's SISO loop
-(`_siso`), the MISO implementation loop (`_miso`), and `build_loop`, the one
-place that picks between the two (`_loop`).
+(`_siso`), the MISO implementation loop (`_miso`), the sampled loop (`_sampled`:
+the MISO law discretised around the hold-equivalent joint, mapped exactly to
+w = (2/T)(z-1)/(z+1)), and `build_loop`, the one place that picks between them (`_loop`).
 """
 
 from . import _poly as poly
@@ -34,6 +35,19 @@ from ._params import (
     thesis_named,
     thesis_vector,
 )
+from ._sampled import (
+    MAX_DELAY,
+    SAMPLED_LENGTH,
+    Sampling,
+    SamplingArrays,
+    band_correction_db,
+    check_sampling,
+    physical_frequency,
+    sampled_frequency,
+    sampled_loop,
+    sampled_transfer_functions,
+    sampling_arrays,
+)
 from ._siso import (
     LENGTH,
     ClosedLoop,
@@ -58,6 +72,17 @@ from ._validate import (
 )
 
 __all__ = [
+    "MAX_DELAY",
+    "SAMPLED_LENGTH",
+    "Sampling",
+    "SamplingArrays",
+    "band_correction_db",
+    "check_sampling",
+    "physical_frequency",
+    "sampled_frequency",
+    "sampled_loop",
+    "sampled_transfer_functions",
+    "sampling_arrays",
     "FREE_NAMES",
     "LENGTH",
     "DAMPERS",

@@ -52,6 +52,7 @@ import jax.scipy.linalg
 import numpy as np
 
 from .._aot import strong_jit
+from .._errors import InputError
 from . import _poly as poly
 from ._miso import MISO_LENGTH, MisoLoop, SensorArrays, Sensors, _miso_law, sensor_arrays
 from ._siso import reference_polys
@@ -88,6 +89,34 @@ def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
     if isinstance(sampling, SamplingArrays):
         return sampling
     return SamplingArrays(np.float64(1.0 / float(sampling.rate)), np.float64(int(sampling.delay)))
+
+
+def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> None:
+    """Refuse a sampling the model cannot run (`InputError`, naming the field): ``rate`` a finite
+    number of Hz whose Nyquist frequency π·rate lies above the band's grid (1000 rad/s), ``delay`` a
+    whole number 0..`MAX_DELAY`, a known ``discretisation``, and a proper law to discretise: a
+    velocity filter (and, with ESπ0 among ``variants``, the jerk filter)."""
+    rate = sampling.rate
+    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not np.isfinite(rate):
+        raise InputError(f"sampling.rate must be a finite number of Hz, got {rate!r}")
+    if not np.pi * float(rate) > 1000.0:
+        raise InputError(
+            f"sampling.rate {float(rate):g} Hz: the Nyquist frequency π·rate must lie above the band's grid "
+            "(1000 rad/s), so the rate must exceed 318.31 Hz"
+        )
+    delay = sampling.delay
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= int(delay) <= MAX_DELAY:
+        raise InputError(f"sampling.delay must be a whole number of samples 0..{MAX_DELAY}, got {delay!r}")
+    if sampling.discretisation not in DISCRETISATIONS:
+        raise InputError(
+            f"sampling.discretisation must be one of {', '.join(DISCRETISATIONS)}, got {sampling.discretisation!r}"
+        )
+    if sensors is None or sensors.velocity_corner is None:
+        raise InputError(
+            "the sampled model needs a velocity filter: give velocity_corner (an ideal derivative cannot be sampled)"
+        )
+    if 0 in [int(v) for v in variants] and sensors.derivative_corner is None:
+        raise InputError("the sampled model of ESπ0 needs the jerk filter: give derivative_corner")
 
 
 def plant_state_space(plant: Plant) -> tuple[Array, Array]:

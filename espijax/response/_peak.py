@@ -126,6 +126,11 @@ def _stationary_candidates(nums: Array, den: Array) -> tuple[Array, Array]:
     fn = f / jnp.maximum(jnp.max(jnp.abs(f)), jnp.finfo(f.dtype).tiny)
     gn = g / jnp.maximum(jnp.max(jnp.abs(g)), jnp.finfo(g.dtype).tiny)
     h = poly.add(poly.mul(poly.derivative(fn), gn), -poly.mul(fn, poly.derivative(gn)))
+    # f and g of one degree n (a biproper row, as the sampled model's in w): h's x^(2n-1)
+    # coefficient is n f_n g_n - f_n n g_n = 0 exactly; rounded, it is noise that the companion
+    # matrix turns into a huge spurious root, spoiling every eigenvalue
+    df, dg = poly.degree(fn), poly.degree(gn)
+    h = jnp.where((df == dg) & (jnp.arange(h.shape[-1]) == df + dg - 1), 0.0, h)
     h = h / jnp.maximum(jnp.max(jnp.abs(h)), jnp.finfo(h.dtype).tiny)
     r, valid = poly.roots(h)
     x = jnp.real(r)

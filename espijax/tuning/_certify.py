@@ -16,7 +16,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel, outside_trace
-from ..model import Controller, Plant, Reference, Sensors, Weight, check_controller, check_problem, check_variant
+from ..model import (
+    Controller,
+    Plant,
+    Reference,
+    Sampling,
+    Sensors,
+    Weight,
+    check_controller,
+    check_problem,
+    check_sampling,
+    check_variant,
+    physical_frequency,
+)
 from ..response import hinf_norm, is_hurwitz
 from ._exact import loop_margin
 from ._problem import Problem, active_mask, controller_from_z, make_problems, over_plants, problem_loop, select
@@ -45,7 +57,9 @@ def plant_certificates(problem: Problem, z: Array, free: bool) -> Certificate:
     def one(plant):
         lp = problem_loop(problem, c, plant)
         pk = hinf_norm(lp.row.num, lp.row.den)
-        return pk.value, pk.frequency, loop_margin(lp.z_over_zv, problem.band), is_hurwitz(lp.characteristic)
+        # the sampled model's peak is found on the w axis: report its physical frequency (∞ ↦ Nyquist)
+        freq = pk.frequency if problem.sampling is None else physical_frequency(problem.sampling.period, pk.frequency)
+        return pk.value, freq, loop_margin(problem, plant, lp.z_over_zv), is_hurwitz(lp.characteristic)
 
     hinf, freq, margin, stable = over_plants(problem, one)
     # NaN compares False, so a NaN margin or H∞ is never certified
@@ -92,8 +106,10 @@ def certify_controller(
     band: float = 6.0,
     sensors: Sensors | None = None,
     plants: Plant | None = None,
+    sampling: Sampling | None = None,
 ) -> Certificate:
-    """`certify` a physical controller (floats): the SISO or, with ``sensors``, the MISO loop.
+    """`certify` a physical controller (floats): the SISO or, with ``sensors``, the MISO loop;
+    with ``sampling`` too, the sampled loop (``peak_frequency`` then physical, ≤ π·rate).
 
     Entries the variant does not use (K_m of ESπ0, m of ESπ1/3) are ignored, so
     they may be 0. Concrete input is checked first (`InputError`): the elements the
@@ -102,7 +118,9 @@ def certify_controller(
     variant = check_variant(variant)
     check_controller(variant, c)
     check_problem(plant, ref, weight, band)
-    problem = select(make_problems([variant], plant, ref, weight, band, plants, sensors), 0)
+    if sampling is not None:
+        check_sampling(sampling, sensors, [variant])
+    problem = select(make_problems([variant], plant, ref, weight, band, plants, sensors, sampling), 0)
     used = np.asarray(active_mask(variant, True)) > 0
     # log of each used entry; a used entry that is not positive (or NaN) gives NaN: never certified
     z = [(math.log(x) if x > 0 else math.nan) if u else 0.0 for x, u in zip(map(float, c), used, strict=True)]

@@ -11,10 +11,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..model import Controller
+from ..model import Controller, Plant, Rational, band_correction_db, sampled_frequency
 from ..response import THESIS_GRID, freqresp, hinf_norm
 from ._problem import Problem, controller_from_z, over_plants, problem_loop
-from ._surrogate import THESIS_VANDERMONDE, ratio_db_on_grid
+from ._surrogate import THESIS_VANDERMONDE, band_db_on_grid
 
 Array = jax.Array
 
@@ -25,8 +25,21 @@ ROBUST_TAU = 1e-5
 
 def impedance_db(problem: Problem, c: Controller, omega: Array) -> Array:
     """``20 log10 |Z/Z_V|`` of controller c on ``problem.plant`` at omega."""
-    zr = problem_loop(problem, c, problem.plant).z_over_zv
-    return 20.0 * jnp.log10(jnp.abs(freqresp(zr, omega)))
+    return band_db(problem, problem.plant, problem_loop(problem, c, problem.plant).z_over_zv, omega)
+
+
+def band_db(problem: Problem, plant: Plant, z_over_zv: Rational, omega: Array) -> Array:
+    """``20 log10 |Z/Z_V|`` at the physical frequencies ω (...,) [rad/s], exact through `freqresp`.
+
+    Continuous models evaluate ``Z/Z_V`` at jω; the sampled model reads its rational in w at
+    ``jν``, ``ν = (2/T) tan(ωT/2)``, and corrects the reference to the physical frequency
+    (`band_correction_db`): ``|Z(e^{jωT}) / Z_V(jω)|``.
+    """
+    if problem.sampling is None:
+        return 20.0 * jnp.log10(jnp.abs(freqresp(z_over_zv, omega)))
+    T = problem.sampling.period
+    nu = sampled_frequency(T, jnp.asarray(omega))
+    return 20.0 * jnp.log10(jnp.abs(freqresp(z_over_zv, nu))) + band_correction_db(T, plant, problem.ref, omega)
 
 
 def plant_objectives(problem: Problem, z: Array, free: bool) -> Array:
@@ -58,7 +71,10 @@ def fast_impedance_db(problem: Problem, z: Array, free: bool) -> Array:
     """``20 log10|Z/Z_V|`` on the full thesis grid (all plants, flattened) through the Vandermonde evaluation."""
     c = controller_from_z(problem, z, free)
     ratios = over_plants(
-        problem, lambda plant: ratio_db_on_grid(problem_loop(problem, c, plant).z_over_zv, THESIS_VANDERMONDE)
+        problem,
+        lambda plant: band_db_on_grid(
+            problem, plant, problem_loop(problem, c, plant).z_over_zv, THESIS_GRID, THESIS_VANDERMONDE
+        ),
     )
     return ratios.reshape(-1)
 
@@ -76,16 +92,15 @@ def grid_band_excess(r_db: Array, band: Array) -> Array:
     return jnp.max(jnp.abs(r_db)) - band
 
 
-def loop_margin(z_over_zv, band: Array) -> Array:
-    """Exact thesis-grid impedance margin ``max_k |20 log10|Z/Z_V|(ω_k)| - band`` [dB] of one loop."""
-    r = 20.0 * jnp.log10(jnp.abs(freqresp(z_over_zv, jnp.asarray(THESIS_GRID))))
-    return grid_band_excess(r, band)
+def loop_margin(problem: Problem, plant: Plant, z_over_zv: Rational) -> Array:
+    """Exact thesis-grid impedance margin ``max_k |20 log10|Z/Z_V|(ω_k)| - band`` [dB] of one loop on ``plant``."""
+    return grid_band_excess(band_db(problem, plant, z_over_zv, jnp.asarray(THESIS_GRID)), problem.band)
 
 
 def plant_margins(problem: Problem, z: Array, free: bool) -> Array:
     """Exact thesis-grid impedance margin [dB] on each plant: () or (P,)."""
     c = controller_from_z(problem, z, free)
-    return over_plants(problem, lambda plant: loop_margin(problem_loop(problem, c, plant).z_over_zv, problem.band))
+    return over_plants(problem, lambda plant: loop_margin(problem, plant, problem_loop(problem, c, plant).z_over_zv))
 
 
 def grid_margin(problem: Problem, z: Array, free: bool) -> Array:

@@ -22,10 +22,13 @@ from ..model import (
     Loop,
     Plant,
     Reference,
+    Sampling,
+    SamplingArrays,
     SensorArrays,
     Sensors,
     Weight,
     build_loop,
+    sampling_arrays,
     sensor_arrays,
     thesis_controller,
 )
@@ -50,7 +53,9 @@ class Problem(NamedTuple):
 
     ``sensors`` selects the noise model (`build_loop`): None is the thesis's SISO
     model (3.19); `SensorArrays` (as `make_problems` stores them, so every sensor
-    configuration shares one compilation) the MISO implementation loop.
+    configuration shares one compilation) the MISO implementation loop; with ``sampling``
+    (`SamplingArrays`, needs sensors) the sampled loop, whose band is read at the physical
+    frequencies of the grid (`band_db`).
     """
 
     variant: Array
@@ -60,11 +65,12 @@ class Problem(NamedTuple):
     band: Array
     plants: Plant | None = None
     sensors: SensorArrays | Sensors | None = None
+    sampling: SamplingArrays | None = None
 
 
 def problem_loop(problem: Problem, c: Controller, plant: Plant) -> Loop:
     """The closed `Loop` of controller c on ``plant`` under the problem's noise model."""
-    return build_loop(problem.variant, c, plant, problem.ref, problem.weight, problem.sensors)
+    return build_loop(problem.variant, c, plant, problem.ref, problem.weight, problem.sensors, problem.sampling)
 
 
 def over_plants(problem: Problem, fn: Callable[[Plant], object]):
@@ -114,12 +120,15 @@ def make_problems(
     band: float = 6.0,
     plants: Plant | None = None,
     sensors: Sensors | None = None,
+    sampling: Sampling | None = None,
 ) -> Problem:
     """One `Problem` per variant (leading axis V), strongly typed float64 leaves.
 
     ``plants`` (leaves (P,)) makes every problem robust over that plant set;
-    ``sensors`` switches to the MISO noise model (`Problem`).
+    ``sensors`` switches to the MISO noise model, ``sampling`` (with sensors) to the sampled one (`Problem`).
     """
+    if sampling is not None and sensors is None:
+        raise ValueError("the sampled noise model runs the MISO law: give sensors")
     V = len(variants)
     # strongly typed host arrays: one compilation for all callers, and none to build them
     f64 = lambda x: np.full((V,), float(x), dtype=np.float64)  # noqa: E731
@@ -134,6 +143,7 @@ def make_problems(
         band=f64(band),
         plants=plants,
         sensors=None if sensors is None else SensorArrays(*(f64(x) for x in sensor_arrays(sensors))),
+        sampling=None if sampling is None else SamplingArrays(*(f64(x) for x in sampling_arrays(sampling))),
     )
 
 

@@ -23,7 +23,19 @@ import numpy as np
 
 from .._errors import InputError
 from .._random import fold_in, prng_key, split
-from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem, check_seed
+from ..model import (
+    Plant,
+    Reference,
+    Sampling,
+    Sensors,
+    Variant,
+    Weight,
+    check_fields,
+    check_positive,
+    check_problem,
+    check_sampling,
+    check_seed,
+)
 from ._certify import Certificate, certify_batch, prefetch_certify
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check, prefetch_local_check
@@ -240,6 +252,7 @@ def optimize(
     devices=None,
     sensors: Sensors | None = None,
     prefetch: Sequence[Callable[[], None]] = (),
+    sampling: Sampling | None = None,
 ) -> list[VariantResult]:
     """Multi-start certified optimisation of the given ESπ variants (module docstring).
 
@@ -247,7 +260,9 @@ def optimize(
     worst case over that plant set; ``plant`` stays the design plant of the
     thesis rules. ``devices`` (default: the first device) splits the starts over
     several devices. ``sensors`` optimises under the MISO noise model of that
-    sensor set (`Sensors`) instead of the thesis's SISO model.
+    sensor set (`Sensors`) instead of the thesis's SISO model; ``sampling`` (`Sampling`, with
+    ``sensors``) under the sampled model: that law discretised at ``sampling.rate`` with its
+    delay, on the hold-equivalent plant (`espijax.sampled_loop`).
 
     The programs after the surrogate stage compile on a background thread while it runs
     (`prefetch_run`); each of ``prefetch`` (e.g. `espijax.prefetch_evaluate`) is called right
@@ -265,8 +280,10 @@ def optimize(
         check_fields("plants", plants, ("M", "B", "K"))
     if sensors is not None:
         check_sensors(sensors)
+    if sampling is not None:
+        check_sampling(sampling, sensors, variants)
     t0 = time.perf_counter()
-    problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
+    problems = make_problems(variants, plant, ref, weight, band, plants, sensors, sampling)
     k_start, k_probe = split(prng_key(seed))
     prefetch_run(problems, config, check_local)
     for job in prefetch:

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model import MISO_LENGTH, Controller, Rational, poly
+from ..model import SAMPLED_LENGTH, Controller, Plant, Rational, band_correction_db, poly, sampled_frequency
 from ..response import THESIS_GRID, routh_first_column
 from ._problem import Problem, controller_from_z, over_plants, problem_loop
 
@@ -43,8 +43,8 @@ CONSTRAINT_GRID = np.concatenate([THESIS_GRID[1:100:2], THESIS_GRID[100:190], TH
 SURROGATE_SCALE = 100.0
 
 
-def vandermonde(omega: np.ndarray, length: int = MISO_LENGTH) -> np.ndarray:
-    """``V[n, k] = x_n^k`` with ``x = (ω/SURROGATE_SCALE)²``: (n, length); long enough for MISO by default."""
+def vandermonde(omega: np.ndarray, length: int = SAMPLED_LENGTH) -> np.ndarray:
+    """``V[n, k] = x_n^k`` with ``x = (ω/SURROGATE_SCALE)²``: (n, length); long enough for every loop by default."""
     x = (np.asarray(omega) / SURROGATE_SCALE) ** 2
     return x[:, None] ** np.arange(length)[None, :]
 
@@ -71,6 +71,22 @@ def ratio_db_on_grid(z_over_zv: Rational, vander: Array) -> Array:
     """``20 log10|Z/Z_V|`` on a fixed Vandermonde grid: (n,)."""
     num2, den2 = abs2_on_grid(z_over_zv.num, vander), abs2_on_grid(z_over_zv.den, vander)
     return 10.0 / jnp.log(10.0) * jnp.log(num2 / den2)
+
+
+def band_db_on_grid(
+    problem: Problem, plant: Plant, z_over_zv: Rational, omega: np.ndarray, vander: np.ndarray
+) -> Array:
+    """`ratio_db_on_grid` at the physical grid ``omega`` (whose Vandermonde is ``vander``).
+
+    The sampled model reads its rational in w at ``ν = (2/T) tan(ωT/2)`` (its Vandermonde
+    built in the trace) and corrects the reference to ω (`band_correction_db`).
+    """
+    if problem.sampling is None:
+        return ratio_db_on_grid(z_over_zv, vander)
+    T = problem.sampling.period
+    x = (sampled_frequency(T, jnp.asarray(omega)) / SURROGATE_SCALE) ** 2
+    v_nu = x[:, None] ** jnp.arange(vander.shape[1])[None, :]
+    return ratio_db_on_grid(z_over_zv, v_nu) + band_correction_db(T, plant, problem.ref, jnp.asarray(omega))
 
 
 def log_gain_terms(row: Rational) -> Array:
@@ -121,7 +137,12 @@ def soft_objective(problem: Problem, c: Controller, tau: Array) -> Array:
 
 def soft_margin(problem: Problem, c: Controller, tau_c: Array) -> Array:
     """``C_τc``: soft-max of ``±20 log10|Z/Z_V|`` over `CONSTRAINT_GRID` (and plants), minus the band [dB]."""
-    ratios = over_plants(problem, lambda plant: ratio_db_on_grid(problem_loop(problem, c, plant).z_over_zv, _V_CON))
+    ratios = over_plants(
+        problem,
+        lambda plant: band_db_on_grid(
+            problem, plant, problem_loop(problem, c, plant).z_over_zv, CONSTRAINT_GRID, _V_CON
+        ),
+    )
     return _soft_band(ratios, tau_c, problem.band)
 
 
@@ -134,7 +155,8 @@ def surrogate(problem: Problem, z: Array, free: bool, cfg: SurrogateConfig) -> A
 
     def per_plant(plant):
         lp = problem_loop(problem, c, plant)
-        return log_gain_terms(lp.row), ratio_db_on_grid(lp.z_over_zv, _V_CON), routh_barrier(lp.characteristic)
+        ratios = band_db_on_grid(problem, plant, lp.z_over_zv, CONSTRAINT_GRID, _V_CON)
+        return log_gain_terms(lp.row), ratios, routh_barrier(lp.characteristic)
 
     gains, ratios, barrier = over_plants(problem, per_plant)
     violation = jnp.maximum(_soft_band(ratios, cfg.tau_c, problem.band) + cfg.delta, 0.0)
