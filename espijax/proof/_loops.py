@@ -204,8 +204,11 @@ def _measured(form: _Form) -> _Form:
     return out
 
 
-def _miso_rows(variant: int, c: dict, plant, sensors: dict) -> list[_Form]:
-    """The five equations ``Σ coeff · signal = 0`` (unknowns and inputs together)."""
+def _miso_rows(variant: int, c: dict, plant, sensors: dict, joint=None, lag=None) -> list[_Form]:
+    """The five equations ``Σ coeff · signal = 0`` (unknowns and inputs together).
+
+    ``joint`` replaces the link and motor rows (the sampled loop's hold-equivalent joint);
+    ``lag = (p, p̄)`` makes the law row ``p̄ u = p · law`` (a computational delay)."""
     M, B, K = plant[:3]
     Km = 0 if variant == 0 else c["Km"]
     series = variant in (1, 2)
@@ -224,7 +227,12 @@ def _miso_rows(variant: int, c: dict, plant, sensors: dict) -> list[_Form]:
         torque = _Form(
             tauhat=RF.of(poly(KO, 1)), qn=(RF.of(S) * V).scaled(-KO * M) + _const(-KO * K), thn=_const(KO * K)
         )
-    law = _Form(u=_const(1)) + _law(variant, c, plant, V, F).times(_const(-1))
+    if lag is None:
+        law = _Form(u=_const(1)) + _law(variant, c, plant, V, F).times(_const(-1))
+    else:
+        law = _Form(u=RF.of(lag[1])) + _law(variant, c, plant, V, F).times(RF.of(scale(-1, lag[0])))
+    if joint is not None:
+        link, motor = joint
     return [_measured(r) for r in (link, motor, virtual, torque, law)]
 
 
@@ -265,7 +273,18 @@ def determinant(matrix: list[list[Poly]]) -> Poly:
 def exact_miso_loop(variant: int, c: dict, plant, ref, weight, sensors: dict) -> ExactLoop:
     """The MISO loop of ESπ``variant`` with ``sensors`` (keys observer_gain, derivative_corner,
     velocity_corner; None for a torque sensor or an ideal derivative), exactly."""
-    rows = [_cleared(r) for r in _miso_rows(variant, c, plant, sensors)]
+    chi, cramer = solve_rows(_miso_rows(variant, c, plant, sensors))
+    u_nq, u_nth, u_tau, q_tau = cramer("u", "nq"), cramer("u", "ntheta"), cramer("u", "tau"), cramer("q", "tau")
+    objective = _weighted_sum([(1, u_nq), (1, u_nth), (0, u_tau)], weight)
+    q_num, q_den = _abs2(q_tau)
+    band = (q_den, mul(q_num, reference_abs2(plant, ref)))
+    return ExactLoop(chi, objective, band)
+
+
+def solve_rows(forms: list[_Form]):
+    """χ (the determinant of the cleared 5×5 system in `UNKNOWNS`) and ``cramer(unknown, input)``,
+    the closed-loop function from an input of `INPUTS` to an unknown, by Cramer's rule."""
+    rows = [_cleared(r) for r in forms]
     A = [[row.get(x, ()) for x in UNKNOWNS] for row in rows]
     E = [[scale(-1, row.get(w, ())) for w in INPUTS] for row in rows]  # A x = E w
     chi = determinant(A)
@@ -275,8 +294,4 @@ def exact_miso_loop(variant: int, c: dict, plant, ref, weight, sensors: dict) ->
         replaced = [[E[r][j] if k == i else A[r][k] for k in range(5)] for r in range(5)]
         return RF.of(determinant(replaced), chi)
 
-    u_nq, u_nth, u_tau, q_tau = cramer("u", "nq"), cramer("u", "ntheta"), cramer("u", "tau"), cramer("q", "tau")
-    objective = _weighted_sum([(1, u_nq), (1, u_nth), (0, u_tau)], weight)
-    q_num, q_den = _abs2(q_tau)
-    band = (q_den, mul(q_num, reference_abs2(plant, ref)))
-    return ExactLoop(chi, objective, band)
+    return chi, cramer

@@ -8,12 +8,14 @@ plant, and the enclosure is that of the worst plant: ``[max_p lo_p, max_p hi_p]`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from fractions import Fraction
 
 from .._errors import InputError
 from ._bounds import (
+    EXACT_GRID,
     ContinuousBandProof,
     Enclosure,
     GridBandProof,
@@ -23,7 +25,8 @@ from ._bounds import (
     prove_hinf,
     prove_stability,
 )
-from ._loops import exact_miso_loop, exact_siso_loop
+from ._loops import exact_miso_loop, exact_siso_loop, reference_abs2
+from ._sampled import exact_sampled_loop, prove_sampled_grid_band
 
 CONTROLLER_KEYS = ("Kq", "Km", "Dq", "Deta", "m")
 SENSOR_KEYS = ("observer_gain", "derivative_corner", "velocity_corner")
@@ -39,9 +42,12 @@ class ExactProblem:
     weight: tuple[Fraction, Fraction]
     band_db: float
     sensors: dict | None
+    sampling: dict | None = None  # rate [Hz], delay [samples], discretisation: the sampled loop
 
     @staticmethod
-    def of(plant, ref, weight, band_db: float, sensors: dict | None = None, plants=None) -> ExactProblem:
+    def of(
+        plant, ref, weight, band_db: float, sensors: dict | None = None, plants=None, sampling: dict | None = None
+    ) -> ExactProblem:
         """From floats: ``plant``/``plants`` rows (M, B, K[, dK, dtheta, dq]), ``ref`` (Kv, ζ), ``weight`` (KN, ω_c)."""
         rows = [plant] if plants is None else list(plants)
         if not rows:
@@ -59,10 +65,30 @@ class ExactProblem:
             weight=(_positive("KN", weight[0]), _positive("wc", weight[1])),
             band_db=float(_positive("band_db", band_db)),
             sensors=sens,
+            sampling=None if sampling is None else _sampling(sampling, sens),
         )
 
 
 PLANT_KEYS = ("M", "B", "K", "dK", "dtheta", "dq")
+SAMPLING_KEYS = ("rate", "delay", "discretisation")
+
+
+def _sampling(sampling: dict, sensors: dict | None) -> dict:
+    """The sampled loop's rate (π·rate above the grid's 1000 rad/s), whole delay 0..8, Tustin law."""
+    unknown = set(sampling) - set(SAMPLING_KEYS)
+    if unknown:
+        raise InputError(f"proof: unknown sampling key(s) {', '.join(sorted(unknown))}")
+    rate = _positive("sampling rate", sampling.get("rate"))
+    if not math.pi * float(rate) > 1000:
+        raise InputError(f"proof: sampling rate {float(rate)!r} Hz puts the band's grid past Nyquist")
+    delay = sampling.get("delay")
+    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
+        raise InputError(f"proof: sampling delay must be a whole number of samples 0..8, got {delay!r}")
+    if sampling.get("discretisation") != "tustin":
+        raise InputError(f"proof: sampling discretisation must be tustin, got {sampling.get('discretisation')!r}")
+    if sensors is None or sensors.get("velocity_corner") is None:
+        raise InputError("proof: the sampled loop needs sensors with a velocity_corner")
+    return {"rate": rate, "delay": delay, "discretisation": "tustin"}
 
 
 def _plant_row(row) -> tuple[Fraction, ...]:
@@ -174,6 +200,9 @@ def prove_point(variant: int, params: dict, problem: ExactProblem) -> PointProof
     c = exact_controller(variant, params)
     loops = []
     for plant in problem.plants:
+        if problem.sampling is not None:
+            loops.append(_sampled_loop_proof(variant, c, plant, problem))
+            continue
         if problem.sensors is None:
             lp = exact_siso_loop(variant, c, plant, problem.ref, problem.weight)
         else:
@@ -189,3 +218,20 @@ def prove_point(variant: int, params: dict, problem: ExactProblem) -> PointProof
             )
         )
     return PointProof(variant, tuple(loops))
+
+
+def _sampled_loop_proof(variant: int, c: dict, plant, problem: ExactProblem) -> LoopProof:
+    """The proofs of the sampled loop on one plant (`_sampled`): Schur stability through χ in w (Hurwitz
+    and of its formal degree), H∞ over ν ∈ [0, ∞), the band at the grid's physical frequencies; the
+    continuous band is not proven (undecided)."""
+    chi, formal, objective, (n, d) = exact_sampled_loop(
+        variant, c, plant, problem.weight, problem.sensors, problem.sampling
+    )
+    stability = prove_stability(chi)
+    if stability.stable and len(chi) - 1 != formal:
+        stability = dataclasses.replace(stability, stable=False)
+    hinf = prove_hinf(*objective) if stability.stable else None
+    grid = prove_sampled_grid_band(
+        n, d, reference_abs2(plant, problem.ref), problem.band_db, problem.sampling["rate"], EXACT_GRID
+    )
+    return LoopProof(stability, hinf, grid, ContinuousBandProof(None, None, None))
