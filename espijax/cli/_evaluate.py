@@ -58,10 +58,11 @@ def run(args) -> int:
         raise InputError("--variant is required (0..4), or --problem FILE")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.noise_model_sensors(args)
+    sampling = opt.noise_model_sampling(args, sensors, [variant])
     ev = evaluate(variant, c, plant, ref, weight, band, named=named)
     miso = None
     if sensors is not None:
-        ct = certify_controller(variant, c, plant, ref, weight, band, sensors)
+        ct = certify_controller(variant, c, plant, ref, weight, band, sensors, sampling=sampling)
         miso = {
             "hinf": ct.hinf,
             "peak_frequency": ct.peak_frequency,
@@ -70,8 +71,11 @@ def run(args) -> int:
             "certified": ct.certified,
             "sensors": sensors._asdict(),
         }
-    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
-    payload = versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {"miso": miso}))
+        if sampling is not None:
+            miso["sampling"] = sampling._asdict()
+    block = "sampled" if sampling is not None else "miso"
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors, None, sampling)
+    payload = versioned("evaluate", echo, **ev.to_json(), **({} if miso is None else {block: miso}))
     proofs = [proof for _, proof in attach_proofs(payload)]
     # one verdict: where float64 cannot compute a figure or the proof contradicts it, the exact result stands
     payload.update(exact_stands("evaluate", payload, proofs[0]))
@@ -88,15 +92,16 @@ def run(args) -> int:
         (k, f"{val!r}{UNITS[k]}") for k, val in ev.physical.items() if val is not None and k not in named.keys() - {"m"}
     ]
     rows += _figure_rows(payload, band)
+    name = "MISO" if sampling is None else "sampled"
     if miso is not None:
         rows += [
-            ("MISO " + objective_label(sensors), fmt(miso["hinf"])),
-            ("MISO peak frequency", fmt(miso["peak_frequency"], " rad/s")),
-            ("MISO band excess, grid (≤ 0 inside)", fmt(miso["impedance_margin_db"], " dB")),
-            ("MISO stable (χ Hurwitz)", fmt(miso["stable"])),
+            (f"{name} " + objective_label(sensors), fmt(miso["hinf"])),
+            (f"{name} peak frequency", fmt(miso["peak_frequency"], " rad/s")),
+            (f"{name} band excess, grid (≤ 0 inside)", fmt(miso["impedance_margin_db"], " dB")),
+            (f"{name} stable", fmt(miso["stable"])),
         ]
     rows += [
-        ("proof" if i == 0 else "MISO proof", proof_line(p).removeprefix("proof (exact): "))
+        ("proof" if i == 0 else f"{name} proof", proof_line(p).removeprefix("proof (exact): "))
         for i, p in enumerate(proofs)
     ]
     print_table(rows)

@@ -134,7 +134,10 @@ def run(args) -> int:
     seed = opt.seed(args.seed)
     cfg = OptimizeConfig(optimizer=args.optimizer, free=free)
     sensors = opt.noise_model_sensors(args)
+    sampling = opt.noise_model_sampling(args, sensors, variants)
     plants = plant_set(args, plant)
+    if plants is not None and sampling is not None:
+        raise InputError("--noise-model sampled: the robust price table is not built for the sampled model yet")
     if plants is not None:  # every plant in the ranges of one plant (a ±σ box past M = 0 included)
         flag = "--plant-set" if args.plant_set else "--plant-range" if args.plant_range else "--robust-sigma"
         check_plants(plant_rows(plants), flag)
@@ -147,11 +150,11 @@ def run(args) -> int:
         opt.not_an_input("--out", [out], args)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
     common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
-    echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants)
+    echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants, sampling)
     if plants is not None:
         return _robust(args, out, echo, variants, plant, plants, progress, common)
     then = (prefetch_evaluate,) if sensors is None else ()  # the evaluations below
-    results = optimize(variants, plant=plant, progress=progress, prefetch=then, **common)
+    results = optimize(variants, plant=plant, progress=progress, prefetch=then, sampling=sampling, **common)
     # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
     default_problem = (plant, ref, weight, band) == (Plant(), Reference(), Weight(), 6.0) and not free
     default_problem = default_problem and sensors is None
@@ -166,10 +169,12 @@ def run(args) -> int:
         d["noise_model"] = args.noise_model
         if sensors is not None:
             d["sensors"] = sensors._asdict()
+        if sampling is not None:
+            d["sampling"] = sampling._asdict()
         if r.thesis is not None:
             d["table_4_1"] = r.thesis.to_json()
     payload = versioned("optimize", echo, variants=variants_json)
-    label = objective_label(sensors)
+    label = objective_label(sensors, sampling)
     _emit(
         args,
         out,

@@ -19,19 +19,23 @@ from ..identification import read_plant_file
 from ..model import (
     DAMPERS,
     FREE_NAMES,
+    MAX_DELAY,
     PLANT_KEYS,
     THESIS_NAMES,
     Controller,
     Plant,
     Reference,
+    Sampling,
     Sensors,
     Weight,
+    check_sampling,
     check_seed,
     free_controller,
     from_thesis,
     thesis_named,
     thesis_vector,
 )
+from ..testbed import TESTBED_SENSORS
 
 
 class Parser(argparse.ArgumentParser):
@@ -141,13 +145,39 @@ def sensor_options(args, defaults: Sensors) -> Sensors:
 
 
 def noise_model_sensors(args) -> Sensors | None:
-    """The MISO `Sensors` of ``--noise-model miso`` and its options (None: the SISO model)."""
+    """The `Sensors` of ``--noise-model miso`` or ``sampled`` and its options (None: the SISO model).
+
+    The sampled model's law must be proper: its filters default to the testbed's
+    (`espijax.TESTBED_SENSORS`, 500 rad/s), the MISO model's to ideal derivatives."""
+    sampling_flags = [f for f in ("rate", "delay", "discretisation") if getattr(args, f, None) is not None]
+    if sampling_flags and args.noise_model != "sampled":
+        raise InputError(f"--{sampling_flags[0]} needs --noise-model sampled")
     if args.noise_model == "siso":
         given = [flag for k, flag in SENSOR_FLAGS.items() if getattr(args, k) is not None]
         if given:
-            raise InputError(f"{given[0]} needs --noise-model miso (the SISO model has no sensors)")
+            raise InputError(f"{given[0]} needs --noise-model miso or sampled (the SISO model has no sensors)")
         return None
-    return sensor_options(args, Sensors())
+    return sensor_options(args, TESTBED_SENSORS if args.noise_model == "sampled" else Sensors())
+
+
+def noise_model_sampling(args, sensors: Sensors | None, variants) -> Sampling | None:
+    """The `Sampling` of ``--noise-model sampled`` (``--rate`` Hz, default 3000; ``--delay`` samples,
+    default 0; ``--discretisation``, default tustin), checked against ``sensors`` and ``variants``."""
+    if args.noise_model != "sampled":
+        return None
+    rate = 3000.0 if args.rate is None else args.rate
+    if not math.isfinite(rate) or rate <= 0:
+        raise InputError(f"--rate must be a positive finite number of Hz, got {rate!r}")
+    delay = 0 if args.delay is None else args.delay
+    if not 0 <= delay <= MAX_DELAY:
+        raise InputError(f"--delay must be a whole number of samples 0..{MAX_DELAY}, got {delay!r}")
+    sampling = Sampling(float(rate), int(delay), args.discretisation or "tustin")
+    try:
+        check_sampling(sampling, sensors, variants)
+    except InputError as e:
+        flag = "--rate" if "rate" in str(e) else "--velocity-corner" if "velocity" in str(e) else "--derivative-corner"
+        raise InputError(f"{flag}: {e}") from None
+    return sampling
 
 
 def variant(text: str) -> int:
@@ -254,10 +284,20 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
     """``--noise-model`` and the MISO sensor options."""
     p.add_argument(
         "--noise-model",
-        choices=("siso", "miso"),
+        choices=("siso", "miso", "sampled"),
         default="siso",
         help="siso (the default): the thesis model (3.19), u from q and its derivatives; miso: the implementation's "
-        "loop, q and θ measured separately (Section 3.4)",
+        "loop, q and θ measured separately (Section 3.4); sampled: that law discretised (Tustin) at --rate with "
+        "--delay samples of computational delay, around the zero-order-hold joint, up to Nyquist",
+    )
+    p.add_argument("--rate", type=float, help="sampled: the controller's rate [Hz] (default: 3000, the testbed's)")
+    p.add_argument(
+        "--delay", type=int, help=f"sampled: whole samples of computational delay, 0..{MAX_DELAY} (default: 0)"
+    )
+    p.add_argument(
+        "--discretisation",
+        choices=("tustin",),
+        help="sampled: the controller's discretisation (default: tustin, as export writes it)",
     )
     p.add_argument(
         "--observer-gain",
@@ -266,10 +306,14 @@ def add_noise_options(p: argparse.ArgumentParser) -> None:
         "measures it)",
     )
     p.add_argument(
-        "--derivative-corner", type=float, help="miso: corner of the τ̇_ext filter [rad/s] (default: ideal derivative)"
+        "--derivative-corner",
+        type=float,
+        help="miso, sampled: corner of the τ̇_ext filter [rad/s] (default: ideal derivative; sampled: 500)",
     )
     p.add_argument(
-        "--velocity-corner", type=float, help="miso: corner of the q̇, θ̇ filter [rad/s] (default: ideal derivative)"
+        "--velocity-corner",
+        type=float,
+        help="miso, sampled: corner of the q̇, θ̇ filter [rad/s] (default: ideal derivative; sampled: 500)",
     )
 
 

@@ -28,9 +28,12 @@ from ..tuning import VariantResult
 SCHEMA_VERSION = 2
 
 
-def problem_echo(plant, ref, weight, band: float, param_set: str | None, sensors=None, plants=None) -> dict:
-    """The problem a verb solved, as it echoes it in text and JSON (plain floats; None where it does not apply)."""
-    return {
+def problem_echo(
+    plant, ref, weight, band: float, param_set: str | None, sensors=None, plants=None, sampling=None
+) -> dict:
+    """The problem a verb solved, as it echoes it in text and JSON (plain floats; None where it does not apply;
+    the ``sampling`` key only under the sampled noise model)."""
+    echo = {
         "plant": {k: float(getattr(plant, k)) for k in PLANT_KEYS},
         "reference": {"Kv": float(ref.Kv), "zeta": float(ref.zeta)},
         "weight": {"KN": float(weight.KN), "wc": float(weight.wc)},
@@ -40,6 +43,10 @@ def problem_echo(plant, ref, weight, band: float, param_set: str | None, sensors
         "sensors": None if sensors is None else sensors._asdict(),
         "plant_set_size": None if plants is None else int(len(plants.K)),
     }
+    if sampling is not None:
+        echo["noise_model"] = "sampled"
+        echo["sampling"] = sampling._asdict()
+    return echo
 
 
 def echo_lines(echo: dict) -> list[str]:
@@ -52,6 +59,10 @@ def echo_lines(echo: dict) -> list[str]:
         else "MISO noise model (" + ", ".join(f"{k}={fmt(v)}" for k, v in sens.items() if v is not None) + ")"
     )
     noise = noise.replace(" ()", " (torque sensor, ideal derivatives)")
+    if echo.get("sampling") is not None:
+        sm = echo["sampling"]
+        noise = noise.replace("MISO noise model (", "sampled noise model (")
+        noise = noise.replace("(", f"({fmt(sm['rate'], ' Hz')}, delay {sm['delay']}, {sm['discretisation']}; ", 1)
     parts = [
         f"plant M={p['M']:g}, B={p['B']:g}, K={p['K']:g}"
         + "".join(f", {k}={p[k]:g}" for k in ("dK", "dtheta", "dq") if p.get(k)),
@@ -86,8 +97,10 @@ def fmt(x, unit="") -> str:
     return f"{x:.6g}{unit}"
 
 
-def objective_label(sensors) -> str:
+def objective_label(sensors, sampling=None) -> str:
     """The objective's name under the noise model."""
+    if sampling is not None:
+        return "sampled ‖[w_N u/n_q, w_N u/n_θ, D]‖∞"
     return "‖[w_N N, D]‖∞" if sensors is None else "‖[w_N u/n_q, w_N u/n_θ, D]‖∞"
 
 

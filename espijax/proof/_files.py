@@ -42,7 +42,7 @@ def _plant(p: dict, where: str) -> tuple:
     return tuple(_get(p, k, where) for k in ("M", "B", "K")) + tuple(p.get(k, 0.0) for k in ("dK", "dtheta", "dq"))
 
 
-def _problem(echo: dict, where: str, sensors=None, plants=None) -> ExactProblem:
+def _problem(echo: dict, where: str, sensors=None, plants=None, sampling=None) -> ExactProblem:
     plant = _get(echo, "plant", where)
     ref = _get(echo, "reference", where)
     weight = _get(echo, "weight", where)
@@ -56,6 +56,7 @@ def _problem(echo: dict, where: str, sensors=None, plants=None) -> ExactProblem:
             band,
             sensors,
             rows,
+            sampling,
         )
     except InputError as e:
         raise InputError(f"{where}: {e}") from None
@@ -146,10 +147,14 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
             miso = doc["miso"]
             prob = _problem(echo, where, sensors=_get(miso, "sensors", where))
             pts.append(ResultPoint(f"ESπ{v} evaluate (MISO)", v, _params(doc, where), miso, prob, {}))
+        if isinstance(doc.get("sampled"), dict):
+            sm = doc["sampled"]
+            prob = _problem(echo, where, sensors=_get(sm, "sensors", where), sampling=_get(sm, "sampling", where))
+            pts.append(ResultPoint(f"ESπ{v} evaluate (sampled)", v, _params(doc, where), sm, prob, {}))
         return pts
     if verb == "optimize":
         echo = _get(doc, "problem", where)
-        nominal = _problem(echo, where, sensors=echo.get("sensors"))
+        nominal = _problem(echo, where, sensors=echo.get("sensors"), sampling=echo.get("sampling"))
         pts = []
         if doc.get("plants") is not None:
             robust = _problem(echo, where, sensors=echo.get("sensors"), plants=doc["plants"])

@@ -171,6 +171,21 @@ def _problem(echo, path: str, band_key: str) -> None:
     _quantity(_need(echo, band_key, path), _join(path, band_key), "band")
     if "sensors" in echo:
         _sensors(echo["sensors"], _join(path, "sensors"))
+    if echo.get("sampling") is not None:
+        _sampling(echo["sampling"], _join(path, "sampling"))
+
+
+def _sampling(s, path: str) -> None:
+    """A sampled model's rate [Hz] (finite, its Nyquist frequency above the band's 1000 rad/s),
+    delay (whole samples 0..8) and discretisation (tustin)."""
+    _obj(s, path, ("rate", "delay", "discretisation"))
+    _num(_need(s, "rate", path), _join(path, "rate"))
+    rate = float(s["rate"])
+    if not math.pi * rate > 1000.0:
+        _fail(_join(path, "rate"), f"{rate!r} Hz puts the band's grid past Nyquist (π·rate ≤ 1000 rad/s)"[:200])
+    _int(_need(s, "delay", path), _join(path, "delay"), 0, 8)
+    if _need(s, "discretisation", path) != "tustin":
+        _fail(_join(path, "discretisation"), f"tustin is needed, got {s['discretisation']!r}"[:200])
 
 
 def _plants(plants, path: str) -> None:
@@ -213,6 +228,7 @@ _CLAIMS = {
     "least infeasible point": ("impedance_margin_db",),
     "evaluation": ("variant", "hinf", "impedance_margin_db", "stable", "certified"),
     "miso": ("hinf", "impedance_margin_db", "stable", "certified"),
+    "sampled": ("hinf", "impedance_margin_db", "stable", "certified"),
 }
 
 
@@ -221,7 +237,7 @@ def _point(d, path: str, kind: str) -> None:
     _obj(d, path)
     for k in _CLAIMS[kind]:
         _need(d, k, path)
-    if kind != "miso":
+    if kind not in ("miso", "sampled"):
         _params(d, path)
     if "variant" in d:
         _int(d["variant"], _join(path, "variant"), 0, 4)
@@ -271,6 +287,10 @@ def check_result(doc, verb: str) -> None:
         if doc.get("miso") is not None:
             _point(doc["miso"], "miso", "miso")
             _sensors(_need(doc["miso"], "sensors", "miso"), "miso.sensors", null=False)
+        if doc.get("sampled") is not None:
+            _point(doc["sampled"], "sampled", "sampled")
+            _sensors(_need(doc["sampled"], "sensors", "sampled"), "sampled.sensors", null=False)
+            _sampling(_need(doc["sampled"], "sampling", "sampled"), "sampled.sampling")
     elif verb == "optimize":
         _problem(_need(doc, "problem", ""), "problem", "band_db")
         variants = _list(_need(doc, "variants", ""), "variants")
