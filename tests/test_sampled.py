@@ -2,12 +2,25 @@
 
 from __future__ import annotations
 
+import jax
 import mpmath as mp
 import numpy as np
 import pytest
 
 import espijax as ej
-from espijax.model._sampled import Sampling, physical_frequency, sampled_frequency, sampled_transfer_functions
+from espijax import Sampling, physical_frequency, sampled_frequency, sampled_transfer_functions
+
+
+@jax.jit
+def _jit_loop(variant, c, plant, sensors, sampling):
+    return ej.build_loop(variant, c, plant, ej.Reference(), ej.Weight(), sensors, sampling)
+
+
+def _loop(c, plant, sensors, sampling, variant=2):
+    """`build_loop` as one compiled program shared by the tests (eagerly, each operation compiled its own)."""
+    f64 = lambda t: type(t)(*(np.float64(x) for x in t))  # noqa: E731
+    return _jit_loop(np.int64(variant), f64(c), f64(plant), ej.sensor_arrays(sensors), ej.sampling_arrays(sampling))
+
 
 ESPI2 = ej.from_thesis(2, ej.thesis_vector(2, {"X": 2.71935, "m": 0.390913}))
 OBSERVER = ej.Sensors(observer_gain=200.0, velocity_corner=500.0, derivative_corner=500.0)
@@ -59,6 +72,7 @@ def _rel(a, b):
     return float(np.max(np.abs(a - b) / np.abs(b)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate", [3000.0, 1000.0])
 def test_sampled_loop_equals_the_testbeds_exact_sampled_response(rate):
     # the testbed's closed loop is a state-space solve of (zI - A_cl) at z = e^{jωT}: independent of the
@@ -71,7 +85,7 @@ def test_sampled_loop_equals_the_testbeds_exact_sampled_response(rate):
         assert _rel(got[key], want[ref]) < 1e-10, key
 
 
-@pytest.mark.parametrize("delay", [0, 1, 3])
+@pytest.mark.parametrize("delay", [1, pytest.param(0, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
 def test_sampled_loop_equals_an_mpmath_discrete_loop(delay):
     rate = 1000.0
     want = _mp_discrete_loop(rate, delay, OBSERVER, DAMPED, 2, ESPI2, OMEGA)
@@ -87,10 +101,11 @@ def test_frequency_maps_are_inverse():
 
 
 def _hinf(rate, delay, plant=DAMPED):
-    lp = ej.build_loop(2, ESPI2, plant, ej.Reference(), ej.Weight(), OBSERVER, Sampling(rate, delay))
+    lp = _loop(ESPI2, plant, OBSERVER, Sampling(rate, delay))
     return float(ej.hinf_norm(lp.row.num, lp.row.den).value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0, 1])
 def test_continuous_limit_is_first_order_in_T(delay):
     # the hold's half-sample lag (and the delay's whole samples) are O(T): doubling the rate halves the
@@ -108,14 +123,50 @@ def test_continuous_limit_is_first_order_in_T(delay):
     assert np.all((ratios > 1.9) & (ratios < 2.1)), ratios
 
 
-@pytest.mark.parametrize("rate", [1e4, 1e5])
+@pytest.mark.parametrize("rate", [1e4, pytest.param(1e5, marks=pytest.mark.slow)])
 def test_peak_of_a_biproper_row_against_a_dense_grid(rate):
     # the sampled row is biproper in w (finite at Nyquist): the peak search's h = f'g - fg' then has a
     # top coefficient that cancels exactly; left as rounding noise it gave a spurious root that spoiled
     # every eigenvalue (H∞ 1.0 at ω = 0 where the peak is 1.80 at 55 rad/s, with one sample of delay)
-    lp = ej.build_loop(2, ESPI2, ej.Plant(), ej.Reference(), ej.Weight(), OBSERVER, Sampling(rate, 1))
+    lp = _loop(ESPI2, ej.Plant(), OBSERVER, Sampling(rate, 1))
     nu = np.logspace(-1, 7, 20001)
     grid = np.sqrt(np.sum(np.abs(np.asarray(ej.freqresp(lp.row, nu))) ** 2, axis=0))
     pk = ej.hinf_norm(lp.row.num, lp.row.den)
     assert float(pk.value) >= grid.max() * (1 - 1e-12)
     assert float(pk.value) <= grid.max() * (1 + 1e-6)  # the grid's spacing near the peak
+
+
+STIFF = ej.Controller(Kq=273.3, Km=745.5, Dq=23.1, Deta=600.0, m=0.39)  # a hard motor damping
+FAST = ej.Sensors(velocity_corner=2000.0, derivative_corner=2000.0)
+
+
+def _delayed_spectral_radius(tb, delay):
+    """max |λ| of the testbed's discrete loop with ``delay`` samples between computing u and applying it
+    (the controller's state-space matrices and a shift register: no w map, no polynomials)."""
+    Ac, Bc, Cc, Dc = tb.controller
+    n, m = tb.phi.shape[0], Ac.shape[0]
+    Cm = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 0]])
+    Gu = tb.gamma[:, :1]
+    size = n + m + delay
+    A = np.zeros((size, size))
+    A[:n, :n] = tb.phi
+    A[n : n + m, :n], A[n : n + m, n : n + m] = Bc @ Cm, Ac
+    u_row = np.hstack([Dc @ Cm, Cc])  # u_k from (x_p, w)
+    if delay == 0:
+        A[:n, : n + m] += Gu @ u_row
+    else:
+        A[:n, n + m + delay - 1 : n + m + delay] = Gu  # the plant applies the oldest u
+        A[n + m, : n + m] = u_row[0]
+        for i in range(1, delay):
+            A[n + m + i, n + m + i - 1] = 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def test_a_delay_that_destabilises_is_refused_at_certification():
+    # stable at delay 0, unstable at delay 1 (1 kHz): Hurwitz of χ in w against the spectral radius of the
+    # testbed's delayed loop; the certificate refuses the unstable loop (not stable, ‖·‖∞ = ∞)
+    tb = ej.make_testbed(2, STIFF, ej.Plant(), FAST, 1000.0)
+    for delay, stable in ((0, True), (1, False)):
+        assert (_delayed_spectral_radius(tb, delay) < 1) is stable
+        lp = _loop(STIFF, ej.Plant(), FAST, Sampling(1000.0, delay))
+        assert bool(ej.is_hurwitz(lp.characteristic)) is stable

@@ -1,0 +1,69 @@
+"""The sampled noise model from the command line: refusals before any work, a verified evaluation and a
+tampered file refuted (slow)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from espijax.cli import main
+
+
+def _cli(capsys, *args):
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [
+        (("--rate", "1000"), "--rate"),
+        (("--delay", "1"), "--delay"),
+        (("--noise-model", "miso", "--discretisation", "tustin"), "--discretisation"),
+        (("--noise-model", "sampled", "--rate", "300"), "--rate"),
+        (("--noise-model", "sampled", "--rate", "inf"), "--rate"),
+        (("--noise-model", "sampled", "--delay", "9"), "--delay"),
+        (("--noise-model", "sampled", "--delay", "-1"), "--delay"),
+        (("--noise-model", "sampled", "--discretisation", "euler"), "--discretisation"),
+    ],
+)
+def test_bad_sampling_is_refused_naming_the_flag(capsys, args, flag):
+    code, out, err = _cli(capsys, "evaluate", "--variant", "2", *args)
+    assert code == 2 and out == ""
+    assert err.startswith("espijax: error:") and flag in err and err.count("\n") == 1, err
+
+
+def test_sampled_optimize_of_a_plant_set_is_refused(capsys):
+    code, _, err = _cli(capsys, "optimize", "--variant", "2", "--noise-model", "sampled", "--plant-range", "K=350:400")
+    assert code == 2 and "--noise-model sampled" in err, err
+
+
+@pytest.mark.slow
+def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(capsys, tmp_path):
+    # the controller of test_sampled's destabilising delay: evaluate says unstable, verify proves it, and
+    # the same file claiming stability is refuted (exit 1)
+    out = tmp_path / "unstable.json"
+    params = ["--param", "Kq=273.3", "--param", "Km=745.5", "--param", "Dq=23.1", "--param", "Deta=600"]
+    code, _, err = _cli(
+        capsys,
+        *("evaluate", "--variant", "2", "--params", "free", *params, "--param", "m=0.39"),
+        *("--noise-model", "sampled", "--rate", "1000", "--delay", "1"),
+        *("--velocity-corner", "2000", "--derivative-corner", "2000", "--out", str(out), "--json"),
+    )
+    assert code == 0, err
+    doc = json.loads(out.read_text())
+    assert doc["problem"]["noise_model"] == "sampled"
+    assert doc["sampled"]["sampling"] == {"rate": 1000.0, "delay": 1, "discretisation": "tustin"}
+    assert doc["sampled"]["stable"] is False and doc["sampled"]["certified"] is False
+    assert doc["sampled"]["proof"]["stable"] is False
+    assert doc["stable"] is True  # the continuous SISO loop of the same controller
+    code, _, err = _cli(capsys, "verify", str(out))
+    assert code == 0, err
+    doc["sampled"]["stable"] = True
+    tampered = tmp_path / "tampered.json"
+    tampered.write_text(json.dumps(doc))
+    code, stdout, _ = _cli(capsys, "verify", str(tampered))
+    assert code == 1
+    assert "REFUTED   ESπ2 evaluate (sampled): stable" in stdout
