@@ -193,6 +193,8 @@ def _stability(proof: PointProof) -> str:
     n = (
         "a zero in the first column"
         if s.right_half_plane_roots is None
+        else "a root at z = -1 (the sampled loop's χ in w below its formal degree)"
+        if s.right_half_plane_roots == 0
         else f"{s.right_half_plane_roots} root(s) with Re ≥ 0"
     )
     root = f", a real root in {_interval(*s.real_root, 6, outward=True)}" if s.real_root else ""
