@@ -35,6 +35,11 @@ def test_bad_sampling_is_refused_naming_the_flag(capsys, args, flag):
     assert err.startswith("espijax: error:") and flag in err and err.count("\n") == 1, err
 
 
+def test_sampling_flags_beside_a_problem_file_are_refused(capsys):
+    code, _, err = _cli(capsys, "evaluate", "--problem", "experiments/problems/pid_joint.toml", "--rate", "1000")
+    assert code == 2 and "--rate" in err, err
+
+
 def test_sampled_optimize_of_a_plant_set_is_refused(capsys):
     code, _, err = _cli(capsys, "optimize", "--variant", "2", "--noise-model", "sampled", "--plant-range", "K=350:400")
     assert code == 2 and "--noise-model sampled" in err, err

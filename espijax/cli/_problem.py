@@ -42,6 +42,9 @@ ESPI_FLAGS = {
     "observer_gain": "--observer-gain",
     "derivative_corner": "--derivative-corner",
     "velocity_corner": "--velocity-corner",
+    "rate": "--rate",
+    "delay": "--delay",
+    "discretisation": "--discretisation",
 }
 
 
