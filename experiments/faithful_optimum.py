@@ -21,7 +21,7 @@ RUNNING = {"3 kHz, delay 1": ej.Sampling(3000.0, 1), "1 kHz, delay 1": ej.Sampli
 
 
 def fmt(named: dict) -> str:
-    return ", ".join(f"{'m/M' if k == 'm' else k}={v:.5g}" for k, v in named.items())
+    return ", ".join(f"{'m/M' if k == 'm' else k}={v:.5g}" for k, v in named.items() if v is not None)
 
 
 def proven(variant: int, c: ej.Controller, sampling: ej.Sampling) -> str:
@@ -61,11 +61,14 @@ def main() -> None:
     args = ap.parse_args()
     variants = [int(v) for v in args.variants.split(",")]
     models = {"continuous MISO": None, **RUNNING}
-    optima = {
-        label: {r.variant: r for r in ej.optimize(variants, starts=args.starts, sensors=SENSORS, sampling=sampling)}
-        for label, sampling in models.items()
-    }
     print(f"filters: {fmt(SENSORS._asdict())} rad/s; band ±6 dB; thesis parameter set; {args.starts} starts")
+    optima = {}
+    for label, sampling in models.items():  # each model's optima as they come (a long run shows its progress)
+        results = ej.optimize(variants, starts=args.starts, sensors=SENSORS, sampling=sampling)
+        optima[label] = {r.variant: r for r in results}
+        for r in results:
+            best = "none certified" if r.best is None else f"{fmt(r.best.named)}: {r.best.hinf:.6f}"
+            print(f"  {label}: ESπ{r.variant} {best}", flush=True)
     print("| variant | model | certified optimum | ‖·‖∞ | vs continuous | local check |")
     print("|---|---|---|---|---|---|")
     for v in variants:
@@ -85,7 +88,7 @@ def main() -> None:
             points["continuous MISO optimum"] = base.controller
         for name, c in points.items():
             for line in on_running_loops(v, c):
-                print(f"ESπ{v} {name} on the running loop {line}")
+                print(f"ESπ{v} {name} on the running loop {line}", flush=True)
 
 
 if __name__ == "__main__":

@@ -170,3 +170,20 @@ def test_a_delay_that_destabilises_is_refused_at_certification():
         assert (_delayed_spectral_radius(tb, delay) < 1) is stable
         lp = _loop(STIFF, ej.Plant(), FAST, Sampling(1000.0, delay))
         assert bool(ej.is_hurwitz(lp.characteristic)) is stable
+
+
+@pytest.mark.slow
+def test_vmapped_certificates_equal_one_point_at_a_time():
+    # the tuning stage's batched program (problems × points, vmapped) against certify_controller point by point
+    sampling = Sampling(1000.0, 1)
+    problems = ej.make_problems([2, 4], sensors=ej.TESTBED_SENSORS, sampling=sampling)
+    named = {2: [{"X": 2.7273, "m": 0.3898}, {"X": 4.0, "m": 0.2}], 4: [{"Km": 1000.6, "m": 0.0754}, {"Km": 600.0}]}
+    z = np.log([[ej.thesis_vector(v, p) for p in named[v]] for v in (2, 4)])
+    batch = ej.certify_batch(False, problems, z)
+    for i, v in enumerate((2, 4)):
+        for j, p in enumerate(named[v]):
+            c = ej.from_thesis(v, ej.thesis_vector(v, p))
+            one = ej.certify_controller(v, c, sensors=ej.TESTBED_SENSORS, sampling=sampling)
+            np.testing.assert_allclose(batch.hinf[i, j], one.hinf, rtol=1e-12)
+            np.testing.assert_allclose(batch.margin_db[i, j], one.margin_db, rtol=1e-10, atol=1e-12)
+            assert bool(batch.stable[i, j]) is one.stable and bool(batch.certified[i, j]) is one.certified
