@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import jax
 import mpmath as mp
 import numpy as np
@@ -187,3 +189,59 @@ def test_vmapped_certificates_equal_one_point_at_a_time():
             np.testing.assert_allclose(batch.hinf[i, j], one.hinf, rtol=1e-12)
             np.testing.assert_allclose(batch.margin_db[i, j], one.margin_db, rtol=1e-10, atol=1e-12)
             assert bool(batch.stable[i, j]) is one.stable and bool(batch.certified[i, j]) is one.certified
+
+
+def test_the_proofs_rationalised_hold_is_within_its_bound_of_mpmath():
+    # φ̃1(AT) of the proof (rational series, rounded to 2^-128) against mpmath's expm of [[AT, I], [0, 0]]
+    from espijax.proof._sampled import PHI1_ERROR, phi1, plant_state_space
+
+    T = Fraction(1, 1000)
+    A, _ = plant_state_space((1.0, 0.598, 374.0, 0.5, 0.3, 0.2))
+    got = phi1(A, T)
+    with mp.workdps(60):
+        blk = mp.zeros(8, 8)
+        for i in range(4):
+            for j in range(4):
+                blk[i, j] = mp.mpf(A[i][j].numerator) / A[i][j].denominator / 1000
+            blk[i, 4 + i] = 1
+        want = mp.expm(blk)
+        err = max(
+            abs(mp.mpf(got[i][j].numerator) / got[i][j].denominator - want[i, 4 + j])
+            for i in range(4)
+            for j in range(4)
+        )
+        assert err <= mp.mpf(PHI1_ERROR.numerator) / PHI1_ERROR.denominator
+
+
+def test_the_proofs_frequency_enclosure_holds_the_warped_frequency():
+    from espijax.proof._sampled import frequency_enclosure
+
+    T = Fraction(1, 1000)
+    for omega in (Fraction(1, 10), Fraction(55), Fraction(1000)):
+        lo, hi = frequency_enclosure(omega, T)
+        with mp.workdps(80):
+            nu2 = (
+                2 / mp.mpf(T.numerator) * T.denominator * mp.tan(mp.mpf(omega.numerator) / omega.denominator / 2000)
+            ) ** 2
+            assert mp.mpf(lo.numerator) / lo.denominator <= nu2 <= mp.mpf(hi.numerator) / hi.denominator
+        assert (hi - lo) / hi < Fraction(1, 10**50)
+
+
+def test_the_proofs_characteristic_polynomial_has_the_models_roots():
+    # the exact loop (Cramer over Q(w), χ = det/a) and the model's hand elimination: the same modes, but the
+    # model's χ also carries the unused jerk filter's pole at -ω_f (ESπ2 reads no τ̇), which the proof's
+    # cleared rows do not
+    from espijax.proof._prove import exact_controller
+    from espijax.proof._sampled import exact_sampled_loop
+
+    sens = ej.TESTBED_SENSORS
+    c = exact_controller(2, {k: float(v) for k, v in ESPI2._asdict().items()})
+    chi, formal, _, _ = exact_sampled_loop(
+        2, c, tuple(DAMPED), (150.0, 100.0), sens._asdict(), {"rate": 3000.0, "delay": 1}
+    )
+    assert len(chi) - 1 == formal
+    exact = np.sort_complex(np.roots([float(x) for x in chi[::-1]]))
+    model = np.asarray(_loop(ESPI2, DAMPED, sens, Sampling(3000.0, 1)).characteristic)
+    model = np.roots(np.trim_zeros(model, "b")[::-1])
+    model = np.sort_complex(np.delete(model, np.argmin(np.abs(model + sens.derivative_corner))))
+    np.testing.assert_allclose(model, exact, rtol=1e-7)
