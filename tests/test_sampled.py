@@ -1,4 +1,7 @@
-"""The sampled noise model: the exact sampled loop in w against the testbed and an mpmath discrete loop."""
+"""The sampled noise model: the exact sampled loop in w against the testbed and an mpmath discrete loop.
+
+Every test that compiles the sampled loop is in the slow set (`python -m pytest -m slow tests/test_sampled.py`):
+its first program costs more than the default suite's budget for this model allows."""
 
 from __future__ import annotations
 
@@ -87,7 +90,8 @@ def test_sampled_loop_equals_the_testbeds_exact_sampled_response(rate):
         assert _rel(got[key], want[ref]) < 1e-10, key
 
 
-@pytest.mark.parametrize("delay", [1, pytest.param(0, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0, 1, 3])
 def test_sampled_loop_equals_an_mpmath_discrete_loop(delay):
     rate = 1000.0
     want = _mp_discrete_loop(rate, delay, OBSERVER, DAMPED, 2, ESPI2, OMEGA)
@@ -125,7 +129,8 @@ def test_continuous_limit_is_first_order_in_T(delay):
     assert np.all((ratios > 1.9) & (ratios < 2.1)), ratios
 
 
-@pytest.mark.parametrize("rate", [1e4, pytest.param(1e5, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("rate", [1e4, 1e5])
 def test_peak_of_a_biproper_row_against_a_dense_grid(rate):
     # the sampled row is biproper in w (finite at Nyquist): the peak search's h = f'g - fg' then has a
     # top coefficient that cancels exactly; left as rounding noise it gave a spurious root that spoiled
@@ -164,6 +169,7 @@ def _delayed_spectral_radius(tb, delay):
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+@pytest.mark.slow
 def test_a_delay_that_destabilises_is_refused_at_certification():
     # stable at delay 0, unstable at delay 1 (1 kHz): Hurwitz of χ in w against the spectral radius of the
     # testbed's delayed loop; the certificate refuses the unstable loop (not stable, ‖·‖∞ = ∞)
@@ -227,6 +233,7 @@ def test_the_proofs_frequency_enclosure_holds_the_warped_frequency():
         assert (hi - lo) / hi < Fraction(1, 10**50)
 
 
+@pytest.mark.slow
 def test_the_proofs_characteristic_polynomial_has_the_models_roots():
     # the exact loop (Cramer over Q(w), χ = det/a) and the model's hand elimination: the same modes, but the
     # model's χ also carries the unused jerk filter's pole at -ω_f (ESπ2 reads no τ̇), which the proof's
