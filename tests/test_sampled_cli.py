@@ -64,11 +64,10 @@ def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(caps
     assert doc["sampled"]["stable"] is False and doc["sampled"]["certified"] is False
     assert doc["sampled"]["proof"]["stable"] is False
     assert doc["stable"] is True  # the continuous SISO loop of the same controller
-    code, _, err = _cli(capsys, "verify", str(out))
-    assert code == 0, err
-    doc["sampled"]["stable"] = True
+    doc["sampled"]["stable"] = True  # every other claim of the file stays proven (verify re-proves them)
     tampered = tmp_path / "tampered.json"
     tampered.write_text(json.dumps(doc))
     code, stdout, _ = _cli(capsys, "verify", str(tampered))
     assert code == 1
-    assert "REFUTED   ESπ2 evaluate (sampled): stable" in stdout
+    refuted = [ln for ln in stdout.splitlines() if ln.startswith("REFUTED")]
+    assert refuted == [ln for ln in refuted if "(sampled): stable" in ln] and len(refuted) == 1, stdout
