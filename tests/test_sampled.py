@@ -195,6 +195,16 @@ def test_vmapped_certificates_equal_one_point_at_a_time():
             np.testing.assert_allclose(batch.hinf[i, j], one.hinf, rtol=1e-12)
             np.testing.assert_allclose(batch.margin_db[i, j], one.margin_db, rtol=1e-10, atol=1e-12)
             assert bool(batch.stable[i, j]) is one.stable and bool(batch.certified[i, j]) is one.certified
+    # the band as the certificate reads it, |Z(e^{jωT}) / Z_V(jω)| at the physical grid, against the mpmath
+    # discrete loop's q/τ and the continuous reference M s² + D_V s + K_V at jω (ESπ2, the first point)
+    omega = ej.THESIS_GRID
+    q_tau = _mp_discrete_loop(
+        1000.0, 1, ej.TESTBED_SENSORS, ej.Plant(), 2, ej.from_thesis(2, ej.thesis_vector(2, named[2][0])), omega, dps=30
+    )["q_tau"]
+    Kv, zeta = ej.Reference()
+    r_v = Kv - omega**2 + 2j * zeta * np.sqrt(Kv) * omega  # M = 1
+    r_db = -20 * np.log10(np.abs(q_tau * r_v))
+    assert abs(batch.margin_db[0, 0] - (np.max(np.abs(r_db)) - 6.0)) < 1e-9
 
 
 def test_the_proofs_rationalised_hold_is_within_its_bound_of_mpmath():
