@@ -23,7 +23,19 @@ import numpy as np
 
 from .._errors import InputError
 from .._random import fold_in, prng_key, split
-from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, check_positive, check_problem, check_seed
+from ..model import (
+    Plant,
+    Reference,
+    Sampling,
+    Sensors,
+    Variant,
+    Weight,
+    check_fields,
+    check_positive,
+    check_problem,
+    check_sampling,
+    check_seed,
+)
 from ._certify import Certificate, certify_batch, prefetch_certify
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check, prefetch_local_check
@@ -359,6 +371,7 @@ def optimize(
     devices=None,
     sensors: Sensors | None = None,
     prefetch: Sequence[Callable[[], None]] = (),
+    sampling: Sampling | None = None,
 ) -> list[VariantResult]:
     """Multi-start certified optimisation of the given ESπ variants: Table 4.1 of the thesis.
 
@@ -407,6 +420,9 @@ def optimize(
     sensors : Sensors or None
         Optimise under the MISO noise model of this sensor set (observer gain K_O [1/s], filter corners
         [rad/s]; None fields: torque sensor, ideal derivatives) instead of the thesis's SISO model (None).
+    sampling : Sampling or None
+        With ``sensors``: optimise under the sampled model instead, that law discretised at
+        ``sampling.rate`` with its delay, on the hold-equivalent plant (`espijax.sampled_loop`; None: continuous).
     prefetch : sequence of callables
         Called right after the later stages' programs are queued for compilation (e.g.
         `espijax.prefetch_evaluate`), so the programs the caller needs next compile behind them.
@@ -434,8 +450,10 @@ def optimize(
         check_fields("plants", plants, ("M", "B", "K"))
     if sensors is not None:
         check_sensors(sensors)
+    if sampling is not None:
+        check_sampling(sampling, sensors, variants)
     t0 = time.perf_counter()
-    problems = make_problems(variants, plant, ref, weight, band, plants, sensors)
+    problems = make_problems(variants, plant, ref, weight, band, plants, sensors, sampling)
     k_start, k_probe = split(prng_key(seed))
     prefetch_run(problems, config, check_local)
     for job in prefetch:
