@@ -70,7 +70,21 @@ DISCRETISATIONS = ("tustin",)
 
 class Sampling(NamedTuple):
     """How the controller runs: ``rate`` [Hz], ``delay`` whole samples of computational
-    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin")."""
+    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin").
+
+    Parameters
+    ----------
+    rate : float
+        The controller's rate [Hz] (default 3000).
+    delay : int
+        Whole samples of computational delay, 0..`MAX_DELAY` (default 0).
+    discretisation : str
+        The controller's discretisation, "tustin" (default).
+
+    Raises
+    ------
+    Nothing: `check_sampling` checks a concrete one.
+    """
 
     rate: float = 3000.0
     delay: int = 0
@@ -78,14 +92,41 @@ class Sampling(NamedTuple):
 
 
 class SamplingArrays(NamedTuple):
-    """`Sampling` as arrays (period T [s], delay as a float count), so Problems vmap."""
+    """`Sampling` as arrays (period T [s], delay as a float count), so Problems vmap.
+
+    Parameters
+    ----------
+    period : array
+        T = 1/rate [s].
+    delay : array
+        The delay in samples, as a float.
+
+    Raises
+    ------
+    Nothing.
+    """
 
     period: Array
     delay: Array
 
 
 def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
-    """Normalise a `Sampling` to `SamplingArrays`; idempotent."""
+    """Normalise a `Sampling` to `SamplingArrays`; idempotent.
+
+    Parameters
+    ----------
+    sampling : Sampling or SamplingArrays
+        The sampling.
+
+    Returns
+    -------
+    SamplingArrays
+        Its period and delay as arrays.
+
+    Raises
+    ------
+    Nothing.
+    """
     if isinstance(sampling, SamplingArrays):
         return sampling
     return SamplingArrays(np.float64(1.0 / float(sampling.rate)), np.float64(int(sampling.delay)))
@@ -95,7 +136,22 @@ def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> 
     """Refuse a sampling the model cannot run (`InputError`, naming the field): ``rate`` a finite
     number of Hz whose Nyquist frequency π·rate lies above the band's grid (1000 rad/s), ``delay`` a
     whole number 0..`MAX_DELAY`, a known ``discretisation``, and a proper law to discretise: a
-    velocity filter (and, with ESπ0 among ``variants``, the jerk filter)."""
+    velocity filter (and, with ESπ0 among ``variants``, the jerk filter).
+
+    Parameters
+    ----------
+    sampling : Sampling
+        The sampling to check.
+    sensors : Sensors or None
+        The law's sensors (its filters must be given).
+    variants : sequence of int
+        The variants to run (ESπ0 needs the jerk filter).
+
+    Raises
+    ------
+    InputError
+        A rate, delay, discretisation or sensor set the sampled model cannot run, naming the field.
+    """
     rate = sampling.rate
     if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not np.isfinite(rate):
         raise InputError(f"sampling.rate must be a finite number of Hz, got {rate!r}")
@@ -210,7 +266,30 @@ def delay_polys(sampling: SamplingArrays) -> tuple[Array, Array]:
 def sampled_loop(
     variant, c: Controller, plant: Plant, sensors: Sensors | SensorArrays, sampling: Sampling | SamplingArrays
 ) -> MisoLoop:
-    """The sampled closed loop of ESπ``variant`` in w (module docstring), each (SAMPLED_LENGTH,)."""
+    """The sampled closed loop of ESπ``variant`` in w (module docstring), each (SAMPLED_LENGTH,).
+
+    Parameters
+    ----------
+    variant : int or traced int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The joint (its hold equivalent is formed at the sampling period).
+    sensors : Sensors or SensorArrays
+        The law's sensors (filters given).
+    sampling : Sampling or SamplingArrays
+        The rate and delay.
+
+    Returns
+    -------
+    MisoLoop
+        χ and the closed-loop numerators in w, each (SAMPLED_LENGTH,).
+
+    Raises
+    ------
+    Nothing: the input is not checked here (traceable).
+    """
     return _sampled_loop(variant, c, plant, sensor_arrays(sensors), sampling_arrays(sampling))
 
 
@@ -242,6 +321,30 @@ def sampled_transfer_functions(
 
     Keys ``u_nq``, ``u_ntheta``, ``D`` (u/τ_ext, u the applied torque), ``q_tau`` (q/τ_ext at the
     sampling instants) and ``Z_over_ZV`` (`sampled_z_over_zv`: the reference evaluated at w).
+
+    Parameters
+    ----------
+    variant : int
+        The ESπ variant 0..4.
+    c : Controller
+        The physical parameters.
+    plant : Plant
+        The joint.
+    ref : Reference
+        The ESπV reference.
+    sensors : Sensors
+        The law's sensors.
+    sampling : Sampling
+        The rate and delay.
+
+    Returns
+    -------
+    dict of str to Rational
+        ``u_nq``, ``u_ntheta``, ``D``, ``q_tau``, ``Z_over_ZV``, rational in w.
+
+    Raises
+    ------
+    Nothing: the input is not checked here.
     """
     lp = sampled_loop(variant, c, plant, sensors, sampling)
     return {
@@ -260,19 +363,74 @@ def sampled_z_over_zv(lp: MisoLoop, plant: Plant, ref: Reference) -> Rational:
 
 
 def sampled_frequency(period, omega) -> Array:
-    """``ν = (2/T) tan(ωT/2)``: where the physical frequency ω [rad/s] lies on the w axis."""
+    """``ν = (2/T) tan(ωT/2)``: where the physical frequency ω [rad/s] lies on the w axis.
+
+    Parameters
+    ----------
+    period : float or array
+        T [s].
+    omega : array
+        Physical frequencies [rad/s], below π/T.
+
+    Returns
+    -------
+    array
+        ν [rad/s] on the w axis.
+
+    Raises
+    ------
+    Nothing.
+    """
     T = jnp.asarray(period, dtype=jnp.float64)
     return 2.0 / T * jnp.tan(jnp.asarray(omega) * T / 2.0)
 
 
 def physical_frequency(period, nu) -> Array:
-    """``ω = (2/T) atan(νT/2)`` [rad/s] of a w-axis frequency ν (∞ ↦ the Nyquist frequency π/T)."""
+    """``ω = (2/T) atan(νT/2)`` [rad/s] of a w-axis frequency ν (∞ ↦ the Nyquist frequency π/T).
+
+    Parameters
+    ----------
+    period : float or array
+        T [s].
+    nu : array
+        Frequencies on the w axis [rad/s] (inf allowed).
+
+    Returns
+    -------
+    array
+        The physical frequencies ω [rad/s].
+
+    Raises
+    ------
+    Nothing.
+    """
     T = jnp.asarray(period, dtype=jnp.float64)
     return 2.0 / T * jnp.arctan(jnp.asarray(nu) * T / 2.0)
 
 
 def band_correction_db(period, plant: Plant, ref: Reference, omega) -> Array:
-    """``20 log10 |r_V(jν) / r_V(jω)|`` [dB] at ω (...,): turns ``|Z/Z_V,w|(jν)`` into ``|Z(e^{jωT})/Z_V(jω)|``."""
+    """``20 log10 |r_V(jν) / r_V(jω)|`` [dB] at ω (...,): turns ``|Z/Z_V,w|(jν)`` into ``|Z(e^{jωT})/Z_V(jω)|``.
+
+    Parameters
+    ----------
+    period : float or array
+        T [s].
+    plant : Plant
+        The plant (its M enters r_V = M s² + D_V s + K_V).
+    ref : Reference
+        The ESπV reference.
+    omega : array
+        Physical frequencies [rad/s].
+
+    Returns
+    -------
+    array
+        The correction [dB], the shape of ``omega``.
+
+    Raises
+    ------
+    Nothing.
+    """
     refp = reference_polys(Plant(*(jnp.asarray(x, dtype=jnp.float64) for x in plant)), ref)
     omega = jnp.asarray(omega)
     nu = sampled_frequency(period, omega)

@@ -49,6 +49,8 @@ class ExactProblem:
         The band [dB] (the decimal it means is used).
     sensors : dict or None
         observer_gain, derivative_corner, velocity_corner (None values: absent); None: the SISO loop.
+    sampling : dict or None
+        rate [Hz], delay [samples], discretisation: the sampled loop (with sensors); None: continuous.
 
     Raises
     ------

@@ -188,6 +188,8 @@ def certify_controller(
         The MISO loop's sensor set; None (default): the SISO loop (3.19).
     plants : Plant or None
         A plant set (leaves (P,)): the worst case over it; None: ``plant`` alone.
+    sampling : Sampling or None
+        With ``sensors``: the sampled loop at this rate and delay (`Sampling`); None (default): continuous.
 
     Returns
     -------
