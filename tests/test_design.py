@@ -313,19 +313,21 @@ def test_proof_refutes_tampered_descriptions():
     assert cert["certified"] and ej.prove_design(desc, cert["values"]).proven
     # a band whose upper bound sits below the loop's level at one grid point
     level = cert["goals"]["band"]["grid_excess_db"] + 6.0  # the largest |dB| on the grid
-    tight = dict(desc, goals=[dict(g, upper=[round(level - 0.01, 3)] * len(g["upper"]), lower=[-40.0] * len(g["lower"]),
-                                   interval=None) if g["kind"] == "band" else g for g in desc["goals"]])  # fmt: skip
+    # each tampered description keeps only the goal it tampers with (the others are proven above): one proof each
+    # ±(level − 0.01) dB: the worst grid point is outside on whichever side it lies
+    b = round(level - 0.01, 3)
+    tight = dict(desc, goals=[dict(g, upper=[b] * len(g["upper"]), lower=[-b] * len(g["lower"]), interval=None)
+                              for g in desc["goals"] if g["kind"] == "band"])  # fmt: skip
     band = {g.name: g for g in ej.prove_design(tight, cert["values"]).goals}["band"]
-    # the worst point may be on the lower side; then the upper bound at level - 0.01 still holds there
-    assert band.met is False or cert["goals"]["band"]["grid_excess_db"] < 0
+    assert band.met is False
     # a destabilised plant: the spring's sign flipped in A
     plant = dict(desc["plant"], A=[list(r) for r in desc["plant"]["A"]])
     plant["A"][1][0] = -plant["A"][1][0]
-    assert not ej.prove_design(dict(desc, plant=plant), cert["values"]).stable
+    assert not ej.prove_design(dict(desc, plant=plant, goals=[]), cert["values"]).stable
     # an M_S bound below the loop's peak
     ms = cert["goals"]["M_S"]["value"]
-    low = dict(desc, goals=[dict(g, bound_db=round(20 * math.log10(ms) - 0.01, 3)) if g["name"] == "M_S" else g
-                            for g in desc["goals"]])  # fmt: skip
+    low = dict(desc, goals=[dict(g, bound_db=round(20 * math.log10(ms) - 0.01, 3)) for g in desc["goals"]
+                            if g["name"] == "M_S"])  # fmt: skip
     assert {g.name: g for g in ej.prove_design(low, cert["values"]).goals}["M_S"].met is False
 
 
