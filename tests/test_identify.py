@@ -250,7 +250,9 @@ def identified(tmp_path_factory):
 def test_a_30_s_testbed_plant_test_recovers_the_plant(identified, capsys):
     capsys.readouterr()
     plant = json.loads((identified / "id" / "plant.json").read_text())
-    assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS}
+    verdict = {"model_adequate", "adequacy_p_value"}  # the record fit's whiteness test
+    assert set(plant) == set(ej.PLANT_KEYS) | {f"{k}_stderr" for k in ej.PLANT_KEYS} | verdict
+    assert plant["model_adequate"] is True and plant["adequacy_p_value"] >= 0.01
     # every parameter to 1 %, the figure (the record fit, seed 0, measured: M 0.0003 %, B 0.0004 %,
     # K 0.0001 %, dK 0.002 %, dθ 0.006 %, dq 0.04 %; the H1 fit alone gave dθ 6.3 %, dq 3.5 %), and each
     # standard error below 1 % of its parameter, so the ±2σ box of the robust tuning stays narrow

@@ -16,6 +16,7 @@ from .._limits import check_range
 from .._plot import bode, new_figure, save
 from ..identification import (
     HOLDS,
+    LEVEL,
     METHODS,
     MIN_COHERENCE,
     identify,
@@ -26,7 +27,7 @@ from ..identification import (
 )
 from ..model import DAMPERS, PLANT_KEYS
 from . import _options as opt
-from ._render import print_json, versioned, write_json
+from ._render import print_json, progress_printer, versioned, write_json
 
 
 def add_parser(sub) -> None:
@@ -49,9 +50,16 @@ def add_parser(sub) -> None:
         "--hold",
         choices=(*HOLDS, "auto"),
         default="auto",
-        help="time series: u held over each sample (zoh, a digital drive), linear between samples (foh, scipy's "
-        "lsim), or continuous (none: fit the continuous plant); auto (the default) fits each and keeps the "
-        "most likely",
+        help="u held over each sample (zoh, a digital drive), linear between samples (foh, scipy's lsim), or "
+        "continuous (none: fit the continuous plant); auto (the default) fits each and keeps the most likely. "
+        "A frequency-response CSV needs --rate for zoh and foh (auto without --rate: none)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="frequency-response CSV: the sample rate of the signals it was estimated from (the frf.csv of a "
+        "time series: that series' rate), for --hold zoh, foh or auto; a time series gives its own",
     )
     p.add_argument(
         "--method",
@@ -61,6 +69,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--out", help="output folder (default: a new folder out/identify, out/identify-2, ...)")
     p.add_argument("--json", action="store_true", help="print JSON")
+    opt.add_progress_option(p)
     p.set_defaults(func=run)
 
 
@@ -88,8 +97,10 @@ def run(args) -> int:
     opt.not_an_input("--out", [out / n for n in ("plant.json", "frf.csv", "identify.png")], args)
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
-    data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold)
-    result = identify(data, fit, fixed, method=args.method)
+    rate = None if args.rate is None else opt.ranged("rate", "--rate", args.rate)
+    data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold, rate=rate)
+    progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
+    result = identify(data, fit, fixed, method=args.method, progress=progress)
     unphysical = _outside_ranges(result.plant_json())
     if unphysical:  # a plant.json every other verb would refuse is a failed fit, not a result
         print(
@@ -114,6 +125,7 @@ def run(args) -> int:
             "method": result.method,
             "hold": result.hold,
             "hold_scores": result.hold_scores,
+            "rate_hz": data.sample_rate,
             "fit": list(fit),
             "fixed": fixed,
             "time_series": info,
@@ -121,6 +133,8 @@ def run(args) -> int:
         plant=result.plant_json(),
         residual_db=result.residual_db,
         residual_deg=result.residual_deg,
+        adequacy=result.adequacy.as_dict(),
+        standard_errors_trustworthy=result.adequate,
         points=result.points,
         starts=result.starts,
         files=[str(f) for f in files],
@@ -130,10 +144,11 @@ def run(args) -> int:
         return 0
     how = "the whole record's DFT with its transient, from the H1 fit" if result.method == "record" else "H1"
     lines = [f"identify: {data.source}; fit: {how}; {result.points} complex points, {result.starts} starts"]
-    if info is not None:
-        scores = result.hold_scores
-        tried = "" if not scores else " (scores " + ", ".join(f"{h} {v:.6g}" for h, v in scores.items()) + ")"
-        lines.append(f"    hold: {result.hold}{' (auto)' if scores else ''}{tried}")
+    scores = result.hold_scores
+    tried = "" if not scores else " (scores " + ", ".join(f"{h} {v:.6g}" for h, v in scores.items()) + ")"
+    rate = "" if data.sample_rate is None else f" at {data.sample_rate:g} Hz"
+    unsampled = " (no --rate: the continuous plant)" if info is None and data.sample_rate is None else ""
+    lines.append(f"    hold: {result.hold}{rate}{' (auto)' if scores else ''}{tried}{unsampled}")
     for k in PLANT_KEYS:
         v = result.params[k]
         if k in result.stderr:
@@ -144,9 +159,26 @@ def run(args) -> int:
             lines.append(f"    {k:7s} = {v:.9g} (fixed)")
     for y in result.residual_db:
         lines.append(f"    residual {y}/u: {result.residual_db[y]:.3g} dB, {result.residual_deg[y]:.3g}° (RMS)")
+    lines += _adequacy_lines(result)
     lines.append("files: " + ", ".join(str(f) for f in files))
+    if info is not None:
+        lines.append(f"    (frf.csv is this sampled record's H1 estimate: refit it with --rate {data.sample_rate:g})")
     print("\n".join(lines))
     return 0
+
+
+def _adequacy_lines(result) -> list[str]:
+    """The adequacy test's verdict; where the model does not fit, the warning about the standard errors."""
+    a = result.adequacy
+    test = f"whiteness of the residuals (Ljung-Box, lags {a.lags[0]}-{a.lags[1]}): Q = {a.statistic:.4g}, "
+    test += f"{a.dof} dof, p = {a.p_value:.3g}"
+    if a.adequate:
+        return [f"    model adequate: {test}"]
+    return [
+        f"    MODEL INADEQUATE: {test} < {LEVEL:g}: the residuals are systematic, not noise;",
+        "    the ± standard errors above assume a fitting model and are NOT trustworthy (plant.json says so,",
+        "    --robust-sigma refuses them); check --hold and --rate, the fitted parameters and the data",
+    ]
 
 
 def _outside_ranges(plant: dict) -> str | None:

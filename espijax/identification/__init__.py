@@ -3,6 +3,7 @@
 (Not `identify`: the function `espijax.identify` would shadow a subpackage of that name.)
 """
 
+from ._adequacy import LEVEL, Adequacy, chi2_sf_even, whiteness
 from ._data import (
     OUTPUTS,
     FRFData,
@@ -12,12 +13,17 @@ from ._data import (
     read_measurements,
     write_frf_csv,
 )
-from ._fit import METHODS, MIN_COHERENCE, Identification, identify, read_plant_file, sigma_box
+from ._fit import METHODS, MIN_COHERENCE, Identification, UntrustedStderr, identify, read_plant_file, sigma_box
 from ._model import HOLDS, expm_small, plant_responses, plant_state_space, sampled_plant_responses
 from ._record import RecordFit, RecordSpectra, fit_record, record_spectra
 
 __all__ = [
     "HOLDS",
+    "LEVEL",
+    "Adequacy",
+    "UntrustedStderr",
+    "chi2_sf_even",
+    "whiteness",
     "METHODS",
     "MIN_COHERENCE",
     "OUTPUTS",

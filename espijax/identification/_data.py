@@ -2,7 +2,10 @@
 
 Frequency-response CSV: a header with ``frequency_rad_s`` and, for each measured output y in
 {``q``, ``theta``}, ``y_mag_db`` and ``y_phase_deg`` (the response y/u to the motor torque u),
-optionally ``y_coherence`` (γ² in [0, 1]). Frequencies positive and strictly increasing.
+optionally ``y_coherence`` (γ² in [0, 1]). Frequencies positive and strictly increasing. The file
+does not say how it was measured: ``rate`` and ``hold`` (`read_frf_csv`) say whether its responses
+are those of sampled signals (zoh, foh: an H1 estimate of a digital drive's record, such as the
+``frf.csv`` that `identify` writes for a time series) or of the continuous plant (none).
 
 Time-series CSV: the header ``time_s,u,q,theta`` at a constant rate (relative jitter at
 most 1e-6 of the step). It runs through the H1 estimator (`h1_estimate`): segments of
@@ -59,10 +62,10 @@ class FRFData(NamedTuple):
     ``coherence`` name -> (N,) in [0, 1] or None (no coherence given); ``sample_rate`` [Hz]
     where the responses are those of sampled signals (H1 of a time series), else None;
     ``hold`` how u was reconstructed between those samples: "zoh" or "foh" (the sampled plant,
-    `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV, or a series of a
-    continuous u) or "auto" (a series: `identify` tries each); ``series`` the time series the
-    responses were estimated from (None for a frequency-response CSV), which the record fit
-    (`fit_record`) reads."""
+    `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV without a rate, or a series
+    of a continuous u) or "auto" (a series, or an FRF CSV with a rate: `identify` tries each);
+    ``series`` the time series the responses were estimated from (None for a frequency-response CSV),
+    which the record fit (`fit_record`) reads."""
 
     omega: np.ndarray
     responses: dict
@@ -114,12 +117,38 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
     return out
 
 
-def read_frf_csv(path: str) -> FRFData:
-    """A frequency-response CSV (module docstring)."""
-    return _frf(path, *_rows(path))
+def read_frf_csv(path: str, rate: float | None = None, hold: str = "auto") -> FRFData:
+    """A frequency-response CSV (module docstring). ``rate`` [Hz]: the sample rate of the signals the
+    responses were estimated from (None: not sampled, or not known); ``hold``: how u was reconstructed
+    between those samples, "zoh", "foh" (both need ``rate``), "none" (the continuous plant) or "auto"
+    (with a rate `identify` tries each hold and keeps the most likely; without one, "none").
+
+    Raises `InputError`: a sampled hold without a rate, a bin above the Nyquist frequency π·rate."""
+    return _frf(path, *_rows(path), rate, hold)
 
 
-def _frf(path: str, header: list[str], rows: list[list[str]]) -> FRFData:
+def _frf_hold(path: str, omega: np.ndarray, rate: float | None, hold: str) -> str:
+    """The hold of a frequency-response CSV, checked against its ``rate`` (`read_frf_csv`)."""
+    if hold not in (*HOLDS, "auto"):
+        raise InputError(f"--hold must be one of {', '.join(HOLDS)} or auto, got {hold!r}")
+    if rate is None:
+        if hold in ("zoh", "foh"):
+            raise InputError(f"--hold {hold}: {path} is a frequency-response CSV; give its sample rate with --rate HZ")
+        return "none"
+    if not (math.isfinite(rate) and rate > 0):
+        raise InputError(f"--rate must be a positive number of Hz, got {rate!r}")
+    check_range("rate", rate, "--rate")
+    nyquist = math.pi * rate
+    if hold != "none" and omega[-1] > nyquist:
+        row = int(np.argmax(omega > nyquist)) + 2
+        raise InputError(
+            f"--rate {rate:g}: {path}, row {row}: {omega[row - 2]:.6g} rad/s is above the Nyquist frequency "
+            f"π·rate = {nyquist:.6g} rad/s (a sampled response repeats there)"
+        )
+    return hold
+
+
+def _frf(path: str, header: list[str], rows: list[list[str]], rate=None, hold="none") -> FRFData:
     if "frequency_rad_s" not in header:
         raise InputError(f"{path}: missing column 'frequency_rad_s'")
     outputs = [y for y in OUTPUTS if f"{y}_mag_db" in header or f"{y}_phase_deg" in header]
@@ -147,7 +176,9 @@ def _frf(path: str, header: list[str], rows: list[list[str]]) -> FRFData:
             if bad.size:
                 raise InputError(f"{path}: row {bad[0] + 2}, column '{y}_coherence': must be in [0, 1]")
         coherence[y] = g
-    return FRFData(w, responses, coherence, f"frequency-response CSV {path}")
+    hold = _frf_hold(path, w, rate, hold)
+    rate = None if hold == "none" else float(rate)
+    return FRFData(w, responses, coherence, f"frequency-response CSV {path}", rate, hold)
 
 
 def frf_from_time_series(
@@ -219,13 +250,17 @@ def read_measurements(
     overlap: float = OVERLAP,
     max_frequency: float | None = None,
     hold: str = "auto",
+    rate: float | None = None,
 ) -> tuple[FRFData, dict | None]:
     """Either kind of CSV, read once: a time series (``time_s`` in the header) through H1, with its
-    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None."""
+    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`: ``rate`` and
+    ``hold``) with None. A time series has its own rate: a ``rate`` given with one is refused."""
     header, rows = _rows(path)
     if "time_s" in header:
+        if rate is not None:
+            raise InputError(f"--rate is for a frequency-response CSV: the time series {path} has its own rate")
         return _series(path, header, rows, segment_seconds, overlap, max_frequency, hold)
-    return _frf(path, header, rows), None
+    return _frf(path, header, rows, rate, hold), None
 
 
 def write_frf_csv(path: Path, data: FRFData) -> Path:

@@ -36,6 +36,7 @@ parameters and standard errors; the residual figures stay those against the H1 e
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import jax
@@ -47,6 +48,7 @@ from .._errors import InputError
 from .._limits import RANGES, Range, check_range
 from .._read import read_json
 from ..model import DAMPERS, PLANT_KEYS, Plant
+from ._adequacy import FIRST_LAG, LEVEL, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
 from ._model import HOLDS, hold_flags, responses
@@ -125,15 +127,27 @@ class Identification:
     hold: str = "none"  # the hold the data was compared under (`HOLDS`)
     #: hold -> the fit's score where several were tried (``hold="auto"``): lower is better (`_score`)
     hold_scores: dict | None = None
+    #: the whiteness test of the fit's residuals (`whiteness`): where it fails, the model does not fit
+    #: the data and the standard errors do not describe the parameters' error
+    adequacy: Adequacy | None = None
+
+    @property
+    def adequate(self) -> bool:
+        """Whether the model passed its adequacy test (True where none was run)."""
+        return self.adequacy is None or self.adequacy.adequate
 
     @property
     def plant(self) -> Plant:
         return Plant(**self.params)
 
     def plant_json(self) -> dict:
-        """``plant.json``: M, B, K, dK, dtheta, dq and ``<name>_stderr`` of each fitted one."""
+        """``plant.json``: M, B, K, dK, dtheta, dq, ``<name>_stderr`` of each fitted one and the adequacy
+        test's verdict (``model_adequate``, ``adequacy_p_value``): where it is false, `sigma_box` refuses
+        the standard errors."""
         out = dict(self.params)
         out.update({f"{k}_stderr": v for k, v in self.stderr.items()})
+        if self.adequacy is not None:
+            out.update(model_adequate=self.adequacy.adequate, adequacy_p_value=self.adequacy.p_value)
         return out
 
 
@@ -244,6 +258,7 @@ def identify(
     fit: tuple[str, ...] = PLANT_KEYS,
     fixed: dict | None = None,
     method: str | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Fit the plant to ``data`` (module docstring); the names in ``fit`` are fitted, ``fixed`` gives the
     others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given).
@@ -256,6 +271,8 @@ def identify(
     (`_score`): the same plant, so the same parameter count, and the maximum likelihood.
     A wrong hold is no small bias here: zoh fitted to foh data (scipy's ``lsim``) ends far from
     the plant, where foh recovers it to 1e-10.
+
+    ``progress`` (a callable of one line, or None) hears of each fit as it starts and ends.
     """
     fixed = dict(fixed or {})
     _check_fit(fit, fixed)
@@ -266,9 +283,11 @@ def identify(
         raise InputError(
             f"{data.source}: {points} complex points for {len(fit)} parameters; fewer points than parameters"
         )
+    say = progress or (lambda _msg: None)
+    say(f"identify: {data.source}: {points} complex points, {len(fit)} parameters, {method} fit")
     if data.hold != "auto":
-        return _fit_one(data, fit, fixed, method)[0]
-    tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method) for h in HOLDS}
+        return _fit_one(data, fit, fixed, method, say)[0]
+    tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method, say) for h in HOLDS}
     best = min(tried, key=lambda h: tried[h][1])
     return replace(tried[best][0], hold_scores={h: float(score) for h, (_, score) in tried.items()})
 
@@ -280,10 +299,11 @@ def _score(cost: float, record: RecordFit | None) -> float:
     return cost if record is None else record.score
 
 
-def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> tuple[Identification, float]:
-    """One fit of ``data`` under its (resolved) hold, and its score (`_score`)."""
+def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say) -> tuple[Identification, float]:
+    """One fit of ``data`` under its (resolved) hold, and its score (`_score`); ``say`` the progress."""
     points = data.omega.size * len(data.responses)
     hold = model_of(data)
+    say(f"hold {hold}: H1 fit, {SPLITS * 2} starts")
     args = _problem_arrays(data, fit, fixed)
     fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
     z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
@@ -294,12 +314,18 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> t
     rec = None
     if method == "h1":
         stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+        parts = r.reshape(2, 2, -1)  # (output, log-magnitude/phase, bin)
+        weighted = np.asarray(args[5]) > 0
+        series = [part[weighted[i]] for i, y in enumerate(("q", "theta")) if y in data.responses for part in parts[i]]
+        adequacy = whiteness(series, FIRST_LAG["h1"])
     else:
         starts = np.asarray(_physical(z_end[order[:RECORD_STARTS]], *args[:3]))  # (S, 6): broadcasts
+        say(f"hold {hold}: record fit from the {RECORD_STARTS} best H1 end points")
         rec = fit_record(record_spectra(data.series, hold), starts, fitted_mask, fixed_values, data.omega)
         p, cost, model = rec.params, rec.cost, rec.responses
         stderr = {k: float(rec.stderr[PLANT_KEYS.index(k)]) for k in names}
         points = rec.bins * len(data.series.outputs)
+        adequacy = rec.adequacy
     model = dict(zip(("q", "theta"), model, strict=True))
     # the residual figures against the frequency response, over the bins each output was fitted on (weight > 0)
     used = {y: np.asarray(args[5])[("q", "theta").index(y)] > 0 for y in data.responses}
@@ -316,20 +342,46 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> t
         source=data.source,
         method=method,
         hold=hold,
+        adequacy=adequacy,
     )
+    say(f"hold {hold}: score {_score(cost, rec):.6g}, whiteness p = {adequacy.p_value:.3g}")
     return result, _score(cost, rec)
+
+
+class UntrustedStderr(dict):
+    """Standard errors (name -> σ) of a fit whose model failed its adequacy test (`whiteness`): a dict
+    like any other, marked so that `sigma_box` refuses to build a box from them. ``source``: the file,
+    ``p_value``: the test's."""
+
+    def __init__(self, values: dict, source: str, p_value: float | None):
+        super().__init__(values)
+        self.source, self.p_value = source, p_value
+
+
+def _adequacy_keys(doc: dict, path: str) -> tuple[bool, float | None]:
+    """``model_adequate`` (a JSON boolean, default true: a file that does not say) and
+    ``adequacy_p_value`` (a number in [0, 1], optional) of a plant file."""
+    ok = doc.get("model_adequate", True)
+    if not isinstance(ok, bool):
+        raise InputError(f"--plant-file {path}: model_adequate must be true or false, got {ok!r}")
+    p = doc.get("adequacy_p_value")
+    if p is not None and not (isinstance(p, (int, float)) and not isinstance(p, bool) and 0.0 <= p <= 1.0):
+        raise InputError(f"--plant-file {path}: adequacy_p_value must be a number in [0, 1], got {p!r}")
+    return ok, p
 
 
 def read_plant_file(path: str) -> tuple[Plant, dict]:
     """``plant.json`` as `identify` writes it: the plant and the standard errors given (name -> σ).
 
     M, B, K are required and positive; the dampers default to 0 and must be non-negative;
-    ``<name>_stderr`` entries are optional and non-negative. Other keys are refused.
+    ``<name>_stderr`` entries are optional and non-negative; ``model_adequate`` (true or false) and
+    ``adequacy_p_value`` (in [0, 1]) optional: where the file says the model is not adequate, the
+    standard errors come back as an `UntrustedStderr`. Other keys are refused.
     """
     doc = read_json(path, label=f"--plant-file {path}")  # a regular file, capped, shallow, no key twice
     if not isinstance(doc, dict):
         raise InputError(f"--plant-file {path}: expected a JSON object with M, B, K, dK, dtheta, dq")
-    allowed = set(PLANT_KEYS) | {f"{k}_stderr" for k in PLANT_KEYS}
+    allowed = set(PLANT_KEYS) | {f"{k}_stderr" for k in PLANT_KEYS} | {"model_adequate", "adequacy_p_value"}
     unknown = set(doc) - allowed
     if unknown:
         raise InputError(f"--plant-file {path}: unknown key {sorted(unknown)[0]!r}")
@@ -343,7 +395,8 @@ def read_plant_file(path: str) -> tuple[Plant, dict]:
         if f"{k}_stderr" in doc:
             where = f"--plant-file {path}: {k}_stderr"
             stderr[k] = check_range(k, doc[f"{k}_stderr"], where, STDERR_RANGES[k])
-    return Plant(**values), stderr
+    adequate, p_value = _adequacy_keys(doc, path)
+    return Plant(**values), stderr if adequate else UntrustedStderr(stderr, path, p_value)
 
 
 #: a standard error: 0 up to its quantity's largest value
@@ -351,9 +404,19 @@ STDERR_RANGES = {k: Range(0.0, RANGES[k].hi, RANGES[k].unit) for k in PLANT_KEYS
 
 
 def sigma_box(plant: Plant, stderr: dict, sigma: float) -> dict[str, list[float]]:
-    """The corners of the ±σ·stderr box per parameter (``plant_grid`` values); dampers clipped at 0."""
+    """The corners of the ±σ·stderr box per parameter (``plant_grid`` values); dampers clipped at 0.
+
+    Raises `InputError` where ``stderr`` is an `UntrustedStderr` (the model failed its adequacy test:
+    the errors do not describe the plant's uncertainty, and a box from them would be a false promise)."""
     if not (math.isfinite(sigma) and sigma > 0):
         raise InputError(f"--robust-sigma must be positive, got {sigma!r}")
+    if isinstance(stderr, UntrustedStderr):
+        p = "" if stderr.p_value is None else f" (whiteness p = {stderr.p_value:.3g} < {LEVEL:g})"
+        raise InputError(
+            f"--robust-sigma: --plant-file {stderr.source}: the identified model failed its adequacy test{p}, "
+            "so its standard errors are not trustworthy; refit (identify --hold, --rate) or give the set with "
+            "--plant-set or --plant-range"
+        )
     if not stderr:
         raise InputError("--robust-sigma: the plant file gives no standard error (<name>_stderr)")
     box = {}

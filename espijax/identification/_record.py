@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._aot import kernel
+from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import OUTPUTS, TimeSeries
 from ._lm import RUN_DOMINATED, levenberg_marquardt
 from ._model import hold_flags, physical, resolvent_rows, responses, sampled_terms
@@ -61,7 +62,8 @@ class RecordFit(NamedTuple):
     """The record fit's plant ``params`` (6,), standard errors ``stderr`` (6,; 0 where not fitted),
     its cost ‖r‖², the real residuals n, the bins, the plant's ``responses`` (2, M) of q and θ at
     the frequencies asked for, each output's residual RMS ``sigma`` (2,; the noise estimate σ̂_y,
-    per real part of a bin, 0 where not measured) and the ``score`` ``Σ_y n_y log σ̂_y²``."""
+    per real part of a bin, 0 where not measured), the ``score`` ``Σ_y n_y log σ̂_y²`` and the
+    whiteness test of the normalised residuals (`whiteness`, lags from 1: the bins are independent)."""
 
     params: np.ndarray
     stderr: np.ndarray
@@ -71,6 +73,7 @@ class RecordFit(NamedTuple):
     responses: np.ndarray
     sigma: np.ndarray
     score: float
+    adequacy: Adequacy
 
 
 def record_spectra(series: TimeSeries, hold: str) -> RecordSpectra:
@@ -170,4 +173,6 @@ def fit_record(
     # an exact fit (σ̂ = 0) scores lowest, not 0
     score = float(np.sum(np.where(spectra.present, r.size / 2 * np.log(np.maximum(sigma, 1e-300) ** 2), 0.0)))
     bins = int(spectra.omega.size)
-    return RecordFit(p, np.where(logged, p * se, se), float(r @ r), n, bins, model, sigma, score)
+    parts = r.reshape(2, 2, bins)  # (output, real/imaginary, bin)
+    adequacy = whiteness([part for y in range(2) if spectra.present[y] for part in parts[y]], FIRST_LAG["record"])
+    return RecordFit(p, np.where(logged, p * se, se), float(r @ r), n, bins, model, sigma, score, adequacy)
