@@ -8,12 +8,14 @@ import io
 from .._errors import InputError
 from ..model import merged_params
 from ..testbed import (
+    PLANT_TEST_EXCITATIONS,
     PLANT_TEST_PD,
     PLANT_TEST_SENSOR_PSD,
     PLANT_TEST_TORQUE,
     RATE,
     TESTBED_SENSORS,
     check_samples,
+    multisine_periods,
     plant_test,
     run_experiment,
     summarise_experiment,
@@ -50,8 +52,14 @@ def add_parser(sub) -> None:
         "--signal",
         required=True,
         choices=("noise", "impact", "plant"),
-        help="noise on q or impacts at the link (closed loop), or plant: torque noise on the plant alone "
+        help="noise on q or impacts at the link (closed loop), or plant: a torque excitation of the plant alone "
         "(a weak PD holds it) for identification, written as time_s,u,q,theta",
+    )
+    tb.add_argument(
+        "--excitation",
+        choices=PLANT_TEST_EXCITATIONS,
+        help="--signal plant: multisine (the default: a random-phase multisine repeated over the record, periods "
+        "of at most 5 s, at least 6, from its periodic steady state: leakage-free) or noise (white torque noise)",
     )
     tb.add_argument("--seconds", type=float, help="simulated time [s] (default 32; 30 for --signal plant)")
     tb.add_argument("--rate", type=float, help="controller rate [Hz] (default 3000)")
@@ -105,6 +113,7 @@ def _plant_test(args) -> int:
     """``--signal plant``: the open-loop plant test, written as a time-series CSV for `espijax identify`."""
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
+    excitation = args.excitation or PLANT_TEST_EXCITATIONS[0]
     plant, ref, weight, band = opt.physics(args)
     rate = opt.ranged("rate", "--rate", args.rate if args.rate is not None else RATE)
     seconds = opt.ranged("seconds", "--seconds", args.seconds if args.seconds is not None else 30.0)
@@ -112,7 +121,7 @@ def _plant_test(args) -> int:
     check_samples(seconds, rate, ("--seconds", "--rate"))
     psd = PLANT_TEST_SENSOR_PSD if args.psd is None else opt.ranged("psd", "--psd", args.psd)
     out = opt.new_folder("out/testbed") if args.out is None else opt.output_folder("--out", args.out)
-    test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed)
+    test = plant_test(plant, seconds, rate, sensor_psd=psd, seed=seed, excitation=excitation)
     fh = io.StringIO(newline="")
     w = csv.writer(fh)
     w.writerow(["time_s", "u", "q", "theta"])
@@ -124,6 +133,8 @@ def _plant_test(args) -> int:
         "rate_hz": rate,
         "seconds": seconds,
         "samples": int(test.time.size),
+        "excitation": excitation,
+        "periods": multisine_periods(int(round(seconds * rate)), rate)[1] if excitation == "multisine" else None,
         "torque_std_nm": PLANT_TEST_TORQUE,
         "sensor_psd": psd,
         "pd": {"kp": test.pd[0], "kd": test.pd[1], "omega0_rad_s": PLANT_TEST_PD[0], "zeta": PLANT_TEST_PD[1]},
@@ -136,10 +147,19 @@ def _plant_test(args) -> int:
         "\n".join(
             echo_lines(echo)
             + [
-                f"plant test: {seconds:g} s at {rate:g} Hz, torque noise {PLANT_TEST_TORQUE:g} N m (std), "
+                f"plant test: {seconds:g} s at {rate:g} Hz, torque {_excitation(excitation, seconds, rate)} "
+                f"{PLANT_TEST_TORQUE:g} N m (std), "
                 f"weak PD on θ (K_p {test.pd[0]:.3g}, K_d {test.pd[1]:.3g}), sensor noise {psd:g} W/Hz",
                 f"files: {path}  (espijax identify {path})",
             ]
         )
     )
     return 0
+
+
+def _excitation(excitation: str, seconds: float, rate: float) -> str:
+    """The plant test's excitation in words: "noise", or "multisine (6 periods of 5 s)"."""
+    if excitation == "noise":
+        return "noise"
+    period, periods = multisine_periods(int(round(seconds * rate)), rate)
+    return f"multisine ({periods} periods of {period / rate:g} s)"

@@ -8,7 +8,9 @@ are those of sampled signals (zoh, foh: an H1 estimate of a digital drive's reco
 ``frf.csv`` that `identify` writes for a time series) or of the continuous plant (none).
 
 Time-series CSV: the header ``time_s,u,q,theta`` at a constant rate (relative jitter at
-most 1e-6 of the step). It runs through the H1 estimator (`h1_estimate`): segments of
+most 1e-6 of the step). A periodic u (`periodic_excitation`: the testbed's multisine) is estimated
+by H1 over its whole periods, unwindowed (leakage-free from the first bin); any other through the
+H1 estimator (`h1_estimate`) with segments of
 `SEGMENT_SECONDS` (10 s: 0.63 rad/s bins, fine enough for a lightly damped resonance), a
 Hann window, 50 % overlap, bins from the 10th (below it the window's leakage from the
 rigid-body mode biases H1) up to 2π·rate/20 rad/s (942 rad/s at 3 kHz; past the plant's
@@ -224,24 +226,50 @@ def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -
     segment = int(round(segment_seconds * rate))
     if not 0 <= overlap < 1:
         raise InputError(f"--overlap must be in [0, 1), got {overlap!r}")
-    if segment < 8 or segment > t.size:
+    period = periodic_excitation(cols["u"])
+    if period is None and (segment < 8 or segment > t.size):
         raise InputError(
             f"{path}: {t.size} samples at {rate:.6g} Hz do not hold one {segment_seconds:g} s segment; "
             "give a shorter --segment-seconds"
         )
     responses, coherence = {}, {}
     top = max_frequency if max_frequency is not None else 2.0 * np.pi * rate / MAX_FREQUENCY_DIVISOR
+    if period is not None:  # whole periods, unwindowed: leakage-free from the first bin
+        segment, window, overlap, first = period, np.ones(period), 0.0, 1
+    else:
+        window, first = hann(segment), MIN_BIN
     for y in OUTPUTS:
-        est = h1_estimate(cols["u"], cols[y], rate, segment, hann(segment), overlap)
-        keep = (est.omega >= MIN_BIN * est.omega[1]) & (est.omega <= top)
+        est = h1_estimate(cols["u"], cols[y], rate, segment, window, overlap)
+        keep = (est.omega >= first * est.omega[1]) & (est.omega <= top)
         responses[y], coherence[y] = est.h1[keep], est.coherence[keep]
         omega, segments = est.omega[keep], est.segments
     info = {"rate_hz": rate, "seconds": float(t[-1] - t[0] + step), "segments": segments, "overlap": overlap}
-    info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top)}
-    source = f"time series {path} (H1, Hann, {segments} segments)"
+    info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top), "periodic": period is not None}
+    how = f"{segments} periods of a periodic u, unwindowed" if period is not None else f"Hann, {segments} segments"
+    source = f"time series {path} (H1, {how})"
     info["hold"] = hold
     series = TimeSeries(cols["u"], {y: cols[y] for y in OUTPUTS}, rate, float(top), f"time series {path}")
     return FRFData(omega, responses, coherence, source, rate, hold, series), info
+
+
+#: u repeats to this fraction of its largest value where a record is taken as periodic
+PERIODIC_TOLERANCE = 1e-9
+
+
+def periodic_excitation(u: np.ndarray) -> int | None:
+    """The shortest period [samples] of u (n,) that divides the record into at least two whole periods
+    (u_{i+P} = u_i within `PERIODIC_TOLERANCE` of max |u|; at least 8 samples), or None (u not periodic,
+    or all zero). Such a record (the testbed's multisine plant test) is estimated one period per segment
+    without a window: the DFT of a period of a periodic steady state is exact, leakage-free."""
+    n, scale = u.size, float(np.max(np.abs(u))) if u.size else 0.0
+    if scale == 0.0:
+        return None
+    for periods in range(n // 8, 1, -1):
+        if n % periods == 0:
+            p = n // periods
+            if np.max(np.abs(u[p:] - u[:-p])) <= PERIODIC_TOLERANCE * scale:
+                return p
+    return None
 
 
 def read_measurements(

@@ -12,7 +12,10 @@ from ._experiment import (
     IMPACT_BACKGROUND_PSD,
     MAX_SAMPLES,
     NOISE_PSD,
+    PLANT_TEST_EXCITATIONS,
     PLANT_TEST_PD,
+    PLANT_TEST_PERIOD,
+    PLANT_TEST_PERIODS,
     PLANT_TEST_SENSOR_PSD,
     PLANT_TEST_TORQUE,
     Experiment,
@@ -20,6 +23,7 @@ from ._experiment import (
     band_limited_noise,
     check_samples,
     impact_train,
+    multisine_periods,
     plant_test,
     run_experiment,
     summarise_experiment,
@@ -27,6 +31,7 @@ from ._experiment import (
 from ._export import INPUTS as EXPORT_INPUTS
 from ._export import ExportedController, c_header, c_source, export_controller
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
+from ._multisine import multisine, periodic_start
 from ._sampled import (
     RATE,
     SATURATION,
@@ -41,6 +46,12 @@ from ._sampled import (
 )
 
 __all__ = [
+    "PLANT_TEST_EXCITATIONS",
+    "PLANT_TEST_PERIOD",
+    "PLANT_TEST_PERIODS",
+    "multisine",
+    "multisine_periods",
+    "periodic_start",
     "PLANT_TEST_PD",
     "PLANT_TEST_SENSOR_PSD",
     "PLANT_TEST_TORQUE",
