@@ -5,6 +5,7 @@ plant.json, and its standard errors are refused for a robust box (issue 33, item
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 
@@ -154,3 +155,42 @@ def test_whiteness_passes_noise_and_fails_a_smooth_residual():
     ripple = 0.3 * np.sin(np.linspace(0, 6 * np.pi, 2000))
     assert not whiteness([e + ripple for e in noise], 3).adequate
     assert not whiteness([e + 0.3 for e in noise], 3).adequate
+
+
+def _series_csv(path, test) -> str:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "u", "q", "theta"])
+        w.writerows(zip(test.time, test.u, test.q, test.theta, strict=True))
+    return str(path)
+
+
+@pytest.mark.slow  # 40 plant tests of 6 s at 500 Hz, each fitted twice: 40 s warm, 90 s cold on 2 shared cores
+def test_the_standard_errors_of_a_multisine_plant_test_cover_the_truth_in_40_seeds(tmp_path):
+    """The testbed's plant test (a periodic multisine from its periodic steady state) fitted by the record
+    fit and by H1 alone (whole periods, unwindowed: the path of an frf.csv): in 40 fixed seeds every
+    parameter lies within 2 standard errors of the truth in at least 36 (90 %; 95.4 % expected of honest
+    errors). Measured: record 39-40 of 40, H1 38-40 of 40. The noise excitation before (Hann segments)
+    left H1 a leakage bias at the resonance (issue 33: 5 standard errors in M)."""
+    inside = {m: dict.fromkeys(LSIM_TRUTH, 0) for m in ("record", "h1")}
+    for seed in range(40):
+        test = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=6.0, rate=500.0, seed=seed)
+        data, info = ej.read_measurements(_series_csv(tmp_path / "s.csv", test), hold="zoh")
+        assert info["periodic"] and info["segments"] == 6
+        for method in inside:
+            r = ej.identify(data, method=method)
+            for k, v in LSIM_TRUTH.items():
+                inside[method][k] += abs(r.params[k] - v) <= 2 * r.stderr[k]
+    assert all(n >= 36 for m in inside.values() for n in m.values()), inside
+
+
+def test_the_multisine_plant_test_is_periodic_from_its_first_sample():
+    """Started in its periodic steady state, the joint repeats each period: the true states of the
+    plant test's first and last periods agree to rounding (sensor noise off), and u repeats exactly."""
+    test = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=2.0, rate=500.0, sensor_psd=0.0)
+    period = test.time.size // 6
+    for signal in (test.u, test.q, test.theta):
+        assert np.max(np.abs(signal[:period] - signal[-period:])) <= 1e-12 * np.max(np.abs(signal))
+    assert ej.periodic_excitation(test.u) == period
+    noise = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=2.0, rate=500.0, excitation="noise")
+    assert ej.periodic_excitation(noise.u) is None

@@ -161,6 +161,9 @@ def result_lines(r: VariantResult, band: float, default_problem: bool, label: st
     if r.local_check is not None:
         lc = r.local_check
         verdict = "verified local optimum" if lc.verified else "NOT verified: a feasible probe is better"
+        verdict += f" ({lc.reason})" if lc.reason else ""
+        if lc.polish_rounds:
+            verdict += f" after {lc.polish_rounds} further polish(es)"
         lines.append(
             f"    local check: {lc.probes} probes at radii {', '.join(f'{x:g}' for x in lc.radii)} (log space), "
             f"{lc.feasible_probes} feasible, best relative improvement {lc.best_relative_improvement:+.1e}: {verdict}"

@@ -27,12 +27,13 @@ _exact_objective = jax.jit(exact_objective, static_argnums=2)
 
 # 40 probes, once per optimum: XLA's level 0 (measured: compile 1.2 s against 2.8 s, +0.1 s of run)
 @kernel(static_argnums=(0,), cpu_options={"xla_backend_optimization_level": 0})
-def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array]:
-    """Exact ``(J, grid margin)`` at each probe z (n, dim), each first restored onto the active constraints."""
+def probe_batch(free: bool, problem: Problem, z: Array) -> tuple[Array, Array, Array]:
+    """Exact ``(J, grid margin, restored point)`` at each probe z (n, dim), each first restored onto the
+    active constraints."""
 
     def f(zz):
         zz = restore(problem, zz, free, iters=3)  # probe along the active constraint too
-        return exact_objective(problem, zz, free), grid_margin(problem, zz, free)
+        return exact_objective(problem, zz, free), grid_margin(problem, zz, free), zz
 
     return jax.vmap(f)(z)
 
@@ -60,9 +61,16 @@ class LocalCheck:
     best_relative_improvement: float  # (J* - min feasible J_probe)/J*, <= tol when verified
     radii: tuple[float, ...]
     verified: bool
+    #: further polishes the point had after a first check found a better feasible probe (`repolish`)
+    polish_rounds: int = 0
+    #: why the point is not verified where it is not (None where it is)
+    reason: str | None = None
+    #: the best feasible probe (dim,), restored onto the active constraints, where it beats the point
+    #: (None otherwise; not in the JSON): where `repolish` starts its next polish
+    best_point: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        return {k: v for k, v in dataclasses.asdict(self).items() if k != "best_point"}
 
 
 def local_check(
@@ -93,10 +101,12 @@ def local_check(
     rnd /= np.linalg.norm(rnd, axis=1, keepdims=True) + 1e-300
     dirs = np.concatenate([eye, -eye, rnd])
     pts = np.concatenate([z + r * dirs for r in radii])
-    J, g = probe_batch(free, problem, pts)
+    J, g, restored = probe_batch(free, problem, pts)
     J0 = float(objective if objective is not None else _exact_objective(problem, np.asarray(z), free))
     J, g = np.asarray(J), np.asarray(g)
     feasible = (g <= 0) & np.isfinite(J)
     best = float(np.min(J[feasible])) if feasible.any() else math.inf
     improvement = (J0 - best) / J0 if feasible.any() else -math.inf
-    return LocalCheck(int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), bool(improvement <= tol))
+    point = np.asarray(restored)[np.flatnonzero(feasible & (J == best))[0]] if improvement > 0 else None
+    verified = bool(improvement <= tol)
+    return LocalCheck(int(pts.shape[0]), int(feasible.sum()), improvement, tuple(radii), verified, best_point=point)

@@ -51,6 +51,12 @@ class PolishState(NamedTuple):
 #: 2.2212778 against 2.2209084 (measured), so the cap stays 4
 MAX_STEP_SCALE = 4.0
 
+#: the largest step-length factor of a further polish (`repolish`) of a point whose local check found
+#: a better probe: there the projected gradient along a curved constraint can be ~1e-4 of the gradient,
+#: and at `MAX_STEP_SCALE` every one of 400 accepted steps moved ~4e-6 (measured: ESπ2, ``--weight
+#: KN=150,wc=20``, 1600 steps 1e-7 short of the optimum); rejected steps halve the factor as before
+REPOLISH_STEP_SCALE = 4096.0
+
 #: grid constraints within this many dB of the worst one count as active (polish, KKT sensitivity)
 ACTIVE_TOL_DB = 1e-4
 
@@ -129,7 +135,9 @@ def restore(problem: Problem, z: Array, free: bool, iters: int = 2, eps: float =
     return jax.lax.fori_loop(0, iters, body, z)
 
 
-def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishState], Callable]:
+def polish_step(
+    problem: Problem, free: bool, max_scale: float = MAX_STEP_SCALE
+) -> tuple[Callable[[Array], PolishState], Callable]:
     """``(init, step)``: ``init(z)`` is the first `PolishState`, ``step(state) -> state`` one exact step.
 
     A step evaluates the exact ``(log J, ∇ log J)`` and grid margin at the pending trial and
@@ -138,7 +146,8 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
     then makes the next trial: a tangent step along ``-∇ log J`` projected onto the null space
     of the active grid constraints with positive multipliers ``λ = -A⁺ᵀ ∇ log J``, then Newton
     restoration (second-order correction). So the program holds one copy of the exact
-    objective and its gradient, evaluated once per step.
+    objective and its gradient, evaluated once per step. ``max_scale``: the largest step-length
+    factor (`MAX_STEP_SCALE`; `REPOLISH_STEP_SCALE` for a point whose local check failed).
     """
     base = 0.05
     mask = active_mask(problem.variant, free)
@@ -172,7 +181,7 @@ def polish_step(problem: Problem, free: bool) -> tuple[Callable[[Array], PolishS
         first = state.steps < 0
         ok = first | ((g_t <= 0) & jnp.isfinite(J_t) & ((J_t < J) | state.infeasible))
         pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
-        t = jnp.where(first, t, jnp.where(ok, jnp.minimum(t * 1.5, MAX_STEP_SCALE), t * 0.5))
+        t = jnp.where(first, t, jnp.where(ok, jnp.minimum(t * 1.5, max_scale), t * 0.5))
         z, J, gJ = pick(state.trial, z), pick(J_t, J), pick(jnp.nan_to_num(gJ_t * mask), gJ)
         r, dr = pick(r_t, state.impedance_db), pick(dr_t, state.impedance_jac)
         trial, infeasible = next_trial(z, t, gJ, r, dr)
@@ -208,10 +217,17 @@ def prefetch_polish(free: bool, steps: int, problems: Problem, dim: int):
     one = jax.tree.map(lambda a: jax.ShapeDtypeStruct((1, *np.shape(a)[1:]), np.asarray(a).dtype), problems)
     shape = _LANE_AND_IDLE_TWIN.shape
     z, valid = jax.ShapeDtypeStruct((*shape, dim), np.float64), jax.ShapeDtypeStruct(shape, np.bool_)
-    return _polish_lanes.prefetch(free, steps, one, z, valid)
+    return _polish_lanes.prefetch(free, steps, one, z, valid, MAX_STEP_SCALE)
 
 
-def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Array | None = None) -> Array:
+def polish_batch(
+    free: bool,
+    steps: int,
+    problems: Problem,
+    z: Array,
+    valid: Array | None = None,
+    max_scale: float = MAX_STEP_SCALE,
+) -> Array:
     """Polished points of problems (V,) × starts z (V, K, dim): at most ``steps`` steps each,
     stopping once the accepted step length has collapsed (converged).
 
@@ -225,11 +241,12 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
     plant set (two of its programs at once deadlock in jaxlib's batched eigenvalue kernel);
     returns numpy. Each lane is its own while loop, so its result is the same bits in any batch
     (tests/test_optimize.py compares lanes with a plain while loop). Inside a trace: one program
-    of all lanes.
+    of all lanes. ``max_scale``: the step-length cap (`polish_step`; one program per value).
     """
     valid = np.ones(np.shape(z)[:2], dtype=bool) if valid is None else valid
+    max_scale = float(max_scale)
     if not outside_trace(problems, z, valid):
-        return _polish_lanes(free, steps, problems, z, valid)
+        return _polish_lanes(free, steps, problems, z, valid, max_scale)
     z, valid = np.asarray(z, dtype=np.float64), np.asarray(valid, dtype=bool)
     problems = jax.tree.map(np.asarray, problems)
 
@@ -237,7 +254,7 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
         v, k = lane
         one = jax.tree.map(lambda a: a[v : v + 1], problems)
         pair = np.broadcast_to(z[v, k], (*_LANE_AND_IDLE_TWIN.shape, z.shape[-1]))
-        return np.asarray(_polish_lanes(free, steps, one, pair, _LANE_AND_IDLE_TWIN))[0, 0]
+        return np.asarray(_polish_lanes(free, steps, one, pair, _LANE_AND_IDLE_TWIN, max_scale))[0, 0]
 
     lanes = list(zip(*np.nonzero(valid), strict=True))
     out = z.copy()
@@ -253,8 +270,10 @@ def polish_batch(free: bool, steps: int, problems: Problem, z: Array, valid: Arr
 
 # XLA's level 2, the default: level 0 compiled in 2.2 s of CPU against 5.1 s, but its lanes ran
 # 1.3x as long and its points differed from level 2's in the 15th digit (measured)
-@kernel(static_argnums=(0, 1))
-def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Array) -> Array:
+@kernel(static_argnums=(0, 1, 5))
+def _polish_lanes(
+    free: bool, steps: int, problems: Problem, z: Array, valid: Array, max_scale: float = MAX_STEP_SCALE
+) -> Array:
     """The polish of problems (V,) × starts z (V, K, dim) as one program: the V·K lanes one after
     another (`lax.map`), each in its own while loop. Lanes need from ~25 to ~400 steps; under
     `vmap` every lane would run as long as the slowest (measured: 5.6 s against 13.7 s on the
@@ -263,7 +282,7 @@ def _polish_lanes(free: bool, steps: int, problems: Problem, z: Array, valid: Ar
 
     def one(lane):
         problem, z0, ok = lane
-        init, step = polish_step(problem, free)
+        init, step = polish_step(problem, free, max_scale)
         keep_going = lambda s: ok & (s.steps < steps) & (s.step_scale > 1e-7) & ~s.stalled  # noqa: E731
         return jax.lax.while_loop(keep_going, step, init(z0)).z
 

@@ -14,6 +14,7 @@ Pipeline for each variant (all variants and starts in one compiled call per stag
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
@@ -27,7 +28,7 @@ from ..model import Plant, Reference, Sensors, Variant, Weight, check_fields, ch
 from ._certify import Certificate, certify_batch, prefetch_certify
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check, prefetch_local_check
-from ._polish import polish_batch, prefetch_polish
+from ._polish import REPOLISH_STEP_SCALE, polish_batch, prefetch_polish
 from ._problem import Problem, make_problems, select
 from ._results import VariantResult, cluster, make_optimum
 from ._sharding import sharded_surrogate_end_points
@@ -161,6 +162,8 @@ def summarise(
             # the best certified point is always reported (with its check); another point only
             # counts as a distinct local optimum if the probe finds no feasible descent from it
             checks = [local_check(prob_i, o.z, config.free, fold_in(probe_key, i), objective=o.hinf) for o in optima]
+            if not checks[0].verified:  # the polish stopped short: polish the best point further
+                optima[0], checks[0] = repolish(problems, i, v, optima[0], checks[0], config, fold_in(probe_key, i))
             check = checks[0]
             unverified = sum(not c.verified for c in checks[1:])
             optima = [optima[0]] + [o for o, c in zip(optima[1:], checks[1:], strict=True) if c.verified]
@@ -178,6 +181,44 @@ def summarise(
             )
         )
     return results
+
+
+#: further polishes of a best point whose local check finds a better feasible probe
+POLISH_ROUNDS = 4
+
+
+def repolish(problems: Problem, i: int, variant: int, optimum, check, config: OptimizeConfig, key):
+    """``(optimum, check)`` of problem ``i`` after up to `POLISH_ROUNDS` further polishes of a best point
+    whose local check failed: each polish (its step-length cap `REPOLISH_STEP_SCALE`, the steps along a
+    curved constraint being short) starts afresh (its step length reset) from the check's best
+    feasible probe (the descent it found; the point itself where there is none), its end point is
+    certified again and replaces the optimum only if certified and lower, and is checked again.
+
+    The polish stops at ``polish_steps`` steps or where its step length collapses; off the thesis
+    problem a curved vertex can need more (``--plant dK=0.8,dtheta=0.3,dq=0.05``, ESπ2: the first
+    check's best probe was 4.3e-8 lower, one more polish of 400 steps verified it). Where the rounds end
+    unverified, the check's ``reason`` says why: the polish made no certified progress (it stalls
+    there), or the rounds ran out while it still improved."""
+    one = jax.tree.map(lambda a: a[i : i + 1], problems)
+    prob_i = select(problems, i)
+    rounds, reason = 0, None
+    while not check.verified and rounds < POLISH_ROUNDS:
+        rounds += 1
+        start = optimum.z if check.best_point is None else check.best_point  # the probe's descent, if any
+        start = np.asarray(start)[None, None, :]
+        z = np.asarray(polish_batch(config.free, config.polish_steps, one, start, None, REPOLISH_STEP_SCALE))
+        cert = select(certify_batch(config.free, one, z), 0, 0)
+        if not (bool(cert.certified) and float(cert.hinf) < optimum.hinf):
+            reason = (
+                f"the polish makes no certified progress from this point ({rounds} further polish(es)); "
+                f"a feasible probe is {check.best_relative_improvement:.1e} lower (relative)"
+            )
+            break
+        optimum = make_optimum(prob_i, variant, z[0, 0], cert, config.free)
+        check = local_check(prob_i, optimum.z, config.free, key, objective=optimum.hinf)
+    if not check.verified and reason is None:
+        reason = f"still improving after {rounds} further polishes of {config.polish_steps} steps"
+    return optimum, dataclasses.replace(check, polish_rounds=rounds, reason=reason)
 
 
 def check_variants(variants) -> list[int]:
