@@ -1,7 +1,9 @@
 """What a question costs: wall time of each verb in a fresh process, cold and warm, against the JAX floor.
 
-`python experiments/bench_latency.py [--repeats N]` prints, for `evaluate`, `optimize --variant all`
-(64 starts), `testbed` (noise, 4 s) and `reproduce --quick`:
+`python experiments/bench_latency.py [--repeats N] [--only NAME ...]` prints, for `evaluate`, `optimize
+--variant all` (64 starts), `testbed` (noise, 4 s), `reproduce --quick` and `identify` of a 30 s plant test
+at 3 kHz (the testbed's default multisine, written first, untimed); ``--only`` runs the commands whose
+name starts with one of the words given (e.g. ``--only identify``):
 
 - the floor: a fresh `python -c` that imports jax, enables x64 and runs one tiny jitted function
   (median of ``--repeats``), and a fresh `import espijax` beside it; the floor again at the end
@@ -57,16 +59,23 @@ def wall(argv: list[str], env: dict) -> tuple[float, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="floor and warm runs (median)")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help="the commands whose name starts with one of these")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="espijax-latency-"))
     env = dict(os.environ)
+    record = work / "plant" / "plant_test.csv"  # the identify input, made before any timing
+    make = ["testbed", "--signal", "plant", "--seconds", "30", "--out", str(record.parent)]
+    subprocess.run([sys.executable, "-m", "espijax", *make], check=True, capture_output=True, env=env)
     floor = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
     verbs = {
         "evaluate --variant 2 --json": ["evaluate", "--variant", "2", "--json"],
         "optimize --variant all --json": ["optimize", "--variant", "all", "--json"],
         "testbed noise 4 s --json": ["testbed", "--variant", "2", "--signal", "noise", "--seconds", "4", "--json"],
         "reproduce --quick": ["reproduce", "--quick"],
+        "identify 30 s at 3 kHz --json": ["identify", str(record), "--json"],
     }
+    if args.only:
+        verbs = {k: v for k, v in verbs.items() if any(k.startswith(w) for w in args.only)}
     imported = statistics.median(wall([sys.executable, "-c", "import espijax"], env)[0] for _ in range(args.repeats))
     print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s (median of {args.repeats})")
     print(f"import espijax: {imported:.2f} s (median of {args.repeats}), {imported / floor:.2f}x the floor")
@@ -78,7 +87,7 @@ def main() -> None:
     for i, (name, argv) in enumerate(verbs.items()):
         cache = work / f"cache{i}"
         out = work / f"out{i}"
-        extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce") else []
+        extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce", "identify") else []
         run_env = env | {"ESPIJAX_CACHE": str(cache)}
         cmd = [sys.executable, "-c", PROBE, *argv, *extra]
         # "beside": each run against a floor measured right before it, so a drift of the machine's

@@ -87,7 +87,7 @@ def test_frf_csv_round_trips_and_coherence_weights(tmp_path):
 def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_path):
     from espijax.identification import frf_from_time_series
 
-    test = ej.plant_test(ej.Plant(**TRUTH), seconds=3.0, rate=3000.0)
+    test = ej.plant_test(ej.Plant(**TRUTH), seconds=3.0, rate=3000.0, excitation="noise")  # not periodic: Hann
     path = tmp_path / "series.csv"
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)

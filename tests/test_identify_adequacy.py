@@ -187,10 +187,11 @@ def test_the_standard_errors_of_a_multisine_plant_test_cover_the_truth_in_40_see
 def test_the_multisine_plant_test_is_periodic_from_its_first_sample():
     """Started in its periodic steady state, the joint repeats each period: the true states of the
     plant test's first and last periods agree to rounding (sensor noise off), and u repeats exactly."""
-    test = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=2.0, rate=500.0, sensor_psd=0.0)
-    period = test.time.size // 6
+    test = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=1.0, rate=500.0, sensor_psd=0.0)
+    period, periods = ej.multisine_periods(test.time.size, 500.0)
+    assert periods == 10 and period * periods == test.time.size == 500  # 6-9 periods do not divide 500
     for signal in (test.u, test.q, test.theta):
         assert np.max(np.abs(signal[:period] - signal[-period:])) <= 1e-12 * np.max(np.abs(signal))
     assert ej.periodic_excitation(test.u) == period
-    noise = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=2.0, rate=500.0, excitation="noise")
+    noise = ej.plant_test(ej.Plant(**LSIM_TRUTH), seconds=1.0, rate=500.0, excitation="noise")
     assert ej.periodic_excitation(noise.u) is None

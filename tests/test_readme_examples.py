@@ -103,7 +103,10 @@ def _fitted(path: Path) -> dict:
 @pytest.mark.slow
 def test_identify_time_series(repo_dir):
     cmd = "espijax identify experiments/data/plant_test.csv --segment-seconds 2 --out lab/id"
-    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, Hann, 7 segments)")
+    ok(
+        sh(cmd, repo_dir),
+        "identify: time series experiments/data/plant_test.csv (H1, 8 periods of a periodic u, unwindowed)",
+    )
     fit = _fitted(repo_dir / "lab" / "id" / "plant.json")
     for name, true in TRUE_PLANT.items():  # the plant that made the data, within 3 standard errors
         assert abs(fit[name] - true) <= 3 * fit[f"{name}_stderr"], (name, fit[name])

@@ -187,9 +187,12 @@ PLANT_TEST_PERIODS = 6
 
 def multisine_periods(samples: int, rate: float) -> tuple[int, int]:
     """``(period, periods)`` [samples] of a plant test's multisine over ``samples`` at ``rate``: the fewest
-    periods, at least `PLANT_TEST_PERIODS`, none longer than `PLANT_TEST_PERIOD` (30 s: 6 periods of
-    5 s); the record is ``period · periods`` samples (up to periods - 1 fewer than asked)."""
-    periods = max(PLANT_TEST_PERIODS, math.ceil(samples / (PLANT_TEST_PERIOD * rate) - 1e-9))
+    periods, at least `PLANT_TEST_PERIODS`, none longer than `PLANT_TEST_PERIOD`, that divide the
+    samples exactly, if one up to twice that least count does (30 s at 3 kHz: 6 periods of 5 s; 8 s
+    at 500 Hz: 8 of 1 s); else that least count, the record cut to ``period · periods`` samples (up to
+    periods - 1 fewer than asked)."""
+    least = max(PLANT_TEST_PERIODS, math.ceil(samples / (PLANT_TEST_PERIOD * rate) - 1e-9))
+    periods = next((p for p in range(least, 2 * least + 1) if samples % p == 0), least)
     return samples // periods, periods
 
 

@@ -198,10 +198,11 @@ def repolish(problems: Problem, i: int, variant: int, optimum, check, config: Op
     problem a curved vertex can need more (``--plant dK=0.8,dtheta=0.3,dq=0.05``, ESπ2: the first
     check's best probe was 4.3e-8 lower, one more polish of 400 steps verified it). Where the rounds end
     unverified, the check's ``reason`` says why: the polish made no certified progress (it stalls
-    there), or the rounds ran out while it still improved."""
+    there), or the rounds ran out while it still improved (how far J fell and the point moved: ESπ4
+    with ``--weight KN=150,wc=20`` drifts towards m/M → 0, 1.6e-9 a round)."""
     one = jax.tree.map(lambda a: a[i : i + 1], problems)
     prob_i = select(problems, i)
-    rounds, reason = 0, None
+    rounds, reason, first = 0, None, optimum
     while not check.verified and rounds < POLISH_ROUNDS:
         rounds += 1
         start = optimum.z if check.best_point is None else check.best_point  # the probe's descent, if any
@@ -217,7 +218,13 @@ def repolish(problems: Problem, i: int, variant: int, optimum, check, config: Op
         optimum = make_optimum(prob_i, variant, z[0, 0], cert, config.free)
         check = local_check(prob_i, optimum.z, config.free, key, objective=optimum.hinf)
     if not check.verified and reason is None:
-        reason = f"still improving after {rounds} further polishes of {config.polish_steps} steps"
+        fell = (first.hinf - optimum.hinf) / first.hinf
+        moved = float(np.max(np.abs(np.asarray(optimum.z) - np.asarray(first.z))))
+        reason = (
+            f"still improving after {rounds} further polishes of {config.polish_steps} steps: J fell by {fell:.1e} "
+            f"(relative) as the point moved {moved:.2g} in log-parameters, and a probe is "
+            f"{check.best_relative_improvement:.1e} lower still (a flat valley, or an infimum at a parameter's edge)"
+        )
     return optimum, dataclasses.replace(check, polish_rounds=rounds, reason=reason)
 
 
