@@ -14,8 +14,9 @@ from ._data import (
     read_measurements,
     write_frf_csv,
 )
-from ._fit import METHODS, MIN_COHERENCE, Identification, UntrustedStderr, identify, read_plant_file, sigma_box
+from ._fit import METHODS, MIN_COHERENCE, Identification, identify
 from ._model import HOLDS, expm_small, plant_responses, plant_state_space, sampled_plant_responses
+from ._plant_file import UntrustedStderr, read_plant_file, sigma_box
 from ._record import RecordFit, RecordSpectra, fit_record, record_spectra
 
 __all__ = [
