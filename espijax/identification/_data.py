@@ -2,10 +2,15 @@
 
 Frequency-response CSV: a header with ``frequency_rad_s`` and, for each measured output y in
 {``q``, ``theta``}, ``y_mag_db`` and ``y_phase_deg`` (the response y/u to the motor torque u),
-optionally ``y_coherence`` (γ² in [0, 1]). Frequencies positive and strictly increasing.
+optionally ``y_coherence`` (γ² in [0, 1]). Frequencies positive and strictly increasing. The file
+does not say how it was measured: ``rate`` and ``hold`` (`read_frf_csv`) say whether its responses
+are those of sampled signals (zoh, foh: an H1 estimate of a digital drive's record, such as the
+``frf.csv`` that `identify` writes for a time series) or of the continuous plant (none).
 
 Time-series CSV: the header ``time_s,u,q,theta`` at a constant rate (relative jitter at
-most 1e-6 of the step). It runs through the H1 estimator (`h1_estimate`): segments of
+most 1e-6 of the step). A periodic u (`periodic_excitation`: the testbed's multisine) is estimated
+by H1 over its whole periods, unwindowed (leakage-free from the first bin); any other through the
+H1 estimator (`h1_estimate`) with segments of
 `SEGMENT_SECONDS` (10 s: 0.63 rad/s bins, fine enough for a lightly damped resonance), a
 Hann window, 50 % overlap, bins from the 10th (below it the window's leakage from the
 rigid-body mode biases H1) up to 2π·rate/20 rad/s (942 rad/s at 3 kHz; past the plant's
@@ -77,10 +82,10 @@ class FRFData(NamedTuple):
     ``coherence`` name -> (N,) in [0, 1] or None (no coherence given); ``sample_rate`` [Hz]
     where the responses are those of sampled signals (H1 of a time series), else None;
     ``hold`` how u was reconstructed between those samples: "zoh" or "foh" (the sampled plant,
-    `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV, or a series of a
-    continuous u) or "auto" (a series: `identify` tries each); ``series`` the time series the
-    responses were estimated from (None for a frequency-response CSV), which the record fit
-    (`fit_record`) reads.
+    `sampled_plant_responses`), "none" (the continuous plant: an FRF CSV without a rate, or a series
+    of a continuous u) or "auto" (a series, or an FRF CSV with a rate: `identify` tries each);
+    ``series`` the time series the responses were estimated from (None for a frequency-response CSV),
+    which the record fit (`fit_record`) reads.
 
     Parameters
     ----------
@@ -154,33 +159,59 @@ def _columns(path: str, header: list[str], rows: list[list[str]], names: list[st
     return out
 
 
-def read_frf_csv(path: str) -> FRFData:
-    """A frequency-response CSV (module docstring).
-
-    Columns: ``frequency_rad_s`` and, for y in q, theta, ``y_mag_db``, ``y_phase_deg`` and optionally
-    ``y_coherence`` (the responses y/u to the motor torque u).
+def read_frf_csv(path: str, rate: float | None = None, hold: str = "auto") -> FRFData:
+    """A frequency-response CSV (module docstring). ``rate`` [Hz]: the sample rate of the signals the
+    responses were estimated from (None: not sampled, or not known); ``hold``: how u was reconstructed
+    between those samples, "zoh", "foh" (both need ``rate``), "none" (the continuous plant) or "auto"
+    (with a rate `identify` tries each hold and keeps the most likely; without one, "none").
 
     Parameters
     ----------
     path : str
         The CSV.
+    rate : float or None
+        The sample rate [Hz] of the signals the responses were estimated from (None: not sampled or not known).
+    hold : str
+        "zoh", "foh" (both need ``rate``), "none" or "auto" (default; without a rate: "none").
 
     Returns
     -------
     FRFData
-        The responses (``hold="none"``, no sample rate).
+        The responses, with the rate and hold given.
 
     Raises
     ------
     InputError
         A file that is not a regular readable CSV within its size cap, a missing column, a cell that is not
         a number or out of its range, non-increasing frequencies or a non-constant time step, a coherence
-        outside [0, 1] (file, row and column named).
+        outside [0, 1] (file, row and column named); a sampled hold without a rate, a bin above the Nyquist
+        frequency π·rate.
     """
-    return _frf(path, *_rows(path))
+    return _frf(path, *_rows(path), rate, hold)
 
 
-def _frf(path: str, header: list[str], rows: list[list[str]]) -> FRFData:
+def _frf_hold(path: str, omega: np.ndarray, rate: float | None, hold: str) -> str:
+    """The hold of a frequency-response CSV, checked against its ``rate`` (`read_frf_csv`)."""
+    if hold not in (*HOLDS, "auto"):
+        raise InputError(f"--hold must be one of {', '.join(HOLDS)} or auto, got {hold!r}")
+    if rate is None:
+        if hold in ("zoh", "foh"):
+            raise InputError(f"--hold {hold}: {path} is a frequency-response CSV; give its sample rate with --rate HZ")
+        return "none"
+    if not (math.isfinite(rate) and rate > 0):
+        raise InputError(f"--rate must be a positive number of Hz, got {rate!r}")
+    check_range("rate", rate, "--rate")
+    nyquist = math.pi * rate
+    if hold != "none" and omega[-1] > nyquist:
+        row = int(np.argmax(omega > nyquist)) + 2
+        raise InputError(
+            f"--rate {rate:g}: {path}, row {row}: {omega[row - 2]:.6g} rad/s is above the Nyquist frequency "
+            f"π·rate = {nyquist:.6g} rad/s (a sampled response repeats there)"
+        )
+    return hold
+
+
+def _frf(path: str, header: list[str], rows: list[list[str]], rate=None, hold="none") -> FRFData:
     if "frequency_rad_s" not in header:
         raise InputError(f"{path}: missing column 'frequency_rad_s'")
     outputs = [y for y in OUTPUTS if f"{y}_mag_db" in header or f"{y}_phase_deg" in header]
@@ -208,7 +239,9 @@ def _frf(path: str, header: list[str], rows: list[list[str]]) -> FRFData:
             if bad.size:
                 raise InputError(f"{path}: row {bad[0] + 2}, column '{y}_coherence': must be in [0, 1]")
         coherence[y] = g
-    return FRFData(w, responses, coherence, f"frequency-response CSV {path}")
+    hold = _frf_hold(path, w, rate, hold)
+    rate = None if hold == "none" else float(rate)
+    return FRFData(w, responses, coherence, f"frequency-response CSV {path}", rate, hold)
 
 
 def frf_from_time_series(
@@ -281,24 +314,65 @@ def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -
     segment = int(round(segment_seconds * rate))
     if not 0 <= overlap < 1:
         raise InputError(f"--overlap must be in [0, 1), got {overlap!r}")
-    if segment < 8 or segment > t.size:
+    period = periodic_excitation(cols["u"])
+    if period is None and (segment < 8 or segment > t.size):
         raise InputError(
             f"{path}: {t.size} samples at {rate:.6g} Hz do not hold one {segment_seconds:g} s segment; "
             "give a shorter --segment-seconds"
         )
     responses, coherence = {}, {}
     top = max_frequency if max_frequency is not None else 2.0 * np.pi * rate / MAX_FREQUENCY_DIVISOR
+    if period is not None:  # whole periods, unwindowed: leakage-free from the first bin
+        segment, window, overlap, first = period, np.ones(period), 0.0, 1
+    else:
+        window, first = hann(segment), MIN_BIN
     for y in OUTPUTS:
-        est = h1_estimate(cols["u"], cols[y], rate, segment, hann(segment), overlap)
-        keep = (est.omega >= MIN_BIN * est.omega[1]) & (est.omega <= top)
+        est = h1_estimate(cols["u"], cols[y], rate, segment, window, overlap)
+        keep = (est.omega >= first * est.omega[1]) & (est.omega <= top)
         responses[y], coherence[y] = est.h1[keep], est.coherence[keep]
         omega, segments = est.omega[keep], est.segments
     info = {"rate_hz": rate, "seconds": float(t[-1] - t[0] + step), "segments": segments, "overlap": overlap}
-    info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top)}
-    source = f"time series {path} (H1, Hann, {segments} segments)"
+    info |= {"segment_seconds": segment / rate, "max_frequency_rad_s": float(top), "periodic": period is not None}
+    how = f"{segments} periods of a periodic u, unwindowed" if period is not None else f"Hann, {segments} segments"
+    source = f"time series {path} (H1, {how})"
     info["hold"] = hold
     series = TimeSeries(cols["u"], {y: cols[y] for y in OUTPUTS}, rate, float(top), f"time series {path}")
     return FRFData(omega, responses, coherence, source, rate, hold, series), info
+
+
+#: u repeats to this fraction of its largest value where a record is taken as periodic
+PERIODIC_TOLERANCE = 1e-9
+
+
+def periodic_excitation(u: np.ndarray) -> int | None:
+    """The shortest period [samples] of u (n,) that divides the record into at least two whole periods
+    (u_{i+P} = u_i within `PERIODIC_TOLERANCE` of max |u|; at least 8 samples), or None (u not periodic,
+    or all zero). Such a record (the testbed's multisine plant test) is estimated one period per segment
+    without a window: the DFT of a period of a periodic steady state is exact, leakage-free.
+
+    Parameters
+    ----------
+    u : numpy.ndarray (n,)
+        The recorded input.
+
+    Returns
+    -------
+    int or None
+        The period [samples], or None.
+
+    Raises
+    ------
+    Nothing.
+    """
+    n, scale = u.size, float(np.max(np.abs(u))) if u.size else 0.0
+    if scale == 0.0:
+        return None
+    for periods in range(n // 8, 1, -1):
+        if n % periods == 0:
+            p = n // periods
+            if np.max(np.abs(u[p:] - u[:-p])) <= PERIODIC_TOLERANCE * scale:
+                return p
+    return None
 
 
 def read_measurements(
@@ -307,9 +381,11 @@ def read_measurements(
     overlap: float = OVERLAP,
     max_frequency: float | None = None,
     hold: str = "auto",
+    rate: float | None = None,
 ) -> tuple[FRFData, dict | None]:
     """Either kind of CSV, read once: a time series (``time_s`` in the header) through H1, with its
-    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`) with None.
+    figures (`frf_from_time_series`), or a frequency-response CSV (`read_frf_csv`: ``rate`` and
+    ``hold``) with None. A time series has its own rate: a ``rate`` given with one is refused.
 
     Parameters
     ----------
@@ -323,6 +399,8 @@ def read_measurements(
         The highest bin [rad/s] (None: 2π·rate/20).
     hold : str
         "zoh", "foh", "none" or "auto" (default).
+    rate : float or None
+        A frequency-response CSV's sample rate [Hz] (None: not sampled); refused with a time series.
 
     Returns
     -------
@@ -338,8 +416,10 @@ def read_measurements(
     """
     header, rows = _rows(path)
     if "time_s" in header:
+        if rate is not None:
+            raise InputError(f"--rate is for a frequency-response CSV: the time series {path} has its own rate")
         return _series(path, header, rows, segment_seconds, overlap, max_frequency, hold)
-    return _frf(path, header, rows), None
+    return _frf(path, header, rows, rate, hold), None
 
 
 def write_frf_csv(path: Path, data: FRFData) -> Path:

@@ -36,6 +36,7 @@ parameters and standard errors; the residual figures stay those against the H1 e
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import jax
@@ -44,9 +45,8 @@ import numpy as np
 
 from .._aot import kernel
 from .._errors import InputError
-from .._limits import RANGES, Range, check_range
-from .._read import read_json
 from ..model import DAMPERS, PLANT_KEYS, Plant
+from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
 from ._model import HOLDS, hold_flags, responses
@@ -136,6 +136,8 @@ class Identification:
         The hold the data was compared under (zoh, foh, none).
     hold_scores : dict or None
         Hold -> score where several were tried (lower is better).
+    adequacy : Adequacy or None
+        The whiteness test of the fit's residuals.
 
     Raises
     ------
@@ -155,15 +157,27 @@ class Identification:
     hold: str = "none"  # the hold the data was compared under (`HOLDS`)
     #: hold -> the fit's score where several were tried (``hold="auto"``): lower is better (`_score`)
     hold_scores: dict | None = None
+    #: the whiteness test of the fit's residuals (`whiteness`): where it fails, the model does not fit
+    #: the data and the standard errors do not describe the parameters' error
+    adequacy: Adequacy | None = None
+
+    @property
+    def adequate(self) -> bool:
+        """Whether the model passed its adequacy test (True where none was run)."""
+        return self.adequacy is None or self.adequacy.adequate
 
     @property
     def plant(self) -> Plant:
         return Plant(**self.params)
 
     def plant_json(self) -> dict:
-        """``plant.json``: M, B, K, dK, dtheta, dq and ``<name>_stderr`` of each fitted one."""
+        """``plant.json``: M, B, K, dK, dtheta, dq, ``<name>_stderr`` of each fitted one and the adequacy
+        test's verdict (``model_adequate``, ``adequacy_p_value``): where it is false, `sigma_box` refuses
+        the standard errors."""
         out = dict(self.params)
         out.update({f"{k}_stderr": v for k, v in self.stderr.items()})
+        if self.adequacy is not None:
+            out.update(model_adequate=self.adequacy.adequate, adequacy_p_value=self.adequacy.p_value)
         return out
 
 
@@ -274,6 +288,7 @@ def identify(
     fit: tuple[str, ...] = PLANT_KEYS,
     fixed: dict | None = None,
     method: str | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Fit the plant to ``data`` (module docstring); the names in ``fit`` are fitted, ``fixed`` gives the
     others' values (a damper not fitted and not given is 0; M, B, K not fitted must be given).
@@ -287,10 +302,7 @@ def identify(
     A wrong hold is no small bias here: zoh fitted to foh data (scipy's ``lsim``) ends far from
     the plant, where foh recovers it to 1e-10.
 
-    The model: q/u = k/d_G, θ/u = (M s² + dq s + k)/d_G with k = K + dK s and
-    d_G = (M s² + dq s + k)(B s² + dθ s + k) − k²; the residuals sqrt(w_i) · log(H_model/H_data) per
-    output and bin, w_i = γ²/(1 − γ²) where a coherence is given (bins with γ² < 0.9 dropped), minimised by
-    Levenberg–Marquardt from many starts; standard errors from cov = σ² (JᵀJ)⁻¹.
+    ``progress`` (a callable of one line, or None) hears of each fit as it starts and ends.
 
     Parameters
     ----------
@@ -303,6 +315,8 @@ def identify(
         Values of the parameters not fitted [SI units] (None: none).
     method : str or None
         "h1" or "record" (None: "record" for a time series, "h1" for a frequency-response CSV).
+    progress : callable or None
+        Called with one line as each fit starts and ends (None: silent).
 
     Returns
     -------
@@ -327,9 +341,11 @@ def identify(
         raise InputError(
             f"{data.source}: {points} complex points for {len(fit)} parameters; fewer points than parameters"
         )
+    say = progress or (lambda _msg: None)
+    say(f"identify: {data.source}: {points} complex points, {len(fit)} parameters, {method} fit")
     if data.hold != "auto":
-        return _fit_one(data, fit, fixed, method)[0]
-    tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method) for h in HOLDS}
+        return _fit_one(data, fit, fixed, method, say)[0]
+    tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method, say) for h in HOLDS}
     best = min(tried, key=lambda h: tried[h][1])
     return replace(tried[best][0], hold_scores={h: float(score) for h, (_, score) in tried.items()})
 
@@ -341,10 +357,11 @@ def _score(cost: float, record: RecordFit | None) -> float:
     return cost if record is None else record.score
 
 
-def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> tuple[Identification, float]:
-    """One fit of ``data`` under its (resolved) hold, and its score (`_score`)."""
+def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say) -> tuple[Identification, float]:
+    """One fit of ``data`` under its (resolved) hold, and its score (`_score`); ``say`` the progress."""
     points = data.omega.size * len(data.responses)
     hold = model_of(data)
+    say(f"hold {hold}: H1 fit, {SPLITS * 2} starts")
     args = _problem_arrays(data, fit, fixed)
     fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
     z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
@@ -355,12 +372,18 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> t
     rec = None
     if method == "h1":
         stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+        parts = r.reshape(2, 2, -1)  # (output, log-magnitude/phase, bin)
+        weighted = np.asarray(args[5]) > 0
+        series = [part[weighted[i]] for i, y in enumerate(("q", "theta")) if y in data.responses for part in parts[i]]
+        adequacy = whiteness(series, FIRST_LAG["h1"])
     else:
         starts = np.asarray(_physical(z_end[order[:RECORD_STARTS]], *args[:3]))  # (S, 6): broadcasts
+        say(f"hold {hold}: record fit from the {RECORD_STARTS} best H1 end points")
         rec = fit_record(record_spectra(data.series, hold), starts, fitted_mask, fixed_values, data.omega)
         p, cost, model = rec.params, rec.cost, rec.responses
         stderr = {k: float(rec.stderr[PLANT_KEYS.index(k)]) for k in names}
         points = rec.bins * len(data.series.outputs)
+        adequacy = rec.adequacy
     model = dict(zip(("q", "theta"), model, strict=True))
     # the residual figures against the frequency response, over the bins each output was fitted on (weight > 0)
     used = {y: np.asarray(args[5])[("q", "theta").index(y)] > 0 for y in data.responses}
@@ -377,91 +400,7 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str) -> t
         source=data.source,
         method=method,
         hold=hold,
+        adequacy=adequacy,
     )
+    say(f"hold {hold}: score {_score(cost, rec):.6g}, whiteness p = {adequacy.p_value:.3g}")
     return result, _score(cost, rec)
-
-
-def read_plant_file(path: str) -> tuple[Plant, dict]:
-    """``plant.json`` as `identify` writes it: the plant and the standard errors given (name -> σ).
-
-    M, B, K are required and positive; the dampers default to 0 and must be non-negative;
-    ``<name>_stderr`` entries are optional and non-negative. Other keys are refused.
-
-    Parameters
-    ----------
-    path : str
-        The ``plant.json``.
-
-    Returns
-    -------
-    tuple of Plant, dict
-        The plant, and the standard errors given (name -> σ, the same units).
-
-    Raises
-    ------
-    InputError
-        A file that is not a regular readable JSON object (`espijax._read`), an unknown or missing key, a
-        value outside its quantity's range (`espijax._limits.RANGES`), named with ``--plant-file PATH``.
-    """
-    doc = read_json(path, label=f"--plant-file {path}")  # a regular file, capped, shallow, no key twice
-    if not isinstance(doc, dict):
-        raise InputError(f"--plant-file {path}: expected a JSON object with M, B, K, dK, dtheta, dq")
-    allowed = set(PLANT_KEYS) | {f"{k}_stderr" for k in PLANT_KEYS}
-    unknown = set(doc) - allowed
-    if unknown:
-        raise InputError(f"--plant-file {path}: unknown key {sorted(unknown)[0]!r}")
-    values, stderr = {}, {}
-    for k in PLANT_KEYS:
-        if k not in doc:
-            if k in DAMPERS:
-                continue
-            raise InputError(f"--plant-file {path}: missing key {k!r}")
-        values[k] = check_range(k, doc[k], f"--plant-file {path}: {k}")  # `espijax._limits.RANGES`
-        if f"{k}_stderr" in doc:
-            where = f"--plant-file {path}: {k}_stderr"
-            stderr[k] = check_range(k, doc[f"{k}_stderr"], where, STDERR_RANGES[k])
-    return Plant(**values), stderr
-
-
-#: a standard error: 0 up to its quantity's largest value
-STDERR_RANGES = {k: Range(0.0, RANGES[k].hi, RANGES[k].unit) for k in PLANT_KEYS}
-
-
-def sigma_box(plant: Plant, stderr: dict, sigma: float) -> dict[str, list[float]]:
-    """The corners of the ±σ·stderr box per parameter (``plant_grid`` values); dampers clipped at 0.
-
-    Parameters
-    ----------
-    plant : Plant
-        The fitted plant.
-    stderr : dict
-        Standard errors by name (those of `read_plant_file`); the names not given are not varied.
-    sigma : float
-        The half-width of the box in standard errors.
-
-    Returns
-    -------
-    dict of str to list of float
-        Name -> [p − σ·se, p + σ·se] (a damper's lower corner clipped at 0), for `espijax.plant_grid`.
-
-    Raises
-    ------
-    Nothing of its own: `plant_grid` and `check_plants` check the corners.
-    """
-    if not (math.isfinite(sigma) and sigma > 0):
-        raise InputError(f"--robust-sigma must be positive, got {sigma!r}")
-    if not stderr:
-        raise InputError("--robust-sigma: the plant file gives no standard error (<name>_stderr)")
-    box = {}
-    for k, se in stderr.items():
-        p = float(getattr(plant, k))
-        lo, hi = p - sigma * se, p + sigma * se
-        if k in DAMPERS:
-            lo = max(lo, 0.0)
-        elif lo <= 0:
-            raise InputError(
-                f"--robust-sigma {sigma:g}: {k} - {sigma:g}σ = {lo:.4g} is not positive "
-                "(the box leaves the physical plants)"
-            )
-        box[k] = [lo, hi] if hi > lo else [p]
-    return box
