@@ -63,7 +63,8 @@ def add_parser(sub) -> None:
         type=float,
         metavar="HZ",
         help="frequency-response CSV: the sample rate of the signals it was estimated from (the frf.csv of a "
-        "time series: that series' rate), for --hold zoh, foh or auto; a time series gives its own",
+        "time series: that series' rate), for --hold zoh, foh or auto; a time series gives its own (default: "
+        "none, not sampled)",
     )
     p.add_argument(
         "--method",
