@@ -1,7 +1,7 @@
 """Tests that kill the mutants a hand-made audit found surviving the suite (issue 33, item 7).
 
 Each test names the bug it exists for; each was run against that mutant applied by hand to a
-scratch copy of the package (docs/notes-33.md lists them) and fails there. References are
+scratch copy of the package (docs/answers.md lists them) and fails there. References are
 independent of the code under test: roots written out by hand, the thesis grid from its
 definition, mpmath at 60 digits, the exact rationals' own squares, per-plant proofs.
 """
