@@ -153,7 +153,11 @@ def _summary(problem: DesignProblem, out: Path, records: list[dict], batches: in
         # ties broken by batch order: the summary depends on the records only
         start = min(best, key=lambda r: r["objective"])
         z0 = problem.decision(start["values"])
-        z, cert, polls = polish_design(problem, z0, certify_design(problem, z0))
+        start_cert = certify_design(problem, z0)
+        z, cert, polls = polish_design(problem, z0, start_cert)
+        cert = certify_design(problem, z)  # the one-point program: evaluate of the values gives it to the bit
+        if not cert["certified"]:
+            z, cert, polls = z0, start_cert, 0
         check = local_check_design(problem, z, cert)
         proof = prove_design(problem.description(), cert["values"])
         result |= {"values": cert["values"], "certificate": cert, "descent_objective": start["objective"],

@@ -103,7 +103,9 @@ def _fitted(path: Path) -> dict:
 @pytest.mark.slow
 def test_identify_frequency_response(repo_dir):
     cmd = "espijax identify experiments/data/frf.csv --out lab/frf-fit"
-    ok(sh(cmd, repo_dir), "identify: frequency-response CSV experiments/data/frf.csv; fit: H1; 936 complex points")
+    # without --rate the continuous plant is fitted to a sampled record's H1: the whiteness test says so
+    ok(sh(cmd, repo_dir), "identify: frequency-response CSV experiments/data/frf.csv; fit: H1; 936 complex points",
+       "MODEL INADEQUATE")  # fmt: skip
     fit = _fitted(repo_dir / "lab" / "frf-fit" / "plant.json")
     assert fit["M"] == pytest.approx(1.0, rel=0.02)
     assert fit["B"] == pytest.approx(0.598, rel=0.01)
@@ -127,7 +129,8 @@ def test_identify_optimize_export_testbed_verify(repo_dir):
     """Steps 4 and 5 of the tour, chained with no number typed by hand: identify the sample time series,
     tune for the plant.json it wrote, export and testbed the optimum through ``--from``, verify it."""
     cmd = "espijax identify experiments/data/plant_test.csv --segment-seconds 2 --out lab/id"
-    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, Hann, 7 segments)")
+    ok(sh(cmd, repo_dir), "identify: time series experiments/data/plant_test.csv (H1, 8 periods of a periodic u, unwindowed)",
+       "model adequate")  # fmt: skip
     fit = _fitted(repo_dir / "lab" / "id" / "plant.json")
     for name, true in TRUE_PLANT.items():  # the plant that made the data, within 3 standard errors
         assert abs(fit[name] - true) <= 3 * fit[f"{name}_stderr"], (name, fit[name])
@@ -138,12 +141,12 @@ def test_identify_optimize_export_testbed_verify(repo_dir):
     assert header == (DATA / "frf.csv").read_text().splitlines()[0]  # one CSV vocabulary, read back by identify
 
     opt = sh("espijax optimize --variant 2 --plant-file lab/id/plant.json --out lab/opt", repo_dir)
-    # the objective to the README's 7 digits; the point itself is not pinned: its local check does not verify
-    # (a probe ~5e-8 lower), and under the suite's XLA flags the polish stops at m/M 6e-4 from the README's
-    ok(opt, "‖[w_N N, D]‖∞ = 3.586434 (peak at ∞)", "ESπ2: certified optimum  X = 1.772")
+    # the objective to the README's 7 digits, the point to its first 4 (the suite's XLA flags move the polish's
+    # last steps)
+    ok(opt, "‖[w_N N, D]‖∞ = 3.586429 (peak at ∞)", "ESπ2: certified optimum  X = 1.772")
     best = json.loads((repo_dir / "lab" / "opt" / "result.json").read_text())["variants"][0]
     export = sh("espijax export --from lab/opt --format c --out lab/export", repo_dir)
-    ok(export, "spectral radius 0.99767", "(< 1: stable)")
+    ok(export, "spectral radius 0.99767", "(< 1: stable)")  # 0.997675861 in the README
     assert {p.name for p in (repo_dir / "lab" / "export").iterdir()} >= {
         "controller.json",
         "espi_controller.h",

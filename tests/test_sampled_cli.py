@@ -49,7 +49,7 @@ def test_sampled_optimize_of_a_plant_set_is_refused(capsys):
 def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(capsys, tmp_path):
     # the controller of test_sampled's destabilising delay: evaluate says unstable, verify proves it, and
     # the same file claiming stability is refuted (exit 1)
-    out = tmp_path / "unstable.json"
+    out = tmp_path / "unstable"  # --out names a folder: the result is out/result.json
     params = ["--param", "Kq=273.3", "--param", "Km=745.5", "--param", "Dq=23.1", "--param", "Deta=600"]
     code, _, err = _cli(
         capsys,
@@ -58,7 +58,7 @@ def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(caps
         *("--velocity-corner", "2000", "--derivative-corner", "2000", "--out", str(out), "--json"),
     )
     assert code == 0, err
-    doc = json.loads(out.read_text())
+    doc = json.loads((out / "result.json").read_text())
     assert doc["problem"]["noise_model"] == "sampled"
     assert doc["sampled"]["sampling"] == {"rate": 1000.0, "delay": 1, "discretisation": "tustin"}
     assert doc["sampled"]["stable"] is False and doc["sampled"]["certified"] is False

@@ -277,5 +277,11 @@ def tune(
     if not ok or not polish:
         return DesignResult(bool(ok), c["values"], c, starts, len(ok), c["objective"])
     zp, cp, polls = polish_design(problem, z[best], c, seed=seed)
+    # the point as `certify_design` (one point, the program `evaluate` runs) certifies it, so the printed
+    # values give this certificate to the bit; where the batched program's last bits decided, the descent's point
+    single = certify_design(problem, zp)
+    if not single["certified"]:
+        zp, single, polls = z[best], c, 0
+    cp = single
     check = local_check_design(problem, zp, cp, seed=seed + 1)
     return DesignResult(True, cp["values"], cp, starts, len(ok), c["objective"], polls, check)
