@@ -50,7 +50,6 @@ def cli(capsys, *args):
     return code, captured.out, captured.err
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_a_verb_called_in_process_keeps_the_host_s_compilation_cache(capsys):
     """conftest set the session's cache and a 0.2 s threshold before any verb ran: `main` keeps both
     (it sets ESPIJAX_CACHE and 0 s only in a process without a compilation cache)."""
@@ -180,7 +179,6 @@ def test_evaluate_miso_reports_the_implementation_loop(capsys):
     assert 0 < m["hinf"] < data["hinf"]
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
     code, stdout, stderr = cli(
         capsys,

@@ -145,6 +145,7 @@ REGISTRY = _registry()
 IDS = [c[0] for c in REGISTRY]
 #: the cases the default suite runs through the costly checks (each case compiles its own programs); the
 #: slow set runs the rest (the suite's 3-minute budget; CI runs both)
+#: (the motor PID runs through the margins test in the default suite)
 DEFAULT_CASES = ("ESπ2 as implemented: observer, velocity filter (a block of two inputs)",)
 
 
@@ -281,7 +282,6 @@ def test_certificate_against_proof_and_dense_samples(case):
                 assert math.sqrt(gain2) <= cert["goals"][g.name]["value"] * (1 + 1e-9), (name, omega)
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_a_hidden_unstable_mode_fails_stability():
     """An unstable plant mode that no channel shows (uncontrollable and unobservable) is in χ."""
     joint = ej.flexible_joint()
@@ -306,7 +306,6 @@ def test_a_hidden_unstable_mode_fails_stability():
     np.testing.assert_allclose(h1, h0, rtol=1e-10)
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_proof_refutes_tampered_descriptions():
     name, problem, values = REGISTRY[0]
     desc = problem.description()
@@ -650,8 +649,9 @@ def _bisect(f, a, b, steps=50):
     return math.sqrt(a * b)
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
-@pytest.mark.parametrize("case", [pytest.param(REGISTRY[0], id=IDS[0]), pytest.param(REGISTRY[2], id=IDS[2])])
+@pytest.mark.parametrize(
+    "case", [pytest.param(REGISTRY[0], id=IDS[0]), pytest.param(REGISTRY[2], id=IDS[2], marks=pytest.mark.slow)]
+)
 def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     """The certificate's margins (roots of the crossover polynomials) against crossovers found by scanning
     and bisecting the 50-digit loop gain; the proof lists them as unproven."""

@@ -113,7 +113,6 @@ def fuzz():
     return variants, plants, theta, z, cert
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_no_false_certificate_in_ten_thousand_random_cases(fuzz):
     variants, plants, theta, z, cert = fuzz
     # m is not an element of ESπ1/3: its value may be anything there

@@ -31,7 +31,6 @@ def synthetic(rng=None, coherence=None):
     return FRFData(OMEGA, {"q": q, "theta": th}, {"q": coherence, "theta": coherence}, "synthetic")
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_noiseless_data_gives_every_parameter_to_1e_6():
     r = identify(synthetic())
     for k, v in TRUTH.items():

@@ -58,7 +58,6 @@ def runs(tmp_path_factory):
     }
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 @pytest.mark.parametrize("case", ["cold", "warm", "plain", "missing"])
 def test_a_kernel_with_eig_gives_lapacks_numbers_and_scipy_linalg_imports_whole(runs, case):
     r = runs[case]

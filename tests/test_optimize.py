@@ -133,7 +133,6 @@ def test_starts_are_the_log_uniform_map_of_one_subkey_per_variant():
     assert np.all(np.exp(z[1, :, -1]) >= 0.1) and np.all(np.exp(z[1, :, -1]) <= 0.5)  # ESπ4's m in its box
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
     cfg = ej.OptimizeConfig(steps=3)
     init, update = ej.make_solver(cfg)
@@ -159,7 +158,6 @@ def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
     np.testing.assert_allclose(np.asarray(large), np.resize(looped, starts.shape), rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
     """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, on the polish threads):
     a lane marked invalid comes back as it went in, every other lane is what it is in a run with

@@ -80,7 +80,6 @@ def test_evaluate(repo_dir):
     )
 
 
-@pytest.mark.slow  # the default suite's 3-minute budget (CI runs the slow set)
 def test_evaluate_then_verify(repo_dir):
     ok(sh("espijax evaluate --variant 4 --param Km=1000.6 --param m=0.0754 --json > t41.json", repo_dir))
     ok(sh("espijax verify t41.json", repo_dir), "t41.json: 9 of 9 claims proven on 1 point(s)")
