@@ -11,6 +11,7 @@ result; `espijax.prove_design` proves it in exact rational arithmetic.
 """
 
 from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
+from ._certify import DesignCertificate, certify_design, certify_design_batch
 from ._espi import EspiBlock
 from ._file import TUNE_KEYS, problem_from_dict, read_problem, tune_options
 from ._goals import (
@@ -35,15 +36,7 @@ from ._loop import (
 )
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
 from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_design, violation
-from ._problem import (
-    DesignCertificate,
-    DesignProblem,
-    band_ratio,
-    certify_design,
-    certify_design_batch,
-    design_loop,
-    goal_row,
-)
+from ._problem import DesignProblem, band_ratio, design_loop, goal_row
 from ._sensitivity import SENSITIVITY_STEP, data_path, design_sensitivity
 from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
 

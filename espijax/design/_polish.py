@@ -23,8 +23,9 @@ import math
 import numpy as np
 
 from .._random import fold_in, normal, prng_key
+from ._certify import DesignCertificate, certify_design_batch
 from ._goals import Band, peak_goal
-from ._problem import DesignCertificate, DesignProblem, certify_design_batch
+from ._problem import DesignProblem
 
 __all__ = ["DesignLocalCheck", "local_check_design", "polish_design", "violation"]
 

@@ -1,16 +1,15 @@
-"""A design problem (plant, controller of blocks, parameters, goals) and its exact certificate.
+"""A design problem (plant, controller of blocks, parameters, goals): its loops and its description.
 
 The decision vector z holds the free parameters, ``θ = exp(z)`` for log-scaled ones and
-``θ = z`` for linear ones; fixed parameters keep their value. The certificate of a point is
-computed by the exact machinery only: Routh–Hurwitz on the full characteristic polynomial,
-the exact peak search (`espijax.hinf_norm`, `espijax.peak_gain`) for every peak and for the
-continuous band, exact evaluation (`espijax.freqresp`) on the band's grid, and the roots of χ
-for the pole goals. ``certified = stable & every hard goal met & the objective finite``.
+``θ = z`` for linear ones; fixed parameters keep their value. `design_loop` closes the loop at a
+point (one compiled program per problem for a concrete one), `goal_row` and `band_ratio` give a
+goal's rational, `DesignProblem.description` the plain data the exact proof reads; the exact
+certificate is `espijax.certify_design` (`_certify.py`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import jax
@@ -21,7 +20,6 @@ from .._aot import outside_trace
 from .._errors import InputError
 from .._limits import MAX_PLANTS
 from ..model import Rational, poly
-from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
 from ._blocks import Feedback, Param
 from ._goals import (
     Band,
@@ -46,7 +44,7 @@ from ._lti import LTI, as_lti
 
 Array = jax.Array
 
-__all__ = ["DesignCertificate", "DesignProblem", "certify_design", "certify_design_batch", "design_loop", "goal_row"]
+__all__ = ["DesignProblem", "design_loop", "goal_row"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -324,218 +322,3 @@ def band_ratio(problem: DesignProblem, loop: DesignLoop, goal: Band) -> Rational
     L = ch.num.shape[-1] + max(rn.shape[0], rd.shape[0]) - 1
     num, den = poly.mul(ch.num, rd, L), poly.mul(ch.den, rn, L)
     return Rational(den, num) if goal.inverse else Rational(num, den)
-
-
-class DesignCertificate(dict):
-    """Exact figures of one point (a dict): ``stable``, ``objective`` (largest soft peak),
-    ``goals`` (name → {value, bound, met[, frequency]}), ``certified``, ``values`` (θ),
-    ``outside_bounds`` (names of parameters outside their `Param.bounds`: never certified).
-
-    Parameters
-    ----------
-    mapping : dict
-        The figures, as a dict's constructor takes them.
-
-    Raises
-    ------
-    Nothing.
-    """
-
-
-def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
-    """Every exact figure's arrays at θ (params order) on every plant (leading axis P), traced: one
-    compiled program per problem."""
-    named = _named(problem, theta)
-
-    def one(pp):
-        loop = interconnect(pp, problem.controller, named, problem.structure)
-        out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
-        for g in problem.goals:
-            pk = peak_goal(g)
-            if pk is not None:
-                row = goal_row(problem, loop, pk)
-                out[g.name] = hinf_norm(row.num, row.den)
-            elif isinstance(g, Band):
-                ratio = band_ratio(problem, loop, g)
-                fig = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
-                if g.interval is not None:
-                    fig["up"] = peak_gain(ratio.num, ratio.den, *g.interval).value
-                    fig["down"] = peak_gain(ratio.den, ratio.num, *g.interval).value
-                out[g.name] = fig
-            elif isinstance(g, DecayRate | PoleDamping):
-                out[g.name] = poly.roots(loop.chi)
-            elif isinstance(g, GainMargin | PhaseMargin):
-                out[g.name] = _crossovers(problem, loop, isinstance(g, GainMargin))
-            else:
-                raise InputError(f"design: unknown goal {g!r}")
-        return out
-
-    return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
-
-
-def _crossovers(problem: DesignProblem, loop: DesignLoop, phase: bool) -> dict:
-    """The loop gain at the actuator ``L = N_L/D_L`` (``N_L = -num(u/d_u)``, ``D_L = num(u_plant/d_u)``) at
-    its phase crossovers (``Im N_L D_L* = 0``) or gain crossovers (``|N_L|² = |D_L|²``): the positive
-    real roots x = ω² of that polynomial (`poly.roots`), their ω and L(jω)."""
-    n_l = -loop.channel(problem.structure, "d_u", "u").num
-    d_l = loop.channel(problem.structure, "d_u", "u_plant").num
-    en, on = poly.even_odd_parts(n_l)
-    ed, od = poly.even_odd_parts(d_l)
-    h = en.shape[-1]
-    x = poly.pad(jnp.array([0.0, 1.0]), 2 * h)
-    if phase:  # Im(N D*) = ω (O_N E_D - E_N O_D)
-        p = poly.add(poly.mul(on, ed, 2 * h), -poly.mul(en, od, 2 * h))
-    else:  # |N|² - |D|² = E_N² + x O_N² - E_D² - x O_D²
-        sq = lambda e, o: poly.add(poly.mul(e, e, 2 * h), poly.mul(x, poly.mul(o, o, 2 * h), 2 * h))  # noqa: E731
-        p = poly.add(sq(en, on), -sq(ed, od))
-    r, valid = poly.roots(p)
-    real = valid & (r.real > 0) & (jnp.abs(r.imag) <= 1e-9 * jnp.abs(r))
-    w = jnp.sqrt(jnp.where(real, r.real, 1.0))
-    return {"omega": w, "ok": real, "L": freqresp(Rational(n_l, d_l), w)}
-
-
-def _margin_figure(goal, raw: dict) -> dict:
-    ok = np.asarray(raw["ok"]).reshape(-1)
-    L = np.asarray(raw["L"]).reshape(-1)[ok]
-    w = np.asarray(raw["omega"]).reshape(-1)[ok]
-    if isinstance(goal, GainMargin):
-        neg = L.real < 0
-        values = -20 * np.log10(np.abs(L[neg])) if neg.any() else np.array([np.inf])
-        where = w[neg] if neg.any() else np.array([np.nan])
-        bound = goal.min_db
-    else:
-        # the angle from -1 to L(jω_c) on the unit circle, either way round: 180° - |∠L|, ∠L in (-180°, 180°]
-        values = 180.0 - np.abs(np.degrees(np.angle(L))) if L.size else np.array([np.inf])
-        where = w if L.size else np.array([np.nan])
-        bound = goal.min_deg
-    k = int(np.argmin(values))
-    at = float(where[k]) if np.isfinite(where[k]) else None  # None: no crossover (the margin is infinite)
-    return {"value": float(values[k]), "frequency": at, "bound": bound, "met": bool(values[k] >= bound)}
-
-
-def _peak_figure(goal: PeakGain, pk) -> dict:
-    values = np.asarray(pk.value).reshape(-1)
-    worst = int(np.argmax(np.where(np.isnan(values), np.inf, values)))  # the worst plant (NaN: never better)
-    value = float(values[worst])
-    met = None if goal.bound is None else bool(value <= goal.bound)
-    out = {"value": value, "frequency": float(np.asarray(pk.frequency).reshape(-1)[worst]), "bound": goal.bound}
-    return out | {"met": met} | ({"per_plant": values.tolist()} if values.size > 1 else {})
-
-
-def _band_figure(goal: Band, raw: dict) -> dict:
-    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))  # (P, n)
-    excess = float(np.max(np.maximum(r - goal.upper, goal.lower - r)))
-    out = {"grid_excess_db": excess, "met": bool(excess <= 0)}
-    if goal.interval is not None:
-        up, down = float(np.max(raw["up"])), float(np.max(raw["down"]))
-        cont = max(20 * np.log10(up) - goal.upper[0], goal.lower[0] + 20 * np.log10(down))
-        out["interval_excess_db"] = float(cont)
-        out["met"] = out["met"] and bool(cont <= 0)
-    return out
-
-
-def _pole_figure(goal, roots) -> dict:
-    r, valid = roots
-    p = np.asarray(r)[np.asarray(valid)]
-    if isinstance(goal, DecayRate):
-        value = float(-np.max(p.real)) if p.size else np.inf
-        return {"value": value, "bound": goal.min_rate, "met": bool(value >= goal.min_rate)}
-    cplx = p[np.abs(p.imag) > 0]
-    value = float(np.min(-cplx.real / np.abs(cplx))) if cplx.size else 1.0
-    return {"value": value, "bound": goal.min_zeta, "met": bool(value >= goal.min_zeta)}
-
-
-def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequence[float]) -> DesignCertificate:
-    """The exact figures of a point (module docstring): parameter values by name, or z.
-
-    Returns a `DesignCertificate`; ``certified`` is True only where the loop is stable, every
-    hard goal is met, every parameter lies in its bounds, and the objective is finite. One
-    compiled program per problem computes every figure. `InputError` for unknown, missing or
-    out-of-domain names and values.
-
-    Parameters
-    ----------
-    problem : DesignProblem
-        The problem.
-    values : mapping of str to float, or sequence of float
-        The tuned parameters by name, or z (their log or linear coordinates, in `DesignProblem.free`'s order).
-
-    Returns
-    -------
-    DesignCertificate
-        ``stable``, ``objective`` (the largest soft peak), ``goals`` (name -> value, bound, met[, frequency]),
-        ``certified``, ``values``, ``outside_bounds``.
-
-    Raises
-    ------
-    InputError
-        Unknown, missing or out-of-domain names and values.
-    """
-    if isinstance(values, Mapping):
-        theta = problem.theta(values)
-    else:
-        theta = {k: float(v) for k, v in problem.values(np.asarray(values, dtype=np.float64)).items()}
-    fig = _compiled(problem, "_figures", lambda t: _raw_figures(problem, t))
-    return _certificate(problem, theta, fig(np.array([theta[p.name] for p in problem.params], dtype=np.float64)))
-
-
-def certify_design_batch(problem: DesignProblem, z: np.ndarray) -> list[DesignCertificate]:
-    """`certify_design` of every row of z (n, free): one compiled program per (problem, n), every
-    point's figures in one call (the polish's and the local check's probes).
-
-    Parameters
-    ----------
-    problem : DesignProblem
-        The problem.
-    z : numpy.ndarray (n, free)
-        Decision vectors (log or linear coordinates, in `DesignProblem.free`'s order).
-
-    Returns
-    -------
-    list of DesignCertificate
-        One certificate per row, as `certify_design` gives it.
-
-    Raises
-    ------
-    InputError
-        A z whose parameters are out of their domain.
-    """
-    z = np.asarray(z, dtype=np.float64)
-    thetas = [{k: float(v) for k, v in problem.values(zi).items()} for zi in z]
-    vec = np.array([[t[p.name] for p in problem.params] for t in thetas], dtype=np.float64)
-    raw = _compiled(problem, "_figures_batch", jax.vmap(lambda t: _raw_figures(problem, t)))(vec)
-    raw = jax.tree.map(np.asarray, raw)
-    return [_certificate(problem, t, jax.tree.map(lambda x, i=i: x[i], raw)) for i, t in enumerate(thetas)]
-
-
-def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertificate:
-    """The certificate of one point from its raw exact figures (`_raw_figures`)."""
-    chi = np.asarray(raw["chi"])
-    # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
-    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
-    outside = [p.name for p in problem.params if not p.within(theta[p.name])]
-    goals, objective, hard_ok = {}, 0.0, not outside
-    for g in problem.goals:
-        pk = peak_goal(g)
-        if pk is not None:
-            fig = _peak_figure(pk, raw[g.name])
-            if isinstance(g, PeakGain) and not g.hard:
-                objective = max(objective, fig["value"])
-        elif isinstance(g, Band):
-            fig = _band_figure(g, raw[g.name])
-        elif isinstance(g, GainMargin | PhaseMargin):
-            fig = _margin_figure(g, raw[g.name])
-        else:
-            fig = _pole_figure(g, raw[g.name])
-        goals[g.name] = fig
-        hard_ok &= fig["met"] is not False
-    if not stable:
-        objective = np.inf
-    return DesignCertificate(
-        stable=stable,
-        objective=float(objective),
-        goals=goals,
-        certified=bool(stable and hard_ok and np.isfinite(objective)),
-        values=theta,
-        outside_bounds=outside,
-    )

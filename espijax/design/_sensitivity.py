@@ -21,9 +21,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from .._errors import InputError
+from ._certify import certify_design
 from ._file import problem_from_dict
 from ._polish import polish_design
-from ._problem import certify_design
 
 __all__ = ["SENSITIVITY_STEP", "data_path", "design_sensitivity"]
 

@@ -27,9 +27,10 @@ import numpy as np
 from .._errors import InputError
 from ..model import poly
 from ..response import freqresp, routh_first_column
+from ._certify import DesignCertificate, certify_design
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._polish import DesignLocalCheck, local_check_design, polish_design
-from ._problem import DesignCertificate, DesignProblem, band_ratio, certify_design, design_loop, goal_row
+from ._problem import DesignProblem, band_ratio, design_loop, goal_row
 
 Array = jax.Array
 
