@@ -216,12 +216,18 @@ def _figure(data, result, out, fmt: str = "png"):
     line; bins with γ² < `MIN_COHERENCE` grey crosses), the data's phase on the fit's branch."""
     fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False, sharex=True)
     p = np.array([result.params[k] for k in PLANT_KEYS])
-    if result.hold == "none":
-        model = plant_responses(p, data.omega)
-    else:
-        model = sampled_plant_responses(p, data.omega, 1.0 / data.sample_rate, result.hold)
-    model = dict(zip(("q", "theta"), (np.asarray(m) for m in model), strict=True))
-    continuous = continuous_phases(result.params, data.omega)
+
+    def fitted(omega):
+        if result.hold == "none":
+            m = plant_responses(p, omega)
+        else:
+            m = sampled_plant_responses(p, omega, 1.0 / data.sample_rate, result.hold)
+        return dict(zip(("q", "theta"), (np.asarray(x) for x in m), strict=True))
+
+    # the fit drawn on a dense grid (the data's bins, 1 Hz apart in a 1 s multisine, under-resolve a resonance)
+    dense = np.geomspace(data.omega.min(), data.omega.max(), 800)
+    model, model_dense = fitted(data.omega), fitted(dense)
+    continuous, continuous_dense = continuous_phases(result.params, data.omega), continuous_phases(result.params, dense)
     for j, y in enumerate(data.responses):
         ax = axes[:, j]
         g = data.coherence.get(y)
@@ -229,7 +235,8 @@ def _figure(data, result, out, fmt: str = "png"):
         # the fitted (sampled) response's phase on the continuous plant's branch: a hold lags by less than 180°
         branch = anchored_phase_deg(model[y], continuous[y])
         h = data.responses[y]
-        bode(ax, data.omega, model[y], "fit", phase=branch, color="C3", zorder=2)
+        line = anchored_phase_deg(model_dense[y], continuous_dense[y])
+        bode(ax, dense, model_dense[y], "fit", phase=line, color="C3", zorder=2)
         measured = (db(h), anchored_phase_deg(h, branch))
         for a, values in zip(ax, measured, strict=True):
             a.semilogx(data.omega[ok], values[ok], ".", ms=4, color="C0", zorder=3, label="data")
