@@ -17,7 +17,6 @@ reads only the records, so an interrupted and an uninterrupted sweep give the sa
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -27,7 +26,7 @@ import numpy as np
 from ._artefact import write_atomic
 from ._errors import ConfigError, InputError
 from ._json import dumps
-from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
+from ._read import read_json, read_json_lines
 from .design import DesignProblem, certify_design, local_check_design, polish_design, tune
 from .proof import prove_design
 
@@ -41,17 +40,12 @@ def _batch_seed(seed: int, batch: int) -> int:
 def _records(path: Path) -> tuple[dict[int, dict], int]:
     """Complete records by batch, and the byte length of the complete lines (a partial tail dropped)."""
     records, good = {}, 0
-    if not path.exists():
-        return records, 0
-    for line in read_bytes(path, MAX_RECORDS_BYTES).splitlines(keepends=True):
-        if not line.endswith(b"\n"):
-            break
+    for rec, end in read_json_lines(path):
         try:
-            rec = json.loads(line)
             records[int(rec["batch"])] = rec
         except (ValueError, KeyError, TypeError):
             break
-        good += len(line)
+        good = end
     return records, good
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "read_bytes",
     "read_csv_rows",
     "read_json",
+    "read_json_lines",
     "read_toml_text",
 ]
 
@@ -170,3 +171,23 @@ def read_csv_rows(path, limit: int = MAX_TABLE_BYTES, label: str | None = None) 
     except csv.Error as e:
         raise InputError(f"{label}: line {reader.line_num}: {str(e)[:120]}") from None
     return rows
+
+
+def read_json_lines(path) -> list[tuple[object, int]]:
+    """The complete lines of a JSON-lines file (a sweep's records.jsonl): ``(value, end)`` per line, ``end``
+    the byte offset after its newline, up to the first line that is not complete (no newline: a kill
+    mid-write) or not JSON; ``[]`` where the file does not exist. A regular file within `MAX_RECORDS_BYTES`.
+    """
+    if not os.path.exists(path):
+        return []
+    out, end = [], 0
+    for line in read_bytes(path, MAX_RECORDS_BYTES).splitlines(keepends=True):
+        if not line.endswith(b"\n"):
+            break
+        try:
+            value = json.loads(line)
+        except (ValueError, RecursionError):
+            break
+        end += len(line)
+        out.append((value, end))
+    return out

@@ -47,7 +47,7 @@ from ._errors import ConfigError, InputError
 from ._json import dumps
 from ._limits import MAX_SEED, check_plants
 from ._random import fold_in, prng_key, split
-from ._read import MAX_RECORDS_BYTES, read_bytes, read_json
+from ._read import read_json, read_json_lines
 from ._robust import plant_rows, plant_set_from_table
 from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
 from .tuning import (
@@ -382,18 +382,12 @@ def read_records(path: Path) -> tuple[dict[int, Candidates], int]:
     """
     records: dict[int, Candidates] = {}
     good = 0
-    if not path.exists():
-        return records, 0
-    data = read_bytes(path, MAX_RECORDS_BYTES)  # a regular file, capped
-    for line in data.splitlines(keepends=True):
-        if not line.endswith(b"\n"):
-            break
+    for rec, end in read_json_lines(path):  # a regular file, capped; complete JSON lines
         try:
-            rec = json.loads(line)
             records[int(rec["batch"])] = _decode(rec["candidates"])
         except (ValueError, KeyError, TypeError, IndexError, AttributeError, OverflowError, RecursionError):
             break  # not a record of this format: not complete
-        good += len(line)
+        good = end
     return records, good
 
 
