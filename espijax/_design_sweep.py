@@ -27,7 +27,7 @@ from ._artefact import write_atomic
 from ._errors import ConfigError, InputError
 from ._json import dumps
 from ._read import read_json, read_json_lines
-from .design import DesignProblem, certify_design, local_check_design, polish_design, tune
+from .design import DesignProblem, certify_design, polish_and_check, tune
 from .proof import prove_design
 
 __all__ = ["design_sweep"]
@@ -147,12 +147,7 @@ def _summary(problem: DesignProblem, out: Path, records: list[dict], batches: in
         # ties broken by batch order: the summary depends on the records only
         start = min(best, key=lambda r: r["objective"])
         z0 = problem.decision(start["values"])
-        start_cert = certify_design(problem, z0)
-        z, cert, polls = polish_design(problem, z0, start_cert)
-        cert = certify_design(problem, z)  # the one-point program: evaluate of the values gives it to the bit
-        if not cert["certified"]:
-            z, cert, polls = z0, start_cert, 0
-        check = local_check_design(problem, z, cert)
+        _, cert, polls, check = polish_and_check(problem, z0, certify_design(problem, z0))
         proof = prove_design(problem.description(), cert["values"])
         result |= {"values": cert["values"], "certificate": cert, "descent_objective": start["objective"],
                    "polish_polls": polls, "local_check": check.as_json(), "proof": proof}  # fmt: skip

@@ -121,8 +121,8 @@ def _run_design(args) -> int:
         raise InputError(f"--batch-starts: {batch} must be positive and divide --starts ({starts})")
     out = opt.output_folder("--out", args.out, create=False)
     say = progress_printer(opt.progress_enabled(args))
-    r = design_sweep(problem, tables, out, starts, batch, options.get("seed", 0), options.get("steps", 300),
-                     options.get("learning_rate", 0.05), progress=say)  # fmt: skip
+    given = {k: options[k] for k in ("seed", "steps", "learning_rate") if k in options}  # else design_sweep's
+    r = design_sweep(problem, tables, out, starts, batch, progress=say, **given)
     head = (
         f"sweep of {args.problem}: {r['batches']} batches of {batch} starts ({r['batches_resumed']} resumed), "
         f"{r['certified_starts']} certified end points"

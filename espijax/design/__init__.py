@@ -35,7 +35,7 @@ from ._loop import (
     plant_data,
 )
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
-from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_design, violation
+from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_and_check, polish_design, violation
 from ._problem import DesignProblem, band_ratio, design_loop, goal_row
 from ._sensitivity import SENSITIVITY_STEP, data_path, design_sensitivity
 from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
@@ -89,6 +89,7 @@ __all__ = [
     "loop_structure",
     "mass_chain",
     "plant_data",
+    "polish_and_check",
     "polish_design",
     "problem_from_dict",
     "read_problem",

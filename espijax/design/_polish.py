@@ -23,11 +23,11 @@ import math
 import numpy as np
 
 from .._random import fold_in, normal, prng_key
-from ._certify import DesignCertificate, certify_design_batch
+from ._certify import DesignCertificate, certify_design, certify_design_batch
 from ._goals import Band, peak_goal
 from ._problem import DesignProblem
 
-__all__ = ["DesignLocalCheck", "local_check_design", "polish_design", "violation"]
+__all__ = ["DesignLocalCheck", "local_check_design", "polish_and_check", "polish_design", "violation"]
 
 #: relative improvement the local check ignores (the certificate's peak search agrees to ~1e-12)
 LOCAL_TOL = 1e-9
@@ -237,3 +237,39 @@ def local_check_design(
         if ok:
             best = max(best, (cert["objective"] - min(ok)) / cert["objective"])
     return DesignLocalCheck(probes, certified, float(best), tuple(float(r) for r in radii), float(tol))
+
+
+def polish_and_check(
+    problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, seed: int = 0
+) -> tuple[np.ndarray, DesignCertificate, int, DesignLocalCheck]:
+    """Polish a certified point, certify the result with the one-point program, check it locally.
+
+    The polished point is certified again by `certify_design` (the program `evaluate` runs), so its
+    printed values give the reported certificate to the bit; where that certificate is not certified
+    (the batched program's last bits decided), the start point stands, unpolished.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem.
+    z : numpy.ndarray (free,)
+        A certified point in decision units.
+    cert : DesignCertificate
+        Its certificate.
+    seed : int
+        Seed of the polish's directions; the local check's is ``seed + 1`` (default 0).
+
+    Returns
+    -------
+    tuple
+        ``(z, certificate, polls, local check)``.
+
+    Raises
+    ------
+    Nothing.
+    """
+    zp, _, polls = polish_design(problem, z, cert, seed=seed)
+    single = certify_design(problem, zp)
+    if not single["certified"]:
+        zp, single, polls = np.asarray(z, dtype=np.float64), cert, 0
+    return zp, single, polls, local_check_design(problem, zp, single, seed=seed + 1)

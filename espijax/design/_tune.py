@@ -29,7 +29,7 @@ from ..model import poly
 from ..response import freqresp, routh_first_column
 from ._certify import DesignCertificate, certify_design
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
-from ._polish import DesignLocalCheck, local_check_design, polish_design
+from ._polish import DesignLocalCheck, polish_and_check
 from ._problem import DesignProblem, band_ratio, design_loop, goal_row
 
 Array = jax.Array
@@ -277,12 +277,5 @@ def tune(
     c = certs[best]
     if not ok or not polish:
         return DesignResult(bool(ok), c["values"], c, starts, len(ok), c["objective"])
-    zp, cp, polls = polish_design(problem, z[best], c, seed=seed)
-    # the point as `certify_design` (one point, the program `evaluate` runs) certifies it, so the printed
-    # values give this certificate to the bit; where the batched program's last bits decided, the descent's point
-    single = certify_design(problem, zp)
-    if not single["certified"]:
-        zp, single, polls = z[best], c, 0
-    cp = single
-    check = local_check_design(problem, zp, cp, seed=seed + 1)
+    _, cp, polls, check = polish_and_check(problem, z[best], c, seed=seed)
     return DesignResult(True, cp["values"], cp, starts, len(ok), c["objective"], polls, check)
