@@ -138,15 +138,21 @@ def _emit(args, verb: str, path: str, tables: dict, body: dict, lines: list[str]
         print("\n".join(lines))
 
 
-def run_optimize(args) -> int:
-    """``optimize --problem FILE``: tune, certify and prove; exit 1 where no start is certified."""
-    refuse_espi_flags(args)
-    problem, tables = read_problem(args.problem)
+def _tune_options(args, tables: dict) -> dict:
+    """The file's ``[tune]`` options with ``--starts`` and ``--seed`` (checked) over them."""
     options = tune_options(tables, args.problem)
     if args.starts is not None:
         options["starts"] = args.starts
     if args.seed is not None:
         options["seed"] = opt.seed(args.seed)
+    return options
+
+
+def run_optimize(args) -> int:
+    """``optimize --problem FILE``: tune, certify and prove; exit 1 where no start is certified."""
+    refuse_espi_flags(args)
+    problem, tables = read_problem(args.problem)
+    options = _tune_options(args, tables)
     result = tune(problem, **options)
     proof = prove_design(problem.description(), result.values)
     cert = result.certificate
@@ -284,9 +290,7 @@ def run_sensitivity(args) -> int:
             print(f"espijax: not certified: the --param point of {args.problem} misses a hard goal", file=sys.stderr)
             return 1
     else:
-        options = tune_options(tables, args.problem)
-        options |= {k: v for k, v in (("starts", args.starts), ("seed", args.seed)) if v is not None}
-        result = tune(problem, **options)
+        result = tune(problem, **_tune_options(args, tables))
         if not result.certified:
             print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
             return 1
