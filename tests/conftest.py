@@ -10,6 +10,8 @@ import subprocess
 import sys
 import tempfile
 
+import second_core
+
 # Four CPU devices for the whole session (and its CLI subprocesses), so the sharded
 # sweep is tested in-process; single-device work runs on device 0 as before.
 _DEVICES = "--xla_force_host_platform_device_count=4"
@@ -24,12 +26,13 @@ _SPEED = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false
 
 
 _GIVEN = os.environ.get("XLA_FLAGS", "")
-_FAST = f"{_GIVEN} {_DEVICES} {_SPEED}".strip()
+# the second test process inherits the flags the first one chose (no probe, no doubled flags)
+_FAST = _GIVEN if second_core.is_worker() else f"{_GIVEN} {_DEVICES} {_SPEED}".strip()
 # XLA reads XLA_FLAGS when the backend starts, not at `import jax`: the probe runs while
 # this process imports (about 1 s of the probe's 2-3 s), and nothing below starts the
 # backend before the flags are set
 _PROBE = subprocess.Popen(
-    [sys.executable, "-c", "import jax; jax.devices()"],
+    [sys.executable, "-c", "import sys; sys.exit(0)" if second_core.is_worker() else "import jax; jax.devices()"],
     env=os.environ | {"XLA_FLAGS": _FAST},
     stdout=subprocess.DEVNULL,
     stderr=subprocess.DEVNULL,
@@ -42,9 +45,11 @@ import pytest  # noqa: E402
 os.environ["XLA_FLAGS"] = _FAST if _PROBE.wait() == 0 else f"{_GIVEN} {_DEVICES}".strip()
 
 # One fresh persistent compilation cache per test session, shared with the CLI
-# subprocesses (ESPIJAX_CACHE): every session starts cold, but a kernel is
-# compiled once per session rather than once per process.
-_SESSION_CACHE = tempfile.mkdtemp(prefix="espijax-test-cache-")
+# subprocesses (ESPIJAX_CACHE) and the second test process (second_core.py): every
+# session starts cold, but a kernel is compiled once per session rather than once per process.
+_SESSION_CACHE = (
+    os.environ["ESPIJAX_CACHE"] if second_core.is_worker() else tempfile.mkdtemp(prefix="espijax-test-cache-")
+)
 os.environ["ESPIJAX_CACHE"] = _SESSION_CACHE
 jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
@@ -77,10 +82,14 @@ RUN_LAST = ("test_aot.py",)
 
 
 def pytest_collection_modifyitems(session, config, items):
+    second_core.keep_only_handed_tests(config, items)
     items.sort(key=lambda item: item.nodeid.split("::")[0].endswith(RUN_LAST))  # stable: else as collected
 
 
 def pytest_collection_finish(session):
+    if second_core.is_worker():
+        return
+    second_core.start(session)
     for name, (marker, args) in SHELL_RUN_SPECS.items():
         if not any(marker in item.nodeid for item in session.items):
             continue
@@ -102,14 +111,33 @@ def shell_run(name: str):
     return code, run["out"].read(), run["err"].read(), run["folder"]
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """A test of the second process is replayed from its reports, not run again here."""
+    return True if second_core.replay(item) else None
+
+
+def pytest_runtest_logreport(report):
+    second_core.write_report(_CONFIG["config"], report)
+
+
+_CONFIG: dict = {}
+
+
+def pytest_configure(config):
+    _CONFIG["config"] = config
+
+
 def pytest_sessionfinish(session, exitstatus):
+    second_core.stop()
     for run in _SHELL_RUNS.values():
         run["proc"].kill()  # a run no test waited for (a failed or deselected one) ends with the session
         run["proc"].wait()
         run["out"].close()
         run["err"].close()
         shutil.rmtree(run["folder"], ignore_errors=True)
-    shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
+    if not second_core.is_worker():  # the first process owns the session's cache
+        shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
 
 
 #: the damped plant of the identification tests
