@@ -614,27 +614,35 @@ def test_a_plant_set_must_share_the_plant_s_signals():
         )
 
 
-def _loop_gain(problem, values, omega):
-    """L(jω) at the actuator, 30 digits, from the plant's ``C (sI - A)^-1 b_u + d_u`` (mpmath's LU) and the
-    blocks' own transfer functions: ``L = Σ_b Σ_i K_bi(jω) G_{y_bi, u}(jω)`` (S = 1/(1 + L))."""
+def _loop_gain(problem, values):
+    """``ω -> L(jω)`` at the actuator, 30 digits, from the plant's ``C (sI - A)^-1 b_u + d_u`` (mpmath's LU) and
+    the blocks' own transfer functions: ``L = Σ_b Σ_i K_bi(jω) G_{y_bi, u}(jω)`` (S = 1/(1 + L)). The matrices
+    and the blocks' coefficients are converted once; each ω is one LU solve."""
     with mp.workdps(30):
-        s = mp.mpc(0, omega)
         plant = problem.plant
         iu = plant.inputs.index(problem.structure.actuator)
         A, C = _mp_matrix(plant.A), _mp_matrix(plant.C)
-        x = mp.lu_solve(s * mp.eye(plant.order) - A, _mp_matrix(plant.B[:, [iu]]))
+        b = _mp_matrix(plant.B[:, [iu]])
         theta = {k: Fraction(v) for k, v in problem.theta(values).items()}
         big = lambda c: mp.mpf(Fraction(c).numerator) / Fraction(c).denominator  # noqa: E731
-        L = mp.mpf(0)
+        terms = []  # (numerator, denominator, measured output index)
         for f in problem.controller:
             nums, den = f.block.row(theta, exact=True)
-            d = mp.polyval([big(c) for c in den], s)
             for num, (meas, _) in zip(nums, f.reads, strict=True):
                 if meas is not None:
-                    k = plant.outputs.index(meas)
-                    g = sum(C[k, j] * x[j] for j in range(plant.order)) + plant.D[k, iu]
-                    L += mp.polyval([big(c) for c in num], s) / d * g
-        return complex(L)
+                    terms.append(([big(c) for c in num], [big(c) for c in den], plant.outputs.index(meas)))
+
+    def at(omega):
+        with mp.workdps(30):
+            s = mp.mpc(0, omega)
+            x = mp.lu_solve(s * mp.eye(plant.order) - A, b)
+            L = mp.mpf(0)
+            for num, den, k in terms:
+                g = sum(C[k, j] * x[j] for j in range(plant.order)) + plant.D[k, iu]
+                L += mp.polyval(num, s) / mp.polyval(den, s) * g
+            return complex(L)
+
+    return at
 
 
 def _bisect(f, a, b, steps=50):
@@ -661,18 +669,19 @@ def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     )
     cert = ej.certify_design(problem, values)
     grid = np.logspace(-2, 4.5, 300)
-    L = np.array([_loop_gain(problem, values, w) for w in grid])
+    loop_gain = _loop_gain(problem, values)
+    L = np.array([loop_gain(w) for w in grid])
     gms, pms = [], []
     for k in range(grid.size - 1):
         if np.sign(L[k].imag) != np.sign(L[k + 1].imag):
-            w = _bisect(lambda x: _loop_gain(problem, values, x).imag, grid[k], grid[k + 1])
-            lw = _loop_gain(problem, values, w)
+            w = _bisect(lambda x: loop_gain(x).imag, grid[k], grid[k + 1])
+            lw = loop_gain(w)
             if lw.real < 0:
                 gms.append(-20 * math.log10(abs(lw)))
         if np.sign(abs(L[k]) - 1) != np.sign(abs(L[k + 1]) - 1):
-            w = _bisect(lambda x: abs(_loop_gain(problem, values, x)) - 1, grid[k], grid[k + 1])
+            w = _bisect(lambda x: abs(loop_gain(x)) - 1, grid[k], grid[k + 1])
             # the angle from -1 to L on the unit circle: |arg(L / -1)|
-            pms.append(abs(math.degrees(np.angle(-_loop_gain(problem, values, w)))))
+            pms.append(abs(math.degrees(np.angle(-loop_gain(w)))))
     # the crossovers are roots found by an eigenvalue solver, the margin values then exact evaluations:
     # 1e-6 of a margin is far below what a root's float64 error moves it
     want_gm = min(gms) if gms else math.inf
@@ -680,7 +689,7 @@ def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     assert pms and cert["goals"]["PM"]["value"] == pytest.approx(min(pms), rel=1e-6), name
     assert cert["goals"]["GM"]["met"] == (want_gm >= 6.0) and cert["goals"]["PM"]["met"] == (min(pms) >= 30.0)
     # and the classical bounds by M_S (a different route): PM ≥ 2 arcsin(1/(2 M_S)), GM ≥ M_S/(M_S - 1)
-    ms = max(abs(_loop_gain(problem, values, w) + 1) ** -1 for w in grid)
+    ms = max(abs(L + 1) ** -1)  # the same 300 samples
     assert cert["goals"]["PM"]["value"] >= math.degrees(2 * math.asin(1 / (2 * ms))) - 1e-9
     assert ms <= 1 or cert["goals"]["GM"]["value"] >= 20 * math.log10(ms / (ms - 1)) - 1e-9
     proof = {g.name: g for g in ej.prove_design(problem.description(), values).goals}
