@@ -3,16 +3,18 @@
 A `DesignProblem` holds a plant (`LTI`: `flexible_joint`, `rigid_joint`, `mass_chain`,
 `state_space`, `transfer_function`, or a python-control/scipy object through `as_lti`), a
 controller of tunable blocks (`Gain`, `PID`, `LeadLag`, `TransferFunctionBlock`,
-`RationalBlock`, each read through a `Feedback`), its `Param`s and goals (`PeakGain`, `Band`,
-`SensitivityPeak`, `ComplementaryPeak`, `DecayRate`, `PoleDamping`). `interconnect` forms every
-channel over the full characteristic polynomial; `certify_design` gives a point's exact
-figures; `tune` minimises the soft goals under the hard ones from many starts and certifies the
-result; `espijax.prove_design` proves it in exact rational arithmetic.
+`RationalBlock`, ESπ's laws `EspiBlock` and `EspiSisoBlock`, each read through a `Feedback`),
+its `Param`s and goals (`PeakGain`, `Band`, `SensitivityPeak`, `ComplementaryPeak`, `DecayRate`,
+`PoleDamping`). `interconnect` forms every channel over the full characteristic polynomial;
+`certify_design` gives a point's exact figures; `tune` minimises the soft goals under the hard ones
+from many starts and certifies the result; `espijax.prove_design` proves it in exact rational
+arithmetic.
 """
 
 from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
 from ._certify import DesignCertificate, certify_design, certify_design_batch
 from ._espi import EspiBlock
+from ._espi_siso import EspiSisoBlock
 from ._file import TUNE_KEYS, problem_from_dict, read_problem, tune_options
 from ._goals import (
     Band,
@@ -58,6 +60,7 @@ __all__ = [
     "DesignProblem",
     "DesignResult",
     "EspiBlock",
+    "EspiSisoBlock",
     "Feedback",
     "GainMargin",
     "Gain",

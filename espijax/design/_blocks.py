@@ -1,6 +1,6 @@
 """Tunable controller blocks and the parameters they read.
 
-A block is a proper SISO transfer function whose coefficients are rational in named
+A block is a transfer function (proper, unless its ``excess`` says otherwise) whose coefficients are rational in named
 parameters. Each block realises itself as ``(A, B, C, D)`` nested lists written with the
 four arithmetic operators only, so one description serves both arithmetics: JAX floats
 (traced, vmapped, differentiated) for the optimiser and the certificate, and
@@ -153,6 +153,10 @@ class Block:
         deg den.
     inputs : int
         The signals it reads (default 1).
+    excess : int
+        How far the numerators' degree may exceed ``order`` (default 0: proper). An improper block
+        (ideal derivatives, `EspiSisoBlock`) has no state space: the loop and its proof form it as
+        polynomials, on plants whose measured outputs it reads have relative degree ≥ ``excess``.
 
     Raises
     ------
@@ -162,6 +166,7 @@ class Block:
     params: tuple[str, ...]
     order: int
     inputs: int = 1
+    excess: int = 0
 
     def coefficients(self, p: Mapping):
         raise NotImplementedError

@@ -214,7 +214,8 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
     """The certificate of one point from its raw exact figures (`_raw_figures`)."""
     chi = np.asarray(raw["chi"])
     # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
-    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
+    top = chi[..., problem.structure.order]  # deg χ's bound (below the arrays' end with an improper block)
+    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(top != 0))
     outside = [p.name for p in problem.params if not p.within(theta[p.name])]
     goals, objective, hard_ok = {}, 0.0, not outside
     for g in problem.goals:

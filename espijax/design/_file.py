@@ -35,7 +35,10 @@ float64 for the optimiser and in exact rationals for the proof. An ``espi`` bloc
 implemented law (`EspiBlock`: ``variant``, ``velocity_corner``, ``derivative_corner``,
 ``observer_gain`` or ``accelerometer = true``, ``model = [M, B, K]``), reading
 ``measure = ["q", "theta", "tau_ext_measured"]`` (``"ddq"`` for the accelerometer; two names with
-an observer), its parameters ``Kq, Km, Dq, Deta, m``. A band's ``grid`` is a list of
+an observer), its parameters ``Kq, Km, Dq, Deta, m``; with ``law = "siso"`` it is the thesis's
+3-DoF law (3.19) (`EspiSisoBlock`: ``variant``, ``set = "thesis" | "free"``, ``model``, ``Kv``),
+reading q_d = r, ``measure = ["q", "tau_ext_measured"]`` (the default), its parameters the
+thesis set's (``X``, ``m`` = m/M; ``Km``, ``m``) or the free set's. A band's ``grid`` is a list of
 frequencies [rad/s], ``"thesis"`` (0.1:0.1:10 ∪ 11:1:1000 rad/s), or ``{from, to, points}``
 (log-spaced). Every error names the file and the key.
 """
@@ -54,6 +57,7 @@ from .._limits import MAX_PLANTS, check_range
 from ..response import THESIS_GRID
 from ._blocks import PID, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock
 from ._espi import EspiBlock
+from ._espi_siso import siso_feedback
 from ._goals import (
     Band,
     ComplementaryPeak,
@@ -181,7 +185,8 @@ def _plant(doc: dict, where: str):
 
 
 _BLOCK_KEYS = ("block", "measure", "reference", "names", "order", "prefix", "params", "num", "den")
-_ESPI_KEYS = ("variant", "velocity_corner", "derivative_corner", "observer_gain", "accelerometer", "model")
+_ESPI_KEYS = ("variant", "velocity_corner", "derivative_corner", "observer_gain", "accelerometer", "model", "law",
+              "set", "Kv")  # fmt: skip
 
 
 def _block(doc: dict, where: str):
@@ -207,6 +212,8 @@ def _block(doc: dict, where: str):
         if not den:
             raise ConfigError(f"{where}.den: expected a list of expressions")
         block = RationalBlock(params, len(den) - 1, lambda p: ([f(p) for f in num], [f(p) for f in den]))
+    elif kind == "espi" and t.get("law", "implemented") != "implemented":
+        return siso_feedback(t, where)  # law = "siso": the 3-DoF law (3.19)
     elif kind == "espi":
         block = _espi(t, where)
     else:
@@ -230,6 +237,9 @@ def _block(doc: dict, where: str):
 
 
 def _espi(t: dict, where: str) -> EspiBlock:
+    for k in ("set", "Kv"):
+        if k in t:
+            raise ConfigError(f'{where}.{k}: only the 3-DoF law (law = "siso") takes {k}')
     variant = config_number(f"{where}.variant", t.get("variant"), kind=int, positive=False)
     corners = {k: config_number(f"{where}.{k}", t[k]) for k in ("velocity_corner", "derivative_corner", "observer_gain")
                if k in t}  # fmt: skip

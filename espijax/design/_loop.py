@@ -19,6 +19,14 @@ and ``k_r`` the same sum over the blocks that read r. Then, over
 
 and ``u_plant`` is u but for ``u_plant/d_u = d_K d_P/χ``. χ is ``det(sI - A_cl)`` of the stacked
 state space times ``1 + Σ D_K D_ju`` (the well-posedness factor; `DesignProblem` refuses 0).
+
+Improper blocks (numerators up to ``excess`` degrees above their denominators: ideal derivatives,
+`EspiSisoBlock`) enter the same formulas: χ keeps its degree bound ``order`` where every output such a
+block reads has relative degree ≥ its excess from the actuator (`DesignProblem` refuses the rest), and
+the channels' numerators reach ``order + excess``. Where a channel's exact degree is lower (K_τ's
+feedforward cancels K_y's top term through the plant in u/τ_ext), the float sum would leave rounding
+noise above it and make the channel look improper; `DesignProblem` finds each channel's exact degree
+once (the exact loop at random points) and its float numerator is zero above it.
 """
 
 from __future__ import annotations
@@ -54,7 +62,13 @@ class LoopStructure(NamedTuple):
     measured : tuple of str
         The measured outputs.
     order : int
-        The loop's order bound.
+        The loop's order bound (deg χ).
+    excess : int
+        The largest block excess (improper blocks; default 0): the channels' numerators may reach
+        degree ``order + excess``, so every array has length ``order + excess + 1``.
+    degrees : tuple or None
+        With an improper block: each channel's exact degree (signals × inputs, the largest over the
+        plants; -1 for a zero channel), above which the float numerators are exact zeros (default None).
 
     Raises
     ------
@@ -66,6 +80,13 @@ class LoopStructure(NamedTuple):
     actuator: str
     measured: tuple[str, ...]
     order: int
+    excess: int = 0
+    degrees: tuple | None = None
+
+    @property
+    def length(self) -> int:
+        """The padded length of χ and every channel numerator: ``order + excess + 1``."""
+        return self.order + self.excess + 1
 
 
 def loop_structure(
@@ -110,7 +131,8 @@ def loop_structure(
     if clash or len(set(inputs)) != len(inputs) or len(set(signals)) != len(signals):
         raise InputError(f"loop: signal names must be unique; {', '.join(sorted(clash)) or 'a name'} is used twice")
     order = (plant.order if plant_order is None else plant_order) + sum(f.block.order for f in controller)
-    return LoopStructure(inputs, signals, actuator, tuple(measured), order)
+    excess = max((f.block.excess for f in controller), default=0)
+    return LoopStructure(inputs, signals, actuator, tuple(measured), order, excess)
 
 
 class PlantPolynomials(NamedTuple):
@@ -297,7 +319,7 @@ def interconnect(plant: PlantPolynomials, controller: tuple[Feedback, ...], para
     ------
     Nothing: traceable, not checked.
     """
-    L = structure.order + 1
+    L = structure.length
     pad = lambda x: poly.pad(jnp.asarray(x), L)  # noqa: E731
     mul = lambda a, b: poly.mul(a, b, L)  # noqa: E731
     d_P, N_w, N_u, M_w, M_u, minors = (pad(x) for x in plant)
@@ -316,7 +338,10 @@ def interconnect(plant: PlantPolynomials, controller: tuple[Feedback, ...], para
     y_n = -jax.vmap(lambda nu: jax.vmap(mul, in_axes=(None, 0))(nu, k))(N_u)
     y_d = jax.vmap(mul, in_axes=(0, None))(N_u, d_K)
     y_rows = jnp.concatenate([dist, y_r[:, None], y_n.reshape(-1, nm, L), y_d[:, None]], axis=1)
-    return DesignLoop(jnp.concatenate([y_rows, u_row[None], up_row[None]], axis=0), chi)
+    nums = jnp.concatenate([y_rows, u_row[None], up_row[None]], axis=0)
+    if structure.degrees is not None:  # an improper block: the exact zeros above each channel's degree
+        nums = jnp.where(np.arange(L) <= np.asarray(structure.degrees)[..., None], nums, 0.0)
+    return DesignLoop(nums, chi)
 
 
 def mul_grid(a: Array, B: Array) -> Array:

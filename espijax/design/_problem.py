@@ -32,6 +32,7 @@ from ._goals import (
     SensitivityPeak,
     peak_goal,
 )
+from ._improper import check_well_posed, exact_degrees
 from ._loop import (
     DesignLoop,
     PlantPolynomials,
@@ -122,6 +123,9 @@ class DesignProblem:
         length = max(p.order for p in every) + 1
         data = [plant_data(p, structure, length) for p in every]
         object.__setattr__(self, "plant_polynomials", PlantPolynomials(*(np.stack(x) for x in zip(*data, strict=True))))
+        if structure.excess:  # an improper block: refused where ill-posed; the channels' exact degrees
+            check_well_posed(self)
+            object.__setattr__(self, "structure", structure._replace(degrees=exact_degrees(self)))
 
     @property
     def free(self) -> tuple[Param, ...]:
@@ -168,7 +172,7 @@ class DesignProblem:
             "measured": list(s.measured),
             "inputs": list(s.inputs),
             "signals": list(s.signals),
-            "controller": [{"realise": f.block.realise, "reads": [list(r) for r in f.reads]} for f in self.controller],
+            "controller": [_block_description(f) for f in self.controller],
             "goals": [_goal_description(g) for g in self.goals],
             "bounds": {p.name: list(p.bounds) for p in self.params if p.bounds is not None},
         }
@@ -187,6 +191,15 @@ class DesignProblem:
                 raise InputError(f"design: parameter {p.name} must be {'positive and ' if p.log else ''}finite")
             z.append(np.log(v) if p.log else v)
         return np.asarray(z, dtype=np.float64)
+
+
+def _block_description(f: Feedback) -> dict:
+    """A block as the proof reads it: its exact state space (``realise``) or, for an improper block, its
+    exact row (``row``: the polynomial path), what it reads, and a ``note`` of what the proof proves where
+    the block's exact law is not that of the parameters (the thesis rules' square roots)."""
+    b = f.block
+    return {"realise": b.realise, "row": lambda p: b.row(p, exact=True), "improper": b.excess > 0,
+            "note": getattr(b, "proof_note", None), "reads": [list(r) for r in f.reads]}  # fmt: skip
 
 
 def _goal_description(g) -> dict:

@@ -13,6 +13,9 @@ from the Faddeev–LeVerrier recursion over Q (exact: it divides by integers onl
 - a band: ``lower_k ≤ 20 log10 |r(ω_k)| ≤ upper_k`` at every grid point exactly, and on the
   interval by Sturm counts (`_below_on`, as the thesis band);
 - a decay rate σ: the Routh array of ``χ(s - σ)``;
+- an improper block (ideal derivatives: the thesis's 3-DoF law (3.19)) has no state space: the loop is
+  then formed as polynomials over Q instead (`polynomial_loop`: the plant's exact d_P and N, each
+  block's exact row), χ and every channel by the interconnection formulas;
 - pole damping and the gain and phase margins: not proven (the sector test needs complex arithmetic,
   the margins values at algebraic frequencies); listed with that reason.
 """
@@ -26,6 +29,7 @@ from fractions import Fraction
 from .._errors import InputError
 from ._bounds import BandThreshold, _below_on, _ratio_values, _within, prove_hinf, prove_stability
 from ._poly import Poly, abs2_on_axis, add, mul, trim
+from ._polynomial_loop import polynomial_loop
 from ._sturm import right_half_plane_roots
 
 __all__ = ["DesignProof", "GoalProof", "exact_design_loop", "plant_polynomials", "prove_design"]
@@ -214,7 +218,11 @@ def exact_design_loop(desc: dict, values: dict) -> ExactDesignLoop:
         A value that is not a finite number, an ill-posed loop (1 + D_K S D_yu = 0).
     """
     params = {k: _exact(v, f"parameter {k}") for k, v in values.items()}
-    N, chi = _faddeev_leverrier(*_assemble(desc, params))
+    if any(b.get("improper") for b in desc["controller"]):  # no state space: the polynomial path
+        plant = desc["plant"]
+        N, chi = polynomial_loop(desc, params, *plant_polynomials(*(plant[k] for k in "ABCD")))
+    else:
+        N, chi = _faddeev_leverrier(*_assemble(desc, params))
     return ExactDesignLoop(N, chi, tuple(desc["inputs"]), tuple(desc["signals"]))
 
 
@@ -375,7 +383,7 @@ def prove_design(desc: dict, values: dict) -> DesignProof:
     """
     plants = [desc["plant"], *desc.get("plants", [])]
     proofs = [_prove_plant(dict(desc, plant=p), values) for p in plants]
-    bounds = _bounds(desc.get("bounds", {}), values)
+    bounds = _bounds(desc.get("bounds", {}), values) + _notes(desc, values)
     if len(proofs) == 1:
         return DesignProof(proofs[0].stable, proofs[0].goals + bounds)
     goals = []
@@ -388,6 +396,14 @@ def prove_design(desc: dict, values: dict) -> DesignProof:
         enclosure = (max(e[0] for e in encs), max(e[1] for e in encs)) if all(encs) else None
         goals.append(GoalProof(first.name, met, detail if first.provable else first.detail, enclosure, first.provable))
     return DesignProof(all(p.stable for p in proofs), tuple(goals) + bounds)
+
+
+def _notes(desc: dict, values: dict) -> tuple[GoalProof, ...]:
+    """What the proof proved where a block's exact law is not that of the parameters (the thesis rules'
+    square roots): one ``controller_values`` entry, met, its detail each such block's note."""
+    params = {k: _exact(v, f"parameter {k}") for k, v in values.items()}
+    notes = [n for b in desc["controller"] if b.get("note") is not None for n in [b["note"](params)] if n]
+    return (GoalProof("controller_values", True, "; ".join(notes)),) if notes else ()
 
 
 def _bounds(bounds: dict, values: dict) -> tuple[GoalProof, ...]:
