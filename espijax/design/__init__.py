@@ -11,6 +11,7 @@ from many starts and certifies the result; `espijax.prove_design` proves it in e
 arithmetic.
 """
 
+from ._active import polish_active_set
 from ._blocks import PID, Block, Feedback, Gain, LeadLag, Param, RationalBlock, TransferFunctionBlock, canonical
 from ._certify import DesignCertificate, certify_design, certify_design_batch
 from ._espi import EspiBlock
@@ -92,6 +93,7 @@ __all__ = [
     "loop_structure",
     "mass_chain",
     "plant_data",
+    "polish_active_set",
     "polish_and_check",
     "polish_design",
     "problem_from_dict",

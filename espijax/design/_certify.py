@@ -234,7 +234,7 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
         hard_ok &= fig["met"] is not False
     if not stable:
         objective = np.inf
-    return DesignCertificate(
+    cert = DesignCertificate(
         stable=stable,
         objective=float(objective),
         goals=goals,
@@ -242,3 +242,13 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
         values=theta,
         outside_bounds=outside,
     )
+    # each band's signed excess at every (plant, grid point), upper then lower side [dB]: what the
+    # active-set polish linearises (an attribute, not a figure: never written to a result)
+    cert.band_excesses = np.concatenate([_band_excesses(g, raw[g.name]) for g in problem.goals
+                                         if isinstance(g, Band)] or [np.zeros(0)])  # fmt: skip
+    return cert
+
+
+def _band_excesses(goal: Band, raw: dict) -> np.ndarray:
+    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))  # (P, n)
+    return np.concatenate([(r - goal.upper).reshape(-1), (goal.lower - r).reshape(-1)])

@@ -23,7 +23,7 @@ One table per part, keys named as the control engineering they describe::
     [[plant_set]]                 # optional, robust tuning: each table changes keys of [plant]
     K = 350.0
 
-    [tune]                        # optional: starts, seed, steps, learning_rate
+    [tune]                        # optional: starts, seed, steps, learning_rate, active_set
     starts = 16
 
 A block's parameters are named after its arguments (``kp``, ``ki``, ``kd``, ``tf`` for a PID;
@@ -74,7 +74,7 @@ from ._problem import DesignProblem
 
 __all__ = ["TUNE_KEYS", "problem_from_dict", "read_problem", "tune_options"]
 
-TUNE_KEYS = ("starts", "seed", "steps", "learning_rate")
+TUNE_KEYS = ("starts", "seed", "steps", "learning_rate", "active_set")
 _PLANTS = {
     "flexible_joint": ("M", "B", "K", "dK", "dtheta", "dq"),
     "rigid_joint": ("J", "d"),
@@ -433,7 +433,7 @@ def tune_options(doc: dict, where: str = "problem") -> dict:
     Returns
     -------
     dict
-        ``starts``, ``steps``, ``seed``, ``learning_rate`` where given.
+        ``starts``, ``steps``, ``seed``, ``learning_rate``, ``active_set`` where given.
 
     Raises
     ------
@@ -444,6 +444,10 @@ def tune_options(doc: dict, where: str = "problem") -> dict:
     out = {k: config_number(f"{where}.tune.{k}", t[k], kind=int, positive=k != "seed") for k in TUNE_KEYS[:3] if k in t}
     if "learning_rate" in t:
         out["learning_rate"] = config_number(f"{where}.tune.learning_rate", t["learning_rate"])
+    if "active_set" in t:
+        if not isinstance(t["active_set"], bool):
+            raise ConfigError(f"{where}.tune.active_set: expected true or false")
+        out["active_set"] = t["active_set"]
     return out
 
 

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from .._random import fold_in, normal, prng_key
+from ._active import _scales, polish_active_set
 from ._certify import DesignCertificate, certify_design, certify_design_batch
 from ._goals import Band, peak_goal
 from ._problem import DesignProblem
@@ -31,10 +32,6 @@ __all__ = ["DesignLocalCheck", "local_check_design", "polish_and_check", "polish
 
 #: relative improvement the local check ignores (the certificate's peak search agrees to ~1e-12)
 LOCAL_TOL = 1e-9
-
-
-def _scales(problem: DesignProblem) -> np.ndarray:
-    return np.array([1.0 if p.log else p.box[1] - p.box[0] for p in problem.free], dtype=np.float64)
 
 
 def _directions(n: int, count: int, key) -> np.ndarray:
@@ -240,7 +237,7 @@ def local_check_design(
 
 
 def polish_and_check(
-    problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, seed: int = 0
+    problem: DesignProblem, z: np.ndarray, cert: DesignCertificate, seed: int = 0, active_set: bool = False
 ) -> tuple[np.ndarray, DesignCertificate, int, DesignLocalCheck]:
     """Polish a certified point, certify the result with the one-point program, check it locally.
 
@@ -258,6 +255,9 @@ def polish_and_check(
         Its certificate.
     seed : int
         Seed of the polish's directions; the local check's is ``seed + 1`` (default 0).
+    active_set : bool
+        Follow the poll by the active-set polish (`polish_active_set`; its iterations count as polls)
+        (default False).
 
     Returns
     -------
@@ -268,7 +268,10 @@ def polish_and_check(
     ------
     Nothing.
     """
-    zp, _, polls = polish_design(problem, z, cert, seed=seed)
+    zp, cp, polls = polish_design(problem, z, cert, seed=seed)
+    if active_set:
+        zp, _, more = polish_active_set(problem, zp, cp)
+        polls += more
     single = certify_design(problem, zp)
     if not single["certified"]:
         zp, single, polls = np.asarray(z, dtype=np.float64), cert, 0

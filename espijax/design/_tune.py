@@ -218,6 +218,7 @@ def tune(
     learning_rate: float = 0.05,
     grid: Sequence[float] | None = None,
     polish: bool = True,
+    active_set: bool = False,
 ) -> DesignResult:
     """Minimise the problem's soft goals subject to its hard goals (module docstring).
 
@@ -243,6 +244,9 @@ def tune(
         The frequency grid [rad/s] of the surrogate's soft maxima (None: `DESIGN_GRID`).
     polish : bool
         Polish the best certified end point on the exact certificate and check it locally (default True).
+    active_set : bool
+        After the poll, the active-set polish along the bands' active grid constraints
+        (`polish_active_set`: where the optimum sits on neighbouring grid points, as Table 4.1's) (default False).
 
     Returns
     -------
@@ -277,5 +281,5 @@ def tune(
     c = certs[best]
     if not ok or not polish:
         return DesignResult(bool(ok), c["values"], c, starts, len(ok), c["objective"])
-    _, cp, polls, check = polish_and_check(problem, z[best], c, seed=seed)
+    _, cp, polls, check = polish_and_check(problem, z[best], c, seed=seed, active_set=active_set)
     return DesignResult(True, cp["values"], cp, starts, len(ok), c["objective"], polls, check)
