@@ -10,6 +10,7 @@ References, independent of espijax's code:
 from __future__ import annotations
 
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -188,12 +189,14 @@ def espi2():
 @pytest.mark.slow
 def test_the_certificate_is_the_thesis_pipelines_at_random_points(espi2):
     """ESπ2 at random points of the thesis set: `certify_design`'s objective and band excess are
-    `espijax.certify`'s (the thesis pipeline) to 1e-10 (measured: 1e-15 relative on J at the optimum)."""
+    `espijax.certify`'s (the thesis pipeline) to 1e-10 (measured: 1e-15 relative on J at the optimum).
+    Unmasked, u/τ_ext's cancelled top coefficient is rounding noise at about a third of such points (its
+    peak then ∞): the channels' exact degrees are what makes these agree."""
     problem, _ = espi2
     thesis = ej.select(ej.make_problems([2]), 0)
     rng = np.random.default_rng(3)
     compared = 0
-    for _ in range(5):
+    for _ in range(30):
         values = {p.name: float(np.exp(rng.uniform(*np.log(p.box)))) for p in problem.params}
         design = ej.certify_design(problem, values)
         want = ej.certify(thesis, np.log([values["X"], values["m"]]), False)
@@ -206,21 +209,30 @@ def test_the_certificate_is_the_thesis_pipelines_at_random_points(espi2):
         np.testing.assert_allclose(
             design["goals"]["impedance_band"]["grid_excess_db"], float(want.margin_db), atol=1e-9
         )
-    assert compared >= 3
+    assert compared >= 20
+
+
+def readme_espi2_optimum():
+    """`espijax optimize --variant all`'s ESπ2 optimum as the README's first output block prints it (kept
+    exact by the README tests): X, m/M and the proof's enclosure of J (12 digits)."""
+    block = (ROOT / "README.md").read_text().split("```\nproblem: plant M=1", 1)[1].split("```", 1)[0]
+    head = re.search(r"ESπ2: certified optimum  X = (\S+)  m/M = (\S+)", block)
+    enclosure = re.search(r"ESπ2 optimum: stable, ‖·‖∞ ∈ \[(\S+), (\S+)\]", block)
+    return float(head[1]), float(head[2]), (float(enclosure[1]), float(enclosure[2]))
 
 
 @pytest.mark.slow
 def test_table_4_1_espi2_as_a_design_problem_reaches_the_thesis_optimum(espi2):
-    """`tune` of thesis_table41_espi2.toml (the [tune] table: 16 starts, the active-set polish) reaches
-    `espijax.optimize --variant 2`'s certified optimum: J to 1e-8 relative, X and m/M to 1e-6, and the
-    proof proves it."""
+    """`tune` of thesis_table41_espi2.toml (the [tune] table: 16 starts, the active-set polish) reaches the
+    thesis pipeline's certified optimum (`espijax optimize --variant 2`, as the README prints it): J within
+    1e-8 relative of its proven enclosure, X and m/M to 1e-6 (measured: 1.5e-10 and 3e-9), and the proof
+    proves it. The poll alone stalls at J = 3.79196 (4.5e-4 above)."""
     problem, tables = espi2
+    X, m, (lo_t, hi_t) = readme_espi2_optimum()
     result = ej.tune(problem, **ej.tune_options(tables))
-    (thesis,) = ej.optimize([2])
-    best = thesis.best
     assert result.certified and result.local_check.verified
-    np.testing.assert_allclose(result.objective, best.hinf, rtol=1e-8)
-    np.testing.assert_allclose([result.values["X"], result.values["m"]], [best.named["X"], best.named["m"]], rtol=1e-6)
+    assert lo_t * (1 - 1e-8) <= result.objective <= hi_t * (1 + 1e-8)
+    np.testing.assert_allclose([result.values["X"], result.values["m"]], [X, m], rtol=1e-6)
     proof = ej.prove_design(problem.description(), result.values)
     assert proof.proven
     lo, hi = next(g.enclosure for g in proof.goals if g.name == "noise_disturbance")
