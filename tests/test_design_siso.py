@@ -113,7 +113,7 @@ def test_the_exact_design_loop_is_the_thesis_siso_loop(v):
     rng = np.random.default_rng(v)
     block = problem.controller[0].block
     plant, ref, weight = (Fraction(M), Fraction(B), Fraction(K)), (Fraction(KV), Fraction(7, 10)), (150, 100)
-    for _ in range(2):
+    for _ in range(1):  # one random point per variant: 0.3-0.5 s each
         values = {p.name: float(np.exp(rng.uniform(*np.log(p.box)))) for p in problem.params}
         loop = ej.exact_design_loop(problem.description(), values)
         c = ej.exact_controller(v, block.free_values(values))
@@ -237,3 +237,10 @@ def test_table_4_1_espi2_as_a_design_problem_reaches_the_thesis_optimum(espi2):
     assert proof.proven
     lo, hi = next(g.enclosure for g in proof.goals if g.name == "noise_disturbance")
     assert lo * (1 - 1e-12) <= result.objective <= hi * (1 + 1e-12)
+
+
+def test_the_tune_table_turns_the_active_set_polish_on():
+    _, tables = ej.read_problem(str(PROBLEMS / "thesis_table41_espi2.toml"))
+    assert ej.tune_options(tables) == {"starts": 16, "seed": 0, "steps": 300, "active_set": True}
+    with pytest.raises(ej.InputError, match=r"tune\.active_set: expected true or false"):
+        ej.tune_options(dict(tables, tune={"active_set": "yes"}))
