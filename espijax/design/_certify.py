@@ -214,7 +214,8 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
     """The certificate of one point from its raw exact figures (`_raw_figures`)."""
     chi = np.asarray(raw["chi"])
     # a leading coefficient of 0 is an ill-posed loop (1 + D_K D_yu = 0): never certified
-    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(chi[..., -1] != 0))
+    top = chi[..., problem.structure.order]  # deg χ's bound (below the arrays' end with an improper block)
+    stable = bool(np.all(raw["hurwitz"])) and bool(np.all(np.isfinite(chi))) and bool(np.all(top != 0))
     outside = [p.name for p in problem.params if not p.within(theta[p.name])]
     goals, objective, hard_ok = {}, 0.0, not outside
     for g in problem.goals:
@@ -233,7 +234,7 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
         hard_ok &= fig["met"] is not False
     if not stable:
         objective = np.inf
-    return DesignCertificate(
+    cert = DesignCertificate(
         stable=stable,
         objective=float(objective),
         goals=goals,
@@ -241,3 +242,13 @@ def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertif
         values=theta,
         outside_bounds=outside,
     )
+    # each band's signed excess at every (plant, grid point), upper then lower side [dB]: what the
+    # active-set polish linearises (an attribute, not a figure: never written to a result)
+    cert.band_excesses = np.concatenate([_band_excesses(g, raw[g.name]) for g in problem.goals
+                                         if isinstance(g, Band)] or [np.zeros(0)])  # fmt: skip
+    return cert
+
+
+def _band_excesses(goal: Band, raw: dict) -> np.ndarray:
+    r = 20 * np.log10(np.abs(np.asarray(raw["grid"])))  # (P, n)
+    return np.concatenate([(r - goal.upper).reshape(-1), (goal.lower - r).reshape(-1)])
