@@ -33,6 +33,7 @@ SECOND_CORE_FILES = (
     "test_design.py",
     "test_design_cli.py",
     "test_design_polish.py",
+    "test_design_siso.py",
     "test_design_sweep.py",
     "test_fuzz.py",
     "test_interop.py",
@@ -44,7 +45,7 @@ SECOND_CORE_FILES = (
     "test_sampled.py",
 )
 #: fewer collected tests than this: one process (a second one's start-up would cost more than it saves)
-MIN_ITEMS = 200
+MIN_ITEMS = 50
 #: the environment variable that makes a process the second one: the path of its reports file
 WORKER_ENV = "ESPIJAX_TEST_WORKER"
 #: the longest this process waits for the second one's next report after it has run its own tests [s]
