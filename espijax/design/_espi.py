@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -158,6 +159,7 @@ class EspiBlock(Block):
             raise InputError("EspiBlock: the law is improper with these sensors: give the filter corners")
         if den[0] == 0:
             raise InputError(f"EspiBlock: the law's denominator has degree below {self.order}: use another sensor set")
-        float_nums, float_den = self.coefficients({k: jnp.float64(v) for k, v in unit.items()})
+        # one compiled program: op by op, the first block of a process took ~5 s of tiny compiles
+        float_nums, float_den = jax.jit(self.coefficients)({k: jnp.float64(v) for k, v in unit.items()})
         if not np.allclose(np.asarray(float_den, dtype=float), [float(x) for x in den], rtol=1e-12):
             raise ArithmeticError("EspiBlock: the float and exact laws disagree")
