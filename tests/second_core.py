@@ -79,7 +79,7 @@ def start(session) -> None:
     files = sorted({item.nodeid.split("::")[0] for item in mine})
     config = session.config
     args = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-m", config.option.markexpr or ""]
-    env = os.environ | {WORKER_ENV: reports, "ESPIJAX_TEST_NODEIDS": ids}
+    env = os.environ | {WORKER_ENV: reports, "ESPIJAX_TEST_NODEIDS": ids, "ESPIJAX_TEST_PARENT": str(os.getpid())}
     log = open(os.path.join(folder, "output.txt"), "w")  # noqa: SIM115
     proc = subprocess.Popen([*args, *files], cwd=str(config.rootpath), env=env, stdout=log, stderr=subprocess.STDOUT)
     # run this process's own tests first, the replayed ones after them (stable: else as collected)
@@ -105,6 +105,8 @@ def write_report(config, report) -> None:
     """In the second process: append ``report`` (serialised by pytest's hook) to the reports file."""
     if not is_worker():
         return
+    if os.getppid() != int(os.environ.get("ESPIJAX_TEST_PARENT", os.getppid())):
+        os._exit(3)  # the first process was killed without its cleanup: nobody reads these reports
     data = config.hook.pytest_report_to_serializable(config=config, report=report)
     with open(os.environ[WORKER_ENV], "a", encoding="utf-8") as fh:
         fh.write(json.dumps(data) + "\n")
