@@ -150,6 +150,15 @@ def test_bad_siso_blocks_are_refused(tmp_path):
         ej.read_problem(str(path))  # K_y's s³ on θ (relative degree 2): χ would rise above its degree
     with pytest.raises(ej.InputError, match="improper"):
         ej.EspiSisoBlock(2).realise({"X": 2.0, "m": 0.3})
+    # a plant that is not the law's model exactly: M = 1.1 (its state space's K/M is rounded; float64 gave a
+    # finite ‖·‖∞ = 4.10 where the proof's was ∞), and a model M = 1 on a plant M = 1.25 (a true mismatch)
+    for plant_m, model_m in (("1.1", "1.1"), ("1.25", "1.0")):
+        text = base.replace("M = 1.0\n", f"M = {plant_m}\n").replace("model = [1.0,", f"model = [{model_m},")
+        path.write_text(text)
+        with pytest.raises(
+            ej.InputError, match=r"goal 'noise_disturbance' reads u/tau_ext, improper in exact arithmetic"
+        ):
+            ej.read_problem(str(path))
     with pytest.raises(ej.InputError, match="variant must be 0..4"):
         ej.EspiSisoBlock(5)
 

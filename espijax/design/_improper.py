@@ -21,11 +21,50 @@ import numpy as np
 from .._errors import InputError
 from ..proof import exact_design_loop
 from ..proof._poly import trim
+from ._goals import peak_goal
 
 __all__: list[str] = []
 
 #: the random points at which the exact degrees are taken
 DEGREE_POINTS = 3
+
+
+def check_goal_channels_proper(problem) -> None:
+    """`InputError` where a peak goal reads a weighted channel that is improper in exact arithmetic (the
+    channel's exact degree, `exact_degrees`, plus its weight's relative degree, above χ's degree bound):
+    its gain is infinite at every parameter point, and float64 cannot even see that where the improper part
+    is rounding (a plant whose state-space entries K/M, ... are not exact in binary, against the block's
+    model), so the goal can be neither certified nor optimised. (The thesis's N = u/n_q is improper by
+    three and its weight w_N = 150/(s + 100)³ makes it proper: allowed.)
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        The problem, its structure's exact degrees set.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    InputError
+        The goal, the channel and both degrees named.
+    """
+    s = problem.structure
+    for g in problem.goals:
+        pk = peak_goal(g)
+        for (inp, sig), w in zip(pk.channels, pk.weights, strict=True) if pk else ():
+            d = s.degrees[s.signals.index(sig)][s.inputs.index(inp)]
+            d += 0 if w is None else len(w.num) - len(w.den)
+            if d > s.order:
+                raise InputError(
+                    f"design: goal {g.name!r} reads {sig}/{inp}, improper in exact arithmetic (degree {d} with its"
+                    f" weight, over the closed loop's {s.order}): its gain is infinite everywhere. An improper"
+                    " block's ideal derivatives cancel only on a plant equal to its model, exactly: give plant"
+                    " values whose state-space entries (K/M, 1/B, ...) are exact in binary (M = 1, 0.5, 2, ...),"
+                    " or use the implemented law"
+                )
 
 
 def check_well_posed(problem) -> None:

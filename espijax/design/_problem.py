@@ -32,7 +32,7 @@ from ._goals import (
     SensitivityPeak,
     peak_goal,
 )
-from ._improper import check_well_posed, exact_degrees
+from ._improper import check_goal_channels_proper, check_well_posed, exact_degrees
 from ._loop import (
     DesignLoop,
     PlantPolynomials,
@@ -126,6 +126,7 @@ class DesignProblem:
         if structure.excess:  # an improper block: refused where ill-posed; the channels' exact degrees
             check_well_posed(self)
             object.__setattr__(self, "structure", structure._replace(degrees=exact_degrees(self)))
+            check_goal_channels_proper(self)
 
     @property
     def free(self) -> tuple[Param, ...]:
