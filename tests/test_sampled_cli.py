@@ -71,3 +71,15 @@ def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(caps
     assert code == 1
     refuted = [ln for ln in stdout.splitlines() if ln.startswith("REFUTED")]
     assert refuted == [ln for ln in refuted if "(sampled): stable" in ln] and len(refuted) == 1, stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("export", "--variant", "2", "--discretisation", "euler"),
+        ("testbed", "--signal", "plant", "--discretisation", "zoh"),
+    ],
+)
+def test_a_discretisation_where_it_cannot_be_is_refused_naming_the_flag(capsys, args):
+    code, out, err = _cli(capsys, *args)
+    assert code == 2 and out == "" and "--discretisation" in err and err.count("\n") == 1, err

@@ -26,6 +26,13 @@ def add_parser(sub) -> None:
     opt.add_param_options(ex)
     ex.add_argument("--rate", type=float, default=RATE, help=f"controller rate [Hz] (default {RATE:g})")
     ex.add_argument(
+        "--discretisation",
+        choices=("tustin", "zoh"),
+        default="tustin",
+        help="the controller's discretisation: tustin (bilinear, no pre-warping; the default) or zoh (its "
+        "zero-order-hold, step-invariant equivalent, as --noise-model sampled --discretisation zoh tunes it)",
+    )
+    ex.add_argument(
         "--format",
         choices=("json", "c"),
         default="json",
@@ -69,7 +76,8 @@ def run(args) -> int:
     out = opt.out_folder(args, "export")  # made by the first write, after the work
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)
-    exported = export_controller(variant, c, plant, sensors, rate, limit, None if ramp is None else ramp / rate)
+    step = None if ramp is None else ramp / rate
+    exported = export_controller(variant, c, plant, sensors, rate, limit, step, args.discretisation)
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
     payload = versioned("export", echo, variant=variant, params=merged_params(named, physical), **exported.to_json())

@@ -381,8 +381,9 @@ def add_noise_options(p: argparse.ArgumentParser, sampled: bool = False) -> None
         )
         p.add_argument(
             "--discretisation",
-            choices=("tustin",),
-            help="sampled: the controller's discretisation (default tustin, as export writes it)",
+            choices=("tustin", "zoh"),
+            help="sampled: the controller's discretisation, tustin (the default) or zoh (its zero-order-hold "
+            "equivalent); export and testbed take the same --discretisation",
         )
     where = "" if sampled else "miso, sampled: "
     ideal = "" if sampled else "; ideal: an ideal derivative, miso only"

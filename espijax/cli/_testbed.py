@@ -78,6 +78,11 @@ def add_parser(sub) -> None:
         help="computational delay [whole samples]: u_k is applied d samples late (default 0)",
     )
     tb.add_argument(
+        "--discretisation",
+        choices=("tustin", "zoh"),
+        help="the controller's discretisation: tustin (the default) or zoh (its zero-order-hold equivalent)",
+    )
+    tb.add_argument(
         "--encoder-counts",
         type=int,
         help="encoder resolution of q and θ [counts per link-side revolution]: the sensors round to the "
@@ -128,6 +133,7 @@ def run(args) -> int:
         "torque_resolution_nm": extra["quantisation"].torque_resolution,
     }
     summary["sensors"] = sensors._asdict()
+    summary["discretisation"] = extra["discretisation"]
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     payload = versioned("testbed", echo, **summary, out=str(out))
     siso = transfer_functions(variant, c, plant)["N" if args.signal == "noise" else "D"]  # the figure's phase branch
@@ -150,14 +156,20 @@ def _loop_options(args) -> dict:
     res = args.torque_resolution
     res = None if res is None else opt.ranged("torque_resolution", "--torque-resolution", res)
     counts = None if counts is None else int(counts)
-    return {"torque_limit": limit, "delay": delay, "quantisation": Quantisation(counts, counts, res)}
+    quantisation = Quantisation(counts, counts, res)
+    return {
+        "torque_limit": limit,
+        "delay": delay,
+        "quantisation": quantisation,
+        "discretisation": args.discretisation or "tustin",
+    }
 
 
 def _plant_test(args) -> int:
     """``--signal plant``: the open-loop plant test, written as a time-series CSV for `espijax identify`."""
     if args.variant is not None or args.param:
         raise InputError("--signal plant runs the plant without the controller: drop --variant and --param")
-    for flag in ("torque_limit", "delay", "encoder_counts", "torque_resolution"):
+    for flag in ("torque_limit", "delay", "encoder_counts", "torque_resolution", "discretisation"):
         if getattr(args, flag) is not None:
             raise InputError(f"--{flag.replace('_', '-')} is a setting of the closed loop: not for --signal plant")
     if args.source is not None and not is_plant_file(args.source):

@@ -4,7 +4,8 @@ What runs on the joint: at rate 1/T the controller reads ``(q_n, θ_n, τ_meas)`
 sampling instants and its output is held over a sample (zero-order hold), ``delay``
 whole samples after the reading (computational delay, ``z^{-D}``); τ_ext is held as well
 (as the testbed holds it). The controller is the MISO law (`_miso`) discretised by
-Tustin's rule ``s = (2/T)(z - 1)/(z + 1)``; the joint (2.12), (2.13) by its exact
+Tustin's rule ``s = (2/T)(z - 1)/(z + 1)`` or by its zero-order-hold (step-invariant)
+equivalent; the joint (2.12), (2.13) by its exact
 zero-order-hold equivalent ``Φ = e^{AT}``, ``Γ = ∫_0^T e^{At} dt B``.
 
 Exact map to the imaginary axis. With ``w = (2/T)(z - 1)/(z + 1)`` the unit circle
@@ -13,7 +14,8 @@ frequency; Nyquist ω = π/T ↦ ν = ∞), and |z| < 1 is Re w < 0. Every trans
 of the loop, rational in z, is rational in w:
 
 - the Tustin controller is the continuous law evaluated at w, ``u = (r_q q_n + r_θ θ_n
-  + c τ)/d`` with the polynomials of `_miso_law` unchanged;
+  + c τ)/d`` with the polynomials of `_miso_law` unchanged; its zero-order-hold equivalent
+  (``discretisation="zoh"``) is `_hold.zoh_law`'s (a matrix exponential of the law's realisation);
 - the delay is ``z^{-D} = ((1 - wT/2)/(1 + wT/2))^D`` (modulus 1 on the axis);
 - the hold-equivalent joint in the delta form ``δ = (z - 1)/T``: ``Φ = I + TΨ``,
   ``Γ = T Γ̂`` with ``Ψ = A φ1(AT)``, ``Γ̂ = φ1(AT) B``, ``φ1(X) = Σ X^k/(k+1)!`` (one
@@ -48,12 +50,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg
 import numpy as np
 
 from .._aot import strong_jit
 from .._errors import InputError
 from . import _poly as poly
+from ._hold import delta_to_w, hold_plant, law_poles, zoh_law
 from ._miso import MISO_LENGTH, MisoLoop, SensorArrays, Sensors, _miso_law, sensor_arrays
 from ._siso import reference_polys
 from ._types import Controller, Plant, Rational, Reference
@@ -65,12 +67,13 @@ MAX_DELAY = 8
 #: padded length of the sampled loop's polynomials (the MISO length plus the delay's degree)
 SAMPLED_LENGTH = MISO_LENGTH + MAX_DELAY
 #: the controller's discretisations
-DISCRETISATIONS = ("tustin",)
+DISCRETISATIONS = ("tustin", "zoh")
 
 
 class Sampling(NamedTuple):
     """How the controller runs: ``rate`` [Hz], ``delay`` whole samples of computational
-    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin").
+    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin" or "zoh",
+    its zero-order-hold equivalent: `espijax.model._hold.zoh_law`).
 
     Parameters
     ----------
@@ -79,7 +82,8 @@ class Sampling(NamedTuple):
     delay : int
         Whole samples of computational delay, 0..`MAX_DELAY` (default 0).
     discretisation : str
-        The controller's discretisation, "tustin" (default).
+        The controller's discretisation: "tustin" (default, s = (2/T)(z-1)/(z+1)) or "zoh" (the
+        step-invariant equivalent, its inputs held over a sample).
 
     Raises
     ------
@@ -92,7 +96,8 @@ class Sampling(NamedTuple):
 
 
 class SamplingArrays(NamedTuple):
-    """`Sampling` as arrays (period T [s], delay as a float count), so Problems vmap.
+    """`Sampling` as arrays (period T [s], delay as a float count, the discretisation as a flag), so
+    Problems vmap.
 
     Parameters
     ----------
@@ -100,6 +105,8 @@ class SamplingArrays(NamedTuple):
         T = 1/rate [s].
     delay : array
         The delay in samples, as a float.
+    zoh : array
+        1.0: the controller's zero-order-hold equivalent; 0.0 (default): Tustin.
 
     Raises
     ------
@@ -108,6 +115,7 @@ class SamplingArrays(NamedTuple):
 
     period: Array
     delay: Array
+    zoh: Array = np.float64(0.0)
 
 
 def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
@@ -129,7 +137,11 @@ def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
     """
     if isinstance(sampling, SamplingArrays):
         return sampling
-    return SamplingArrays(np.float64(1.0 / float(sampling.rate)), np.float64(int(sampling.delay)))
+    return SamplingArrays(
+        np.float64(1.0 / float(sampling.rate)),
+        np.float64(int(sampling.delay)),
+        np.float64(sampling.discretisation == "zoh"),
+    )
 
 
 def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> None:
@@ -173,82 +185,6 @@ def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> 
         )
     if 0 in [int(v) for v in variants] and sensors.derivative_corner is None:
         raise InputError("the sampled model of ESπ0 needs the jerk filter: give derivative_corner")
-
-
-def plant_state_space(plant: Plant) -> tuple[Array, Array]:
-    """Continuous ``(A, B)`` of the joint with its dampers, state (q, q̇, θ, θ̇), inputs (u, τ_ext)."""
-    M, B, K, dK, dth, dq = (jnp.asarray(x, dtype=jnp.float64) for x in plant)
-    z, one = jnp.zeros_like(K), jnp.ones_like(K)
-    A = jnp.stack(
-        [
-            jnp.stack([z, one, z, z]),
-            jnp.stack([-K / M, -(dK + dq) / M, K / M, dK / M]),
-            jnp.stack([z, z, z, one]),
-            jnp.stack([K / B, dK / B, -K / B, -(dK + dth) / B]),
-        ]
-    )
-    Bm = jnp.stack([jnp.stack([z, z]), jnp.stack([z, one / M]), jnp.stack([z, z]), jnp.stack([one / B, z])])
-    return A, Bm
-
-
-def hold_delta(plant: Plant, period) -> tuple[Array, Array]:
-    """The hold equivalent in the delta form: ``(Ψ, Γ̂)`` with ``Φ = I + TΨ``, ``Γ = TΓ̂`` (module docstring)."""
-    A, Bm = plant_state_space(plant)
-    T = jnp.asarray(period, dtype=jnp.float64)
-    n = A.shape[0]
-    block = jnp.zeros((2 * n, 2 * n)).at[:n, :n].set(A * T).at[:n, n:].set(jnp.eye(n))
-    phi1 = jax.scipy.linalg.expm(block)[:n, n:]  # φ1(AT)
-    return A @ phi1, phi1 @ Bm
-
-
-def faddeev(A: Array) -> tuple[Array, Array]:
-    """``det(δI - A)`` (ascending, monic, (n+1,)) and ``adj(δI - A)`` as (n, n, n) coefficients (ascending in δ)."""
-    n = A.shape[0]
-    Mk = jnp.eye(n)
-    c = [jnp.ones(())]  # descending: c_n = 1
-    mats = []
-    for k in range(1, n + 1):
-        if k > 1:
-            Mk = A @ Mk + c[-1] * jnp.eye(n)
-        mats.append(Mk)  # coefficient of δ^(n-k)
-        c.append(-jnp.trace(A @ Mk) / k)
-    return jnp.stack(c[::-1]), jnp.stack(mats[::-1], axis=-1)
-
-
-def hold_plant(plant: Plant, period) -> tuple[Array, Array, Array]:
-    """``(a, N, Δ)`` of the hold-equivalent joint in δ: a (5,) monic, N (2, 2, 5) with rows (q, θ) and
-    columns (u, τ_ext), Δ (3,) = (N_qu N_θτ - N_qτ N_θu)/a (module docstring)."""
-    psi, gam = hold_delta(plant, period)
-    a, adj = faddeev(psi)
-    rows = jnp.stack([adj[0], adj[2]])  # C selects q and θ
-    N = poly.pad(jnp.einsum("ijk,jl->ilk", rows, gam), 5)  # (2, 2, 5): the δ^3 coefficient at most
-    minor = poly.mul(N[0, 0], N[1, 1]) - poly.mul(N[0, 1], N[1, 0])  # (9,), degree <= 6
-    return a, N, _divide_monic(minor, a, 3)
-
-
-def _divide_monic(num: Array, den: Array, quotient_length: int) -> Array:
-    """Quotient of ``num`` by the monic ``den`` (synthetic division; the remainder is dropped)."""
-    n = den.shape[-1] - 1
-    r = num
-    q = []
-    for k in range(quotient_length - 1, -1, -1):
-        qk = r[k + n]
-        q.append(qk)
-        r = r - qk * jnp.zeros_like(r).at[k : k + n + 1].set(den)
-    return jnp.stack(q[::-1])
-
-
-def delta_to_w(p: Array, period, m: int) -> Array:
-    """``(1 - wT/2)^m p(w/(1 - wT/2))`` for p of degree ≤ m in δ: ascending (..., m+1) in w."""
-    T = jnp.asarray(period, dtype=jnp.float64)
-    lag = poly.stack(1.0, -T / 2)
-    out = 0.0
-    for k in range(m + 1):
-        term = poly.stack(*([0.0] * k), 1.0)
-        for _ in range(m - k):
-            term = poly.mul(term, lag)
-        out = out + p[..., k, None] * poly.pad(term, m + 1)
-    return out
 
 
 def delay_polys(sampling: SamplingArrays) -> tuple[Array, Array]:
@@ -296,7 +232,8 @@ def sampled_loop(
 @strong_jit  # eager callers compile once; inside jit it is inlined (variant, sensors, sampling may be traced)
 def _sampled_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays, sampling: SamplingArrays) -> MisoLoop:
     T = sampling.period
-    r_q, r_th, c_tau, d = _miso_law(variant, c, plant, sensors)
+    law = _miso_law(variant, c, plant, sensors)
+    r_q, r_th, c_tau, d = _discrete_law(law, sampling, law_poles(variant, _controller(c), sensors))
     a, N, delta = hold_plant(plant, T)
     a, N, delta = delta_to_w(a, T, 4), delta_to_w(N, T, 4), delta_to_w(poly.pad(delta, 5), T, 4)
     p, pb = delay_polys(sampling)
@@ -310,6 +247,32 @@ def _sampled_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays, s
         u_ntheta=poly.mul(a, pr_th, length=Ln),
         u_tau=poly.add(poly.mul(pr_q, N[0, 1]), poly.mul(pr_th, N[1, 1]), poly.mul(a, pc), length=Ln),
         q_tau=poly.add(poly.mul(N[0, 1], pd), poly.mul(pr_th, delta), poly.mul(N[0, 0], pc), length=Ln),
+    )
+
+
+def _controller(c: Controller) -> Controller:
+    return Controller(*(jnp.asarray(x, dtype=jnp.float64) for x in c))
+
+
+def _discrete_law(law, sampling: SamplingArrays, poles):
+    """The law in w: Tustin's is the continuous ``(r_q, r_θ, c, d)`` at w; with ``sampling.zoh`` its
+    zero-order-hold equivalent (`zoh_law`, fed a harmless law otherwise, so that neither its values nor
+    its gradients reach a Tustin loop)."""
+    r_q, r_th, c_tau, d = law
+    on = sampling.zoh > 0
+    L = r_q.shape[-1]
+    nums = jnp.stack([r_q, r_th, poly.fit(c_tau, L)])
+    dummy = poly.pad(poly.stack(1.0, 1.0), d.shape[-1])
+    roots, present = poles
+    safe = jnp.where(on, roots, jnp.where(jnp.arange(roots.shape[0]) == 0, -1.0 / sampling.period, 0.0))
+    present = jnp.where(on, present, jnp.arange(roots.shape[0]) == 0)
+    nz, dz = zoh_law(jnp.where(on, nums, 0.0), jnp.where(on, d, dummy), safe, present, sampling.period)
+    nz, dz = poly.fit(nz, L), poly.fit(dz, d.shape[-1])
+    return (
+        jnp.where(on, nz[0], r_q),
+        jnp.where(on, nz[1], r_th),
+        jnp.where(on, poly.fit(nz[2], c_tau.shape[-1]), c_tau),
+        jnp.where(on, dz, d),
     )
 
 

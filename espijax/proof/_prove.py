@@ -95,7 +95,7 @@ SAMPLING_KEYS = ("rate", "delay", "discretisation")
 
 
 def _sampling(sampling: dict, sensors: dict | None) -> dict:
-    """The sampled loop's rate (π·rate above the grid's 1000 rad/s), whole delay 0..8, Tustin law."""
+    """The sampled loop's rate (π·rate above the grid's 1000 rad/s), whole delay 0..8, Tustin or ZOH law."""
     unknown = set(sampling) - set(SAMPLING_KEYS)
     if unknown:
         raise InputError(f"proof: unknown sampling key(s) {', '.join(sorted(unknown))}")
@@ -105,11 +105,13 @@ def _sampling(sampling: dict, sensors: dict | None) -> dict:
     delay = sampling.get("delay")
     if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
         raise InputError(f"proof: sampling delay must be a whole number of samples 0..8, got {delay!r}")
-    if sampling.get("discretisation") != "tustin":
-        raise InputError(f"proof: sampling discretisation must be tustin, got {sampling.get('discretisation')!r}")
+    if sampling.get("discretisation") not in ("tustin", "zoh"):
+        raise InputError(
+            f"proof: sampling discretisation must be tustin or zoh, got {sampling.get('discretisation')!r}"
+        )
     if sensors is None or sensors.get("velocity_corner") is None:
         raise InputError("proof: the sampled loop needs sensors with a velocity_corner")
-    return {"rate": rate, "delay": delay, "discretisation": "tustin"}
+    return {"rate": rate, "delay": delay, "discretisation": sampling["discretisation"]}
 
 
 def _plant_row(row) -> tuple[Fraction, ...]:

@@ -1,4 +1,4 @@
-"""The sampled loop, exactly: the rationalised hold-equivalent joint, the Tustin law, the delay, in w.
+"""The sampled loop, exactly: the rationalised hold-equivalent joint, the Tustin or held law, the delay, in w.
 
 Nothing here shares code with the JAX model (`espijax.model._sampled`), whose design it
 re-derives: with ``w = (2/T)(z - 1)/(z + 1)`` the unit circle is the imaginary axis, the
@@ -13,6 +13,14 @@ The rationalised plant. ``φ1(AT) = Σ_k (AT)^k/(k+1)!`` is summed exactly over 
 `PHI1_ERROR` of the true φ1(AT) (the rounding plus the tail). Faddeev–LeVerrier gives the
 monic ``a(δ) = det(δI - Ψ)`` and the numerators exactly; each is mapped to w with
 ``p_w = Σ_k p_k w^k (1 - wT/2)^(4-k)``.
+
+The rationalised controller (``discretisation="zoh"``, `zoh_law`). The law's transfer function over
+Q(s) (Cramer's rule on its own rows) is realised in the observable canonical form in ``s̃ = sT`` and
+held exactly as the joint is: ``φ̃1`` of its companion matrix at period 1 (the same series and rounding,
+entries within `PHI1_ERROR` of the true φ1), Faddeev–LeVerrier in ``ζ = z - 1``, then w. The proof is
+for the loop with that rationalised controller (and joint); no float matrix exponential enters it. The
+model computes the same hold equivalent in floats (a chain realisation, expm), so a result's float
+controller and the proven one differ by the model's rounding (measured ≤ 3e-14 relative in σ̄²).
 
 The loop is the MISO system of `_loops` with the joint rows ``a q = N_qu u + N_qτ τ``,
 ``a θ = N_θu u + N_θτ τ`` and the law row ``p̄ u = p · law``; the determinant of that system
@@ -126,6 +134,71 @@ def hold_joint(plant, rate) -> tuple[Poly, list]:
     return delta_to_w(a, T), [[delta_to_w(x, T) for x in row] for row in N]
 
 
+def _controller_law(variant: int, c: dict, plant, sensors: dict) -> tuple[list[Poly], Poly]:
+    """The continuous law ``u = (n_q q_n + n_θ θ_n + n_τ τ_meas) / den`` over Q[s], by Cramer's rule on the
+    law's own rows (q_m, τ̂, u) of `_loops._miso_rows`."""
+    rows = [_cleared(r) for r in _miso_rows(variant, c, plant, sensors)[2:]]
+    unknowns = ("qm", "tauhat", "u")
+    M = [[row.get(x, ()) for x in unknowns] for row in rows]
+    den = determinant(M)
+    nums = []
+    for inp in ("q", "theta", "tau"):  # q_n's coefficient is q's (and θ_n's θ's) in the measured rows
+        nums.append(
+            determinant(
+                [[scale(-1, row.get(inp, ())) if x == "u" else row.get(x, ()) for x in unknowns] for row in rows]
+            )
+        )
+    return nums, den
+
+
+def zoh_law(variant: int, c: dict, plant, sensors: dict, rate) -> tuple[list[Poly], Poly]:
+    """The rationalised zero-order-hold equivalent of the law in w: ``(nums (q, θ, τ), den)``.
+
+    The law ``N/den`` (degree n) in ``s̃ = sT`` is realised in the observable canonical form over Q (the
+    monic ``den(s̃/T)`` and ``N(s̃/T)`` scaled alike), its hold at period 1 is ``Ψ = A φ̃1(A)``,
+    ``Γ̂ = φ̃1(A) B`` in ``ζ = z - 1`` with `phi1` (entries within `PHI1_ERROR` of φ1(A)), Faddeev–LeVerrier
+    gives ``den_ζ`` and ``N_ζ = C adj(ζI - Ψ) Γ̂ + D den_ζ`` exactly, and ``ζ = Tw/(1 - wT/2)`` maps them to
+    w. The proof is for this rationalised controller."""
+    T = 1 / Fraction(rate)
+    nums, den = _controller_law(variant, c, plant, sensors)
+    n = degree(den)
+    if any(degree(x) > n for x in nums):
+        raise ArithmeticError("the law is not proper: it has no hold equivalent")
+    lead = den[n]
+    mono = [den[k] * T ** (n - k) / lead for k in range(n + 1)]
+    scaled = [[(x[k] if k < len(x) else 0) * T ** (n - k) / lead for k in range(n + 1)] for x in nums]
+    feed = [x[n] for x in scaled]
+    A = [[Fraction(int(i == j + 1)) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        A[i][n - 1] = -mono[i]
+    Bm = [[x[k] - f * mono[k] for x, f in zip(scaled, feed, strict=True)] for k in range(n)]
+    p1 = phi1(A, Fraction(1))
+    psi, gam = _matmul(A, p1), _matmul(p1, Bm)
+    den_z, adj = faddeev(psi)
+    out = []
+    for j, f in enumerate(feed):
+        nz = add(*(mul(adj[n - 1][k], poly(gam[k][j])) for k in range(n)), scale(f, den_z))
+        out.append(delta_to_w(tuple(x * T**k for k, x in enumerate(nz)), T, n))
+    return out, delta_to_w(tuple(x * T**k for k, x in enumerate(den_z)), T, n)
+
+
+def _zoh_rows(variant: int, c: dict, plant, sensors: dict, rate, lag) -> list[_Form]:
+    """The controller's rows with its hold equivalent: ``q_m = 0``, ``τ̂ = 0`` (unused) and
+    ``p̄ den_w u = p (n_q q_n + n_θ θ_n + n_τ τ)``, measured (q_n = q + n_q, θ_n = θ + n_θ)."""
+    (n_q, n_th, n_tau), den = zoh_law(variant, c, plant, sensors, rate)
+    p, pb = lag
+    law = _Form(
+        u=RF.of(mul(pb, den)),
+        q=RF.of(scale(-1, mul(p, n_q))),
+        nq=RF.of(scale(-1, mul(p, n_q))),
+        theta=RF.of(scale(-1, mul(p, n_th))),
+        ntheta=RF.of(scale(-1, mul(p, n_th))),
+    )
+    if n_tau:
+        law["tau"] = RF.of(scale(-1, mul(p, n_tau)))
+    return [_Form(qm=RF.of(poly(1))), _Form(tauhat=RF.of(poly(1))), law]
+
+
 def exact_sampled_loop(variant: int, c: dict, plant, weight, sensors: dict, sampling: dict):
     """``(χ, formal degree, (f, g), (n, d))``: χ in w, σ̄² = f/g and ``|Z|²``-terms ``n/d = |χ|²/|q_tau num|²``
     in x = ν² (without the reference, which the band reads at ω_k)."""
@@ -138,6 +211,8 @@ def exact_sampled_loop(variant: int, c: dict, plant, weight, sensors: dict, samp
     )
     lag = (power(poly(1, -T / 2), D), power(poly(1, T / 2), D))
     forms = _miso_rows(variant, c, plant, sensors, joint=joint, lag=lag)
+    if sampling.get("discretisation") == "zoh":
+        forms = forms[:2] + _zoh_rows(variant, c, plant, sensors, sampling["rate"], lag)
     full, cramer = solve_rows(forms)
     chi, rest = divmod_poly(full, a)  # the joint rows a q = N (u, τ) bring one factor a too many: a χ
     if rest:

@@ -177,15 +177,15 @@ def _problem(echo, path: str, band_key: str) -> None:
 
 def _sampling(s, path: str) -> None:
     """A sampled model's rate [Hz] (finite, its Nyquist frequency above the band's 1000 rad/s),
-    delay (whole samples 0..8) and discretisation (tustin)."""
+    delay (whole samples 0..8) and discretisation (tustin or zoh)."""
     _obj(s, path, ("rate", "delay", "discretisation"))
     _num(_need(s, "rate", path), _join(path, "rate"))
     rate = float(s["rate"])
     if not math.pi * rate > 1000.0:
         _fail(_join(path, "rate"), f"{rate!r} Hz puts the band's grid past Nyquist (π·rate ≤ 1000 rad/s)"[:200])
     _int(_need(s, "delay", path), _join(path, "delay"), 0, 8)
-    if _need(s, "discretisation", path) != "tustin":
-        _fail(_join(path, "discretisation"), f"tustin is needed, got {s['discretisation']!r}"[:200])
+    if _need(s, "discretisation", path) not in ("tustin", "zoh"):
+        _fail(_join(path, "discretisation"), f"tustin or zoh is needed, got {s['discretisation']!r}"[:200])
 
 
 def _plants(plants, path: str) -> None:

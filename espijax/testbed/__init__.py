@@ -7,7 +7,7 @@ model of its quantisers; `_experiment` runs a noise or impact test and
 compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses.
 """
 
-from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
+from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh, zoh_controller
 from ._experiment import (
     BYTES_PER_SAMPLE,
     IMPACT_BACKGROUND_PSD,
@@ -100,4 +100,5 @@ __all__ = [
     "time_at_limit",
     "tustin",
     "zoh",
+    "zoh_controller",
 ]

@@ -1,4 +1,4 @@
-"""Discretisation: the joint by exact zero-order hold, the implemented controller by Tustin.
+"""Discretisation: the joint by exact zero-order hold, the implemented controller by Tustin (or its hold equivalent).
 
 Plant. The joint (2.12), (2.13) with state ``x_p = (q, q̇, θ, θ̇)`` and inputs
 ``(u, τ_ext)``: ``Φ = e^{A T}``, ``Γ = ∫_0^T e^{A t} dt B`` (one matrix exponential of
@@ -11,7 +11,8 @@ momentum observer ``τ̂ = K_O (M q̇_f - ξ)``, ``ξ̇ = K(θ_n - q_n) + τ̂``
 filter, the virtual coordinate q_m and the law (2.16)-(2.19) with q̈, q⃛ from
 (3.14), (3.15). This continuous LTI system (inputs ``(q_n, θ_n, τ_meas)``, output
 u) is discretised by Tustin's rule ``s = (2/T)(z - 1)/(z + 1)`` in the state-space
-form with feedthrough (scipy's ``cont2discrete(method="bilinear")``).
+form with feedthrough (scipy's ``cont2discrete(method="bilinear")``), or by its zero-order-hold
+equivalent (`zoh_controller`: the inputs held over a sample, scipy's ``method="zoh"``).
 """
 
 from __future__ import annotations
@@ -130,6 +131,57 @@ def tustin(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: float)
         C=np.linalg.solve(ima.T, C.T).T,
         D=D + 0.5 * C @ Bd,
     )
+
+
+def zoh_controller(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: float) -> Discrete:
+    """The zero-order-hold (step-invariant) equivalent with feedthrough: the inputs held over a sample,
+    ``(e^{AT}, ∫_0^T e^{At} dt B, C, D)``.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        A continuous state space.
+    T : float
+        The sample period [s].
+
+    Returns
+    -------
+    Discrete
+        Its hold equivalent (`zoh`).
+
+    Raises
+    ------
+    Nothing.
+    """
+    phi, gamma = zoh(A, B, T)
+    return Discrete(A=phi, B=gamma, C=np.asarray(C, dtype=float), D=np.asarray(D, dtype=float))
+
+
+#: the controller's discretisations, by name
+CONTROLLER_DISCRETISATIONS = {"tustin": tustin, "zoh": zoh_controller}
+
+
+def controller_discretisation(name: str):
+    """The discretisation ``(A, B, C, D, T) -> Discrete`` called ``name`` ("tustin" or "zoh").
+
+    Parameters
+    ----------
+    name : str
+        "tustin" or "zoh".
+
+    Returns
+    -------
+    callable
+        `tustin` or `zoh_controller`.
+
+    Raises
+    ------
+    InputError
+        Another name.
+    """
+    if name not in CONTROLLER_DISCRETISATIONS:
+        raise InputError(f"discretisation must be one of {', '.join(CONTROLLER_DISCRETISATIONS)}, got {name!r}")
+    return CONTROLLER_DISCRETISATIONS[name]
 
 
 def controller_matrices(variant: int, c: Controller, plant: Plant, sensors: Sensors, setpoint: bool = False):

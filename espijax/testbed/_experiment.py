@@ -228,6 +228,7 @@ def run_experiment(
     torque_limit: float = SATURATION,
     delay: int = 0,
     quantisation: Quantisation = Quantisation(),
+    discretisation: str = "tustin",
 ) -> Experiment:
     """Noise (Hann windows, 50 % overlap) or impact (exponential windows, one per impact) test.
 
@@ -274,6 +275,8 @@ def run_experiment(
         Computational delay [samples] (default 0).
     quantisation : Quantisation
         The sensors' resolutions (default: exact sensors).
+    discretisation : str
+        The controller's: "tustin" (default) or "zoh" (its hold equivalent, `make_testbed`).
 
     Returns
     -------
@@ -289,7 +292,7 @@ def run_experiment(
     """
     _check_run(signal, seconds, rate, psd, impact_peak, seed)
     _check_segments(signal, seconds, segment_seconds, impact_period)
-    tb = make_testbed(variant, c, plant, sensors, rate, torque_limit, delay, quantisation)
+    tb = make_testbed(variant, c, plant, sensors, rate, torque_limit, delay, quantisation, discretisation)
     if not is_stable(tb):
         raise InputError(f"the sampled loop is unstable at {rate:g} Hz: nothing to measure")
     if psd is None:

@@ -1,7 +1,7 @@
 """The tuned controller for a real-time system: the testbed's discrete controller, exported.
 
 The controller is the one the virtual testbed runs (`controller_matrices`, Tustin at the
-rate, no pre-warping), with the desired link position as a first input::
+rate, no pre-warping, or its zero-order-hold equivalent), with the desired link position as a first input::
 
     x_{k+1} = A x_k + B y_k,     u_k = C x_k + D y_k,     y = (q_d, q_n, θ_n, τ_meas)
 
@@ -36,8 +36,15 @@ import numpy as np
 
 from .._errors import InputError, NumericalError
 from ..model import Controller, Plant, Sensors, check_controller, check_number, check_problem, check_variant
-from ._discrete import controller_matrices, tustin
+from ._discrete import controller_discretisation, controller_matrices
 from ._sampled import closed_loop_matrices, make_testbed
+
+#: what each discretisation is, in the metadata
+DESCRIPTIONS = {
+    "tustin": "Tustin (bilinear) s = (2/T)(z-1)/(z+1), no pre-warping",
+    "zoh": "zero-order-hold (step-invariant) equivalent: A = e^{A_c T}, B = int_0^T e^{A_c t} dt B_c, C = C_c, "
+    "D = D_c (the inputs held over a sample)",
+}
 
 #: the input names of an exported controller, in order
 INPUTS = ("q_d", "q_n", "theta_n", "tau_meas")
@@ -63,6 +70,8 @@ class ExportedController:
         u clamped to ±this [N m] (None: not saturated).
     setpoint_step : float or None
         The largest change of the set point a sample [rad] (None: not limited).
+    discretisation : str
+        "tustin" (default) or "zoh" (the hold equivalent, `zoh_controller`).
 
     Raises
     ------
@@ -79,6 +88,7 @@ class ExportedController:
     sensors: Sensors
     torque_limit: float | None = None
     setpoint_step: float | None = None
+    discretisation: str = "tustin"
 
     @property
     def states(self) -> int:
@@ -90,7 +100,7 @@ class ExportedController:
         return {
             "rate_hz": self.rate_hz,
             "sample_period_s": 1.0 / self.rate_hz,
-            "discretisation": "Tustin (bilinear) s = (2/T)(z-1)/(z+1), no pre-warping",
+            "discretisation": DESCRIPTIONS[self.discretisation],
             "inputs": list(INPUTS),
             "output": "u: motor torque [N m], applied over the next sample period, "
             + ("not saturated" if self.torque_limit is None else f"clamped to ±{self.torque_limit:g} N m"),
@@ -123,6 +133,7 @@ def export_controller(
     rate: float,
     torque_limit: float | None = None,
     setpoint_step: float | None = None,
+    discretisation: str = "tustin",
 ) -> ExportedController:
     """The discrete controller of ESπ``variant`` at ``rate`` [Hz] (module docstring), saturated at
     ``torque_limit`` [N m] and its set point limited to ``setpoint_step`` [rad a sample] where given.
@@ -130,7 +141,8 @@ def export_controller(
     `InputError` for bad concrete input or a rate at which the sampled loop on ``plant``
     is unstable; `NumericalError` where the matrices overflow float64.
 
-    The controller is the one the virtual testbed runs, Tustin at the rate without pre-warping, with the
+    The controller is the one the virtual testbed runs, Tustin at the rate without pre-warping (or its
+    zero-order-hold equivalent), with the
     desired link position as a first input::
 
         x_{k+1} = A x_k + B y_k,   u_k = C x_k + D y_k,   y = (q_d, q_n, θ_n, τ_meas)
@@ -155,6 +167,10 @@ def export_controller(
         u clamped to ±this [N m] (default None: not saturated).
     setpoint_step : float or None
         The largest change of the set point a sample [rad] (default None: not limited).
+    discretisation : str
+        "tustin" (default: s = (2/T)(z-1)/(z+1), no pre-warping) or "zoh" (the law's zero-order-hold,
+        step-invariant equivalent: its inputs held over a sample, ``(e^{A_c T}, ∫_0^T e^{A_c t} dt B_c, C_c,
+        D_c)``); the C code runs the same difference equations either way.
 
     Returns
     -------
@@ -176,7 +192,8 @@ def export_controller(
     for name, value in (("torque_limit", torque_limit), ("setpoint_step", setpoint_step)):
         if value is not None and not (np.isfinite(check_number(name, value)) and value > 0):
             raise InputError(f"{name} must be a positive finite number, got {value!r}")
-    tb = make_testbed(variant, c, plant, sensors, rate)  # checks the rate and the sensors
+    discretise = controller_discretisation(discretisation)
+    tb = make_testbed(variant, c, plant, sensors, rate, discretisation=discretisation)  # checks rate, sensors
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))))
     if not radius < 1.0:
         raise InputError(
@@ -184,12 +201,12 @@ def export_controller(
             f"(spectral radius {radius:.6g} ≥ 1); raise the rate"
         )
     with np.errstate(all="ignore"):
-        ctrl = tustin(*controller_matrices(variant, c, plant, sensors, setpoint=True), 1.0 / rate)
+        ctrl = discretise(*controller_matrices(variant, c, plant, sensors, setpoint=True), 1.0 / rate)
     if not all(np.all(np.isfinite(m)) for m in ctrl):
         raise NumericalError(f"ESπ{variant}: the controller's matrices overflow float64 at {rate:g} Hz")
     matrices = (np.asarray(m, dtype=np.float64) for m in ctrl)
     limits = (None if v is None else float(v) for v in (torque_limit, setpoint_step))
-    return ExportedController(*matrices, float(rate), radius, variant, sensors, *limits)
+    return ExportedController(*matrices, float(rate), radius, variant, sensors, *limits, discretisation)
 
 
 def _literal(x: float) -> str:
@@ -264,7 +281,8 @@ def c_header(ex: ExportedController, name: str = "espi_controller") -> str:
         else f"\n * q_d passes a step limiter first: at most {_literal(ex.setpoint_step)} rad of change a sample."
     )
     limits = saturation + setpoint
-    return f"""/* {name}.h: ESπ{ex.variant} controller exported by espijax ({ex.rate_hz:g} Hz, Tustin, no pre-warping).
+    how = "Tustin, no pre-warping" if ex.discretisation == "tustin" else "zero-order-hold equivalent"
+    return f"""/* {name}.h: ESπ{ex.variant} controller exported by espijax ({ex.rate_hz:g} Hz, {how}).
  * x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k], y = (q_d, q, theta, tau) [rad, rad, rad, N m].{limits}
  * Closed-loop spectral radius on the export's plant: {ex.spectral_radius:.17g}. */
 #ifndef {guard}

@@ -27,7 +27,7 @@ import numpy as np
 from .._aot import kernel
 from .._errors import InputError, NumericalError
 from ..model import Controller, Plant, Sensors, check_controller, check_number, check_problem, check_variant
-from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh
+from ._discrete import Discrete, controller_discretisation, controller_matrices, plant_matrices, zoh
 
 Array = jax.Array
 
@@ -129,8 +129,9 @@ def make_testbed(
     saturation: float = SATURATION,
     delay: int = 0,
     quantisation: Quantisation = Quantisation(),
+    discretisation: str = "tustin",
 ) -> Testbed:
-    """Discretise plant (ZOH) and controller (Tustin) at ``rate`` [Hz]; concrete input checked (`InputError`).
+    """Discretise plant (ZOH) and controller (Tustin or ZOH) at ``rate`` [Hz]; concrete input checked (`InputError`).
 
     ``saturation`` [N m] (inf: none), ``delay`` [samples, 0..`MAX_DELAY`], ``quantisation`` of the sensors.
 
@@ -152,6 +153,9 @@ def make_testbed(
         Computational delay [samples], 0..`MAX_DELAY` (default 0).
     quantisation : Quantisation
         The sensors' resolutions (default: exact sensors).
+    discretisation : str
+        The controller's: "tustin" (default) or "zoh", its zero-order-hold (step-invariant) equivalent
+        ``(e^{A_c T}, ∫_0^T e^{A_c t} dt B_c, C_c, D_c)`` of the time-domain law (`zoh_controller`).
 
     Returns
     -------
@@ -163,7 +167,7 @@ def make_testbed(
     ------
     InputError
         Bad variant, controller, plant or sensors, a rate or saturation that is not positive, a delay out
-        of range.
+        of range, an unknown discretisation.
     NumericalError
         Matrices that overflow float64.
     """
@@ -171,11 +175,12 @@ def make_testbed(
     check_controller(variant, c)
     check_problem(plant)
     _check_options(rate, saturation, delay, quantisation)
+    discretise = controller_discretisation(discretisation)
     T = 1.0 / rate
     with np.errstate(all="ignore"):  # an overflow is reported below, as what it is
         phi, gamma = zoh(*plant_matrices(plant), T)
-        ctrl = tustin(*controller_matrices(variant, c, plant, sensors), T)
-        full = tustin(*controller_matrices(variant, c, plant, sensors, setpoint=True), T)
+        ctrl = discretise(*controller_matrices(variant, c, plant, sensors), T)
+        full = discretise(*controller_matrices(variant, c, plant, sensors, setpoint=True), T)
     if not all(np.all(np.isfinite(m)) for m in (phi, gamma, *ctrl, *full)):
         raise NumericalError(
             f"ESπ{variant}: the sampled loop's matrices overflow float64 at {rate:g} Hz; "
