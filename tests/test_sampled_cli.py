@@ -26,6 +26,8 @@ def _cli(capsys, *args):
         (("--noise-model", "sampled", "--rate", "inf"), "--rate"),
         (("--noise-model", "sampled", "--delay", "9"), "--delay"),
         (("--noise-model", "sampled", "--delay", "-1"), "--delay"),
+        (("--noise-model", "sampled", "--delay", "nan"), "--delay"),
+        (("--noise-model", "sampled", "--delay", "8.5"), "--delay"),
         (("--noise-model", "sampled", "--discretisation", "euler"), "--discretisation"),
     ],
 )

@@ -25,8 +25,18 @@ OMEGA = np.array([0.3, 3.0, 30.0, 300.0, 1000.0, 2500.0])  # rad/s, below the 1 
 
 @jax.jit
 def _jit_tfs(variant, c, plant, sensors, sampling):
-    lp = ej.sampled_loop(variant, c, plant, sensors, sampling)
-    return lp
+    return ej.sampled_loop(variant, c, plant, sensors, sampling)
+
+
+@jax.jit
+def _jit_loop(variant, c, plant, sensors, sampling):
+    return ej.build_loop(variant, c, plant, ej.Reference(), ej.Weight(), sensors, sampling)
+
+
+def _loop(c, plant, sensors, sampling, variant=2):
+    """`build_loop` as one compiled program shared by the tests."""
+    f64 = lambda t: type(t)(*(np.float64(x) for x in t))  # noqa: E731
+    return _jit_loop(np.int64(variant), f64(c), f64(plant), ej.sensor_arrays(sensors), ej.sampling_arrays(sampling))
 
 
 def _responses(rate, delay, discretisation="zoh", sensors=OBSERVER, plant=DAMPED, variant=2, c=ESPI2, omega=OMEGA):
@@ -59,16 +69,19 @@ def _mp_zoh(A, B, T):
 def mp_discrete_loop(rate, delay, sensors, plant, variant, c, omega, discretisation="zoh", dps=40):
     """The discrete loop at z = e^{jωT} from the hold-equivalent plant (mpmath expm at ``dps`` digits), the
     controller of the implementation's time-domain law (its hold equivalent by mpmath expm, or Tustin) and
-    the delay (whole samples z^{-D}; a fraction f of a sample by the plant's input matrices Γ0 + Γ1 z^{-1},
-    Γ0 = ∫_0^{T-fT} e^{As} ds B, Γ1 = e^{A(T-fT)} ∫_0^{fT} e^{As} ds B), composed as transfer functions."""
+    the delay D: with c = ⌈D⌉, τ = (1 - c + D)T, the command of c samples ago acts over the first τ of a
+    sample, the next over the rest: the torque column ``(zI - Φ)^{-1}(Γ1 + Γ0 z) z^{-c}``,
+    Γ0 = ∫_0^{T-τ} e^{As} ds B, Γ1 = e^{A(T-τ)} ∫_0^τ e^{As} ds B (each by its own expm), composed as
+    transfer functions; u is the command c samples late."""
     with mp.workdps(dps):
         T = mp.mpf(1) / mp.mpf(rate)
         A, B = (mp.matrix(x.tolist()) for x in ej.plant_matrices(plant))
-        whole = int(np.floor(delay))
-        frac = mp.mpf(delay) - whole
+        c_whole = int(np.ceil(delay))
+        tau = (1 - c_whole + mp.mpf(delay)) * T
         phi, gam = _mp_zoh(A, B, T)
-        e_a, g_a = _mp_zoh(A, B, T - frac * T)  # e^{A(T - τ)}, ∫_0^{T-τ}
-        _, g_b = _mp_zoh(A, B, frac * T)  # ∫_0^τ
+        e_late, g0 = _mp_zoh(A, B, T - tau)  # e^{A(T - τ)}, Γ0
+        _, g_tau = _mp_zoh(A, B, tau)
+        g1 = e_late * g_tau
         Ac, Bc, Cc, Dc = (mp.matrix(x.tolist()) for x in ej.controller_matrices(variant, c, plant, sensors))
         if discretisation == "zoh":
             Pc, Gc = _mp_zoh(Ac, Bc, T)
@@ -82,11 +95,11 @@ def mp_discrete_loop(rate, delay, sensors, plant, variant, c, omega, discretisat
             else:
                 K = Cc * mp.inverse(2 / T * (z - 1) / (z + 1) * mp.eye(n) - Ac) * Bc + Dc
             res = mp.inverse(z * mp.eye(4) - phi)
-            Pu = sel * res * (g_a[:, 0] + e_a * g_b[:, 0] / z)  # the torque's column, its fraction late
+            Pu = sel * res * (g1[:, 0] + g0[:, 0] * z)
             Pt = sel * res * gam[:, 1]
-            lag = z ** (-whole)
+            lag = z ** (-c_whole)
             loop = 1 - lag * (K[0] * Pu[0] + K[1] * Pu[1])
-            u_tau = lag * (K[0] * Pt[0] + K[1] * Pt[1] + K[2]) / loop  # u: the computed command
+            u_tau = lag * (K[0] * Pt[0] + K[1] * Pt[1] + K[2]) / loop
             out["u_nq"].append(lag * K[0] / loop)
             out["u_ntheta"].append(lag * K[1] / loop)
             out["D"].append(u_tau)
@@ -154,6 +167,7 @@ def test_zoh_continuous_limit_is_first_order_in_T(delay):
     assert np.all((ratios > 1.9) & (ratios < 2.1)), ratios
 
 
+@pytest.mark.slow
 def test_the_testbeds_zoh_controller_is_scipys():
     # scipy's cont2discrete(method="zoh") of the implementation's continuous law: the same matrices
     from scipy.signal import cont2discrete
@@ -221,8 +235,7 @@ def test_the_proofs_rationalised_zoh_law_is_the_models():
     sampling = {"rate": 3000.0, "delay": 1, "discretisation": "zoh"}
     chi, formal, (f, g), _ = exact_sampled_loop(2, c, tuple(DAMPED), (150.0, 100.0), sensors._asdict(), sampling)
     assert len(chi) - 1 == formal
-    f64 = lambda t: type(t)(*(np.float64(x) for x in t))  # noqa: E731
-    lp = ej.build_loop(2, f64(ESPI2), f64(DAMPED), ej.Reference(), ej.Weight(), sensors, Sampling(3000.0, 1, "zoh"))
+    lp = _loop(ESPI2, DAMPED, sensors, Sampling(3000.0, 1, "zoh"))
     model = np.roots(np.trim_zeros(np.asarray(lp.characteristic), "b")[::-1])
     for r in np.roots([float(x) for x in chi[::-1]]):
         assert np.min(np.abs(model - r)) < 1e-9 * abs(r)
@@ -231,3 +244,96 @@ def test_the_proofs_rationalised_zoh_law_is_the_models():
     sigma2 = np.sum(np.abs(num) ** 2, axis=0) / np.abs(np.polyval(np.asarray(lp.row.den)[::-1], 1j * nu)) ** 2
     exact = np.array([float(evaluate(f, x * x) / evaluate(g, x * x)) for x in nu])
     np.testing.assert_allclose(sigma2, exact, rtol=1e-12)
+
+
+def _fine_step_impulse(rate, delay, substeps, n, discretisation="tustin"):
+    """u_k of the delayed loop after a unit impulse on the measured q at k = 0, simulated in the time domain:
+    the joint stepped exactly over ``substeps`` per sample, the command u_i acting from (i + delay) T on
+    (``delay * substeps`` a whole number), the testbed's discrete controller."""
+    tb = ej.make_testbed(2, ESPI2, DAMPED, OBSERVER, rate, saturation=np.inf, discretisation=discretisation)
+    A, B = ej.plant_matrices(DAMPED)
+    phi_h, gam_h = (np.asarray(x) for x in ej.zoh(A, B, 1.0 / rate / substeps))
+    late = round(delay * substeps)
+    assert late == delay * substeps
+    ctrl = tb.controller
+    xp, w, u = np.zeros(4), np.zeros(ctrl.A.shape[0]), []
+    for k in range(n):
+        y = np.array([xp[0] + (k == 0), xp[2], 0.0])
+        u.append((ctrl.C @ w + ctrl.D @ y).item())
+        w = ctrl.A @ w + ctrl.B @ y
+        for j in range(substeps):  # the command acting at k T + j h: the newest u_i with i + delay <= k + j/M
+            i = k + (j - late) // substeps
+            xp = phi_h @ xp + gam_h[:, 0] * (u[i] if i >= 0 else 0.0)
+    return np.array(u)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("delay", "substeps"), [(1.5, 2), (0.25, 4)])
+def test_a_fractional_delay_is_the_fine_step_simulation(delay, substeps):
+    # the model's u/n_q (rational in w, the torque column by the modified z-transform) as an impulse
+    # response, by the inverse DFT of its frequency response on an odd grid (no Nyquist point), against the
+    # time-domain loop stepped exactly between the instants where the torque changes
+    rate, n = 3000.0, 4095
+    omega = 2 * np.pi * rate * np.arange(n // 2 + 1) / n
+    h = np.fft.irfft(_responses(rate, delay, "tustin", omega=omega)["u_nq"], n=n)
+    c = int(np.ceil(delay))
+    u = _fine_step_impulse(rate, delay, substeps, 600)
+    want = np.concatenate([np.zeros(c), u[: 600 - c]])  # the model's u: the command c samples late
+    scale = np.max(np.abs(want))  # the feedthrough's impulse
+    assert np.max(np.abs(h[:600] - want)) < 1e-9 * scale  # measured 1.8e-10: the DFT's wrapped tail
+    # and it is not the whole-sample loop either side: the fraction moves u by 1e-4 of the scale
+    for whole in (np.floor(delay), np.ceil(delay)):
+        other = np.fft.irfft(_responses(rate, whole, "tustin", omega=omega)["u_nq"], n=n)
+        assert np.max(np.abs(other[:600] - np.concatenate([np.zeros(c), u[: 600 - c]]))) > 1e-5 * scale
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("delay", "discretisation"), [(1.5, "tustin"), (0.25, "zoh")])
+def test_a_fractional_delay_equals_an_mpmath_discrete_loop(delay, discretisation):
+    # Γ0, Γ1 by their own 40-digit expms: measured ≤ 1.1e-12
+    want = mp_discrete_loop(1000.0, delay, OBSERVER, DAMPED, 2, ESPI2, OMEGA, discretisation)
+    got = _responses(1000.0, delay, discretisation)
+    for key in want:
+        assert _rel(got[key], want[key]) < 1e-11, (key, _rel(got[key], want[key]))
+
+
+@pytest.mark.slow
+def test_the_proofs_fractional_delay_is_the_models():
+    # the proof's torque column (three rationalised φ̃1: at T, T - τ and τ) against the model's: σ̄²(ν) to
+    # 1e-12 (measured ≤ 4e-14), the proof's χ of its formal degree with the model's roots
+    from espijax.proof._poly import evaluate
+    from espijax.proof._prove import exact_controller
+    from espijax.proof._sampled import exact_sampled_loop
+
+    c = exact_controller(2, {k: float(v) for k, v in ESPI2._asdict().items()})
+    sampling = {"rate": 3000.0, "delay": 1.5, "discretisation": "tustin"}
+    chi, formal, (f, g), _ = exact_sampled_loop(2, c, tuple(DAMPED), (150.0, 100.0), OBSERVER._asdict(), sampling)
+    assert len(chi) - 1 == formal
+    lp = _loop(ESPI2, DAMPED, OBSERVER, Sampling(3000.0, 1.5))
+    model = np.roots(np.trim_zeros(np.asarray(lp.characteristic), "b")[::-1])
+    for r in np.roots([float(x) for x in chi[::-1]]):
+        assert np.min(np.abs(model - r)) < 1e-6 * abs(r)  # the observer's double pole at -ω_v splits by √ε
+    nu = np.array([1.0, 50.0, 500.0, 5000.0])
+    num = np.array([np.polyval(np.asarray(x)[::-1], 1j * nu) for x in lp.row.num])
+    sigma2 = np.sum(np.abs(num) ** 2, axis=0) / np.abs(np.polyval(np.asarray(lp.row.den)[::-1], 1j * nu)) ** 2
+    exact = np.array([float(evaluate(f, x * x) / evaluate(g, x * x)) for x in nu])
+    np.testing.assert_allclose(sigma2, exact, rtol=1e-12)
+
+
+def test_a_fractional_delay_is_checked_and_echoed():
+    # check_sampling takes a number of samples in [0, 8]; the proof's reader and the schema alike
+    from espijax.proof import ExactProblem
+
+    sensors = ej.TESTBED_SENSORS
+    ej.check_sampling(Sampling(3000.0, 1.5), sensors)
+    for bad in (8.5, -0.5, float("nan"), True):
+        with pytest.raises(ej.InputError, match="delay"):
+            ej.check_sampling(Sampling(3000.0, bad), sensors)
+    args = ((1.0, 0.598, 374.0, 0, 0, 0), (200.0, 0.7), (150.0, 100.0), 6.0, sensors._asdict())
+    assert ExactProblem.of(*args, sampling={"rate": 3000.0, "delay": 1.5, "discretisation": "zoh"}).sampling == {
+        "rate": 3000.0,
+        "delay": 1.5,
+        "discretisation": "zoh",
+    }
+    with pytest.raises(ej.InputError, match="delay"):
+        ExactProblem.of(*args, sampling={"rate": 3000.0, "delay": 9.5, "discretisation": "zoh"})

@@ -209,9 +209,10 @@ def noise_model_sampling(args, sensors: Sensors | None, variants) -> Sampling | 
     if not math.isfinite(rate) or rate <= 0:
         raise InputError(f"--rate must be a positive finite number of Hz, got {rate!r}")
     delay = 0 if args.delay is None else args.delay
-    if not 0 <= delay <= MAX_DELAY:
-        raise InputError(f"--delay must be a whole number of samples 0..{MAX_DELAY}, got {delay!r}")
-    sampling = Sampling(float(rate), int(delay), args.discretisation or "tustin")
+    if not (math.isfinite(delay) and 0 <= delay <= MAX_DELAY):
+        raise InputError(f"--delay must be a number of samples in [0, {MAX_DELAY}], got {delay!r}")
+    delay = int(delay) if float(delay).is_integer() else float(delay)  # a whole delay stays an integer
+    sampling = Sampling(float(rate), delay, args.discretisation or "tustin")
     try:
         check_sampling(sampling, sensors, variants)
     except InputError as e:
@@ -377,7 +378,10 @@ def add_noise_options(p: argparse.ArgumentParser, sampled: bool = False) -> None
         )
         p.add_argument("--rate", type=float, help="sampled: the controller's rate [Hz] (default 3000, the testbed's)")
         p.add_argument(
-            "--delay", type=int, help=f"sampled: whole samples of computational delay, 0..{MAX_DELAY} (default 0)"
+            "--delay",
+            type=float,
+            help=f"sampled: samples of computational delay in [0, {MAX_DELAY}], a fraction allowed (1.5: the "
+            "command acts from 1.5 samples after its reading) (default 0)",
         )
         p.add_argument(
             "--discretisation",

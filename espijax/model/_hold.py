@@ -78,15 +78,33 @@ def faddeev(A: Array) -> tuple[Array, Array]:
     return jnp.stack(c[::-1]), jnp.stack(mats[::-1], axis=-1)
 
 
-def hold_plant(plant: Plant, period) -> tuple[Array, Array, Array]:
+def hold_plant(plant: Plant, period, delay=0.0) -> tuple[Array, Array, Array]:
     """``(a, N, Δ)`` of the hold-equivalent joint in δ: a (5,) monic, N (2, 2, 5) with rows (q, θ) and
-    columns (u, τ_ext), Δ (3,) = (N_qu N_θτ - N_qτ N_θu)/a (module docstring)."""
-    psi, gam = hold_delta(plant, period)
+    columns (u, τ_ext), Δ (4,) = (N_qu N_θτ - N_qτ N_θu)/a (module docstring).
+
+    A fractional ``delay`` D (samples) moves the torque's column: with ``c = ⌈D⌉`` and ``τ = (1 - c + D)T``
+    (0 < τ ≤ T) the command of c samples ago acts over the first τ of a sample and the next one over the
+    rest, ``x_{k+1} = Φ x_k + Γ1 u_{k-c} + Γ0 u_{k-c+1}``, ``Γ0 = ∫_0^{T-τ} e^{As} ds B``, ``Γ1 =
+    e^{A(T-τ)} ∫_0^τ e^{As} ds B`` (the modified z-transform of the held plant): ``N_u`` is
+    ``C adj(δI - Ψ) (Γ̂0 + Γ̂1 + Tδ Γ̂0)`` (hats: over T), the factor z^{-c} the caller's. A whole D is
+    τ = T: Γ0 = 0 and Γ1 = Γ exactly."""
+    A, Bm = plant_state_space(plant)
+    T = jnp.asarray(period, dtype=jnp.float64)
+    D = jnp.asarray(delay, dtype=jnp.float64)
+    tau = (1.0 - jnp.ceil(D) + D) * T
+    psi, gam = hold_delta(plant, T)
+    late = T - tau  # the part of the sample the newer command acts over
+    p_late, p_tau = phi1(A * late), phi1(A * tau)
+    g0 = late / T * (p_late @ Bm[:, :1])  # Γ0 / T
+    g1 = (jnp.eye(4) + late * A @ p_late) @ (tau / T * (p_tau @ Bm[:, :1]))  # Γ1 / T
     a, adj = faddeev(psi)
     rows = jnp.stack([adj[0], adj[2]])  # C selects q and θ
-    N = poly.pad(jnp.einsum("ijk,jl->ilk", rows, gam), 5)  # (2, 2, 5): the δ^3 coefficient at most
-    minor = poly.mul(N[0, 0], N[1, 1]) - poly.mul(N[0, 1], N[1, 0])  # (9,), degree <= 6
-    return a, N, _divide_monic(minor, a, 3)
+    N_tau = poly.pad(jnp.einsum("ijk,j->ik", rows, gam[:, 1]), 5)
+    N_u = poly.pad(jnp.einsum("ijk,j->ik", rows, (g0 + g1)[:, 0]), 5)
+    N_u = N_u + T * poly.pad(poly.mul(jnp.einsum("ijk,j->ik", rows, g0[:, 0]), poly.stack(0.0, 1.0)), 5)
+    N = jnp.stack([N_u, N_tau], axis=1)  # (2, 2, 5): δ^4 at most
+    minor = poly.mul(N[0, 0], N[1, 1]) - poly.mul(N[0, 1], N[1, 0])  # (9,), degree <= 7
+    return a, N, _divide_monic(minor, a, 4)
 
 
 def _divide_monic(num: Array, den: Array, quotient_length: int) -> Array:

@@ -2,7 +2,8 @@
 
 What runs on the joint: at rate 1/T the controller reads ``(q_n, θ_n, τ_meas)`` at the
 sampling instants and its output is held over a sample (zero-order hold), ``delay``
-whole samples after the reading (computational delay, ``z^{-D}``); τ_ext is held as well
+samples after the reading (computational delay: ``z^{-D}`` for a whole D; a fraction of a sample
+moves the hold within the sample, `_hold.hold_plant`); τ_ext is held as well
 (as the testbed holds it). The controller is the MISO law (`_miso`) discretised by
 Tustin's rule ``s = (2/T)(z - 1)/(z + 1)`` or by its zero-order-hold (step-invariant)
 equivalent; the joint (2.12), (2.13) by its exact
@@ -16,7 +17,9 @@ of the loop, rational in z, is rational in w:
 - the Tustin controller is the continuous law evaluated at w, ``u = (r_q q_n + r_θ θ_n
   + c τ)/d`` with the polynomials of `_miso_law` unchanged; its zero-order-hold equivalent
   (``discretisation="zoh"``) is `_hold.zoh_law`'s (a matrix exponential of the law's realisation);
-- the delay is ``z^{-D} = ((1 - wT/2)/(1 + wT/2))^D`` (modulus 1 on the axis);
+- the delay is ``z^{-c} = ((1 - wT/2)/(1 + wT/2))^c``, c = ⌈D⌉ (modulus 1 on the axis); a fractional D
+  also changes the joint's torque column (`hold_plant`: the modified z-transform, rational in z), and u
+  is then the command c samples late, the torque applied at the sampling instants;
 - the hold-equivalent joint in the delta form ``δ = (z - 1)/T``: ``Φ = I + TΨ``,
   ``Γ = T Γ̂`` with ``Ψ = A φ1(AT)``, ``Γ̂ = φ1(AT) B``, ``φ1(X) = Σ X^k/(k+1)!`` (one
   matrix exponential of ``[[AT, I], [0, 0]]``), so ``G(z) = C (δI - Ψ)^{-1} Γ̂``, whose
@@ -71,16 +74,17 @@ DISCRETISATIONS = ("tustin", "zoh")
 
 
 class Sampling(NamedTuple):
-    """How the controller runs: ``rate`` [Hz], ``delay`` whole samples of computational
-    delay (0 or more, at most `MAX_DELAY`), the controller's ``discretisation`` ("tustin" or "zoh",
+    """How the controller runs: ``rate`` [Hz], ``delay`` samples of computational delay (0 or more,
+    at most `MAX_DELAY`, fractional allowed), the controller's ``discretisation`` ("tustin" or "zoh",
     its zero-order-hold equivalent: `espijax.model._hold.zoh_law`).
 
     Parameters
     ----------
     rate : float
         The controller's rate [Hz] (default 3000).
-    delay : int
-        Whole samples of computational delay, 0..`MAX_DELAY` (default 0).
+    delay : int or float
+        Samples of computational delay in [0, `MAX_DELAY`] (default 0); 1.5: the command acts from 1.5
+        samples after its reading.
     discretisation : str
         The controller's discretisation: "tustin" (default, s = (2/T)(z-1)/(z+1)) or "zoh" (the
         step-invariant equivalent, its inputs held over a sample).
@@ -91,7 +95,7 @@ class Sampling(NamedTuple):
     """
 
     rate: float = 3000.0
-    delay: int = 0
+    delay: float = 0
     discretisation: str = "tustin"
 
 
@@ -139,7 +143,7 @@ def sampling_arrays(sampling: Sampling | SamplingArrays) -> SamplingArrays:
         return sampling
     return SamplingArrays(
         np.float64(1.0 / float(sampling.rate)),
-        np.float64(int(sampling.delay)),
+        np.float64(float(sampling.delay)),
         np.float64(sampling.discretisation == "zoh"),
     )
 
@@ -173,8 +177,9 @@ def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> 
             "(1000 rad/s), so the rate must exceed 318.31 Hz"
         )
     delay = sampling.delay
-    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= int(delay) <= MAX_DELAY:
-        raise InputError(f"sampling.delay must be a whole number of samples 0..{MAX_DELAY}, got {delay!r}")
+    number = isinstance(delay, (int, float, np.integer, np.floating)) and not isinstance(delay, bool)
+    if not number or not np.isfinite(delay) or not 0 <= delay <= MAX_DELAY:
+        raise InputError(f"sampling.delay must be a number of samples in [0, {MAX_DELAY}], got {delay!r}")
     if sampling.discretisation not in DISCRETISATIONS:
         raise InputError(
             f"sampling.discretisation must be one of {', '.join(DISCRETISATIONS)}, got {sampling.discretisation!r}"
@@ -188,7 +193,7 @@ def check_sampling(sampling: Sampling, sensors: Sensors | None, variants=()) -> 
 
 
 def delay_polys(sampling: SamplingArrays) -> tuple[Array, Array]:
-    """``(p, p̄) = ((1 - wT/2)^D, (1 + wT/2)^D)``, each (MAX_DELAY + 1,); D traced (≤ `MAX_DELAY`)."""
+    """``(p, p̄) = ((1 - wT/2)^c, (1 + wT/2)^c)``, c = ⌈D⌉, each (MAX_DELAY + 1,); D traced (≤ `MAX_DELAY`)."""
     T, D = sampling.period, sampling.delay
     p = poly.pad(poly.stack(1.0), MAX_DELAY + 1)
     pb = p
@@ -234,7 +239,7 @@ def _sampled_loop(variant, c: Controller, plant: Plant, sensors: SensorArrays, s
     T = sampling.period
     law = _miso_law(variant, c, plant, sensors)
     r_q, r_th, c_tau, d = _discrete_law(law, sampling, law_poles(variant, _controller(c), sensors))
-    a, N, delta = hold_plant(plant, T)
+    a, N, delta = hold_plant(plant, T, sampling.delay)
     a, N, delta = delta_to_w(a, T, 4), delta_to_w(N, T, 4), delta_to_w(poly.pad(delta, 5), T, 4)
     p, pb = delay_polys(sampling)
     Ln = SAMPLED_LENGTH

@@ -95,7 +95,7 @@ SAMPLING_KEYS = ("rate", "delay", "discretisation")
 
 
 def _sampling(sampling: dict, sensors: dict | None) -> dict:
-    """The sampled loop's rate (π·rate above the grid's 1000 rad/s), whole delay 0..8, Tustin or ZOH law."""
+    """The sampled loop's rate (π·rate above the grid's 1000 rad/s), delay in [0, 8] samples, Tustin or ZOH law."""
     unknown = set(sampling) - set(SAMPLING_KEYS)
     if unknown:
         raise InputError(f"proof: unknown sampling key(s) {', '.join(sorted(unknown))}")
@@ -103,8 +103,9 @@ def _sampling(sampling: dict, sensors: dict | None) -> dict:
     if not math.pi * float(rate) > 1000:
         raise InputError(f"proof: sampling rate {float(rate)!r} Hz puts the band's grid past Nyquist")
     delay = sampling.get("delay")
-    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
-        raise InputError(f"proof: sampling delay must be a whole number of samples 0..8, got {delay!r}")
+    number = isinstance(delay, int | float) and not isinstance(delay, bool)
+    if not number or not math.isfinite(delay) or not 0 <= delay <= 8:
+        raise InputError(f"proof: sampling delay must be a number of samples in [0, 8], got {delay!r}")
     if sampling.get("discretisation") not in ("tustin", "zoh"):
         raise InputError(
             f"proof: sampling discretisation must be tustin or zoh, got {sampling.get('discretisation')!r}"

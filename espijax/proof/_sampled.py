@@ -123,14 +123,31 @@ def delta_to_w(p: Poly, T: Fraction, m: int = 4) -> Poly:
     return add(*(scale(c, mul(poly(*([0] * k + [1])), power(lag, m - k))) for k, c in enumerate(p)))
 
 
-def hold_joint(plant, rate) -> tuple[Poly, list]:
-    """``(a, N)`` in w: a (degree 4) and N[i][j], rows (q, θ), columns (u, τ_ext), of the rationalised joint."""
+def hold_joint(plant, rate, delay=0) -> tuple[Poly, list]:
+    """``(a, N)`` in w: a (degree 4) and N[i][j], rows (q, θ), columns (u, τ_ext), of the rationalised joint.
+
+    A fractional ``delay`` D: with ``c = ⌈D⌉``, ``τ = (1 - c + D)T`` the torque's column is
+    ``C adj(δI - Ψ)(Γ̂0 + Γ̂1 + Tδ Γ̂0)``, ``Γ0 = (T - τ) φ̃1(A(T - τ)) B``, ``Γ1 = (I + A(T - τ)φ̃1(A(T - τ)))
+    τ φ̃1(Aτ) B`` (hats: over T; every φ̃1 rationalised as above), the factor z^{-c} the caller's."""
     T = 1 / Fraction(rate)
+    D = Fraction(delay)
+    tau = (1 - math.ceil(D) + D) * T
+    late = T - tau
     A, Bm = plant_state_space(plant)
     p1 = phi1(A, T)
     psi, gam = _matmul(A, p1), _matmul(p1, Bm)
+    bu = [[row[0]] for row in Bm]
+    p_late, p_tau = phi1(A, late), (p1 if tau == T else phi1(A, tau))  # a whole delay: Γ0 = 0, Γ1 = Γ
+    g0 = [[late / T * x[0]] for x in _matmul(p_late, bu)]
+    e_late = [[int(i == j) + late * x for j, x in enumerate(row)] for i, row in enumerate(_matmul(A, p_late))]
+    g1 = [[tau / T * x[0]] for x in _matmul(e_late, _matmul(p_tau, bu))]
     a, adj = faddeev(psi)
-    N = [[add(*(mul(adj[i][k], poly(gam[k][j])) for k in range(4))) for j in range(2)] for i in (0, 2)]
+    N = []
+    for i in (0, 2):
+        n_u = add(*(mul(adj[i][k], poly(g0[k][0] + g1[k][0])) for k in range(4)))
+        n_u = add(n_u, *(mul(adj[i][k], poly(0, T * g0[k][0])) for k in range(4)))
+        n_tau = add(*(mul(adj[i][k], poly(gam[k][1])) for k in range(4)))
+        N.append([n_u, n_tau])
     return delta_to_w(a, T), [[delta_to_w(x, T) for x in row] for row in N]
 
 
@@ -203,8 +220,8 @@ def exact_sampled_loop(variant: int, c: dict, plant, weight, sensors: dict, samp
     """``(χ, formal degree, (f, g), (n, d))``: χ in w, σ̄² = f/g and ``|Z|²``-terms ``n/d = |χ|²/|q_tau num|²``
     in x = ν² (without the reference, which the band reads at ω_k)."""
     T = 1 / Fraction(sampling["rate"])
-    D = int(sampling["delay"])
-    a, N = hold_joint(plant, sampling["rate"])
+    D = math.ceil(Fraction(sampling["delay"]))  # whole samples of z^{-1}; a fraction is in the joint's N
+    a, N = hold_joint(plant, sampling["rate"], sampling["delay"])
     joint = (
         _Form(q=RF.of(a), u=RF.of(scale(-1, N[0][0])), tau=RF.of(scale(-1, N[0][1]))),
         _Form(theta=RF.of(a), u=RF.of(scale(-1, N[1][0])), tau=RF.of(scale(-1, N[1][1]))),

@@ -177,13 +177,16 @@ def _problem(echo, path: str, band_key: str) -> None:
 
 def _sampling(s, path: str) -> None:
     """A sampled model's rate [Hz] (finite, its Nyquist frequency above the band's 1000 rad/s),
-    delay (whole samples 0..8) and discretisation (tustin or zoh)."""
+    delay (samples in [0, 8], a fraction allowed) and discretisation (tustin or zoh)."""
     _obj(s, path, ("rate", "delay", "discretisation"))
     _num(_need(s, "rate", path), _join(path, "rate"))
     rate = float(s["rate"])
     if not math.pi * rate > 1000.0:
         _fail(_join(path, "rate"), f"{rate!r} Hz puts the band's grid past Nyquist (π·rate ≤ 1000 rad/s)"[:200])
-    _int(_need(s, "delay", path), _join(path, "delay"), 0, 8)
+    delay = _need(s, "delay", path)
+    _num(delay, _join(path, "delay"))
+    if not 0 <= delay <= 8:
+        _fail(_join(path, "delay"), f"a number of samples in [0, 8] is needed, got {delay!r}"[:200])
     if _need(s, "discretisation", path) not in ("tustin", "zoh"):
         _fail(_join(path, "discretisation"), f"tustin or zoh is needed, got {s['discretisation']!r}"[:200])
 
