@@ -34,7 +34,7 @@ import numpy as np
 
 from ._config import config_number, read_toml
 from ._errors import ConfigError
-from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Sensors, Weight
+from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Sampling, Sensors, Weight
 from .tuning import Optimum, certify_controller
 
 #: the largest plant set a command accepts (every stage is vmapped over it)
@@ -264,6 +264,7 @@ def price_of_robustness(
     weight: Weight,
     band: float,
     sensors: Sensors | None = None,
+    sampling: Sampling | None = None,
 ) -> list[dict]:
     """Exact figures of the robust and the nominal optimum on every plant of the set.
 
@@ -288,6 +289,8 @@ def price_of_robustness(
         The band [dB].
     sensors : Sensors or None
         The MISO sensor set (None: the SISO loop).
+    sampling : Sampling or None
+        With ``sensors``: the sampled loop on each plant (its own hold equivalent); None: continuous.
 
     Returns
     -------
@@ -307,7 +310,7 @@ def price_of_robustness(
             if opt is None:
                 row[label] = None
                 continue
-            ct = certify_controller(variant, opt.controller, plant, ref, weight, band, sensors)
+            ct = certify_controller(variant, opt.controller, plant, ref, weight, band, sensors, sampling=sampling)
             row[label] = {"hinf": ct.hinf, "margin_db": ct.margin_db, "ok": ct.certified}
         rows.append(row)
     return rows
@@ -323,6 +326,7 @@ def robustness_price(
     weight: Weight,
     band: float,
     sensors: Sensors | None = None,
+    sampling: Sampling | None = None,
 ) -> dict:
     """The price of robustness as defined: the design (nominal) plant's objective at the robust
     optimum against the nominal optimum, ``J_nom(c_rob) / J_nom(c_nom) - 1``; beside it the worst
@@ -351,6 +355,8 @@ def robustness_price(
         The band [dB].
     sensors : Sensors or None
         The MISO sensor set (None: the SISO loop).
+    sampling : Sampling or None
+        With ``sensors``: the sampled loop; None: continuous.
 
     Returns
     -------
@@ -364,7 +370,8 @@ def robustness_price(
     """
     # both through one path (`certify_controller` on the design plant): the same controller costs exactly 0
     j_rob, j_nom = (
-        certify_controller(variant, o.controller, plant, ref, weight, band, sensors).hinf for o in (robust, nominal)
+        certify_controller(variant, o.controller, plant, ref, weight, band, sensors, sampling=sampling).hinf
+        for o in (robust, nominal)
     )
     w_rob = max(row["robust"]["hinf"] for row in table)
     w_nom = max(row["nominal"]["hinf"] for row in table)

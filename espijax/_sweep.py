@@ -26,6 +26,9 @@ Config (TOML; every key optional except ``variants`` and ``starts``)::
     optimizer = {name = "adam", steps = 120, learning_rate = 0.05, polish_steps = 400, max_clusters = 6}
     [plants]                 # optional: robust over a plant set (see `_robust`)
     grid = {K = {min = 350.0, max = 400.0, count = 3}}
+
+and optionally a noise model (`_sweep_model`: ``noise_model``, ``sensors``, ``sampling``; the
+sampled model with a plant set holds each plant's own joint).
 """
 
 from __future__ import annotations
@@ -49,7 +52,8 @@ from ._limits import MAX_SEED, check_plants
 from ._random import fold_in, prng_key, split
 from ._read import read_json, read_json_lines
 from ._robust import plant_rows, plant_set_from_table
-from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Weight
+from ._sweep_model import noise_model_canonical, noise_model_of
+from .model import DAMPERS, PLANT_KEYS, Plant, Reference, Sampling, Sensors, Weight
 from .tuning import (
     FREE_BOX,
     THESIS_BOX,
@@ -82,6 +86,9 @@ _TOP_KEYS = {
     "box",
     "optimizer",
     "plants",
+    "noise_model",
+    "sensors",
+    "sampling",
 }
 _OPTIMIZER_KEYS = {"name": str, "steps": int, "learning_rate": float, "polish_steps": int, "max_clusters": int}
 
@@ -126,6 +133,12 @@ class SweepConfig:
         The surrogate stage's settings.
     plants : Plant or None
         The plant set.
+    noise_model : str
+        siso (default), miso or sampled (`_sweep_model`).
+    sensors : Sensors or None
+        The law's sensors (miso, sampled).
+    sampling : Sampling or None
+        The sampled model's rate, delay and discretisation.
 
     Raises
     ------
@@ -144,6 +157,9 @@ class SweepConfig:
     box: dict
     optimizer: OptimizeConfig
     plants: Plant | None
+    noise_model: str = "siso"
+    sensors: Sensors | None = None
+    sampling: Sampling | None = None
 
     @property
     def batches(self) -> int:
@@ -166,6 +182,7 @@ class SweepConfig:
             "box": {k: list(v) for k, v in sorted(self.box.items())},
             "optimizer": dataclasses.asdict(self.optimizer),
             "plants": None if self.plants is None else plant_rows(self.plants),
+            **noise_model_canonical(self.noise_model, self.sensors, self.sampling),
         }
 
     def digest(self) -> str:
@@ -258,6 +275,7 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
 
     box = _box(data.get("box", {}), FREE_BOX if free else THESIS_BOX)
     optimizer = _optimizer(data.get("optimizer", {}), free)
+    noise_model, sensors, sampling = noise_model_of(data, variants)
     plants = plant_set_from_table(data["plants"], plant, where="plants") if "plants" in data else None
     if plants is not None:
         try:
@@ -281,6 +299,9 @@ def parse_config(data: dict, where: str = "config") -> SweepConfig:
         box=box,
         optimizer=optimizer,
         plants=plants,
+        noise_model=noise_model,
+        sensors=sensors,
+        sampling=sampling,
     )
 
 
@@ -487,7 +508,7 @@ def run_sweep(
     records = _open_folder(cfg, out, digest, writer)
     resumed = len(records)
     variants = list(cfg.variants)
-    problems = make_problems(variants, cfg.plant, cfg.ref, cfg.weight, cfg.band, cfg.plants)
+    problems = make_problems(variants, cfg.plant, cfg.ref, cfg.weight, cfg.band, cfg.plants, cfg.sensors, cfg.sampling)
     k_start, k_probe = split(prng_key(cfg.seed))
     todo = [b for b in range(cfg.batches) if b not in records]
     if resumed:

@@ -32,6 +32,7 @@ STAGES = {
     "design": 3,
     "_robust": 4,
     "_sweep": 4,
+    "_sweep_model": 4,
     "_design_sweep": 4,
     "testbed": 4,
     "identification": 4,

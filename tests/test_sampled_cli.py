@@ -42,11 +42,6 @@ def test_sampling_flags_beside_a_problem_file_are_refused(capsys):
     assert code == 2 and "--rate" in err, err
 
 
-def test_sampled_optimize_of_a_plant_set_is_refused(capsys):
-    code, _, err = _cli(capsys, "optimize", "--variant", "2", "--noise-model", "sampled", "--plant-range", "K=350:400")
-    assert code == 2 and "--noise-model sampled" in err, err
-
-
 @pytest.mark.slow
 def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(capsys, tmp_path):
     # the controller of test_sampled's destabilising delay: evaluate says unstable, verify proves it, and

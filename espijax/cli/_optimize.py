@@ -141,8 +141,6 @@ def run(args) -> int:
     sensors = opt.noise_model_sensors(args)
     sampling = opt.noise_model_sampling(args, sensors, variants)
     plants = plant_set(args, plant)
-    if plants is not None and sampling is not None:
-        raise InputError("--noise-model sampled: the robust price table is not built for the sampled model yet")
     if plants is not None:  # every plant in the ranges of one plant (a ±σ box past M = 0 included)
         flag = "--plant-set" if args.plant_set else "--plant-range" if args.plant_range else "--robust-sigma"
         check_plants(plant_rows(plants), flag)
@@ -155,7 +153,7 @@ def run(args) -> int:
     common = dict(starts=args.starts, seed=seed, config=cfg, ref=ref, weight=weight, band=band, sensors=sensors)
     echo = problem_echo(plant, ref, weight, band, args.params, sensors, plants, sampling)
     if plants is not None:
-        return _robust(args, out, echo, variants, plant, plants, progress, common)
+        return _robust(args, out, echo, variants, plant, plants, progress, common, sampling)
     then = (prefetch_evaluate,) if sensors is None else ()  # the evaluations below
     results = optimize(variants, plant=plant, progress=progress, prefetch=then, sampling=sampling, **common)
     # the SISO figures (Table 4.1, M_S, M_T) describe the thesis model only
@@ -198,18 +196,19 @@ def _emit(args, out, payload: dict, text) -> None:
         print("\n".join(text() + proof_lines(proofs)))
 
 
-def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
-    """Robust and nominal optimum per variant, and both on every plant (the price of robustness)."""
-    robust = optimize(variants, plant=plant, plants=plants, progress=progress, **common)
-    nominal = optimize(variants, plant=plant, progress=progress, **common)
+def _robust(args, out, echo, variants, plant, plants, progress, common, sampling=None) -> int:
+    """Robust and nominal optimum per variant, and both on every plant (the price of robustness); under
+    the sampled model every plant's loop is its own hold equivalent."""
+    robust = optimize(variants, plant=plant, plants=plants, progress=progress, sampling=sampling, **common)
+    nominal = optimize(variants, plant=plant, progress=progress, sampling=sampling, **common)
     ref, weight, band, sensors = common["ref"], common["weight"], common["band"], common["sensors"]
     payload = versioned("optimize", echo, plants=plant_rows(plants), variants=[])
     tables = []
     for r, n in zip(robust, nominal, strict=True):
-        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors)
+        table = price_of_robustness(r.variant, r.best, n.best, plants, ref, weight, band, sensors, sampling)
         price = None
         if r.best is not None and n.best is not None:
-            price = robustness_price(r.variant, r.best, n.best, plant, table, ref, weight, band, sensors)
+            price = robustness_price(r.variant, r.best, n.best, plant, table, ref, weight, band, sensors, sampling)
         tables.append((table, price))
         payload["variants"].append(
             {
@@ -220,7 +219,7 @@ def _robust(args, out, echo, variants, plant, plants, progress, common) -> int:
                 "price_of_robustness": price,
             }
         )
-    label = objective_label(sensors)
+    label = objective_label(sensors, sampling)
     _emit(args, out, payload, lambda: echo_lines(echo) + robust_lines(plant, robust, nominal, tables, band, label))
     return _infeasible(robust, band, robust=True)
 

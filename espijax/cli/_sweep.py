@@ -88,7 +88,8 @@ def run(args) -> int:
                 raise InputError(f"--devices must be between 1 and {len(devices)}, got {args.devices}")
             devices = devices[: args.devices]
         outcome = run_sweep(cfg, out, devices, progress=progress_printer(opt.progress_enabled(args)))
-    echo = problem_echo(cfg.plant, cfg.ref, cfg.weight, cfg.band, "free" if cfg.free else "thesis", None, cfg.plants)
+    param_set = "free" if cfg.free else "thesis"
+    echo = problem_echo(cfg.plant, cfg.ref, cfg.weight, cfg.band, param_set, cfg.sensors, cfg.plants, cfg.sampling)
     if args.json:
         print_json(
             versioned(

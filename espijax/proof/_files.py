@@ -197,7 +197,8 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
         nominal = _problem(echo, where, sensors=echo.get("sensors"), sampling=echo.get("sampling"))
         pts = []
         if doc.get("plants") is not None:
-            robust = _problem(echo, where, sensors=echo.get("sensors"), plants=doc["plants"])
+            sampling = echo.get("sampling")
+            robust = _problem(echo, where, sensors=echo.get("sensors"), plants=doc["plants"], sampling=sampling)
             for entry in _get(doc, "variants", where):
                 v = _variant(entry, where)
                 pts += _result_points(f"ESπ{v} robust", _get(entry, "robust", where), robust, where)
@@ -207,7 +208,8 @@ def _points(doc: dict, verb: str, where: str) -> list[ResultPoint]:
             pts += _result_points(f"ESπ{_variant(r, where)}", r, nominal, where)
         return pts
     cfg = _get(doc, "config", where)
-    prob = _problem(cfg, where, plants=cfg.get("plants"))
+    sensors, sampling = cfg.get("sensors"), cfg.get("sampling")  # a sweep's noise model (none: siso)
+    prob = _problem(cfg, where, sensors=sensors, plants=cfg.get("plants"), sampling=sampling)
     pts = []
     for r in _get(doc, "results", where):
         pts += _result_points(f"ESπ{_variant(r, where)}", r, prob, where)
