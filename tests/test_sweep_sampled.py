@@ -60,3 +60,21 @@ def test_the_price_of_robustness_table_is_read_on_each_plants_sampled_loop():
         want = ej.certify_controller(2, c, plant, sensors=sensors, sampling=sampling)
         assert row["robust"]["hinf"] == want.hinf and row["robust"]["margin_db"] == want.margin_db
         assert row["robust"]["hinf"] != ej.certify_controller(2, c, plant, sensors=sensors).hinf
+
+
+def test_verify_reads_a_robust_sampled_optimum_on_the_sampled_loop():
+    # the document `optimize --variant 2 --noise-model sampled --rate 3000 --delay 1 --plant-range K=350:400
+    # --starts 4` wrote (tests/data): its robust points are proven on every plant's sampled loop, its
+    # nominal ones on the design plant's; a robust point read on the continuous loop was refuted
+    import json
+    from pathlib import Path
+
+    from espijax.proof._files import points_of
+
+    doc = json.loads((Path(__file__).parent / "data" / "robust_sampled_optimize.json").read_text())
+    points = points_of(doc, "robust_sampled_optimize.json")
+    want = {"rate": 3000.0, "delay": 1, "discretisation": "tustin"}
+    assert [p.label.split()[1] for p in points] == ["robust"] * 2 + ["nominal"] * 2
+    for p in points:
+        assert p.problem.sampling == want and p.problem.sensors is not None
+        assert len(p.problem.plants) == (3 if "robust" in p.label else 1)
