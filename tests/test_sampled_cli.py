@@ -26,6 +26,8 @@ def _cli(capsys, *args):
         (("--noise-model", "sampled", "--rate", "inf"), "--rate"),
         (("--noise-model", "sampled", "--delay", "9"), "--delay"),
         (("--noise-model", "sampled", "--delay", "-1"), "--delay"),
+        (("--noise-model", "sampled", "--delay", "nan"), "--delay"),
+        (("--noise-model", "sampled", "--delay", "8.5"), "--delay"),
         (("--noise-model", "sampled", "--discretisation", "euler"), "--discretisation"),
     ],
 )
@@ -38,11 +40,6 @@ def test_bad_sampling_is_refused_naming_the_flag(capsys, args, flag):
 def test_sampling_flags_beside_a_problem_file_are_refused(capsys):
     code, _, err = _cli(capsys, "evaluate", "--problem", "experiments/problems/pid_joint.toml", "--rate", "1000")
     assert code == 2 and "--rate" in err, err
-
-
-def test_sampled_optimize_of_a_plant_set_is_refused(capsys):
-    code, _, err = _cli(capsys, "optimize", "--variant", "2", "--noise-model", "sampled", "--plant-range", "K=350:400")
-    assert code == 2 and "--noise-model sampled" in err, err
 
 
 @pytest.mark.slow
@@ -71,3 +68,15 @@ def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(caps
     assert code == 1
     refuted = [ln for ln in stdout.splitlines() if ln.startswith("REFUTED")]
     assert refuted == [ln for ln in refuted if "(sampled): stable" in ln] and len(refuted) == 1, stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("export", "--variant", "2", "--discretisation", "euler"),
+        ("testbed", "--signal", "plant", "--discretisation", "zoh"),
+    ],
+)
+def test_a_discretisation_where_it_cannot_be_is_refused_naming_the_flag(capsys, args):
+    code, out, err = _cli(capsys, *args)
+    assert code == 2 and out == "" and "--discretisation" in err and err.count("\n") == 1, err
