@@ -43,6 +43,7 @@ SECOND_CORE_FILES = (
     "test_peak.py",
     "test_proof.py",
     "test_sampled.py",
+    "test_sampled_zoh.py",
 )
 #: fewer collected tests than this: one process (a second one's start-up would cost more than it saves)
 MIN_ITEMS = 50
