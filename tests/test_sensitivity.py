@@ -98,3 +98,26 @@ def test_the_elasticity_to_k_matches_exact_reoptimisation():
     fd = (math.log(J[0]) - math.log(J[1])) / (2 * h)
     s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
     assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index("K")] == pytest.approx(fd, abs=5e-3)
+
+
+# the certified ESπ2 optimum of w_N = 150/(s+20)³ whose local check is verified (`ej.optimize(variants=[2],
+# weight=ej.Weight(150.0, 20.0), starts=16)`: ‖·‖∞ = 5.45372540967), an input here
+Z20_VERIFIED = np.array([1.528387521283503, -2.9888962545834827])
+
+
+@pytest.mark.slow  # two re-optimisations, their local checks and the KKT solve (about 30 s)
+def test_reoptimisation_reaches_the_optimum_along_the_curved_constraint():
+    """The check's re-optimisation gave d log J*/d log K = -0.5160 with a finite-frequency peak, where four full
+    optimisations at K·e^(±0.01) give -0.6877 (`test_the_elasticity_to_k_...`) and the KKT system -0.6879: it
+    re-optimised the default weight (each change undid ``base``), and its polish stopped 1.5e-8 short of the
+    optimum (local check not verified). Each re-optimum is now of the changed problem, certified and verified."""
+    h, base, K = 1e-3, {"KN": 150.0, "wc": 20.0}, ej.Plant().K
+    res = ej.reoptimise(2, Z20_VERIFIED, [{"K": K * math.exp(h)}, {"K": K * math.exp(-h)}], base)
+    assert all(r.verified and r.reason is None for r in res), [r.reason for r in res]
+    fd = (math.log(res[0].hinf) - math.log(res[1].hinf)) / (2 * h)
+    assert fd == pytest.approx(-0.6877, abs=2e-3)  # the full optimisations' difference, independent of both
+    s = ej.optimum_sensitivity(2, Z20_VERIFIED, base)
+    k = list(ej.SENSITIVITY_PARAMS).index("K")
+    assert s["dlogJ"][k] == pytest.approx(fd, abs=1e-4)
+    dz = (res[0].z - res[1].z) / (2 * h)  # the optimum's own move, d z*/d log K
+    np.testing.assert_allclose(s["dz"][:, k], dz, atol=1e-3)

@@ -3,7 +3,8 @@
 The optimum of ESπ``--variant`` (thesis parameter set, nominal SISO problem) is found and certified as
 `espijax optimize` finds it, then differentiated (`espijax.optimum_sensitivity`: the KKT system, the
 envelope term where the objective peaks at a finite frequency). ``--check`` re-optimises the problem
-at p·e^(±1e-3) for every p (`espijax.reoptimised`) and prints the central differences beside.
+at p·e^(±1e-3) for every p (`espijax.reoptimise`: the exact polish from the optimum, certified and
+its local check verified) and prints the central differences beside.
 With ``--problem FILE`` the elasticities of a design problem's optimum to the file's numbers named by
 ``--of`` (`espijax.design_sensitivity`: exact re-optimisation by central differences).
 """
@@ -15,7 +16,7 @@ import sys
 
 from .._errors import InputError
 from ..model import THESIS_NAMES, Reference
-from ..tuning import SENSITIVITY_PARAMS, optimize, optimum_sensitivity, reoptimised
+from ..tuning import SENSITIVITY_PARAMS, optimize, optimum_sensitivity, reoptimise
 from . import _options as opt
 from . import _problem as _design
 from ._render import echo_lines, print_json, print_table, problem_echo, versioned
@@ -59,7 +60,8 @@ def add_parser(sub) -> None:
     se.add_argument(
         "--check",
         action="store_true",
-        help="compare with exact re-optimisation at p·e^(±1e-3) by central differences",
+        help="compare with exact re-optimisation at p·e^(±1e-3) by central differences (each re-optimum "
+        "the exact polish from the optimum, certified and its local check verified; otherwise it says why)",
     )
     opt.add_problem_options(se)
     se.set_defaults(func=run)
@@ -134,8 +136,8 @@ def run(args) -> int:
         worst = max(SENSITIVITY_PARAMS, key=lambda p: abs(implicit[p]["hinf"] - check[p]["hinf"]))
         print(
             f"largest difference in the elasticity of ‖·‖∞*: {abs(implicit[worst]['hinf'] - check[worst]['hinf']):.2g} "
-            f"({worst}); a large one means the re-optimisation (an exact polish from the optimum) stopped short "
-            "or the optimum is not smooth in that parameter"
+            f"({worst}); each re-optimum is certified and its local check verified, so a large one means the "
+            "optimum is not smooth in that parameter (or moved to another local optimum)"
         )
     return 0
 
@@ -150,16 +152,19 @@ def _row(imp: dict, fd: dict | None, names) -> str:
 
 
 def _check(v: int, z, base: dict, names) -> dict:
-    """Central differences of exact re-optimisation (`reoptimised`) for every p."""
+    """Central differences of exact re-optimisation (`reoptimise`: certified, locally verified) for every p;
+    where either end is not a verified re-optimum, no difference and the reason."""
     h = CHECK_STEP
     changes = [{p: base[p] * math.exp(sign * h)} for p in SENSITIVITY_PARAMS for sign in (1, -1)]
-    try:
-        res = reoptimised(v, z, changes, base)
-    except RuntimeError as e:  # an uncertified re-optimum: no difference to take
-        return {p: {"hinf": None, "error": str(e)} for p in SENSITIVITY_PARAMS}
+    res = reoptimise(v, z, changes, base)
     out = {}
     for i, p in enumerate(SENSITIVITY_PARAMS):
-        (zp, jp), (zm, jm) = res[2 * i], res[2 * i + 1]
-        out[p] = {"hinf": (math.log(jp) - math.log(jm)) / (2 * h)}
-        out[p].update({n: float((zp[j] - zm[j]) / (2 * h)) for j, n in enumerate(names)})
+        plus, minus = res[2 * i], res[2 * i + 1]
+        bad = next((r for r in (plus, minus) if not r.verified), None)
+        if bad is not None:
+            end = f"{p}·e^({'+' if bad is plus else '-'}{h:g})"
+            out[p] = {"hinf": None, "error": f"the re-optimum at {end}: {bad.reason}"}
+            continue
+        out[p] = {"hinf": (math.log(plus.hinf) - math.log(minus.hinf)) / (2 * h)}
+        out[p].update({n: float((plus.z[j] - minus.z[j]) / (2 * h)) for j, n in enumerate(names)})
     return out

@@ -51,6 +51,7 @@ from ._problem import (
     problem_loop,
     select,
 )
+from ._reoptimise import Reoptimum, reoptimise, reoptimised
 from ._results import Optimum, VariantResult, cluster
 from ._run import (
     BYTES_PER_START,
@@ -63,7 +64,7 @@ from ._run import (
     run_batch,
     summarise,
 )
-from ._sensitivity import SENSITIVITY_BASE, SENSITIVITY_PARAMS, optimum_sensitivity, reoptimised
+from ._sensitivity import SENSITIVITY_BASE, SENSITIVITY_PARAMS, optimum_sensitivity
 from ._surrogate import (
     CONSTRAINT_GRID,
     OBJECTIVE_GRID,
@@ -96,6 +97,7 @@ __all__ = [
     "PolishState",
     "Problem",
     "SolverState",
+    "Reoptimum",
     "SurrogateConfig",
     "VariantResult",
     "active_constraints",
@@ -128,6 +130,7 @@ __all__ = [
     "polish_step",
     "polish_threads",
     "problem_loop",
+    "reoptimise",
     "reoptimised",
     "restore",
     "routh_barrier",

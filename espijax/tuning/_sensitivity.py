@@ -14,7 +14,7 @@ at fixed frequencies ω_i, the KKT system
 parameters the optimum is a vertex) is differentiated in p:
 [[H, Aᵀ], [A, 0]] [dz/dp; dλ/dp] = -[∂²L/∂z∂p; ∂r/∂p], A = ∂r/∂z, H = ∇²_zz L.
 Then ``d log J*/dp = ∂ log J/∂p + ∂ log J/∂z · dz/dp``. The check is exact
-re-optimisation (`reoptimised`) of perturbed problems.
+re-optimisation (`reoptimised`, `_reoptimise.py`) of perturbed problems.
 """
 
 from __future__ import annotations
@@ -29,10 +29,8 @@ from .._aot import kernel
 from .._errors import InputError
 from ..model import Plant, Reference, Weight, check_positive, objective_row, poly
 from ..response import THESIS_GRID, peak_gain, stationary_points
-from ._certify import certify_batch
-from ._descent import OptimizeConfig
 from ._exact import impedance_db
-from ._polish import active_grid_points, polish_batch
+from ._polish import active_grid_points
 from ._problem import Problem, controller_from_z
 
 #: the problem data the sensitivity is taken in (log-parameter derivatives: elasticities)
@@ -47,15 +45,13 @@ SENSITIVITY_BASE = {
     "KN": Weight().KN,
     "wc": Weight().wc,
 }
-#: problems per compiled polish call of `reoptimised` (one shape for every batch of changes)
-REOPTIMISE_BATCH = 4
 #: two peaks of the objective closer than this (relative) are both active: J is not smooth there
 PEAK_TIE_RTOL = 1e-6
 
 
-def checked_data(name: str, p: dict | None) -> dict:
-    """`SENSITIVITY_BASE` updated by ``p``; an unknown key or a value that is not a positive finite
-    number is an `InputError` naming ``name`` and the key."""
+def checked_data(name: str, p: dict | None, base: dict | None = None) -> dict:
+    """``base`` (default `SENSITIVITY_BASE`) updated by ``p``; an unknown key or a value that is not a
+    positive finite number is an `InputError` naming ``name`` and the key."""
     p = {} if p is None else p
     if not isinstance(p, dict):
         raise InputError(f"{name} must be a dict of {', '.join(SENSITIVITY_PARAMS)}, got {p!r}")
@@ -64,7 +60,7 @@ def checked_data(name: str, p: dict | None) -> dict:
         raise InputError(f"{name}: unknown key {unknown[0]!r} (known: {', '.join(SENSITIVITY_PARAMS)})")
     for k, v in p.items():
         check_positive(f"{name}[{k!r}]", v, scalar=True)
-    return SENSITIVITY_BASE | {k: float(v) for k, v in p.items()}
+    return (SENSITIVITY_BASE if base is None else base) | {k: float(v) for k, v in p.items()}
 
 
 def sensitivity_problem(variant: int, p: dict) -> Problem:
@@ -230,61 +226,3 @@ def _the_peak(peak: float, w_peak: float, lim: float, w_max: np.ndarray, v_max: 
             "the optimal value is not differentiable there (an epigraph form is not implemented)"
         )
     return tied[0] if tied else w_peak
-
-
-def reoptimised(
-    variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None
-) -> list[tuple[np.ndarray, float]]:
-    """Exact re-optimisation (`polish_batch` from z_opt, then `certify_batch`) of the default
-    problem (changed by ``base``) changed by each dict of ``changes``; returns ``(z, J)`` per change.
-
-    An unknown key (of `SENSITIVITY_PARAMS`) or a bad value in ``base`` or a change is an
-    `InputError` naming it. An uncertified re-optimum is a `RuntimeError`: the finite-difference
-    check has no point there.
-
-    Parameters
-    ----------
-    variant : int
-        The ESπ variant 1..4.
-    z_opt : numpy.ndarray (2,)
-        The start (the optimum of the unchanged problem).
-    changes : list of dict
-        Each a change of the problem (keys of `SENSITIVITY_PARAMS`).
-    base : dict or None
-        Changes of the default problem common to all (None: none).
-
-    Returns
-    -------
-    list of tuple of numpy.ndarray, float
-        (z, J) per change.
-
-    Raises
-    ------
-    InputError
-        An unknown key or a bad value.
-    RuntimeError
-        A re-optimum that is not certified.
-    """
-    base = checked_data("base", base)
-    probs = [sensitivity_problem(variant, base | checked_data(f"changes[{i}]", ch)) for i, ch in enumerate(changes)]
-    if not probs:
-        return []
-    while len(probs) % REOPTIMISE_BATCH:
-        probs.append(probs[0])
-    out = []
-    cfg = OptimizeConfig()
-    n = REOPTIMISE_BATCH
-    for i in range(0, len(probs), n):
-        # numpy leaves: strongly typed, so the avals equal `make_problems`' and its compilation is reused
-        batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *probs[i : i + n])
-        z = np.broadcast_to(np.asarray(z_opt, dtype=float), (n, cfg.max_clusters, 2))
-        only_first = np.arange(cfg.max_clusters) == 0  # the batch's shape is the run driver's; one lane is used
-        zp = polish_batch(False, cfg.polish_steps, batch, z, np.broadcast_to(only_first, (n, cfg.max_clusters)))
-        cert = certify_batch(False, batch, zp)
-        # on the host: each indexing of a device array with new indices would be a compile of its own
-        zp, certified, hinf = np.asarray(zp), np.asarray(cert.certified), np.asarray(cert.hinf)
-        for j in range(n):
-            if not bool(certified[j, 0]):
-                raise RuntimeError(f"re-optimisation for {changes[min(i + j, len(changes) - 1)]} not certified")
-            out.append((zp[j, 0], float(hinf[j, 0])))
-    return out[: len(changes)]
