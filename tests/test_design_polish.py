@@ -131,7 +131,7 @@ def test_sensitivity_by_re_optimisation_is_the_closed_form():
     """J* = 1/(a + k_max), k* = k_max: ∂log J*/∂log k_max = −k_max/(a + k_max), ∂log J*/∂log a = −a/(a + k_max),
     ∂log k*/∂log k_max = 1, ∂log k*/∂log a = 0. The tightened problem starts infeasible (k = k_max > k_max e^−h):
     the polish restores it first."""
-    s = ej.design_sensitivity(_FILE, {"k": K_MAX}, ["goal.noise.bound", "plant.den.1"])
+    s = ej.design_sensitivity(_FILE, {"k": K_MAX}, ["goal.noise.bound", "plant.den.1"], method="reoptimise")
     # rtol 1e-5: central differences at h = 1e-3 of a smooth J* (error O(h²) ≈ 1e-7) and polish steps to 1e-10
     np.testing.assert_allclose(s["goal.noise.bound"]["objective"], -K_MAX / (A + K_MAX), rtol=1e-5)
     np.testing.assert_allclose(s["goal.noise.bound"]["params"]["k"], 1.0, rtol=1e-5)

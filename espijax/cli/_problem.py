@@ -272,8 +272,6 @@ def verify_design(path: str, doc: dict) -> list[tuple[str, str, str]]:
 def run_sensitivity(args) -> int:
     """``sensitivity --problem FILE --of PATH,...``: the optimum (tuned, or ``--param``), then its elasticities."""
     refuse_espi_flags(args)
-    if args.check:
-        raise InputError("--check: with --problem the elasticities are exact re-optimisations already")
     if not args.of:
         raise InputError("--of: name the data to differentiate by (e.g. --of plant.K,goal.impedance_band.upper)")
     paths = [p.strip() for p in args.of.split(",") if p.strip()]
@@ -295,9 +293,10 @@ def run_sensitivity(args) -> int:
             print(f"espijax: infeasible: no start of {args.problem} met every hard goal", file=sys.stderr)
             return 1
         cert = result.certificate
-    s = design_sensitivity(tables, cert["values"], paths)
+    s = design_sensitivity(tables, cert["values"], paths, method="kkt" if args.check else "auto")
+    check = design_sensitivity(tables, cert["values"], paths, method="reoptimise") if args.check else None
     payload = versioned("sensitivity", {"file": args.problem, "tables": tables}, kind="design",
-                        optimum=_result_json(cert), step=SENSITIVITY_STEP, elasticities=s)  # fmt: skip
+                        optimum=_result_json(cert), step=SENSITIVITY_STEP, elasticities=s, check=check)  # fmt: skip
     if args.json:
         print_json(payload)
         return 0
@@ -306,16 +305,26 @@ def run_sensitivity(args) -> int:
         f"optimum: objective {cert['objective']:.9g} at " + "  ".join(f"{k} = {v!r}" for k, v in cert["values"].items())
     )
     print(
-        f"elasticities ∂ log y/∂ log p by exact re-optimisation at p·e^(±{SENSITIVITY_STEP:g}) (polished, certified):"
+        "elasticities ∂ log y/∂ log p: by the KKT system of the epigraph form where it applies, else by exact "
+        f"re-optimisation at p·e^(±{SENSITIVITY_STEP:g}) (polished, certified)"
+        + ("; beside them re-optimisation" if check else "")
     )
+    active = next((e["active"] for e in s.values() if e.get("active")), None)
+    if active:
+        print("active constraints: " + "; ".join(active))
     for p in paths:
-        e = s[p]
-        if e["objective"] is None:
-            print(f"    {p}: {e['error']}")
-            continue
-        cells = "  ".join(f"{k} {v:+.5f}" for k, v in e["params"].items())
-        print(f"    {p}: objective {e['objective']:+.5f}   {cells}")
+        line = f"    {p}: {_design_cells(s[p])}"
+        print(line + (f"   | {_design_cells(check[p])}" if check else ""))
     return 0
+
+
+def _design_cells(e: dict) -> str:
+    """One elasticity's cells (the method, ε_J, each ε_θ) or its error."""
+    if e["objective"] is None:
+        return f"({e['method']}) {e['error']}"
+    cells = "  ".join(f"{k} {v:+.5f}" for k, v in e["params"].items())
+    fell = f" [KKT refused: {e['kkt_refused']}]" if e.get("kkt_refused") else ""
+    return f"({e['method']}) objective {e['objective']:+.5f}   {cells}{fell}"
 
 
 def design_document(verb: str, path: str, tables: dict, r: dict) -> dict:

@@ -6,7 +6,8 @@ envelope term where the objective peaks at a finite frequency). ``--check`` re-o
 at p·e^(±1e-3) for every p (`espijax.reoptimise`: the exact polish from the optimum, certified and
 its local check verified) and prints the central differences beside.
 With ``--problem FILE`` the elasticities of a design problem's optimum to the file's numbers named by
-``--of`` (`espijax.design_sensitivity`: exact re-optimisation by central differences).
+``--of`` (`espijax.design_sensitivity`: the KKT system of the epigraph form where it applies, else exact
+re-optimisation by central differences; ``--check`` prints the re-optimisation beside the KKT values).
 """
 
 from __future__ import annotations
@@ -36,9 +37,9 @@ def add_parser(sub) -> None:
     se.add_argument(
         "--problem",
         metavar="FILE",
-        help="a design problem file: its optimum's elasticities to the file's numbers named by --of, each by "
-        "exact re-optimisation (the polish from the optimum, certified) at p·e^(±1e-3) (default: the thesis "
-        "problem of the other flags)",
+        help="a design problem file: its optimum's elasticities to the file's numbers named by --of, by the KKT "
+        "system of the epigraph form where it applies, else by exact re-optimisation (the polish from the optimum, "
+        "certified) at p·e^(±1e-3) (default: the thesis problem of the other flags)",
     )
     se.add_argument(
         "--of",

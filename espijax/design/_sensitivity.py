@@ -1,15 +1,20 @@
 """Elasticities of a design problem's certified optimum to the numbers of its problem file.
 
 For a datum p of the file (a number named by its path, `data_path`), the elasticity of the optimum
-objective J* and of each tuned parameter θ_i::
+objective J* and of each tuned parameter θ_i, ``ε_J = d log J*/d log p``, ``ε_θ = d log |θ_i|/d log p``,
+by one of two methods:
 
-    ε_J = d log J* / d log p ≈ (log J*(p e^h) − log J*(p e^−h)) / (2h),   ε_θ = d log θ_i / d log p alike,
+- ``kkt``: the implicit derivative of the epigraph form's KKT system at the optimum (`espijax.design._kkt`:
+  soft peaks at their ω*, ω = 0 or ω → ∞, hard peaks, band grid points and parameter bounds as
+  constraints, multipliers' signs checked), refused with the reason where it does not apply;
+- ``reoptimise``: central differences ``(log J*(p e^h) − log J*(p e^−h)) / (2h)``, each J*(p e^±h) the exact
+  re-optimisation of the changed problem (the exact polish `polish_design` from the optimum, certified);
+  it holds for any goal structure, and needs the optimum to move smoothly with p. A perturbed problem
+  whose polished point is not certified, or where the polish stopped at its poll limit, gives no
+  elasticity and says why.
 
-each J*(p e^±h) the exact re-optimisation of the changed problem: the exact polish (`polish_design`)
-from the optimum, certified. This is a re-optimisation, not an implicit (KKT) derivative: it holds for
-any goal structure and for peaks at any frequency, and it needs the optimum to move smoothly with p.
-A perturbed problem whose polished point is not certified, or where the polish stopped at its poll limit,
-gives no elasticity and says why.
+``auto`` (the default) takes ``kkt`` where it applies and ``reoptimise`` where it is refused (the reason
+kept in ``kkt_refused``).
 """
 
 from __future__ import annotations
@@ -18,14 +23,29 @@ import copy
 import math
 from collections.abc import Mapping, Sequence
 
+import jax
 import numpy as np
 
 from .._errors import InputError
 from ._certify import certify_design
 from ._file import problem_from_dict
+from ._kkt import (
+    KKT_DATA,
+    NUMBER_STEP,
+    NotSmooth,
+    active_set,
+    kkt_derivatives,
+    kkt_solve,
+    problem_numbers,
+    refine,
+    soft_rows,
+)
 from ._polish import polish_design
 
-__all__ = ["SENSITIVITY_STEP", "data_path", "design_sensitivity"]
+__all__ = ["SENSITIVITY_METHODS", "SENSITIVITY_STEP", "data_path", "design_sensitivity"]
+
+#: the methods of `design_sensitivity`
+SENSITIVITY_METHODS = ("auto", "kkt", "reoptimise")
 
 #: the relative step h of the central differences (in log p)
 SENSITIVITY_STEP = 1e-3
@@ -87,14 +107,16 @@ def _changed(tables: dict, path: str, factor: float) -> dict:
 
 def design_sensitivity(
     tables: dict, values: Mapping[str, float], paths: Sequence[str], step: float = SENSITIVITY_STEP,
-    max_polls: int = 400,
+    max_polls: int = 400, method: str = "auto",
 ) -> dict:  # fmt: skip
     """Elasticities (module docstring) of the certified point ``values`` of the problem ``tables`` (the
     file's dict) to each datum in ``paths``.
 
-    Returns ``{path: {"objective": ε_J, "params": {name: ε_θ}, "objective_minus", "objective_plus"}}``, or
-    for a datum where the re-optimisation fails ``{path: {"objective": None, "error": reason}}``.
-    `InputError` for a bad path (before any work), an uncertified ``values``, or a bad ``step``.
+    Returns ``{path: {"objective": ε_J, "params": {name: ε_θ}, "method": ...}}``: with ``kkt`` also the
+    ``active`` constraints and their ``multipliers``; with ``reoptimise`` ``objective_minus``,
+    ``objective_plus`` (and ``kkt_refused``, the reason, where ``auto`` fell back to it); for a datum where
+    neither applies ``{path: {"objective": None, "error": reason, "method": ...}}``. `InputError` for a bad
+    path (before any work), an uncertified ``values``, a bad ``step`` or ``method``.
 
     Parameters
     ----------
@@ -105,53 +127,146 @@ def design_sensitivity(
     paths : sequence of str
         The data, as dotted paths (`data_path`).
     step : float
-        The relative step h in log p, in [1e-8, 0.1] (default `SENSITIVITY_STEP`).
+        The relative step h in log p of the re-optimisation, in [1e-8, 0.1] (default `SENSITIVITY_STEP`).
     max_polls : int
         The polish's poll limit per re-optimisation (default 400).
+    method : str
+        ``auto`` (default), ``kkt`` or ``reoptimise`` (`SENSITIVITY_METHODS`).
 
     Returns
     -------
     dict
-        Per path: ``objective`` (ε_J), ``params`` (name → ε_θ), ``objective_plus``, ``objective_minus``; or
+        Per path: ``objective`` (ε_J), ``params`` (name → ε_θ), ``method`` and the method's figures; or
         ``objective`` None and ``error``.
 
     Raises
     ------
     InputError
-        A bad path, step or ``values``, or a point that is not certified.
+        A bad path, step, method or ``values``, or a point that is not certified.
     """
     if not (isinstance(step, float) and 1e-8 <= step <= 0.1):
         raise InputError(f"sensitivity: step must be a float in [1e-8, 0.1], got {step!r}")
+    if method not in SENSITIVITY_METHODS:
+        raise InputError(f"sensitivity: method must be one of {', '.join(SENSITIVITY_METHODS)}, got {method!r}")
     if not paths:
         raise InputError("sensitivity: name at least one datum (a dotted path of the problem file)")
     for p in paths:
         data_path(tables, p)
     base = problem_from_dict(tables)
     z0 = base.decision(values)
-    if not certify_design(base, z0)["certified"]:
+    cert0 = certify_design(base, z0)
+    if not cert0["certified"]:
         raise InputError("sensitivity: the point is not certified on its problem: no optimum to differentiate")
     out = {}
+    kkt = _kkt_all(tables, base, z0, cert0, paths) if method != "reoptimise" else {}
     for p in paths:
-        ends = []
-        for sign in (1.0, -1.0):
-            prob = problem_from_dict(_changed(tables, p, math.exp(sign * step)))
-            # a first poll step of 10 h (the optimum moves by about its elasticity times h), the last 1e-10:
-            # the difference quotient divides the polish's error by 2h
-            start = certify_design(prob, z0)
-            z, cert, polls = polish_design(prob, z0, start, step=10 * step, min_step=1e-10, max_polls=max_polls)
-            ends.append((z, cert, polls))
-        failed = [c for c in ends if not c[1]["certified"] or c[2] >= max_polls]
-        if failed:
-            why = "not certified" if not failed[0][1]["certified"] else f"the polish reached its {max_polls} polls"
-            out[p] = {"objective": None, "error": f"the re-optimised point at p·e^(±{step:g}) is {why}"}
+        if method == "kkt" or (method == "auto" and "error" not in kkt[p]):
+            out[p] = kkt[p]
             continue
-        (zp, cp, _), (zm, cm, _) = ends
-        theta = lambda c: np.array([c["values"][q.name] for q in base.free])  # noqa: E731
-        d_theta = (np.log(np.abs(theta(cp))) - np.log(np.abs(theta(cm)))) / (2 * step)
+        out[p] = _reoptimised(tables, base, z0, p, step, max_polls)
+        if method == "auto":
+            out[p]["kkt_refused"] = kkt[p]["error"]
+    return out
+
+
+def _kkt_all(tables: dict, base, z0: np.ndarray, cert: dict, paths: Sequence[str]) -> dict:
+    """The KKT elasticity (`espijax.design._kkt`) to each datum, or its refusal ``{"objective": None, "error"}``."""
+    try:
+        specs, z, u, labels, prog = _kkt_point(base, z0, cert)
+    except NotSmooth as e:
+        return {p: {"objective": None, "error": f"KKT: {e}", "method": "kkt"} for p in paths}
+    n0, soft = problem_numbers(base), soft_rows(base, specs)
+    out = {}
+    for p in paths:
+        try:
+            dn = _number_derivative(tables, p, n0)
+            jac, hess, dc, djac = (np.asarray(a) for a in prog(n0, dn, z, u)[1:])
+            dlogj, dz, lam = kkt_solve(jac, hess, dc, djac, specs, soft, labels, z.size)
+        except NotSmooth as e:
+            out[p] = {"objective": None, "error": f"KKT: {e}", "method": "kkt"}
+            continue
+        theta = [base.values(z)[q.name] for q in base.free]
+        eps = [float(d) if q.log else float(d / t) for q, d, t in zip(base.free, dz, theta, strict=True)]
         out[p] = {
-            "objective": (math.log(cp["objective"]) - math.log(cm["objective"])) / (2 * step),
-            "params": {q.name: float(d) for q, d in zip(base.free, d_theta, strict=True)},
-            "objective_plus": cp["objective"],
-            "objective_minus": cm["objective"],
+            "objective": dlogj,
+            "params": {q.name: e for q, e in zip(base.free, eps, strict=True)},
+            "method": "kkt",
+            "active": labels,
+            "multipliers": [float(x) for x in lam],
         }
     return out
+
+
+def _kkt_point(base, z0: np.ndarray, cert: dict):
+    """The active set and the KKT point near z0: the candidates (`active_set`), Newton onto their KKT point
+    (`refine`), and a candidate with a negative multiplier dropped where it was only near (not within 1e-6
+    of its bound at z0); ``(specs, z, u, labels, program)``."""
+    specs, u0, labels = active_set(base, z0, cert)
+    n0 = problem_numbers(base)
+    zero = jax.tree.map(np.zeros_like, n0)
+    while True:
+        soft, prog = soft_rows(base, specs), kkt_derivatives(base, specs)
+        c0 = np.asarray(prog(n0, zero, z0, u0)[0])
+        top = float(np.max(c0[soft > 0])) if soft.any() else 0.0
+        tight = np.where(
+            soft > 0, c0 >= top - 1e-6, c0 >= -np.array([1e-4 if k == "band" else 1e-6 for k, *_ in specs])
+        )
+        z, u, lam = refine(prog, n0, z0, u0, specs, soft)
+        worst = int(np.argmin(lam))
+        if lam[worst] >= -1e-8 * np.abs(lam).max() or tight[worst]:
+            return specs, z, u, labels, prog
+        keep = [i for i in range(len(specs)) if i != worst]
+        specs, labels = tuple(specs[i] for i in keep), [labels[i] for i in keep]
+
+
+def _number_derivative(tables: dict, path: str, n0: dict):
+    """``d numbers/d log p`` (`problem_numbers`) by central differences of the problem rebuilt exactly at
+    p·e^(±`NUMBER_STEP`); `NotSmooth` for a datum outside them or one that changes the problem's shape."""
+    head = path.split(".")
+    if head[0] not in KKT_DATA and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds")):
+        raise NotSmooth(f"{path} is not one of the numbers the KKT method differentiates (plant, goals, fixed "
+                        "values and bounds of parameters)")  # fmt: skip
+    h = NUMBER_STEP
+    plus, minus = (problem_numbers(problem_from_dict(_changed(tables, path, math.exp(s * h)))) for s in (1, -1))
+    same = lambda a, b: (
+        jax.tree.structure(a) == jax.tree.structure(b)
+        and all(  # noqa: E731
+            np.shape(x) == np.shape(y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+        )
+    )
+    if not (same(plus, n0) and same(minus, n0)):
+        raise NotSmooth(f"changing {path} changes the problem's structure (a polynomial's degree)")
+    with np.errstate(invalid="ignore"):  # an unbounded parameter's ±inf bound: its derivative is 0
+        d = jax.tree.map(lambda a, b: np.nan_to_num((np.asarray(a) - np.asarray(b)) / (2 * h), posinf=0, neginf=0),
+                         plus, minus)  # fmt: skip
+    return d
+
+
+def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_polls: int) -> dict:
+    """The elasticity to ``p`` by central differences of exact re-optimisations (module docstring)."""
+    ends = []
+    for sign in (1.0, -1.0):
+        prob = problem_from_dict(_changed(tables, p, math.exp(sign * step)))
+        # a first poll step of 10 h (the optimum moves by about its elasticity times h), the last 1e-10:
+        # the difference quotient divides the polish's error by 2h
+        start = certify_design(prob, z0)
+        z, cert, polls = polish_design(prob, z0, start, step=10 * step, min_step=1e-10, max_polls=max_polls)
+        ends.append((z, cert, polls))
+    failed = [c for c in ends if not c[1]["certified"] or c[2] >= max_polls]
+    if failed:
+        why = "not certified" if not failed[0][1]["certified"] else f"the polish reached its {max_polls} polls"
+        return {
+            "objective": None,
+            "error": f"the re-optimised point at p·e^(±{step:g}) is {why}",
+            "method": "reoptimise",
+        }
+    (zp, cp, _), (zm, cm, _) = ends
+    theta = lambda c: np.array([c["values"][q.name] for q in base.free])  # noqa: E731
+    d_theta = (np.log(np.abs(theta(cp))) - np.log(np.abs(theta(cm)))) / (2 * step)
+    return {
+        "objective": (math.log(cp["objective"]) - math.log(cm["objective"])) / (2 * step),
+        "params": {q.name: float(d) for q, d in zip(base.free, d_theta, strict=True)},
+        "method": "reoptimise",
+        "objective_plus": cp["objective"],
+        "objective_minus": cm["objective"],
+    }
