@@ -37,12 +37,13 @@ from ._loop import (
 from ._lti import LTI, MAX_PLANT_ORDER, as_lti, flexible_joint, mass_chain, rigid_joint, state_space, transfer_function
 from ._polish import LOCAL_TOL, DesignLocalCheck, local_check_design, polish_and_check, polish_design, violation
 from ._problem import DesignProblem, band_ratio, design_loop, goal_row
-from ._sensitivity import SENSITIVITY_STEP, data_path, design_sensitivity
+from ._sensitivity import SENSITIVITY_METHODS, SENSITIVITY_STEP, data_path, design_sensitivity
 from ._tune import DESIGN_GRID, DesignResult, design_surrogate, tune
 
 __all__ = [
     "DESIGN_GRID",
     "LOCAL_TOL",
+    "SENSITIVITY_METHODS",
     "SENSITIVITY_STEP",
     "LTI",
     "MAX_PLANT_ORDER",
