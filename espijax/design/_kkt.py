@@ -43,8 +43,11 @@ from ._problem import DesignProblem, band_ratio, goal_row
 #: a peak within this (relative) of the objective or its bound is a candidate active constraint (a polished
 #: point stops short of a vertex: two noise peaks at 10 and 9.9986, measured)
 PEAK_RTOL = 1e-3
-#: a band grid point within this many dB of an end is a candidate
-BAND_TOL_DB = 1e-2
+#: a band grid point within this many dB of an end is a candidate (on the thesis grid's 0.1 rad/s steps
+#: neighbours of an active point lie within 1e-2 dB)
+BAND_TOL_DB = 1e-4
+#: the tolerances of the second try of `active_set` where the first one's candidates have no KKT point
+TIGHT = (1e-6, 1e-6)
 #: Newton steps onto the KKT point of the candidates (`refine`)
 NEWTON_STEPS = 12
 #: the relative step h (in log p) of the central differences of the problem's numbers
@@ -177,9 +180,12 @@ def _peak_figures(problem: DesignProblem):
     return slot
 
 
-def active_set(problem: DesignProblem, z: np.ndarray, cert: dict) -> tuple[tuple, np.ndarray, list[str]]:
+def active_set(
+    problem: DesignProblem, z: np.ndarray, cert: dict, rtol: float = PEAK_RTOL, band_db: float = BAND_TOL_DB
+) -> tuple[tuple, np.ndarray, list[str]]:
     """The candidate active constraints at the certified point z: ``(specs, u0, labels)``
-    (`constraint_values`), or `NotSmooth` where an active goal is one the method does not differentiate."""
+    (`constraint_values`): peaks within ``rtol`` (relative), band points within ``band_db``; `NotSmooth`
+    where an active goal is one the method does not differentiate."""
     theta = np.array([cert["values"][p.name] for p in problem.params], dtype=np.float64)
     figs = jax.tree.map(np.asarray, _peak_figures(problem)(theta))
     J, specs, u0, labels = cert["objective"], [], [], []
@@ -187,27 +193,27 @@ def active_set(problem: DesignProblem, z: np.ndarray, cert: dict) -> tuple[tuple
         pk, fig = peak_goal(g), cert["goals"][g.name]
         if pk is not None:
             ref = pk.bound if pk.hard else J
-            if fig["value"] < ref * (1 - PEAK_RTOL):
+            if fig["value"] < ref * (1 - rtol):
                 continue
             w, v, curv, ok, lim, dc = figs[gi]
             before = len(specs)
             for plant in range(w.shape[0]):
-                for k in np.flatnonzero(ok[plant] & (curv[plant] < 0) & (v[plant] >= ref * (1 - PEAK_RTOL))):
+                for k in np.flatnonzero(ok[plant] & (curv[plant] < 0) & (v[plant] >= ref * (1 - rtol))):
                     specs.append(("peak", gi, plant, len(u0), 0))
                     u0.append(math.log(float(w[plant, k])))
                     labels.append(f"{g.name} peak at {float(w[plant, k]):.6g} rad/s (plant {plant})")
                 for kind, val, at in (("dc", dc, "0"), ("limit", lim, "∞")):
-                    if val[plant] >= ref * (1 - PEAK_RTOL):
+                    if val[plant] >= ref * (1 - rtol):
                         specs.append((kind, gi, plant, 0, 0))
                         labels.append(f"{g.name} at ω = {at} (plant {plant})")
             if len(specs) == before:
                 raise NotSmooth(f"the peak of {g.name} ({fig['value']:.9g}) is at none of its stationary points")
         elif isinstance(g, Band):
-            if g.interval is not None and fig.get("interval_excess_db", -math.inf) >= -BAND_TOL_DB:
+            if g.interval is not None and fig.get("interval_excess_db", -math.inf) >= -band_db:
                 raise NotSmooth(f"the band {g.name} is active on its continuous interval (not differentiated)")
             r = figs[gi]
             for plant in range(r.shape[0]):
-                for side, near in ((1, r[plant] >= g.upper - BAND_TOL_DB), (-1, r[plant] <= g.lower + BAND_TOL_DB)):
+                for side, near in ((1, r[plant] >= g.upper - band_db), (-1, r[plant] <= g.lower + band_db)):
                     for k in np.flatnonzero(near):
                         specs.append(("band", gi, plant, int(k), side))
                         end = "upper" if side > 0 else "lower"

@@ -32,6 +32,7 @@ from ._file import problem_from_dict
 from ._kkt import (
     KKT_DATA,
     NUMBER_STEP,
+    TIGHT,
     NotSmooth,
     active_set,
     kkt_derivatives,
@@ -199,9 +200,20 @@ def _kkt_all(tables: dict, base, z0: np.ndarray, cert: dict, paths: Sequence[str
 
 def _kkt_point(base, z0: np.ndarray, cert: dict):
     """The active set and the KKT point near z0: the candidates (`active_set`), Newton onto their KKT point
-    (`refine`), and a candidate with a negative multiplier dropped where it was only near (not within 1e-6
-    of its bound at z0); ``(specs, z, u, labels, program)``."""
-    specs, u0, labels = active_set(base, z0, cert)
+    (`refine`), a candidate with a negative multiplier dropped where it was only near (not within 1e-6 of
+    its bound at z0); where the candidates have no KKT point, again with the tight tolerances (`TIGHT`).
+    Returns ``(specs, z, u, labels, program)``."""
+    try:
+        return _kkt_point_of(base, z0, active_set(base, z0, cert))
+    except NotSmooth as first:
+        try:
+            return _kkt_point_of(base, z0, active_set(base, z0, cert, *TIGHT))
+        except NotSmooth as e:
+            raise NotSmooth(f"{first}; with the tight tolerances: {e}" if str(e) != str(first) else str(e)) from None
+
+
+def _kkt_point_of(base, z0: np.ndarray, candidates):
+    specs, u0, labels = candidates
     n0 = problem_numbers(base)
     zero = jax.tree.map(np.zeros_like, n0)
     while True:
@@ -226,8 +238,14 @@ def _number_derivative(tables: dict, path: str, n0: dict):
     if head[0] not in KKT_DATA and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds")):
         raise NotSmooth(f"{path} is not one of the numbers the KKT method differentiates (plant, goals, fixed "
                         "values and bounds of parameters)")  # fmt: skip
+    band = _band_bound(tables, path, n0)
+    if band is not None:
+        return band
     h = NUMBER_STEP
-    plus, minus = (problem_numbers(problem_from_dict(_changed(tables, path, math.exp(s * h)))) for s in (1, -1))
+    try:
+        plus, minus = (problem_numbers(problem_from_dict(_changed(tables, path, math.exp(s * h)))) for s in (1, -1))
+    except InputError as e:
+        raise NotSmooth(f"the problem changed at {path}·e^(±{h:g}) is refused: {e}") from None
     same = lambda a, b: (
         jax.tree.structure(a) == jax.tree.structure(b)
         and all(  # noqa: E731
@@ -242,11 +260,37 @@ def _number_derivative(tables: dict, path: str, n0: dict):
     return d
 
 
+def _band_bound(tables: dict, path: str, n0: dict):
+    """``d numbers/d log p`` of a band's bound ``goal.NAME.upper|lower[.k]`` (the bound itself, on its grid
+    points), or None for another path: a band's bounds have at most 3 decimals, so its changed problem is
+    not one to rebuild."""
+    parts = path.split(".")
+    if len(parts) not in (3, 4) or parts[0] != "goal" or parts[2] not in ("lower", "upper"):
+        return None
+    goals = tables["goal"]
+    gi = next((i for i, g in enumerate(goals) if g.get("name") == parts[1]), None)
+    gi = int(parts[1]) if gi is None and parts[1].isdigit() else gi
+    if gi not in n0["bands"]:
+        return None
+    node, key = data_path(tables, path)
+    d = jax.tree.map(np.zeros_like, n0)
+    end = d["bands"][gi][0 if parts[2] == "lower" else 1]
+    if len(parts) == 3:
+        end[:] = float(node[key])
+    else:
+        end[int(parts[3])] = float(node[key])
+    return d
+
+
 def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_polls: int) -> dict:
     """The elasticity to ``p`` by central differences of exact re-optimisations (module docstring)."""
     ends = []
     for sign in (1.0, -1.0):
-        prob = problem_from_dict(_changed(tables, p, math.exp(sign * step)))
+        try:
+            prob = problem_from_dict(_changed(tables, p, math.exp(sign * step)))
+        except InputError as e:
+            return {"objective": None, "error": f"the problem changed at p·e^(±{step:g}) is refused: {e}",
+                    "method": "reoptimise"}  # fmt: skip
         # a first poll step of 10 h (the optimum moves by about its elasticity times h), the last 1e-10:
         # the difference quotient divides the polish's error by 2h
         start = certify_design(prob, z0)

@@ -38,8 +38,8 @@ class Reoptimum(NamedTuple):
 
     Parameters
     ----------
-    z : numpy.ndarray (2,)
-        The end point's log-parameters (thesis set).
+    z : numpy.ndarray (2,) or (5,)
+        The end point's log-parameters.
     hinf : float or None
         Its certified ‖·‖∞ (None: not certified).
     verified : bool
@@ -58,7 +58,9 @@ class Reoptimum(NamedTuple):
     reason: str | None
 
 
-def reoptimise(variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None) -> list[Reoptimum]:
+def reoptimise(
+    variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None, free: bool = False
+) -> list[Reoptimum]:
     """Exact re-optimisation (module docstring) of the default problem (changed by ``base``) changed by
     each dict of ``changes``, from ``z_opt``: one `Reoptimum` per change.
 
@@ -66,12 +68,14 @@ def reoptimise(variant: int, z_opt: np.ndarray, changes: list[dict], base: dict 
     ----------
     variant : int
         The ESπ variant 1..4 (thesis set, nominal SISO problem).
-    z_opt : numpy.ndarray (2,)
+    z_opt : numpy.ndarray (2,) or (5,)
         The start: the optimum of the unchanged problem.
     changes : list of dict
         Each a change of the problem (keys of `SENSITIVITY_PARAMS`).
     base : dict or None
         Changes of the default problem common to all (None: none).
+    free : bool
+        z is of the free set (default False: the thesis set).
 
     Returns
     -------
@@ -86,7 +90,7 @@ def reoptimise(variant: int, z_opt: np.ndarray, changes: list[dict], base: dict 
     base = checked_data("base", base)
     # each change on top of ``base`` (they used to be merged onto the default problem, which undid ``base``)
     probs = [sensitivity_problem(variant, checked_data(f"changes[{i}]", ch, base)) for i, ch in enumerate(changes)]
-    cfg = OptimizeConfig()
+    cfg = OptimizeConfig(free=free)
     n, k = REOPTIMISE_BATCH, cfg.max_clusters
     out = []
     for i in range(0, len(probs), n):
@@ -95,10 +99,10 @@ def reoptimise(variant: int, z_opt: np.ndarray, changes: list[dict], base: dict 
         chunk = chunk + [chunk[0]] * (n - real)  # the batch's shape is the run driver's
         # numpy leaves: strongly typed, so the avals equal `make_problems`' and its compilation is reused
         batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *chunk)
-        z = np.broadcast_to(np.asarray(z_opt, dtype=float), (n, k, 2))
+        z = np.broadcast_to(np.asarray(z_opt, dtype=float), (n, k, cfg.dim))
         valid = (np.arange(n)[:, None] < real) & (np.arange(k)[None, :] == 0)  # one lane per real change
-        zp = np.asarray(polish_batch(False, cfg.polish_steps, batch, z, valid, REPOLISH_STEP_SCALE))
-        cert = certify_batch(False, batch, zp)
+        zp = np.asarray(polish_batch(free, cfg.polish_steps, batch, z, valid, REPOLISH_STEP_SCALE))
+        cert = certify_batch(free, batch, zp)
         for j in range(real):
             out.append(_verified(batch, j, variant, zp[j, 0], select(cert, j, 0), cfg, fold_in(prng_key(0), i + j)))
     return out
@@ -110,8 +114,8 @@ def _verified(batch, j: int, variant: int, z: np.ndarray, cert, cfg: OptimizeCon
     if not bool(cert.certified):
         return Reoptimum(z, None, False, "the polished point is not certified")
     prob = select(batch, j)
-    optimum = make_optimum(prob, variant, z, cert, False)
-    check = local_check(prob, optimum.z, False, key, objective=optimum.hinf)
+    optimum = make_optimum(prob, variant, z, cert, cfg.free)
+    check = local_check(prob, optimum.z, cfg.free, key, objective=optimum.hinf)
     if not check.verified:
         optimum, check = repolish(batch, j, variant, optimum, check, cfg, key)
     reason = None if check.verified else f"its local check is not verified: {check.reason}"
@@ -119,7 +123,7 @@ def _verified(batch, j: int, variant: int, z: np.ndarray, cert, cfg: OptimizeCon
 
 
 def reoptimised(
-    variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None
+    variant: int, z_opt: np.ndarray, changes: list[dict], base: dict | None = None, free: bool = False
 ) -> list[tuple[np.ndarray, float]]:
     """`reoptimise`'s ``(z, J)`` per change, each a certified point whose local check is verified.
 
@@ -133,6 +137,8 @@ def reoptimised(
         Each a change of the problem (keys of `SENSITIVITY_PARAMS`).
     base : dict or None
         Changes of the default problem common to all (None: none).
+    free : bool
+        z is of the free set (default False).
 
     Returns
     -------
@@ -148,7 +154,7 @@ def reoptimised(
         finite-difference check has no point there.
     """
     out = []
-    for ch, r in zip(changes, reoptimise(variant, z_opt, changes, base), strict=True):
+    for ch, r in zip(changes, reoptimise(variant, z_opt, changes, base, free), strict=True):
         if not r.verified:
             raise RuntimeError(f"re-optimisation for {ch}: {r.reason}")
         out.append((r.z, r.hinf))

@@ -31,7 +31,7 @@ from ..model import Plant, Reference, Weight, check_positive, objective_row, pol
 from ..response import THESIS_GRID, peak_gain, stationary_points
 from ._exact import impedance_db
 from ._polish import active_grid_points
-from ._problem import Problem, controller_from_z
+from ._problem import Problem, active_mask, controller_from_z
 
 #: the problem data the sensitivity is taken in (log-parameter derivatives: elasticities)
 SENSITIVITY_PARAMS = ("M", "B", "K", "Kv", "band", "KN", "wc")
@@ -74,15 +74,15 @@ def sensitivity_problem(variant: int, p: dict) -> Problem:
     )
 
 
-@kernel(static_argnums=(0,))  # one program for the host's questions: run eagerly they were ~100 small compiles
-def _grid_state(variant: int, z0, lp0):
+@kernel(static_argnums=(0, 1))  # one program for the host's questions: run eagerly they were ~100 small compiles
+def _grid_state(variant: int, free: bool, z0, lp0):
     """At ``z0`` and log p0: the `active_grid_points` of the problem, grid indices and active mask (dim,),
     the grid values ``r_k = 20 log10|Z/Z_V|(ω_k)`` on `THESIS_GRID` (len(THESIS_GRID),), and the
     objective's peaks: the global one (value, frequency; inf: the limit), the limit at ω → ∞, and
     the interior local maxima (frequencies, values, valid)."""
     prob = _problem_at(variant, lp0)
-    _, idx, _, active = active_grid_points(prob, z0, False)
-    c = controller_from_z(prob, z0, False)
+    _, idx, _, active = active_grid_points(prob, z0, free)
+    c = controller_from_z(prob, z0, free)
     row = objective_row(prob.variant, c, prob.plant, prob.weight)
     pk = peak_gain(row.num, row.den)
     lim = jnp.sqrt(jnp.sum(jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num) ** 2))
@@ -96,30 +96,32 @@ def _problem_at(variant: int, lp: jax.Array) -> Problem:
     return sensitivity_problem(variant, dict(zip(SENSITIVITY_PARAMS, jnp.exp(lp), strict=True)))
 
 
-def _log_j(variant: int, z: jax.Array, lp: jax.Array) -> jax.Array:
+def _log_j(variant: int, free: bool, z: jax.Array, lp: jax.Array) -> jax.Array:
     """``log J`` at the certified peak location ω → ∞ (exact limit), as a function of z and log p."""
     prob = _problem_at(variant, lp)
-    row = objective_row(prob.variant, controller_from_z(prob, z, False), prob.plant, prob.weight)
+    row = objective_row(prob.variant, controller_from_z(prob, z, free), prob.plant, prob.weight)
     lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
     return 0.5 * jnp.log(jnp.sum(lim**2))
 
 
-def _log_g(variant: int, z: jax.Array, lp: jax.Array, u: jax.Array) -> jax.Array:
+def _log_g(variant: int, free: bool, z: jax.Array, lp: jax.Array, u: jax.Array) -> jax.Array:
     """``log |[w_N N, D](jω)|`` at ω = e^u, as a function of z, log p and u."""
     prob = _problem_at(variant, lp)
-    row = objective_row(prob.variant, controller_from_z(prob, z, False), prob.plant, prob.weight)
+    row = objective_row(prob.variant, controller_from_z(prob, z, free), prob.plant, prob.weight)
     vals = poly.ratios(row.num, row.den, 1j * jnp.exp(u))
     return 0.5 * jnp.log(jnp.sum(jnp.abs(vals) ** 2))
 
 
-def _constraints(variant: int, z: jax.Array, lp: jax.Array, w_act: jax.Array, signs: jax.Array) -> jax.Array:
+def _constraints(
+    variant: int, free: bool, z: jax.Array, lp: jax.Array, w_act: jax.Array, signs: jax.Array
+) -> jax.Array:
     """The active constraints ``r_i(z, p) = |20 log10|Z/Z_V|(ω_i)| - band``."""
     prob = _problem_at(variant, lp)
-    return signs * impedance_db(prob, controller_from_z(prob, z, False), w_act) - prob.band
+    return signs * impedance_db(prob, controller_from_z(prob, z, free), w_act) - prob.band
 
 
-@kernel(static_argnums=(0, 1, 2))  # shared between processes: its trace alone takes about 2 s
-def _kkt_solve(variant: int, dims: tuple[int, ...], finite_peak: bool, z0, lp0, w_act, signs, u_peak):
+@kernel(static_argnums=(0, 1, 2, 3))  # shared between processes: its trace alone takes about 2 s
+def _kkt_solve(variant: int, free: bool, dims: tuple[int, ...], finite_peak: bool, z0, lp0, w_act, signs, u_peak):
     """``(d log J*/dp, dz/dp, λ)`` of the KKT system (module docstring), derivatives in x = (y, log p) at once.
 
     ``finite_peak``: J peaks at ω* = e^``u_peak``; u joins x as the last variable and is eliminated
@@ -132,8 +134,8 @@ def _kkt_solve(variant: int, dims: tuple[int, ...], finite_peak: bool, z0, lp0, 
 
     def f(x):  # (1 + m,): log J and the active constraints
         z, lp = full_z(x[:d]), x[d:n]
-        log_j = _log_g(variant, z, lp, x[n]) if finite_peak else _log_j(variant, z, lp)
-        return jnp.concatenate([log_j[None], _constraints(variant, z, lp, w_act, signs)])
+        log_j = _log_g(variant, free, z, lp, x[n]) if finite_peak else _log_j(variant, free, z, lp)
+        return jnp.concatenate([log_j[None], _constraints(variant, free, z, lp, w_act, signs)])
 
     # one forward-over-reverse pass gives the first derivatives (its primal) and every Hessian (its
     # tangents): a trace of f's derivatives once, where grad, jacfwd and hessian of L traced them thrice
@@ -156,7 +158,9 @@ def _kkt_solve(variant: int, dims: tuple[int, ...], finite_peak: bool, z0, lp0, 
     return g_full[d:] + gJ @ dz, dz, lam
 
 
-def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = None) -> dict[str, np.ndarray]:
+def optimum_sensitivity(
+    variant: int, z_opt: np.ndarray, base: dict | None = None, free: bool = False, sensors=None, plants=None
+) -> dict[str, np.ndarray]:
     """Derivatives of the optimal value and parameters (module docstring).
 
     ``base`` changes the default problem (`SENSITIVITY_BASE`; keys `SENSITIVITY_PARAMS`, an unknown
@@ -166,16 +170,25 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
 
     Returns ``dlogJ`` (n_p,), ``dz`` (d, n_p) with d the active dimension, the multipliers
     ``lambda``, the ``active_frequencies`` and the ``peak_frequency`` (inf: the limit), for p in
-    `SENSITIVITY_PARAMS`.
+    `SENSITIVITY_PARAMS`. A negative multiplier (the active set is wrong) is an `InputError`.
+
+    The nominal SISO problem (3.19) only, in the thesis or the free set: the MISO loop (``sensors``)
+    and plant sets (``plants``) are refused with the way to pose them, a design problem
+    (`espijax.design_sensitivity`: its KKT method has the epigraph of every plant's peaks; the
+    MISO free-set problem is ``experiments/problems/thesis_miso_espi2.toml``).
 
     Parameters
     ----------
     variant : int
-        The ESπ variant 1..4 (thesis set, nominal SISO problem).
-    z_opt : numpy.ndarray (2,)
-        The certified optimum's log-parameters.
+        The ESπ variant 1..4 (nominal SISO problem).
+    z_opt : numpy.ndarray (2,) or (5,)
+        The certified optimum's log-parameters (thesis set, or the free set with ``free``).
     base : dict or None
         Changes of the default problem (None: the thesis's).
+    free : bool
+        ``z_opt`` is of the free set Kq, Km, Dq, Deta, m (default False: the thesis set).
+    sensors, plants : None
+        Refused where given (above).
 
     Returns
     -------
@@ -186,20 +199,36 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
     Raises
     ------
     InputError
-        An unknown key or bad value in ``base``; tied peaks (J not differentiable).
+        An unknown key or bad value in ``base``; tied peaks (J not differentiable); a negative multiplier;
+        ``sensors`` or ``plants`` given.
     """
+    _refuse_unsupported(sensors, plants)
     base = checked_data("base", base)
-    dims = (0, 1) if variant in (2, 4) else (0,)
+    mask = np.asarray(active_mask(np.int64(variant), free))
+    if np.shape(z_opt) != mask.shape:
+        raise InputError(
+            f"z_opt must have shape {mask.shape} ({'free' if free else 'thesis'} set), got {np.shape(z_opt)}"
+        )
+    dims = tuple(int(i) for i in np.flatnonzero(mask))
     z0 = jnp.asarray(z_opt)
     lp0 = jnp.log(jnp.asarray([base[k] for k in SENSITIVITY_PARAMS]))
-    idx, is_active, r0, peak, w_peak, lim, w_st, v_st, maxima = (np.asarray(a) for a in _grid_state(variant, z0, lp0))
+    idx, is_active, r0, peak, w_peak, lim, w_st, v_st, maxima = (
+        np.asarray(a) for a in _grid_state(variant, free, z0, lp0)
+    )
     w_peak = _the_peak(float(peak), float(w_peak), float(lim), w_st[maxima], v_st[maxima])
     active = np.sort(idx[is_active][: len(dims)])  # at most one active grid constraint per free dimension
     w_act = THESIS_GRID[active]
     signs = np.sign(r0[active])
     finite = bool(np.isfinite(w_peak))
     u_peak = np.float64(np.log(w_peak) if finite else 0.0)
-    dlogJ, dz, lam = _kkt_solve(variant, dims, finite, z0, lp0, w_act, signs, u_peak)
+    dlogJ, dz, lam = _kkt_solve(variant, free, dims, finite, z0, lp0, w_act, signs, u_peak)
+    lam = np.asarray(lam)
+    if lam.size and lam.min() < -1e-8 * max(1.0, float(np.abs(lam).max())):
+        at = ", ".join(f"{w:g}" for w in w_act)
+        raise InputError(
+            f"z_opt: a negative multiplier {lam.min():.3g} of the grid constraints at {at} rad/s: "
+            "the active set is wrong"
+        )
     return {
         "dlogJ": np.asarray(dlogJ),
         "dz": np.asarray(dz),
@@ -207,6 +236,21 @@ def optimum_sensitivity(variant: int, z_opt: np.ndarray, base: dict | None = Non
         "active_frequencies": np.asarray(w_act),
         "peak_frequency": w_peak,
     }
+
+
+def _refuse_unsupported(sensors, plants) -> None:
+    """`InputError` for the problems the thesis pipeline's sensitivity does not differentiate, and how to pose them."""
+    if sensors is not None:
+        raise InputError(
+            "sensors: the sensitivity of the MISO loop is a design problem's (espijax.design_sensitivity of "
+            "experiments/problems/thesis_miso_espi2.toml, the MISO free-set problem); here the SISO loop (3.19) only"
+        )
+    if plants is not None:
+        raise InputError(
+            "plants: a plant set's optimum minimises a smoothed worst case here (ROBUST_TAU), not differentiable as "
+            "the worst case; pose it as a design problem with [[plant_set]] (espijax.design_sensitivity: every "
+            "plant's peaks in the epigraph)"
+        )
 
 
 def _the_peak(peak: float, w_peak: float, lim: float, w_max: np.ndarray, v_max: np.ndarray) -> float:
