@@ -121,3 +121,46 @@ def test_reoptimisation_reaches_the_optimum_along_the_curved_constraint():
     assert s["dlogJ"][k] == pytest.approx(fd, abs=1e-4)
     dz = (res[0].z - res[1].z) / (2 * h)  # the optimum's own move, d z*/d log K
     np.testing.assert_allclose(s["dz"][:, k], dz, atol=1e-3)
+
+
+# the certified free-set ESπ2 optimum (`ej.optimize(variants=[2], config=ej.OptimizeConfig(free=True),
+# starts=16)`: ‖·‖∞ = 2.22090836, local check verified), an input here: a vertex of the grid constraints at
+# 11, 23, 33, 46 and 47 rad/s (five for five parameters)
+Z_FREE = np.array([6.230245473976264, 6.143641122058264, 2.1891315260564683, 1.6519007229754992, -0.6154452602998277])
+
+
+def _free_vertex(change: dict) -> float:
+    """log J at the vertex of the five active grid constraints of the changed problem, solved by scipy alone
+    (`fsolve` on |20 log10|Z/Z_V|(ω_i)| = band; no KKT system), J the exact objective there."""
+    from scipy.optimize import fsolve
+
+    from espijax.tuning._sensitivity import checked_data, sensitivity_problem
+
+    prob = sensitivity_problem(2, checked_data("change", change))
+    w = np.array([11.0, 23.0, 33.0, 46.0, 47.0])
+
+    def r(z):
+        return np.abs(np.asarray(ej.impedance_db(prob, ej.controller_from_z(prob, z, True), w))) - float(prob.band)
+
+    z = fsolve(r, Z_FREE, xtol=1e-13)
+    assert np.abs(r(z)).max() < 1e-9
+    c = ej.controller_from_z(prob, z, True)
+    return math.log(float(ej.objective(2, c, prob.plant, prob.weight).value))
+
+
+@pytest.mark.slow  # the free set's grid state and KKT programs, and 4 vertex solves (about 30 s)
+def test_the_free_set_elasticities_match_the_vertex_of_its_active_constraints():
+    s = ej.optimum_sensitivity(2, Z_FREE, free=True)
+    np.testing.assert_array_equal(s["active_frequencies"], [11.0, 23.0, 33.0, 46.0, 47.0])
+    assert np.all(s["lambda"] > 0)
+    h = 1e-4
+    for key in ("K", "band"):
+        v = ej.SENSITIVITY_BASE[key]
+        fd = (_free_vertex({key: v * math.exp(h)}) - _free_vertex({key: v * math.exp(-h)})) / (2 * h)
+        assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index(key)] == pytest.approx(fd, abs=1e-5), key
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"sensors": ej.Sensors()}, "MISO"), ({"plants": ej.Plant()}, "plant set")])
+def test_the_miso_loop_and_plant_sets_are_refused_with_the_way_to_pose_them(kw, match):
+    with pytest.raises(ej.InputError, match=match):
+        ej.optimum_sensitivity(2, Z0, **kw)

@@ -318,7 +318,7 @@ def refine(prog, n0: dict, z0: np.ndarray, u0: np.ndarray, specs: tuple, s: np.n
     peaks = [(i, d + sp[3]) for i, sp in enumerate(specs) if sp[0] == "peak"]
     zero = jax.tree.map(np.zeros_like, n0)
     z, u = z0.copy(), u0.copy()
-    lam, t = None, None
+    lam, t, res0 = None, None, None
     for _ in range(NEWTON_STEPS):
         c, jac, hess = (np.asarray(a) for a in prog(n0, zero, z, u)[:3])
         if lam is None:
@@ -337,8 +337,14 @@ def refine(prog, n0: dict, z0: np.ndarray, u0: np.ndarray, specs: tuple, s: np.n
         step = np.linalg.lstsq(Jm, -F, rcond=None)[0]
         z, u = z + step[:d], u + step[d:nx] if nx > d else u
         t, lam = t + step[nx], lam + step[nx + 1 :]
+        if res0 is None:
+            res0 = float(np.linalg.norm(F[q : q + d + 1]))
         if np.abs(z - z0).max() > 0.05 or (u.size and np.abs(u - u0).max() > 0.5):
-            raise NotSmooth("no KKT point of the active constraints near the point (Newton left its neighbourhood)")
+            raise NotSmooth(
+                f"no KKT point of the {m} active constraints within 0.05 of the point (Newton left it; the "
+                f"stationarity residual there is {res0:.2g}: the point is not a KKT point of these constraints, "
+                "the polish stopped short in a flat valley or an active constraint is missing)"
+            )
         if np.linalg.norm(step) < 1e-13 * max(1.0, np.linalg.norm(z)):
             break
     if np.linalg.norm(F) > 1e-8:
