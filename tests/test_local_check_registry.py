@@ -21,6 +21,9 @@ REGISTRY = {
 }
 #: the issue's two cases: verified after a further polish (measured: one round each)
 MUST_VERIFY = {("dampers", 2), ("weight KN=150, wc=20", 2)}
+#: issue 33 item 5's ESπ4 case: it drifts along the band towards m → 0 (m from 0.0067 to 0.00045 in four further
+#: polishes, J still falling), an infimum the thesis set's open parameter space does not attain; the check says so
+AT_AN_EDGE = {("weight KN=150, wc=20", 4): "m → 0"}
 
 
 @pytest.mark.slow  # five problems × ESπ1-4, 16 starts: ~60 s warm, ~3 min cold on 2 shared cores
@@ -39,6 +42,8 @@ def test_every_certified_optimum_of_a_changed_problem_is_verified_or_says_why(na
         }
         if (name, r.variant) in MUST_VERIFY:
             assert lc.verified and lc.polish_rounds >= 1, (name, r.variant, lc)
+        if (name, r.variant) in AT_AN_EDGE:
+            assert not lc.verified and f"the infimum lies towards {AT_AN_EDGE[name, r.variant]}" in lc.reason, lc
         if lc.verified:
             assert lc.reason is None and lc.best_relative_improvement <= 1e-9
         else:  # the rounds ran out or the polish stalled: the check names which, with the figures

@@ -15,6 +15,7 @@ Pipeline for each variant (all variants and starts in one compiled call per stag
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
@@ -318,14 +319,28 @@ def repolish(problems: Problem, i: int, variant: int, optimum, check, config: Op
         optimum = make_optimum(prob_i, variant, z[0, 0], cert, config.free)
         check = local_check(prob_i, optimum.z, config.free, key, objective=optimum.hinf)
     if not check.verified and reason is None:
-        fell = (first.hinf - optimum.hinf) / first.hinf
-        moved = float(np.max(np.abs(np.asarray(optimum.z) - np.asarray(first.z))))
-        reason = (
-            f"still improving after {rounds} further polishes of {config.polish_steps} steps: J fell by {fell:.1e} "
-            f"(relative) as the point moved {moved:.2g} in log-parameters, and a probe is "
-            f"{check.best_relative_improvement:.1e} lower still (a flat valley, or an infimum at a parameter's edge)"
-        )
+        reason = _still_improving(first, optimum, rounds, config.polish_steps, check.best_relative_improvement)
     return optimum, dataclasses.replace(check, polish_rounds=rounds, reason=reason)
+
+
+def _still_improving(first, optimum, rounds: int, steps: int, lower: float) -> str:
+    """Why a point still improving after the rounds is not verified: how far J fell, and the parameter that
+    moved most; where it moved by more than a factor e, the infimum lies towards its 0 or ∞ (the edge of
+    the parameter space: measured, ESπ4 with w_N = 150/(s+20)³, m/M from 0.0071 to 0.00045 as J fell)."""
+    fell = (first.hinf - optimum.hinf) / first.hinf
+    a, b = dict(first.named), dict(optimum.named)
+    logs = {k: math.log(b[k] / a[k]) for k in a if k in b and a[k] > 0 and b[k] > 0}
+    head = f"still improving after {rounds} further polishes of {steps} steps: J fell by {fell:.1e} (relative)"
+    tail = f"and a probe is {lower:.1e} lower still"
+    if not logs:
+        return f"{head}, {tail}"
+    k = max(logs, key=lambda n: abs(logs[n]))
+    went = f"as {k} went from {a[k]:.4g} to {b[k]:.4g}"
+    if abs(logs[k]) > 1:
+        edge = "0" if logs[k] < 0 else "∞"
+        where = f"the infimum lies towards {k} → {edge}, the edge of the parameter space (not attained)"
+        return f"{head} {went}, {tail}: {where}"
+    return f"{head} {went}, {tail}: a flat valley"
 
 
 def check_variants(variants) -> list[int]:
