@@ -1,14 +1,14 @@
 """Exact re-optimisation of changed thesis problems: the check of `optimum_sensitivity`.
 
-Each changed problem is re-optimised from the unchanged optimum z*: the exact polish (`polish_batch`)
-with the step-length cap of a further polish (`REPOLISH_STEP_SCALE`; along the curved band constraint
-of an optimum whose objective peaks at a finite frequency, steps at `MAX_STEP_SCALE` stopped short:
-d log J*/d log K −0.516 against −0.688, ESπ2 with w_N = 150/(s+20)³), the end point certified, then
-probed for feasible descent (`local_check`) and, where a probe is lower, polished again from it
-(`repolish`, the rounds `optimize` makes). Only a certified point whose local check is verified is a
-re-optimum; any other says why. The re-optimum is the local optimum the polish reaches from z*: a
-change of p by e^(±h) moves it by about its elasticity times h, so that is the optimum the elasticity
-describes (a jump to another local optimum is not a derivative).
+Each changed problem is re-optimised from the unchanged optimum z*: the exact polish (`polish_batch`,
+the program `optimize` runs), the end point certified, then probed for feasible descent (`local_check`)
+and, where a probe is lower, polished again from it with the step-length cap of a further polish
+(`repolish`, the rounds `optimize` makes: along the curved band constraint of an optimum whose objective
+peaks at a finite frequency the first polish stops ~1.5e-8 short, ESπ2 with w_N = 150/(s+20)³). Only a
+certified point whose local check is verified is a re-optimum; any other says why. The re-optimum is
+the local optimum the polish reaches from z*: a change of p by e^(±h) moves it by about its elasticity
+times h, so that is the optimum the elasticity describes (a jump to another local optimum is not a
+derivative).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from .._random import fold_in, prng_key
 from ._certify import certify_batch
 from ._descent import OptimizeConfig
 from ._local import local_check
-from ._polish import REPOLISH_STEP_SCALE, polish_batch
+from ._polish import polish_batch
 from ._problem import select
 from ._results import make_optimum
 from ._run import repolish
@@ -101,7 +101,7 @@ def reoptimise(
         batch = jax.tree.map(lambda *x: jnp.asarray(np.stack([np.asarray(a) for a in x])), *chunk)
         z = np.broadcast_to(np.asarray(z_opt, dtype=float), (n, k, cfg.dim))
         valid = (np.arange(n)[:, None] < real) & (np.arange(k)[None, :] == 0)  # one lane per real change
-        zp = np.asarray(polish_batch(free, cfg.polish_steps, batch, z, valid, REPOLISH_STEP_SCALE))
+        zp = np.asarray(polish_batch(free, cfg.polish_steps, batch, z, valid))
         cert = certify_batch(free, batch, zp)
         for j in range(real):
             out.append(_verified(batch, j, variant, zp[j, 0], select(cert, j, 0), cfg, fold_in(prng_key(0), i + j)))
