@@ -9,6 +9,7 @@ checked on the KKT system itself (no compilation)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -41,16 +42,51 @@ RESONANT = {
 RESONANT_POINT = {"kp": 3.727382409481013, "kd": 0.3136308783039764, "tf": 0.05}
 
 
-@pytest.mark.slow  # the problem's certificate and its KKT programs (about 25 s)
-def test_the_hand_solved_loop_has_its_closed_forms():
-    s = ej.design_sensitivity(HAND, {"k": K_MAX * (1 - 1e-12)}, ["goal.noise.bound", "plant.den.1"])
-    bound, pole = s["goal.noise.bound"], s["plant.den.1"]
+HAND_TOML = """
+[plant]
+kind = "transfer_function"
+num = [1.0]
+den = [1.0, 2.0]
+[[controller]]
+block = "gain"
+measure = "y"
+[params.k]
+box = [0.5, 3.0]
+[[goal]]
+kind = "peak"
+name = "disturbance"
+channels = [["d_u", "y"]]
+[[goal]]
+kind = "peak"
+name = "noise"
+channels = [["n_y", "u"]]
+bound = 5.0
+"""
+
+
+@pytest.mark.slow  # the problem's certificate, its KKT programs and the polish of --check (about 35 s)
+def test_the_hand_solved_loop_has_its_closed_forms(tmp_path, capsys):
+    """`espijax sensitivity --problem FILE --of ... --param k=5 --check --json`: KKT, and re-optimisation beside."""
+    from espijax.cli import main
+
+    path = tmp_path / "hand.toml"
+    path.write_text(HAND_TOML)
+    code = main(["sensitivity", "--problem", str(path), "--of", "goal.noise.bound,plant.den.1", "--param", "k=5",
+                 "--check", "--json"])  # fmt: skip
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    doc = json.loads(out.out)
+    bound, pole = doc["elasticities"]["goal.noise.bound"], doc["elasticities"]["plant.den.1"]
     assert bound["method"] == pole["method"] == "kkt"
     assert bound["objective"] == pytest.approx(-K_MAX / (A + K_MAX), abs=1e-9)
     assert pole["objective"] == pytest.approx(-A / (A + K_MAX), abs=1e-9)
     assert bound["params"]["k"] == pytest.approx(1.0, abs=1e-9) and abs(pole["params"]["k"]) < 1e-9
     # ν = k/(a + k) of the hard goal: ∇ log J + ν ∇ log(k/k_max) = 0 (by hand)
     assert bound["multipliers"] == pytest.approx([1.0, K_MAX / (A + K_MAX)], abs=1e-9)
+    for p in ("goal.noise.bound", "plant.den.1"):  # the check: exact re-optimisation by central differences
+        fd = doc["check"][p]
+        assert fd["method"] == "reoptimise"
+        assert fd["objective"] == pytest.approx(doc["elasticities"][p]["objective"], abs=1e-5)
 
 
 def _vertex(B=10.0, c=0.4, a0=1.0, tf=0.05, x0=None):
