@@ -168,3 +168,17 @@ def test_the_kkt_system_is_refused_with_the_reason(kw, match):
 def test_a_bad_method_is_refused_before_any_work():
     with pytest.raises(ej.InputError, match="method must be one of auto, kkt, reoptimise"):
         ej.design_sensitivity(HAND, {"k": K_MAX}, ["plant.den.1"], method="newton")
+
+
+def test_a_band_bound_is_re_optimised_at_its_nearest_3_decimal_neighbours():
+    """A band's bound has at most 3 decimals (`Band`): 6·e^(±1e-3) is not one, so the re-optimisation's
+    changed problem was refused; it now takes 6.006 and 5.994 (and divides by their log ratios)."""
+    from espijax.design._sensitivity import _new_value
+
+    tables = {"goal": [{"kind": "band", "name": "b", "upper": 6.0}], "plant": {"K": 374.0}}
+    assert _new_value(tables, "goal.b.upper", math.exp(1e-3)) == (6.0, 6.006)
+    assert _new_value(tables, "goal.b.upper", math.exp(-1e-3)) == (6.0, 5.994)
+    assert (
+        _new_value({"goal": [{"kind": "band", "name": "b", "upper": 0.001}]}, "goal.b.upper", math.exp(1e-3))[1] is None
+    )
+    assert _new_value(tables, "plant.K", 2.0) == (374.0, 748.0)

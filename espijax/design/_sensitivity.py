@@ -282,12 +282,32 @@ def _band_bound(tables: dict, path: str, n0: dict):
     return d
 
 
+def _new_value(tables: dict, path: str, factor: float) -> tuple[float, float | None]:
+    """``(p, p·factor)``; for a band's bound (at most 3 decimals, `Band`) the nearest such bound instead
+    (None where that is p itself)."""
+    node, key = data_path(tables, path)
+    v = float(node[key])
+    parts = path.split(".")
+    if not (len(parts) in (3, 4) and parts[0] == "goal" and parts[2] in ("lower", "upper")):
+        return v, v * factor
+    new = round(v * factor, 3)
+    return v, (None if new == v else new)
+
+
 def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_polls: int) -> dict:
     """The elasticity to ``p`` by central differences of exact re-optimisations (module docstring)."""
-    ends = []
+    ends, logs = [], []
     for sign in (1.0, -1.0):
+        old, new = _new_value(tables, p, math.exp(sign * step))
+        if new is None:
+            return {"objective": None, "method": "reoptimise",
+                    "error": f"{p}: a band's bound of 3 decimals has no change of about e^(±{step:g})"}  # fmt: skip
+        logs.append(math.log(new / old))
+        doc = copy.deepcopy(tables)
+        node, key = data_path(doc, p)
+        node[key] = new
         try:
-            prob = problem_from_dict(_changed(tables, p, math.exp(sign * step)))
+            prob = problem_from_dict(doc)
         except InputError as e:
             return {"objective": None, "error": f"the problem changed at p·e^(±{step:g}) is refused: {e}",
                     "method": "reoptimise"}  # fmt: skip
@@ -306,9 +326,10 @@ def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_po
         }
     (zp, cp, _), (zm, cm, _) = ends
     theta = lambda c: np.array([c["values"][q.name] for q in base.free])  # noqa: E731
-    d_theta = (np.log(np.abs(theta(cp))) - np.log(np.abs(theta(cm)))) / (2 * step)
+    span = logs[0] - logs[1]  # 2h, or a band bound's rounded steps
+    d_theta = (np.log(np.abs(theta(cp))) - np.log(np.abs(theta(cm)))) / span
     return {
-        "objective": (math.log(cp["objective"]) - math.log(cm["objective"])) / (2 * step),
+        "objective": (math.log(cp["objective"]) - math.log(cm["objective"])) / span,
         "params": {q.name: float(d) for q, d in zip(base.free, d_theta, strict=True)},
         "method": "reoptimise",
         "objective_plus": cp["objective"],
