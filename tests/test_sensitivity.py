@@ -98,3 +98,69 @@ def test_the_elasticity_to_k_matches_exact_reoptimisation():
     fd = (math.log(J[0]) - math.log(J[1])) / (2 * h)
     s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
     assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index("K")] == pytest.approx(fd, abs=5e-3)
+
+
+# the certified ESπ2 optimum of w_N = 150/(s+20)³ whose local check is verified (`ej.optimize(variants=[2],
+# weight=ej.Weight(150.0, 20.0), starts=16)`: ‖·‖∞ = 5.45372540967), an input here
+Z20_VERIFIED = np.array([1.528387521283503, -2.9888962545834827])
+
+
+@pytest.mark.slow  # two re-optimisations, their local checks and the KKT solve (about 30 s)
+def test_reoptimisation_reaches_the_optimum_along_the_curved_constraint():
+    """The check's re-optimisation gave d log J*/d log K = -0.5160 with a finite-frequency peak, where four full
+    optimisations at K·e^(±0.01) give -0.6877 (`test_the_elasticity_to_k_...`) and the KKT system -0.6879: it
+    re-optimised the default weight (each change undid ``base``), and its polish stopped 1.5e-8 short of the
+    optimum (local check not verified). Each re-optimum is now of the changed problem, certified and verified."""
+    h, base, K = 1e-3, {"KN": 150.0, "wc": 20.0}, ej.Plant().K
+    res = ej.reoptimise(2, Z20_VERIFIED, [{"K": K * math.exp(h)}, {"K": K * math.exp(-h)}], base)
+    assert all(r.verified and r.reason is None for r in res), [r.reason for r in res]
+    fd = (math.log(res[0].hinf) - math.log(res[1].hinf)) / (2 * h)
+    assert fd == pytest.approx(-0.6877, abs=2e-3)  # the full optimisations' difference, independent of both
+    s = ej.optimum_sensitivity(2, Z20_VERIFIED, base)
+    k = list(ej.SENSITIVITY_PARAMS).index("K")
+    assert s["dlogJ"][k] == pytest.approx(fd, abs=1e-4)
+    dz = (res[0].z - res[1].z) / (2 * h)  # the optimum's own move, d z*/d log K
+    np.testing.assert_allclose(s["dz"][:, k], dz, atol=1e-3)
+
+
+# the certified free-set ESπ2 optimum (`ej.optimize(variants=[2], config=ej.OptimizeConfig(free=True),
+# starts=16)`: ‖·‖∞ = 2.22090836, local check verified), an input here: a vertex of the grid constraints at
+# 11, 23, 33, 46 and 47 rad/s (five for five parameters)
+Z_FREE = np.array([6.230245473976264, 6.143641122058264, 2.1891315260564683, 1.6519007229754992, -0.6154452602998277])
+
+
+def _free_vertex(change: dict) -> float:
+    """log J at the vertex of the five active grid constraints of the changed problem, solved by scipy alone
+    (`fsolve` on |20 log10|Z/Z_V|(ω_i)| = band; no KKT system), J the exact objective there."""
+    from scipy.optimize import fsolve
+
+    from espijax.tuning._sensitivity import checked_data, sensitivity_problem
+
+    prob = sensitivity_problem(2, checked_data("change", change))
+    w = np.array([11.0, 23.0, 33.0, 46.0, 47.0])
+
+    def r(z):
+        return np.abs(np.asarray(ej.impedance_db(prob, ej.controller_from_z(prob, z, True), w))) - float(prob.band)
+
+    z = fsolve(r, Z_FREE, xtol=1e-13)
+    assert np.abs(r(z)).max() < 1e-9
+    c = ej.controller_from_z(prob, z, True)
+    return math.log(float(ej.objective(2, c, prob.plant, prob.weight).value))
+
+
+@pytest.mark.slow  # the free set's grid state and KKT programs, and 4 vertex solves (about 30 s)
+def test_the_free_set_elasticities_match_the_vertex_of_its_active_constraints():
+    s = ej.optimum_sensitivity(2, Z_FREE, free=True)
+    np.testing.assert_array_equal(s["active_frequencies"], [11.0, 23.0, 33.0, 46.0, 47.0])
+    assert np.all(s["lambda"] > 0)
+    h = 1e-4
+    for key in ("K", "band"):
+        v = ej.SENSITIVITY_BASE[key]
+        fd = (_free_vertex({key: v * math.exp(h)}) - _free_vertex({key: v * math.exp(-h)})) / (2 * h)
+        assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index(key)] == pytest.approx(fd, abs=1e-5), key
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"sensors": ej.Sensors()}, "MISO"), ({"plants": ej.Plant()}, "plant set")])
+def test_the_miso_loop_and_plant_sets_are_refused_with_the_way_to_pose_them(kw, match):
+    with pytest.raises(ej.InputError, match=match):
+        ej.optimum_sensitivity(2, Z0, **kw)
