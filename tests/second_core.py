@@ -32,6 +32,7 @@ from _pytest.reports import TestReport
 SECOND_CORE_FILES = (
     "test_design.py",
     "test_design_cli.py",
+    "test_design_kkt.py",
     "test_design_polish.py",
     "test_design_siso.py",
     "test_design_sweep.py",
