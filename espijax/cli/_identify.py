@@ -19,10 +19,9 @@ from ..identification import (
     LEVEL,
     METHODS,
     MIN_COHERENCE,
+    fitted_responses,
     identify,
-    plant_responses,
     read_measurements,
-    sampled_plant_responses,
     write_frf_csv,
 )
 from ..model import DAMPERS, PLANT_KEYS
@@ -215,18 +214,14 @@ def _figure(data, result, out, fmt: str = "png"):
     """``identify.<fmt>``: magnitude and phase of each measured response (markers, over the fit's
     line; bins with γ² < `MIN_COHERENCE` grey crosses), the data's phase on the fit's branch."""
     fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False, sharex=True)
-    p = np.array([result.params[k] for k in PLANT_KEYS])
-
-    def fitted(omega):
-        if result.hold == "none":
-            m = plant_responses(p, omega)
-        else:
-            m = sampled_plant_responses(p, omega, 1.0 / data.sample_rate, result.hold)
-        return dict(zip(("q", "theta"), (np.asarray(x) for x in m), strict=True))
-
-    # the fit drawn on a dense grid (the data's bins, 1 Hz apart in a 1 s multisine, under-resolve a resonance)
+    # the fit drawn on a dense grid (the data's bins, 1 Hz apart in a 1 s multisine, under-resolve a resonance);
+    # both grids in one call of one compiled program
     dense = np.geomspace(data.omega.min(), data.omega.max(), 800)
-    model, model_dense = fitted(data.omega), fitted(dense)
+    both = fitted_responses(result.params, np.concatenate([data.omega, dense]), result.hold, data.sample_rate)
+    model, model_dense = (
+        {y: both[i, part] for i, y in enumerate(("q", "theta"))}
+        for part in (slice(0, data.omega.size), slice(data.omega.size, None))
+    )
     continuous, continuous_dense = continuous_phases(result.params, data.omega), continuous_phases(result.params, dense)
     for j, y in enumerate(data.responses):
         ax = axes[:, j]

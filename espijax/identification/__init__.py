@@ -15,7 +15,14 @@ from ._data import (
     write_frf_csv,
 )
 from ._fit import METHODS, MIN_COHERENCE, Identification, identify
-from ._model import HOLDS, expm_small, plant_responses, plant_state_space, sampled_plant_responses
+from ._model import (
+    HOLDS,
+    expm_small,
+    fitted_responses,
+    plant_responses,
+    plant_state_space,
+    sampled_plant_responses,
+)
 from ._plant_file import UntrustedStderr, read_plant_file, sigma_box
 from ._record import RecordFit, RecordSpectra, fit_record, record_spectra
 
@@ -36,6 +43,7 @@ __all__ = [
     "TimeSeries",
     "expm_small",
     "fit_record",
+    "fitted_responses",
     "frf_from_time_series",
     "periodic_excitation",
     "record_spectra",

@@ -34,7 +34,7 @@ import numpy as np
 
 from .._artefact import write_atomic
 from .._errors import InputError
-from .._limits import check_range
+from .._limits import RANGES, check_range
 from .._read import read_csv_rows
 from ..testbed import h1_estimate, hann
 from ._model import HOLDS
@@ -134,14 +134,39 @@ def _range_of(column: str) -> str | None:
     return next((q for q in ("mag_db", "phase_deg") if column.endswith(q)), None)
 
 
+def _columns_at_once(header: list[str], rows: list[list[str]], index: dict, ranges: dict) -> dict | None:
+    """The named columns as floats where every row and cell is good (the rules of `_columns`, checked a
+    column at a time: a 30 s record at 3 kHz is 360,000 cells), else None: `_columns` then finds and names
+    the first bad one."""
+    if any(len(row) != len(header) for row in rows):
+        return None
+    out = {}
+    for n, i in index.items():
+        try:
+            x = np.fromiter((float(row[i]) for row in rows), np.float64, len(rows))
+        except ValueError:
+            return None
+        r = None if ranges[n] is None else RANGES[ranges[n]]
+        ok = np.isfinite(x)
+        if r is not None:
+            ok &= ((r.lo < x) if r.open_lo else (r.lo <= x)) & (x <= r.hi) | ((x == 0) & r.zero)
+        if not ok.all():
+            return None
+        out[n] = x
+    return out
+
+
 def _columns(path: str, header: list[str], rows: list[list[str]], names: list[str]) -> dict[str, np.ndarray]:
     """The named columns as floats; a bad cell names its row (1 = the header) and column."""
     if len(set(header)) < len(header):
         dup = next(h for h in header if header.count(h) > 1)
         raise InputError(f"{path}: column {dup!r} appears twice in the header")
     index = {h: i for i, h in enumerate(header)}
-    out = {n: np.empty(len(rows)) for n in names}
     ranges = {n: _range_of(n) for n in names}
+    fast = _columns_at_once(header, rows, {n: index[n] for n in names}, ranges)
+    if fast is not None:
+        return fast
+    out = {n: np.empty(len(rows)) for n in names}
     for r, row in enumerate(rows, start=2):
         if len(row) != len(header):
             raise InputError(f"{path}: row {r} has {len(row)} fields, the header has {len(header)}")

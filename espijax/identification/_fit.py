@@ -17,9 +17,10 @@ time series is compared with the *sampled* plant (`sampled_plant_responses`: the
 zoh or foh, at its rate), which is what H1 estimates; a frequency-response CSV with the
 continuous one.
 
-The fit is Levenberg–Marquardt in JAX (`levenberg_marquardt`; one compiled program vmapped
-over the starts): 30 iterations from every start, then up to 200 more from the 4 lowest (only
-the 30 where the record fit follows, which needs starts, not an optimum). M, B, K are fitted in
+The fit is Levenberg–Marquardt in JAX (`levenberg_marquardt`, vmapped over the starts): a screen of
+30 iterations from every start on at most 256 of the bins (`_screen_arrays`: evenly spaced, padded to
+that length, so one compiled program screens every data set), then up to 200 more on every bin from
+the 4 lowest (only the screen where the record fit follows, which needs starts, not an optimum). M, B, K are fitted in
 logarithms; the dampers linearly and projected onto ≥ 0 (a damper may be 0). Starts:
 the low-frequency asymptote gives ``M + B`` (|H| ≈ 1/((M+B) ω²)), the peak of |q/u| ω²
 the resonance ω_r² = K (M+B)/(M B); the split M/(M+B) runs over 12 values and the
@@ -49,7 +50,7 @@ from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import HOLDS, hold_flags, responses
+from ._model import HOLDS, bin_powers, hold_flags, responses, responses_at
 from ._model import physical as _physical
 from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
 
@@ -57,6 +58,8 @@ from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
 SCREEN_ITERATIONS = 30
 ITERATIONS = 200
 POLISHED = 4
+#: the bins the screen (every start, `SCREEN_ITERATIONS`) is run on: at most this many, evenly spaced
+SCREEN_BINS = 256
 SPLITS = 12
 COHERENCE_CAP = 1.0 - 1e-9
 #: bins whose coherence is below this carry no weight (the log-variance approximation fails there)
@@ -73,9 +76,9 @@ def model_of(data: FRFData) -> str:
     return data.hold
 
 
-def _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold):
+def _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold):
     p = _physical(z, fitted, fixed, logged)
-    model = responses(p, omega, period, hold)
+    model = responses_at(p, powers, omega, period, hold)
     ratio = jnp.log(model / data)  # (2, N) complex: log-magnitude and wrapped phase
     # (output, re/im, frequency): each output's weights and presence on both of its parts
     r = sqrt_w[:, None, :] * present[:, None, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
@@ -89,23 +92,39 @@ def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, per
 
     Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), its responses
     (2, N), the residuals and their Jacobian."""
-    res = lambda z: _residuals(z, fitted, fixed, logged, omega, data, sqrt_w, present, period, hold)  # noqa: E731
+    powers = bin_powers(omega, period, hold)[0]  # data: once, outside the iterations
+    res = lambda z: _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
     z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, fitted, ~logged, iterations))(z0)
     z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
     p = _physical(z, fitted, fixed, logged)
     return z_end, costs, p, responses(p, omega, period, hold), res(z), jax.jacfwd(res)(z)
 
 
+def _screen_arrays(args: tuple) -> tuple:
+    """`_problem_arrays`'s ``args`` on the screen's bins: at most `SCREEN_BINS` of them, evenly spaced in
+    index (every bin where there are fewer), padded to exactly `SCREEN_BINS` with weightless copies of
+    the last one (√w = 0: no residual, no Jacobian row), so that every data set's screen runs one
+    compiled program, and the screen's cost does not grow with the record."""
+    omega, measured, sqrt_w = (np.asarray(a) for a in args[3:6])
+    n = omega.size
+    idx = np.unique(np.round(np.linspace(0, n - 1, min(n, SCREEN_BINS))).astype(int))
+    pad = SCREEN_BINS - idx.size
+    w = np.concatenate([omega[idx], np.full(pad, omega[-1])])
+    m = np.concatenate([measured[:, idx], np.ones((2, pad), complex)], axis=1)
+    sw = np.concatenate([sqrt_w[:, idx], np.zeros((2, pad))], axis=1)
+    return (*args[:3], *(jnp.asarray(a) for a in (w, m, sw)), *args[6:])
+
+
 def _screen_and_polish(z0, args, hold, polish: bool):
-    """`_lm` from every start for `SCREEN_ITERATIONS`, then, if ``polish``, from the `POLISHED` lowest
-    (each repeated to fill the batch, so the compiled program is the same) for up to `ITERATIONS`.
-    The record fit needs only the screened points as its starts."""
-    out = _lm(z0, SCREEN_ITERATIONS, *args, hold=hold)
+    """`_lm` from every start for `SCREEN_ITERATIONS` on the screen's bins (`_screen_arrays`), then, if
+    ``polish``, on every bin from the `POLISHED` lowest for up to `ITERATIONS`. The record fit needs only
+    the screened points as its starts."""
+    out = _lm(z0, SCREEN_ITERATIONS, *_screen_arrays(args), hold=hold)
     if not polish:
         return out
     c_mid = np.asarray(out[1])
     keep = np.argsort(np.where(np.isnan(c_mid), np.inf, c_mid))[:POLISHED]
-    return _lm(out[0][np.resize(keep, z0.shape[0])], ITERATIONS, *args, hold=hold)
+    return _lm(out[0][keep], ITERATIONS, *args, hold=hold)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,9 @@ For residuals r(z) (n,) of the decision vector z (p,), each iteration solves
 
     (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr,      J = ∂r/∂z by forward-mode differentiation,
 
-over the free entries of z (the others stay put), projects the ``projected`` entries onto ≥ 0,
+over the free entries of z (the others stay put) less the active bounds (a ``projected`` entry at 0
+whose gradient component ``(Jᵀr)_i`` is positive, so that descent would leave z_i ≥ 0: held at 0 for
+this step, the bound-constrained Gauss–Newton step), projects the ``projected`` entries onto ≥ 0,
 and accepts the step where it lowers ‖r‖², dividing λ by 3, else multiplies λ by 4. It stops
 after ``iterations`` steps, where an accepted step changes the cost by less than
 `COST_TOLERANCE` relative or moves no entry by more than `STEP_TOLERANCE` of max(|z_i|, 1)
@@ -47,10 +49,13 @@ def levenberg_marquardt(
         z, lam, cost, i, _ = carry
         r = residuals(z)
         J = jax.jacfwd(residuals)(z) * mask[None, :]
-        A = J.T @ J
         g = J.T @ r
-        damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - mask) + 1e-300
-        dz = jnp.linalg.solve(A + damp, -g) * mask
+        # the active bounds: a projected entry at 0 whose descent direction leaves the domain is held
+        # there for this step (else its clipped step stalls the others: hundreds of tiny steps)
+        m = mask * ~(projected & (z <= 0.0) & (g > 0.0))
+        A = (J * m[None, :]).T @ (J * m[None, :])
+        damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - m) + 1e-300
+        dz = jnp.linalg.solve(A + damp, -g * m) * m
         z_new = jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz)
         new_cost = jnp.sum(residuals(z_new) ** 2)
         ok = new_cost < cost

@@ -22,6 +22,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from .._aot import kernel
+from ..model import PLANT_KEYS
 
 #: how u is reconstructed between samples: held (zoh), linear (foh), or continuous data (none)
 HOLDS = ("zoh", "foh", "none")
@@ -137,28 +141,73 @@ def plant_responses(p: jax.Array, omega: jax.Array) -> tuple[jax.Array, jax.Arra
     return k / d, link / d
 
 
-def resolvent_rows(F: jax.Array, xi: jax.Array, rows: tuple[int, ...] = (0, 2)) -> jax.Array:
-    """Rows of ``(ξI - F)⁻¹`` (N, len(rows), 4) for F (4, 4) at ξ (N,), by Faddeev–LeVerrier::
+def resolvent_coefficients(F: jax.Array, vectors: jax.Array, rows: tuple[int, ...] = (0, 2)):
+    """The rows of ``(ξI - F)⁻¹ V`` as polynomials in ξ, for F (4, 4) and V (4, K), by Faddeev–LeVerrier::
 
         (ξI - F)⁻¹ = Σ_{k=0}^{3} ξ^{3-k} N_k / p(ξ),   N_0 = I,  N_k = F N_{k-1} + c_k I,
-        c_k = -tr(F N_{k-1}) / k,   p(ξ) = ξ⁴ + c_1 ξ³ + c_2 ξ² + c_3 ξ + c_4,
+        c_k = -tr(F N_{k-1}) / k,   p(ξ) = ξ⁴ + c_1 ξ³ + c_2 ξ² + c_3 ξ + c_4.
 
-    elementwise over the bins (no batched LAPACK call). For a sampled plant F is taken in the
-    delta form ``(Φ - I)/T`` at ``ξ = (z - 1)/T`` (`sampled_plant_responses`): its eigenvalues lie
-    next to those of A, not clustered at 1, so p(ξ) keeps its digits at every bin.
+    Returns ``(den (5,), num (5, R, K))``, real, both in descending powers ξ⁴ … ξ⁰ (``num[0] = 0``):
+    ``rows of (ξI - F)⁻¹ V = Σ_i num[i] ξ^{4-i} / Σ_i den[i] ξ^{4-i}``. The bins enter only through
+    ξ's powers (`bin_powers`, data), so a fit evaluates its model at N bins as one (N, 5) × (5, ·)
+    product (`at_bins`) and no bin ever sees a 4 × 4 matrix. For a sampled plant F is taken in the
+    delta form ``(Φ - I)/T`` at ``ξ = (z - 1)/T`` (`hold_coefficients`): its eigenvalues lie next to
+    those of A, not clustered at 1, so p(ξ) keeps its digits at every bin.
     """
     eye = jnp.eye(4, dtype=F.dtype)
-    n, coeffs = [eye], [1.0]
+    n, coeffs = [eye], [jnp.ones((), F.dtype)]
     for k in range(1, 5):
         fn = F @ n[-1]
         c = -jnp.trace(fn) / k
         coeffs.append(c)
         if k < 4:
             n.append(fn + c * eye)
-    p = ((((xi + coeffs[1]) * xi + coeffs[2]) * xi + coeffs[3]) * xi) + coeffs[4]
-    sel = jnp.stack([nk[jnp.asarray(rows), :] for nk in n])  # (4, R, 4)
-    powers = jnp.stack([xi**3, xi**2, xi, jnp.ones_like(xi)], axis=1)  # (N, 4)
-    return jnp.einsum("nk,kri->nri", powers, sel) / p[:, None, None]
+    sel = jnp.stack([nk[jnp.asarray(rows), :] @ vectors for nk in n])  # (4, R, K): ξ³ … ξ⁰
+    return jnp.stack(coeffs), jnp.concatenate([jnp.zeros_like(sel[:1]), sel])
+
+
+def bin_powers(omega: jax.Array, period: jax.Array, flags: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """ξ's powers ``[ξ⁴, ξ³, ξ², ξ, 1]`` (N, 5) at the bins ω (N,) and ``z = e^{jωT}`` (N,): ``ξ = (z - 1)/T``
+    for sampled data, ``ξ = jω`` and z = 1 where ``flags`` says continuous (`hold_flags`). Data only:
+    a fit computes them once, outside its iterations."""
+    z = jnp.exp(1j * omega * period)
+    continuous = flags[0] > 0
+    xi = jnp.where(continuous, 1j * omega, (z - 1.0) / period)
+    powers = jnp.stack([xi**4, xi**3, xi**2, xi, jnp.ones_like(xi)], axis=1)
+    return powers, jnp.where(continuous, 1.0 + 0j, z)
+
+
+def at_bins(powers: jax.Array, coefficients: jax.Array) -> jax.Array:
+    """Polynomials with real ``coefficients`` (5, ...) in descending powers, at the bins whose ξ-powers are
+    ``powers`` (N, 5): (N, ...) complex, as two real products (the coefficients are real)."""
+    c = coefficients.reshape(5, -1)
+    out = (powers.real @ c) + 1j * (powers.imag @ c)
+    return out.reshape(powers.shape[:1] + coefficients.shape[1:])
+
+
+def _times_xi(c: jax.Array) -> jax.Array:
+    """ξ times the polynomial ``c`` (5, ...) in descending powers (its leading coefficient is 0)."""
+    return jnp.concatenate([c[1:], jnp.zeros_like(c[:1])])
+
+
+def hold_coefficients(p: jax.Array, period: jax.Array, flags: jax.Array):
+    """The plant's responses as polynomials in ξ (`resolvent_coefficients`): ``(den (5,), forced (5, 2),
+    transient (5, 2, 4))`` with, at a bin (`bin_powers`),
+
+        C (zI - Φ)⁻¹ γ(z) = C (ξI - F)⁻¹ (Γ/T + ξ Γ1) = forced(ξ) / den(ξ),
+        C (zI - Φ)⁻¹ z    = C (ξI - F)⁻¹ z / T       = transient(ξ) z / (T den(ξ)),
+
+    for the outputs (q, θ): ``F = (Φ - I)/T``, ``γ(z)/T = Γ/T + ξ·foh·Γ1`` (the hold's term
+    ``(z - 1) Γ1/T = ξ Γ1``); where ``flags`` says continuous, ``F = A``, ``γ = b``, z = 1 and no 1/T
+    (`hold_flags`). The record fit's Δx absorbs the transient's 1/T."""
+    A, b = plant_state_space(p)
+    f, gamma, gamma1 = delta_form(A, b, period)
+    continuous = flags[0] > 0
+    g0 = jnp.where(continuous, b, gamma)
+    g1 = jnp.where(continuous, 0.0, flags[1] * period * gamma1)
+    vectors = jnp.concatenate([g0[:, None], g1[:, None], jnp.eye(4)], axis=1)  # (4, 6)
+    den, num = resolvent_coefficients(jnp.where(continuous, A, f), vectors)  # num (5, 2, 6)
+    return den, num[:, :, 0] + _times_xi(num[:, :, 1]), num[:, :, 2:]
 
 
 def delta_form(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -174,19 +223,6 @@ def hold_flags(hold: str) -> jax.Array:
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
     return jnp.asarray([hold == "none", hold == "foh"], dtype=jnp.float64)
-
-
-def sampled_terms(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array):
-    """``(F, ξ, g, z)`` with ``C (zI - Φ)⁻¹ γ(z) = rows of (ξI - F)⁻¹ g`` at z = e^{jωT} (N,): the delta
-    form (`delta_form`) ``F = (Φ - I)/T``, ``ξ = (z - 1)/T``, ``g = Γ/T + foh·ξ Γ1``; where ``flags``
-    says continuous, ``F = A``, ``ξ = jω``, ``g = b`` and z = 1 (`hold_flags`)."""
-    A, b = plant_state_space(p)
-    f, gamma, gamma1 = delta_form(A, b, period)
-    z = jnp.exp(1j * omega * period)
-    continuous = flags[0] > 0
-    xi = jnp.where(continuous, 1j * omega, (z - 1.0) / period)
-    g = jnp.where(continuous, b[None, :], gamma[None, :] + flags[1] * xi[:, None] * period * gamma1[None, :])
-    return jnp.where(continuous, A, f), xi, g, jnp.where(continuous, 1.0 + 0j, z)
 
 
 def sampled_plant_responses(
@@ -228,6 +264,60 @@ def responses(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Arra
     """``(q/u, θ/u)`` (2, N) as the data's hold says (`hold_flags`): continuous (`plant_responses`) or
     sampled at ``period`` (`sampled_plant_responses`). A continuous call still needs a ``period`` at
     which the unused sampled branch is finite (its gradient would turn a NaN there into the result's)."""
-    f, xi, g, _ = sampled_terms(p, omega, period, flags)
-    sampled = jnp.einsum("nri,ni->rn", resolvent_rows(f, xi), g)
+    return responses_at(p, bin_powers(omega, period, flags)[0], omega, period, flags)
+
+
+def responses_at(p: jax.Array, powers: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
+    """`responses` at bins whose ξ-powers (`bin_powers`) are given: what a fit's iterations evaluate."""
+    den, forced, _ = hold_coefficients(p, period, flags)
+    v = at_bins(powers, jnp.concatenate([den[:, None], forced], axis=1))  # (N, 3)
+    sampled = (v[:, 1:] / v[:, :1]).T
     return jnp.where(flags[0] > 0, jnp.stack(plant_responses(p, omega)), sampled)
+
+
+#: concrete grids of `fitted_responses` are padded to ``max(RESPONSE_BUCKET, 2^k)`` points: one compiled
+#: program for every grid up to that length
+RESPONSE_BUCKET = 2048
+
+
+@kernel
+def _responses_kernel(p, omega, period, flags):
+    return responses(p, omega, period, flags)
+
+
+def fitted_responses(params: dict | np.ndarray, omega: np.ndarray, hold: str, rate: float | None) -> np.ndarray:
+    """``(q/u, θ/u)`` (2, N) of a fitted plant at concrete frequencies, as its data compares them (`responses`):
+    the continuous plant for hold "none", else sampled at ``rate`` under ``hold``. One compiled program for
+    every grid up to `RESPONSE_BUCKET` points (ω padded with its last value), so a process that draws a fit
+    traces nothing (eager JAX operations would each compile a program of their own).
+
+    Parameters
+    ----------
+    params : dict or numpy.ndarray
+        The six parameters, by name (`PLANT_KEYS`) or as (6,) in that order [SI units].
+    omega : numpy.ndarray (N,)
+        Frequencies [rad/s] (below π·rate where sampled).
+    hold : str
+        "zoh", "foh" or "none".
+    rate : float or None
+        The sample rate [Hz] (unused, may be None, for "none").
+
+    Returns
+    -------
+    numpy.ndarray (2, N)
+        Complex responses of q and θ to u.
+
+    Raises
+    ------
+    ValueError
+        An unknown hold, or a sampled hold without a rate.
+    """
+    if hold != "none" and rate is None:
+        raise ValueError(f"hold {hold!r} needs the sample rate")
+    p = np.array([params[k] for k in PLANT_KEYS] if isinstance(params, dict) else params, dtype=np.float64)
+    w = np.asarray(omega, dtype=np.float64).reshape(-1)
+    size = max(RESPONSE_BUCKET, 1 << max(w.size - 1, 0).bit_length())
+    padded = np.concatenate([w, np.full(size - w.size, w[-1] if w.size else 1.0)])
+    period = np.float64(1e-3 if rate is None else 1.0 / rate)  # a continuous call: any finite T (`responses`)
+    flags = np.array([hold == "none", hold == "foh"], dtype=np.float64) if hold in HOLDS else hold_flags(hold)
+    return np.asarray(_responses_kernel(p, padded, period, flags))[:, : w.size]

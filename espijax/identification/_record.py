@@ -39,7 +39,7 @@ from .._aot import kernel
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import OUTPUTS, TimeSeries
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import hold_flags, physical, resolvent_rows, responses, sampled_terms
+from ._model import at_bins, bin_powers, hold_coefficients, hold_flags, physical, responses
 
 #: the H1 fit's end points the record fit starts from, and its iterations per start
 RECORD_STARTS = 2
@@ -149,26 +149,32 @@ def record_spectra(series: TimeSeries, hold: str) -> RecordSpectra:
     return RecordSpectra(omega[keep], u, y.astype(complex), present, 1.0 / series.rate, hold)
 
 
-def _terms(p, omega, u, period, flags):
+def _terms(p, powers, z, u, period, flags):
     """The forced response ``C (zI - Φ)⁻¹ γ U`` (2, N) and the transient basis ``C (zI - Φ)⁻¹ z`` (2, N, 4)
-    of q and θ (module docstring), in the delta form (`sampled_terms`: the basis is scaled by T, which
-    Δx absorbs); for a continuous record ``C (jωI - A)⁻¹ b U`` and ``C (jωI - A)⁻¹``."""
-    f, xi, g, scale = sampled_terms(p, omega, period, flags)
-    rows = resolvent_rows(f, xi)  # (N, 2, 4)
-    forced = jnp.einsum("nri,ni->rn", rows, g) * u[None, :]
-    return forced, jnp.moveaxis(rows * scale[:, None, None], 0, 1)
+    of q and θ (module docstring) at the bins (`bin_powers`), from the plant's polynomials in ξ
+    (`hold_coefficients`: the basis is scaled by T, which Δx absorbs); for a continuous record
+    ``C (jωI - A)⁻¹ b U`` and ``C (jωI - A)⁻¹``."""
+    den, forced, transient = hold_coefficients(p, period, flags)
+    d = at_bins(powers, den)
+    basis = jnp.moveaxis(at_bins(powers, transient), 0, 1) * (z / d)[None, :, None]
+    return (at_bins(powers, forced) * (u / d)[:, None]).T, basis
 
 
-def _residuals(z, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold):
+def _residuals(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, period, hold):
+    """The record's weighted residuals (module docstring) at z (10,): the plant and Δx. The model is one
+    product of ξ's powers with the plant's polynomials (`at_bins`), Δx contracted before the bins."""
     p = physical(z[:6], fitted, fixed, logged)
-    forced, basis = _terms(p, omega, u, period, hold)
-    e = (y - forced - basis @ z[6:]) * (inv_sigma * present)[:, None]
+    den, forced, transient = hold_coefficients(p, period, hold)
+    c = jnp.concatenate([den[:, None], forced, transient @ z[6:]], axis=1)  # (5, 5)
+    v = at_bins(powers, c)  # (N, 5): den, forced q, θ, transient q, θ
+    model = (v[:, 1:3] * u[:, None] + v[:, 3:5] * zb[:, None]) / v[:, :1]
+    e = (y - model.T) * (inv_sigma * present)[:, None]
     return jnp.concatenate([e.real, e.imag], axis=1).reshape(-1)
 
 
-def _transient(p, omega, u, y, inv_sigma, present, period, hold):
+def _transient(p, powers, zb, u, y, inv_sigma, present, period, hold):
     """Δx (4,) of the linear least squares at the plant p (6,)."""
-    forced, basis = _terms(p, omega, u, period, hold)
+    forced, basis = _terms(p, powers, zb, u, period, hold)
     w = (inv_sigma * present)[:, None]
     e = ((y - forced) * w).reshape(-1)
     a = (basis * w[:, :, None]).reshape(-1, 4)
@@ -182,11 +188,13 @@ def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, p
     Returns the end points (S, 10) and costs (S,), and at the best one the plant (6,), the residuals
     (n,), their Jacobian (n, 10) and the plant's responses (2, M) at ``model_omega`` (M,): one
     compiled program for the whole pass."""
-    res = lambda z: _residuals(z, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold)  # noqa: E731
+    powers, zb = bin_powers(omega, period, hold)  # data: once, outside the iterations
+    args = (powers, zb, u, y, inv_sigma, present, period, hold)
+    res = lambda z: _residuals(z, fitted, fixed, logged, *args)  # noqa: E731
     free = jnp.concatenate([fitted, jnp.ones(4, bool)])
     projected = jnp.concatenate([~logged, jnp.zeros(4, bool)])
     p0 = jax.vmap(lambda c: physical(c, fitted, fixed, logged))(coords)
-    dx = jax.vmap(lambda p: _transient(p, omega, u, y, inv_sigma, present, period, hold))(p0)
+    dx = jax.vmap(lambda p: _transient(p, *args))(p0)
     z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, free, projected, ITERATIONS))(
         jnp.concatenate([coords, dx], axis=1)
     )
