@@ -166,7 +166,7 @@ def read_csv_rows(path, limit: int = MAX_TABLE_BYTES, label: str | None = None) 
     rows = []
     try:
         for r in reader:
-            if r and any(c.strip() for c in r):
+            if r and "".join(r).strip():  # some field not blank (one join, not a test per field)
                 rows.append((reader.line_num, r))
     except csv.Error as e:
         raise InputError(f"{label}: line {reader.line_num}: {str(e)[:120]}") from None

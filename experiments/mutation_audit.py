@@ -35,7 +35,7 @@ RESPONSE = ("tests/test_peak.py", "tests/test_model.py", "tests/test_float64_lim
 TUNING = ("tests/test_optimize.py", "tests/test_mutation_kills.py", "tests/test_sensitivity.py")
 ROBUST = ("tests/test_robust.py", "tests/test_price.py", "tests/test_mutation_kills.py")
 TESTBED = ("tests/test_testbed.py", "tests/test_export.py", "tests/test_mutation_kills.py")
-IDENT = ("tests/test_identify.py", "tests/test_frf.py")
+IDENT = ("tests/test_identify_kills.py", "tests/test_identify.py", "tests/test_frf.py")
 CLI = ("tests/test_cli.py", "tests/test_json.py", "tests/test_mutation_kills.py")
 
 
@@ -145,7 +145,7 @@ MUTANTS = [
     M("zoh-input", "testbed", "espijax/testbed/_discrete.py", "Bd = np.linalg.solve(ima, T * B)",
       "Bd = np.linalg.solve(ima, 0.99 * T * B)", TESTBED),
     # ---- identification ----
-    M("sigma-box-clip", "identification", "espijax/identification/_fit.py",
+    M("sigma-box-clip", "identification", "espijax/identification/_plant_file.py",
       "lo, hi = p - sigma * se, p + sigma * se", "lo, hi = p - sigma * se, p + 0.5 * sigma * se", IDENT),
     M("coherence-floor", "identification", "espijax/identification/_fit.py",
       "np.where(g >= MIN_COHERENCE, g, 0.0)", "np.where(g >= 0.0, g, 0.0)", IDENT),

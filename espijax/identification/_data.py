@@ -138,7 +138,7 @@ def _columns_at_once(header: list[str], rows: list[list[str]], index: dict, rang
     """The named columns as floats where every row and cell is good (the rules of `_columns`, checked a
     column at a time: a 30 s record at 3 kHz is 360,000 cells), else None: `_columns` then finds and names
     the first bad one."""
-    if any(len(row) != len(header) for row in rows):
+    if set(map(len, rows)) - {len(header)}:
         return None
     out = {}
     for n, i in index.items():

@@ -200,6 +200,11 @@ class Identification:
         return out
 
 
+def _physical_np(z: np.ndarray, fitted, fixed, logged) -> np.ndarray:
+    """`physical` in numpy for end points z (S, 6) (an eager JAX call would compile programs of its own)."""
+    return np.where(fitted, np.where(logged, np.exp(z), np.maximum(z, 0.0)), fixed)
+
+
 def _coherent(data: FRFData) -> FRFData:
     """``data`` without the bins where every given coherence is below `MIN_COHERENCE` (the others get
     weight 0 there, through their coherence)."""
@@ -396,7 +401,7 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say)
         series = [part[weighted[i]] for i, y in enumerate(("q", "theta")) if y in data.responses for part in parts[i]]
         adequacy = whiteness(series, FIRST_LAG["h1"])
     else:
-        starts = np.asarray(_physical(z_end[order[:RECORD_STARTS]], *args[:3]))  # (S, 6): broadcasts
+        starts = _physical_np(np.asarray(z_end)[order[:RECORD_STARTS]], *(np.asarray(a) for a in args[:3]))
         say(f"hold {hold}: record fit from the {RECORD_STARTS} best H1 end points")
         rec = fit_record(record_spectra(data.series, hold), starts, fitted_mask, fixed_values, data.omega)
         p, cost, model = rec.params, rec.cost, rec.responses
