@@ -36,6 +36,8 @@ TUNING = ("tests/test_optimize.py", "tests/test_mutation_kills.py", "tests/test_
 ROBUST = ("tests/test_robust.py", "tests/test_price.py", "tests/test_mutation_kills.py")
 TESTBED = ("tests/test_testbed.py", "tests/test_export.py", "tests/test_mutation_kills.py")
 IDENT = ("tests/test_identify_kills.py", "tests/test_identify.py", "tests/test_frf.py")
+IDENT_ADEQUACY = ("tests/test_identify_adequacy.py", *IDENT)
+DESIGN = ("tests/test_design.py", "tests/test_design_polish.py")
 CLI = ("tests/test_cli.py", "tests/test_json.py", "tests/test_mutation_kills.py")
 
 
@@ -149,6 +151,25 @@ MUTANTS = [
       "lo, hi = p - sigma * se, p + sigma * se", "lo, hi = p - sigma * se, p + 0.5 * sigma * se", IDENT),
     M("coherence-floor", "identification", "espijax/identification/_fit.py",
       "np.where(g >= MIN_COHERENCE, g, 0.0)", "np.where(g >= 0.0, g, 0.0)", IDENT),
+    M("hold-flag-swap", "identification", "espijax/identification/_model.py",
+      'hold == "none", hold == "foh"], dtype=jnp.float64', 'hold == "none", hold == "zoh"], dtype=jnp.float64',
+      IDENT),
+    M("record-transient-dropped", "identification", "espijax/identification/_record.py",
+      "transient @ z[6:]], axis=1)", "transient @ (0.0 * z[6:])], axis=1)", IDENT),
+    M("active-bound-sign", "identification", "espijax/identification/_lm.py",
+      "(projected & (z <= 0.0) & (g > 0.0))", "(projected & (z <= 0.0) & (g < 0.0))", IDENT),
+    M("chi2-tail-short", "identification", "espijax/identification/_adequacy.py",
+      "for i in range(dof // 2)]", "for i in range(dof // 2 - 1)]", IDENT_ADEQUACY),
+    # ---- design ----
+    M("design-band-excess-min", "design", "espijax/design/_certify.py",
+      "excess = float(np.max(np.maximum(r - goal.upper, goal.lower - r)))",
+      "excess = float(np.max(np.minimum(r - goal.upper, goal.lower - r)))", DESIGN),
+    M("design-best-plant", "design", "espijax/design/_certify.py",
+      "worst = int(np.argmax(np.where(np.isnan(values), np.inf, values)))",
+      "worst = int(np.argmin(np.where(np.isnan(values), np.inf, values)))", DESIGN),
+    M("design-decay-slowest", "design", "espijax/design/_certify.py",
+      "value = float(-np.max(p.real)) if p.size else np.inf", "value = float(-np.min(p.real)) if p.size else np.inf",
+      DESIGN),
     # ---- cli and JSON ----
     M("json-inf-sign", "cli", "espijax/_json.py", 'return "inf" if x > 0 else "-inf"', 'return "inf"', CLI),
     M("cli-bad-input-code", "cli", "espijax/cli/_main.py",

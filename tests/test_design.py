@@ -685,3 +685,26 @@ def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     assert ms <= 1 or cert["goals"]["GM"]["value"] >= 20 * math.log10(ms / (ms - 1)) - 1e-9
     proof = {g.name: g for g in ej.prove_design(problem.description(), values).goals}
     assert not proof["GM"].provable and not proof["PM"].provable and "not proven" in proof["GM"].detail
+
+
+@pytest.mark.slow  # its own problem's program: 44 s on the shared 2 cores
+@pytest.mark.parametrize(
+    "case", [pytest.param(c, id=c[0]) for c in REGISTRY if any(isinstance(g, ej.Band) for g in c[1].goals)]
+)
+def test_a_bands_grid_excess_is_its_worst_side_at_50_digits(case):
+    """Each band's ``grid_excess_db`` is max over its grid of max(r - upper, lower - r), r = 20 log10|T/T_ref|,
+    with T from the 50-digit loop equations (`reference_channels`), not from the certificate's loop."""
+    name, problem, values = case
+    bands = [g for g in problem.goals if isinstance(g, ej.Band)]
+    assert bands, name  # the case has a band to check
+    cert = ej.certify_design(problem, values)
+    for g in bands:
+        r = []
+        for omega in g.grid:
+            h = complex(reference_channels(problem, values, float(omega))[g.channel])
+            s = 1j * float(omega)
+            t_ref = np.polyval(g.reference.num, s) / np.polyval(g.reference.den, s)
+            r.append(20 * math.log10(abs(t_ref / h if g.inverse else h / t_ref)))
+        r = np.array(r)
+        expected = float(np.max(np.maximum(r - np.asarray(g.upper), np.asarray(g.lower) - r)))
+        assert cert["goals"][g.name]["grid_excess_db"] == pytest.approx(expected, abs=1e-9), (name, g.name)
