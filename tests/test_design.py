@@ -283,19 +283,16 @@ def test_certificate_against_proof_and_dense_samples(case):
 
 
 def test_a_hidden_unstable_mode_fails_stability():
-    """An unstable plant mode that no channel shows (uncontrollable and unobservable) is in χ."""
-    joint = ej.flexible_joint()
+    """An unstable plant mode that no channel shows (uncontrollable and unobservable) is in χ. The clean
+    problem is the registry's motor PID (its programs are shared with the other tests of that case)."""
+    _, clean, values = REGISTRY[0]
+    joint = clean.plant
     A = np.zeros((5, 5))
     A[:4, :4] = joint.A
     A[4, 4] = 0.5  # x5' = 0.5 x5: reaches no output, driven by no input
     plant = ej.state_space(A, np.vstack([joint.B, [[0, 0]]]), np.hstack([joint.C, np.zeros((joint.C.shape[0], 1))]), joint.D,
                            joint.inputs, joint.outputs)  # fmt: skip
-    ctrl = (ej.Feedback(ej.PID(), measure="theta"),)
-    pid = tuple(ej.Param(n) for n in ("kp", "ki", "kd", "tf"))
-    goals = (ej.PeakGain((("tau_ext", "u"),)),)
-    values = {"kp": 154.1, "ki": 3.68, "kd": 26.05, "tf": 0.00268}
-    hidden = ej.DesignProblem(plant, ctrl, pid, goals)
-    clean = ej.DesignProblem(joint, ctrl, pid, goals)
+    hidden = ej.DesignProblem(plant, clean.controller, clean.params, (ej.PeakGain((("tau_ext", "u"),)),))
     assert ej.certify_design(clean, values)["certified"]
     cert = ej.certify_design(hidden, values)
     assert not cert["stable"] and not cert["certified"]
