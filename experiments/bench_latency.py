@@ -14,6 +14,10 @@ name starts with one of the words given (e.g. ``--only identify``):
   median of the per-run ratios), since this machine's speed drifts within minutes;
 - the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
 
+``--baseline DIR`` (another checkout of espijax, e.g. ``git worktree add /tmp/base REV``) runs every
+command with DIR's espijax too (``PYTHONPATH``), right after this tree's, and prints its row beside with
+the warm ratio: a change's cost against the old code in one run.
+
 A benchmark, not a test: it prints figures and checks nothing.
 """
 
@@ -60,6 +64,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="floor and warm runs (median)")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="the commands whose name starts with one of these")
+    ap.add_argument("--baseline", metavar="DIR", help="also run each command with this checkout's espijax, beside")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="espijax-latency-"))
     env = dict(os.environ)
@@ -84,25 +89,32 @@ def main() -> None:
         f" {'cold/beside':>11} {'warm/beside':>11}  warm: trace/lower/compile"
     )
     floor_once = lambda: wall([sys.executable, "-c", FLOOR], env)[0]  # noqa: E731
+    trees = [("", {})]
+    if args.baseline:
+        trees.append((" [baseline]", {"PYTHONPATH": str(Path(args.baseline).resolve())}))
     for i, (name, argv) in enumerate(verbs.items()):
-        cache = work / f"cache{i}"
-        out = work / f"out{i}"
-        extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce", "identify") else []
-        run_env = env | {"ESPIJAX_CACHE": str(cache)}
-        cmd = [sys.executable, "-c", PROBE, *argv, *extra]
-        # "beside": each run against a floor measured right before it, so a drift of the machine's
-        # speed during the bench moves both (the ratio's median over the warm runs)
-        cold_floor = floor_once()
-        cold, _ = wall(cmd, run_env)
-        runs = [(floor_once(), *wall(cmd, run_env)) for _ in range(args.repeats)]
-        # like the floor, the median of --repeats warm runs (with the compile fractions of that run)
-        _, warm, probe = sorted(runs, key=lambda run: run[1])[args.repeats // 2]
-        beside = statistics.median(w / f for f, w, _ in runs)
-        parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
-        print(
-            f"{name:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}"
-            f" {cold / cold_floor:11.1f} {beside:11.2f}  {parts}"
-        )
+        warms = []
+        for t, (tag, tree_env) in enumerate(trees):
+            cache = work / f"cache{i}-{t}"
+            out = work / f"out{i}-{t}"
+            extra = ["--out", str(out)] if argv[0] in ("testbed", "reproduce", "identify") else []
+            run_env = env | {"ESPIJAX_CACHE": str(cache)} | tree_env
+            cmd = [sys.executable, "-c", PROBE, *argv, *extra]
+            # "beside": each run against a floor measured right before it, so a drift of the machine's
+            # speed during the bench moves both (the ratio's median over the warm runs)
+            cold_floor = floor_once()
+            cold, _ = wall(cmd, run_env)
+            runs = [(floor_once(), *wall(cmd, run_env)) for _ in range(args.repeats)]
+            # like the floor, the median of --repeats warm runs (with the compile fractions of that run)
+            _, warm, probe = sorted(runs, key=lambda run: run[1])[args.repeats // 2]
+            warms.append(warm)
+            beside = statistics.median(w / f for f, w, _ in runs)
+            parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
+            ratio = f"  warm {warms[0] / warm:.3f}x the baseline's" if t else ""
+            print(
+                f"{name + tag:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}"
+                f" {cold / cold_floor:11.1f} {beside:11.2f}  {parts}{ratio}"
+            )
     # the machine's speed may drift during the run: the floor again, after the verbs
     after = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
     print(f"floor again, after the commands: {after:.2f} s (median of {args.repeats})")

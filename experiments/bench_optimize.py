@@ -12,11 +12,16 @@ gradients. Both best points are re-evaluated with the exact machinery.
 ``--whole-process`` also times a whole ``espijax optimize --variant all --starts N --json``
 process, start-up included, with a warm cache folder (a first process fills it; the median of
 three), against the same scipy loop's starts per second.
+
+``--baseline DIR`` (another checkout of espijax, e.g. ``git worktree add /tmp/base REV``) times the
+espijax sweep (compile, then the timed call) in fresh processes of this tree and of DIR, alternately,
+``--baseline-repeats`` times each, and prints both with their ratio: a change's cost beside the old code.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -111,6 +116,37 @@ def whole_process(starts: int, seed: int, repeats: int = 3) -> list[float]:
     return times
 
 
+# one espijax sweep in a fresh process: the first call compiles, the second is timed (whichever espijax
+# the process imports: this tree's, or a baseline's by PYTHONPATH)
+SWEEP = """
+import json, sys, time
+import espijax as ej
+starts, seed = int(sys.argv[1]), int(sys.argv[2])
+t0 = time.perf_counter(); ej.optimize((1, 2, 3, 4), starts=starts, seed=seed + 1); first = time.perf_counter() - t0
+t0 = time.perf_counter(); res = ej.optimize((1, 2, 3, 4), starts=starts, seed=seed); wall = time.perf_counter() - t0
+print(json.dumps({"first": first, "wall": wall, "best": [r.best.hinf if r.best else None for r in res]}))
+"""
+
+
+def beside(baseline: str, starts: int, seed: int, repeats: int) -> None:
+    """Print the espijax sweep's timings of this tree and of ``baseline``, alternately in fresh processes."""
+    here = str(Path(__file__).resolve().parents[1])
+    runs: dict[str, list[dict]] = {here: [], baseline: []}
+    for _ in range(repeats):
+        for tree in (here, baseline):
+            env = os.environ | {"PYTHONPATH": tree, "ESPIJAX_CACHE": tempfile.mkdtemp(prefix="espijax-bench-")}
+            out = subprocess.run([sys.executable, "-c", SWEEP, str(starts), str(seed)], env=env, check=True,
+                                 capture_output=True, text=True)  # fmt: skip
+            runs[tree].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    med = {t: {k: statistics.median(r[k] for r in rs) for k in ("first", "wall")} for t, rs in runs.items()}
+    print(f"espijax sweep, 4×{starts} starts, fresh processes, median of {repeats} (this tree | baseline {baseline}):")
+    for key, label in (("wall", "timed call [s]"), ("first", "first call, compiling [s]")):
+        a, b = med[here][key], med[baseline][key]
+        print(f"  {label:<28}{a:>10.2f}{b:>10.2f}   ratio {a / b:.3f}")
+    mine, theirs = runs[here][0]["best"], runs[baseline][0]["best"]
+    print(f"  best ‖·‖∞ per variant: {mine} ({'the same' if mine == theirs else f'baseline: {theirs}'})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=1024, help="espijax starts per variant")
@@ -118,7 +154,11 @@ def main() -> None:
     ap.add_argument("--method", default="SLSQP", choices=("SLSQP", "COBYLA"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--whole-process", action="store_true", help="also time a whole CLI process (warm cache)")
+    ap.add_argument("--baseline", metavar="DIR", help="also time the sweep with another checkout's espijax, beside")
+    ap.add_argument("--baseline-repeats", type=int, default=3, help="fresh processes per tree with --baseline")
     args = ap.parse_args()
+    if args.baseline:
+        beside(str(Path(args.baseline).resolve()), args.starts, args.seed, args.baseline_repeats)
 
     process = whole_process(args.starts, args.seed) if args.whole_process else None
     t0 = time.perf_counter()

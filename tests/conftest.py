@@ -128,6 +128,12 @@ def pytest_configure(config):
     _CONFIG["config"] = config
 
 
+def pytest_terminal_summary(terminalreporter):
+    line = second_core.summary()
+    if line:
+        terminalreporter.write_line(line)
+
+
 def pytest_sessionfinish(session, exitstatus):
     second_core.stop()
     for run in _SHELL_RUNS.values():

@@ -87,6 +87,7 @@ def start(session) -> None:
     # run this process's own tests first, the replayed ones after them (stable: else as collected)
     items.sort(key=lambda item: _file(item) in SECOND_CORE_FILES)
     _STATE.update(proc=proc, log=log, folder=folder, path=reports, ids={i.nodeid for i in mine}, reports={}, offset=0)
+    _STATE["started"] = time.time()
 
 
 def keep_only_handed_tests(config, items) -> None:
@@ -156,6 +157,7 @@ def replay(item) -> bool:
         return False
     config = item.config
     deadline = time.monotonic() + REPLAY_TIMEOUT
+    _STATE.setdefault("first_replay", time.time())
     while not _finished(item.nodeid):
         _read_new(config)
         if _finished(item.nodeid):
@@ -174,6 +176,18 @@ def replay(item) -> bool:
         item.ihook.pytest_runtest_logreport(report=report)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
     return True
+
+
+def summary() -> str | None:
+    """One line for the terminal summary: how the session's time fell on the two processes."""
+    if "first_replay" not in _STATE:
+        return None
+    mine = _STATE["first_replay"] - _STATE["started"]
+    theirs = max((r.stop for rs in _STATE["reports"].values() for r in rs), default=0.0) - _STATE["started"]
+    return (
+        f"second core: {len(_STATE['ids'])} tests of tests/second_core.py's files ran in a second process"
+        f" (it ended after {theirs:.0f} s); this process ran the others in {mine:.0f} s"
+    )
 
 
 def stop() -> None:
