@@ -286,6 +286,8 @@ def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
 def _standard_errors(p, r, J, fitted_mask, points: int, names: list[str]) -> dict:
     """``σ² (JᵀJ)⁻¹`` at the optimum (module docstring), in physical units."""
     J = J[:, fitted_mask]
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(r))):  # a fit that ran off the plant's domain
+        return {k: math.nan for k in names}  # no standard errors; the ranges check then refuses the fit
     dof = 2 * points - int(fitted_mask.sum())  # the real and imaginary residuals of the measured outputs
     cov = float(r @ r) / max(dof, 1) * np.linalg.pinv(J.T @ J)
     se_z = np.sqrt(np.maximum(np.diag(cov), 0.0))
