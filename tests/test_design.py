@@ -693,9 +693,14 @@ def test_gain_and_phase_margins_against_the_50_digit_loop_gain(case):
     assert not proof["GM"].provable and not proof["PM"].provable and "not proven" in proof["GM"].detail
 
 
-@pytest.mark.slow  # its own problem's program: 44 s on the shared 2 cores
 @pytest.mark.parametrize(
-    "case", [pytest.param(c, id=c[0]) for c in REGISTRY if any(isinstance(g, ej.Band) for g in c[1].goals)]
+    "case",
+    # the motor PID's certificate program is shared with the other tests of that case; the chain's is its own
+    [
+        pytest.param(c, id=c[0], marks=() if c is REGISTRY[0] else pytest.mark.slow)
+        for c in REGISTRY
+        if any(isinstance(g, ej.Band) for g in c[1].goals)
+    ],  # fmt: skip
 )
 def test_a_bands_grid_excess_is_its_worst_side_at_50_digits(case):
     """Each band's ``grid_excess_db`` is max over its grid of max(r - upper, lower - r), r = 20 log10|T/T_ref|,
@@ -714,3 +719,19 @@ def test_a_bands_grid_excess_is_its_worst_side_at_50_digits(case):
         r = np.array(r)
         expected = float(np.max(np.maximum(r - np.asarray(g.upper), np.asarray(g.lower) - r)))
         assert cert["goals"][g.name]["grid_excess_db"] == pytest.approx(expected, abs=1e-9), (name, g.name)
+
+
+def test_the_decay_rate_is_the_slowest_closed_loop_pole_s_at_50_digits():
+    """The certified decay rate is min over the closed-loop poles of −Re p, the poles found by mpmath (50
+    digits) as the roots of the proof stage's exact χ (the float code's χ and roots are not used)."""
+    name, problem, values = REGISTRY[0]
+    goal = next(g for g in problem.goals if isinstance(g, ej.DecayRate))
+    cert = ej.certify_design(problem, values)
+    chi = ej.exact_design_loop(problem.description(), cert["values"]).chi  # ascending, Fractions
+    with mp.workdps(50):
+        coeffs = [mp.mpf(c.numerator) / c.denominator for c in reversed(chi)]
+        roots = mp.polyroots(coeffs, maxsteps=200, extraprec=200)
+        slowest = min(-mp.re(r) for r in roots)
+    # the certificate takes χ's roots in float64 (an eigenvalue solver): 1e-9 relative at the slowest pole
+    assert cert["goals"][goal.name]["value"] == pytest.approx(float(slowest), rel=1e-9), name
+    assert cert["goals"][goal.name]["met"] == (float(slowest) >= goal.min_rate)
