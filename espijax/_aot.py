@@ -348,8 +348,33 @@ def _options_supported(items: tuple) -> bool:
 
 @functools.cache
 def _supported_names(items: tuple) -> frozenset:
-    """The option names XLA takes: all of ``items`` in one probe, else those it takes one by one."""
+    """The option names XLA takes: all of ``items`` in one probe, else those it takes one by one.
 
+    The probe compiles a tiny program (~0.1 s, in every process): with an artefact folder its answer is
+    kept there, keyed by the options, jax, jaxlib and the backend, and read back by later processes."""
+    folder = kernel_cache_dir()
+    key = repr((items, jax.__version__, jaxlib.__version__, jax.default_backend()))
+    path = None if folder is None else folder / f"xla-options-{hashlib.sha256(key.encode()).hexdigest()[:20]}.json"
+    try:
+        if path is not None:
+            kept = json.loads(path.read_text(encoding="utf-8"))
+            if kept.get("key") == key and isinstance(kept.get("names"), list):
+                return frozenset(kept["names"])
+    except (OSError, ValueError, AttributeError):  # absent, unreadable or corrupt: probe again
+        pass
+    names = _probe_names(items)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"key": key, "names": sorted(names)}), encoding="utf-8")
+            os.replace(tmp, path)  # a concurrent reader sees the old file or the new one
+        except OSError:
+            pass  # a read-only cache: the next process probes again
+    return names
+
+
+def _probe_names(items: tuple) -> frozenset:
     def takes(options: dict) -> bool:
         try:
             jax.jit(lambda x: x + 1, compiler_options=options)(np.float64(0.0))

@@ -346,6 +346,25 @@ def test_the_option_probe_keeps_the_options_this_version_knows():
     assert _supported_names((*known, ("xla_no_such_option", True))) == {name for name, _ in known}
 
 
+def test_the_option_probe_s_answer_is_kept_in_the_cache_folder(cache, monkeypatch):
+    """A process with an artefact folder probes once: the next reads the answer (no probe compile); a
+    corrupt or foreign file is probed again and rewritten."""
+    import espijax._aot as aot
+
+    items = (("xla_backend_optimization_level", 0), ("xla_cpu_use_fusion_emitters", False))
+    probe = aot._supported_names.__wrapped__  # past functools.cache: a fresh process's first call
+    assert probe(items) == {"xla_backend_optimization_level", "xla_cpu_use_fusion_emitters"}
+    (kept,) = cache.glob("xla-options-*.json")
+    calls = []
+    monkeypatch.setattr(aot, "_probe_names", lambda it: calls.append(it) or frozenset({"probed"}))
+    assert probe(items) == {"xla_backend_optimization_level", "xla_cpu_use_fusion_emitters"} and not calls
+    kept.write_text("{not json")
+    assert probe(items) == {"probed"} and len(calls) == 1
+    assert probe(items) == {"probed"} and len(calls) == 1  # the rewritten file is read back
+    other = (("xla_backend_optimization_level", 2),)
+    assert probe(other) == {"probed"} and len(calls) == 2  # other options: another key, another file
+
+
 def test_a_prefetch_that_fails_leaves_the_call_to_report_the_error(cache):
     def bad(scale, x):
         return scale * x @ jnp.ones((x.shape[0] + 1,))  # a shape error when traced
