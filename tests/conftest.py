@@ -146,6 +146,30 @@ def pytest_sessionfinish(session, exitstatus):
         shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
 
 
+#: the hand-solved design problem as a problem file: P = 1/(s + 2), u = k (r - y), min ‖y/d_u‖∞ s.t.
+#: ‖u/n_y‖∞ ≤ 5 (optimum k = 5 on the bound, J* = 1/(2 + 5); tests/test_design_polish.py has the closed forms)
+HAND_LOOP_TOML = """
+[plant]
+kind = "transfer_function"
+num = [1.0]
+den = [1.0, 2.0]
+[[controller]]
+block = "gain"
+measure = "y"
+[params.k]
+box = [0.5, 3.0]
+[[goal]]
+kind = "peak"
+name = "disturbance"
+channels = [["d_u", "y"]]
+[[goal]]
+kind = "peak"
+name = "noise"
+channels = [["n_y", "u"]]
+bound = 5.0
+"""
+
+
 #: the damped plant of the identification tests
 LSIM_TRUTH = {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.8, "dtheta": 0.3, "dq": 0.05}
 

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HAND_LOOP_TOML
 
 import espijax as ej
 from espijax.design._kkt import NotSmooth, kkt_solve
@@ -42,35 +43,13 @@ RESONANT = {
 RESONANT_POINT = {"kp": 3.727382409481013, "kd": 0.3136308783039764, "tf": 0.05}
 
 
-HAND_TOML = """
-[plant]
-kind = "transfer_function"
-num = [1.0]
-den = [1.0, 2.0]
-[[controller]]
-block = "gain"
-measure = "y"
-[params.k]
-box = [0.5, 3.0]
-[[goal]]
-kind = "peak"
-name = "disturbance"
-channels = [["d_u", "y"]]
-[[goal]]
-kind = "peak"
-name = "noise"
-channels = [["n_y", "u"]]
-bound = 5.0
-"""
-
-
 @pytest.mark.slow  # the problem's certificate, its KKT programs and the polish of --check (about 35 s)
 def test_the_hand_solved_loop_has_its_closed_forms(tmp_path, capsys):
     """`espijax sensitivity --problem FILE --of ... --param k=5 --check --json`: KKT, and re-optimisation beside."""
     from espijax.cli import main
 
     path = tmp_path / "hand.toml"
-    path.write_text(HAND_TOML)
+    path.write_text(HAND_LOOP_TOML)
     code = main(["sensitivity", "--problem", str(path), "--of", "goal.noise.bound,plant.den.1", "--param", "k=5",
                  "--check", "--json"])  # fmt: skip
     out = capsys.readouterr()

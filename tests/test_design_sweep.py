@@ -5,32 +5,11 @@ tests/test_design_polish.py: P = 1/(s + 2), u = k (r − y), min ‖y/d_u‖∞ 
 import json
 
 import pytest
+from conftest import HAND_LOOP_TOML
 
 from espijax.cli import main
 
-PROBLEM = """
-[plant]
-kind = "transfer_function"
-num = [1.0]
-den = [1.0, 2.0]
-[[controller]]
-block = "gain"
-measure = "y"
-[params.k]
-box = [0.5, 3.0]
-[[goal]]
-kind = "peak"
-name = "disturbance"
-channels = [["d_u", "y"]]
-[[goal]]
-kind = "peak"
-name = "noise"
-channels = [["n_y", "u"]]
-bound = 5.0
-[tune]
-starts = 4
-steps = 40
-"""
+PROBLEM = HAND_LOOP_TOML + "[tune]\nstarts = 4\nsteps = 40\n"
 
 
 def _run(capsys, *args):
