@@ -150,3 +150,59 @@ def test_sensitivity_by_re_optimisation_is_the_closed_form():
 def test_sensitivity_refuses_a_bad_path_before_any_work(path, match):
     with pytest.raises(ej.InputError, match=match):
         ej.design_sensitivity(_FILE, {"k": K_MAX}, [path])
+
+
+def test_a_plant_set_is_judged_by_its_worst_plant():
+    """Plants P_b = b/(s + a), b ∈ {1, 2, 0.5}: d_u → y is b/(s + a + k b), ‖·‖∞ = b/(a + k b) (at ω = 0), and
+    n_y → u is −k(s + a)/(s + a + k b), ‖·‖∞ = max(k a/(a + k b), k) = k. At k = 1 the hard bound 0.4 on d_u → y
+    holds on b = 1 (1/3) and b = 0.5 (0.2) and fails on b = 2 (0.5): the set is judged by its worst plant, so
+    the goal is missed and the point not certified; each plant's value is reported beside it."""
+    gains = (1.0, 2.0, 0.5)
+    plants = [ej.transfer_function([b], [1.0, A]) for b in gains]
+    problem = ej.DesignProblem(
+        plants[0],
+        (ej.Feedback(ej.Gain("k"), measure="y"),),
+        (ej.Param("k", (0.5, 3.0)),),
+        (ej.PeakGain((("n_y", "u"),), name="noise"), ej.PeakGain((("d_u", "y"),), bound=0.4, name="disturbance")),
+        plants=tuple(plants[1:]),
+    )
+    cert = ej.certify_design(problem, {"k": 1.0})
+    expected = [b / (A + b) for b in gains]
+    disturbance = cert["goals"]["disturbance"]
+    # rtol 1e-12: the exact peak search of a first-order loop, against the closed form
+    np.testing.assert_allclose(disturbance["per_plant"], expected, rtol=1e-12)
+    np.testing.assert_allclose(disturbance["value"], max(expected), rtol=1e-12)
+    np.testing.assert_allclose(cert["objective"], 1.0, rtol=1e-12)
+    assert disturbance["met"] is False and not cert["certified"]
+
+
+def test_problems_built_alike_share_their_programs_and_a_changed_number_does_not(tmp_path):
+    """Programs are keyed by the problem's content: a second problem built alike loads the first one's
+    artefact (no new file), a changed plant number gets its own (its objective is the new plant's, never
+    a stale program's), and a block that is an opaque function writes none (a later process could not
+    tell whether its function is the same)."""
+    before = ej.kernel_cache_dir()
+    ej.set_kernel_cache_dir(tmp_path)
+    artefacts = lambda: sorted(p.name for p in (tmp_path / "aot").glob("*.jaxexport"))  # noqa: E731
+    try:
+        a, b = _problem(hard_goal=True), _problem(hard_goal=True)
+        assert a is not b and a.content_key == b.content_key is not None
+        assert ej.certify_design(a, {"k": 2.0})["objective"] == pytest.approx(1 / (A + 2.0), rel=1e-12)
+        first = artefacts()
+        assert first and ej.certify_design(b, {"k": 2.0})["objective"] == pytest.approx(1 / (A + 2.0), rel=1e-12)
+        assert artefacts() == first
+        moved = ej.DesignProblem(ej.transfer_function([1.0], [1.0, 3.0]), a.controller, a.params, a.goals)
+        assert moved.content_key != a.content_key
+        assert ej.certify_design(moved, {"k": 2.0})["objective"] == pytest.approx(1 / (3.0 + 2.0), rel=1e-12)
+        assert len(artefacts()) == len(first) + 1
+        opaque = ej.DesignProblem(
+            a.plant,
+            (ej.Feedback(ej.RationalBlock(("k",), 0, lambda p: ([p["k"]], [1.0])), measure="y"),),
+            a.params,
+            a.goals,
+        )
+        assert opaque.content_key is None
+        assert ej.certify_design(opaque, {"k": 2.0})["objective"] == pytest.approx(1 / (A + 2.0), rel=1e-12)
+        assert len(artefacts()) == len(first) + 1
+    finally:
+        ej.set_kernel_cache_dir(None if before is None else before.parent)

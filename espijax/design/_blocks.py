@@ -298,6 +298,10 @@ class RationalBlock(Block):
         deg den.
     coefficients : callable
         p -> (num, den), descending, operators only.
+    source : object or None
+        Plain data that defines ``coefficients`` (a problem file's expression texts): problems with equal
+        sources share their compiled programs, across processes too. None (default): the function is
+        opaque, and a problem holding the block compiles its own programs.
 
     Raises
     ------
@@ -307,12 +311,18 @@ class RationalBlock(Block):
     """
 
     function: Callable = field(default=None, compare=False)
+    source: object = field(default=None, compare=False)
 
-    def __init__(self, params: Sequence[str], order: int, coefficients: Callable):
+    def __init__(self, params: Sequence[str], order: int, coefficients: Callable, source=None):
         object.__setattr__(self, "params", tuple(params))
         object.__setattr__(self, "order", int(order))
         object.__setattr__(self, "inputs", 1)
         object.__setattr__(self, "function", coefficients)
+        object.__setattr__(self, "source", source)
+
+    def content(self):
+        """What defines the block, as plain data (None: an opaque function); see ``source``."""
+        return None if self.source is None else (self.params, self.order, self.source)
 
     def coefficients(self, p):
         num, den = self.function(p)

@@ -21,7 +21,8 @@ from ..model import Rational, poly
 from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._loop import DesignLoop, PlantPolynomials, interconnect
-from ._problem import DesignProblem, _compiled, _named, band_ratio, goal_row
+from ._problem import DesignProblem, _named, band_ratio, goal_row
+from ._programs import problem_program
 
 Array = jax.Array
 
@@ -177,7 +178,7 @@ def certify_design(problem: DesignProblem, values: Mapping[str, float] | Sequenc
         theta = problem.theta(values)
     else:
         theta = {k: float(v) for k, v in problem.values(np.asarray(values, dtype=np.float64)).items()}
-    fig = _compiled(problem, "_figures", lambda t: _raw_figures(problem, t))
+    fig = problem_program(problem, _raw_figures)
     return _certificate(problem, theta, fig(np.array([theta[p.name] for p in problem.params], dtype=np.float64)))
 
 
@@ -205,9 +206,14 @@ def certify_design_batch(problem: DesignProblem, z: np.ndarray) -> list[DesignCe
     z = np.asarray(z, dtype=np.float64)
     thetas = [{k: float(v) for k, v in problem.values(zi).items()} for zi in z]
     vec = np.array([[t[p.name] for p in problem.params] for t in thetas], dtype=np.float64)
-    raw = _compiled(problem, "_figures_batch", jax.vmap(lambda t: _raw_figures(problem, t)))(vec)
+    raw = problem_program(problem, _raw_figures_batch)(vec)
     raw = jax.tree.map(np.asarray, raw)
     return [_certificate(problem, t, jax.tree.map(lambda x, i=i: x[i], raw)) for i, t in enumerate(thetas)]
+
+
+def _raw_figures_batch(problem: DesignProblem, thetas: Array) -> dict:
+    """`_raw_figures` of every row of ``thetas`` (n, params)."""
+    return jax.vmap(lambda t: _raw_figures(problem, t))(thetas)
 
 
 def _certificate(problem: DesignProblem, theta: dict, raw: dict) -> DesignCertificate:

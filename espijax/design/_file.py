@@ -211,7 +211,8 @@ def _block(doc: dict, where: str):
         den = [expression(e, params, f"{where}.den[{i}]") for i, e in enumerate(t.get("den") or [])]
         if not den:
             raise ConfigError(f"{where}.den: expected a list of expressions")
-        block = RationalBlock(params, len(den) - 1, lambda p: ([f(p) for f in num], [f(p) for f in den]))
+        source = (tuple(map(str, t.get("num") or [])), tuple(map(str, t["den"])))  # the expressions define it
+        block = RationalBlock(params, len(den) - 1, lambda p: ([f(p) for f in num], [f(p) for f in den]), source)
     elif kind == "espi" and t.get("law", "implemented") != "implemented":
         return siso_feedback(t, where)  # law = "siso": the 3-DoF law (3.19)
     elif kind == "espi":

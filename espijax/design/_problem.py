@@ -2,7 +2,7 @@
 
 The decision vector z holds the free parameters, ``θ = exp(z)`` for log-scaled ones and
 ``θ = z`` for linear ones; fixed parameters keep their value. `design_loop` closes the loop at a
-point (one compiled program per problem for a concrete one), `goal_row` and `band_ratio` give a
+point (one compiled program per problem content for a concrete one, `_programs.py`), `goal_row` and `band_ratio` give a
 goal's rational, `DesignProblem.description` the plain data the exact proof reads; the exact
 certificate is `espijax.certify_design` (`_certify.py`).
 """
@@ -42,6 +42,7 @@ from ._loop import (
     plant_data,
 )
 from ._lti import LTI, as_lti
+from ._programs import content_key, problem_program
 
 Array = jax.Array
 
@@ -127,6 +128,13 @@ class DesignProblem:
             check_well_posed(self)
             object.__setattr__(self, "structure", structure._replace(degrees=exact_degrees(self)))
             check_goal_channels_proper(self)
+
+    @property
+    def content_key(self) -> str | None:
+        """A digest of everything the problem holds (plant, blocks, parameters, goals), exactly: problems of
+        equal keys share their compiled programs, in memory and as artefacts on disk. None where a block is an
+        opaque Python function (a `RationalBlock` without ``source``): its programs are this object's own."""
+        return content_key(self)
 
     @property
     def free(self) -> tuple[Param, ...]:
@@ -249,10 +257,10 @@ def design_loop(problem: DesignProblem, z: Array | Mapping, every_plant: bool = 
     InputError
         Concrete values by name: unknown, missing or out-of-domain names.
     """
-    if isinstance(z, Mapping) or outside_trace(z):  # concrete: one compiled program per problem
+    if isinstance(z, Mapping) or outside_trace(z):  # concrete: one compiled program per problem content
         theta = problem.theta(z) if isinstance(z, Mapping) else {k: float(v) for k, v in problem.values(z).items()}
         vec = np.array([theta[p.name] for p in problem.params], dtype=np.float64)
-        loops = _compiled(problem, "_loops", lambda t: plant_loops(problem, _named(problem, t)))(vec)
+        loops = problem_program(problem, _loops_at)(vec)
     else:
         loops = plant_loops(problem, problem.values(z))
     return loops if every_plant else jax.tree.map(lambda x: x[0], loops)
@@ -262,13 +270,9 @@ def _named(problem: DesignProblem, theta: Array) -> dict:
     return dict(zip((p.name for p in problem.params), theta, strict=True))
 
 
-def _compiled(problem: DesignProblem, slot: str, fun):
-    """``jax.jit(fun)``, made once per problem and kept on it (a problem is static structure)."""
-    fn = problem.__dict__.get(slot)
-    if fn is None:
-        fn = jax.jit(fun)
-        object.__setattr__(problem, slot, fn)
-    return fn
+def _loops_at(problem: DesignProblem, theta: Array) -> DesignLoop:
+    """`plant_loops` at the parameter vector θ (every parameter, in ``problem.params``' order)."""
+    return plant_loops(problem, _named(problem, theta))
 
 
 def plant_loops(problem: DesignProblem, theta: dict) -> DesignLoop:

@@ -31,6 +31,7 @@ from ._certify import DesignCertificate, certify_design
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._polish import DesignLocalCheck, polish_and_check
 from ._problem import DesignProblem, band_ratio, design_loop, goal_row
+from ._programs import problem_program
 
 Array = jax.Array
 
@@ -125,7 +126,7 @@ def design_surrogate(
     """
     loops = design_loop(problem, z, every_plant=True)
     omega = jnp.asarray(grid)
-    omega_ref = float(np.sqrt(np.min(grid) * np.max(grid)))  # the grid's geometric centre
+    omega_ref = jnp.sqrt(jnp.min(omega) * jnp.max(omega))  # the grid's geometric centre
     soft, excesses, barrier = jax.vmap(lambda lp: _plant_terms(problem, lp, omega, omega_ref))(loops)
     penalty = sum(rho * jnp.maximum(_soft_max(e, tau_c) + delta, 0.0) ** 2 for e in excesses)
     return _soft_max(soft, tau) + penalty + beta * jnp.sum(barrier)
@@ -187,12 +188,18 @@ def _starts(problem: DesignProblem, starts: int, seed: int) -> np.ndarray:
 
 
 def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: float, grid) -> np.ndarray:
-    import optax  # imported where an optimiser is made (ARCHITECTURE.md)
-
     # the temperatures fall geometrically by ANNEAL over the run: broad early (the soft-max sees
     # many peaks), close to the true max late (its bias ~ τ log n)
+    decay = ANNEAL ** (-np.arange(steps) / max(steps - 1, 1))
+    run = problem_program(problem, _descent)
+    return np.asarray(run(np.asarray(z0, dtype=np.float64), decay, np.float64(learning_rate), np.asarray(grid)))
+
+
+def _descent(problem: DesignProblem, z0: Array, decay: Array, learning_rate: Array, grid: Array) -> Array:
+    """Every start's projected Adam descent on the annealed surrogate (one program per problem content)."""
+    import optax  # imported where an optimiser is made (ARCHITECTURE.md)
+
     opt = optax.adam(learning_rate)
-    decay = ANNEAL ** (-jnp.arange(steps) / max(steps - 1, 1))
     lo, hi = (jnp.asarray(x) for x in problem.z_limits())
 
     def run(z):
@@ -207,7 +214,7 @@ def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: 
         (z, _), _ = jax.lax.scan(step, (z, opt.init(z)), decay)
         return z
 
-    return np.asarray(jax.jit(jax.vmap(run))(jnp.asarray(z0)))
+    return jax.vmap(run)(z0)
 
 
 def tune(
