@@ -80,3 +80,75 @@ def test_an_unstable_sampled_loop_is_proven_so_and_a_tampered_claim_refuted(caps
 def test_a_discretisation_where_it_cannot_be_is_refused_naming_the_flag(capsys, args):
     code, out, err = _cli(capsys, *args)
     assert code == 2 and out == "" and "--discretisation" in err and err.count("\n") == 1, err
+
+
+def _sampled_result(tmp_path, delay=1, discretisation="zoh"):
+    """An evaluate result of the sampled model, written by hand in evaluate's schema (no work done): the
+    refusals below read only its problem echo and point."""
+    doc = {
+        "verb": "evaluate",
+        "variant": 2,
+        "params": {"X": 2.7273, "m/M": 0.3898},
+        "problem": {
+            "plant": {"M": 1.0, "B": 0.598, "K": 374.0, "dK": 0.0, "dtheta": 0.0, "dq": 0.0},
+            "reference": {"Kv": 200.0, "zeta": 0.7},
+            "weight": {"KN": 150.0, "wc": 100.0},
+            "band_db": 6.0,
+            "param_set": "thesis",
+            "noise_model": "sampled",
+            "sensors": {"observer_gain": None, "derivative_corner": 500.0, "velocity_corner": 500.0},
+            "sampling": {"rate": 3000.0, "delay": delay, "discretisation": discretisation},
+        },
+    }
+    path = tmp_path / f"sampled-{delay}-{discretisation}.json"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("verb", "flag", "value"),
+    [
+        ("evaluate", "--discretisation", "tustin"),
+        ("evaluate", "--rate", "3000"),
+        ("evaluate", "--delay", "1"),
+        ("export", "--rate", "1000"),
+        ("export", "--discretisation", "zoh"),
+        ("testbed", "--delay", "1"),
+    ],
+)
+def test_sampling_flags_beside_a_sampled_result_are_refused(capsys, tmp_path, verb, flag, value):
+    """A sampled result fixes its rate, delay and discretisation: a flag beside --from is refused, naming it
+    (before, export and testbed took their own defaults and evaluate the continuous MISO loop, silently)."""
+    extra = ("--signal", "noise") if verb == "testbed" else ()
+    code, out, err = _cli(capsys, verb, "--from", _sampled_result(tmp_path), *extra, flag, value)
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert err.startswith(f"espijax: error: {flag} conflicts with --from") and "sampling" in err, err
+
+
+def test_a_fractional_delay_result_is_refused_by_the_testbed(capsys, tmp_path):
+    code, out, err = _cli(capsys, "testbed", "--from", _sampled_result(tmp_path, 1.5), "--signal", "noise")
+    assert code == 2 and out == "" and "1.5 samples" in err and "whole samples" in err, err
+
+
+@pytest.mark.slow
+def test_a_sampled_result_round_trips_through_evaluate_and_export(capsys, tmp_path):
+    """`evaluate --from` a zoh result at delay 1 gives the same document (the sampled loop again, not the
+    continuous one), and `export --from` it is the zoh controller `export --discretisation zoh` gives."""
+    args = ("--variant", "2", "--param", "X=2.7273", "--param", "m=0.3898")
+    code, first, err = _cli(
+        capsys, "evaluate", *args, "--noise-model", "sampled", "--delay", "1", "--discretisation", "zoh", "--json"
+    )
+    assert code == 0, err
+    path = tmp_path / "zoh.json"
+    path.write_text(first)
+    code, again, err = _cli(capsys, "evaluate", "--from", str(path), "--json")
+    assert code == 0, err
+    assert json.loads(again) == json.loads(first)
+    code, carried, err = _cli(capsys, "export", "--from", str(path), "--out", str(tmp_path / "a"), "--json")
+    assert code == 0, err
+    code, direct, err = _cli(capsys, "export", *args, "--discretisation", "zoh", "--out", str(tmp_path / "b"), "--json")
+    assert code == 0, err
+    carried, direct = json.loads(carried), json.loads(direct)
+    assert carried["discretisation"].startswith("zero-order-hold")
+    for key in ("A", "B", "C", "D", "rate_hz"):
+        assert carried[key] == direct[key], key

@@ -24,13 +24,13 @@ def add_parser(sub) -> None:
     opt.add_variant_option(ex, several=False, zero=True, note="required unless --from")
     add_from_option(ex)
     opt.add_param_options(ex)
-    ex.add_argument("--rate", type=float, default=RATE, help=f"controller rate [Hz] (default {RATE:g})")
+    ex.add_argument("--rate", type=float, help=f"controller rate [Hz] (default {RATE:g}; with --from, the result's)")
     ex.add_argument(
         "--discretisation",
         choices=("tustin", "zoh"),
-        default="tustin",
         help="the controller's discretisation: tustin (bilinear, no pre-warping; the default) or zoh (its "
-        "zero-order-hold, step-invariant equivalent, as --noise-model sampled --discretisation zoh tunes it)",
+        "zero-order-hold, step-invariant equivalent, as --noise-model sampled --discretisation zoh tunes it; "
+        "with --from a sampled result, the result's)",
     )
     ex.add_argument(
         "--format",
@@ -70,14 +70,14 @@ def run(args) -> int:
         raise InputError("--variant is required (0..4), or --from RESULT")
     variant, plant, ref, weight, band, c, named, param_set = opt.one_controller(args)
     sensors = opt.sensor_options(args, sampled=True)
-    rate = opt.ranged("rate", "--rate", args.rate)
+    rate = opt.ranged("rate", "--rate", RATE if args.rate is None else args.rate)
     limit = None if args.torque_limit is None else opt.ranged("torque_limit", "--torque-limit", args.torque_limit)
     ramp = None if args.setpoint_rate is None else opt.ranged("setpoint_rate", "--setpoint-rate", args.setpoint_rate)
     out = opt.out_folder(args, "export")  # made by the first write, after the work
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)
     step = None if ramp is None else ramp / rate
-    exported = export_controller(variant, c, plant, sensors, rate, limit, step, args.discretisation)
+    exported = export_controller(variant, c, plant, sensors, rate, limit, step, args.discretisation or "tustin")
     echo = problem_echo(plant, ref, weight, band, param_set, sensors)
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
     payload = versioned("export", echo, variant=variant, params=merged_params(named, physical), **exported.to_json())

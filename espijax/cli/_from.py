@@ -7,6 +7,11 @@ and, for the MISO model, the sensors; a plant file gives the plant only. The val
 verb's own flags as their text (shortest round-trip repr, so every float comes back bit for bit), and
 every check of those flags runs as if they had been typed.
 
+A result of the sampled model (``noise_model = "sampled"``) also gives its ``sampling``: ``evaluate``
+evaluates the sampled loop again at its rate, delay and discretisation; ``export`` and ``testbed`` take
+the rate and the discretisation (and the testbed the delay, whole samples only: a fractional one is
+refused), so the controller exported or simulated is the one that was certified.
+
 A flag given beside ``--from`` that the file fixes is refused (`InputError`, exit 2), never silently
 overridden either way; ``--variant`` only picks a variant the result holds.
 """
@@ -39,8 +44,8 @@ _PROBLEM_FLAGS = {
 FROM_HELP = (
     "take the optimum (variant, parameters, parameter set), the plant, reference, weight, band and sensors "
     f"from an optimize or evaluate result (its JSON, or the --out folder holding {RESULT_FILE}), or the plant "
-    "alone from an identify plant.json (or its folder); a flag the file fixes is refused beside it "
-    "(default: none)"
+    "alone from an identify plant.json (or its folder); a sampled result gives its rate, delay and "
+    "discretisation too; a flag the file fixes is refused beside it (default: none)"
 )
 
 
@@ -134,7 +139,7 @@ def _set_sensors(args, sensors: dict | None, path: str, sampled: bool, variant: 
     if getattr(args, "noise_model", None) not in (None, "miso"):
         raise InputError(f"--noise-model {args.noise_model} conflicts with --from {path}, a MISO result")
     if hasattr(args, "noise_model"):
-        args.noise_model = "miso"
+        args.noise_model = "miso"  # a sampled result: `_set_sampling` makes it "sampled" where the verb has it
     for k in SENSOR_FLAGS:
         value = sensors.get(k)
         if value is None and k != "observer_gain":
@@ -145,6 +150,37 @@ def _set_sensors(args, sensors: dict | None, path: str, sampled: bool, variant: 
                 )
             value = None if sampled else IDEAL
         setattr(args, k, value)
+
+
+#: a sampled result's ``sampling`` keys and the flags they fill
+_SAMPLING_FLAGS = {"rate": "--rate", "delay": "--delay", "discretisation": "--discretisation"}
+
+
+def _set_sampling(args, echo: dict, path: str, sampled: bool) -> None:
+    """A sampled result's rate, delay and discretisation into the verb's flags that take them (module
+    docstring); nothing for a continuous result. ``sampled``: the verb always runs the sampled loop
+    (export, testbed: their delay, where they have one, is whole samples); else its ``--noise-model``
+    becomes sampled. Refused: such a flag given beside ``--from``, or a fractional delay where the verb
+    takes whole samples."""
+    if echo.get("noise_model") != "sampled":
+        return
+    s = echo.get("sampling")
+    if not isinstance(s, dict) or s.get("discretisation") not in ("tustin", "zoh"):
+        raise InputError(f"--from {path}: a sampled result with no problem.sampling rate, delay and discretisation")
+    for k in ("rate", "delay"):
+        if not isinstance(s.get(k), (int, float)) or isinstance(s.get(k), bool):
+            raise InputError(f"--from {path}: problem.sampling has no number {k!r}")
+    flags = {k: f for k, f in _SAMPLING_FLAGS.items() if hasattr(args, k)}
+    _refuse_given(args, path, flags, "the sampling of its loop")
+    if sampled and hasattr(args, "delay") and not float(s["delay"]).is_integer():
+        raise InputError(
+            f"--from {path}: its loop has a delay of {s['delay']:g} samples; this verb simulates whole samples only"
+        )
+    if not sampled and hasattr(args, "noise_model"):
+        args.noise_model = "sampled"
+    for k in _SAMPLING_FLAGS:
+        if hasattr(args, k):
+            setattr(args, k, int(s[k]) if k == "delay" and float(s[k]).is_integer() else s[k])
 
 
 def _keyvals(d: dict, keys, path: str, what: str) -> str:
@@ -186,6 +222,7 @@ def apply_from(args, sampled: bool = False) -> None:
         raise InputError(f"--from {path}: problem.band_db is not a number")
     args.band = float(band)
     _set_sensors(args, echo.get("sensors"), path, sampled, v)
+    _set_sampling(args, echo, path, sampled)
 
 
 def source_name(args) -> str | None:
