@@ -17,6 +17,7 @@ on several measurements, or one block of several inputs over one denominator (`E
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -170,6 +171,22 @@ class Block:
 
     def coefficients(self, p: Mapping):
         raise NotImplementedError
+
+    def constants(self) -> dict:
+        """The block's numbers that are data, not parameters, by their problem-file key (``model`` (M, B, K),
+        ``Kv``, a filter corner): what the KKT sensitivity differentiates in (`with_constants`). None here."""
+        return {}
+
+    def with_constants(self, values: Mapping) -> Block:
+        """A copy of the block whose `constants` are ``values`` (a subset of its keys; floats or traced
+        scalars, a sequence for ``model``): for the float path only (no checks, no exact law)."""
+        unknown = set(values) - set(self.constants())
+        if unknown:
+            raise InputError(f"{type(self).__name__}: no constant(s) {', '.join(sorted(unknown))}")
+        new = copy.copy(self)
+        for k, v in values.items():
+            object.__setattr__(new, k, tuple(v) if k == "model" else v)
+        return new
 
     def exact_coefficients(self, p: Mapping):
         return self.coefficients(p)

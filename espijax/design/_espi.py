@@ -101,6 +101,20 @@ class EspiBlock(Block):
         object.__setattr__(self, "accelerometer", bool(accelerometer))
         self._check_proper()
 
+    def constants(self) -> dict:
+        """``model`` (M, B, K) and the corners and observer gain it has (file keys), the block's data."""
+        corners = {k: getattr(self.sensors, k) for k in ("velocity_corner", "derivative_corner", "observer_gain")}
+        return {"model": self.model} | {k: v for k, v in corners.items() if v is not None}
+
+    def with_constants(self, values) -> EspiBlock:
+        """A copy with ``values`` for some of its `constants` (traced or not): the float law only."""
+        new = super().with_constants({k: v for k, v in values.items() if k not in self.sensors._fields})
+        given = {k: v for k, v in values.items() if k in self.sensors._fields}
+        if set(given) - set(self.constants()):  # a corner the block does not have (None: static structure)
+            raise InputError(f"EspiBlock: no constant(s) {', '.join(sorted(set(given) - set(self.constants())))}")
+        object.__setattr__(new, "sensors", self.sensors._replace(**given))
+        return new
+
     def _controller(self, p, zero):
         get = lambda k: p[k] if k in self.params else zero  # noqa: E731
         return Controller(get("Kq"), get("Km"), get("Dq"), get("Deta"), get("m"))

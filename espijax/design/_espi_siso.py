@@ -101,6 +101,10 @@ class EspiSisoBlock(Block):
         object.__setattr__(self, "model", tuple(float(x) for x in model))
         object.__setattr__(self, "Kv", float(Kv))
 
+    def constants(self) -> dict:
+        """``model`` (M, B, K) and ``Kv`` (file keys): the block's data, which the thesis rules read."""
+        return {"model": self.model, "Kv": self.Kv}
+
     def feedback(self, q: str = "q", tau: str = "tau_ext_measured") -> Feedback:
         """The block read as (3.19): q_d = r on its own input, ``-q`` and ``-τ_meas`` (plant outputs
         ``q`` and ``tau``, default the flexible joint's ``q`` and ``tau_ext_measured``)."""

@@ -14,13 +14,16 @@ A = ∂c/∂z the active rows, s marks the soft ones, W = Σ λ_i ∇²c_i. At a
 eliminated by the envelope theorem: ``∂c/∂x`` at fixed ω*, ``∇²c = c_xx − c_xu c_uu⁻¹ c_ux`` (x = z, p).
 Then ``d log J*/d log p = Σ λ_i ∂c_i/∂ log p`` and ``dz*/d log p = dz``. Derivatives in z and ω are
 jax autodiff of the float loop (`interconnect`); the problem's numbers (plant polynomials, weights,
-bounds, band, fixed parameters: `problem_numbers`) are a pytree, differentiated along
+bounds, band, fixed parameters, the blocks' constants such as an ESπ block's model (M, B, K) and K_V:
+`problem_numbers`) are a pytree, the blocks' constants entering the float law as traced numbers
+(`Block.with_constants`), differentiated along
 ``d numbers/d log p``: central differences (`NUMBER_STEP`) of the problem rebuilt exactly from the file
 at p·e^(±h) (the numbers are rational in p, computed in exact arithmetic and rounded once).
 
 Refused (`NotSmooth`, with the reason) where J* is not differentiable or the system is not regular:
 an active goal the method does not differentiate (margins, decay rate, damping, a band's continuous
-interval), a datum outside the plant, the goals and the parameters' fixed values and bounds, a
+interval), a datum outside the plant, the goals, the parameters' fixed values and bounds and the blocks'
+constants (a rational block's numeric coefficient: re-optimised), a
 negative multiplier (the active set is wrong), a zero one (not strictly complementary: one-sided),
 dependent active gradients, a peak of vanishing curvature in ω (a double root), a KKT matrix that is
 singular or a reduced Hessian that is not positive definite, a point that is not stationary.
@@ -28,6 +31,7 @@ singular or a reduced Hessian that is not positive definite, a point that is not
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -52,7 +56,8 @@ TIGHT = (1e-6, 1e-6)
 NEWTON_STEPS = 12
 #: the relative step h (in log p) of the central differences of the problem's numbers
 NUMBER_STEP = 1e-5
-#: data paths whose numbers `problem_numbers` carries (the first key, or params.NAME.fixed|bounds)
+#: data paths whose numbers `problem_numbers` carries (the first key; or params.NAME.fixed|bounds, or
+#: controller.I.KEY for a key of the block's `constants`)
 KKT_DATA = ("plant", "plant_set", "goal")
 
 
@@ -63,7 +68,9 @@ class NotSmooth(Exception):
 def problem_numbers(problem: DesignProblem) -> dict:
     """The numbers of ``problem`` a datum can change, as a pytree of float arrays: the plant polynomials
     (P plants), every parameter's value (fixed ones; 0 for free), the decision bounds, each peak goal's
-    weights (ascending num, den) and log bound, each band's bounds and reference."""
+    weights (ascending num, den) and log bound, each band's bounds and reference, each block's constants
+    (``blocks``: block index → file key → array, `Block.constants`: an ESπ block's model (M, B, K), K_V,
+    filter corners, observer gain)."""
     weights, logb, bands = {}, {}, {}
     for i, g in enumerate(problem.goals):
         pk = peak_goal(g)
@@ -76,7 +83,16 @@ def problem_numbers(problem: DesignProblem) -> dict:
     lo, hi = problem.z_limits()
     theta = np.array([0.0 if p.fixed is None else float(p.fixed) for p in problem.params])
     pp = PlantPolynomials(*(np.asarray(x, float) for x in problem.plant_polynomials))
-    return {"plants": pp, "theta": theta, "zlo": lo, "zhi": hi, "weights": weights, "logb": logb, "bands": bands}
+    blocks = {b: {k: np.asarray(v, float) for k, v in f.block.constants().items()}
+              for b, f in enumerate(problem.controller) if f.block.constants()}  # fmt: skip
+    return {"plants": pp, "theta": theta, "zlo": lo, "zhi": hi, "weights": weights, "logb": logb, "bands": bands,
+            "blocks": blocks}  # fmt: skip
+
+
+def controller_of(problem: DesignProblem, n: dict) -> tuple:
+    """The problem's controller with each block's constants (`Block.constants`) those of the numbers ``n``."""
+    return tuple(dataclasses.replace(f, block=f.block.with_constants(n["blocks"][b])) if b in n["blocks"] else f
+                 for b, f in enumerate(problem.controller))  # fmt: skip
 
 
 def _named(problem: DesignProblem, n: dict, z):
@@ -122,8 +138,8 @@ def constraint_values(problem: DesignProblem, specs: tuple, n: dict, z, u):
     A spec is ``(kind, goal, plant, index, side)``: ``peak`` (log σ̄ at ω = e^u[index]), ``dc`` (ω = 0),
     ``limit`` (ω → ∞), each minus the log bound for a hard goal; ``band`` (``side`` +1: r_k − upper_k,
     −1: lower_k − r_k, k = index); ``bound`` (z[index] − hi, or lo − z[index])."""
-    named = _named(problem, n, z)
-    loops = jax.vmap(lambda pp: interconnect(pp, problem.controller, named, problem.structure))(
+    named, controller = _named(problem, n, z), controller_of(problem, n)
+    loops = jax.vmap(lambda pp: interconnect(pp, controller, named, problem.structure))(
         PlantPolynomials(*(jnp.asarray(x) for x in n["plants"]))
     )
     out = []

@@ -51,13 +51,24 @@ SENSITIVITY_METHODS = ("auto", "kkt", "reoptimise")
 #: the relative step h of the central differences (in log p)
 SENSITIVITY_STEP = 1e-3
 
+#: the keys of a ``[[controller]]`` table that are data (per ``block``): an ESπ block's model of the joint,
+#: K_V (the 3-DoF law's thesis rules), filter corners and observer gain; a rational block's numeric
+#: coefficients. Its other keys (``variant``, ``order``, ...) are structure, not data.
+BLOCK_DATA = {
+    "espi": ("model", "Kv", "velocity_corner", "derivative_corner", "observer_gain"),
+    "rational": ("num", "den"),
+}
+
 
 def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
     """The container and key of the number at ``path`` in the problem file's tables.
 
-    ``path`` is dotted: table keys, list indices (``plant_set.0.K``), and a goal or controller by its
-    ``name`` (``goal.impedance_band.upper``, ``goal.noise_disturbance.weights.0.num.0``). `InputError`
-    names the path where it does not lead to a finite, positive number (an elasticity is in log p).
+    ``path`` is dotted: table keys, list indices (``plant_set.0.K``, ``controller.0.model.0``), and a goal
+    by its ``name`` (``goal.impedance_band.upper``, ``goal.noise_disturbance.weights.0.num.0``). A block's
+    data are the keys of `BLOCK_DATA` (``controller.0.model.0`` an ESπ block's M, ``controller.0.Kv``).
+    `InputError` names the path where it does not lead to a finite, positive number (an elasticity is in
+    log p), or leads to a number that is not data of the problem: a block's structure (``variant``,
+    ``order``), a parameter's start ``box``, the ``[tune]`` options.
 
     Parameters
     ----------
@@ -93,10 +104,28 @@ def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
             key = part
         else:
             raise InputError(f"sensitivity: {path}: no key {part!r} in {'.'.join(parts[:k]) or 'the file'}")
+    _check_datum(tables, path, parts)
     value = node[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
         raise InputError(f"sensitivity: {path} must name a positive finite number, got {value!r}")
     return node, key
+
+
+def _check_datum(tables: dict, path: str, parts: list[str]) -> None:
+    """`InputError` for a path (that exists) to a number that is not data of the problem (`data_path`)."""
+    head = parts[0]
+    if head == "tune":
+        raise InputError(f"sensitivity: {path}: the [tune] options are how the optimum is searched for, not data")
+    if head == "params" and len(parts) > 2 and parts[2] == "box":
+        raise InputError(f"sensitivity: {path}: a start box is where the starts are drawn, not data of the optimum")
+    if head == "controller" and len(parts) > 2:
+        blocks = tables["controller"]
+        table = next((b for b in blocks if isinstance(b, dict) and b.get("name") == parts[1]), None)
+        kind = (blocks[int(parts[1])] if table is None else table).get("block")
+        keys = BLOCK_DATA.get(kind, ())
+        if parts[2] not in keys:
+            have = f"its data are {', '.join(keys)}" if keys else "it has none"
+            raise InputError(f"sensitivity: {path}: {parts[2]!r} is the structure of a {kind} block, not data ({have})")
 
 
 def _changed(tables: dict, path: str, factor: float) -> dict:
@@ -235,9 +264,14 @@ def _number_derivative(tables: dict, path: str, n0: dict):
     """``d numbers/d log p`` (`problem_numbers`) by central differences of the problem rebuilt exactly at
     p·e^(±`NUMBER_STEP`); `NotSmooth` for a datum outside them or one that changes the problem's shape."""
     head = path.split(".")
-    if head[0] not in KKT_DATA and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds")):
+    block = head[0] == "controller" and len(head) > 2 and head[2] in n0["blocks"].get(int(head[1]), {})
+    if (
+        head[0] not in KKT_DATA
+        and not block
+        and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds"))
+    ):
         raise NotSmooth(f"{path} is not one of the numbers the KKT method differentiates (plant, goals, fixed "
-                        "values and bounds of parameters)")  # fmt: skip
+                        "values and bounds of parameters, the ESπ blocks' constants)")  # fmt: skip
     band = _band_bound(tables, path, n0)
     if band is not None:
         return band
