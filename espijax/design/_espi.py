@@ -173,7 +173,24 @@ class EspiBlock(Block):
             raise InputError("EspiBlock: the law is improper with these sensors: give the filter corners")
         if den[0] == 0:
             raise InputError(f"EspiBlock: the law's denominator has degree below {self.order}: use another sensor set")
-        # one compiled program: op by op, the first block of a process took ~5 s of tiny compiles
-        float_nums, float_den = jax.jit(self.coefficients)({k: jnp.float64(v) for k, v in unit.items()})
+        # one compiled program per law's structure, its numbers arguments: op by op, the first block of a process
+        # took ~5 s of tiny compiles, and a program per block ~5 s more for each block built (a changed problem)
+        float_nums, float_den = _float_law(self, {k: jnp.float64(v) for k, v in unit.items()})
         if not np.allclose(np.asarray(float_den, dtype=float), [float(x) for x in den], rtol=1e-12):
             raise ArithmeticError("EspiBlock: the float and exact laws disagree")
+
+
+#: the float law's programs by structure (`_float_law`)
+_PROGRAMS: dict = {}
+
+
+def _float_law(block: EspiBlock, p: dict):
+    """``block.coefficients(p)`` by one compiled program per structure (variant, accelerometer, which corners
+    and observer it has), the block's constants (`EspiBlock.constants`) and ``p`` its arguments."""
+    key = (block.variant, block.accelerometer, block.sensors.observer_gain is None,
+           block.sensors.derivative_corner is None)  # fmt: skip
+    program = _PROGRAMS.get(key)
+    if program is None:  # the first block of the structure: every number it holds is replaced by an argument
+        program = _PROGRAMS[key] = jax.jit(lambda c, q, b=block: b.with_constants(c).coefficients(q))
+    consts = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in block.constants().items()}
+    return program(consts, p)

@@ -8,7 +8,9 @@ by one of two methods:
   soft peaks at their ω*, ω = 0 or ω → ∞, hard peaks, band grid points and parameter bounds as
   constraints, multipliers' signs checked), refused with the reason where it does not apply;
 - ``reoptimise``: central differences ``(log J*(p e^h) − log J*(p e^−h)) / (2h)``, each J*(p e^±h) the exact
-  re-optimisation of the changed problem (the exact polish `polish_design` from the optimum, certified);
+  re-optimisation of the changed problem (the exact polish `polish_design` from the optimum, certified;
+  followed by the active-set polish `polish_active_set` where the file's ``[tune]`` asks for it, as `tune`
+  does: the poll alone stalls on the thesis's ESπ2 band wedge);
   it holds for any goal structure, and needs the optimum to move smoothly with p. A perturbed problem
   whose polished point is not certified, or where the polish stopped at its poll limit, gives no
   elasticity and says why.
@@ -27,8 +29,9 @@ import jax
 import numpy as np
 
 from .._errors import InputError
+from ._active import polish_active_set
 from ._certify import certify_design
-from ._file import problem_from_dict
+from ._file import problem_from_dict, tune_options
 from ._kkt import (
     KKT_DATA,
     NUMBER_STEP,
@@ -331,6 +334,7 @@ def _new_value(tables: dict, path: str, factor: float) -> tuple[float, float | N
 def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_polls: int) -> dict:
     """The elasticity to ``p`` by central differences of exact re-optimisations (module docstring)."""
     ends, logs = [], []
+    active = tune_options(tables).get("active_set", False)
     for sign in (1.0, -1.0):
         old, new = _new_value(tables, p, math.exp(sign * step))
         if new is None:
@@ -349,6 +353,8 @@ def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_po
         # the difference quotient divides the polish's error by 2h
         start = certify_design(prob, z0)
         z, cert, polls = polish_design(prob, z0, start, step=10 * step, min_step=1e-10, max_polls=max_polls)
+        if active and cert["certified"] and polls < max_polls:  # the poll stalls in a thin wedge of band points
+            z, cert, _ = polish_active_set(prob, z, cert, min_step=1e-10)
         ends.append((z, cert, polls))
     failed = [c for c in ends if not c[1]["certified"] or c[2] >= max_polls]
     if failed:
