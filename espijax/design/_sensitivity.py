@@ -128,7 +128,8 @@ def _check_datum(tables: dict, path: str, parts: list[str]) -> None:
         keys = BLOCK_DATA.get(kind, ())
         if parts[2] not in keys:
             have = f"its data are {', '.join(keys)}" if keys else "it has none"
-            raise InputError(f"sensitivity: {path}: {parts[2]!r} is the structure of the {kind} block, not data ({have})")
+            what = f"{parts[2]!r} is the structure of the {kind} block"
+            raise InputError(f"sensitivity: {path}: {what}, not data ({have})")
 
 
 def _changed(tables: dict, path: str, factor: float) -> dict:
