@@ -7,7 +7,9 @@ at p·e^(±1e-3) for every p (`espijax.reoptimise`: the exact polish from the op
 its local check verified) and prints the central differences beside.
 With ``--problem FILE`` the elasticities of a design problem's optimum to the file's numbers named by
 ``--of`` (`espijax.design_sensitivity`: the KKT system of the epigraph form where it applies, else exact
-re-optimisation by central differences; ``--check`` prints the re-optimisation beside the KKT values).
+re-optimisation by central differences; ``--check`` prints the re-optimisation beside the KKT values):
+the plant's, the goals', the parameters' fixed values and bounds, and the blocks' constants (an ``espi``
+block's ``model = [M, B, K]``, ``Kv``, filter corners and observer gain: ``controller.0.model.0``).
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ def add_parser(sub) -> None:
         "--of",
         metavar="PATH[,PATH...]",
         help="with --problem: the data, as dotted paths of the file (plant.K, goal.impedance_band.upper, "
-        "goal.noise_disturbance.weights.0.num.0; a goal by its name, a list item by its index); required with "
-        "--problem",
+        "goal.noise_disturbance.weights.0.num.0, params.NAME.fixed; a block's constants: an espi block's model "
+        "controller.0.model.0 (its M; .1 B, .2 K), controller.0.Kv of the 3-DoF law, its filter corners; a goal "
+        "by its name, a list item by its index); refused: a block's structure (variant, order), a start box, "
+        "[tune]; required with --problem",
     )
     se.add_argument(
         "--param",

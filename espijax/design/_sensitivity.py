@@ -1,8 +1,9 @@
 """Elasticities of a design problem's certified optimum to the numbers of its problem file.
 
-For a datum p of the file (a number named by its path, `data_path`), the elasticity of the optimum
-objective J* and of each tuned parameter θ_i, ``ε_J = d log J*/d log p``, ``ε_θ = d log |θ_i|/d log p``,
-by one of two methods:
+For a datum p of the file (a number named by its path, `data_path`: the plant's, the goals', a parameter's
+fixed value or bounds, a block's constants such as an ESπ block's model (M, B, K) and K_V), the elasticity
+of the optimum objective J* and of each tuned parameter θ_i, ``ε_J = d log J*/d log p``,
+``ε_θ = d log |θ_i|/d log p``, by one of two methods:
 
 - ``kkt``: the implicit derivative of the epigraph form's KKT system at the optimum (`espijax.design._kkt`:
   soft peaks at their ω*, ω = 0 or ω → ∞, hard peaks, band grid points and parameter bounds as
@@ -159,7 +160,10 @@ def design_sensitivity(
     values : mapping of str to float
         The certified point (parameters by name).
     paths : sequence of str
-        The data, as dotted paths (`data_path`).
+        The data, as dotted paths (`data_path`): the plant's and the goals' numbers, a parameter's fixed value
+        or bounds (``params.NAME.fixed``), a block's constants (`BLOCK_DATA`: ``controller.0.model.0`` an
+        ``espi`` block's model mass M, ``controller.0.Kv`` the 3-DoF law's K_V). KKT differentiates in all
+        of them but a rational block's numeric coefficient (re-optimised).
     step : float
         The relative step h in log p of the re-optimisation, in [1e-8, 0.1] (default `SENSITIVITY_STEP`).
     max_polls : int
