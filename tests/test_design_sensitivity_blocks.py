@@ -12,6 +12,7 @@ K_V and D_V = 2ζ√(K_V M) (so ∂log D_V/∂log K_V = 1/2) must add up to it.
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -49,6 +50,22 @@ def test_a_blocks_constant_is_a_number_the_kkt_method_differentiates(espi2):
     assert all(not np.any(np.asarray(x)) for x in jax.tree.leaves(d))
     with pytest.raises(NotSmooth, match=r"controller\.0\.model\.0·e\^\(±1e-05\) is refused.*improper"):
         _number_derivative(tables, "controller.0.model.0", n0)
+
+
+def test_a_band_grid_frequency_is_not_differentiated_by_kkt(espi2):
+    """A band's grid frequency moves its active points, which `problem_numbers` does not carry: KKT refuses it
+    (before, its d numbers were all 0 and the elasticity came out 0), `auto` re-optimises; the number of points
+    is structure, refused as a path."""
+    tables = espi2[1]
+    listed = copy.deepcopy(tables)
+    listed["goal"][1]["grid"] = [10.0, 20.0, 40.0]
+    with pytest.raises(NotSmooth, match=r"goal\.impedance_band\.grid\.1: a band's grid frequencies are not"):
+        _number_derivative(listed, "goal.impedance_band.grid.1", problem_numbers(ej.problem_from_dict(listed)))
+    spaced = copy.deepcopy(tables)
+    spaced["goal"][1]["grid"] = {"from": 0.1, "to": 1000.0, "points": 400}
+    with pytest.raises(ej.InputError, match=r"goal\.impedance_band\.grid\.points: a grid's number of points is "
+                                            r"structure, not data"):  # fmt: skip
+        ej.design_sensitivity(spaced, {"X": 1.0, "m": 1.0}, ["goal.impedance_band.grid.points"])
 
 
 @pytest.mark.parametrize(

@@ -122,6 +122,8 @@ def _check_datum(tables: dict, path: str, parts: list[str]) -> None:
         raise InputError(f"sensitivity: {path}: the [tune] options are how the optimum is searched for, not data")
     if head == "params" and len(parts) > 2 and parts[2] == "box":
         raise InputError(f"sensitivity: {path}: a start box is where the starts are drawn, not data of the optimum")
+    if head == "goal" and parts[2:] == ["grid", "points"]:
+        raise InputError(f"sensitivity: {path}: a grid's number of points is structure, not data")
     if head == "controller" and len(parts) > 2:
         blocks = tables["controller"]
         table = next((b for b in blocks if isinstance(b, dict) and b.get("name") == parts[1]), None)
@@ -280,6 +282,8 @@ def _number_derivative(tables: dict, path: str, n0: dict):
     ):
         raise NotSmooth(f"{path} is not one of the numbers the KKT method differentiates (plant, goals, fixed "
                         "values and bounds of parameters, the ESπ blocks' constants)")  # fmt: skip
+    if head[0] == "goal" and len(head) > 2 and head[2] == "grid":  # the band's active points would move
+        raise NotSmooth(f"{path}: a band's grid frequencies are not among the numbers the KKT method differentiates")
     band = _band_bound(tables, path, n0)
     if band is not None:
         return band
