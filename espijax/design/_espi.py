@@ -101,6 +101,20 @@ class EspiBlock(Block):
         object.__setattr__(self, "accelerometer", bool(accelerometer))
         self._check_proper()
 
+    def constants(self) -> dict:
+        """``model`` (M, B, K) and the corners and observer gain it has (file keys), the block's data."""
+        corners = {k: getattr(self.sensors, k) for k in ("velocity_corner", "derivative_corner", "observer_gain")}
+        return {"model": self.model} | {k: v for k, v in corners.items() if v is not None}
+
+    def with_constants(self, values) -> EspiBlock:
+        """A copy with ``values`` for some of its `constants` (traced or not): the float law only."""
+        new = super().with_constants({k: v for k, v in values.items() if k not in self.sensors._fields})
+        given = {k: v for k, v in values.items() if k in self.sensors._fields}
+        if set(given) - set(self.constants()):  # a corner the block does not have (None: static structure)
+            raise InputError(f"EspiBlock: no constant(s) {', '.join(sorted(set(given) - set(self.constants())))}")
+        object.__setattr__(new, "sensors", self.sensors._replace(**given))
+        return new
+
     def _controller(self, p, zero):
         get = lambda k: p[k] if k in self.params else zero  # noqa: E731
         return Controller(get("Kq"), get("Km"), get("Dq"), get("Deta"), get("m"))
@@ -159,7 +173,24 @@ class EspiBlock(Block):
             raise InputError("EspiBlock: the law is improper with these sensors: give the filter corners")
         if den[0] == 0:
             raise InputError(f"EspiBlock: the law's denominator has degree below {self.order}: use another sensor set")
-        # one compiled program: op by op, the first block of a process took ~5 s of tiny compiles
-        float_nums, float_den = jax.jit(self.coefficients)({k: jnp.float64(v) for k, v in unit.items()})
+        # one compiled program per law's structure, its numbers arguments: op by op, the first block of a process
+        # took ~5 s of tiny compiles, and a program per block ~5 s more for each block built (a changed problem)
+        float_nums, float_den = _float_law(self, {k: jnp.float64(v) for k, v in unit.items()})
         if not np.allclose(np.asarray(float_den, dtype=float), [float(x) for x in den], rtol=1e-12):
             raise ArithmeticError("EspiBlock: the float and exact laws disagree")
+
+
+#: the float law's programs by structure (`_float_law`)
+_PROGRAMS: dict = {}
+
+
+def _float_law(block: EspiBlock, p: dict):
+    """``block.coefficients(p)`` by one compiled program per structure (variant, accelerometer, which corners
+    and observer it has), the block's constants (`EspiBlock.constants`) and ``p`` its arguments."""
+    key = (block.variant, block.accelerometer, block.sensors.observer_gain is None,
+           block.sensors.derivative_corner is None)  # fmt: skip
+    program = _PROGRAMS.get(key)
+    if program is None:  # the first block of the structure: every number it holds is replaced by an argument
+        program = _PROGRAMS[key] = jax.jit(lambda c, q, b=block: b.with_constants(c).coefficients(q))
+    consts = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in block.constants().items()}
+    return program(consts, p)

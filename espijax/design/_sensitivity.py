@@ -1,14 +1,17 @@
 """Elasticities of a design problem's certified optimum to the numbers of its problem file.
 
-For a datum p of the file (a number named by its path, `data_path`), the elasticity of the optimum
-objective J* and of each tuned parameter θ_i, ``ε_J = d log J*/d log p``, ``ε_θ = d log |θ_i|/d log p``,
-by one of two methods:
+For a datum p of the file (a number named by its path, `data_path`: the plant's, the goals', a parameter's
+fixed value or bounds, a block's constants such as an ESπ block's model (M, B, K) and K_V), the elasticity
+of the optimum objective J* and of each tuned parameter θ_i, ``ε_J = d log J*/d log p``,
+``ε_θ = d log |θ_i|/d log p``, by one of two methods:
 
 - ``kkt``: the implicit derivative of the epigraph form's KKT system at the optimum (`espijax.design._kkt`:
   soft peaks at their ω*, ω = 0 or ω → ∞, hard peaks, band grid points and parameter bounds as
   constraints, multipliers' signs checked), refused with the reason where it does not apply;
 - ``reoptimise``: central differences ``(log J*(p e^h) − log J*(p e^−h)) / (2h)``, each J*(p e^±h) the exact
-  re-optimisation of the changed problem (the exact polish `polish_design` from the optimum, certified);
+  re-optimisation of the changed problem (the exact polish `polish_design` from the optimum, certified;
+  followed by the active-set polish `polish_active_set` where the file's ``[tune]`` asks for it, as `tune`
+  does: the poll alone stalls on the thesis's ESπ2 band wedge);
   it holds for any goal structure, and needs the optimum to move smoothly with p. A perturbed problem
   whose polished point is not certified, or where the polish stopped at its poll limit, gives no
   elasticity and says why.
@@ -27,8 +30,9 @@ import jax
 import numpy as np
 
 from .._errors import InputError
+from ._active import polish_active_set
 from ._certify import certify_design
-from ._file import problem_from_dict
+from ._file import problem_from_dict, tune_options
 from ._kkt import (
     KKT_DATA,
     NUMBER_STEP,
@@ -51,13 +55,24 @@ SENSITIVITY_METHODS = ("auto", "kkt", "reoptimise")
 #: the relative step h of the central differences (in log p)
 SENSITIVITY_STEP = 1e-3
 
+#: the keys of a ``[[controller]]`` table that are data (per ``block``): an ESπ block's model of the joint,
+#: K_V (the 3-DoF law's thesis rules), filter corners and observer gain; a rational block's numeric
+#: coefficients. Its other keys (``variant``, ``order``, ...) are structure, not data.
+BLOCK_DATA = {
+    "espi": ("model", "Kv", "velocity_corner", "derivative_corner", "observer_gain"),
+    "rational": ("num", "den"),
+}
+
 
 def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
     """The container and key of the number at ``path`` in the problem file's tables.
 
-    ``path`` is dotted: table keys, list indices (``plant_set.0.K``), and a goal or controller by its
-    ``name`` (``goal.impedance_band.upper``, ``goal.noise_disturbance.weights.0.num.0``). `InputError`
-    names the path where it does not lead to a finite, positive number (an elasticity is in log p).
+    ``path`` is dotted: table keys, list indices (``plant_set.0.K``, ``controller.0.model.0``), and a goal
+    by its ``name`` (``goal.impedance_band.upper``, ``goal.noise_disturbance.weights.0.num.0``). A block's
+    data are the keys of `BLOCK_DATA` (``controller.0.model.0`` an ESπ block's M, ``controller.0.Kv``).
+    `InputError` names the path where it does not lead to a finite, positive number (an elasticity is in
+    log p), or leads to a number that is not data of the problem: a block's structure (``variant``,
+    ``order``), a parameter's start ``box``, the ``[tune]`` options.
 
     Parameters
     ----------
@@ -93,10 +108,31 @@ def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
             key = part
         else:
             raise InputError(f"sensitivity: {path}: no key {part!r} in {'.'.join(parts[:k]) or 'the file'}")
+    _check_datum(tables, path, parts)
     value = node[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
         raise InputError(f"sensitivity: {path} must name a positive finite number, got {value!r}")
     return node, key
+
+
+def _check_datum(tables: dict, path: str, parts: list[str]) -> None:
+    """`InputError` for a path (that exists) to a number that is not data of the problem (`data_path`)."""
+    head = parts[0]
+    if head == "tune":
+        raise InputError(f"sensitivity: {path}: the [tune] options are how the optimum is searched for, not data")
+    if head == "params" and len(parts) > 2 and parts[2] == "box":
+        raise InputError(f"sensitivity: {path}: a start box is where the starts are drawn, not data of the optimum")
+    if head == "goal" and parts[2:] == ["grid", "points"]:
+        raise InputError(f"sensitivity: {path}: a grid's number of points is structure, not data")
+    if head == "controller" and len(parts) > 2:
+        blocks = tables["controller"]
+        table = next((b for b in blocks if isinstance(b, dict) and b.get("name") == parts[1]), None)
+        kind = (blocks[int(parts[1])] if table is None else table).get("block")
+        keys = BLOCK_DATA.get(kind, ())
+        if parts[2] not in keys:
+            have = f"its data are {', '.join(keys)}" if keys else "it has none"
+            what = f"{parts[2]!r} is the structure of the {kind} block"
+            raise InputError(f"sensitivity: {path}: {what}, not data ({have})")
 
 
 def _changed(tables: dict, path: str, factor: float) -> dict:
@@ -126,7 +162,10 @@ def design_sensitivity(
     values : mapping of str to float
         The certified point (parameters by name).
     paths : sequence of str
-        The data, as dotted paths (`data_path`).
+        The data, as dotted paths (`data_path`): the plant's and the goals' numbers, a parameter's fixed value
+        or bounds (``params.NAME.fixed``), a block's constants (`BLOCK_DATA`: ``controller.0.model.0`` an
+        ``espi`` block's model mass M, ``controller.0.Kv`` the 3-DoF law's K_V). KKT differentiates in all
+        of them but a rational block's numeric coefficient (re-optimised).
     step : float
         The relative step h in log p of the re-optimisation, in [1e-8, 0.1] (default `SENSITIVITY_STEP`).
     max_polls : int
@@ -235,9 +274,16 @@ def _number_derivative(tables: dict, path: str, n0: dict):
     """``d numbers/d log p`` (`problem_numbers`) by central differences of the problem rebuilt exactly at
     p·e^(±`NUMBER_STEP`); `NotSmooth` for a datum outside them or one that changes the problem's shape."""
     head = path.split(".")
-    if head[0] not in KKT_DATA and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds")):
+    block = head[0] == "controller" and len(head) > 2 and head[2] in n0["blocks"].get(int(head[1]), {})
+    if (
+        head[0] not in KKT_DATA
+        and not block
+        and not (head[0] == "params" and len(head) > 2 and head[2] in ("fixed", "bounds"))
+    ):
         raise NotSmooth(f"{path} is not one of the numbers the KKT method differentiates (plant, goals, fixed "
-                        "values and bounds of parameters)")  # fmt: skip
+                        "values and bounds of parameters, the ESπ blocks' constants)")  # fmt: skip
+    if head[0] == "goal" and len(head) > 2 and head[2] == "grid":  # the band's active points would move
+        raise NotSmooth(f"{path}: a band's grid frequencies are not among the numbers the KKT method differentiates")
     band = _band_bound(tables, path, n0)
     if band is not None:
         return band
@@ -297,6 +343,7 @@ def _new_value(tables: dict, path: str, factor: float) -> tuple[float, float | N
 def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_polls: int) -> dict:
     """The elasticity to ``p`` by central differences of exact re-optimisations (module docstring)."""
     ends, logs = [], []
+    active = tune_options(tables).get("active_set", False)
     for sign in (1.0, -1.0):
         old, new = _new_value(tables, p, math.exp(sign * step))
         if new is None:
@@ -315,6 +362,8 @@ def _reoptimised(tables: dict, base, z0: np.ndarray, p: str, step: float, max_po
         # the difference quotient divides the polish's error by 2h
         start = certify_design(prob, z0)
         z, cert, polls = polish_design(prob, z0, start, step=10 * step, min_step=1e-10, max_polls=max_polls)
+        if active and cert["certified"] and polls < max_polls:  # the poll stalls in a thin wedge of band points
+            z, cert, _ = polish_active_set(prob, z, cert, min_step=1e-10)
         ends.append((z, cert, polls))
     failed = [c for c in ends if not c[1]["certified"] or c[2] >= max_polls]
     if failed:
