@@ -94,10 +94,14 @@ def count_roots(p: Poly, a, b, seq: list[tuple[int, ...]] | None = None) -> int:
 
     Raises
     ------
-    Nothing.
+    RuntimeError
+        A count outside [0, deg p]: Sturm's theorem broken (an internal error, never a result).
     """
     seq = seq if seq is not None else sturm_sequence(p)
-    return variations(seq, a) - variations(seq, b)
+    n = variations(seq, a) - variations(seq, b)
+    if not 0 <= n <= len(seq[0]) - 1:  # a proof checks its own invariants: a wrong count must not loop on
+        raise RuntimeError(f"Sturm count {n} of a degree-{len(seq[0]) - 1} polynomial in ({a}, {b}]: inconsistent")
+    return n
 
 
 def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tuple[Fraction, Fraction]]:
@@ -121,7 +125,8 @@ def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tu
 
     Raises
     ------
-    Nothing.
+    RuntimeError
+        Inconsistent Sturm counts (`count_roots`): an internal error, never a result.
     """
     seq = sturm_sequence(p)
     out = []
@@ -135,6 +140,8 @@ def isolate_roots(p: Poly, a: Fraction, b: Fraction, width: Fraction) -> list[tu
             continue
         mid = _split(lo, hi)
         left = count_roots(p, lo, mid, seq)
+        if left > n:  # the halves' counts must add up: else the splitting would never end
+            raise RuntimeError(f"Sturm counts of ({lo}, {mid}] and ({lo}, {hi}]: {left} > {n}")
         stack += [(mid, hi, n - left), (lo, mid, left)]
     return sorted(out)
 
