@@ -33,6 +33,7 @@ STAGES = {
     "_robust": 4,
     "_sweep": 4,
     "_sweep_model": 4,
+    "_sweep_config": 4,
     "_design_sweep": 4,
     "testbed": 4,
     "identification": 4,
