@@ -17,9 +17,9 @@ import pytest
 
 import espijax as ej
 
-# the certified ESπ2 optimum of the problem with w_N = 150/(s+20)³ (`ej.optimize(variants=[2],
-# weight=ej.Weight(150.0, 20.0))`: ‖·‖∞ = 5.454274876), an input here, not an expectation
-Z20 = np.array([1.5019366467269413, -2.821027004403359])
+# the certified ESπ2 optimum of w_N = 150/(s+20)³ whose local check is verified (`ej.optimize(variants=[2],
+# weight=ej.Weight(150.0, 20.0), starts=16)`: ‖·‖∞ = 5.45372540967), an input here, not an expectation
+Z20 = np.array([1.528387521283503, -2.9888962545834827])
 # the default problem's optimum (ESπ2, ‖·‖∞ = 3.79025107; its peak is the limit ω → ∞)
 Z0 = np.array([1.000394069066709, -0.9392691255318311])
 
@@ -100,11 +100,6 @@ def test_the_elasticity_to_k_matches_exact_reoptimisation():
     assert s["dlogJ"][list(ej.SENSITIVITY_PARAMS).index("K")] == pytest.approx(fd, abs=5e-3)
 
 
-# the certified ESπ2 optimum of w_N = 150/(s+20)³ whose local check is verified (`ej.optimize(variants=[2],
-# weight=ej.Weight(150.0, 20.0), starts=16)`: ‖·‖∞ = 5.45372540967), an input here
-Z20_VERIFIED = np.array([1.528387521283503, -2.9888962545834827])
-
-
 @pytest.mark.slow  # two re-optimisations, their local checks and the KKT solve (about 30 s)
 def test_reoptimisation_reaches_the_optimum_along_the_curved_constraint():
     """The check's re-optimisation gave d log J*/d log K = -0.5160 with a finite-frequency peak, where four full
@@ -112,11 +107,11 @@ def test_reoptimisation_reaches_the_optimum_along_the_curved_constraint():
     re-optimised the default weight (each change undid ``base``), and its polish stopped 1.5e-8 short of the
     optimum (local check not verified). Each re-optimum is now of the changed problem, certified and verified."""
     h, base, K = 1e-3, {"KN": 150.0, "wc": 20.0}, ej.Plant().K
-    res = ej.reoptimise(2, Z20_VERIFIED, [{"K": K * math.exp(h)}, {"K": K * math.exp(-h)}], base)
+    res = ej.reoptimise(2, Z20, [{"K": K * math.exp(h)}, {"K": K * math.exp(-h)}], base)
     assert all(r.verified and r.reason is None for r in res), [r.reason for r in res]
     fd = (math.log(res[0].hinf) - math.log(res[1].hinf)) / (2 * h)
     assert fd == pytest.approx(-0.6877, abs=2e-3)  # the full optimisations' difference, independent of both
-    s = ej.optimum_sensitivity(2, Z20_VERIFIED, base)
+    s = ej.optimum_sensitivity(2, Z20, base)
     k = list(ej.SENSITIVITY_PARAMS).index("K")
     assert s["dlogJ"][k] == pytest.approx(fd, abs=1e-4)
     dz = (res[0].z - res[1].z) / (2 * h)  # the optimum's own move, d z*/d log K
