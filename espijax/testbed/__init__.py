@@ -4,7 +4,8 @@
 (Tustin); `_sampled` runs the sampled loop (`lax.scan`: saturation, computational delay, quantised
 sensors, a set-point step limiter) and gives its exact frequency response and the white-noise
 model of its quantisers; `_experiment` runs a noise or impact test and
-compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses.
+compares the estimate (`_frf`, eqs. 2.23-2.26) with the analytic responses; `_plant_test` records the
+open-loop plant test that `espijax identify` fits.
 """
 
 from ._discrete import Discrete, controller_matrices, plant_matrices, tustin, zoh, zoh_controller
@@ -13,19 +14,10 @@ from ._experiment import (
     IMPACT_BACKGROUND_PSD,
     MAX_SAMPLES,
     NOISE_PSD,
-    PLANT_TEST_EXCITATIONS,
-    PLANT_TEST_PD,
-    PLANT_TEST_PERIOD,
-    PLANT_TEST_PERIODS,
-    PLANT_TEST_SENSOR_PSD,
-    PLANT_TEST_TORQUE,
     Experiment,
-    PlantTest,
     band_limited_noise,
     check_samples,
     impact_train,
-    multisine_periods,
-    plant_test,
     run_experiment,
     summarise_experiment,
 )
@@ -33,6 +25,17 @@ from ._export import INPUTS as EXPORT_INPUTS
 from ._export import ExportedController, c_header, c_source, export_controller
 from ._frf import FRFEstimate, exponential, h1_estimate, hann
 from ._multisine import multisine, periodic_start
+from ._plant_test import (
+    PLANT_TEST_EXCITATIONS,
+    PLANT_TEST_PD,
+    PLANT_TEST_PERIOD,
+    PLANT_TEST_PERIODS,
+    PLANT_TEST_SENSOR_PSD,
+    PLANT_TEST_TORQUE,
+    PlantTest,
+    multisine_periods,
+    plant_test,
+)
 from ._sampled import (
     MAX_DELAY,
     RATE,
