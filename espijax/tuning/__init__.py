@@ -15,6 +15,7 @@ from ._certify import (
     certify_controller,
     plant_certificates,
 )
+from ._checks import BYTES_PER_START, MAX_BATCH_BYTES, check_memory, check_variants
 from ._descent import (
     FREE_BOX,
     LARGE_BATCH_LANES,
@@ -54,11 +55,7 @@ from ._problem import (
 from ._reoptimise import Reoptimum, reoptimise, reoptimised
 from ._results import Optimum, VariantResult, cluster
 from ._run import (
-    BYTES_PER_START,
-    MAX_BATCH_BYTES,
     Candidates,
-    check_memory,
-    check_variants,
     optimize,
     prefetch_run,
     run_batch,

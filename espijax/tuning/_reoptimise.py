@@ -25,8 +25,8 @@ from ._descent import OptimizeConfig
 from ._local import local_check
 from ._polish import polish_batch
 from ._problem import select
+from ._repolish import repolish
 from ._results import make_optimum
-from ._run import repolish
 from ._sensitivity import checked_data, sensitivity_problem
 
 #: problems per compiled polish call of `reoptimise` (one shape for every batch of changes)

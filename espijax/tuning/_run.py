@@ -14,8 +14,6 @@ Pipeline for each variant (all variants and starts in one compiled call per stag
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
@@ -23,26 +21,24 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from .._errors import InputError
 from .._random import fold_in, prng_key, split
 from ..model import (
     Plant,
     Reference,
     Sampling,
     Sensors,
-    Variant,
     Weight,
     check_fields,
-    check_positive,
     check_problem,
     check_sampling,
-    check_seed,
 )
 from ._certify import Certificate, certify_batch, prefetch_certify
+from ._checks import check_memory, check_run, check_sensors, check_variants
 from ._descent import OptimizeConfig, sample_starts, surrogate_stage
 from ._local import local_check, prefetch_local_check
-from ._polish import REPOLISH_STEP_SCALE, polish_batch, prefetch_polish
+from ._polish import polish_batch, prefetch_polish
 from ._problem import Problem, make_problems, select
+from ._repolish import repolish
 from ._results import VariantResult, cluster, make_optimum
 from ._sharding import sharded_surrogate_end_points
 
@@ -282,141 +278,6 @@ def summarise(
             )
         )
     return results
-
-
-#: further polishes of a best point whose local check finds a better feasible probe
-POLISH_ROUNDS = 4
-
-
-def repolish(problems: Problem, i: int, variant: int, optimum, check, config: OptimizeConfig, key):
-    """``(optimum, check)`` of problem ``i`` after up to `POLISH_ROUNDS` further polishes of a best point
-    whose local check failed: each polish (its step-length cap `REPOLISH_STEP_SCALE`, the steps along a
-    curved constraint being short) starts afresh (its step length reset) from the check's best
-    feasible probe (the descent it found; the point itself where there is none), its end point is
-    certified again and replaces the optimum only if certified and lower, and is checked again.
-
-    The polish stops at ``polish_steps`` steps or where its step length collapses; off the thesis
-    problem a curved vertex can need more (``--plant dK=0.8,dtheta=0.3,dq=0.05``, ESπ2: the first
-    check's best probe was 4.3e-8 lower, one more polish of 400 steps verified it). Where the rounds end
-    unverified, the check's ``reason`` says why: the polish made no certified progress (it stalls
-    there), or the rounds ran out while it still improved (how far J fell and the point moved: ESπ4
-    with ``--weight KN=150,wc=20`` drifts towards m/M → 0, 1.6e-9 a round)."""
-    one = jax.tree.map(lambda a: a[i : i + 1], problems)
-    prob_i = select(problems, i)
-    rounds, reason, first = 0, None, optimum
-    while not check.verified and rounds < POLISH_ROUNDS:
-        rounds += 1
-        start = optimum.z if check.best_point is None else check.best_point  # the probe's descent, if any
-        start = np.asarray(start)[None, None, :]
-        z = np.asarray(polish_batch(config.free, config.polish_steps, one, start, None, REPOLISH_STEP_SCALE))
-        cert = select(certify_batch(config.free, one, z), 0, 0)
-        if not (bool(cert.certified) and float(cert.hinf) < optimum.hinf):
-            reason = (
-                f"the polish makes no certified progress from this point ({rounds} further polish(es)); "
-                f"a feasible probe is {check.best_relative_improvement:.1e} lower (relative)"
-            )
-            break
-        optimum = make_optimum(prob_i, variant, z[0, 0], cert, config.free)
-        check = local_check(prob_i, optimum.z, config.free, key, objective=optimum.hinf)
-    if not check.verified and reason is None:
-        reason = _still_improving(first, optimum, rounds, config.polish_steps, check.best_relative_improvement)
-    return optimum, dataclasses.replace(check, polish_rounds=rounds, reason=reason)
-
-
-def _still_improving(first, optimum, rounds: int, steps: int, lower: float) -> str:
-    """Why a point still improving after the rounds is not verified: how far J fell, and the parameter that
-    moved most; where it moved by more than a factor e, the infimum lies towards its 0 or ∞ (the edge of
-    the parameter space: measured, ESπ4 with w_N = 150/(s+20)³, m/M from 0.0071 to 0.00045 as J fell)."""
-    fell = (first.hinf - optimum.hinf) / first.hinf
-    a, b = dict(first.named), dict(optimum.named)
-    logs = {k: math.log(b[k] / a[k]) for k in a if k in b and a[k] > 0 and b[k] > 0}
-    head = f"still improving after {rounds} further polishes of {steps} steps: J fell by {fell:.1e} (relative)"
-    tail = f"and a probe is {lower:.1e} lower still"
-    if not logs:
-        return f"{head}, {tail}"
-    k = max(logs, key=lambda n: abs(logs[n]))
-    went = f"as {k} went from {a[k]:.4g} to {b[k]:.4g}"
-    if abs(logs[k]) > 1:
-        edge = "0" if logs[k] < 0 else "∞"
-        where = f"the infimum lies towards {k} → {edge}, the edge of the parameter space (not attained)"
-        return f"{head} {went}, {tail}: {where}"
-    return f"{head} {went}, {tail}: a flat valley"
-
-
-def check_variants(variants) -> list[int]:
-    """The variants as ints; an unknown variant or ESπ0 (whose objective is infinite) is an `InputError`.
-
-    Parameters
-    ----------
-    variants : sequence of int
-        The variants.
-
-    Returns
-    -------
-    list of int
-        The same, as ints.
-
-    Raises
-    ------
-    InputError
-        An unknown variant, or ESπ0 (its D is improper: ‖[w_N N, D]‖∞ = ∞).
-    """
-    try:
-        variants = [int(Variant(v)) for v in variants]
-    except (ValueError, TypeError):
-        raise InputError(f"variants must be among 1, 2, 3, 4, got {list(variants)!r}") from None
-    if 0 in variants:
-        raise InputError(
-            "ESπ0 cannot be optimised: its disturbance response D is improper, so ‖[w_N N, D]‖∞ = ∞ "
-            "for every parameter set"
-        )
-    return variants
-
-
-def check_run(starts, seed) -> None:
-    """``starts`` a whole number ≥ 1 and ``seed`` a whole number in [0, 2⁶³); else `InputError`."""
-    if isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1:
-        raise InputError(f"starts must be a whole number of at least 1, got {starts!r}")
-    check_seed(seed)
-
-
-#: working memory of one start in one compiled batch, per plant of the set [bytes] (measured: README)
-BYTES_PER_START = 64 * 1024
-#: the most working memory a batch may ask for [bytes]
-MAX_BATCH_BYTES = 8 * 2**30
-
-
-def check_memory(variants: int, starts: int, plants: int = 1) -> None:
-    """`InputError` if ``variants × starts`` starts over ``plants`` plants need more than `MAX_BATCH_BYTES`.
-
-    Parameters
-    ----------
-    variants : int
-        Variants.
-    starts : int
-        Starts per variant.
-    plants : int
-        Plants of the set (default 1).
-
-    Raises
-    ------
-    InputError
-        More than `MAX_BATCH_BYTES` of working memory, with the most starts that fit.
-    """
-    need = variants * starts * plants * BYTES_PER_START
-    if need > MAX_BATCH_BYTES:
-        most = MAX_BATCH_BYTES // (variants * plants * BYTES_PER_START)
-        raise InputError(
-            f"about {need / 2**30:.3g} GiB of working memory for {variants} variant(s) × {starts} starts"
-            f" × {plants} plant(s), more than the {MAX_BATCH_BYTES / 2**30:g} GiB limit: at most {most} starts"
-        )
-
-
-def check_sensors(sensors: Sensors) -> None:
-    """Every given sensor setting (observer gain, filter corners) positive and finite."""
-    for name in ("observer_gain", "derivative_corner", "velocity_corner"):
-        if getattr(sensors, name) is not None:
-            check_positive(f"sensors.{name}", getattr(sensors, name))
 
 
 def optimize(
