@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -205,14 +206,19 @@ def run_mutant(m: Mutant, timeout: float) -> tuple[str, float, str]:
         env = {**os.environ, "PYTHONPATH": str(tmp)}
         cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *m.tests]
         t0 = time.perf_counter()
+        # a session of its own: on a timeout the whole group goes (the suite's second pytest process too)
+        proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)  # fmt: skip
         try:
-            out = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=timeout)
+            stdout, _ = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:  # not a kill: the tests did not finish
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
             return "timeout", time.perf_counter() - t0, f"timed out after {timeout:g} s"
         seconds = time.perf_counter() - t0
-        lines = out.stdout.strip().splitlines() or [""]
+        lines = stdout.strip().splitlines() or [""]
         detail = next((ln for ln in lines if ln.startswith(("FAILED", "ERROR"))), lines[-1])
-        return ("survived" if out.returncode == 0 else "killed"), seconds, detail[:110]
+        return ("survived" if proc.returncode == 0 else "killed"), seconds, detail[:110]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

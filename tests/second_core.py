@@ -23,12 +23,14 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 from _pytest.reports import TestReport
 
-#: test files the second process runs (the rest run here): about half the suite's time, none of them
-#: waits for the shell runs of conftest.py (those run beside this process)
+#: test files the second process runs (the rest run here): about half the suite's time. One test of
+#: test_identify.py waits for the shell's `identify` (conftest.py), which has ended by the time this
+#: process reaches it; the shell's `reproduce` is awaited here only
 SECOND_CORE_FILES = (
     "test_design.py",
     "test_design_cli.py",
@@ -37,6 +39,7 @@ SECOND_CORE_FILES = (
     "test_design_siso.py",
     "test_design_sweep.py",
     "test_fuzz.py",
+    "test_identify.py",
     "test_interop.py",
     "test_lapack.py",
     "test_miso.py",
@@ -88,6 +91,23 @@ def start(session) -> None:
     items.sort(key=lambda item: _file(item) in SECOND_CORE_FILES)
     _STATE.update(proc=proc, log=log, folder=folder, path=reports, ids={i.nodeid for i in mine}, reports={}, offset=0)
     _STATE["started"] = time.time()
+
+
+def _exit_with_the_first_process() -> None:
+    """In the second process: end it once the first one is gone (killed without its cleanup, e.g. by a
+    timeout), also in the middle of a test that hangs, which would never report (checked every second)."""
+    parent = int(os.environ.get("ESPIJAX_TEST_PARENT", os.getppid()))
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="second-core-watchdog", daemon=True).start()
+
+
+if is_worker():  # from the import on: the collection of a hung first process's files takes seconds too
+    _exit_with_the_first_process()
 
 
 def keep_only_handed_tests(config, items) -> None:
