@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
+import espijax as ej
 from espijax.cli import main
 
 
@@ -125,6 +127,21 @@ def test_sampling_flags_beside_a_sampled_result_are_refused(capsys, tmp_path, ve
     assert err.startswith(f"espijax: error: {flag} conflicts with --from") and "sampling" in err, err
 
 
+@pytest.mark.parametrize("model", ["siso", "miso"])
+def test_another_noise_model_beside_a_sampled_result_is_refused(capsys, tmp_path, model):
+    """`evaluate --from SAMPLED --noise-model miso` ran the sampled loop and said nothing (a flag the file fixes
+    overridden silently); `--noise-model sampled` beside it was refused as conflicting with "a MISO result"."""
+    code, out, err = _cli(capsys, "evaluate", "--from", _sampled_result(tmp_path), "--noise-model", model)
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert f"--noise-model {model} conflicts with --from" in err and "a sampled result" in err, err
+
+
+@pytest.mark.parametrize("verb", ["testbed", "export"])
+def test_a_fractional_delay_is_refused_by_the_verbs_that_run_whole_samples(capsys, verb):
+    code, out, err = _cli(capsys, verb, "--variant", "2", "--delay", "1.5")
+    assert code == 2 and out == "" and "--delay" in err and "whole samples only" in err, err
+
+
 def test_a_fractional_delay_result_is_refused_by_the_testbed(capsys, tmp_path):
     code, out, err = _cli(capsys, "testbed", "--from", _sampled_result(tmp_path, 1.5), "--signal", "noise")
     assert code == 2 and out == "" and "1.5 samples" in err and "whole samples" in err, err
@@ -152,3 +169,12 @@ def test_a_sampled_result_round_trips_through_evaluate_and_export(capsys, tmp_pa
     assert carried["discretisation"].startswith("zero-order-hold")
     for key in ("A", "B", "C", "D", "rate_hz"):
         assert carried[key] == direct[key], key
+    # the stability check is of the loop that was certified: delay 1 (the export without --from: delay 0)
+    assert carried["delay_samples"] == 1 and direct["delay_samples"] == 0
+    assert carried["problem"]["sampling"] == {"rate": 3000.0, "delay": 1, "discretisation": "zoh"}
+    c = ej.from_thesis(2, ej.thesis_vector(2, {"X": 2.7273, "m": 0.3898}))
+    for doc, delay in ((carried, 1), (direct, 0)):
+        tb = ej.make_testbed(2, c, ej.Plant(), ej.TESTBED_SENSORS, 3000.0, delay=delay, discretisation="zoh")
+        radius = np.max(np.abs(np.linalg.eigvals(ej.closed_loop_matrices(tb)[0])))  # numpy's own eigenvalues
+        assert doc["closed_loop_spectral_radius"] == pytest.approx(radius, rel=1e-12), delay
+    assert carried["closed_loop_spectral_radius"] != direct["closed_loop_spectral_radius"]

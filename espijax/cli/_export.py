@@ -7,7 +7,7 @@ Writes ``controller.json`` (A, B, C, D and the metadata), and with ``--format c`
 from __future__ import annotations
 
 from .._errors import InputError
-from ..model import merged_params
+from ..model import Sampling, merged_params
 from ..testbed import RATE, c_header, c_source, export_controller
 from . import _options as opt
 from ._from import add_from_option, apply_from
@@ -31,6 +31,13 @@ def add_parser(sub) -> None:
         help="the controller's discretisation: tustin (bilinear, no pre-warping; the default) or zoh (its "
         "zero-order-hold, step-invariant equivalent, as --noise-model sampled --discretisation zoh tunes it; "
         "with --from a sampled result, the result's)",
+    )
+    ex.add_argument(
+        "--delay",
+        type=opt.whole_samples,
+        help="the loop's computational delay [whole samples] that the export's stability check (the spectral "
+        "radius) is made with; the controller does not depend on it (default 0; with --from a sampled result, "
+        "the result's)",
     )
     ex.add_argument(
         "--format",
@@ -77,8 +84,10 @@ def run(args) -> int:
     names = ["controller.json"] + (["espi_controller.h", "espi_controller.c"] if args.format == "c" else [])
     opt.not_an_input("--out", [out / n for n in names], args)
     step = None if ramp is None else ramp / rate
-    exported = export_controller(variant, c, plant, sensors, rate, limit, step, args.discretisation or "tustin")
-    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
+    discretisation = args.discretisation or "tustin"
+    delay = 0 if args.delay is None else int(opt.ranged("delay_samples", "--delay", args.delay))
+    exported = export_controller(variant, c, plant, sensors, rate, limit, step, discretisation, delay)
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors, sampling=Sampling(rate, delay, discretisation))
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}
     payload = versioned("export", echo, variant=variant, params=merged_params(named, physical), **exported.to_json())
     files = [out / "controller.json"]
@@ -97,7 +106,8 @@ def run(args) -> int:
         f"    velocity filter {fmt(meta['velocity_filter_corner_rad_s'])} rad/s; "
         f"external torque {meta['external_torque']}"
         + (f"; jerk filter {fmt(meta['jerk_filter_corner_rad_s'])} rad/s" if variant == 0 else ""),
-        f"    sampled closed loop on this plant: spectral radius {exported.spectral_radius:.9g} (< 1: stable)",
+        f"    sampled closed loop on this plant, delay {delay} sample(s): spectral radius "
+        f"{exported.spectral_radius:.9g} (< 1: stable)",
         *(
             []
             if limit is None

@@ -135,11 +135,7 @@ def _set_sensors(args, sensors: dict | None, path: str, sampled: bool, variant: 
     uses it (q̇, θ̇ always; τ̇_ext in ESπ0 only), else left to the default, which the law does not read."""
     if sensors is None:
         return
-    _refuse_given(args, path, SENSOR_FLAGS, "the sensors of its MISO loop")
-    if getattr(args, "noise_model", None) not in (None, "miso"):
-        raise InputError(f"--noise-model {args.noise_model} conflicts with --from {path}, a MISO result")
-    if hasattr(args, "noise_model"):
-        args.noise_model = "miso"  # a sampled result: `_set_sampling` makes it "sampled" where the verb has it
+    _refuse_given(args, path, SENSOR_FLAGS, "the sensors of its loop")
     for k in SENSOR_FLAGS:
         value = sensors.get(k)
         if value is None and k != "observer_gain":
@@ -156,12 +152,23 @@ def _set_sensors(args, sensors: dict | None, path: str, sampled: bool, variant: 
 _SAMPLING_FLAGS = {"rate": "--rate", "delay": "--delay", "discretisation": "--discretisation"}
 
 
+def _set_noise_model(args, echo: dict, path: str, sampled: bool) -> None:
+    """The result's noise model into ``--noise-model`` (siso, miso or sampled); a different one given beside
+    ``--from`` is refused. ``sampled``: the verb always runs the implementation's loop (export: its only
+    choice, miso, stands for it; testbed: no such flag)."""
+    model = echo.get("noise_model") or ("siso" if echo.get("sensors") is None else "miso")
+    if sampled or not hasattr(args, "noise_model"):
+        return
+    if args.noise_model not in (None, model):
+        raise InputError(f"--noise-model {args.noise_model} conflicts with --from {path}, a {model} result: drop it")
+    args.noise_model = model
+
+
 def _set_sampling(args, echo: dict, path: str, sampled: bool) -> None:
     """A sampled result's rate, delay and discretisation into the verb's flags that take them (module
     docstring); nothing for a continuous result. ``sampled``: the verb always runs the sampled loop
-    (export, testbed: their delay, where they have one, is whole samples); else its ``--noise-model``
-    becomes sampled. Refused: such a flag given beside ``--from``, or a fractional delay where the verb
-    takes whole samples."""
+    (export, testbed: their delay is whole samples). Refused: such a flag given beside ``--from``, or a
+    fractional delay where the verb takes whole samples."""
     if echo.get("noise_model") != "sampled":
         return
     s = echo.get("sampling")
@@ -176,8 +183,6 @@ def _set_sampling(args, echo: dict, path: str, sampled: bool) -> None:
         raise InputError(
             f"--from {path}: its loop has a delay of {s['delay']:g} samples; this verb simulates whole samples only"
         )
-    if not sampled and hasattr(args, "noise_model"):
-        args.noise_model = "sampled"
     for k in _SAMPLING_FLAGS:
         if hasattr(args, k):
             setattr(args, k, int(s[k]) if k == "delay" and float(s[k]).is_integer() else s[k])
@@ -221,6 +226,7 @@ def apply_from(args, sampled: bool = False) -> None:
     if not isinstance(band, (int, float)) or isinstance(band, bool):
         raise InputError(f"--from {path}: problem.band_db is not a number")
     args.band = float(band)
+    _set_noise_model(args, echo, path, sampled)
     _set_sensors(args, echo.get("sensors"), path, sampled, v)
     _set_sampling(args, echo, path, sampled)
 

@@ -166,6 +166,19 @@ def corner(text: str) -> float | str:
         raise InputError(f"invalid corner {text!r} (a number of rad/s, or ideal)") from None
 
 
+def whole_samples(text: str) -> int:
+    """A delay [samples] of a verb that runs the loop sample by sample (testbed, export): a whole number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a whole number of samples, got {text!r}") from None
+    if not (math.isfinite(value) and value.is_integer()):
+        raise argparse.ArgumentTypeError(
+            f"whole samples only, got {text!r} (a fractional delay is evaluated and tuned by --noise-model sampled)"
+        )
+    return int(value)
+
+
 def sensor_options(args, sampled: bool = False) -> Sensors:
     """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``: a torque sensor
     where no observer gain is given, `DEFAULT_CORNER` where no corner is, ``ideal`` an ideal derivative

@@ -7,7 +7,7 @@ import io
 
 from .._errors import InputError
 from .._plot import rational_phase_deg
-from ..model import merged_params, transfer_functions
+from ..model import Sampling, merged_params, transfer_functions
 from ..testbed import (
     PLANT_TEST_EXCITATIONS,
     PLANT_TEST_PD,
@@ -74,7 +74,7 @@ def add_parser(sub) -> None:
     )
     tb.add_argument(
         "--delay",
-        type=int,
+        type=opt.whole_samples,
         help="computational delay [whole samples]: u_k is applied d samples late (default 0)",
     )
     tb.add_argument(
@@ -134,7 +134,8 @@ def run(args) -> int:
     }
     summary["sensors"] = sensors._asdict()
     summary["discretisation"] = extra["discretisation"]
-    echo = problem_echo(plant, ref, weight, band, param_set, sensors)
+    sampling = Sampling(rate, extra["delay"], extra["discretisation"])  # the loop the testbed ran
+    echo = problem_echo(plant, ref, weight, band, param_set, sensors, sampling=sampling)
     payload = versioned("testbed", echo, **summary, out=str(out))
     siso = transfer_functions(variant, c, plant)["N" if args.signal == "noise" else "D"]  # the figure's phase branch
     siso_phase = rational_phase_deg(*siso.coefficients(), exp.estimate.omega[1:])

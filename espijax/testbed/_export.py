@@ -89,6 +89,7 @@ class ExportedController:
     torque_limit: float | None = None
     setpoint_step: float | None = None
     discretisation: str = "tustin"
+    delay: int = 0
 
     @property
     def states(self) -> int:
@@ -111,6 +112,7 @@ class ExportedController:
             if s.observer_gain is None
             else f"momentum observer, gain {s.observer_gain:g} 1/s (tau_meas unused)",
             "closed_loop_spectral_radius": self.spectral_radius,
+            "delay_samples": self.delay,
             "torque_limit_nm": self.torque_limit,
             "saturation": None
             if self.torque_limit is None
@@ -134,11 +136,12 @@ def export_controller(
     torque_limit: float | None = None,
     setpoint_step: float | None = None,
     discretisation: str = "tustin",
+    delay: int = 0,
 ) -> ExportedController:
     """The discrete controller of ESπ``variant`` at ``rate`` [Hz] (module docstring), saturated at
     ``torque_limit`` [N m] and its set point limited to ``setpoint_step`` [rad a sample] where given.
 
-    `InputError` for bad concrete input or a rate at which the sampled loop on ``plant``
+    `InputError` for bad concrete input or a rate at which the sampled loop on ``plant`` (with ``delay``)
     is unstable; `NumericalError` where the matrices overflow float64.
 
     The controller is the one the virtual testbed runs, Tustin at the rate without pre-warping (or its
@@ -171,11 +174,14 @@ def export_controller(
         "tustin" (default: s = (2/T)(z-1)/(z+1), no pre-warping) or "zoh" (the law's zero-order-hold,
         step-invariant equivalent: its inputs held over a sample, ``(e^{A_c T}, ∫_0^T e^{A_c t} dt B_c, C_c,
         D_c)``); the C code runs the same difference equations either way.
+    delay : int
+        The loop's computational delay [whole samples] (default 0): the controller does not depend on it,
+        the stability check (the spectral radius) is of the loop with it.
 
     Returns
     -------
     ExportedController
-        A, B, C, D, the rate, the sampled closed loop's spectral radius (< 1), the variant and sensors;
+        A, B, C, D, the rate, the sampled closed loop's spectral radius (< 1) at ``delay``, the variant and sensors;
         ``metadata()`` and ``to_json()`` give controller.json's fields.
 
     Raises
@@ -193,12 +199,13 @@ def export_controller(
         if value is not None and not (np.isfinite(check_number(name, value)) and value > 0):
             raise InputError(f"{name} must be a positive finite number, got {value!r}")
     discretise = controller_discretisation(discretisation)
-    tb = make_testbed(variant, c, plant, sensors, rate, discretisation=discretisation)  # checks rate, sensors
+    # the loop the controller runs in: its rate, discretisation and computational delay (checked there)
+    tb = make_testbed(variant, c, plant, sensors, rate, delay=delay, discretisation=discretisation)
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrices(tb)[0]))))
     if not radius < 1.0:
         raise InputError(
-            f"--rate {rate:g}: the sampled closed loop on this plant is unstable at {rate:g} Hz "
-            f"(spectral radius {radius:.6g} ≥ 1); raise the rate"
+            f"--rate {rate:g}: the sampled closed loop on this plant is unstable at {rate:g} Hz with a delay of "
+            f"{delay} sample(s) (spectral radius {radius:.6g} ≥ 1)"
         )
     with np.errstate(all="ignore"):
         ctrl = discretise(*controller_matrices(variant, c, plant, sensors, setpoint=True), 1.0 / rate)
@@ -206,7 +213,7 @@ def export_controller(
         raise NumericalError(f"ESπ{variant}: the controller's matrices overflow float64 at {rate:g} Hz")
     matrices = (np.asarray(m, dtype=np.float64) for m in ctrl)
     limits = (None if v is None else float(v) for v in (torque_limit, setpoint_step))
-    return ExportedController(*matrices, float(rate), radius, variant, sensors, *limits, discretisation)
+    return ExportedController(*matrices, float(rate), radius, variant, sensors, *limits, discretisation, tb.delay)
 
 
 def _literal(x: float) -> str:
@@ -284,7 +291,8 @@ def c_header(ex: ExportedController, name: str = "espi_controller") -> str:
     how = "Tustin, no pre-warping" if ex.discretisation == "tustin" else "zero-order-hold equivalent"
     return f"""/* {name}.h: ESπ{ex.variant} controller exported by espijax ({ex.rate_hz:g} Hz, {how}).
  * x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k], y = (q_d, q, theta, tau) [rad, rad, rad, N m].{limits}
- * Closed-loop spectral radius on the export's plant: {ex.spectral_radius:.17g}. */
+ * Closed-loop spectral radius on the export's plant, {ex.delay} sample(s) of computational delay:
+ * {ex.spectral_radius:.17g}. */
 #ifndef {guard}
 #define {guard}
 
