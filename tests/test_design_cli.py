@@ -187,3 +187,12 @@ def test_the_thesis_miso_problem_file_is_the_thesis_miso_problem():
         # the grid band's excess in dB: the same ratio, inverted (q/τ_ext against 1/(s Z_V) is 1/(Z/Z_V))
         np.testing.assert_allclose(design["goals"]["impedance_band"]["grid_excess_db"], thesis.margin_db, atol=1e-9)
     assert compared >= 2
+
+
+def test_a_point_outside_its_bounds_says_so_not_unstable(capsys):
+    """`tf = 1e-4` lies below the file's bound 5e-4: the point is stable and meets every goal, and the headline
+    said "NOT certified: unstable or a hard goal missed"; it names the reason."""
+    code, out, err = cli(capsys, "evaluate", "--problem", str(PID), "--param", "kp=147,ki=3,kd=25,tf=1e-4")
+    assert code == 0, err
+    head = next(line for line in out.splitlines() if "certified" in line.lower())
+    assert head == "NOT certified: tf outside its bounds", out

@@ -198,10 +198,21 @@ def run_evaluate(args) -> int:
     problem, tables = read_problem(args.problem)
     cert = certify_design(problem, parse_values(problem, args.param))
     proof = prove_design(problem.description(), cert["values"])
-    head = "certified point" if cert["certified"] else "NOT certified: unstable or a hard goal missed"
+    head = "certified point" if cert["certified"] else "NOT certified: " + _why_not(cert)
     body = {"result": _result_json(cert), "proof": _proof_json(proof)}
     _emit(args, "evaluate", args.problem, tables, body, _lines(args.problem, problem, cert, proof, head))
     return 0
+
+
+def _why_not(cert) -> str:
+    """Why a point is not certified, in words: unstable, the hard goals it misses, parameters out of bounds."""
+    reasons = [] if cert["stable"] else ["unstable"]
+    missed = [name for name, g in cert["goals"].items() if g.get("met") is False]
+    if missed:
+        reasons.append(f"misses {', '.join(missed)}")
+    if cert["outside_bounds"]:
+        reasons.append(f"{', '.join(cert['outside_bounds'])} outside its bounds")
+    return "; ".join(reasons) or "not stable and feasible"
 
 
 def _claim(doc: dict, where: str, key: str, kind):
