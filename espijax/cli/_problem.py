@@ -285,7 +285,12 @@ def run_sensitivity(args) -> int:
     refuse_espi_flags(args)
     if not args.of:
         raise InputError("--of: name the data to differentiate by (e.g. --of plant.K,goal.impedance_band.upper)")
-    paths = [p.strip() for p in args.of.split(",") if p.strip()]
+    paths = [p.strip() for p in args.of.split(",")]
+    if "" in paths:
+        raise InputError(f"--of {args.of}: an empty item (the paths are separated by single commas)")
+    twice = next((p for i, p in enumerate(paths) if p in paths[:i]), None)
+    if twice is not None:
+        raise InputError(f"--of: {twice} given twice")
     problem, tables = read_problem(args.problem)
     try:
         for p in paths:
@@ -296,7 +301,7 @@ def run_sensitivity(args) -> int:
         values = parse_values(problem, args.param)
         cert = certify_design(problem, values)
         if not cert["certified"]:
-            print(f"espijax: not certified: the --param point of {args.problem} misses a hard goal", file=sys.stderr)
+            print(f"espijax: not certified: the --param point of {args.problem}: {_why_not(cert)}", file=sys.stderr)
             return 1
     else:
         result = tune(problem, **_tune_options(args, tables))

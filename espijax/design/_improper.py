@@ -61,9 +61,9 @@ def check_goal_channels_proper(problem) -> None:
                 raise InputError(
                     f"design: goal {g.name!r} reads {sig}/{inp}, improper in exact arithmetic (degree {d} with its"
                     f" weight, over the closed loop's {s.order}): its gain is infinite everywhere. An improper"
-                    " block's ideal derivatives cancel only on a plant equal to its model, exactly: give plant"
-                    " values whose state-space entries (K/M, 1/B, ...) are exact in binary (M = 1, 0.5, 2, ...),"
-                    " or use the implemented law"
+                    " block's ideal derivatives cancel only on a plant equal to its model, exactly: a model that"
+                    " differs from the plant, or plant values whose state-space entries (K/M, 1/B, ...) are not"
+                    " exact in binary (M = 1, 0.5, 2, ... are), leave them uncancelled; or use the implemented law"
                 )
 
 

@@ -111,7 +111,10 @@ def data_path(tables: dict, path: str) -> tuple[list | dict, str | int]:
     _check_datum(tables, path, parts)
     value = node[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
-        raise InputError(f"sensitivity: {path} must name a positive finite number, got {value!r}")
+        raise InputError(
+            f"sensitivity: {path} must name a positive finite number, got {value!r} (an elasticity "
+            "∂ log J*/∂ log p is defined for p > 0 only)"
+        )
     return node, key
 
 
