@@ -50,8 +50,10 @@ def test_a_bad_value_is_refused_by_name(bad):
         ej.reoptimised(2, Z0, [{"K": bad}])
 
 
-@pytest.mark.slow  # an optimisation and its re-optimisations (about 12 s)
 def test_a_finite_frequency_peak_takes_the_envelope_term():
+    """The peak of w_N = 150/(s+20)³ is at 73.8 rad/s: the elasticities to K_N and ω_c hold the envelope term
+    ∂ log|G(jω*)|/∂ log p, against central differences of the exact objective at the optimum (the mutation audit's
+    envelope-dropped, the ω → ∞ formula, is 0.17 off; this is the one default test of a finite-frequency peak)."""
     weight = ej.Weight(150.0, 20.0)
     s = ej.optimum_sensitivity(2, Z20, {"wc": 20.0})
     peak = ej.objective(2, ej.from_thesis(2, np.exp(Z20)), ej.Plant(), weight)
