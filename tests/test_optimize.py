@@ -133,7 +133,8 @@ def test_starts_are_the_log_uniform_map_of_one_subkey_per_variant():
     assert np.all(np.exp(z[1, :, -1]) >= 0.1) and np.all(np.exp(z[1, :, -1]) <= 0.5)  # ESπ4's m in its box
 
 
-def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
+def _three_steps():
+    """(config, ESπ2's problem, 4 starts, each start's 3 solver steps run alone)."""
     cfg = ej.OptimizeConfig(steps=3)
     init, update = ej.make_solver(cfg)
     prob = problem(2)
@@ -146,10 +147,19 @@ def test_vmapped_solver_steps_and_the_large_batch_stage_equal_looped():
         (z, _), _ = jax.lax.scan(body, (z, init(prob, z)), None, length=3)
         return z
 
+    return cfg, prob, z0, run, np.stack([np.asarray(jax.jit(run)(z)) for z in z0])
+
+
+def test_vmapped_solver_steps_equal_looped():
+    _, _, z0, run, looped = _three_steps()
     batched = np.asarray(jax.jit(jax.vmap(run))(z0))
-    looped = np.stack([np.asarray(jax.jit(run)(z)) for z in z0])
     # same arithmetic; batched mat-vecs may sum in another order: ulps of the O(1) entries
     np.testing.assert_allclose(batched, looped, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.slow  # the large-batch program is compiled for this test alone (bench_optimize's shape): ~8 s
+def test_the_large_batch_stage_equals_the_looped_steps():
+    cfg, prob, z0, _, looped = _three_steps()
     # from LARGE_BATCH_LANES lanes on, surrogate_stage is compiled with XLA's newer fusion
     # emitters: per start the same computation (the 4 starts repeated on every lane)
     starts = np.resize(np.asarray(z0), (ej.LARGE_BATCH_LANES, z0.shape[-1]))
