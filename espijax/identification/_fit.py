@@ -112,7 +112,7 @@ def _screen_arrays(args: tuple) -> tuple:
     w = np.concatenate([omega[idx], np.full(pad, omega[-1])])
     m = np.concatenate([measured[:, idx], np.ones((2, pad), complex)], axis=1)
     sw = np.concatenate([sqrt_w[:, idx], np.zeros((2, pad))], axis=1)
-    return (*args[:3], *(jnp.asarray(a) for a in (w, m, sw)), *args[6:])
+    return (*args[:3], w, m, sw, *args[6:])
 
 
 def _screen_and_polish(z0, args, hold, polish: bool):
@@ -124,7 +124,7 @@ def _screen_and_polish(z0, args, hold, polish: bool):
         return out
     c_mid = np.asarray(out[1])
     keep = np.argsort(np.where(np.isnan(c_mid), np.inf, c_mid))[:POLISHED]
-    return _lm(out[0][keep], ITERATIONS, *args, hold=hold)
+    return _lm(np.asarray(out[0])[keep], ITERATIONS, *args, hold=hold)
 
 
 @dataclass(frozen=True)
@@ -280,7 +280,7 @@ def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
         present,
         period,
     )
-    return tuple(jnp.asarray(a) for a in arrays)
+    return tuple(np.asarray(a) for a in arrays)  # numpy: an eager jnp.asarray compiles a program per shape
 
 
 def _standard_errors(p, r, J, fitted_mask, points: int, names: list[str]) -> dict:
@@ -390,7 +390,7 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say)
     say(f"hold {hold}: H1 fit, {SPLITS * 2} starts")
     args = _problem_arrays(data, fit, fixed)
     fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
-    z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
+    z0 = _starts(data, fitted_mask, fixed_values)
     z_end, costs, p, model, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
     costs, p, model, r, J = (np.asarray(a) for a in (costs, p, model, r, J))
     order = np.argsort(np.where(np.isnan(costs), np.inf, costs))

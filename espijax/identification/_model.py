@@ -217,12 +217,12 @@ def delta_form(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array
     return (phi - jnp.eye(4)) / period, gamma / period, gamma1 / period
 
 
-def hold_flags(hold: str) -> jax.Array:
+def hold_flags(hold: str) -> np.ndarray:
     """``(continuous, linear)`` (2,) float, the traced form of ``hold`` in `HOLDS`: one compiled fit
     serves every hold (the responses select by these flags, not by Python branches)."""
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
-    return jnp.asarray([hold == "none", hold == "foh"], dtype=jnp.float64)
+    return np.array([hold == "none", hold == "foh"], dtype=np.float64)  # numpy: no eager program
 
 
 def sampled_plant_responses(

@@ -237,18 +237,19 @@ def fit_record(
     Nothing.
     """
     logged = np.arange(6) < 3
-    masks = tuple(jnp.asarray(a) for a in (fitted, fixed, logged))
-    data = (*(jnp.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
-    present = jnp.asarray(spectra.present.astype(np.float64))
-    period, hold = jnp.float64(spectra.period), hold_flags(spectra.hold)
-    at = jnp.asarray(spectra.omega if model_omega is None else model_omega)
+    # numpy, not jnp.asarray: an eager JAX operation compiles a program of its own per shape
+    masks = tuple(np.asarray(a) for a in (fitted, fixed, logged))
+    data = (*(np.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
+    present = spectra.present.astype(np.float64)
+    period, hold = np.float64(spectra.period), hold_flags(spectra.hold)
+    at = np.asarray(spectra.omega if model_omega is None else model_omega, dtype=np.float64)
     # pass 1: σ_y from the data's scale; pass 2: from pass 1's residual of each output
     rms = np.sqrt(np.mean(np.abs(spectra.y) ** 2, axis=1))
     inv_sigma = np.where(spectra.present & (rms > 0), 1.0 / np.where(rms > 0, rms, 1.0), 0.0)
-    coords = jnp.asarray(np.where(logged, np.log(np.maximum(starts, 1e-300)), starts))
+    coords = np.where(logged, np.log(np.maximum(starts, 1e-300)), starts)
     for first in (True, False):
-        out = _record_lm(coords, *masks, *data, jnp.asarray(inv_sigma), present, period, hold, at)
-        z_end, p, r, J, model = out[0], *(np.asarray(a) for a in out[2:])
+        out = _record_lm(coords, *masks, *data, inv_sigma, present, period, hold, at)
+        z_end, p, r, J, model = (np.asarray(a) for a in (out[0], *out[2:]))
         if first:  # σ_y = RMS of y's residual (r is e/σ_y: rescaled by the σ_y used)
             sigma = np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / np.where(inv_sigma > 0, inv_sigma, 1.0)
             inv_sigma = np.where(spectra.present & (sigma > 0), 1.0 / np.where(sigma > 0, sigma, 1.0), 0.0)
