@@ -50,7 +50,7 @@ from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import HOLDS, bin_powers, hold_flags, responses, responses_at
+from ._model import HOLDS, at_bins, bin_powers, hold_flags, plant_responses, response_coefficients, responses
 from ._model import physical as _physical
 from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
 
@@ -76,13 +76,32 @@ def model_of(data: FRFData) -> str:
     return data.hold
 
 
-def _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold):
-    p = _physical(z, fitted, fixed, logged)
-    model = responses_at(p, powers, omega, period, hold)
+def _linearised(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold):
+    """The weighted residuals r (module docstring) at z (6,) and their Jacobian (n, 6), the latter in closed
+    form over the bins: each output's model is ``F_y(ξ)/D(ξ)`` with the polynomials c(z) of
+    `response_coefficients`, so ``∂ log(F_y/D)/∂z = (P ∂F_y/∂z)/F_y - (P ∂D/∂z)/D`` at the bins' ξ-powers
+    P (one product of the bins' (N, 10) terms with the derivatives (10, 6) per output); only c's 15 numbers
+    are differentiated (forward mode), not each bin's complex arithmetic. The
+    residuals themselves are those of `responses_at` (the continuous plant's from `plant_responses`)."""
+    coefficients = lambda z: response_coefficients(_physical(z, fitted, fixed, logged), period, hold)  # noqa: E731
+    c, dc = coefficients(z), jax.jacfwd(coefficients)(z)  # (5, 3), (5, 3, 6)
+    v = at_bins(powers, c)  # (N, 3)
+    continuous = jnp.stack(plant_responses(_physical(z, fitted, fixed, logged), omega))
+    model = jnp.where(hold[0] > 0, continuous, (v[:, 1:] / v[:, :1]).T)  # `responses_at`
     ratio = jnp.log(model / data)  # (2, N) complex: log-magnitude and wrapped phase
+    # per output, ∂ log(F_y/D)/∂z = [P/F_y, -P/D] (N, 10) times [∂F_y/∂z; ∂D/∂z] (10, 6): one product
+    inv = 1.0 / v
+    dlog = []
+    for k in (1, 2):
+        terms = jnp.concatenate([powers * inv[:, k : k + 1], -powers * inv[:, :1]], axis=1)
+        derivatives = jnp.concatenate([dc[:, k], dc[:, 0]])
+        dlog.append(terms.real @ derivatives + 1j * (terms.imag @ derivatives))
+    dlog = jnp.stack(dlog)  # (2, N, 6)
     # (output, re/im, frequency): each output's weights and presence on both of its parts
-    r = sqrt_w[:, None, :] * present[:, None, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
-    return r.reshape(-1)
+    scale = sqrt_w[:, None, :] * present[:, None, None]
+    r = scale * jnp.stack([ratio.real, ratio.imag], axis=1)
+    J = scale[..., None] * jnp.stack([dlog.real, dlog.imag], axis=1)
+    return r.reshape(-1), J.reshape(-1, z.shape[0])
 
 
 @kernel(cpu_options=RUN_DOMINATED)
@@ -93,11 +112,11 @@ def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, per
     Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), its responses
     (2, N), the residuals and their Jacobian."""
     powers = bin_powers(omega, period, hold)[0]  # data: once, outside the iterations
-    res = lambda z: _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
-    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, fitted, ~logged, iterations))(z0)
+    lin = lambda z: _linearised(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
+    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(lin, z, fitted, ~logged, iterations))(z0)
     z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
     p = _physical(z, fitted, fixed, logged)
-    return z_end, costs, p, responses(p, omega, period, hold), res(z), jax.jacfwd(res)(z)
+    return z_end, costs, p, responses(p, omega, period, hold), *lin(z)
 
 
 def _screen_arrays(args: tuple) -> tuple:

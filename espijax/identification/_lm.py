@@ -1,9 +1,10 @@
 """Levenberg–Marquardt for one start, in JAX: the solver both fits (`identify`'s FRF fit and the
 record fit) run, vmapped over their starts.
 
-For residuals r(z) (n,) of the decision vector z (p,), each iteration solves
+For residuals r(z) (n,) of the decision vector z (p,) and their Jacobian J = ∂r/∂z (n, p), given
+together by ``linearise(z) = (r, J)``, each iteration solves
 
-    (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr,      J = ∂r/∂z by forward-mode differentiation,
+    (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr
 
 over the free entries of z (the others stay put) less the active bounds (a ``projected`` entry at 0
 whose gradient component ``(Jᵀr)_i`` is positive, so that descent would leave z_i ≥ 0: held at 0 for
@@ -13,6 +14,12 @@ after ``iterations`` steps, where an accepted step changes the cost by less than
 `COST_TOLERANCE` relative or moves no entry by more than `STEP_TOLERANCE` of max(|z_i|, 1)
 (MINPACK's xtol, tighter: on exact data the cost falls towards 0 and the first test alone would
 run every iteration), or where λ passes 1e12.
+
+One ``linearise`` per iteration, at the trial point: the residuals and Jacobian of the current point
+are carried from the step that accepted it (a rejected step leaves them as they are), so no iteration
+evaluates the residuals at a point twice. The fits give ``linearise`` in closed form over the bins
+(the model's polynomials and their derivatives at each bin, `_fit.py`, `_record.py`): three times
+cheaper than forward-mode differentiation through each bin's complex arithmetic.
 """
 
 from __future__ import annotations
@@ -35,20 +42,19 @@ STEP_TOLERANCE = 1e-12
 
 
 def levenberg_marquardt(
-    residuals: Callable[[jax.Array], jax.Array],
+    linearise: Callable[[jax.Array], tuple[jax.Array, jax.Array]],
     z: jax.Array,
     free: jax.Array,
     projected: jax.Array,
     iterations: int,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The end point (p,), its cost ‖r‖² and the iterations run, from the start ``z`` (p,); ``free``,
-    ``projected``: (p,) bool."""
+    """The end point (p,), its cost ‖r‖² and the iterations run, from the start ``z`` (p,); ``linearise(z)``
+    gives the residuals (n,) and their Jacobian (n, p); ``free``, ``projected``: (p,) bool."""
     mask = free.astype(jnp.float64)
 
     def step(carry):
-        z, lam, cost, i, _ = carry
-        r = residuals(z)
-        J = jax.jacfwd(residuals)(z) * mask[None, :]
+        z, lam, cost, i, _, r, jac = carry
+        J = jac * mask[None, :]
         g = J.T @ r
         # the active bounds: a projected entry at 0 whose descent direction leaves the domain is held
         # there for this step (else its clipped step stalls the others: hundreds of tiny steps)
@@ -57,15 +63,18 @@ def levenberg_marquardt(
         damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - m) + 1e-300
         dz = jnp.linalg.solve(A + damp, -g * m) * m
         z_new = jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz)
-        new_cost = jnp.sum(residuals(z_new) ** 2)
+        r_new, jac_new = linearise(z_new)
+        new_cost = jnp.sum(r_new**2)
         ok = new_cost < cost
         small = jnp.max(jnp.abs(dz) / jnp.maximum(jnp.abs(z), 1.0)) <= STEP_TOLERANCE
         done = (ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12)
         z, cost = jnp.where(ok, z_new, z), jnp.where(ok, new_cost, cost)
-        return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done
+        r, jac = jnp.where(ok, r_new, r), jnp.where(ok, jac_new, jac)
+        return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done, r, jac
 
     def going(carry):
         return (carry[3] < iterations) & ~carry[4]
 
-    z, _, cost, i, _ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(residuals(z) ** 2), 0, False))
+    r, jac = linearise(z)
+    z, _, cost, i, *_ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(r**2), 0, False, r, jac))
     return z, cost, i

@@ -267,6 +267,29 @@ def responses(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Arra
     return responses_at(p, bin_powers(omega, period, flags)[0], omega, period, flags)
 
 
+def continuous_coefficients(p: jax.Array) -> jax.Array:
+    """The continuous plant's polynomials in s (module docstring), (5, 3) in descending powers s⁴ … s⁰: the
+    columns ``d_G``, ``k`` (the numerator of q/u) and ``M s² + dq s + k`` (of θ/u), expanded exactly
+    (``d_G``'s constant term ``K² - K²`` is 0: the rigid-body pole at s = 0)::
+
+        d_G = M B s⁴ + (M (dK + dθ) + B (dK + dq)) s³ + ((M + B) K + (dK + dq)(dK + dθ) - dK²) s² + K (dq + dθ) s.
+    """
+    M, B, K, dK, dth, dq = (p[i] for i in range(6))
+    a, b, zero = dK + dq, dK + dth, jnp.zeros_like(M)
+    den = jnp.stack([M * B, M * b + B * a, (M + B) * K + a * b - dK**2, K * (dq + dth), zero])
+    return jnp.stack([den, jnp.stack([zero, zero, zero, dK, K]), jnp.stack([zero, zero, M, a, K])], axis=1)
+
+
+def response_coefficients(p: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
+    """``(den, forced q, forced θ)`` (5, 3), the polynomials in ξ whose ratios at a bin's ξ-powers (`bin_powers`,
+    `at_bins`) are the plant's responses as the data's hold says (`hold_flags`): `hold_coefficients`'s for
+    sampled data, `continuous_coefficients` (ξ = s = jω) for continuous data. Bin-free: a fit differentiates
+    these 15 numbers, not every bin (`_fit._linearised`)."""
+    den, forced, _ = hold_coefficients(p, period, flags)
+    sampled = jnp.concatenate([den[:, None], forced], axis=1)
+    return jnp.where(flags[0] > 0, continuous_coefficients(p), sampled)
+
+
 def responses_at(p: jax.Array, powers: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
     """`responses` at bins whose ξ-powers (`bin_powers`) are given: what a fit's iterations evaluate."""
     den, forced, _ = hold_coefficients(p, period, flags)

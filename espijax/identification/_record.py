@@ -160,16 +160,39 @@ def _terms(p, powers, z, u, period, flags):
     return (at_bins(powers, forced) * (u / d)[:, None]).T, basis
 
 
-def _residuals(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, period, hold):
-    """The record's weighted residuals (module docstring) at z (10,): the plant and Δx. The model is one
-    product of ξ's powers with the plant's polynomials (`at_bins`), Δx contracted before the bins."""
+def _coefficients(z, fitted, fixed, logged, period, hold):
+    """The record model's polynomials in ξ at z (10,): the plant and Δx (module docstring), (5, 5): the
+    columns den, forced q, θ, transient q, θ (`hold_coefficients`, Δx contracted before the bins)."""
     p = physical(z[:6], fitted, fixed, logged)
     den, forced, transient = hold_coefficients(p, period, hold)
-    c = jnp.concatenate([den[:, None], forced, transient @ z[6:]], axis=1)  # (5, 5)
+    return jnp.concatenate([den[:, None], forced, transient @ z[6:]], axis=1)
+
+
+def _linearised(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, period, hold):
+    """The record's weighted residuals (module docstring) at z (10,) and their Jacobian (n, 10). The model
+    ``X_y/D = (F_y U + T_y z)/D`` is one product of ξ's powers P with the polynomials of `_coefficients`
+    (`at_bins`); its derivative is in closed form over the bins,
+
+        D ∂(X_y/D)/∂z_j = Σ_k (P_k U ∂F_yk/∂z_j + P_k z ∂T_yk/∂z_j - P_k (X_y/D) ∂D_k/∂z_j),
+
+    one product of the bins' (N, 15) terms with the polynomials' derivatives (15, 10) per output: only the
+    polynomials' 25 numbers are differentiated (forward mode), not each bin's complex arithmetic."""
+    coefficients = lambda z: _coefficients(z, fitted, fixed, logged, period, hold)  # noqa: E731
+    c, dc = coefficients(z), jax.jacfwd(coefficients)(z)  # (5, 5), (5, 5, 10)
     v = at_bins(powers, c)  # (N, 5): den, forced q, θ, transient q, θ
     model = (v[:, 1:3] * u[:, None] + v[:, 3:5] * zb[:, None]) / v[:, :1]
-    e = (y - model.T) * (inv_sigma * present)[:, None]
-    return jnp.concatenate([e.real, e.imag], axis=1).reshape(-1)
+    w = inv_sigma * present
+    e = (y - model.T) * w[:, None]
+    scale = -w[None, :] / v[:, :1]  # (N, 2): e's derivative is -w ∂(X_y/D)
+    driven = (powers * u[:, None], powers * zb[:, None])  # data (P_k U, P_k z): hoisted out of the iterations
+    de = []
+    for k in range(2):
+        terms = jnp.concatenate([*driven, powers * model[:, k : k + 1]], axis=1)  # (N, 15)
+        derivatives = jnp.concatenate([dc[:, 1 + k], dc[:, 3 + k], -dc[:, 0]])  # (15, 10)
+        de.append((terms.real @ derivatives + 1j * (terms.imag @ derivatives)) * scale[:, k : k + 1])
+    de = jnp.stack(de)  # (2, N, 10)
+    r = jnp.concatenate([e.real, e.imag], axis=1).reshape(-1)
+    return r, jnp.concatenate([de.real, de.imag], axis=1).reshape(-1, z.shape[0])
 
 
 def _transient(p, powers, zb, u, y, inv_sigma, present, period, hold):
@@ -190,17 +213,17 @@ def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, p
     compiled program for the whole pass."""
     powers, zb = bin_powers(omega, period, hold)  # data: once, outside the iterations
     args = (powers, zb, u, y, inv_sigma, present, period, hold)
-    res = lambda z: _residuals(z, fitted, fixed, logged, *args)  # noqa: E731
+    lin = lambda z: _linearised(z, fitted, fixed, logged, *args)  # noqa: E731
     free = jnp.concatenate([fitted, jnp.ones(4, bool)])
     projected = jnp.concatenate([~logged, jnp.zeros(4, bool)])
     p0 = jax.vmap(lambda c: physical(c, fitted, fixed, logged))(coords)
     dx = jax.vmap(lambda p: _transient(p, *args))(p0)
-    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, free, projected, ITERATIONS))(
+    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(lin, z, free, projected, ITERATIONS))(
         jnp.concatenate([coords, dx], axis=1)
     )
     z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
     p = physical(z[:6], fitted, fixed, logged)
-    return z_end, costs, p, res(z), jax.jacfwd(res)(z), responses(p, model_omega, period, hold)
+    return z_end, costs, p, *lin(z), responses(p, model_omega, period, hold)
 
 
 def fit_record(
