@@ -39,18 +39,32 @@ def check_format(fmt: str, name: str = "--figure-format") -> str:
     return fmt
 
 
-def save(fig, out: Path, name: str, fmt: str = "png", stamp: str | None = None) -> Path:
-    """Write ``out/name.<fmt>`` (`DPI` dots per inch, tight bounding box) and return its path.
+def save(fig, out: Path, name: str, fmt: str = "png", stamp: str | None = None, tight: bool = True) -> Path:
+    """Write ``out/name.<fmt>`` (`DPI` dots per inch) and return its path.
 
     ``fmt``: one of `FORMATS`; ``stamp``: a line written in small red type above the figure's
-    upper left corner, clear of every axes and legend (the studies' quick mode), or None.
+    upper left corner, clear of every axes and legend (the studies' quick mode), or None;
+    ``tight``: crop to the tight bounding box of the figure's contents (matplotlib then draws the
+    figure twice: once to measure it), or, False, write the figure as laid out (one draw: the caller
+    fixed its margins, `fixed_margins`; no stamp).
     """
     check_format(fmt, "format")
+    if stamp and not tight:
+        raise ValueError("save: a stamp is written outside the figure, in its tight bounding box only")
     if stamp:
         fig.text(0.005, 1.0, stamp, ha="left", va="bottom", fontsize=7.5, color="tab:red")
     path = out / f"{name}.{fmt}"
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", format=fmt)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight" if tight else None, format=fmt)
     return path
+
+
+def fixed_margins(area: tuple[float, float], left: float, right: float, bottom: float, top: float) -> dict:
+    """``figsize`` and ``gridspec_kw`` (`new_figure`'s keywords) of a figure whose subplots fill an ``area``
+    (width, height) [in] with these margins [in] around it (for the tick labels, axis labels and titles):
+    a layout fixed before drawing, so `save` with ``tight=False`` draws the figure once."""
+    width, height = area[0] + left + right, area[1] + bottom + top
+    edges = {"left": left / width, "right": 1 - right / width, "bottom": bottom / height, "top": 1 - top / height}
+    return {"figsize": (width, height), "gridspec_kw": edges}
 
 
 def db(x):

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._limits import check_range
-from .._plot import anchored_phase_deg, bode, db, new_figure, rational_phase_deg, save
+from .._plot import anchored_phase_deg, bode, db, fixed_margins, new_figure, rational_phase_deg, save
 from ..identification import (
     HOLDS,
     LEVEL,
@@ -210,10 +210,17 @@ def continuous_phases(params: dict, omega) -> dict[str, np.ndarray]:
     return {"q": rational_phase_deg(c, det, omega), "theta": rational_phase_deg(a, det, omega)}
 
 
+#: the identify figure's margins [in]: left, right, bottom, top (`fixed_margins`)
+FIGURE_MARGINS = (0.85, 0.15, 0.56, 0.32)
+
+
 def _figure(data, result, out, fmt: str = "png"):
     """``identify.<fmt>``: magnitude and phase of each measured response (markers, over the fit's
     line; bins with γ² < `MIN_COHERENCE` grey crosses), the data's phase on the fit's branch."""
-    fig, axes = new_figure(2, len(data.responses), figsize=(6 * len(data.responses), 6), squeeze=False, sharex=True)
+    # the subplots' area of a 6 in x 6 in figure per output at matplotlib's default margins, with margins that
+    # hold the labels of a Bode plot (tick labels up to "−1000"): a fixed layout, so the figure is drawn once
+    layout = fixed_margins((4.65 * len(data.responses), 4.62), *FIGURE_MARGINS)
+    fig, axes = new_figure(2, len(data.responses), squeeze=False, sharex=True, **layout)
     # the fit drawn on a dense grid (the data's bins, 1 Hz apart in a 1 s multisine, under-resolve a resonance);
     # both grids in one call of one compiled program
     dense = np.geomspace(data.omega.min(), data.omega.max(), 800)
@@ -242,4 +249,4 @@ def _figure(data, result, out, fmt: str = "png"):
         ax[0].set_xlabel("")
         ax[0].set_title(f"{'q' if y == 'q' else 'θ'}/u")
         ax[0].legend(fontsize=8, loc="lower left")
-    return save(fig, out, "identify", fmt)
+    return save(fig, out, "identify", fmt, tight=False)
