@@ -32,7 +32,9 @@ __all__ = [
     "MAX_RECORDS_BYTES",
     "MAX_TABLE_BYTES",
     "read_bytes",
+    "csv_rows",
     "read_csv_rows",
+    "read_csv_text",
     "read_json",
     "read_json_lines",
     "read_toml_text",
@@ -161,7 +163,19 @@ def read_csv_rows(path, limit: int = MAX_TABLE_BYTES, label: str | None = None) 
     """The non-blank rows of a CSV as (line number, fields); a leading UTF-8 byte-order mark is dropped,
     a field past `csv.field_size_limit` is refused naming its line."""
     label = str(path) if label is None else label
-    text = _text(read_bytes(path, limit, label), label, bom=True)
+    return csv_rows(read_csv_text(path, limit, label), label)
+
+
+def read_csv_text(path, limit: int = MAX_TABLE_BYTES, label: str | None = None) -> str:
+    """The text of a CSV file (the checks of `read_bytes`, UTF-8, a leading byte-order mark dropped), for
+    `csv_rows` or a reader of its own (a numeric table parsed at once)."""
+    label = str(path) if label is None else label
+    return _text(read_bytes(path, limit, label), label, bom=True)
+
+
+def csv_rows(text: str, label: str) -> list[tuple[int, list[str]]]:
+    """The non-blank rows of a CSV's ``text`` (`read_csv_text`) as (line number, fields); a field past
+    `csv.field_size_limit` is refused naming its line, ``label`` first."""
     reader = csv.reader(io.StringIO(text, newline=""))
     rows = []
     try:

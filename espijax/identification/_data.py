@@ -34,9 +34,9 @@ import numpy as np
 
 from .._artefact import write_atomic
 from .._errors import InputError
-from .._limits import RANGES, check_range
-from .._read import read_csv_rows
+from .._limits import check_range
 from ..testbed import h1_estimate, hann
+from ._csv import Table, read_columns, read_table
 from ._model import HOLDS
 
 OUTPUTS = ("q", "theta")
@@ -118,72 +118,6 @@ class FRFData(NamedTuple):
     series: TimeSeries | None = None
 
 
-def _rows(path: str) -> tuple[list[str], list[list[str]]]:
-    rows = [r for _, r in read_csv_rows(path)]  # a regular file, size capped, a byte-order mark dropped
-    if not rows:
-        raise InputError(f"{path}: empty file (expected a header row)")
-    return [h.strip() for h in rows[0]], rows[1:]
-
-
-def _range_of(column: str) -> str | None:
-    """The quantity of `espijax._limits.RANGES` a column is held to (coherence is checked in [0, 1] apart)."""
-    if column in ("frequency_rad_s", "time_s"):
-        return column
-    if column in ("u", "q", "theta"):
-        return "signal"
-    return next((q for q in ("mag_db", "phase_deg") if column.endswith(q)), None)
-
-
-def _columns_at_once(header: list[str], rows: list[list[str]], index: dict, ranges: dict) -> dict | None:
-    """The named columns as floats where every row and cell is good (the rules of `_columns`, checked a
-    column at a time: a 30 s record at 3 kHz is 360,000 cells), else None: `_columns` then finds and names
-    the first bad one."""
-    if set(map(len, rows)) - {len(header)}:
-        return None
-    out = {}
-    for n, i in index.items():
-        try:
-            x = np.fromiter((float(row[i]) for row in rows), np.float64, len(rows))
-        except ValueError:
-            return None
-        r = None if ranges[n] is None else RANGES[ranges[n]]
-        ok = np.isfinite(x)
-        if r is not None:
-            ok &= ((r.lo < x) if r.open_lo else (r.lo <= x)) & (x <= r.hi) | ((x == 0) & r.zero)
-        if not ok.all():
-            return None
-        out[n] = x
-    return out
-
-
-def _columns(path: str, header: list[str], rows: list[list[str]], names: list[str]) -> dict[str, np.ndarray]:
-    """The named columns as floats; a bad cell names its row (1 = the header) and column."""
-    if len(set(header)) < len(header):
-        dup = next(h for h in header if header.count(h) > 1)
-        raise InputError(f"{path}: column {dup!r} appears twice in the header")
-    index = {h: i for i, h in enumerate(header)}
-    ranges = {n: _range_of(n) for n in names}
-    fast = _columns_at_once(header, rows, {n: index[n] for n in names}, ranges)
-    if fast is not None:
-        return fast
-    out = {n: np.empty(len(rows)) for n in names}
-    for r, row in enumerate(rows, start=2):
-        if len(row) != len(header):
-            raise InputError(f"{path}: row {r} has {len(row)} fields, the header has {len(header)}")
-        for n in names:
-            cell = row[index[n]].strip()
-            try:
-                value = float(cell)
-            except ValueError:
-                raise InputError(f"{path}: row {r}, column {n!r}: not a number ({cell!r})") from None
-            if not math.isfinite(value):
-                raise InputError(f"{path}: row {r}, column {n!r}: {cell} is not a finite number")
-            if ranges[n] is not None:  # `espijax._limits.RANGES`
-                check_range(ranges[n], value, f"{path}: row {r}, column {n!r}")
-            out[n][r - 2] = value
-    return out
-
-
 def read_frf_csv(path: str, rate: float | None = None, hold: str = "auto") -> FRFData:
     """A frequency-response CSV (module docstring). ``rate`` [Hz]: the sample rate of the signals the
     responses were estimated from (None: not sampled, or not known); ``hold``: how u was reconstructed
@@ -212,7 +146,7 @@ def read_frf_csv(path: str, rate: float | None = None, hold: str = "auto") -> FR
         outside [0, 1] (file, row and column named); a sampled hold without a rate, a bin above the Nyquist
         frequency π·rate.
     """
-    return _frf(path, *_rows(path), rate, hold)
+    return _frf(path, *read_table(path), rate, hold)
 
 
 def _frf_hold(path: str, omega: np.ndarray, rate: float | None, hold: str) -> str:
@@ -236,7 +170,7 @@ def _frf_hold(path: str, omega: np.ndarray, rate: float | None, hold: str) -> st
     return hold
 
 
-def _frf(path: str, header: list[str], rows: list[list[str]], rate=None, hold="none") -> FRFData:
+def _frf(path: str, header: list[str], rows: Table, rate=None, hold="none") -> FRFData:
     if "frequency_rad_s" not in header:
         raise InputError(f"{path}: missing column 'frequency_rad_s'")
     outputs = [y for y in OUTPUTS if f"{y}_mag_db" in header or f"{y}_phase_deg" in header]
@@ -247,7 +181,7 @@ def _frf(path: str, header: list[str], rows: list[list[str]], rate=None, hold="n
             if col not in header:
                 raise InputError(f"{path}: missing column {col!r}")
     names = ["frequency_rad_s"] + [c for y in outputs for c in (f"{y}_mag_db", f"{y}_phase_deg", f"{y}_coherence")]
-    cols = _columns(path, header, rows, [n for n in names if n in header])
+    cols = read_columns(path, header, rows, [n for n in names if n in header])
     w = cols["frequency_rad_s"]
     bad = np.flatnonzero(w <= 0)
     if bad.size:
@@ -309,7 +243,7 @@ def frf_from_time_series(
         outside [0, 1] (file, row and column named); a bad ``hold`` or ``overlap``, a record shorter than one
     segment.
     """
-    return _series(path, *_rows(path), segment_seconds, overlap, max_frequency, hold)
+    return _series(path, *read_table(path), segment_seconds, overlap, max_frequency, hold)
 
 
 def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -> tuple[FRFData, dict]:
@@ -318,7 +252,7 @@ def _series(path, header, rows, segment_seconds, overlap, max_frequency, hold) -
     for col in ("time_s", "u", "q", "theta"):
         if col not in header:
             raise InputError(f"{path}: missing column {col!r} (a time series has time_s,u,q,theta)")
-    cols = _columns(path, header, rows, ["time_s", "u", "q", "theta"])
+    cols = read_columns(path, header, rows, ["time_s", "u", "q", "theta"])
     t = cols["time_s"]
     if t.size < 4:
         raise InputError(f"{path}: {t.size} samples, too few for a frequency response")
@@ -439,7 +373,7 @@ def read_measurements(
         a number or out of its range, non-increasing frequencies or a non-constant time step, a coherence
         outside [0, 1] (file, row and column named).
     """
-    header, rows = _rows(path)
+    header, rows = read_table(path)
     if "time_s" in header:
         if rate is not None:
             raise InputError(f"--rate is for a frequency-response CSV: the time series {path} has its own rate")
