@@ -50,7 +50,15 @@ from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import HOLDS, at_bins, bin_powers, hold_flags, plant_responses, response_coefficients, responses
+from ._model import (
+    HOLDS,
+    at_bins,
+    bin_powers,
+    hold_flags,
+    plant_responses,
+    response_coefficients,
+    responses_on_grid,
+)
 from ._model import physical as _physical
 from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
 
@@ -109,14 +117,14 @@ def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, per
     """Levenberg–Marquardt (`levenberg_marquardt`) from each start z0 (S, 6), for at most ``iterations``
     (traced: the screening and the polishing pass share this program).
 
-    Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), its responses
-    (2, N), the residuals and their Jacobian."""
+    Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), the residuals and
+    their Jacobian (the solver's, carried: the program holds the model's polynomials and their derivatives
+    twice, at the start and in the iteration, which sets its compile and load time)."""
     powers = bin_powers(omega, period, hold)[0]  # data: once, outside the iterations
     lin = lambda z: _linearised(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
-    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(lin, z, fitted, ~logged, iterations))(z0)
-    z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
-    p = _physical(z, fitted, fixed, logged)
-    return z_end, costs, p, responses(p, omega, period, hold), *lin(z)
+    z_end, costs, _, r, J = jax.vmap(lambda z: levenberg_marquardt(lin, z, fitted, ~logged, iterations))(z0)
+    best = jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))
+    return z_end, costs, _physical(z_end[best], fitted, fixed, logged), r[best], J[best]
 
 
 def _screen_arrays(args: tuple) -> tuple:
@@ -410,13 +418,14 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say)
     args = _problem_arrays(data, fit, fixed)
     fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
     z0 = _starts(data, fitted_mask, fixed_values)
-    z_end, costs, p, model, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
-    costs, p, model, r, J = (np.asarray(a) for a in (costs, p, model, r, J))
+    z_end, costs, p, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
+    costs, p, r, J = (np.asarray(a) for a in (costs, p, r, J))
     order = np.argsort(np.where(np.isnan(costs), np.inf, costs))
     names = [k for k in PLANT_KEYS if k in fit]
     rec = None
     if method == "h1":
         stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+        model = responses_on_grid(p, data.omega, float(args[7]), hold)
         parts = r.reshape(2, 2, -1)  # (output, log-magnitude/phase, bin)
         weighted = np.asarray(args[5]) > 0
         series = [part[weighted[i]] for i, y in enumerate(("q", "theta")) if y in data.responses for part in parts[i]]

@@ -17,7 +17,8 @@ run every iteration), or where λ passes 1e12.
 
 One ``linearise`` per iteration, at the trial point: the residuals and Jacobian of the current point
 are carried from the step that accepted it (a rejected step leaves them as they are), so no iteration
-evaluates the residuals at a point twice. The fits give ``linearise`` in closed form over the bins
+evaluates the residuals at a point twice, and the start's are the loop's first pass (one copy of
+``linearise`` in a program: its compile and load time). The fits give ``linearise`` in closed form over the bins
 (the model's polynomials and their derivatives at each bin, `_fit.py`, `_record.py`): three times
 cheaper than forward-mode differentiation through each bin's complex arithmetic.
 """
@@ -47,13 +48,16 @@ def levenberg_marquardt(
     free: jax.Array,
     projected: jax.Array,
     iterations: int,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The end point (p,), its cost ‖r‖² and the iterations run, from the start ``z`` (p,); ``linearise(z)``
-    gives the residuals (n,) and their Jacobian (n, p); ``free``, ``projected``: (p,) bool."""
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
+    """The end point (p,), its cost ‖r‖², the iterations run and the end point's residuals (n,) and Jacobian
+    (n, p) (``linearise``'s, carried: no evaluation after the loop), from the start ``z`` (p,);
+    ``linearise(z)`` gives the residuals and their Jacobian; ``free``, ``projected``: (p,) bool.
+
+    The loop's first pass takes the start itself (its linearisation evaluated in the loop, so a program
+    holds ``linearise`` once); each pass then evaluates the trial point the pass before proposed."""
     mask = free.astype(jnp.float64)
 
-    def step(carry):
-        z, lam, cost, i, _, r, jac = carry
+    def propose(z, lam, r, jac):
         J = jac * mask[None, :]
         g = J.T @ r
         # the active bounds: a projected entry at 0 whose descent direction leaves the domain is held
@@ -62,19 +66,25 @@ def levenberg_marquardt(
         A = (J * m[None, :]).T @ (J * m[None, :])
         damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - m) + 1e-300
         dz = jnp.linalg.solve(A + damp, -g * m) * m
-        z_new = jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz)
+        return jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz), dz
+
+    def step(carry):
+        z, lam, cost, i, _, r, jac, z_new, dz = carry
         r_new, jac_new = linearise(z_new)
         new_cost = jnp.sum(r_new**2)
-        ok = new_cost < cost
+        start = i < 0  # the first pass: the start, taken as it is
+        ok = start | (new_cost < cost)
         small = jnp.max(jnp.abs(dz) / jnp.maximum(jnp.abs(z), 1.0)) <= STEP_TOLERANCE
-        done = (ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12)
+        done = ~start & ((ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12))
         z, cost = jnp.where(ok, z_new, z), jnp.where(ok, new_cost, cost)
         r, jac = jnp.where(ok, r_new, r), jnp.where(ok, jac_new, jac)
-        return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done, r, jac
+        lam = jnp.where(start, lam, jnp.where(ok, lam / 3.0, lam * 4.0))
+        return z, lam, cost, i + 1, done, r, jac, *propose(z, lam, r, jac)
 
     def going(carry):
         return (carry[3] < iterations) & ~carry[4]
 
-    r, jac = linearise(z)
-    z, _, cost, i, *_ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(r**2), 0, False, r, jac))
-    return z, cost, i
+    r, jac = (jnp.zeros(a.shape, a.dtype) for a in jax.eval_shape(linearise, z))
+    carry = (z, jnp.float64(1e-3), jnp.float64(jnp.inf), -1, False, r, jac, z, jnp.zeros_like(z))
+    z, _, cost, i, _, r, jac, *_ = jax.lax.while_loop(going, step, carry)
+    return z, cost, i, r, jac

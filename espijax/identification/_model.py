@@ -338,9 +338,16 @@ def fitted_responses(params: dict | np.ndarray, omega: np.ndarray, hold: str, ra
     if hold != "none" and rate is None:
         raise ValueError(f"hold {hold!r} needs the sample rate")
     p = np.array([params[k] for k in PLANT_KEYS] if isinstance(params, dict) else params, dtype=np.float64)
+    period = 1e-3 if rate is None else 1.0 / rate  # a continuous call: any finite T (`responses`)
+    return responses_on_grid(p, omega, period, hold)
+
+
+def responses_on_grid(p: np.ndarray, omega: np.ndarray, period: float, hold: str) -> np.ndarray:
+    """`responses` (2, N) of the plant p (6,) at concrete ω (N,), sampled at ``period`` [s] under ``hold``
+    (any finite period for "none"): one compiled program for every grid up to `RESPONSE_BUCKET` points (ω
+    padded with its last value), the one `fitted_responses` and the fits (their model at the data's bins) run."""
     w = np.asarray(omega, dtype=np.float64).reshape(-1)
     size = max(RESPONSE_BUCKET, 1 << max(w.size - 1, 0).bit_length())
     padded = np.concatenate([w, np.full(size - w.size, w[-1] if w.size else 1.0)])
-    period = np.float64(1e-3 if rate is None else 1.0 / rate)  # a continuous call: any finite T (`responses`)
-    flags = np.array([hold == "none", hold == "foh"], dtype=np.float64) if hold in HOLDS else hold_flags(hold)
-    return np.asarray(_responses_kernel(p, padded, period, flags))[:, : w.size]
+    flags = hold_flags(hold)
+    return np.asarray(_responses_kernel(np.asarray(p, np.float64), padded, np.float64(period), flags))[:, : w.size]

@@ -39,7 +39,7 @@ from .._aot import kernel
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import OUTPUTS, TimeSeries
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import at_bins, bin_powers, hold_coefficients, hold_flags, physical, responses
+from ._model import at_bins, bin_powers, hold_coefficients, hold_flags, physical, responses_on_grid
 
 #: the H1 fit's end points the record fit starts from, and its iterations per start
 RECORD_STARTS = 2
@@ -205,12 +205,11 @@ def _transient(p, powers, zb, u, y, inv_sigma, present, period, hold):
 
 
 @kernel(cpu_options=RUN_DOMINATED)
-def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold, model_omega):
+def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold):
     """`levenberg_marquardt` from each start (S, 6) in plant coordinates, with its Δx (`_transient`).
 
     Returns the end points (S, 10) and costs (S,), and at the best one the plant (6,), the residuals
-    (n,), their Jacobian (n, 10) and the plant's responses (2, M) at ``model_omega`` (M,): one
-    compiled program for the whole pass."""
+    (n,) and their Jacobian (n, 10) (the solver's, carried): one compiled program for the whole pass."""
     powers, zb = bin_powers(omega, period, hold)  # data: once, outside the iterations
     args = (powers, zb, u, y, inv_sigma, present, period, hold)
     lin = lambda z: _linearised(z, fitted, fixed, logged, *args)  # noqa: E731
@@ -218,12 +217,11 @@ def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, p
     projected = jnp.concatenate([~logged, jnp.zeros(4, bool)])
     p0 = jax.vmap(lambda c: physical(c, fitted, fixed, logged))(coords)
     dx = jax.vmap(lambda p: _transient(p, *args))(p0)
-    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(lin, z, free, projected, ITERATIONS))(
+    z_end, costs, _, r, J = jax.vmap(lambda z: levenberg_marquardt(lin, z, free, projected, ITERATIONS))(
         jnp.concatenate([coords, dx], axis=1)
     )
-    z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
-    p = physical(z[:6], fitted, fixed, logged)
-    return z_end, costs, p, *lin(z), responses(p, model_omega, period, hold)
+    best = jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))
+    return z_end, costs, physical(z_end[best, :6], fitted, fixed, logged), r[best], J[best]
 
 
 def fit_record(
@@ -265,14 +263,13 @@ def fit_record(
     data = (*(np.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
     present = spectra.present.astype(np.float64)
     period, hold = np.float64(spectra.period), hold_flags(spectra.hold)
-    at = np.asarray(spectra.omega if model_omega is None else model_omega, dtype=np.float64)
     # pass 1: σ_y from the data's scale; pass 2: from pass 1's residual of each output
     rms = np.sqrt(np.mean(np.abs(spectra.y) ** 2, axis=1))
     inv_sigma = np.where(spectra.present & (rms > 0), 1.0 / np.where(rms > 0, rms, 1.0), 0.0)
     coords = np.where(logged, np.log(np.maximum(starts, 1e-300)), starts)
     for first in (True, False):
-        out = _record_lm(coords, *masks, *data, inv_sigma, present, period, hold, at)
-        z_end, p, r, J, model = (np.asarray(a) for a in (out[0], *out[2:]))
+        out = _record_lm(coords, *masks, *data, inv_sigma, present, period, hold)
+        z_end, p, r, J = (np.asarray(a) for a in (out[0], *out[2:]))
         if first:  # σ_y = RMS of y's residual (r is e/σ_y: rescaled by the σ_y used)
             sigma = np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / np.where(inv_sigma > 0, inv_sigma, 1.0)
             inv_sigma = np.where(spectra.present & (sigma > 0), 1.0 / np.where(sigma > 0, sigma, 1.0), 0.0)
@@ -291,4 +288,5 @@ def fit_record(
     bins = int(spectra.omega.size)
     parts = r.reshape(2, 2, bins)  # (output, real/imaginary, bin)
     adequacy = whiteness([part for y in range(2) if spectra.present[y] for part in parts[y]], FIRST_LAG["record"])
+    model = responses_on_grid(p, spectra.omega if model_omega is None else model_omega, spectra.period, spectra.hold)
     return RecordFit(p, np.where(logged, p * se, se), float(r @ r), n, bins, model, sigma, score, adequacy)
