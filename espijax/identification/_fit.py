@@ -54,6 +54,7 @@ from ._model import (
     HOLDS,
     at_bins,
     bin_powers,
+    bucket_size,
     hold_flags,
     plant_responses,
     response_coefficients,
@@ -127,31 +128,40 @@ def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, per
     return z_end, costs, _physical(z_end[best], fitted, fixed, logged), r[best], J[best]
 
 
-def _screen_arrays(args: tuple) -> tuple:
-    """`_problem_arrays`'s ``args`` on the screen's bins: at most `SCREEN_BINS` of them, evenly spaced in
-    index (every bin where there are fewer), padded to exactly `SCREEN_BINS` with weightless copies of
-    the last one (√w = 0: no residual, no Jacobian row), so that every data set's screen runs one
-    compiled program, and the screen's cost does not grow with the record."""
+def _padded(args: tuple, idx: np.ndarray, size: int) -> tuple:
+    """`_problem_arrays`'s ``args`` on the bins ``idx``, padded to ``size`` bins with weightless copies of the
+    last one (√w = 0: a residual and Jacobian row of exactly 0)."""
     omega, measured, sqrt_w = (np.asarray(a) for a in args[3:6])
-    n = omega.size
-    idx = np.unique(np.round(np.linspace(0, n - 1, min(n, SCREEN_BINS))).astype(int))
-    pad = SCREEN_BINS - idx.size
+    pad = size - idx.size
     w = np.concatenate([omega[idx], np.full(pad, omega[-1])])
     m = np.concatenate([measured[:, idx], np.ones((2, pad), complex)], axis=1)
     sw = np.concatenate([sqrt_w[:, idx], np.zeros((2, pad))], axis=1)
     return (*args[:3], w, m, sw, *args[6:])
 
 
+def _screen_arrays(args: tuple) -> tuple:
+    """`_problem_arrays`'s ``args`` on the screen's bins: at most `SCREEN_BINS` of them, evenly spaced in
+    index (every bin where there are fewer), padded to exactly `SCREEN_BINS` (`_padded`), so that every data
+    set's screen runs one compiled program, and the screen's cost does not grow with the record."""
+    n = np.asarray(args[3]).size
+    return _padded(args, np.unique(np.round(np.linspace(0, n - 1, min(n, SCREEN_BINS))).astype(int)), SCREEN_BINS)
+
+
 def _screen_and_polish(z0, args, hold, polish: bool):
     """`_lm` from every start for `SCREEN_ITERATIONS` on the screen's bins (`_screen_arrays`), then, if
-    ``polish``, on every bin from the `POLISHED` lowest for up to `ITERATIONS`. The record fit needs only
-    the screened points as its starts."""
+    ``polish``, on every bin from the `POLISHED` lowest for up to `ITERATIONS`, the bins padded to their bucket
+    (`bucket_size`: data sets of nearby lengths share one program), the padding's residuals and Jacobian
+    rows cut off. The record fit needs only the screened points as its starts."""
     out = _lm(z0, SCREEN_ITERATIONS, *_screen_arrays(args), hold=hold)
     if not polish:
         return out
     c_mid = np.asarray(out[1])
     keep = np.argsort(np.where(np.isnan(c_mid), np.inf, c_mid))[:POLISHED]
-    return _lm(np.asarray(out[0])[keep], ITERATIONS, *args, hold=hold)
+    n = np.asarray(args[3]).size
+    padded = _padded(args, np.arange(n), bucket_size(n))
+    z_end, costs, p, r, J = _lm(np.asarray(out[0])[keep], ITERATIONS, *padded, hold=hold)
+    r, J = np.asarray(r).reshape(2, 2, -1)[..., :n].reshape(-1), np.asarray(J).reshape(2, 2, -1, 6)[:, :, :n]
+    return z_end, costs, p, r, J.reshape(-1, 6)
 
 
 @dataclass(frozen=True)

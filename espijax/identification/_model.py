@@ -20,6 +20,8 @@ so that ``x/u = (zI - Φ)⁻¹ γ(z)`` with ``γ(z) = Γ + (z - 1) Γ1``, at z =
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -296,6 +298,20 @@ def responses_at(p: jax.Array, powers: jax.Array, omega: jax.Array, period: jax.
     v = at_bins(powers, jnp.concatenate([den[:, None], forced], axis=1))  # (N, 3)
     sampled = (v[:, 1:] / v[:, :1]).T
     return jnp.where(flags[0] > 0, jnp.stack(plant_responses(p, omega)), sampled)
+
+
+#: the fits' bins are padded to a length ``⌈2^(j/BUCKETS_PER_OCTAVE)⌉`` (at least `MIN_BUCKET`): records of
+#: nearby lengths share one compiled program (at most 19 % padding)
+BUCKETS_PER_OCTAVE = 4
+MIN_BUCKET = 64
+
+
+def bucket_size(n: int) -> int:
+    """The padded length of ``n`` bins: the least ``⌈2^(j/BUCKETS_PER_OCTAVE)⌉`` ≥ n, at least `MIN_BUCKET`."""
+    j = math.floor(BUCKETS_PER_OCTAVE * math.log2(max(n, MIN_BUCKET))) - 1
+    while math.ceil(2.0 ** (j / BUCKETS_PER_OCTAVE)) < max(n, MIN_BUCKET):
+        j += 1
+    return math.ceil(2.0 ** (j / BUCKETS_PER_OCTAVE))
 
 
 #: concrete grids of `fitted_responses` are padded to ``max(RESPONSE_BUCKET, 2^k)`` points: one compiled

@@ -39,7 +39,7 @@ from .._aot import kernel
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import OUTPUTS, TimeSeries
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import at_bins, bin_powers, hold_coefficients, hold_flags, physical, responses_on_grid
+from ._model import at_bins, bin_powers, bucket_size, hold_coefficients, hold_flags, physical, responses_on_grid
 
 #: the H1 fit's end points the record fit starts from, and its iterations per start
 RECORD_STARTS = 2
@@ -168,8 +168,9 @@ def _coefficients(z, fitted, fixed, logged, period, hold):
     return jnp.concatenate([den[:, None], forced, transient @ z[6:]], axis=1)
 
 
-def _linearised(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, period, hold):
-    """The record's weighted residuals (module docstring) at z (10,) and their Jacobian (n, 10). The model
+def _linearised(z, fitted, fixed, logged, powers, zb, u, y, w, period, hold):
+    """The record's weighted residuals (module docstring) at z (10,) and their Jacobian (n, 10), ``w`` (2, N) each
+    output's 1/σ_y at each bin (0 where not measured, and at a bin that pads the record to its bucket). The model
     ``X_y/D = (F_y U + T_y z)/D`` is one product of ξ's powers P with the polynomials of `_coefficients`
     (`at_bins`); its derivative is in closed form over the bins,
 
@@ -181,9 +182,8 @@ def _linearised(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, 
     c, dc = coefficients(z), jax.jacfwd(coefficients)(z)  # (5, 5), (5, 5, 10)
     v = at_bins(powers, c)  # (N, 5): den, forced q, θ, transient q, θ
     model = (v[:, 1:3] * u[:, None] + v[:, 3:5] * zb[:, None]) / v[:, :1]
-    w = inv_sigma * present
-    e = (y - model.T) * w[:, None]
-    scale = -w[None, :] / v[:, :1]  # (N, 2): e's derivative is -w ∂(X_y/D)
+    e = (y - model.T) * w
+    scale = -w.T / v[:, :1]  # (N, 2): e's derivative is -w ∂(X_y/D)
     driven = (powers * u[:, None], powers * zb[:, None])  # data (P_k U, P_k z): hoisted out of the iterations
     de = []
     for k in range(2):
@@ -195,23 +195,22 @@ def _linearised(z, fitted, fixed, logged, powers, zb, u, y, inv_sigma, present, 
     return r, jnp.concatenate([de.real, de.imag], axis=1).reshape(-1, z.shape[0])
 
 
-def _transient(p, powers, zb, u, y, inv_sigma, present, period, hold):
-    """Δx (4,) of the linear least squares at the plant p (6,)."""
+def _transient(p, powers, zb, u, y, w, period, hold):
+    """Δx (4,) of the linear least squares at the plant p (6,), the bins weighted by ``w`` (2, N)."""
     forced, basis = _terms(p, powers, zb, u, period, hold)
-    w = (inv_sigma * present)[:, None]
     e = ((y - forced) * w).reshape(-1)
     a = (basis * w[:, :, None]).reshape(-1, 4)
     return jnp.linalg.lstsq(jnp.concatenate([a.real, a.imag]), jnp.concatenate([e.real, e.imag]))[0]
 
 
 @kernel(cpu_options=RUN_DOMINATED)
-def _record_lm(coords, fitted, fixed, logged, omega, u, y, inv_sigma, present, period, hold):
+def _record_lm(coords, fitted, fixed, logged, omega, u, y, w, period, hold):
     """`levenberg_marquardt` from each start (S, 6) in plant coordinates, with its Δx (`_transient`).
 
     Returns the end points (S, 10) and costs (S,), and at the best one the plant (6,), the residuals
     (n,) and their Jacobian (n, 10) (the solver's, carried): one compiled program for the whole pass."""
     powers, zb = bin_powers(omega, period, hold)  # data: once, outside the iterations
-    args = (powers, zb, u, y, inv_sigma, present, period, hold)
+    args = (powers, zb, u, y, w, period, hold)
     lin = lambda z: _linearised(z, fitted, fixed, logged, *args)  # noqa: E731
     free = jnp.concatenate([fitted, jnp.ones(4, bool)])
     projected = jnp.concatenate([~logged, jnp.zeros(4, bool)])
@@ -258,18 +257,27 @@ def fit_record(
     Nothing.
     """
     logged = np.arange(6) < 3
-    # numpy, not jnp.asarray: an eager JAX operation compiles a program of its own per shape
+    bins = int(spectra.omega.size)
+    # numpy, not jnp.asarray: an eager JAX operation compiles a program of its own per shape; the bins padded
+    # to their bucket (`bucket_size`: weight 0, the last bin's frequency, no input), so that records of nearby
+    # lengths share one program; the padding's residuals and Jacobian rows are exactly 0 and are cut off
+    pad = bucket_size(bins) - bins
     masks = tuple(np.asarray(a) for a in (fitted, fixed, logged))
-    data = (*(np.asarray(a) for a in (spectra.omega, spectra.u, spectra.y)),)
-    present = spectra.present.astype(np.float64)
+    data = (
+        np.concatenate([spectra.omega, np.full(pad, spectra.omega[-1])]),
+        np.concatenate([spectra.u, np.zeros(pad, complex)]),
+        np.concatenate([spectra.y, np.zeros((2, pad), complex)], axis=1),
+    )
+    valid = np.concatenate([np.ones(bins), np.zeros(pad)])
     period, hold = np.float64(spectra.period), hold_flags(spectra.hold)
     # pass 1: σ_y from the data's scale; pass 2: from pass 1's residual of each output
     rms = np.sqrt(np.mean(np.abs(spectra.y) ** 2, axis=1))
     inv_sigma = np.where(spectra.present & (rms > 0), 1.0 / np.where(rms > 0, rms, 1.0), 0.0)
     coords = np.where(logged, np.log(np.maximum(starts, 1e-300)), starts)
     for first in (True, False):
-        out = _record_lm(coords, *masks, *data, inv_sigma, present, period, hold)
+        out = _record_lm(coords, *masks, *data, inv_sigma[:, None] * valid, period, hold)
         z_end, p, r, J = (np.asarray(a) for a in (out[0], *out[2:]))
+        r, J = r.reshape(2, 2, -1)[..., :bins].reshape(-1), J.reshape(2, 2, -1, 10)[:, :, :bins].reshape(-1, 10)
         if first:  # σ_y = RMS of y's residual (r is e/σ_y: rescaled by the σ_y used)
             sigma = np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / np.where(inv_sigma > 0, inv_sigma, 1.0)
             inv_sigma = np.where(spectra.present & (sigma > 0), 1.0 / np.where(sigma > 0, sigma, 1.0), 0.0)
@@ -285,7 +293,6 @@ def fit_record(
     sigma = np.where(spectra.present, np.sqrt(np.mean(r.reshape(2, -1) ** 2, axis=1)) / used, 0.0)
     # an exact fit (σ̂ = 0) scores lowest, not 0
     score = float(np.sum(np.where(spectra.present, r.size / 2 * np.log(np.maximum(sigma, 1e-300) ** 2), 0.0)))
-    bins = int(spectra.omega.size)
     parts = r.reshape(2, 2, bins)  # (output, real/imaginary, bin)
     adequacy = whiteness([part for y in range(2) if spectra.present[y] for part in parts[y]], FIRST_LAG["record"])
     model = responses_on_grid(p, spectra.omega if model_omega is None else model_omega, spectra.period, spectra.hold)
