@@ -67,6 +67,7 @@ def test_frequency_responses_of_nearby_lengths_run_one_polish_program(monkeypatc
         assert np.all(sqrt_w[:, n:] == 0) and np.all(sqrt_w[:, :n] > 0)  # the padding weighs exactly nothing
         raise _Stop
 
+    spy.prefetch = real.prefetch
     monkeypatch.setattr(fit_module, "_lm", spy)
     for n in (70, 75):
         omega = np.logspace(0, 2.5, n)

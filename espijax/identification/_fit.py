@@ -57,11 +57,12 @@ from ._model import (
     bucket_size,
     hold_flags,
     plant_responses,
+    prefetch_responses,
     response_coefficients,
     responses_on_grid,
 )
 from ._model import physical as _physical
-from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
+from ._record import RECORD_STARTS, RecordFit, _record_lm, fit_record, record_spectra
 
 #: LM iterations: every start for the first, the polished ones for the second; the starts polished
 SCREEN_ITERATIONS = 30
@@ -162,6 +163,42 @@ def _screen_and_polish(z0, args, hold, polish: bool):
     z_end, costs, p, r, J = _lm(np.asarray(out[0])[keep], ITERATIONS, *padded, hold=hold)
     r, J = np.asarray(r).reshape(2, 2, -1)[..., :n].reshape(-1), np.asarray(J).reshape(2, 2, -1, 6)[:, :, :n]
     return z_end, costs, p, r, J.reshape(-1, 6)
+
+
+def prefetch_screen() -> None:
+    """Ask for the screen's program (`_lm` on `SCREEN_BINS` bins from every start: its shapes are fixed) on
+    the kernels' background threads (`espijax.Kernel.prefetch`), so that it loads or compiles while the data
+    are read (`identify` asks for it too, and for the programs after it). A no-op where it is made already.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    Nothing: a failed prefetch leaves the work to the call.
+    """
+    bins = (np.zeros(SCREEN_BINS), np.ones((2, SCREEN_BINS), complex), np.zeros((2, SCREEN_BINS)))
+    masks = (np.ones(6, bool), np.zeros(6), np.arange(6) < 3)
+    starts = np.zeros((2 * SPLITS, 6))
+    _lm.prefetch(starts, SCREEN_ITERATIONS, *masks, *bins, np.zeros(2), np.float64(1e-3), np.zeros(2))
+
+
+def _prefetch(data: FRFData, method: str) -> None:
+    """Ask for the fit's later programs while the screen runs: the record fit's (its bucket of the record's
+    bins) or the H1 polish's (the bucket of the data's bins), and the model's responses at the data's bins."""
+    masks = (np.ones(6, bool), np.zeros(6), np.arange(6) < 3)
+    if method == "record":
+        series = data.series
+        omega = 2.0 * np.pi * np.fft.rfftfreq(series.u.size, 1.0 / series.rate)
+        n = bucket_size(int(np.count_nonzero((omega > 0) & (omega <= series.max_frequency))))
+        arrays = (np.zeros(n), np.zeros(n, complex), np.zeros((2, n), complex), np.zeros((2, n)))
+        _record_lm.prefetch(np.zeros((RECORD_STARTS, 6)), *masks, *arrays, np.float64(0.0), np.zeros(2), priority=1)
+    else:
+        n = bucket_size(data.omega.size)
+        bins = (np.zeros(n), np.ones((2, n), complex), np.zeros((2, n)))
+        _lm.prefetch(np.zeros((POLISHED, 6)), ITERATIONS, *masks, *bins, np.zeros(2), np.float64(0.0), np.zeros(2))
+    prefetch_responses(data.omega.size)
 
 
 @dataclass(frozen=True)
@@ -406,6 +443,8 @@ def identify(
         )
     say = progress or (lambda _msg: None)
     say(f"identify: {data.source}: {points} complex points, {len(fit)} parameters, {method} fit")
+    prefetch_screen()
+    _prefetch(data, method)
     if data.hold != "auto":
         return _fit_one(data, fit, fixed, method, say)[0]
     tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method, say) for h in HOLDS}

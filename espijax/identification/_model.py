@@ -358,12 +358,22 @@ def fitted_responses(params: dict | np.ndarray, omega: np.ndarray, hold: str, ra
     return responses_on_grid(p, omega, period, hold)
 
 
+def _grid_size(n: int) -> int:
+    return max(RESPONSE_BUCKET, 1 << max(n - 1, 0).bit_length())
+
+
+def prefetch_responses(n: int) -> None:
+    """Ask for `responses_on_grid`'s program for ``n`` frequencies on the kernels' background threads."""
+    size = _grid_size(n)
+    _responses_kernel.prefetch(np.zeros(6), np.zeros(size), np.float64(0.0), np.zeros(2), priority=2)
+
+
 def responses_on_grid(p: np.ndarray, omega: np.ndarray, period: float, hold: str) -> np.ndarray:
     """`responses` (2, N) of the plant p (6,) at concrete ω (N,), sampled at ``period`` [s] under ``hold``
     (any finite period for "none"): one compiled program for every grid up to `RESPONSE_BUCKET` points (ω
     padded with its last value), the one `fitted_responses` and the fits (their model at the data's bins) run."""
     w = np.asarray(omega, dtype=np.float64).reshape(-1)
-    size = max(RESPONSE_BUCKET, 1 << max(w.size - 1, 0).bit_length())
+    size = _grid_size(w.size)
     padded = np.concatenate([w, np.full(size - w.size, w[-1] if w.size else 1.0)])
     flags = hold_flags(hold)
     return np.asarray(_responses_kernel(np.asarray(p, np.float64), padded, np.float64(period), flags))[:, : w.size]
