@@ -12,7 +12,10 @@ name starts with one of the words given (e.g. ``--only identify``):
   ``--repeats`` runs) wall times, each in a fresh process, and their ratios to the floor;
 - the same ratios "beside": each run against a floor measured right before it (for warm, the
   median of the per-run ratios), since this machine's speed drifts within minutes;
-- the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`).
+- the fractions of the warm run spent tracing, lowering and compiling (`jax.monitoring`);
+- CPU time (user + sys of the process and its threads, `resource.getrusage` of the children): the floor's,
+  and each command's cold and warm (the warm median's run) with their ratios to the floor's, which a
+  machine shared with other work moves far less than wall time.
 
 ``--baseline DIR`` (another checkout of espijax, e.g. ``git worktree add /tmp/base REV``) runs every
 command with DIR's espijax too (``PYTHONPATH``), right after this tree's, and prints its row beside with
@@ -26,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -50,14 +54,18 @@ sys.exit(code)
 """
 
 
-def wall(argv: list[str], env: dict) -> tuple[float, dict]:
+def wall(argv: list[str], env: dict) -> tuple[float, dict, float]:
+    """``(wall seconds, the PROBE's compile totals, CPU seconds: user + sys)`` of one run of ``argv``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(argv, capture_output=True, text=True, env=env)
     seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({proc.returncode}): {proc.stderr.strip()[-300:]}")
     probe = [ln for ln in proc.stderr.splitlines() if ln.startswith("PROBE ")]
-    return seconds, json.loads(probe[-1][6:]) if probe else {}
+    return seconds, json.loads(probe[-1][6:]) if probe else {}, cpu
 
 
 def main() -> None:
@@ -71,7 +79,8 @@ def main() -> None:
     record = work / "plant" / "plant_test.csv"  # the identify input, made before any timing
     make = ["testbed", "--signal", "plant", "--seconds", "30", "--out", str(record.parent)]
     subprocess.run([sys.executable, "-m", "espijax", *make], check=True, capture_output=True, env=env)
-    floor = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
+    floors = [wall([sys.executable, "-c", FLOOR], env) for _ in range(args.repeats)]
+    floor, floor_cpu = (statistics.median(f[i] for f in floors) for i in (0, 2))
     verbs = {
         "evaluate --variant 2 --json": ["evaluate", "--variant", "2", "--json"],
         "optimize --variant all --json": ["optimize", "--variant", "all", "--json"],
@@ -82,11 +91,12 @@ def main() -> None:
     if args.only:
         verbs = {k: v for k, v in verbs.items() if any(k.startswith(w) for w in args.only)}
     imported = statistics.median(wall([sys.executable, "-c", "import espijax"], env)[0] for _ in range(args.repeats))
-    print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s (median of {args.repeats})")
+    print(f"floor (import jax, x64, one tiny jit): {floor:.2f} s, CPU {floor_cpu:.2f} s (medians of {args.repeats})")
     print(f"import espijax: {imported:.2f} s (median of {args.repeats}), {imported / floor:.2f}x the floor")
     print(
         f"{'command':<32} {'cold s':>7} {'warm s':>7} {'cold/floor':>10} {'warm/floor':>10}"
-        f" {'cold/beside':>11} {'warm/beside':>11}  warm: trace/lower/compile"
+        f" {'cold/beside':>11} {'warm/beside':>11} {'cold CPU':>8} {'warm CPU':>8} {'cold/fl':>7} {'warm/fl':>7}"
+        "  warm: trace/lower/compile"
     )
     floor_once = lambda: wall([sys.executable, "-c", FLOOR], env)[0]  # noqa: E731
     trees = [("", {})]
@@ -103,21 +113,23 @@ def main() -> None:
             # "beside": each run against a floor measured right before it, so a drift of the machine's
             # speed during the bench moves both (the ratio's median over the warm runs)
             cold_floor = floor_once()
-            cold, _ = wall(cmd, run_env)
+            cold, _, cold_cpu = wall(cmd, run_env)
             runs = [(floor_once(), *wall(cmd, run_env)) for _ in range(args.repeats)]
             # like the floor, the median of --repeats warm runs (with the compile fractions of that run)
-            _, warm, probe = sorted(runs, key=lambda run: run[1])[args.repeats // 2]
+            _, warm, probe, warm_cpu = sorted(runs, key=lambda run: run[1])[args.repeats // 2]
             warms.append(warm)
-            beside = statistics.median(w / f for f, w, _ in runs)
+            beside = statistics.median(w / f for f, w, *_ in runs)
             parts = "/".join(f"{100 * probe.get(k, 0.0) / warm:.0f}%" for k in ("trace", "lower", "compile"))
             ratio = f"  warm {warms[0] / warm:.3f}x the baseline's" if t else ""
             print(
                 f"{name + tag:<32} {cold:7.1f} {warm:7.1f} {cold / floor:10.1f} {warm / floor:10.1f}"
-                f" {cold / cold_floor:11.1f} {beside:11.2f}  {parts}{ratio}"
+                f" {cold / cold_floor:11.1f} {beside:11.2f} {cold_cpu:8.1f} {warm_cpu:8.1f}"
+                f" {cold_cpu / floor_cpu:7.1f} {warm_cpu / floor_cpu:7.1f}  {parts}{ratio}"
             )
     # the machine's speed may drift during the run: the floor again, after the verbs
-    after = statistics.median(wall([sys.executable, "-c", FLOOR], env)[0] for _ in range(args.repeats))
-    print(f"floor again, after the commands: {after:.2f} s (median of {args.repeats})")
+    again = [wall([sys.executable, "-c", FLOOR], env) for _ in range(args.repeats)]
+    after, after_cpu = (statistics.median(f[i] for f in again) for i in (0, 2))
+    print(f"floor again, after the commands: {after:.2f} s, CPU {after_cpu:.2f} s (medians of {args.repeats})")
 
 
 if __name__ == "__main__":
