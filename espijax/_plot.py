@@ -12,6 +12,7 @@ labelled with one unit, legends beside or below the data, figures written at `DP
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,21 @@ from ._errors import InputError
 DPI = 150
 #: the file formats a figure is written in (``--format``)
 FORMATS = ("png", "svg", "pdf")
+
+
+def preload() -> threading.Thread:
+    """Import matplotlib's figure and Agg backend on a background thread (started, returned), so that a
+    figure drawn later in this process finds them loaded: a verb that fits first (``identify``) imports
+    matplotlib while its compiled programs run, on a core they leave idle."""
+
+    def load():
+        import matplotlib.backends.backend_agg  # noqa: F401  (only where a plot is drawn)
+        import matplotlib.figure  # noqa: F401
+
+    # not a daemon: an exit right after it (a refused fit) waits for the import rather than interrupting it
+    thread = threading.Thread(target=load, name="espijax-matplotlib")
+    thread.start()
+    return thread
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, figsize=(7, 4), **subplots):

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._limits import check_range
-from .._plot import anchored_phase_deg, bode, db, fixed_margins, new_figure, rational_phase_deg, save
+from .._plot import anchored_phase_deg, bode, db, fixed_margins, new_figure, preload, rational_phase_deg, save
 from ..identification import (
     HOLDS,
     LEVEL,
@@ -109,6 +109,7 @@ def run(args) -> int:
     prefetch_screen()  # its program loads (or compiles) on a background thread while the CSV is read
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold, rate=rate)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
+    preload()  # matplotlib for the figure, imported while the fits run
     result = identify(data, fit, fixed, method=args.method, progress=progress)
     unphysical = _outside_ranges(result.plant_json())
     if unphysical:  # a plant.json every other verb would refuse is a failed fit, not a result
