@@ -21,7 +21,6 @@ from ..identification import (
     MIN_COHERENCE,
     fitted_responses,
     identify,
-    prefetch_screen,
     read_measurements,
     write_frf_csv,
 )
@@ -106,7 +105,6 @@ def run(args) -> int:
     seg = opt.positive("--segment-seconds", args.segment_seconds)
     top = None if args.max_frequency is None else opt.positive("--max-frequency", args.max_frequency)
     rate = None if args.rate is None else opt.ranged("rate", "--rate", args.rate)
-    prefetch_screen()  # its program loads (or compiles) on a background thread while the CSV is read
     data, info = read_measurements(args.data, seg, args.overlap, top, hold=args.hold, rate=rate)
     progress = progress_printer(opt.progress_enabled(args, quiet=args.json))
     preload()  # matplotlib for the figure, imported while the fits run

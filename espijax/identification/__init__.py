@@ -14,7 +14,7 @@ from ._data import (
     read_measurements,
     write_frf_csv,
 )
-from ._fit import METHODS, MIN_COHERENCE, Identification, identify, prefetch_screen
+from ._fit import METHODS, MIN_COHERENCE, Identification, identify
 from ._model import (
     HOLDS,
     expm_small,
@@ -48,7 +48,6 @@ __all__ = [
     "periodic_excitation",
     "record_spectra",
     "identify",
-    "prefetch_screen",
     "plant_responses",
     "plant_state_space",
     "read_plant_file",

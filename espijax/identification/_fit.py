@@ -165,19 +165,10 @@ def _screen_and_polish(z0, args, hold, polish: bool):
     return z_end, costs, p, r, J.reshape(-1, 6)
 
 
-def prefetch_screen() -> None:
+def _prefetch_screen() -> None:
     """Ask for the screen's program (`_lm` on `SCREEN_BINS` bins from every start: its shapes are fixed) on
-    the kernels' background threads (`espijax.Kernel.prefetch`), so that it loads or compiles while the data
-    are read (`identify` asks for it too, and for the programs after it). A no-op where it is made already.
-
-    Returns
-    -------
-    None
-
-    Raises
-    ------
-    Nothing: a failed prefetch leaves the work to the call.
-    """
+    the kernels' background threads (`espijax.Kernel.prefetch`), once the input is checked. A no-op where it
+    is made already; a failed prefetch leaves the work to the call."""
     bins = (np.zeros(SCREEN_BINS), np.ones((2, SCREEN_BINS), complex), np.zeros((2, SCREEN_BINS)))
     masks = (np.ones(6, bool), np.zeros(6), np.arange(6) < 3)
     starts = np.zeros((2 * SPLITS, 6))
@@ -443,7 +434,7 @@ def identify(
         )
     say = progress or (lambda _msg: None)
     say(f"identify: {data.source}: {points} complex points, {len(fit)} parameters, {method} fit")
-    prefetch_screen()
+    _prefetch_screen()
     _prefetch(data, method)
     if data.hold != "auto":
         return _fit_one(data, fit, fixed, method, say)[0]
