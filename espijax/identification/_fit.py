@@ -50,9 +50,19 @@ from ..model import DAMPERS, PLANT_KEYS, Plant
 from ._adequacy import FIRST_LAG, Adequacy, whiteness
 from ._data import FRFData
 from ._lm import RUN_DOMINATED, levenberg_marquardt
-from ._model import HOLDS, bin_powers, hold_flags, responses, responses_at
+from ._model import (
+    HOLDS,
+    at_bins,
+    bin_powers,
+    bucket_size,
+    hold_flags,
+    plant_responses,
+    prefetch_responses,
+    response_coefficients,
+    responses_on_grid,
+)
 from ._model import physical as _physical
-from ._record import RECORD_STARTS, RecordFit, fit_record, record_spectra
+from ._record import RECORD_STARTS, RecordFit, _record_lm, fit_record, record_spectra
 
 #: LM iterations: every start for the first, the polished ones for the second; the starts polished
 SCREEN_ITERATIONS = 30
@@ -76,13 +86,32 @@ def model_of(data: FRFData) -> str:
     return data.hold
 
 
-def _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold):
-    p = _physical(z, fitted, fixed, logged)
-    model = responses_at(p, powers, omega, period, hold)
+def _linearised(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold):
+    """The weighted residuals r (module docstring) at z (6,) and their Jacobian (n, 6), the latter in closed
+    form over the bins: each output's model is ``F_y(ξ)/D(ξ)`` with the polynomials c(z) of
+    `response_coefficients`, so ``∂ log(F_y/D)/∂z = (P ∂F_y/∂z)/F_y - (P ∂D/∂z)/D`` at the bins' ξ-powers
+    P (one product of the bins' (N, 10) terms with the derivatives (10, 6) per output); only c's 15 numbers
+    are differentiated (forward mode), not each bin's complex arithmetic. The
+    residuals themselves are those of `responses_at` (the continuous plant's from `plant_responses`)."""
+    coefficients = lambda z: response_coefficients(_physical(z, fitted, fixed, logged), period, hold)  # noqa: E731
+    c, dc = coefficients(z), jax.jacfwd(coefficients)(z)  # (5, 3), (5, 3, 6)
+    v = at_bins(powers, c)  # (N, 3)
+    continuous = jnp.stack(plant_responses(_physical(z, fitted, fixed, logged), omega))
+    model = jnp.where(hold[0] > 0, continuous, (v[:, 1:] / v[:, :1]).T)  # `responses_at`
     ratio = jnp.log(model / data)  # (2, N) complex: log-magnitude and wrapped phase
+    # per output, ∂ log(F_y/D)/∂z = [P/F_y, -P/D] (N, 10) times [∂F_y/∂z; ∂D/∂z] (10, 6): one product
+    inv = 1.0 / v
+    dlog = []
+    for k in (1, 2):
+        terms = jnp.concatenate([powers * inv[:, k : k + 1], -powers * inv[:, :1]], axis=1)
+        derivatives = jnp.concatenate([dc[:, k], dc[:, 0]])
+        dlog.append(terms.real @ derivatives + 1j * (terms.imag @ derivatives))
+    dlog = jnp.stack(dlog)  # (2, N, 6)
     # (output, re/im, frequency): each output's weights and presence on both of its parts
-    r = sqrt_w[:, None, :] * present[:, None, None] * jnp.stack([ratio.real, ratio.imag], axis=1)
-    return r.reshape(-1)
+    scale = sqrt_w[:, None, :] * present[:, None, None]
+    r = scale * jnp.stack([ratio.real, ratio.imag], axis=1)
+    J = scale[..., None] * jnp.stack([dlog.real, dlog.imag], axis=1)
+    return r.reshape(-1), J.reshape(-1, z.shape[0])
 
 
 @kernel(cpu_options=RUN_DOMINATED)
@@ -90,41 +119,77 @@ def _lm(z0, iterations, fitted, fixed, logged, omega, data, sqrt_w, present, per
     """Levenberg–Marquardt (`levenberg_marquardt`) from each start z0 (S, 6), for at most ``iterations``
     (traced: the screening and the polishing pass share this program).
 
-    Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), its responses
-    (2, N), the residuals and their Jacobian."""
+    Returns the end points (S, 6) and costs (S,), and at the best one the plant (6,), the residuals and
+    their Jacobian (the solver's, carried: the program holds the model's polynomials and their derivatives
+    twice, at the start and in the iteration, which sets its compile and load time)."""
     powers = bin_powers(omega, period, hold)[0]  # data: once, outside the iterations
-    res = lambda z: _residuals(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
-    z_end, costs, _ = jax.vmap(lambda z: levenberg_marquardt(res, z, fitted, ~logged, iterations))(z0)
-    z = z_end[jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))]
-    p = _physical(z, fitted, fixed, logged)
-    return z_end, costs, p, responses(p, omega, period, hold), res(z), jax.jacfwd(res)(z)
+    lin = lambda z: _linearised(z, fitted, fixed, logged, omega, powers, data, sqrt_w, present, period, hold)  # noqa: E731
+    z_end, costs, _, r, J = jax.vmap(lambda z: levenberg_marquardt(lin, z, fitted, ~logged, iterations))(z0)
+    best = jnp.argmin(jnp.where(jnp.isnan(costs), jnp.inf, costs))
+    return z_end, costs, _physical(z_end[best], fitted, fixed, logged), r[best], J[best]
+
+
+def _padded(args: tuple, idx: np.ndarray, size: int) -> tuple:
+    """`_problem_arrays`'s ``args`` on the bins ``idx``, padded to ``size`` bins with weightless copies of the
+    last one (√w = 0: a residual and Jacobian row of exactly 0)."""
+    omega, measured, sqrt_w = (np.asarray(a) for a in args[3:6])
+    pad = size - idx.size
+    w = np.concatenate([omega[idx], np.full(pad, omega[-1])])
+    m = np.concatenate([measured[:, idx], np.ones((2, pad), complex)], axis=1)
+    sw = np.concatenate([sqrt_w[:, idx], np.zeros((2, pad))], axis=1)
+    return (*args[:3], w, m, sw, *args[6:])
 
 
 def _screen_arrays(args: tuple) -> tuple:
     """`_problem_arrays`'s ``args`` on the screen's bins: at most `SCREEN_BINS` of them, evenly spaced in
-    index (every bin where there are fewer), padded to exactly `SCREEN_BINS` with weightless copies of
-    the last one (√w = 0: no residual, no Jacobian row), so that every data set's screen runs one
-    compiled program, and the screen's cost does not grow with the record."""
-    omega, measured, sqrt_w = (np.asarray(a) for a in args[3:6])
-    n = omega.size
-    idx = np.unique(np.round(np.linspace(0, n - 1, min(n, SCREEN_BINS))).astype(int))
-    pad = SCREEN_BINS - idx.size
-    w = np.concatenate([omega[idx], np.full(pad, omega[-1])])
-    m = np.concatenate([measured[:, idx], np.ones((2, pad), complex)], axis=1)
-    sw = np.concatenate([sqrt_w[:, idx], np.zeros((2, pad))], axis=1)
-    return (*args[:3], *(jnp.asarray(a) for a in (w, m, sw)), *args[6:])
+    index (every bin where there are fewer), padded to exactly `SCREEN_BINS` (`_padded`), so that every data
+    set's screen runs one compiled program, and the screen's cost does not grow with the record."""
+    n = np.asarray(args[3]).size
+    return _padded(args, np.unique(np.round(np.linspace(0, n - 1, min(n, SCREEN_BINS))).astype(int)), SCREEN_BINS)
 
 
 def _screen_and_polish(z0, args, hold, polish: bool):
     """`_lm` from every start for `SCREEN_ITERATIONS` on the screen's bins (`_screen_arrays`), then, if
-    ``polish``, on every bin from the `POLISHED` lowest for up to `ITERATIONS`. The record fit needs only
-    the screened points as its starts."""
+    ``polish``, on every bin from the `POLISHED` lowest for up to `ITERATIONS`, the bins padded to their bucket
+    (`bucket_size`: data sets of nearby lengths share one program), the padding's residuals and Jacobian
+    rows cut off. The record fit needs only the screened points as its starts."""
     out = _lm(z0, SCREEN_ITERATIONS, *_screen_arrays(args), hold=hold)
     if not polish:
         return out
     c_mid = np.asarray(out[1])
     keep = np.argsort(np.where(np.isnan(c_mid), np.inf, c_mid))[:POLISHED]
-    return _lm(out[0][keep], ITERATIONS, *args, hold=hold)
+    n = np.asarray(args[3]).size
+    padded = _padded(args, np.arange(n), bucket_size(n))
+    z_end, costs, p, r, J = _lm(np.asarray(out[0])[keep], ITERATIONS, *padded, hold=hold)
+    r, J = np.asarray(r).reshape(2, 2, -1)[..., :n].reshape(-1), np.asarray(J).reshape(2, 2, -1, 6)[:, :, :n]
+    return z_end, costs, p, r, J.reshape(-1, 6)
+
+
+def _prefetch_screen() -> None:
+    """Ask for the screen's program (`_lm` on `SCREEN_BINS` bins from every start: its shapes are fixed) on
+    the kernels' background threads (`espijax.Kernel.prefetch`), once the input is checked. A no-op where it
+    is made already; a failed prefetch leaves the work to the call."""
+    bins = (np.zeros(SCREEN_BINS), np.ones((2, SCREEN_BINS), complex), np.zeros((2, SCREEN_BINS)))
+    masks = (np.ones(6, bool), np.zeros(6), np.arange(6) < 3)
+    starts = np.zeros((2 * SPLITS, 6))
+    _lm.prefetch(starts, SCREEN_ITERATIONS, *masks, *bins, np.zeros(2), np.float64(1e-3), np.zeros(2))
+
+
+def _prefetch(data: FRFData, method: str) -> None:
+    """Ask for the fit's later programs while the screen runs: the record fit's (its bucket of the record's
+    bins) or the H1 polish's (the bucket of the data's bins), and the model's responses at the data's bins."""
+    masks = (np.ones(6, bool), np.zeros(6), np.arange(6) < 3)
+    if method == "record":
+        series = data.series
+        omega = 2.0 * np.pi * np.fft.rfftfreq(series.u.size, 1.0 / series.rate)
+        n = bucket_size(int(np.count_nonzero((omega > 0) & (omega <= series.max_frequency))))
+        arrays = (np.zeros(n), np.zeros(n, complex), np.zeros((2, n), complex), np.zeros((2, n)))
+        _record_lm.prefetch(np.zeros((RECORD_STARTS, 6)), *masks, *arrays, np.float64(0.0), np.zeros(2), priority=1)
+    else:
+        n = bucket_size(data.omega.size)
+        bins = (np.zeros(n), np.ones((2, n), complex), np.zeros((2, n)))
+        _lm.prefetch(np.zeros((POLISHED, 6)), ITERATIONS, *masks, *bins, np.zeros(2), np.float64(0.0), np.zeros(2))
+    prefetch_responses(data.omega.size)
 
 
 @dataclass(frozen=True)
@@ -280,7 +345,7 @@ def _problem_arrays(data: FRFData, fit: tuple[str, ...], fixed: dict) -> tuple:
         present,
         period,
     )
-    return tuple(jnp.asarray(a) for a in arrays)
+    return tuple(np.asarray(a) for a in arrays)  # numpy: an eager jnp.asarray compiles a program per shape
 
 
 def _standard_errors(p, r, J, fitted_mask, points: int, names: list[str]) -> dict:
@@ -369,6 +434,8 @@ def identify(
         )
     say = progress or (lambda _msg: None)
     say(f"identify: {data.source}: {points} complex points, {len(fit)} parameters, {method} fit")
+    _prefetch_screen()
+    _prefetch(data, method)
     if data.hold != "auto":
         return _fit_one(data, fit, fixed, method, say)[0]
     tried = {h: _fit_one(data._replace(hold=h), fit, fixed, method, say) for h in HOLDS}
@@ -390,14 +457,15 @@ def _fit_one(data: FRFData, fit: tuple[str, ...], fixed: dict, method: str, say)
     say(f"hold {hold}: H1 fit, {SPLITS * 2} starts")
     args = _problem_arrays(data, fit, fixed)
     fitted_mask, fixed_values = np.asarray(args[0]), np.asarray(args[1])
-    z0 = jnp.asarray(_starts(data, fitted_mask, fixed_values))
-    z_end, costs, p, model, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
-    costs, p, model, r, J = (np.asarray(a) for a in (costs, p, model, r, J))
+    z0 = _starts(data, fitted_mask, fixed_values)
+    z_end, costs, p, r, J = _screen_and_polish(z0, args, hold_flags(hold), polish=method == "h1")
+    costs, p, r, J = (np.asarray(a) for a in (costs, p, r, J))
     order = np.argsort(np.where(np.isnan(costs), np.inf, costs))
     names = [k for k in PLANT_KEYS if k in fit]
     rec = None
     if method == "h1":
         stderr, cost = _standard_errors(p, r, J, fitted_mask, points, names), float(costs[order[0]])
+        model = responses_on_grid(p, data.omega, float(args[7]), hold)
         parts = r.reshape(2, 2, -1)  # (output, log-magnitude/phase, bin)
         weighted = np.asarray(args[5]) > 0
         series = [part[weighted[i]] for i, y in enumerate(("q", "theta")) if y in data.responses for part in parts[i]]

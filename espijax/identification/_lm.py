@@ -1,9 +1,10 @@
 """Levenberg–Marquardt for one start, in JAX: the solver both fits (`identify`'s FRF fit and the
 record fit) run, vmapped over their starts.
 
-For residuals r(z) (n,) of the decision vector z (p,), each iteration solves
+For residuals r(z) (n,) of the decision vector z (p,) and their Jacobian J = ∂r/∂z (n, p), given
+together by ``linearise(z) = (r, J)``, each iteration solves
 
-    (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr,      J = ∂r/∂z by forward-mode differentiation,
+    (JᵀJ + λ diag(JᵀJ)) dz = -Jᵀr
 
 over the free entries of z (the others stay put) less the active bounds (a ``projected`` entry at 0
 whose gradient component ``(Jᵀr)_i`` is positive, so that descent would leave z_i ≥ 0: held at 0 for
@@ -13,6 +14,13 @@ after ``iterations`` steps, where an accepted step changes the cost by less than
 `COST_TOLERANCE` relative or moves no entry by more than `STEP_TOLERANCE` of max(|z_i|, 1)
 (MINPACK's xtol, tighter: on exact data the cost falls towards 0 and the first test alone would
 run every iteration), or where λ passes 1e12.
+
+One ``linearise`` per iteration, at the trial point: the residuals and Jacobian of the current point
+are carried from the step that accepted it (a rejected step leaves them as they are), so no iteration
+evaluates the residuals at a point twice, and the start's are the loop's first pass (one copy of
+``linearise`` in a program: its compile and load time). The fits give ``linearise`` in closed form over the bins
+(the model's polynomials and their derivatives at each bin, `_fit.py`, `_record.py`): three times
+cheaper than forward-mode differentiation through each bin's complex arithmetic.
 """
 
 from __future__ import annotations
@@ -35,20 +43,22 @@ STEP_TOLERANCE = 1e-12
 
 
 def levenberg_marquardt(
-    residuals: Callable[[jax.Array], jax.Array],
+    linearise: Callable[[jax.Array], tuple[jax.Array, jax.Array]],
     z: jax.Array,
     free: jax.Array,
     projected: jax.Array,
     iterations: int,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The end point (p,), its cost ‖r‖² and the iterations run, from the start ``z`` (p,); ``free``,
-    ``projected``: (p,) bool."""
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
+    """The end point (p,), its cost ‖r‖², the iterations run and the end point's residuals (n,) and Jacobian
+    (n, p) (``linearise``'s, carried: no evaluation after the loop), from the start ``z`` (p,);
+    ``linearise(z)`` gives the residuals and their Jacobian; ``free``, ``projected``: (p,) bool.
+
+    The loop's first pass takes the start itself (its linearisation evaluated in the loop, so a program
+    holds ``linearise`` once); each pass then evaluates the trial point the pass before proposed."""
     mask = free.astype(jnp.float64)
 
-    def step(carry):
-        z, lam, cost, i, _ = carry
-        r = residuals(z)
-        J = jax.jacfwd(residuals)(z) * mask[None, :]
+    def propose(z, lam, r, jac):
+        J = jac * mask[None, :]
         g = J.T @ r
         # the active bounds: a projected entry at 0 whose descent direction leaves the domain is held
         # there for this step (else its clipped step stalls the others: hundreds of tiny steps)
@@ -56,16 +66,25 @@ def levenberg_marquardt(
         A = (J * m[None, :]).T @ (J * m[None, :])
         damp = lam * jnp.diag(jnp.diag(A)) + jnp.diag(1.0 - m) + 1e-300
         dz = jnp.linalg.solve(A + damp, -g * m) * m
-        z_new = jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz)
-        new_cost = jnp.sum(residuals(z_new) ** 2)
-        ok = new_cost < cost
+        return jnp.where(projected, jnp.maximum(z + dz, 0.0), z + dz), dz
+
+    def step(carry):
+        z, lam, cost, i, _, r, jac, z_new, dz = carry
+        r_new, jac_new = linearise(z_new)
+        new_cost = jnp.sum(r_new**2)
+        start = i < 0  # the first pass: the start, taken as it is
+        ok = start | (new_cost < cost)
         small = jnp.max(jnp.abs(dz) / jnp.maximum(jnp.abs(z), 1.0)) <= STEP_TOLERANCE
-        done = (ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12)
+        done = ~start & ((ok & ((cost - new_cost <= COST_TOLERANCE * cost) | small)) | (lam > 1e12))
         z, cost = jnp.where(ok, z_new, z), jnp.where(ok, new_cost, cost)
-        return z, jnp.where(ok, lam / 3.0, lam * 4.0), cost, i + 1, done
+        r, jac = jnp.where(ok, r_new, r), jnp.where(ok, jac_new, jac)
+        lam = jnp.where(start, lam, jnp.where(ok, lam / 3.0, lam * 4.0))
+        return z, lam, cost, i + 1, done, r, jac, *propose(z, lam, r, jac)
 
     def going(carry):
         return (carry[3] < iterations) & ~carry[4]
 
-    z, _, cost, i, _ = jax.lax.while_loop(going, step, (z, 1e-3, jnp.sum(residuals(z) ** 2), 0, False))
-    return z, cost, i
+    r, jac = (jnp.zeros(a.shape, a.dtype) for a in jax.eval_shape(linearise, z))
+    carry = (z, jnp.float64(1e-3), jnp.float64(jnp.inf), -1, False, r, jac, z, jnp.zeros_like(z))
+    z, _, cost, i, _, r, jac, *_ = jax.lax.while_loop(going, step, carry)
+    return z, cost, i, r, jac

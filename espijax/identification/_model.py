@@ -20,6 +20,8 @@ so that ``x/u = (zI - Φ)⁻¹ γ(z)`` with ``γ(z) = Γ + (z - 1) Γ1``, at z =
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -217,12 +219,12 @@ def delta_form(A: jax.Array, b: jax.Array, period: jax.Array) -> tuple[jax.Array
     return (phi - jnp.eye(4)) / period, gamma / period, gamma1 / period
 
 
-def hold_flags(hold: str) -> jax.Array:
+def hold_flags(hold: str) -> np.ndarray:
     """``(continuous, linear)`` (2,) float, the traced form of ``hold`` in `HOLDS`: one compiled fit
     serves every hold (the responses select by these flags, not by Python branches)."""
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
-    return jnp.asarray([hold == "none", hold == "foh"], dtype=jnp.float64)
+    return np.array([hold == "none", hold == "foh"], dtype=np.float64)  # numpy: no eager program
 
 
 def sampled_plant_responses(
@@ -267,12 +269,49 @@ def responses(p: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Arra
     return responses_at(p, bin_powers(omega, period, flags)[0], omega, period, flags)
 
 
+def continuous_coefficients(p: jax.Array) -> jax.Array:
+    """The continuous plant's polynomials in s (module docstring), (5, 3) in descending powers s⁴ … s⁰: the
+    columns ``d_G``, ``k`` (the numerator of q/u) and ``M s² + dq s + k`` (of θ/u), expanded exactly
+    (``d_G``'s constant term ``K² - K²`` is 0: the rigid-body pole at s = 0)::
+
+        d_G = M B s⁴ + (M (dK + dθ) + B (dK + dq)) s³ + ((M + B) K + (dK + dq)(dK + dθ) - dK²) s² + K (dq + dθ) s.
+    """
+    M, B, K, dK, dth, dq = (p[i] for i in range(6))
+    a, b, zero = dK + dq, dK + dth, jnp.zeros_like(M)
+    den = jnp.stack([M * B, M * b + B * a, (M + B) * K + a * b - dK**2, K * (dq + dth), zero])
+    return jnp.stack([den, jnp.stack([zero, zero, zero, dK, K]), jnp.stack([zero, zero, M, a, K])], axis=1)
+
+
+def response_coefficients(p: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
+    """``(den, forced q, forced θ)`` (5, 3), the polynomials in ξ whose ratios at a bin's ξ-powers (`bin_powers`,
+    `at_bins`) are the plant's responses as the data's hold says (`hold_flags`): `hold_coefficients`'s for
+    sampled data, `continuous_coefficients` (ξ = s = jω) for continuous data. Bin-free: a fit differentiates
+    these 15 numbers, not every bin (`_fit._linearised`)."""
+    den, forced, _ = hold_coefficients(p, period, flags)
+    sampled = jnp.concatenate([den[:, None], forced], axis=1)
+    return jnp.where(flags[0] > 0, continuous_coefficients(p), sampled)
+
+
 def responses_at(p: jax.Array, powers: jax.Array, omega: jax.Array, period: jax.Array, flags: jax.Array) -> jax.Array:
     """`responses` at bins whose ξ-powers (`bin_powers`) are given: what a fit's iterations evaluate."""
     den, forced, _ = hold_coefficients(p, period, flags)
     v = at_bins(powers, jnp.concatenate([den[:, None], forced], axis=1))  # (N, 3)
     sampled = (v[:, 1:] / v[:, :1]).T
     return jnp.where(flags[0] > 0, jnp.stack(plant_responses(p, omega)), sampled)
+
+
+#: the fits' bins are padded to a length ``⌈2^(j/BUCKETS_PER_OCTAVE)⌉`` (at least `MIN_BUCKET`): records of
+#: nearby lengths share one compiled program (at most 19 % padding)
+BUCKETS_PER_OCTAVE = 4
+MIN_BUCKET = 64
+
+
+def bucket_size(n: int) -> int:
+    """The padded length of ``n`` bins: the least ``⌈2^(j/BUCKETS_PER_OCTAVE)⌉`` ≥ n, at least `MIN_BUCKET`."""
+    j = math.floor(BUCKETS_PER_OCTAVE * math.log2(max(n, MIN_BUCKET))) - 1
+    while math.ceil(2.0 ** (j / BUCKETS_PER_OCTAVE)) < max(n, MIN_BUCKET):
+        j += 1
+    return math.ceil(2.0 ** (j / BUCKETS_PER_OCTAVE))
 
 
 #: concrete grids of `fitted_responses` are padded to ``max(RESPONSE_BUCKET, 2^k)`` points: one compiled
@@ -315,9 +354,26 @@ def fitted_responses(params: dict | np.ndarray, omega: np.ndarray, hold: str, ra
     if hold != "none" and rate is None:
         raise ValueError(f"hold {hold!r} needs the sample rate")
     p = np.array([params[k] for k in PLANT_KEYS] if isinstance(params, dict) else params, dtype=np.float64)
+    period = 1e-3 if rate is None else 1.0 / rate  # a continuous call: any finite T (`responses`)
+    return responses_on_grid(p, omega, period, hold)
+
+
+def _grid_size(n: int) -> int:
+    return max(RESPONSE_BUCKET, 1 << max(n - 1, 0).bit_length())
+
+
+def prefetch_responses(n: int) -> None:
+    """Ask for `responses_on_grid`'s program for ``n`` frequencies on the kernels' background threads."""
+    size = _grid_size(n)
+    _responses_kernel.prefetch(np.zeros(6), np.zeros(size), np.float64(0.0), np.zeros(2), priority=2)
+
+
+def responses_on_grid(p: np.ndarray, omega: np.ndarray, period: float, hold: str) -> np.ndarray:
+    """`responses` (2, N) of the plant p (6,) at concrete ω (N,), sampled at ``period`` [s] under ``hold``
+    (any finite period for "none"): one compiled program for every grid up to `RESPONSE_BUCKET` points (ω
+    padded with its last value), the one `fitted_responses` and the fits (their model at the data's bins) run."""
     w = np.asarray(omega, dtype=np.float64).reshape(-1)
-    size = max(RESPONSE_BUCKET, 1 << max(w.size - 1, 0).bit_length())
+    size = _grid_size(w.size)
     padded = np.concatenate([w, np.full(size - w.size, w[-1] if w.size else 1.0)])
-    period = np.float64(1e-3 if rate is None else 1.0 / rate)  # a continuous call: any finite T (`responses`)
-    flags = np.array([hold == "none", hold == "foh"], dtype=np.float64) if hold in HOLDS else hold_flags(hold)
-    return np.asarray(_responses_kernel(p, padded, period, flags))[:, : w.size]
+    flags = hold_flags(hold)
+    return np.asarray(_responses_kernel(np.asarray(p, np.float64), padded, np.float64(period), flags))[:, : w.size]
