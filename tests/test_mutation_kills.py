@@ -175,6 +175,27 @@ def test_a_zero_sensor_setting_is_refused(capsys):
     assert code == 2 and "--observer-gain" in err
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["evaluate", "--variant", "2", "--param", "X=0"], "--param X must be a positive finite number, got 0.0"),
+        (["evaluate", "--variant", "2", "--band", "0"], "--band must be a positive finite number, got 0.0"),
+        (
+            ["identify", "experiments/data/plant_test.csv", "--segment-seconds", "0"],
+            "--segment-seconds must be a positive finite number, got 0.0",
+        ),
+    ],
+    ids=["param", "band", "segment-seconds"],
+)
+def test_a_zero_where_a_positive_number_is_due_is_refused_naming_the_flag(capsys, argv, message):
+    """Mutant `cli-positive-zero` (the CLI's positive check reading ≥ 0): a later check then refused --param X=0
+    and --band 0 without naming the flag, and `identify --segment-seconds 0` ran (exit 0)."""
+    from espijax.cli import main
+
+    code = main(argv)
+    assert code == 2 and capsys.readouterr().err == f"espijax: error: {message}\n"
+
+
 # ---- the grid ----
 
 
