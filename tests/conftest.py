@@ -81,9 +81,20 @@ SHELL_RUN_SPECS = {
 RUN_LAST = ("test_aot.py",)
 
 
+#: the tests that wait for the shell's `reproduce` (its optima, its figures): run after the others, so this
+#: process does not sit idle while that run finishes beside it
+_AWAITS_REPRODUCE = {"quick_study", "quick_report"}
+
+
+def _order(item) -> tuple[bool, bool]:
+    file = item.nodeid.split("::")[0]
+    waits = bool(_AWAITS_REPRODUCE & set(getattr(item, "fixturenames", ()))) or file.endswith("test_reproduce.py")
+    return file.endswith(RUN_LAST), waits
+
+
 def pytest_collection_modifyitems(session, config, items):
     second_core.keep_only_handed_tests(config, items)
-    items.sort(key=lambda item: item.nodeid.split("::")[0].endswith(RUN_LAST))  # stable: else as collected
+    items.sort(key=_order)  # stable: else as collected
 
 
 def pytest_collection_finish(session):

@@ -28,9 +28,10 @@ import time
 
 from _pytest.reports import TestReport
 
-#: test files the second process runs (the rest run here): about half the suite's time. One test of
-#: test_identify.py waits for the shell's `identify` (conftest.py), which has ended by the time this
-#: process reaches it; the shell's `reproduce` is awaited here only
+#: test files the second process runs (the rest run here): about half the suite's time, the files that
+#: share a stage's programs kept together (design, identification, proof). One test of test_identify.py
+#: waits for the shell's `identify` (conftest.py), which has ended by the time this process reaches it;
+#: the shell's `reproduce` is awaited here only
 SECOND_CORE_FILES = (
     "test_design.py",
     "test_design_cli.py",
@@ -38,8 +39,12 @@ SECOND_CORE_FILES = (
     "test_design_polish.py",
     "test_design_siso.py",
     "test_design_sweep.py",
+    "test_frf.py",
     "test_fuzz.py",
     "test_identify.py",
+    "test_identify_adequacy.py",
+    "test_identify_kills.py",
+    "test_identify_programs.py",
     "test_interop.py",
     "test_lapack.py",
     "test_miso.py",

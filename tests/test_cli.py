@@ -179,6 +179,7 @@ def test_evaluate_miso_reports_the_implementation_loop(capsys):
     assert 0 < m["hinf"] < data["hinf"]
 
 
+@pytest.mark.slow  # an 8 s noise test simulated and estimated end to end (~9 s); test_testbed.py checks the experiment
 def test_testbed_writes_csv_plot_and_summary(capsys, tmp_path):
     code, stdout, stderr = cli(
         capsys,

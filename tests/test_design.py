@@ -282,6 +282,7 @@ def test_certificate_against_proof_and_dense_samples(case):
                 assert math.sqrt(gain2) <= cert["goals"][g.name]["value"] * (1 + 1e-9), (name, omega)
 
 
+@pytest.mark.slow  # its 5-state plant's certificate and loop programs are its own: ~16 s
 def test_a_hidden_unstable_mode_fails_stability():
     """An unstable plant mode that no channel shows (uncontrollable and unobservable) is in χ. The clean
     problem is the registry's motor PID (its programs are shared with the other tests of that case)."""

@@ -176,6 +176,7 @@ def test_a_plant_set_is_judged_by_its_worst_plant():
     assert disturbance["met"] is False and not cert["certified"]
 
 
+@pytest.mark.slow  # three programs exported into a fresh cache folder: ~5 s
 def test_problems_built_alike_share_their_programs_and_a_changed_number_does_not(tmp_path):
     """Programs are keyed by the problem's content: a second problem built alike loads the first one's
     artefact (no new file), a changed plant number gets its own (its objective is the new plant's, never

@@ -39,6 +39,10 @@ print(json.dumps({
 """
 
 
+#: four fresh Python processes (a cold one among them): ~13 s, in the slow set
+pytestmark = pytest.mark.slow
+
+
 def _run(folder, mode):
     proc = subprocess.run([sys.executable, "-c", _SCRIPT, str(folder), mode], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]

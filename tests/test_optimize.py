@@ -212,6 +212,7 @@ def test_certificate_rejects_unstable_and_infeasible_points():
     assert not bool(nan.certified)
 
 
+@pytest.mark.slow  # a three-plant set's certificate programs, its own: ~8 s
 def test_a_concrete_certify_is_one_program_and_equals_the_batched_certificate():
     """Outside a trace `certify` runs as one compiled program: over a three-plant set (shapes that no
     other test certifies concretely) its first call compiles one program and a second point none
@@ -424,6 +425,7 @@ def test_printed_optima_round_trip_to_the_certified_points(results, cli_run):
         assert ev.hinf == pytest.approx(r.best.hinf, rel=1e-12)  # the same point: repr round-trips floats exactly
 
 
+@pytest.mark.slow  # the L-BFGS solver's programs are compiled for this test alone: ~7 s
 def test_steps_are_pure_and_jittable():
     # a step is a pure function (params, state) -> (params, state)
     init, update = ej.make_solver(ej.OptimizeConfig(optimizer="lbfgs", steps=3))

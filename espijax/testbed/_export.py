@@ -72,6 +72,8 @@ class ExportedController:
         The largest change of the set point a sample [rad] (None: not limited).
     discretisation : str
         "tustin" (default) or "zoh" (the hold equivalent, `zoh_controller`).
+    delay : int
+        The loop's computational delay [whole samples] the spectral radius is of (default 0).
 
     Raises
     ------
