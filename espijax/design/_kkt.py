@@ -43,6 +43,9 @@ from ..response import stationary_points
 from ._goals import Band, DecayRate, GainMargin, PhaseMargin, PoleDamping, peak_goal
 from ._loop import PlantPolynomials, interconnect
 from ._problem import DesignProblem, band_ratio, goal_row
+from ._programs import problem_program
+
+Array = jax.Array
 
 #: a peak within this (relative) of the objective or its bound is a candidate active constraint (a polished
 #: point stops short of a vertex: two noise peaks at 10 and 9.9986, measured)
@@ -163,37 +166,30 @@ def constraint_values(problem: DesignProblem, specs: tuple, n: dict, z, u):
     return jnp.stack(out)
 
 
-def _peak_figures(problem: DesignProblem):
-    """θ → per peak goal and plant: the stationary points (frequency, value, curvature, valid), the gain
-    at ω = 0 and its limit at ω → ∞; per band goal the grid values r (dB). One program per problem."""
+def _peak_figures(problem: DesignProblem, theta: Array) -> dict:
+    """At θ, per peak goal and plant: the stationary points (frequency, value, curvature, valid), the gain
+    at ω = 0 and its limit at ω → ∞; per band goal the grid values r (dB). One program per problem content
+    (`problem_program`)."""
+    named = dict(zip((p.name for p in problem.params), theta, strict=True))
 
-    def fig(theta):
-        named = dict(zip((p.name for p in problem.params), theta, strict=True))
+    def one(pp):
+        loop = interconnect(pp, problem.controller, named, problem.structure)
+        out = {}
+        for i, g in enumerate(problem.goals):
+            pk = peak_goal(g)
+            if pk is not None:
+                row = goal_row(problem, loop, pk)
+                st = stationary_points(row.num, row.den)
+                lim = jax.vmap(lambda r, d=row.den: poly.limit_at_infinity(r, d))(row.num)
+                dc = jnp.abs(poly.ratios(row.num, row.den, jnp.asarray(0j)))
+                out[str(i)] = (st.frequency, st.value, st.curvature, st.valid, jnp.sqrt(jnp.sum(lim**2)),
+                               jnp.sqrt(jnp.sum(dc**2)))  # fmt: skip
+            elif isinstance(g, Band):
+                r = band_ratio(problem, loop, g)
+                out[str(i)] = 20 * jnp.log10(jnp.abs(poly.ratios(r.num[None], r.den, 1j * jnp.asarray(g.grid))[0]))
+        return out
 
-        def one(pp):
-            loop = interconnect(pp, problem.controller, named, problem.structure)
-            out = {}
-            for i, g in enumerate(problem.goals):
-                pk = peak_goal(g)
-                if pk is not None:
-                    row = goal_row(problem, loop, pk)
-                    st = stationary_points(row.num, row.den)
-                    lim = jax.vmap(lambda r, d=row.den: poly.limit_at_infinity(r, d))(row.num)
-                    dc = jnp.abs(poly.ratios(row.num, row.den, jnp.asarray(0j)))
-                    out[i] = (st.frequency, st.value, st.curvature, st.valid, jnp.sqrt(jnp.sum(lim**2)),
-                              jnp.sqrt(jnp.sum(dc**2)))  # fmt: skip
-                elif isinstance(g, Band):
-                    r = band_ratio(problem, loop, g)
-                    out[i] = 20 * jnp.log10(jnp.abs(poly.ratios(r.num[None], r.den, 1j * jnp.asarray(g.grid))[0]))
-            return out
-
-        return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
-
-    slot = problem.__dict__.get("_kkt_figures")
-    if slot is None:
-        slot = jax.jit(fig)
-        object.__setattr__(problem, "_kkt_figures", slot)
-    return slot
+    return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
 
 
 def active_set(
@@ -203,7 +199,7 @@ def active_set(
     (`constraint_values`): peaks within ``rtol`` (relative), band points within ``band_db``; `NotSmooth`
     where an active goal is one the method does not differentiate."""
     theta = np.array([cert["values"][p.name] for p in problem.params], dtype=np.float64)
-    figs = jax.tree.map(np.asarray, _peak_figures(problem)(theta))
+    figs = jax.tree.map(np.asarray, problem_program(problem, _peak_figures)(theta))
     J, specs, u0, labels = cert["objective"], [], [], []
     for gi, g in enumerate(problem.goals):
         pk, fig = peak_goal(g), cert["goals"][g.name]
@@ -211,7 +207,7 @@ def active_set(
             ref = pk.bound if pk.hard else J
             if fig["value"] < ref * (1 - rtol):
                 continue
-            w, v, curv, ok, lim, dc = figs[gi]
+            w, v, curv, ok, lim, dc = figs[str(gi)]
             before = len(specs)
             for plant in range(w.shape[0]):
                 for k in np.flatnonzero(ok[plant] & (curv[plant] < 0) & (v[plant] >= ref * (1 - rtol))):
@@ -227,7 +223,7 @@ def active_set(
         elif isinstance(g, Band):
             if g.interval is not None and fig.get("interval_excess_db", -math.inf) >= -band_db:
                 raise NotSmooth(f"the band {g.name} is active on its continuous interval (not differentiated)")
-            r = figs[gi]
+            r = figs[str(gi)]
             for plant in range(r.shape[0]):
                 for side, near in ((1, r[plant] >= g.upper - band_db), (-1, r[plant] <= g.lower + band_db)):
                     for k in np.flatnonzero(near):
@@ -246,19 +242,18 @@ def active_set(
     return tuple(specs), np.asarray(u0 or [0.0], dtype=np.float64), labels
 
 
+def _derivatives(problem: DesignProblem, specs: tuple, n, dn, z, u):
+    """``(c, ∂c/∂x, ∂²c/∂x², ∂c/∂n·dn, ∂²c/∂x∂n·dn)`` of the active constraints ``specs``, x = (z, u)."""
+    x = jnp.concatenate([z, u])
+    c = lambda nn: lambda xx: constraint_values(problem, specs, nn, xx[: z.size], xx[z.size :])  # noqa: E731
+    (c0, j0), (dc, dj) = jax.jvp(lambda nn: (c(nn)(x), jax.jacfwd(c(nn))(x)), (n,), (dn,))
+    return c0, j0, jax.jacfwd(jax.jacrev(c(n)))(x), dc, dj
+
+
 def kkt_derivatives(problem: DesignProblem, specs: tuple):
-    """``(n, dn, z, u) → (c, ∂c/∂x, ∂²c/∂x², ∂c/∂n·dn, ∂²c/∂x∂n·dn)``, x = (z, u): one program per active set."""
-
-    def f(n, dn, z, u):
-        x = jnp.concatenate([z, u])
-        c = lambda nn: lambda xx: constraint_values(problem, specs, nn, xx[: z.size], xx[z.size :])  # noqa: E731
-        (c0, j0), (dc, dj) = jax.jvp(lambda nn: (c(nn)(x), jax.jacfwd(c(nn))(x)), (n,), (dn,))
-        return c0, j0, jax.jacfwd(jax.jacrev(c(n)))(x), dc, dj
-
-    cache = problem.__dict__.setdefault("_kkt_programs", {})
-    if specs not in cache:
-        cache[specs] = jax.jit(f)
-    return cache[specs]
+    """``(n, dn, z, u) → (c, ∂c/∂x, ∂²c/∂x², ∂c/∂n·dn, ∂²c/∂x∂n·dn)``, x = (z, u): one program per (problem
+    content, active set) (`problem_program`)."""
+    return problem_program(problem, _derivatives, (specs,))
 
 
 def soft_rows(problem: DesignProblem, specs: tuple) -> np.ndarray:

@@ -96,20 +96,24 @@ def _kernel(fun: Callable) -> Kernel:
     name = f"{fun.__module__}.{fun.__qualname__}"
     k = _KERNELS.get(name)
     if k is None:
-        k = _KERNELS[name] = Kernel(lambda static, *args: fun(static.problem, *args), (0,), name)
+        k = _KERNELS[name] = Kernel(lambda static, extra, *args: fun(static.problem, *extra, *args), (0, 1), name)
     return k
 
 
-def problem_program(problem, fun: Callable) -> Callable:
-    """``fun(problem, *arrays)`` compiled: one program per (``fun``, problem content) (module docstring).
+def problem_program(problem, fun: Callable, static: tuple = ()) -> Callable:
+    """``fun(problem, *static, *arrays)`` compiled: one program per (``fun``, problem content, ``static``)
+    (module docstring).
 
     Parameters
     ----------
     problem : DesignProblem
         The problem (static: baked into the program).
     fun : callable
-        A module-level function ``(problem, *arrays) -> pytree of arrays`` (its qualified name names the
-        program, so a lambda or a nested function is refused).
+        A module-level function ``(problem, *static, *arrays) -> pytree of arrays`` (its qualified name names
+        the program, so a lambda or a nested function is refused).
+    static : tuple
+        Further static arguments, plain hashable data whose ``repr`` is exact (e.g. an active set's specs)
+        (default none).
 
     Returns
     -------
@@ -125,9 +129,9 @@ def problem_program(problem, fun: Callable) -> Callable:
         raise ValueError(f"problem_program: {fun.__qualname__} must be a module-level function")
     key = content_key(problem)
     if key is not None:
-        return functools.partial(_kernel(fun), _Static(problem, key))
+        return functools.partial(_kernel(fun), _Static(problem, key), tuple(static))
     programs = problem.__dict__.setdefault("_programs", {})  # no content key: this object's own programs
-    name = f"{fun.__module__}.{fun.__qualname__}"
-    if name not in programs:
-        programs[name] = jax.jit(functools.partial(fun, problem))
-    return programs[name]
+    slot = (f"{fun.__module__}.{fun.__qualname__}", tuple(static))
+    if slot not in programs:
+        programs[slot] = jax.jit(functools.partial(fun, problem, *static))
+    return programs[slot]
