@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import tomllib
 
 import second_core
 
@@ -179,6 +180,8 @@ name = "noise"
 channels = [["n_y", "u"]]
 bound = 5.0
 """
+#: the same problem as the file's tables (what `espijax.design_sensitivity` and `problem_from_dict` take)
+HAND_LOOP_TABLES = tomllib.loads(HAND_LOOP_TOML)
 
 
 #: the damped plant of the identification tests

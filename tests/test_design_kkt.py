@@ -14,21 +14,13 @@ import math
 
 import numpy as np
 import pytest
-from conftest import HAND_LOOP_TOML
+from conftest import HAND_LOOP_TABLES, HAND_LOOP_TOML
 
 import espijax as ej
 from espijax.design._kkt import NotSmooth, kkt_solve
 
 A, K_MAX = 2.0, 5.0
-HAND = {
-    "plant": {"kind": "transfer_function", "num": [1.0], "den": [1.0, A]},
-    "controller": [{"block": "gain", "measure": "y"}],
-    "params": {"k": {"box": [0.5, 3.0]}},
-    "goal": [
-        {"kind": "peak", "name": "disturbance", "channels": [["d_u", "y"]]},
-        {"kind": "peak", "name": "noise", "channels": [["n_y", "u"]], "bound": K_MAX},
-    ],
-}
+HAND = HAND_LOOP_TABLES  # P = 1/(s + A), u = k (r - y), ‖n_y → u‖∞ ≤ K_MAX
 RESONANT = {
     "plant": {"kind": "transfer_function", "num": [1.0], "den": [1.0, 0.4, 1.0]},
     "controller": [{"block": "pd", "measure": "y"}],

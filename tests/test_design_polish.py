@@ -9,6 +9,7 @@ k* = k_max, J* = 1/(a + k_max): the constraint is active, as at most tuned optim
 
 import numpy as np
 import pytest
+from conftest import HAND_LOOP_TABLES
 
 import espijax as ej
 
@@ -115,15 +116,7 @@ channels = [["d_u", "y"]]
         ej.read_problem(str(path))
 
 
-_FILE = {
-    "plant": {"kind": "transfer_function", "num": [1.0], "den": [1.0, A]},
-    "controller": [{"block": "gain", "measure": "y"}],
-    "params": {"k": {"box": [0.5, 3.0]}},
-    "goal": [
-        {"kind": "peak", "name": "disturbance", "channels": [["d_u", "y"]]},
-        {"kind": "peak", "name": "noise", "channels": [["n_y", "u"]], "bound": K_MAX},
-    ],
-}
+_FILE = HAND_LOOP_TABLES  # the problem of `_problem(hard_goal=True)` as a file's tables
 
 
 @pytest.mark.slow  # five problems, each its own compiled certificate (about 20 s)
