@@ -133,8 +133,6 @@ def write_report(config, report) -> None:
     """In the second process: append ``report`` (serialised by pytest's hook) to the reports file."""
     if not is_worker():
         return
-    if os.getppid() != int(os.environ.get("ESPIJAX_TEST_PARENT", os.getppid())):
-        os._exit(3)  # the first process was killed without its cleanup: nobody reads these reports
     data = config.hook.pytest_report_to_serializable(config=config, report=report)
     with open(os.environ[WORKER_ENV], "a", encoding="utf-8") as fh:
         fh.write(json.dumps(data) + "\n")
