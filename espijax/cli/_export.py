@@ -85,7 +85,7 @@ def run(args) -> int:
     opt.not_an_input("--out", [out / n for n in names], args)
     step = None if ramp is None else ramp / rate
     discretisation = args.discretisation or "tustin"
-    delay = 0 if args.delay is None else int(opt.ranged("delay_samples", "--delay", args.delay))
+    delay = opt.delay_samples(args)
     exported = export_controller(variant, c, plant, sensors, rate, limit, step, discretisation, delay)
     echo = problem_echo(plant, ref, weight, band, param_set, sensors, sampling=Sampling(rate, delay, discretisation))
     physical = {k: float(getattr(c, k)) for k in ("Kq", "Km", "Dq", "Deta", "m")}

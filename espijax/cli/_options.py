@@ -179,6 +179,12 @@ def whole_samples(text: str) -> int:
     return int(value)
 
 
+def delay_samples(args) -> int:
+    """``--delay`` of a verb that runs the loop sample by sample (testbed, export): whole samples, range-checked
+    (default 0)."""
+    return 0 if args.delay is None else int(ranged("delay_samples", "--delay", args.delay))
+
+
 def sensor_options(args, sampled: bool = False) -> Sensors:
     """`Sensors` from ``--observer-gain``, ``--derivative-corner``, ``--velocity-corner``: a torque sensor
     where no observer gain is given, `DEFAULT_CORNER` where no corner is, ``ideal`` an ideal derivative

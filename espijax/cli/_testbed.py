@@ -150,7 +150,7 @@ def run(args) -> int:
 def _loop_options(args) -> dict:
     """``--torque-limit``, ``--delay``, ``--encoder-counts``, ``--torque-resolution``, each range-checked."""
     limit = SATURATION if args.torque_limit is None else opt.ranged("torque_limit", "--torque-limit", args.torque_limit)
-    delay = 0 if args.delay is None else int(opt.ranged("delay_samples", "--delay", args.delay))
+    delay = opt.delay_samples(args)
     counts = (
         None if args.encoder_counts is None else opt.ranged("encoder_counts", "--encoder-counts", args.encoder_counts)
     )
