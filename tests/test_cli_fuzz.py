@@ -180,10 +180,11 @@ FILE_KINDS = [
 
 
 @pytest.mark.slow
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(verb=st.sampled_from(sorted(FILE_VERBS)), kind=st.sampled_from(FILE_KINDS))
-def test_a_hostile_input_file_is_refused_in_one_line_and_nothing_is_written(capsys, tmp_path_factory, verb, kind):
-    folder = tmp_path_factory.mktemp("hostile")
+@pytest.mark.parametrize("kind", FILE_KINDS)
+@pytest.mark.parametrize("verb", sorted(FILE_VERBS))
+def test_a_hostile_input_file_is_refused_in_one_line_and_nothing_is_written(capsys, tmp_path, verb, kind):
+    # every pair, not a sample of them: a sample once left `identify` of a 200,000-character line unrun
+    folder = tmp_path
     suffix, argv = FILE_VERBS[verb]
     path, fifo = _hostile_file(kind, folder, suffix)
     t0 = time.perf_counter()

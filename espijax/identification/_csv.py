@@ -25,11 +25,11 @@ def _numeric_table(text: str) -> tuple[list[str], np.ndarray] | None:
     the header's width, every cell (rows, columns), parsed at once by numpy (a 30 s record at 3 kHz is
     360,000 cells: 0.2 s, not 0.7 s through `csv` and ``float``); None for anything else (quotes, a line
     past `csv.field_size_limit`, a cell numpy does not read, no body), which `csv` then reads."""
+    if '"' in text or max(map(len, text.splitlines()), default=0) > csv.field_size_limit():
+        return None  # before any `csv` read: a longer field is `csv_rows`'s to refuse, naming its line
     first, _, body = text.partition("\n")
     head = next(csv.reader([first.rstrip("\r")]), [])
-    if not "".join(head).strip() or not body.strip() or '"' in text:
-        return None
-    if max(map(len, text.splitlines())) > csv.field_size_limit():
+    if not "".join(head).strip() or not body.strip():
         return None
     try:
         values = np.loadtxt(io.StringIO(body), delimiter=",", comments=None, dtype=np.float64, ndmin=2)
