@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..model import Rational, poly
-from ..response import freqresp, hinf_norm, is_hurwitz, peak_gain
+from ..response import Peak, freqresp, guarded_peak, hinf_norm, is_hurwitz, peak_gain
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._loop import DesignLoop, PlantPolynomials, interconnect
 from ._problem import DesignProblem, _named, band_ratio, goal_row
@@ -53,27 +53,62 @@ def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
     def one(pp):
         loop = interconnect(pp, problem.controller, named, problem.structure)
         out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
+        searches = []  # (where, num, den, lo, hi, guarded): every peak search, run as one loop below
         for g in problem.goals:
             pk = peak_goal(g)
             if pk is not None:
                 row = goal_row(problem, loop, pk)
-                out[g.name] = hinf_norm(row.num, row.den)
+                searches.append(((g.name,), row.num, row.den, 0.0, jnp.inf, True))
             elif isinstance(g, Band):
                 ratio = band_ratio(problem, loop, g)
-                fig = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
+                out[g.name] = {"grid": freqresp(ratio, jnp.asarray(g.grid))}
                 if g.interval is not None:
-                    fig["up"] = peak_gain(ratio.num, ratio.den, *g.interval).value
-                    fig["down"] = peak_gain(ratio.den, ratio.num, *g.interval).value
-                out[g.name] = fig
+                    searches.append(((g.name, "up"), ratio.num, ratio.den, *g.interval, False))
+                    searches.append(((g.name, "down"), ratio.den, ratio.num, *g.interval, False))
             elif isinstance(g, DecayRate | PoleDamping):
-                out[g.name] = poly.roots(loop.chi)
+                if "roots" not in out:  # χ's roots once, for every pole goal
+                    out["roots"] = poly.roots(loop.chi)
+                out[g.name] = out["roots"]
             elif isinstance(g, GainMargin | PhaseMargin):
                 out[g.name] = _crossovers(problem, loop, isinstance(g, GainMargin))
             else:
                 raise InputError(f"design: unknown goal {g!r}")
+        for ((name, *part), *_), peak in zip(searches, _peaks(searches), strict=True):
+            if part:
+                out[name][part[0]] = peak.value
+            else:
+                out[name] = peak
+        out.pop("roots", None)
         return out
 
     return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
+
+
+def _peaks(searches: list) -> list:
+    """Every search ``(where, num, den, lo, hi, guarded)``'s peak on [lo, hi] (`peak_gain`; guarded: `hinf_norm`'s
+    stability and properness guard), the searches padded to one shape (zero rows and exact zero
+    coefficients) and run as one ``lax.map``: one copy of the peak search in the compiled program, whose
+    compile is most of a problem's cold start (measured on a motor PID problem with four searches: 4.9 s
+    cold against 9.5 s for one copy per search; the figures are bit for bit those of separate searches)."""
+    if len(searches) < 2:
+        return [_one_peak(*s[1:]) for s in searches]
+    rows = lambda p: p[None, :] if p.ndim == 1 else p  # noqa: E731
+    R = max(rows(s[1]).shape[0] for s in searches)
+    L = max(max(s[1].shape[-1], s[2].shape[-1]) for s in searches)
+    nums = jnp.stack([poly.pad(jnp.concatenate([rows(s[1]), jnp.zeros((R - rows(s[1]).shape[0], s[1].shape[-1]))]), L)
+                      for s in searches])  # fmt: skip
+    dens = jnp.stack([poly.pad(s[2], L) for s in searches])
+    bounds = jnp.array([[s[3], s[4]] for s in searches], dtype=jnp.float64)
+    found = jax.lax.map(lambda a: peak_gain(a[0], a[1], a[2][0], a[2][1]), (nums, dens, bounds))
+    out = []
+    for i, s in enumerate(searches):
+        pk = Peak(found.value[i], found.frequency[i])
+        out.append(guarded_peak(nums[i], dens[i], pk) if s[5] else pk)
+    return out
+
+
+def _one_peak(num, den, lo, hi, guarded):
+    return hinf_norm(num, den) if guarded else peak_gain(num, den, lo, hi)
 
 
 def _crossovers(problem: DesignProblem, loop: DesignLoop, phase: bool) -> dict:

@@ -25,6 +25,7 @@ from ._freq import CONSTRAINT_INTERVAL, GRID_BUCKET, THESIS_GRID, freqresp, freq
 from ._peak import (
     Peak,
     Stationary,
+    guarded_peak,
     hinf_norm,
     is_hurwitz,
     peak_gain,
@@ -46,6 +47,7 @@ __all__ = [
     "evaluate",
     "freqresp",
     "frequency_responses",
+    "guarded_peak",
     "hinf_norm",
     "impedance_extrema",
     "impedance_margin_continuous",
