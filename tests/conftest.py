@@ -70,7 +70,6 @@ def _lsim_identify_args(folder: str) -> list[str]:
 
 #: name -> (a collected test's node id contains this, the verb's arguments given a scratch folder)
 SHELL_RUN_SPECS = {
-    "reproduce": ("test_reproduce.py", lambda folder: ["reproduce", "--quick", "--out", folder, "--progress", "never"]),
     "identify": ("test_identify.py", _lsim_identify_args),
 }
 
@@ -82,15 +81,8 @@ SHELL_RUN_SPECS = {
 RUN_LAST = ("test_aot.py",)
 
 
-#: the tests that wait for the shell's `reproduce` (its optima, its figures): run after the others, so this
-#: process does not sit idle while that run finishes beside it
-_AWAITS_REPRODUCE = {"quick_study", "quick_report"}
-
-
-def _order(item) -> tuple[bool, bool]:
-    file = item.nodeid.split("::")[0]
-    waits = bool(_AWAITS_REPRODUCE & set(getattr(item, "fixturenames", ()))) or file.endswith("test_reproduce.py")
-    return file.endswith(RUN_LAST), waits
+def _order(item) -> bool:
+    return item.nodeid.split("::")[0].endswith(RUN_LAST)
 
 
 def pytest_collection_modifyitems(session, config, items):
@@ -260,12 +252,29 @@ STABLE_CASES = [c for c in CASES if not c[0].startswith("espi0")]
 def quick_study():
     """One quick `StudyContext` for the session: the optima of `espijax reproduce --quick`,
     computed once and shared by the optimiser, robust, resonance and report tests. It writes no
-    figures: the shell's `reproduce --quick` renders every one (test_reproduce checks them), and
-    rendering them here again took 8-9 s of the 11 s the studies take in this process."""
+    figures: `cli_reproduce` renders every one (test_reproduce checks them), and rendering them
+    here again took 8-9 s of the 11 s the studies take in this process."""
     import espijax as ej
 
-    shell_run("reproduce")  # its programs are then in the session's caches: none is built twice at once
     return ej.StudyContext(quick=True, figures=False)
+
+
+@pytest.fixture(scope="session")
+def cli_reproduce(tmp_path_factory):
+    """``(exit code, stdout, stderr, folder)`` of ``espijax reproduce --quick --out DIR --progress never``
+    through the CLI's `main` in this process: every figure and the report, on this process's compiled
+    programs (a shell process beside the suite compiled its own, about 90 s of CPU on the suite's two
+    cores; the console script itself is run from the shell in test_cli)."""
+    import contextlib
+    import io
+
+    from espijax.cli import main
+
+    folder = tmp_path_factory.mktemp("reproduce")
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["reproduce", "--quick", "--out", str(folder), "--progress", "never"])
+    return code, out.getvalue(), err.getvalue(), folder
 
 
 @pytest.fixture(scope="session")

@@ -33,12 +33,14 @@ from _pytest.reports import TestReport
 #: waits for the shell's `identify` (conftest.py), which has ended by the time this process reaches it;
 #: the shell's `reproduce` is awaited here only
 SECOND_CORE_FILES = (
+    "test_architecture.py",
     "test_design.py",
     "test_design_cli.py",
     "test_design_kkt.py",
     "test_design_polish.py",
     "test_design_siso.py",
     "test_design_sweep.py",
+    "test_float64_limits.py",
     "test_frf.py",
     "test_fuzz.py",
     "test_identify.py",

@@ -11,18 +11,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shell_run
 
 import espijax as ej
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def shell_report() -> Path:
-    """The folder of this session's background `espijax reproduce --quick` (conftest), once it has
-    exited 0 with nothing on stderr (``--progress never``)."""
-    code, _, err, folder = shell_run("reproduce")
-    assert (code, err) == (0, "")
+@pytest.fixture(scope="module")
+def report_folder(cli_reproduce) -> Path:
+    """The folder of this session's `espijax reproduce --quick` (conftest's `cli_reproduce`), which has
+    exited 0, printed the report's path and nothing on stderr (``--progress never``)."""
+    code, out, err, folder = cli_reproduce
+    assert (code, err, out.strip()) == (0, "", str(Path(folder) / "report.md"))
     return Path(folder)
 
 
@@ -31,14 +31,13 @@ def embedded_figures(report: Path) -> list[str]:
     return re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report.read_text(), flags=re.MULTILINE)
 
 
-def test_every_study_writes_non_empty_pngs_and_finite_tables(quick_report):
-    """From the shell every figure is a real rendered PNG, each embedded in the report; here (no
+def test_every_study_writes_non_empty_pngs_and_finite_tables(report_folder, quick_report):
+    """From the CLI every figure is a real rendered PNG, each embedded in the report; here (no
     figures: `quick_study`) every study writes its table, finite, and no figure file."""
-    shell = shell_report()
-    embedded = embedded_figures(shell / "report.md")
-    assert len(embedded) == 15 and sorted(embedded) == sorted(p.name for p in shell.glob("*.png"))
+    embedded = embedded_figures(report_folder / "report.md")
+    assert len(embedded) == 15 and sorted(embedded) == sorted(p.name for p in report_folder.glob("*.png"))
     for name in embedded:
-        assert (shell / name).stat().st_size > 10_000, name  # a real rendered figure, not a blank
+        assert (report_folder / name).stat().st_size > 10_000, name  # a real rendered figure, not a blank
     out, artifacts = quick_report
     assert not list(out.glob("*.png"))
     for name, a in artifacts.items():
@@ -49,8 +48,8 @@ def test_every_study_writes_non_empty_pngs_and_finite_tables(quick_report):
         assert (out / f"{name}.md").exists()
 
 
-def test_report_embeds_figures_and_tables(quick_report, quick_study, tmp_path):
-    text = (shell_report() / "report.md").read_text()
+def test_report_embeds_figures_and_tables(report_folder, quick_report, quick_study, tmp_path):
+    text = (report_folder / "report.md").read_text()
     assert "![fig3_1_plant_bode](fig3_1_plant_bode.png)" in text
     assert "| resonance of G, G_d [rad/s] |" in text
     # the report writer in this process, on the session's optima: the same table, no figure
@@ -58,12 +57,11 @@ def test_report_embeds_figures_and_tables(quick_report, quick_study, tmp_path):
     assert quick_report[1]["table41"].table in report and "![" not in report
 
 
-def test_reproduce_quick_from_the_shell_writes_the_same_report(quick_report):
-    """The shell's `espijax reproduce --quick` writes the same tables as the studies run here."""
-    shell = shell_report()
+def test_reproduce_quick_from_the_cli_writes_the_same_report(report_folder, quick_report):
+    """The CLI's `espijax reproduce --quick` writes the same tables as the studies run here."""
     out, artifacts = quick_report
     for name in artifacts:
-        assert (shell / f"{name}.md").read_text() == (out / f"{name}.md").read_text(), name
+        assert (report_folder / f"{name}.md").read_text() == (out / f"{name}.md").read_text(), name
 
 
 def test_table_4_1_side_by_side_has_all_variants(quick_report):
@@ -105,18 +103,17 @@ def test_a_script_runs_as_a_command(tmp_path, monkeypatch):
     assert (tmp_path / "pole_zero.md").read_text().startswith("## Pole-zero")
 
 
-def test_report_opens_with_version_date_and_command_and_captions_every_figure_and_table():
-    """The shell's report.md: espijax's version, a UTC date and the command that wrote it first; below
+def test_report_opens_with_version_date_and_command_and_captions_every_figure_and_table(report_folder):
+    """The CLI's report.md: espijax's version, a UTC date and the command that wrote it first; below
     every embedded figure a numbered caption of its own (not the section title), below every table a
     numbered one; every PNG at ≥ 150 dpi by its header."""
     from test_figures import png_dpi
 
-    shell = shell_report()
-    lines = (shell / "report.md").read_text().splitlines()
+    lines = (report_folder / "report.md").read_text().splitlines()
     header = "\n".join(lines[:4])
     assert f"espijax {ej.__version__}," in header
     assert re.search(r"\d{4}-\d\d-\d\d \d\d:\d\d UTC", header)
-    assert f"`espijax reproduce --quick --out {shell}`" in header
+    assert f"`espijax reproduce --quick --out {report_folder}`" in header
     body = [ln for ln in lines if ln.strip()]
     titles = {ln[3:] for ln in body if ln.startswith("## ")}
     figures = tables = 0
@@ -129,5 +126,5 @@ def test_report_opens_with_version_date_and_command_and_captions_every_figure_an
             tables += 1
             assert re.fullmatch(rf"\*Table {tables}\. .{{30,}}\*", body[k + 1]), (ln, body[k + 1])
     assert figures == 15 and tables >= 11
-    for png in shell.glob("*.png"):
+    for png in report_folder.glob("*.png"):
         assert png_dpi(png) >= 150 - 0.5, png.name

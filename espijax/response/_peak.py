@@ -326,7 +326,27 @@ def hinf_norm(num: Array, den: Array, newton_steps: int = 4) -> Peak:
 def guarded_peak(num: Array, den: Array, pk: Peak) -> Peak:
     """`hinf_norm` from `peak_gain`'s peak ``pk`` over ``[0, ∞]`` of ``num/den``: ``inf``
     (frequency nan) where ``den`` is not Hurwitz, ``inf`` (frequency inf) where some numerator
-    has a higher degree than ``den``, else ``pk``."""
+    has a higher degree than ``den``, else ``pk`` (a caller that runs several peak searches as one
+    loop guards each afterwards).
+
+    Parameters
+    ----------
+    num : array (L,) or (r, L)
+        Numerator(s), ascending, one padded length L with ``den``.
+    den : array (L,)
+        Denominator, ascending.
+    pk : Peak
+        `peak_gain`'s peak of ``num/den`` over ``[0, ∞]``.
+
+    Returns
+    -------
+    Peak
+        ‖H‖∞ and its frequency [rad/s], as `hinf_norm` returns them.
+
+    Raises
+    ------
+    Nothing: instability and improperness are the value ``inf``.
+    """
     nums = num[None, :] if num.ndim == 1 else num
     stable = is_hurwitz(den)
     proper = jnp.all(poly.degree(nums) <= poly.degree(den))
