@@ -56,28 +56,10 @@ jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 
-# CLI runs from the shell beside the suite. Each starts once the tests are collected, if a
-# collected test needs it, and runs on the core the suite leaves idle: the same kernels, at
-# the same shapes, as in-process tests that come later, so it fills the session's caches
-# for them (those tests wait for it: nothing is built twice at once). A test checks each run.
-_SHELL_RUNS: dict[str, dict] = {}
-
-
-def _lsim_identify_args(folder: str) -> list[str]:
-    path = lsim_series(os.path.join(folder, "lsim-zoh.csv"), "zoh")
-    return ["identify", path, "--segment-seconds", "2", "--json"]
-
-
-#: name -> (a collected test's node id contains this, the verb's arguments given a scratch folder)
-SHELL_RUN_SPECS = {
-    "identify": ("test_identify.py", _lsim_identify_args),
-}
-
-
 #: files run after all others. First in the session (alphabetically), the artefact tests compiled
-#: evaluate twice (with and without an artefact) beside the shell runs, 8.0 s and 8.5 s of XLA in a
-#: slow run; last, the artefact is a persistent-cache hit of the session's evaluate program (the
-#: one the CLI tests and the shell's `reproduce` use) and the plain compile runs once those are done
+#: evaluate twice (with and without an artefact), 8.0 s and 8.5 s of XLA in a slow run; last, the
+#: artefact is a persistent-cache hit of the session's evaluate program (the one the CLI tests and
+#: `reproduce` use) and the plain compile runs once those are done
 RUN_LAST = ("test_aot.py",)
 
 
@@ -91,28 +73,8 @@ def pytest_collection_modifyitems(session, config, items):
 
 
 def pytest_collection_finish(session):
-    if second_core.is_worker():
-        return
-    second_core.start(session)
-    for name, (marker, args) in SHELL_RUN_SPECS.items():
-        if not any(marker in item.nodeid for item in session.items):
-            continue
-        folder = tempfile.mkdtemp(prefix=f"espijax-test-{name}-")
-        out, err = (open(os.path.join(folder, f), "w+") for f in ("stdout.txt", "stderr.txt"))  # noqa: SIM115
-        proc = subprocess.Popen([sys.executable, "-m", "espijax", *args(folder)], stdout=out, stderr=err)
-        _SHELL_RUNS[name] = {"proc": proc, "folder": folder, "out": out, "err": err}
-
-
-def shell_run(name: str):
-    """``(exit code, stdout, stderr, scratch folder)`` of the background run ``name``, once it has ended;
-    None if this session did not start it."""
-    if name not in _SHELL_RUNS:
-        return None
-    run = _SHELL_RUNS[name]
-    code = run["proc"].wait(timeout=900)
-    run["out"].seek(0)
-    run["err"].seek(0)
-    return code, run["out"].read(), run["err"].read(), run["folder"]
+    if not second_core.is_worker():
+        second_core.start(session)
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -140,12 +102,6 @@ def pytest_terminal_summary(terminalreporter):
 
 def pytest_sessionfinish(session, exitstatus):
     second_core.stop()
-    for run in _SHELL_RUNS.values():
-        run["proc"].kill()  # a run no test waited for (a failed or deselected one) ends with the session
-        run["proc"].wait()
-        run["out"].close()
-        run["err"].close()
-        shutil.rmtree(run["folder"], ignore_errors=True)
     if not second_core.is_worker():  # the first process owns the session's cache
         shutil.rmtree(_SESSION_CACHE, ignore_errors=True)
 

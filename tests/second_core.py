@@ -29,9 +29,7 @@ import time
 from _pytest.reports import TestReport
 
 #: test files the second process runs (the rest run here): about half the suite's time, the files that
-#: share a stage's programs kept together (design, identification, proof). One test of test_identify.py
-#: waits for the shell's `identify` (conftest.py), which has ended by the time this process reaches it;
-#: the shell's `reproduce` is awaited here only
+#: share a stage's programs kept together (design, identification, proof)
 SECOND_CORE_FILES = (
     "test_architecture.py",
     "test_design.py",

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import LSIM_TRUTH, lsim_series, shell_run
+from conftest import LSIM_TRUTH, lsim_series
 
 import espijax as ej
 from espijax.identification import FRFData, identify, plant_responses, read_frf_csv, write_frf_csv
@@ -102,19 +102,22 @@ def test_a_time_series_is_fitted_to_the_sampled_plant_unless_told_otherwise(tmp_
 
 
 @pytest.mark.parametrize("hold", ["zoh", "foh"])
-def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, hold):
+def test_the_record_fit_recovers_an_lsim_simulation_exactly(tmp_path, capsys, hold):
     """Noiseless data from another simulator: the record fit is exact (its model of the DFT is, transient
     included), so every parameter comes back to 1e-6, where H1 alone is off by its window's leakage;
     and the hold, not given (auto), is found: the wrong ones score worse."""
+    from espijax.cli import main
     from espijax.identification import read_measurements
 
-    shell = shell_run("identify") if hold == "zoh" else None  # conftest: the same file, fitted from the shell
-    data, _ = read_measurements(lsim_series(tmp_path / "s.csv", hold), segment_seconds=2.0)
+    path = lsim_series(tmp_path / "s.csv", hold)
+    data, _ = read_measurements(path, segment_seconds=2.0)
     r = identify(data)
-    if shell is not None:
+    if hold == "zoh":
         # `espijax identify FILE --segment-seconds 2 --json` on the same CSV: the same fit, to the last
         # digits (the same kernels on the same numbers; JSON's repr of a float round-trips)
-        code, out, err, _ = shell
+        capsys.readouterr()
+        code = main(["identify", str(path), "--segment-seconds", "2", "--json", "--out", str(tmp_path / "fit")])
+        out, err = capsys.readouterr()
         assert (code, err) == (0, "")
         doc = json.loads(out)
         assert (doc["problem"]["method"], doc["problem"]["hold"]) == ("record", "zoh")
