@@ -168,25 +168,34 @@ def test_the_large_batch_stage_equals_the_looped_steps():
     np.testing.assert_allclose(np.asarray(large), np.resize(looped, starts.shape), rtol=1e-12, atol=1e-12)
 
 
+def _moved_optima(results):
+    """Each variant's certified optimum in 6 lanes (the run driver's shapes), lanes 1, 3, 5 moved off it
+    by 1e-5 in log space, and `polish_batch`'s end points of every lane."""
+    cfg = ej.OptimizeConfig()
+    problems = ej.make_problems([1, 2, 3, 4])
+    shift = np.where(np.arange(cfg.max_clusters) % 2 == 1, 1e-5, 0.0)[None, :, None]
+    z = np.stack([np.broadcast_to(r.best.z, (cfg.max_clusters, 2)) for r in results]) + shift
+    return cfg, problems, z, np.asarray(ej.polish_batch(False, cfg.polish_steps, problems, jnp.asarray(z)))
+
+
 def test_polish_lanes_are_independent_and_an_invalid_lane_takes_no_step(results):
     """`polish_batch` at the run driver's shapes (4 variants × 6 lanes, on the polish threads):
     a lane marked invalid comes back as it went in, every other lane is what it is in a run with
-    every lane valid, bit for bit (each lane is its own while loop), and a lane's early stop is where
-    stepping on until the step length collapses would end, bit for bit (a program of its own)."""
-    cfg = ej.OptimizeConfig()
-    problems = ej.make_problems([1, 2, 3, 4])
-    # each variant's certified optimum, lanes 1, 3, 5 moved off it by 1e-5 in log space
-    shift = np.where(np.arange(cfg.max_clusters) % 2 == 1, 1e-5, 0.0)[None, :, None]
-    z = np.stack([np.broadcast_to(r.best.z, (cfg.max_clusters, 2)) for r in results]) + shift
+    every lane valid, bit for bit (each lane is its own while loop)."""
+    cfg, problems, z, every = _moved_optima(results)
     valid = np.arange(4 * cfg.max_clusters).reshape(4, cfg.max_clusters) % 3 != 2
-    every = np.asarray(ej.polish_batch(False, cfg.polish_steps, problems, jnp.asarray(z)))
     some = np.asarray(ej.polish_batch(False, cfg.polish_steps, problems, jnp.asarray(z), valid))
     np.testing.assert_array_equal(some[~valid], z[~valid])
     np.testing.assert_array_equal(some[valid], every[valid])
     assert np.any(every[valid] != z[valid])  # the moved lanes were stepped
 
-    # a lane stops early once its trial is rejected and then repeated bit for bit; stepping on until
-    # the step length has collapsed (every rejection repeats) ends at the same point, bit for bit
+
+@pytest.mark.slow  # a program of its own: 7.7 s of XLA, the largest compile of the default suite's first process
+def test_a_polish_lane_stops_early_where_stepping_on_until_collapse_ends(results):
+    """A lane stops early once its trial is rejected and then repeated bit for bit; stepping on until
+    the step length has collapsed (every rejection repeats) ends at the same point, bit for bit."""
+    cfg, problems, z, every = _moved_optima(results)
+
     @jax.jit
     def until_collapse(prob, z0):
         init, step = ej.polish_step(prob, False)
