@@ -13,6 +13,14 @@ gradients. Both best points are re-evaluated with the exact machinery.
 process, start-up included, with a warm cache folder (a first process fills it; the median of
 three), against the same scipy loop's starts per second.
 
+``--routes`` times, instead of the above, the thesis problem through both pipelines, warm, in fresh processes:
+``espijax optimize --variant N`` (the thesis pipeline, `espijax.tuning`) against ``espijax optimize --problem
+experiments/problems/thesis_table41_espiN.toml`` (the design route, `espijax.design`) for N = 1..4, in
+interleaved rounds (A, B, A, B, ...: on a shared machine only ratios within one run mean anything), after
+one untimed run of each that fills a fresh cache folder; it prints the median wall and CPU time (user + sys
+of the process and its threads) per variant and route, their ratio design/thesis, and the four's totals.
+``--rounds`` sets the rounds (default 5).
+
 ``--baseline DIR`` (another checkout of espijax, e.g. ``git worktree add /tmp/base REV``) times the
 espijax sweep (compile, then the timed call) in fresh processes of this tree and of DIR, alternately,
 ``--baseline-repeats`` times each, and prints both with their ratio: a change's cost beside the old code.
@@ -23,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -147,6 +156,45 @@ def beside(baseline: str, starts: int, seed: int, repeats: int) -> None:
     print(f"  best ‖·‖∞ per variant: {mine} ({'the same' if mine == theirs else f'baseline: {theirs}'})")
 
 
+ROUTES = {
+    "thesis": lambda v: ["--variant", str(v)],
+    "design": lambda v: ["--problem", str(Path(__file__).parent / "problems" / f"thesis_table41_espi{v}.toml")],
+}
+
+
+def timed(argv: list[str], env: dict) -> tuple[float, float]:
+    """``(wall seconds, CPU seconds: user + sys of the child and its threads)`` of one process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def routes(rounds: int) -> None:
+    """Print the thesis pipeline against the design route on Table 4.1's problems (module docstring)."""
+    env = os.environ | {"ESPIJAX_CACHE": tempfile.mkdtemp(prefix="espijax-bench-")}
+    out = tempfile.mkdtemp(prefix="espijax-routes-")
+    argv = lambda route, v: [sys.executable, "-m", "espijax", "optimize", *ROUTES[route](v), "--out",  # noqa: E731
+                             f"{out}/{route}{v}"]  # fmt: skip
+    for v in VARIANTS:  # untimed: fills the cache folder (kernel artefacts, XLA compilations)
+        for route in ROUTES:
+            subprocess.run(argv(route, v), env=env, check=True, capture_output=True)
+    runs: dict = {(r, v): [] for r in ROUTES for v in VARIANTS}
+    for _ in range(rounds):
+        for v in VARIANTS:
+            for route in ROUTES:  # interleaved: A, B, A, B, ...
+                runs[route, v].append(timed(argv(route, v), env))
+    med = {k: [statistics.median(t[i] for t in ts) for i in (0, 1)] for k, ts in runs.items()}
+    print(f"optimize, warm, fresh processes, median of {rounds} interleaved rounds [s] (CPU: user + sys)")
+    print(f"{'':<10}{'thesis wall':>12}{'design wall':>12}{'ratio':>7}{'thesis CPU':>12}{'design CPU':>12}{'ratio':>7}")
+    rows = [(f"ESπ{v}", med["thesis", v], med["design", v]) for v in VARIANTS]
+    total = lambda r: [sum(med[r, v][i] for v in VARIANTS) for i in (0, 1)]  # noqa: E731
+    for label, a, b in rows + [("all four", total("thesis"), total("design"))]:
+        print(f"{label:<10}{a[0]:>12.2f}{b[0]:>12.2f}{b[0] / a[0]:>7.2f}{a[1]:>12.2f}{b[1]:>12.2f}{b[1] / a[1]:>7.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=1024, help="espijax starts per variant")
@@ -156,7 +204,12 @@ def main() -> None:
     ap.add_argument("--whole-process", action="store_true", help="also time a whole CLI process (warm cache)")
     ap.add_argument("--baseline", metavar="DIR", help="also time the sweep with another checkout's espijax, beside")
     ap.add_argument("--baseline-repeats", type=int, default=3, help="fresh processes per tree with --baseline")
+    ap.add_argument("--routes", action="store_true", help="only the thesis pipeline against the design route")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds with --routes")
     args = ap.parse_args()
+    if args.routes:
+        routes(args.rounds)
+        return
     if args.baseline:
         beside(str(Path(args.baseline).resolve()), args.starts, args.seed, args.baseline_repeats)
 
