@@ -147,13 +147,15 @@ class DesignProblem:
         return lim[:, 0], lim[:, 1]
 
     def values(self, z) -> dict:
-        """Parameter values θ (a dict name → scalar, traced or not) of the decision vector z."""
+        """Parameter values θ (a dict name → scalar, traced or not) of the decision vector z; a numpy z
+        is mapped by numpy (host work: no eager JAX operation per point), anything else by JAX."""
+        exp = np.exp if isinstance(z, np.ndarray) else jnp.exp
         out, k = {}, 0
         for p in self.params:
             if p.fixed is not None:
                 out[p.name] = float(p.fixed)
             else:
-                out[p.name] = jnp.exp(z[k]) if p.log else z[k]
+                out[p.name] = exp(z[k]) if p.log else z[k]
                 k += 1
         return out
 

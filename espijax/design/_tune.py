@@ -26,9 +26,10 @@ import numpy as np
 
 from .._errors import InputError
 from ..model import poly
-from ..response import freqresp, routh_first_column
+from ..response import routh_first_column
 from ._certify import DesignCertificate, certify_design
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
+from ._grid import grid_table, log_gain
 from ._polish import DesignLocalCheck, polish_and_check
 from ._problem import DesignProblem, band_ratio, design_loop, goal_row
 from ._programs import problem_program
@@ -44,12 +45,11 @@ _DB = 20.0 / math.log(10.0)
 ANNEAL = 10.0
 
 
-def _log_gains(row, omega: Array) -> Array:
-    """``log σ̄`` of a row on the grid and at ω → ∞: (n + 1,)."""
-    h = freqresp(row, omega)  # inside the trace: the scaled, overflow-free evaluation
-    g2 = jnp.sum(jnp.abs(h) ** 2, axis=0)
+def _log_gains(row, omega: np.ndarray) -> Array:
+    """``log σ̄`` of a row on the grid (`log_gain`: the table of powers of jω) and at ω → ∞: (n + 1,)."""
+    lg = log_gain(row, grid_table(omega, row.den.shape[-1]))
     lim = jax.vmap(lambda n: poly.limit_at_infinity(n, row.den))(row.num)
-    return 0.5 * jnp.log(jnp.concatenate([g2, jnp.sum(lim**2)[None]]))
+    return jnp.concatenate([lg, 0.5 * jnp.log(jnp.sum(lim**2))[None]])
 
 
 def _soft_max(x: Array, tau) -> Array:
@@ -65,7 +65,7 @@ def _barrier(chi: Array, omega_ref: float) -> Array:
     return jnp.where(inside, -jnp.sum(logs), 1e3)
 
 
-def _plant_terms(problem: DesignProblem, loop, omega: Array, omega_ref: float) -> tuple[Array, list, Array]:
+def _plant_terms(problem: DesignProblem, loop, omega: np.ndarray, omega_ref: float) -> tuple[Array, list, Array]:
     """One plant's surrogate terms: the soft goals' log gains, each hard goal's excesses, the barrier."""
     soft, excesses = [], []
     for g in problem.goals:
@@ -80,7 +80,8 @@ def _plant_terms(problem: DesignProblem, loop, omega: Array, omega_ref: float) -
             s = goal_row(problem, loop, PeakGain((("d_u", "u_plant"),), bound=g.sensitivity_bound))
             excesses.append(_DB * (_log_gains(s, omega) - math.log(g.sensitivity_bound)))
         elif isinstance(g, Band):
-            r = _DB * jnp.log(jnp.abs(freqresp(band_ratio(problem, loop, g), jnp.asarray(g.grid))))
+            ratio = band_ratio(problem, loop, g)
+            r = _DB * log_gain(ratio, grid_table(g.grid, ratio.den.shape[-1]))
             excesses.append(jnp.concatenate([r - g.upper, g.lower - r]))
         elif isinstance(g, PoleDamping):
             roots, valid = poly.roots(loop.chi)
@@ -105,7 +106,7 @@ def design_surrogate(
     z : array
         The decision vector.
     grid : numpy.ndarray
-        The soft maxima's frequencies [rad/s] (default `DESIGN_GRID`).
+        The soft maxima's frequencies [rad/s], concrete (default `DESIGN_GRID`).
     tau, tau_c : float
         The soft-max temperatures of peaks and bands (default 0.02, 0.2).
     rho : float
@@ -125,8 +126,8 @@ def design_surrogate(
     Nothing: traceable, not checked.
     """
     loops = design_loop(problem, z, every_plant=True)
-    omega = jnp.asarray(grid)
-    omega_ref = jnp.sqrt(jnp.min(omega) * jnp.max(omega))  # the grid's geometric centre
+    omega = np.asarray(grid, dtype=np.float64)
+    omega_ref = float(np.sqrt(np.min(omega) * np.max(omega)))  # the grid's geometric centre
     soft, excesses, barrier = jax.vmap(lambda lp: _plant_terms(problem, lp, omega, omega_ref))(loops)
     penalty = sum(rho * jnp.maximum(_soft_max(e, tau_c) + delta, 0.0) ** 2 for e in excesses)
     return _soft_max(soft, tau) + penalty + beta * jnp.sum(barrier)
@@ -191,12 +192,14 @@ def _descend(problem: DesignProblem, z0: np.ndarray, steps: int, learning_rate: 
     # the temperatures fall geometrically by ANNEAL over the run: broad early (the soft-max sees
     # many peaks), close to the true max late (its bias ~ τ log n)
     decay = ANNEAL ** (-np.arange(steps) / max(steps - 1, 1))
-    run = problem_program(problem, _descent)
-    return np.asarray(run(np.asarray(z0, dtype=np.float64), decay, np.float64(learning_rate), np.asarray(grid)))
+    # the grid is static (its table of powers of jω is built when the program is traced)
+    run = problem_program(problem, _descent, static=(tuple(float(w) for w in np.asarray(grid).reshape(-1)),))
+    return np.asarray(run(np.asarray(z0, dtype=np.float64), decay, np.float64(learning_rate)))
 
 
-def _descent(problem: DesignProblem, z0: Array, decay: Array, learning_rate: Array, grid: Array) -> Array:
-    """Every start's projected Adam descent on the annealed surrogate (one program per problem content)."""
+def _descent(problem: DesignProblem, grid: tuple, z0: Array, decay: Array, learning_rate: Array) -> Array:
+    """Every start's projected Adam descent on the annealed surrogate (one program per problem content and
+    grid)."""
     import optax  # imported where an optimiser is made (ARCHITECTURE.md)
 
     opt = optax.adam(learning_rate)
@@ -205,7 +208,7 @@ def _descent(problem: DesignProblem, z0: Array, decay: Array, learning_rate: Arr
     def run(z):
         def step(carry, factor):
             z, state = carry
-            loss = lambda z: design_surrogate(problem, z, grid, tau=0.02 * factor, tau_c=0.2 * factor)  # noqa: E731
+            loss = lambda z: design_surrogate(problem, z, np.asarray(grid), tau=0.02 * factor, tau_c=0.2 * factor)  # noqa: E731
             value, g = jax.value_and_grad(loss)(z)
             g = jnp.where(jnp.isfinite(g), g, 0.0)
             updates, state = opt.update(g, state, z)
