@@ -250,6 +250,6 @@ def test_table_4_1_espi2_as_a_design_problem_reaches_the_thesis_optimum(espi2):
 
 def test_the_tune_table_turns_the_active_set_polish_on():
     _, tables = ej.read_problem(str(PROBLEMS / "thesis_table41_espi2.toml"))
-    assert ej.tune_options(tables) == {"starts": 16, "seed": 0, "steps": 300, "active_set": True}
+    assert ej.tune_options(tables) == {"starts": 16, "seed": 0, "steps": 120, "active_set": True}
     with pytest.raises(ej.InputError, match=r"tune\.active_set: expected true or false"):
         ej.tune_options(dict(tables, tune={"active_set": "yes"}))
