@@ -221,27 +221,33 @@ def test_the_certificate_is_the_thesis_pipelines_at_random_points(espi2):
     assert compared >= 20
 
 
-def readme_espi2_optimum():
-    """`espijax optimize --variant all`'s ESπ2 optimum as the README's first output block prints it (kept
-    exact by the README tests): X, m/M and the proof's enclosure of J (12 digits)."""
+def readme_optimum(v: int):
+    """`espijax optimize --variant all`'s ESπv optimum as the README's first output block prints it (kept
+    exact by the README tests): its parameters by the problem file's names (m/M is m: M = 1) and the proof's
+    enclosure of J (12 digits)."""
     block = (ROOT / "README.md").read_text().split("```\nproblem: plant M=1", 1)[1].split("```", 1)[0]
-    head = re.search(r"ESπ2: certified optimum  X = (\S+)  m/M = (\S+)", block)
-    enclosure = re.search(r"ESπ2 optimum: stable, ‖·‖∞ ∈ \[(\S+), (\S+)\]", block)
-    return float(head[1]), float(head[2]), (float(enclosure[1]), float(enclosure[2]))
+    head = re.search(rf"ESπ{v}: certified optimum  (\S+) = (\S+)(?:  (\S+) = (\S+))?\n", block)
+    names = [head[1]] + ([head[3]] if head[3] else [])
+    values = {("m" if k == "m/M" else k): float(x) for k, x in zip(names, head.groups()[1::2], strict=False)}
+    enclosure = re.search(rf"ESπ{v} optimum: stable, ‖·‖∞ ∈ \[(\S+), (\S+)\]", block)
+    return values, (float(enclosure[1]), float(enclosure[2]))
 
 
 @pytest.mark.slow
-def test_table_4_1_espi2_as_a_design_problem_reaches_the_thesis_optimum(espi2):
-    """`tune` of thesis_table41_espi2.toml (the [tune] table: 16 starts, the active-set polish) reaches the
-    thesis pipeline's certified optimum (`espijax optimize --variant 2`, as the README prints it): J within
-    1e-8 relative of its proven enclosure, X and m/M to 1e-6 (measured: 1.5e-10 and 3e-9), and the proof
-    proves it. The poll alone stalls at J = 3.79196 (4.5e-4 above)."""
-    problem, tables = espi2
-    X, m, (lo_t, hi_t) = readme_espi2_optimum()
+@pytest.mark.parametrize("v", [1, 2, 3, 4])
+def test_table_4_1_as_design_problems_reaches_the_thesis_optima(v):
+    """`tune` of thesis_table41_espiv.toml (the [tune] table: 16 starts, 120 steps, the active-set polish) reaches
+    the thesis pipeline's certified optimum (`espijax optimize --variant v`, as the README prints it): J within
+    1e-8 relative of its proven enclosure, the parameters to 1e-6 (measured: J 6e-10 below the enclosure at
+    most, the parameters 3e-9), and the proof proves it. For ESπ2 the poll alone stalls at J = 3.79196 (4.5e-4
+    above)."""
+    problem, tables = ej.read_problem(str(PROBLEMS / f"thesis_table41_espi{v}.toml"))
+    want, (lo_t, hi_t) = readme_optimum(v)
     result = ej.tune(problem, **ej.tune_options(tables))
     assert result.certified and result.local_check.verified
     assert lo_t * (1 - 1e-8) <= result.objective <= hi_t * (1 + 1e-8)
-    np.testing.assert_allclose([result.values["X"], result.values["m"]], [X, m], rtol=1e-6)
+    assert set(result.values) == set(want)
+    np.testing.assert_allclose([result.values[k] for k in want], list(want.values()), rtol=1e-6)
     proof = ej.prove_design(problem.description(), result.values)
     assert proof.proven
     lo, hi = next(g.enclosure for g in proof.goals if g.name == "noise_disturbance")

@@ -31,8 +31,11 @@ __all__ = ["polish_active_set"]
 MARGIN_DB = 1e-8
 #: the central differences' step in scaled units
 FD_STEP = 1e-6
-#: the ladder of step lengths, relative to the last accepted step's
-LADDER = (10.0, 3.0, 1.0, 0.3)
+#: the ladder of step lengths, relative to the last accepted step's: three, so that with the
+#: restoration a problem of n parameters has at most 1 + 3n candidates, one batch of 4n (with
+#: (10, 3, 1, 0.3), two); up to 30 times longer, as a step restored onto a new active set is short
+#: and the next ones grow again (Table 4.1's ESπ4: 20 iterations, not 30)
+LADDER = (30.0, 3.0, 1.0)
 #: restorations of a trial onto its active set (a Newton step each, the Jacobian of the start point)
 CORRECTIONS = 3
 #: components within this of the band's edge [dB] are candidates for the active set

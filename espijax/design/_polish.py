@@ -32,6 +32,10 @@ __all__ = ["DesignLocalCheck", "local_check_design", "polish_and_check", "polish
 
 #: relative improvement the local check ignores (the certificate's peak search agrees to ~1e-12)
 LOCAL_TOL = 1e-9
+#: the poll's last step [scaled units] where the active-set polish follows it: the poll finds the
+#: basin's corner, the active-set polish converges in it (the poll's last halvings, 1e-3 down to 1e-7,
+#: moved Table 4.1's optima by less than the active-set polish's own steps; measured on ESπ1..4)
+HANDOVER_STEP = 1e-3
 
 
 def _directions(n: int, count: int, key) -> np.ndarray:
@@ -256,8 +260,8 @@ def polish_and_check(
     seed : int
         Seed of the polish's directions; the local check's is ``seed + 1`` (default 0).
     active_set : bool
-        Follow the poll by the active-set polish (`polish_active_set`; its iterations count as polls)
-        (default False).
+        Follow the poll, stopped at the step `HANDOVER_STEP`, by the active-set polish
+        (`polish_active_set`; its iterations count as polls) (default False).
 
     Returns
     -------
@@ -268,7 +272,7 @@ def polish_and_check(
     ------
     Nothing.
     """
-    zp, cp, polls = polish_design(problem, z, cert, seed=seed)
+    zp, cp, polls = polish_design(problem, z, cert, seed=seed, **({"min_step": HANDOVER_STEP} if active_set else {}))
     if active_set:
         zp, _, more = polish_active_set(problem, zp, cp)
         polls += more
