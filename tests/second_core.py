@@ -34,6 +34,7 @@ SECOND_CORE_FILES = (
     "test_architecture.py",
     "test_design.py",
     "test_design_cli.py",
+    "test_design_grid.py",
     "test_design_kkt.py",
     "test_design_polish.py",
     "test_design_siso.py",
