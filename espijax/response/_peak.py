@@ -331,10 +331,8 @@ def guarded_peak(num: Array, den: Array, pk: Peak) -> Peak:
 
     Parameters
     ----------
-    num : array (L,) or (r, L)
-        Numerator(s), ascending, one padded length L with ``den``.
-    den : array (L,)
-        Denominator, ascending.
+    num, den : array
+        As `hinf_norm` takes them.
     pk : Peak
         `peak_gain`'s peak of ``num/den`` over ``[0, ∞]``.
 
