@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..model import Rational, poly
-from ..response import Peak, freqresp, guarded_peak, hinf_norm, is_hurwitz, peak_gain
+from ..response import Peak, freqresp, guarded_peak, is_hurwitz, peak_gain
 from ._goals import Band, DecayRate, GainMargin, PeakGain, PhaseMargin, PoleDamping, peak_goal
 from ._loop import DesignLoop, PlantPolynomials, interconnect
 from ._problem import DesignProblem, _named, band_ratio, goal_row
@@ -53,7 +53,7 @@ def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
     def one(pp):
         loop = interconnect(pp, problem.controller, named, problem.structure)
         out = {"chi": loop.chi, "hurwitz": is_hurwitz(loop.chi)}
-        searches = []  # (where, num, den, lo, hi, guarded): every peak search, run as one loop below
+        searches, roots = [], None  # (where, num, den, lo, hi, guarded): every peak search, run as one loop below
         for g in problem.goals:
             pk = peak_goal(g)
             if pk is not None:
@@ -66,9 +66,8 @@ def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
                     searches.append(((g.name, "up"), ratio.num, ratio.den, *g.interval, False))
                     searches.append(((g.name, "down"), ratio.den, ratio.num, *g.interval, False))
             elif isinstance(g, DecayRate | PoleDamping):
-                if "roots" not in out:  # χ's roots once, for every pole goal
-                    out["roots"] = poly.roots(loop.chi)
-                out[g.name] = out["roots"]
+                roots = poly.roots(loop.chi) if roots is None else roots  # once, for every pole goal
+                out[g.name] = roots
             elif isinstance(g, GainMargin | PhaseMargin):
                 out[g.name] = _crossovers(problem, loop, isinstance(g, GainMargin))
             else:
@@ -78,7 +77,6 @@ def _raw_figures(problem: DesignProblem, theta: Array) -> dict:
                 out[name][part[0]] = peak.value
             else:
                 out[name] = peak
-        out.pop("roots", None)
         return out
 
     return jax.vmap(one)(PlantPolynomials(*(jnp.asarray(x) for x in problem.plant_polynomials)))
@@ -90,8 +88,8 @@ def _peaks(searches: list) -> list:
     coefficients) and run as one ``lax.map``: one copy of the peak search in the compiled program, whose
     compile is most of a problem's cold start (measured on a motor PID problem with four searches: 4.9 s
     cold against 9.5 s for one copy per search; the figures are bit for bit those of separate searches)."""
-    if len(searches) < 2:
-        return [_one_peak(*s[1:]) for s in searches]
+    if not searches:
+        return []
     rows = lambda p: p[None, :] if p.ndim == 1 else p  # noqa: E731
     R = max(rows(s[1]).shape[0] for s in searches)
     L = max(max(s[1].shape[-1], s[2].shape[-1]) for s in searches)
@@ -105,10 +103,6 @@ def _peaks(searches: list) -> list:
         pk = Peak(found.value[i], found.frequency[i])
         out.append(guarded_peak(nums[i], dens[i], pk) if s[5] else pk)
     return out
-
-
-def _one_peak(num, den, lo, hi, guarded):
-    return hinf_norm(num, den) if guarded else peak_gain(num, den, lo, hi)
 
 
 def _crossovers(problem: DesignProblem, loop: DesignLoop, phase: bool) -> dict:
