@@ -219,8 +219,8 @@ def quick_study():
 def cli_reproduce(tmp_path_factory):
     """``(exit code, stdout, stderr, folder)`` of ``espijax reproduce --quick --out DIR --progress never``
     through the CLI's `main` in this process: every figure and the report, on this process's compiled
-    programs (a shell process beside the suite compiled its own, about 90 s of CPU on the suite's two
-    cores; the console script itself is run from the shell in test_cli)."""
+    programs (a shell process beside the suite compiled its own: 57 s of XLA in one logged run, on the
+    suite's two cores; the console script itself is run from the shell in test_cli)."""
     import contextlib
     import io
 
